@@ -1,0 +1,197 @@
+//! The `envscope` command line: clap definitions and dispatch. Each subcommand lives in its
+//! own file and is a thin layer over the library. Failures print `error: <file>: <reason>` on
+//! stderr and exit with status 1.
+
+mod bench;
+mod convert;
+mod info;
+
+use crate::error::Error;
+use crate::io::Limits;
+use crate::mapping::Layout;
+use clap::{Args, Parser, Subcommand};
+use std::fmt;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Debug, Parser)]
+#[command(name = "envscope", version, about = "Explorer and debugger for HDR environment maps", long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Print size, layout, channels and statistics of an image
+    Info(info::InfoArgs),
+    /// Convert between layouts (equirect, cube faces/crosses, octahedral, equal-area) and formats
+    Convert(convert::ConvertArgs),
+    /// Benchmarks that report figures against a baseline measured in the same run
+    Bench(bench::BenchArgs),
+}
+
+/// Size limits, shared by every subcommand that reads images.
+#[derive(Debug, Clone, Args)]
+pub struct LimitArgs {
+    /// Largest accepted width and height
+    #[arg(long, default_value_t = 32768, value_name = "N")]
+    pub max_dim: u64,
+    /// Largest accepted texel count
+    #[arg(long, default_value_t = 1 << 30, value_name = "N")]
+    pub max_texels: u64,
+}
+
+impl LimitArgs {
+    pub fn limits(&self) -> Limits {
+        Limits { max_width: self.max_dim, max_height: self.max_dim, max_texels: self.max_texels }
+    }
+}
+
+/// Input layout: detected from the aspect ratio unless given.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum InputLayout {
+    Equirect,
+    CubeFaces,
+    CubeCross,
+    CubeVcross,
+    CubeStrip,
+    CubeVstrip,
+    Octahedral,
+    EqualArea,
+}
+
+impl InputLayout {
+    /// The single-image layout (six separate faces are assembled into a strip).
+    pub fn image_layout(self) -> Layout {
+        match self {
+            InputLayout::Equirect => Layout::Equirect,
+            InputLayout::CubeFaces | InputLayout::CubeStrip => Layout::CubeStrip,
+            InputLayout::CubeCross => Layout::CubeCross,
+            InputLayout::CubeVcross => Layout::CubeVcross,
+            InputLayout::CubeVstrip => Layout::CubeVstrip,
+            InputLayout::Octahedral => Layout::Octahedral,
+            InputLayout::EqualArea => Layout::EqualArea,
+        }
+    }
+}
+
+/// A CLI failure: about a file, or about the invocation.
+#[derive(Debug)]
+pub enum CliError {
+    File(Error),
+    Usage(String),
+}
+
+impl fmt::Display for CliError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CliError::File(e) => write!(f, "{e}"),
+            CliError::Usage(s) => f.write_str(s),
+        }
+    }
+}
+
+impl From<Error> for CliError {
+    fn from(e: Error) -> Self {
+        CliError::File(e)
+    }
+}
+
+pub type CliResult = Result<(), CliError>;
+
+/// Run a parsed command line.
+pub fn run(cli: Cli) -> ExitCode {
+    let result = match cli.command {
+        None => {
+            // The desktop app (issue "app I") takes over here once it exists.
+            use clap::CommandFactory;
+            let _ = Cli::command().print_help();
+            println!();
+            Ok(())
+        }
+        Some(Command::Info(a)) => info::run(&a),
+        Some(Command::Convert(a)) => convert::run(&a),
+        Some(Command::Bench(a)) => bench::run(&a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Load an input image in the given or detected layout; six-face cube input is assembled into
+/// a strip. Returns the image, its layout and the load record of the (first) file.
+pub(crate) fn load_input(
+    path: &std::path::Path,
+    layout: Option<InputLayout>,
+    limits: &Limits,
+) -> Result<(crate::io::Loaded, Layout), CliError> {
+    if layout == Some(InputLayout::CubeFaces) {
+        return load_faces(path, limits);
+    }
+    let loaded = crate::io::load(path, limits)?;
+    let layout = match layout {
+        Some(l) => l.image_layout(),
+        None => Layout::detect(loaded.image.width(), loaded.image.height()),
+    };
+    layout.validate(loaded.image.width(), loaded.image.height()).map_err(|k| Error::new(path, k))?;
+    Ok((loaded, layout))
+}
+
+/// Face files are `STEM_{px,nx,py,ny,pz,nz}.EXT`; `path` may name any of them.
+pub(crate) fn face_paths(path: &std::path::Path) -> Result<[PathBuf; 6], CliError> {
+    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("");
+    let ext = path.extension().and_then(|s| s.to_str()).unwrap_or("");
+    let base = crate::mapping::cube::Face::ALL
+        .iter()
+        .find_map(|f| stem.strip_suffix(&format!("_{}", f.suffix())))
+        .ok_or_else(|| {
+            CliError::Usage(format!(
+                "{}: with --layout cube-faces, name one of the six face files (STEM_px.{ext} ... STEM_nz.{ext})",
+                path.display()
+            ))
+        })?;
+    let dir = path.parent().unwrap_or(std::path::Path::new(""));
+    Ok(crate::mapping::cube::Face::ALL.map(|f| dir.join(format!("{base}_{}.{ext}", f.suffix()))))
+}
+
+fn load_faces(path: &std::path::Path, limits: &Limits) -> Result<(crate::io::Loaded, Layout), CliError> {
+    let paths = face_paths(path)?;
+    let mut faces = Vec::with_capacity(6);
+    let mut first = None;
+    for p in &paths {
+        let loaded = crate::io::load(p, limits)?;
+        if loaded.image.width() != loaded.image.height() {
+            return Err(Error::new(p, crate::ErrorKind::Layout(format!(
+                "a cube face must be square, got {}x{}",
+                loaded.image.width(),
+                loaded.image.height()
+            )))
+            .into());
+        }
+        if let Some(f) = faces.first() {
+            let f: &crate::HdrImage = f;
+            if f.width() != loaded.image.width() {
+                return Err(Error::new(p, crate::ErrorKind::Layout(format!(
+                    "face is {}x{}, the first face is {}x{}",
+                    loaded.image.width(),
+                    loaded.image.height(),
+                    f.width(),
+                    f.height()
+                )))
+                .into());
+            }
+        }
+        faces.push(loaded.image.clone());
+        first.get_or_insert(loaded);
+    }
+    let faces: [crate::HdrImage; 6] = faces.try_into().expect("six faces");
+    let strip = crate::mapping::resample::join_faces(&faces, Layout::CubeStrip).map_err(|k| Error::new(path, k))?;
+    let mut loaded = first.expect("six faces");
+    loaded.image = strip;
+    Ok((loaded, Layout::CubeStrip))
+}

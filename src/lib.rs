@@ -1,0 +1,36 @@
+//! # envscope
+//!
+//! An explorer and debugger for HDR environment maps (image-based lighting).
+//!
+//! ## Module map
+//! - [`image`]: [`image::HdrImage`] (linear RGB f32), statistics, the sanitized view.
+//! - [`io`]: load/save `.hdr`, `.exr`, `.png`/`.jpg` with size limits and typed errors.
+//! - [`mapping`]: equirect, cube and octahedral layouts (direction <-> uv, exact texel solid
+//!   angles) and conversion between them.
+//! - [`tonemap`]: exposure, tone maps, sRGB, colour maps (PNG export and the viewer).
+//! - [`cli`]: the `envscope` command line, a thin layer over the above.
+//!
+//! The core modules never depend on egui or wgpu: `cargo test --no-default-features` builds
+//! and tests them alone. The `gpu` and `gui` features (on by default) gate the wgpu tracer and
+//! the desktop app.
+//!
+//! ## Conventions
+//! Right-handed, +Y up. Equirect `u = atan2(d.z, d.x) / (2 pi) + 0.5`, `v = acos(d.y) / pi`,
+//! `v = 0` on the top row, texel `(i, j)` centred at `((i+0.5)/W, (j+0.5)/H)`. Radiance is
+//! linear RGB in Rec. 709 primaries; luminance is `0.2126 R + 0.7152 G + 0.0722 B`. Solid
+//! angles are in steradians; "total power" is the integral of luminance over the sphere.
+//!
+//! ## Failures
+//! Functions that touch files return [`error::Error`] (path + [`error::ErrorKind`]), whose
+//! `Display` is `"<file>: <reason>"`. Bad input never panics: sizes are checked against
+//! [`io::Limits`] before allocation, and decoders report truncation, bad magic and garbage.
+
+pub mod cli;
+pub mod error;
+pub mod image;
+pub mod io;
+pub mod mapping;
+pub mod tonemap;
+
+pub use error::{Error, ErrorKind};
+pub use image::{luminance, HdrImage, Rgb};

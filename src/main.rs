@@ -1,0 +1,7 @@
+//! `envscope`: parse the command line and dispatch to [`envscope::cli`].
+
+use clap::Parser;
+
+fn main() -> std::process::ExitCode {
+    envscope::cli::run(envscope::cli::Cli::parse())
+}

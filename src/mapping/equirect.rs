@@ -1,0 +1,64 @@
+//! Equirectangular (latitude-longitude) layout.
+//!
+//! Conventions (shared by the whole crate): right-handed, +Y up.
+//! `u = atan2(d.z, d.x) / (2 pi) + 0.5`, `v = acos(d.y) / pi`, so `v = 0` is the top row
+//! (+Y, the zenith) and `v = 1` the bottom row (-Y). `u = 0.5` looks along +X, `u = 0.75`
+//! along +Z and the seam `u = 0 / 1` along -X. Texel `(i, j)` of a `W x H` image covers
+//! `u in [i/W, (i+1)/W]`, `v in [j/H, (j+1)/H]` and is centred at `((i+0.5)/W, (j+0.5)/H)`.
+//! Any aspect ratio is accepted (the grid need not be 2:1).
+
+use glam::{DVec3, Vec2, Vec3};
+use std::f64::consts::PI;
+
+/// Direction (need not be normalized, must be non-zero) to equirect uv in `[0,1]^2`.
+#[inline]
+pub fn dir_to_uv(d: Vec3) -> Vec2 {
+    let len = d.length();
+    let y = if len > 0.0 { (d.y / len).clamp(-1.0, 1.0) } else { 1.0 };
+    let mut u = d.z.atan2(d.x) * (0.5 * std::f32::consts::FRAC_1_PI) + 0.5;
+    // atan2 returns exactly +pi on the seam; fold it to u = 0 so that u stays in [0, 1).
+    if u >= 1.0 {
+        u -= 1.0;
+    }
+    Vec2::new(u, y.acos() * std::f32::consts::FRAC_1_PI)
+}
+
+/// Equirect uv to a unit direction. `u` is periodic; `v` is clamped to `[0, 1]`.
+#[inline]
+pub fn uv_to_dir(uv: Vec2) -> Vec3 {
+    let phi = (uv.x - 0.5) * std::f32::consts::TAU;
+    let theta = uv.y.clamp(0.0, 1.0) * std::f32::consts::PI;
+    let (sin_t, cos_t) = theta.sin_cos();
+    let (sin_p, cos_p) = phi.sin_cos();
+    Vec3::new(sin_t * cos_p, cos_t, sin_t * sin_p)
+}
+
+/// f64 twin of [`uv_to_dir`], for quadrature.
+#[inline]
+pub fn uv_to_dir_f64(u: f64, v: f64) -> DVec3 {
+    let phi = (u - 0.5) * 2.0 * PI;
+    let theta = v.clamp(0.0, 1.0) * PI;
+    DVec3::new(theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin())
+}
+
+/// Exact solid angle of any texel of row `row` in a `width x height` grid:
+/// `(2 pi / W) (cos theta_top - cos theta_bottom)`.
+#[inline]
+pub fn texel_solid_angle(width: usize, height: usize, row: usize) -> f64 {
+    let (c0, c1) = row_cos_bounds(height, row);
+    2.0 * PI / width as f64 * (c0 - c1)
+}
+
+/// `cos(theta)` at the top and bottom edge of row `row` (top > bottom).
+#[inline]
+pub fn row_cos_bounds(height: usize, row: usize) -> (f64, f64) {
+    let t0 = PI * row as f64 / height as f64;
+    let t1 = PI * (row + 1) as f64 / height as f64;
+    (t0.cos(), t1.cos())
+}
+
+/// Solid angle per unit uv area at `uv`: `dOmega / (du dv) = 2 pi^2 sin(theta)`.
+#[inline]
+pub fn jacobian(uv: Vec2) -> f32 {
+    2.0 * std::f32::consts::PI * std::f32::consts::PI * (uv.y.clamp(0.0, 1.0) * std::f32::consts::PI).sin()
+}
