@@ -174,10 +174,13 @@ impl CubeAtlas {
         Some((Face::from_index(fi), local))
     }
 
-    /// Atlas uv of a face uv.
+    /// Atlas uv of a face uv. The face's far edges are pulled in by 2^-20 so that the atlas
+    /// uv still lands in this face's cell (a cube corner at uv = (1, 1) on +X would otherwise
+    /// fall into an empty cell of a cross).
     pub fn face_uv_to_atlas_uv(&self, face: Face, uv: Vec2) -> Vec2 {
         let (col, row, rot) = self.placement[face.index()];
         let local = if rot { Vec2::ONE - uv } else { uv };
+        let local = local.clamp(Vec2::ZERO, Vec2::splat(1.0 - 1.0 / (1 << 20) as f32));
         Vec2::new((col as f32 + local.x) / self.cols as f32, (row as f32 + local.y) / self.rows as f32)
     }
 

@@ -13,14 +13,15 @@ use std::f64::consts::PI;
 /// Direction (need not be normalized, must be non-zero) to equirect uv in `[0,1]^2`.
 #[inline]
 pub fn dir_to_uv(d: Vec3) -> Vec2 {
-    let len = d.length();
-    let y = if len > 0.0 { (d.y / len).clamp(-1.0, 1.0) } else { 1.0 };
+    // theta = atan2(|d.xz|, d.y) equals acos(d.y / |d|) but keeps full precision at the poles,
+    // where acos of a value within an ulp of 1 loses about half the digits.
+    let theta = (d.x * d.x + d.z * d.z).sqrt().atan2(d.y);
     let mut u = d.z.atan2(d.x) * (0.5 * std::f32::consts::FRAC_1_PI) + 0.5;
     // atan2 returns exactly +pi on the seam; fold it to u = 0 so that u stays in [0, 1).
     if u >= 1.0 {
         u -= 1.0;
     }
-    Vec2::new(u, y.acos() * std::f32::consts::FRAC_1_PI)
+    Vec2::new(u, theta * std::f32::consts::FRAC_1_PI)
 }
 
 /// Equirect uv to a unit direction. `u` is periodic; `v` is clamped to `[0, 1]`.

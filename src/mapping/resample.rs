@@ -2,9 +2,16 @@
 //!
 //! Each output texel averages `k x k` stratified sub-samples of its uv footprint, each weighted
 //! by the output layout's solid-angle Jacobian, so the value is the radiance averaged over the
-//! texel's solid angle and total power carries over. The source is read bilinearly: periodic in
-//! u for equirect (clamped at the poles), mirrored across the border of octahedral maps (which
-//! is how their edges wrap), clamped at face edges for cube atlases.
+//! texel's solid angle. A source much finer than the output is first halved (2x2 texels averaged
+//! with their exact solid angles, which preserves power exactly) until it has less than four
+//! times the output's texels. Then the filter is chosen per output texel from the local ratio
+//! `r` of output to source texel solid angle: where the output is coarser (`r >= 1`) the source
+//! is read as the piecewise-constant function it is (nearest texel) with `k ~ 4 sqrt(r)`, so
+//! every source texel gets about 16 sub-samples and power carries over, also at the poles of an
+//! equirect source whose texels are tiny; where the output is finer (upsampling) the source is
+//! read bilinearly with `k = 2`. Reads are periodic in u for equirect (clamped at
+//! the poles), mirrored across the border of octahedral maps (which is how their edges wrap),
+//! clamped at face edges for cube atlases.
 
 use super::{cube, Layout};
 use crate::error::ErrorKind;
@@ -12,24 +19,63 @@ use crate::image::{HdrImage, Rgb};
 use glam::{Vec2, Vec3};
 
 /// Largest supersampling factor per axis chosen automatically.
-pub const MAX_AUTO_SUPERSAMPLE: u32 = 16;
+pub const MAX_AUTO_SUPERSAMPLE: u32 = 32;
 
-/// Texels of the image that carry data (cube atlases leave cells unused).
-fn used_texels(layout: Layout, w: usize, h: usize) -> f64 {
+/// Texels of a `w x h` image in `layout` that carry data (cube atlases leave cells unused).
+fn used_texels(layout: Layout, w: usize, h: usize) -> usize {
     match layout.atlas() {
-        Some(a) => {
-            let n = w / a.cols;
-            6.0 * (n * n) as f64
-        }
-        None => (w * h) as f64,
+        Some(a) => 6 * (w / a.cols) * (w / a.cols),
+        None => w * h,
     }
 }
 
-/// The supersampling factor per axis: enough sub-samples that each source texel under an
-/// output texel is seen about twice per axis, at least 2, at most [`MAX_AUTO_SUPERSAMPLE`].
-pub fn auto_supersample(src_layout: Layout, src_w: usize, src_h: usize, dst_layout: Layout, dst_w: usize, dst_h: usize) -> u32 {
-    let ratio = used_texels(src_layout, src_w, src_h) / used_texels(dst_layout, dst_w, dst_h);
-    ((2.0 * ratio.sqrt()).ceil() as u32).clamp(2, MAX_AUTO_SUPERSAMPLE)
+/// Halve `src` while it has at least four times `target_texels` and even dimensions (whole
+/// faces for atlases); `None` if no halving was needed.
+fn halve_while_much_finer(src: &HdrImage, layout: Layout, target_texels: usize) -> Option<HdrImage> {
+    let mut current: Option<HdrImage> = None;
+    loop {
+        let img = current.as_ref().unwrap_or(src);
+        let (w, h) = (img.width(), img.height());
+        let face_even = layout.atlas().is_none_or(|a| (w / a.cols) % 2 == 0);
+        if used_texels(layout, w, h) < 4 * target_texels || w % 2 != 0 || h % 2 != 0 || !face_even {
+            return current;
+        }
+        current = Some(halve(img, layout));
+    }
+}
+
+/// One 2x2 box reduction weighted by the children's solid angles. Texels of every layout nest,
+/// so each parent covers exactly its four children and power is preserved (exactly for the
+/// closed-form equirect and cube solid angles; the standard octahedral map uses its Jacobian at
+/// the child centres, which is accurate to second order).
+pub fn halve(img: &HdrImage, layout: Layout) -> HdrImage {
+    let (w, h) = (img.width(), img.height());
+    let weight = |x: usize, y: usize| -> f64 {
+        match layout {
+            Layout::Octahedral => {
+                let uv = Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+                layout.jacobian(uv) as f64
+            }
+            _ => layout.texel_solid_angle(w, h, x, y),
+        }
+    };
+    HdrImage::from_fn(w / 2, h / 2, |px, py| {
+        let mut sum = [0.0f64; 3];
+        let mut total = 0.0f64;
+        for (x, y) in [(2 * px, 2 * py), (2 * px + 1, 2 * py), (2 * px, 2 * py + 1), (2 * px + 1, 2 * py + 1)] {
+            let wgt = weight(x, y);
+            let c = img.get(x, y);
+            for k in 0..3 {
+                sum[k] += c[k] as f64 * wgt;
+            }
+            total += wgt;
+        }
+        if total > 0.0 {
+            sum.map(|v| (v / total) as f32)
+        } else {
+            [0.0; 3]
+        }
+    })
 }
 
 /// Bilinear read of `img` (in `layout`) in direction `d`.
@@ -61,6 +107,24 @@ pub fn sample_bilinear(img: &HdrImage, layout: Layout, d: Vec3) -> Rgb {
                 let (x, y) = atlas.face_texel_to_atlas_texel(n, face, i, j);
                 img.get(x, y)
             })
+        }
+    }
+}
+
+/// Nearest-texel read of `img` (in `layout`) in direction `d`.
+pub fn sample_nearest(img: &HdrImage, layout: Layout, d: Vec3) -> Rgb {
+    let (w, h) = (img.width(), img.height());
+    let texel = |t: f32, n: usize| ((t * n as f32).floor().max(0.0) as usize).min(n - 1);
+    match layout.atlas() {
+        None => {
+            let uv = layout.dir_to_uv(d);
+            img.get(texel(uv.x, w), texel(uv.y, h))
+        }
+        Some(atlas) => {
+            let n = w / atlas.cols;
+            let (face, fuv) = cube::dir_to_face_uv(d);
+            let (x, y) = atlas.face_texel_to_atlas_texel(n, face, texel(fuv.x, n), texel(fuv.y, n));
+            img.get(x, y)
         }
     }
 }
@@ -99,7 +163,8 @@ fn bilinear(px: f32, py: f32, fetch: impl Fn(i64, i64) -> Rgb) -> Rgb {
 }
 
 /// Resample `src` (read in `src_layout`) into a `dst_w x dst_h` image in `dst_layout`.
-/// `supersample` is the sub-sample count per axis (`None`: [`auto_supersample`]).
+/// `supersample` fixes the sub-sample count per axis; `None` picks it per texel (see the
+/// module docs).
 pub fn resample(
     src: &HdrImage,
     src_layout: Layout,
@@ -110,11 +175,29 @@ pub fn resample(
 ) -> Result<HdrImage, ErrorKind> {
     src_layout.validate(src.width(), src.height())?;
     dst_layout.validate(dst_w, dst_h)?;
-    let k = supersample
-        .unwrap_or_else(|| auto_supersample(src_layout, src.width(), src.height(), dst_layout, dst_w, dst_h))
-        .max(1);
-    let inv_k = 1.0 / k as f32;
+    let halved;
+    let src = if supersample.is_none() {
+        halved = halve_while_much_finer(src, src_layout, used_texels(dst_layout, dst_w, dst_h));
+        halved.as_ref().unwrap_or(src)
+    } else {
+        src
+    };
+    let src_texel_area = 1.0 / (src.width() * src.height()) as f32;
+    let dst_texel_area = 1.0 / (dst_w * dst_h) as f32;
     Ok(HdrImage::from_fn(dst_w, dst_h, |x, y| {
+        let centre = Vec2::new((x as f32 + 0.5) / dst_w as f32, (y as f32 + 0.5) / dst_h as f32);
+        let Some(centre_dir) = dst_layout.uv_to_dir(centre) else { return [0.0; 3] };
+        // Local ratio of output to source texel solid angle.
+        let omega_src = src_layout.jacobian(src_layout.dir_to_uv(centre_dir)) * src_texel_area;
+        let omega_dst = dst_layout.jacobian(centre) * dst_texel_area;
+        let ratio = if omega_src > 0.0 { omega_dst / omega_src } else { f32::INFINITY };
+        let downsampling = ratio >= 1.0;
+        let k = match supersample {
+            Some(k) => k.max(1),
+            None if downsampling => ((4.0 * ratio.sqrt()).ceil().min(MAX_AUTO_SUPERSAMPLE as f32) as u32).max(2),
+            None => 2,
+        };
+        let inv_k = 1.0 / k as f32;
         let mut sum = [0.0f64; 3];
         let mut weight = 0.0f64;
         for sy in 0..k {
@@ -125,7 +208,11 @@ pub fn resample(
                 );
                 let Some(dir) = dst_layout.uv_to_dir(uv) else { continue };
                 let j = dst_layout.jacobian(uv) as f64;
-                let c = sample_bilinear(src, src_layout, dir);
+                let c = if downsampling {
+                    sample_nearest(src, src_layout, dir)
+                } else {
+                    sample_bilinear(src, src_layout, dir)
+                };
                 for ch in 0..3 {
                     sum[ch] += c[ch] as f64 * j;
                 }
