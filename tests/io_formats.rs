@@ -68,7 +68,7 @@ fn exr_text_attributes_are_written() {
     let bytes = io::save_bytes(&img, FileFormat::Exr, &opts).unwrap();
     let meta = exr::meta::MetaData::read_from_buffered(std::io::Cursor::new(&bytes), false).unwrap();
     let v = meta.headers[0].own_attributes.other.get(&Text::from("envscope:axes")).expect("attribute");
-    assert!(matches!(v, exr::meta::attribute::AttributeValue::Text(t) if t.to_string() == "row 0 = roughness 0"));
+    assert!(matches!(v, exr::meta::attribute::AttributeValue::Text(t) if t.eq("row 0 = roughness 0")));
 }
 
 macro_rules! write_exr_bytes {

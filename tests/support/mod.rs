@@ -12,7 +12,7 @@ pub fn gradient(w: usize, h: usize) -> HdrImage {
     HdrImage::from_fn(w, h, |x, y| {
         let u = (x as f32 + 0.5) / w as f32;
         let v = (y as f32 + 0.5) / h as f32;
-        [0.2 + 2.0 * (1.0 - v), 0.5 + u, 0.3 + 0.5 * (u * 6.283).sin().abs()]
+        [0.2 + 2.0 * (1.0 - v), 0.5 + u, 0.3 + 0.5 * (u * std::f32::consts::TAU).sin().abs()]
     })
 }
 
