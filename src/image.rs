@@ -116,6 +116,27 @@ impl HdrImage {
             .reduce(|| 0.0, f32::max)
     }
 
+    /// What +Inf channels become in the sanitized view: the largest finite channel value, or 0
+    /// when the image has no +Inf (then nothing needs replacing) or no finite value.
+    pub fn inf_replacement(&self) -> f32 {
+        if self.pixels.par_iter().any(|p| p.contains(&f32::INFINITY)) {
+            self.max_finite_channel()
+        } else {
+            0.0
+        }
+    }
+
+    /// Texels that [`HdrImage::sanitized`] would change.
+    pub fn count_changed_by_sanitizing(&self) -> u64 {
+        self.pixels.par_iter().filter(|p| p.iter().any(|&c| needs_sanitizing(c))).count() as u64
+    }
+
+    /// Sanitized luminance of every texel, row-major (see [`HdrImage::sanitized`]).
+    pub fn sanitized_luminance(&self) -> Vec<f32> {
+        let r = self.inf_replacement();
+        self.pixels.par_iter().map(|p| luminance(p.map(|c| sanitize_channel(c, r)))).collect()
+    }
+
     /// The view that sampling and baking use: per channel, NaN and -Inf become 0, negatives
     /// become 0, and +Inf becomes the largest finite channel value in the image (0 if the image
     /// has no finite value). Returns the new image and what was changed.
@@ -219,8 +240,10 @@ fn needs_sanitizing(c: f32) -> bool {
     c.is_nan() || c < 0.0 || c == f32::INFINITY
 }
 
+/// One channel of the sanitized view: NaN and negatives (incl. -Inf) to 0, +Inf to
+/// `inf_replacement` (see [`HdrImage::inf_replacement`]).
 #[inline]
-fn sanitize_channel(c: f32, inf_replacement: f32) -> f32 {
+pub fn sanitize_channel(c: f32, inf_replacement: f32) -> f32 {
     if c.is_nan() || c < 0.0 {
         0.0 // also catches -Inf
     } else if c == f32::INFINITY {

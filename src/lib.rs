@@ -25,11 +25,13 @@
 //! `Display` is `"<file>: <reason>"`. Bad input never panics: sizes are checked against
 //! [`io::Limits`] before allocation, and decoders report truncation, bad magic and garbage.
 
+pub mod brdf;
 pub mod cli;
 pub mod error;
 pub mod image;
 pub mod io;
 pub mod mapping;
+pub mod sampling;
 pub mod tonemap;
 
 pub use error::{Error, ErrorKind};

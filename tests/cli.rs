@@ -128,3 +128,68 @@ fn bad_arguments_exit_nonzero() {
     let out = envscope(&["convert", "a.exr", "b.exr", "--to", "sphere"]);
     assert!(!out.status.success());
 }
+
+#[test]
+fn sample_csv_chi2_json_and_pdf_exr() {
+    let dir = support::temp_dir();
+    let src = dir.path().join("g.exr");
+    let mut img = support::gradient(64, 32);
+    img.set(40, 10, [200.0; 3]);
+    io::save(&src, &img, &SaveOptions::default()).unwrap();
+    for strategy in ["env", "env-classic", "env-compensated", "uniform"] {
+        let v: Value = serde_json::from_str(&ok(&envscope(&["sample", p(&src), "--strategy", strategy, "--n", "200000", "--seed", "3", "--chi2", "--json"]))).unwrap();
+        for key in ["strategy", "n", "chi2", "dof", "p_value", "pass"] {
+            assert!(v.get(key).is_some(), "{strategy}: missing {key}: {v}");
+        }
+        assert_eq!(v["strategy"], strategy);
+        assert_eq!(v["n"], 200000);
+        assert_eq!(v["pass"], true, "{v}");
+    }
+    let csv = dir.path().join("s.csv");
+    ok(&envscope(&["sample", p(&src), "--n", "1000", "--out", p(&csv)]));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("x,y,z,pdf,u,v"));
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 1000);
+    for r in &rows {
+        let len = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
+        assert!((len - 1.0).abs() < 1e-4 && r[3] > 0.0 && (0.0..=1.0).contains(&r[4]) && (0.0..=1.0).contains(&r[5]));
+    }
+    // Same seed, same samples.
+    let csv2 = dir.path().join("s2.csv");
+    ok(&envscope(&["sample", p(&src), "--n", "1000", "--out", p(&csv2)]));
+    assert_eq!(std::fs::read(&csv).unwrap(), std::fs::read(&csv2).unwrap());
+
+    let pdf = dir.path().join("pdf.exr");
+    ok(&envscope(&["pdf", p(&src), "--strategy", "env", "--out", p(&pdf)]));
+    let l = io::load(&pdf, &io::Limits::default()).unwrap();
+    assert_eq!((l.image.width(), l.image.height()), (64, 32));
+    // The pdf integrates to 1 over the equirect grid's solid angles.
+    let total: f64 = (0..32)
+        .flat_map(|y| (0..64).map(move |x| (x, y)))
+        .map(|(x, y)| l.image.get(x, y)[0] as f64 * envscope::mapping::equirect::texel_solid_angle(64, 32, y))
+        .sum();
+    assert!((total - 1.0).abs() < 1e-4, "{total}");
+    // The hot texel holds the highest pdf.
+    let (mut best, mut at) = (0.0, (0, 0));
+    for y in 0..32 {
+        for x in 0..64 {
+            if l.image.get(x, y)[0] > best {
+                best = l.image.get(x, y)[0];
+                at = (x, y);
+            }
+        }
+    }
+    assert_eq!(at, (40, 10));
+}
+
+#[test]
+fn sample_reports_fallback_for_black_map() {
+    let dir = support::temp_dir();
+    let src = dir.path().join("black.hdr");
+    io::save(&src, &support::constant(16, 8, 0.0), &SaveOptions::default()).unwrap();
+    let out = envscope(&["sample", p(&src), "--n", "100"]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("all-black"));
+}

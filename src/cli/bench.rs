@@ -18,6 +18,26 @@ pub struct BenchArgs {
 pub enum BenchTarget {
     /// EXR load time through envscope against a bare `exr` crate read of the same file
     Io(IoBenchArgs),
+    /// Distribution build time, samples/s (CDF and alias) and pdf evaluations/s, with the
+    /// machine's memory copy bandwidth measured in the same run
+    Sampling(SamplingBenchArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct SamplingBenchArgs {
+    /// Map size WxH (the embedded HDRI resampled to it); ignored with --file
+    #[arg(long, default_value = "8192x4096")]
+    pub size: String,
+    /// Equirect map to use instead of the resampled default
+    #[arg(long)]
+    pub file: Option<PathBuf>,
+    /// Samples and pdf evaluations per measurement
+    #[arg(long, default_value_t = 20_000_000)]
+    pub n: usize,
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub limits: LimitArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -41,6 +61,7 @@ pub struct IoBenchArgs {
 pub fn run(a: &BenchArgs) -> CliResult {
     match &a.target {
         BenchTarget::Io(io) => run_io(io),
+        BenchTarget::Sampling(sa) => run_sampling(sa),
     }
 }
 
@@ -110,6 +131,99 @@ fn run_io(a: &IoBenchArgs) -> CliResult {
         println!("bare exr read   {:.3} s (median of {repeat})", b);
         println!("envscope load   {:.3} s (median of {repeat})", o);
         println!("ratio           {:.2}x the bare read", o / b);
+    }
+    Ok(())
+}
+
+/// Copy bandwidth in bytes/s (read + write counted), best of a few copies of `bytes`.
+fn copy_bandwidth(bytes: usize) -> f64 {
+    use rayon::prelude::*;
+    let src = vec![1u8; bytes];
+    let mut dst = vec![0u8; bytes];
+    let mut best = f64::INFINITY;
+    for _ in 0..5 {
+        let t = Instant::now();
+        dst.par_chunks_mut(1 << 22).zip(src.par_chunks(1 << 22)).for_each(|(d, s)| d.copy_from_slice(s));
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    std::hint::black_box(&dst);
+    2.0 * bytes as f64 / best
+}
+
+fn run_sampling(a: &SamplingBenchArgs) -> CliResult {
+    use crate::sampling::{self, Backend, EnvSampler, Strategy};
+    use rayon::prelude::*;
+    let img = match &a.file {
+        Some(p) => crate::io::load(p, &a.limits.limits())?.image,
+        None => {
+            let (w, h) = parse_size(&a.size)?;
+            let src = crate::io::load_default().image.sanitized().0;
+            resample::resample(&src, Layout::Equirect, Layout::Equirect, w, h, Some(1)).map_err(|k| CliError::Usage(k.to_string()))?
+        }
+    };
+    let (w, h) = (img.width(), img.height());
+    let image_bytes = w * h * 12;
+    let bandwidth = copy_bandwidth(image_bytes);
+    // The build must at least read the image once.
+    let bound = image_bytes as f64 / (bandwidth / 2.0);
+    let build = |backend| {
+        let mut best = f64::INFINITY;
+        let mut s = None;
+        for _ in 0..3 {
+            let t = Instant::now();
+            let smp = EnvSampler::build(&img, Layout::Equirect, Strategy::Env, backend);
+            best = best.min(t.elapsed().as_secs_f64());
+            s = Some(smp);
+        }
+        (s.expect("built"), best)
+    };
+    let (cdf, cdf_build) = build(Backend::Cdf);
+    let (alias, alias_build) = build(Backend::Alias);
+    let n = a.n.max(1);
+    let rate = |f: &(dyn Fn(usize) -> f64 + Sync)| {
+        let t = Instant::now();
+        let chunks = n.div_ceil(sampling::CHUNK);
+        let acc: f64 = (0..chunks).into_par_iter().map(f).sum();
+        std::hint::black_box(acc);
+        n as f64 / t.elapsed().as_secs_f64()
+    };
+    let sample_rate = |s: &EnvSampler| {
+        rate(&|c| {
+            let mut rng = sampling::rng_for(7, c as u64);
+            let count = sampling::CHUNK.min(n - c * sampling::CHUNK);
+            (0..count).map(|_| s.sample(sampling::next_2d(&mut rng)).pdf as f64).sum()
+        })
+    };
+    let cdf_rate = sample_rate(&cdf);
+    let alias_rate = sample_rate(&alias);
+    let pdf_rate = rate(&|c| {
+        let mut rng = sampling::rng_for(9, c as u64);
+        let count = sampling::CHUNK.min(n - c * sampling::CHUNK);
+        (0..count)
+            .map(|_| {
+                let u = sampling::next_2d(&mut rng);
+                let d = sampling::warp::sample_uniform_sphere([u[0] as f32, u[1] as f32]);
+                cdf.pdf(d) as f64
+            })
+            .sum()
+    });
+    let threads = rayon::current_num_threads();
+    if a.json {
+        println!(
+            "{}",
+            json!({"width": w, "height": h, "threads": threads,
+                   "copy_bandwidth_gb_s": bandwidth / 1e9, "bandwidth_bound_seconds": bound,
+                   "cdf_build_seconds": cdf_build, "alias_build_seconds": alias_build,
+                   "cdf_build_over_bound": cdf_build / bound, "alias_build_over_bound": alias_build / bound,
+                   "cdf_samples_per_second": cdf_rate, "alias_samples_per_second": alias_rate,
+                   "pdf_per_second": pdf_rate, "n": n})
+        );
+    } else {
+        println!("map             {w}x{h} ({:.0} MB linear RGB), {threads} threads", image_bytes as f64 / 1e6);
+        println!("copy bandwidth  {:.2} GB/s -> reading the map once takes {:.4} s (the bound)", bandwidth / 1e9, bound);
+        println!("build (env)     CDF {:.4} s ({:.1}x the bound), alias {:.4} s ({:.1}x)", cdf_build, cdf_build / bound, alias_build, alias_build / bound);
+        println!("sampling        CDF {:.2} M/s, alias {:.2} M/s", cdf_rate / 1e6, alias_rate / 1e6);
+        println!("pdf             {:.2} M/s", pdf_rate / 1e6);
     }
     Ok(())
 }

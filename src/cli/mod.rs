@@ -5,6 +5,7 @@
 mod bench;
 mod convert;
 mod info;
+mod sample;
 
 use crate::error::Error;
 use crate::io::Limits;
@@ -27,6 +28,10 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Convert between layouts (equirect, cube faces/crosses, octahedral, equal-area) and formats
     Convert(convert::ConvertArgs),
+    /// Draw directions from an importance-sampling strategy (CSV, chi-square test, power estimate)
+    Sample(sample::SampleArgs),
+    /// Write the pdf (per steradian) of a strategy on an equirect grid as EXR
+    Pdf(sample::PdfArgs),
     /// Benchmarks that report figures against a baseline measured in the same run
     Bench(bench::BenchArgs),
 }
@@ -112,6 +117,8 @@ pub fn run(cli: Cli) -> ExitCode {
         }
         Some(Command::Info(a)) => info::run(&a),
         Some(Command::Convert(a)) => convert::run(&a),
+        Some(Command::Sample(a)) => sample::run_sample(&a),
+        Some(Command::Pdf(a)) => sample::run_pdf(&a),
         Some(Command::Bench(a)) => bench::run(&a),
     };
     match result {

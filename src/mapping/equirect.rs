@@ -24,6 +24,28 @@ pub fn dir_to_uv(d: Vec3) -> Vec2 {
     Vec2::new(u, theta * std::f32::consts::FRAC_1_PI)
 }
 
+/// f64 twin of [`dir_to_uv`]. Texel lookups of f32 directions go through it: f32 `atan2`
+/// rounds u by up to ~6e-8, a sizeable fraction of an 8K texel, while the f32 direction itself
+/// carries ~10x less error.
+#[inline]
+pub fn dir_to_uv_f64(d: DVec3) -> glam::DVec2 {
+    let theta = (d.x * d.x + d.z * d.z).sqrt().atan2(d.y);
+    let mut u = d.z.atan2(d.x) * (0.5 / PI) + 0.5;
+    if u >= 1.0 {
+        u -= 1.0;
+    }
+    glam::DVec2::new(u, theta / PI)
+}
+
+/// Equirect texel `(x, y)` of a `width x height` grid containing direction `d`.
+#[inline]
+pub fn dir_to_texel(d: Vec3, width: usize, height: usize) -> (usize, usize) {
+    let uv = dir_to_uv_f64(d.as_dvec3());
+    let x = ((uv.x * width as f64) as usize).min(width - 1);
+    let y = ((uv.y * height as f64) as usize).min(height - 1);
+    (x, y)
+}
+
 /// Equirect uv to a unit direction. `u` is periodic; `v` is clamped to `[0, 1]`.
 #[inline]
 pub fn uv_to_dir(uv: Vec2) -> Vec3 {

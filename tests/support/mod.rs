@@ -59,3 +59,40 @@ pub fn psnr_display(a: &HdrImage, b: &HdrImage, ev: f32) -> f64 {
 pub fn temp_dir() -> tempfile::TempDir {
     tempfile::Builder::new().prefix("envscope-test").tempdir().unwrap()
 }
+
+/// Independent reference for the equirect samplers: each texel's intended probability,
+/// computed here from the map rather than read from the sampler's tables.
+pub fn intended_texel_probs(img: &HdrImage, strategy: envscope::sampling::Strategy) -> Vec<f64> {
+    use envscope::mapping::equirect::texel_solid_angle;
+    use envscope::sampling::Strategy;
+    let (w, h) = (img.width(), img.height());
+    let (clean, _) = img.sanitized();
+    let lum: Vec<f64> = clean.pixels().iter().map(|p| envscope::luminance(*p) as f64).collect();
+    let omega: Vec<f64> = (0..h).map(|y| texel_solid_angle(w, h, y)).collect();
+    let power: f64 = (0..w * h).map(|i| lum[i] * omega[i / w]).sum();
+    let mean = power / (4.0 * std::f64::consts::PI);
+    let weights: Vec<f64> = (0..w * h)
+        .map(|i| {
+            let y = i / w;
+            match strategy {
+                Strategy::Env | Strategy::Uniform => lum[i] * omega[y],
+                Strategy::EnvClassic => lum[i] * (std::f64::consts::PI * (y as f64 + 0.5) / h as f64).sin(),
+                Strategy::EnvCompensated => (lum[i] - mean).max(0.0) * omega[y],
+            }
+        })
+        .collect();
+    let total: f64 = weights.iter().sum();
+    weights.iter().map(|x| x / total).collect()
+}
+
+/// Chi-square of `dirs` against the intended equirect texel distribution of `strategy`.
+pub fn chi2_equirect(img: &HdrImage, strategy: envscope::sampling::Strategy, dirs: &[glam::Vec3], tests: usize) -> envscope::sampling::chi2::Chi2Result {
+    use envscope::sampling::chi2::{self, Grid, WithinTexel};
+    use envscope::sampling::Strategy;
+    let grid = Grid::default();
+    let probs = intended_texel_probs(img, strategy);
+    let w = img.width();
+    let within = if strategy == Strategy::EnvClassic { WithinTexel::Uv } else { WithinTexel::SolidAngle };
+    let expected = chi2::expected_equirect_texels(&grid, w, img.height(), within, |x, y| probs[y * w + x]);
+    chi2::test(&chi2::histogram(&grid, dirs), &expected, 0.01, tests)
+}

@@ -1,0 +1,73 @@
+//! The GGX (Trowbridge-Reitz) microfacet distribution with Smith masking-shadowing.
+//!
+//! `alpha` is the GGX width (`alpha = roughness^2` in the roughness parametrisation). Local
+//! frame with the normal along +Z. Three masking-shadowing variants are offered, selected with
+//! [`Masking`] and shared by the bakes and the tracers: separable Smith `G1(l) G1(v)`,
+//! height-correlated Smith (Heitz 2014), and Karis's Schlick-GGX with `k = alpha / 2`.
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+use std::f32::consts::PI;
+
+/// GGX normal distribution `D(h)` for a unit half vector in the local frame.
+#[inline]
+pub fn d(h: Vec3, alpha: f32) -> f32 {
+    let cos2 = h.z * h.z;
+    if h.z <= 0.0 {
+        return 0.0;
+    }
+    let a2 = alpha * alpha;
+    let t = cos2 * (a2 - 1.0) + 1.0;
+    a2 / (PI * t * t)
+}
+
+/// Smith `Lambda(w)` for GGX.
+#[inline]
+pub fn lambda(w: Vec3, alpha: f32) -> f32 {
+    let cos2 = w.z * w.z;
+    if cos2 <= 0.0 {
+        return f32::INFINITY;
+    }
+    let tan2 = ((1.0 - cos2).max(0.0)) / cos2;
+    0.5 * ((1.0 + alpha * alpha * tan2).sqrt() - 1.0)
+}
+
+/// Smith masking `G1(w) = 1 / (1 + Lambda(w))` (0 below the horizon).
+#[inline]
+pub fn g1(w: Vec3, alpha: f32) -> f32 {
+    if w.z <= 0.0 {
+        return 0.0;
+    }
+    1.0 / (1.0 + lambda(w, alpha))
+}
+
+/// Masking-shadowing variant.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Masking {
+    /// `G1(l) G1(v)` (Walter et al. 2007).
+    #[default]
+    Separable,
+    /// `1 / (1 + Lambda(l) + Lambda(v))` (Heitz 2014).
+    HeightCorrelated,
+    /// Schlick-GGX with `k = alpha / 2` per direction (Karis 2013, UE4).
+    Karis,
+}
+
+impl Masking {
+    /// `G2(l, v)` for unit directions in the local frame.
+    pub fn g2(self, l: Vec3, v: Vec3, alpha: f32) -> f32 {
+        if l.z <= 0.0 || v.z <= 0.0 {
+            return 0.0;
+        }
+        match self {
+            Masking::Separable => g1(l, alpha) * g1(v, alpha),
+            Masking::HeightCorrelated => 1.0 / (1.0 + lambda(l, alpha) + lambda(v, alpha)),
+            Masking::Karis => {
+                let k = alpha * 0.5;
+                let g = |c: f32| c / (c * (1.0 - k) + k);
+                g(l.z) * g(v.z)
+            }
+        }
+    }
+}

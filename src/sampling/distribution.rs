@@ -1,0 +1,335 @@
+//! Piecewise-constant 1D and 2D distributions over `[0, 1)` and `[0, 1)^2` (pbrt-v4's
+//! `PiecewiseConstant1D/2D`), with `sample`, `pdf` and `invert`.
+//!
+//! Weights are f32 (sanitized: negative or non-finite weights count as 0); sums and CDFs are
+//! f64, and so are the uniform numbers taken by `sample`. A one-texel sun 10^9 times brighter
+//! than the sky leaves the sky's CDF steps near 10^-13 of its row: in f32 they would round to
+//! zero width and those texels (pdf > 0) could never be drawn. A distribution whose weights sum
+//! to zero is uniform, and says so with [`Distribution1D::is_degenerate`].
+
+use rayon::prelude::*;
+
+/// A piecewise-constant density over `[0, 1)` with `n` equal bins.
+#[derive(Clone, Debug)]
+pub struct Distribution1D {
+    /// Bin weights (sanitized).
+    func: Vec<f32>,
+    /// `n + 1` entries, `cdf[0] = 0`, `cdf[n] = 1`.
+    cdf: Vec<f64>,
+    /// Sum of the weights (f64 accumulation).
+    sum: f64,
+}
+
+/// A discrete draw from a [`Distribution1D`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DiscreteSample {
+    pub index: usize,
+    /// Probability of the bin.
+    pub pmf: f32,
+    /// Where `u` fell inside the bin's CDF step, in `[0, 1)`: a fresh uniform number.
+    pub remapped: f64,
+}
+
+#[inline]
+fn clean_weight(w: f32) -> f32 {
+    if w.is_finite() && w > 0.0 {
+        w
+    } else {
+        0.0
+    }
+}
+
+/// Largest f64 below 1, so that sample positions stay inside `[0, 1)`.
+pub const ONE_MINUS_EPSILON: f64 = 1.0 - f64::EPSILON / 2.0;
+
+impl Distribution1D {
+    pub fn new(weights: &[f32]) -> Self {
+        assert!(!weights.is_empty(), "a distribution needs at least one bin");
+        let func: Vec<f32> = weights.iter().map(|&w| clean_weight(w)).collect();
+        let mut cdf = vec![0.0f64; func.len() + 1];
+        let sum = fill_cdf(&func, &mut cdf);
+        Self { func, cdf, sum }
+    }
+
+    /// Build from f64 weights (the sum and CDF stay in f64; `func` is stored as f32).
+    pub fn from_f64(weights: &[f64]) -> Self {
+        assert!(!weights.is_empty(), "a distribution needs at least one bin");
+        let clean: Vec<f64> = weights.iter().map(|&w| if w.is_finite() && w > 0.0 { w } else { 0.0 }).collect();
+        let n = clean.len();
+        let mut cdf = vec![0.0f64; n + 1];
+        let mut acc = 0.0;
+        for i in 0..n {
+            acc += clean[i];
+            cdf[i + 1] = acc;
+        }
+        let sum = if acc > 0.0 && acc.is_finite() { acc } else { 0.0 };
+        for (i, c) in cdf.iter_mut().enumerate() {
+            *c = if sum > 0.0 { *c / sum } else { i as f64 / n as f64 };
+        }
+        cdf[n] = 1.0;
+        let func = clean.iter().map(|&w| w as f32).collect();
+        Self { func, cdf, sum }
+    }
+
+    pub fn len(&self) -> usize {
+        self.func.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.func.is_empty()
+    }
+
+    /// True when the weights sum to zero and the distribution fell back to uniform.
+    pub fn is_degenerate(&self) -> bool {
+        self.sum <= 0.0
+    }
+
+    /// Sum of the weights.
+    pub fn sum(&self) -> f64 {
+        self.sum
+    }
+
+    pub fn func(&self) -> &[f32] {
+        &self.func
+    }
+
+    pub fn cdf(&self) -> &[f64] {
+        &self.cdf
+    }
+
+    /// Probability of bin `i`.
+    #[inline]
+    pub fn pmf(&self, i: usize) -> f32 {
+        if self.sum > 0.0 {
+            (self.func[i] as f64 / self.sum) as f32
+        } else {
+            1.0 / self.func.len() as f32
+        }
+    }
+
+    /// Pick a bin.
+    #[inline]
+    pub fn sample_discrete(&self, u: f64) -> DiscreteSample {
+        let u = u.clamp(0.0, ONE_MINUS_EPSILON);
+        let n = self.func.len();
+        // Largest i with cdf[i] <= u, restricted to bins of non-zero width.
+        let index = (self.cdf.partition_point(|&c| c <= u).saturating_sub(1)).min(n - 1);
+        let lo = self.cdf[index];
+        let width = self.cdf[index + 1] - lo;
+        let remapped = if width > 0.0 { ((u - lo) / width).clamp(0.0, ONE_MINUS_EPSILON) } else { 0.5 };
+        DiscreteSample { index, pmf: self.pmf(index), remapped }
+    }
+
+    /// Continuous sample in `[0, 1)` with its density.
+    #[inline]
+    pub fn sample_continuous(&self, u: f64) -> (f64, f32, DiscreteSample) {
+        let d = self.sample_discrete(u);
+        let n = self.func.len() as f64;
+        let x = ((d.index as f64 + d.remapped) / n).min(ONE_MINUS_EPSILON);
+        (x, d.pmf * n as f32, d)
+    }
+
+    /// Density at `x in [0, 1)`.
+    #[inline]
+    pub fn pdf(&self, x: f64) -> f32 {
+        let n = self.func.len();
+        let i = ((x.max(0.0) * n as f64) as usize).min(n - 1);
+        self.pmf(i) * n as f32
+    }
+
+    /// The `u` that [`Self::sample_discrete`] maps to bin `index` at `remapped`.
+    #[inline]
+    pub fn invert_discrete(&self, index: usize, remapped: f64) -> f64 {
+        let lo = self.cdf[index];
+        lo + remapped.clamp(0.0, 1.0) * (self.cdf[index + 1] - lo)
+    }
+
+    /// The `u` that [`Self::sample_continuous`] maps to `x`.
+    #[inline]
+    pub fn invert(&self, x: f64) -> f64 {
+        let n = self.func.len();
+        let xn = x.clamp(0.0, 1.0) * n as f64;
+        let i = (xn as usize).min(n - 1);
+        self.invert_discrete(i, xn - i as f64)
+    }
+}
+
+/// Fill `cdf` (len `func.len() + 1`) from sanitized weights; returns their f64 sum. A zero sum
+/// gives the uniform CDF.
+fn fill_cdf(func: &[f32], cdf: &mut [f64]) -> f64 {
+    let n = func.len();
+    let mut acc = 0.0f64;
+    cdf[0] = 0.0;
+    for i in 0..n {
+        acc += func[i] as f64;
+        cdf[i + 1] = acc;
+    }
+    let sum = acc;
+    if !(sum > 0.0 && sum.is_finite()) {
+        for (i, c) in cdf.iter_mut().enumerate() {
+            *c = i as f64 / n as f64;
+        }
+        return 0.0;
+    }
+    let inv = 1.0 / sum;
+    for c in cdf.iter_mut() {
+        *c *= inv;
+    }
+    cdf[n] = 1.0;
+    sum
+}
+
+/// A piecewise-constant density over `[0,1)^2`: a marginal over rows (v) and a conditional
+/// per row (u). Row-major weights, row 0 at `v = 0`.
+#[derive(Clone, Debug)]
+pub struct Distribution2D {
+    width: usize,
+    height: usize,
+    /// Conditional weights, row-major.
+    func: Vec<f32>,
+    /// Conditional CDFs, `width + 1` per row.
+    cdf: Vec<f64>,
+    /// Per-row weight sums (of `func`, before `row_scale`).
+    row_sums: Vec<f64>,
+    /// Factor applied to every weight of a row (e.g. an equirect row's texel solid angle), so
+    /// the conditionals need not store it.
+    row_scale: Vec<f64>,
+    marginal: Distribution1D,
+}
+
+/// A texel drawn from a [`Distribution2D`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TexelSample {
+    pub x: usize,
+    pub y: usize,
+    /// Probability of the texel.
+    pub pmf: f32,
+    /// Fresh uniform numbers inside the texel (u then v direction).
+    pub frac: [f64; 2],
+}
+
+impl Distribution2D {
+    /// Build from row-major weights (`width * height`), in parallel over rows.
+    pub fn new(weights: &[f32], width: usize, height: usize) -> Self {
+        Self::from_fn(width, height, |x, y| weights[y * width + x])
+    }
+
+    /// Build from a weight function, in parallel over rows.
+    pub fn from_fn(width: usize, height: usize, weight: impl Fn(usize, usize) -> f32 + Sync) -> Self {
+        Self::from_fn_scaled(width, height, weight, |_| 1.0)
+    }
+
+    /// Build from weights `weight(x, y) * row_scale(y)`: the conditionals hold `weight`, the
+    /// marginal the scaled row sums.
+    pub fn from_fn_scaled(
+        width: usize,
+        height: usize,
+        weight: impl Fn(usize, usize) -> f32 + Sync,
+        row_scale: impl Fn(usize) -> f64,
+    ) -> Self {
+        assert!(width > 0 && height > 0, "a distribution needs at least one texel");
+        let mut func = vec![0.0f32; width * height];
+        let mut cdf = vec![0.0f64; (width + 1) * height];
+        let mut row_sums = vec![0.0f64; height];
+        func.par_chunks_mut(width)
+            .zip(cdf.par_chunks_mut(width + 1))
+            .zip(row_sums.par_iter_mut())
+            .enumerate()
+            .for_each(|(y, ((f, c), s))| {
+                for (x, v) in f.iter_mut().enumerate() {
+                    *v = clean_weight(weight(x, y));
+                }
+                *s = fill_cdf(f, c);
+            });
+        let row_scale: Vec<f64> = (0..height).map(|y| row_scale(y).max(0.0)).collect();
+        let scaled: Vec<f64> = row_sums.iter().zip(&row_scale).map(|(s, k)| s * k).collect();
+        let marginal = Distribution1D::from_f64(&scaled);
+        Self { width, height, func, cdf, row_sums, row_scale, marginal }
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+    pub fn height(&self) -> usize {
+        self.height
+    }
+    /// Sum of all weights.
+    pub fn sum(&self) -> f64 {
+        self.marginal.sum
+    }
+    pub fn is_degenerate(&self) -> bool {
+        self.marginal.sum <= 0.0
+    }
+    pub fn marginal(&self) -> &Distribution1D {
+        &self.marginal
+    }
+
+    #[inline]
+    fn row_cdf(&self, y: usize) -> &[f64] {
+        &self.cdf[y * (self.width + 1)..(y + 1) * (self.width + 1)]
+    }
+
+    /// Probability of texel `(x, y)`.
+    #[inline]
+    pub fn pmf(&self, x: usize, y: usize) -> f32 {
+        if self.marginal.sum <= 0.0 {
+            return 1.0 / (self.width * self.height) as f32;
+        }
+        (self.func[y * self.width + x] as f64 * self.row_scale[y] / self.marginal.sum) as f32
+    }
+
+    /// Draw a texel with `u = [u_for_x, u_for_y]`.
+    #[inline]
+    pub fn sample_texel(&self, u: [f64; 2]) -> TexelSample {
+        let row = self.marginal.sample_discrete(u[1]);
+        let y = row.index;
+        let cdf = self.row_cdf(y);
+        let uc = u[0].clamp(0.0, ONE_MINUS_EPSILON);
+        let x = (cdf.partition_point(|&c| c <= uc).saturating_sub(1)).min(self.width - 1);
+        let lo = cdf[x];
+        let width = cdf[x + 1] - lo;
+        let fx = if width > 0.0 { ((uc - lo) / width).clamp(0.0, ONE_MINUS_EPSILON) } else { 0.5 };
+        TexelSample { x, y, pmf: self.pmf(x, y), frac: [fx, row.remapped] }
+    }
+
+    /// Continuous sample in `[0,1)^2` and its density.
+    #[inline]
+    pub fn sample_continuous(&self, u: [f64; 2]) -> ([f64; 2], f32) {
+        let t = self.sample_texel(u);
+        let uv = [
+            ((t.x as f64 + t.frac[0]) / self.width as f64).min(ONE_MINUS_EPSILON),
+            ((t.y as f64 + t.frac[1]) / self.height as f64).min(ONE_MINUS_EPSILON),
+        ];
+        (uv, t.pmf * (self.width * self.height) as f32)
+    }
+
+    /// Density at `uv`.
+    #[inline]
+    pub fn pdf(&self, uv: [f64; 2]) -> f32 {
+        let x = ((uv[0].max(0.0) * self.width as f64) as usize).min(self.width - 1);
+        let y = ((uv[1].max(0.0) * self.height as f64) as usize).min(self.height - 1);
+        self.pmf(x, y) * (self.width * self.height) as f32
+    }
+
+    /// The `u` that [`Self::sample_texel`] maps to texel `(x, y)` at `frac`.
+    pub fn invert_texel(&self, x: usize, y: usize, frac: [f64; 2]) -> [f64; 2] {
+        let cdf = self.row_cdf(y);
+        let ux = cdf[x] + frac[0].clamp(0.0, 1.0) * (cdf[x + 1] - cdf[x]);
+        let uy = self.marginal.invert_discrete(y, frac[1]);
+        [ux, uy]
+    }
+
+    /// The `u` that [`Self::sample_continuous`] maps to `uv`.
+    pub fn invert(&self, uv: [f64; 2]) -> [f64; 2] {
+        let fx = uv[0].clamp(0.0, 1.0) * self.width as f64;
+        let fy = uv[1].clamp(0.0, 1.0) * self.height as f64;
+        let x = (fx as usize).min(self.width - 1);
+        let y = (fy as usize).min(self.height - 1);
+        self.invert_texel(x, y, [fx - x as f64, fy - y as f64])
+    }
+
+    /// Row weight sums (f64).
+    pub fn row_sums(&self) -> &[f64] {
+        &self.row_sums
+    }
+}

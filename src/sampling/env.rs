@@ -1,0 +1,441 @@
+//! Environment-map importance sampling: the `env`, `env-classic`, `env-compensated` and
+//! `uniform` strategies over a map in any [`Layout`], with CDF or alias-table backends.
+//!
+//! Conventions: directions are world space (+Y up), pdfs are per steradian, the map's
+//! sanitized luminance (Rec. 709) is the target. Strategies:
+//!
+//! - `env`: texel weight = luminance x exact texel solid angle. On equirect maps a texel is
+//!   then sampled uniformly in solid angle (phi uniform, cos(theta) uniform between the row's
+//!   bounds), so `pdf = P(texel) / Omega(texel)` with no 1/sin(theta) at the poles. On other
+//!   layouts the point is uniform in the texel's uv and `pdf = P W H / J(uv)` with `J` the
+//!   layout's solid-angle Jacobian (constant on the equal-area map, so exact there too).
+//! - `env-classic`: the textbook equirect variant: weight = luminance x sin(theta at the row
+//!   centre), uniform in uv inside the texel, `pdf = p(u,v) / (2 pi^2 sin(theta))` with theta
+//!   at the sample; on other layouts it is the same as `env`.
+//! - `env-compensated`: MIS compensation (Karlik et al. 2019): weight =
+//!   max(luminance - mean, 0) x solid angle, `mean` the solid-angle average. It is meant to be
+//!   combined with another strategy by MIS; it falls back to `env` when that removes
+//!   everything or the map is nearly constant ((mean - min) <= 1% of mean).
+//! - `uniform`: uniform sphere, pdf 1/(4 pi).
+//!
+//! What a map does not need is left out and reported: an all-black map (zero total weight)
+//! and a constant map (where `env` is exactly uniform) build no tables.
+
+use super::alias::AliasTable;
+use super::distribution::Distribution2D;
+use super::warp;
+use crate::image::HdrImage;
+use crate::mapping::{equirect, Layout};
+use glam::{Vec2, Vec3};
+use serde::Serialize;
+use std::f64::consts::PI;
+use std::fmt;
+use std::str::FromStr;
+use std::time::Instant;
+
+/// A way of choosing directions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Strategy {
+    Env,
+    EnvClassic,
+    EnvCompensated,
+    Uniform,
+}
+
+impl Strategy {
+    pub const ALL: [Strategy; 4] = [Strategy::Uniform, Strategy::EnvClassic, Strategy::Env, Strategy::EnvCompensated];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::Env => "env",
+            Strategy::EnvClassic => "env-classic",
+            Strategy::EnvCompensated => "env-compensated",
+            Strategy::Uniform => "uniform",
+        }
+    }
+}
+
+impl fmt::Display for Strategy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Strategy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Strategy::ALL.into_iter().find(|x| x.name() == s).ok_or_else(|| {
+            format!("unknown strategy {s:?}; expected env, env-classic, env-compensated or uniform")
+        })
+    }
+}
+
+/// How texels are drawn.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Backend {
+    /// Marginal + conditional CDFs with binary search; supports `invert`.
+    #[default]
+    Cdf,
+    /// One Vose alias table over all texels: O(1) draws, no `invert`.
+    Alias,
+}
+
+/// One drawn direction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EnvSample {
+    pub direction: Vec3,
+    /// Solid-angle density of `direction`; 0 only on a set of measure zero (the poles for
+    /// `env-classic`), where callers must skip the sample rather than divide.
+    pub pdf: f32,
+}
+
+/// What building a sampler did.
+#[derive(Clone, Debug, Serialize)]
+pub struct BuildReport {
+    pub requested: Strategy,
+    /// The strategy actually in use after fallbacks.
+    pub used: Strategy,
+    /// Why the requested strategy was replaced or its tables skipped.
+    pub fallback: Option<String>,
+    pub backend: Backend,
+    pub layout: Layout,
+    pub width: usize,
+    pub height: usize,
+    /// Texels whose values were sanitized (NaN, Inf, negative) before weighting.
+    pub sanitized_texels: u64,
+    /// Sum of the texel weights (for `env`: the map's total power).
+    pub total_weight: f64,
+    pub seconds: f64,
+    /// Bytes held by the sampling tables.
+    pub table_bytes: usize,
+}
+
+enum Table {
+    None,
+    Cdf(Distribution2D),
+    Alias(AliasTable),
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Uniform,
+    /// Equirect, uniform in solid angle inside the texel.
+    EquirectSolidAngle,
+    /// Equirect, uniform in uv inside the texel (textbook).
+    EquirectClassic,
+    /// Any layout, uniform in uv inside the texel with the Jacobian in the pdf.
+    TexelUv,
+}
+
+/// An importance sampler for one map and strategy.
+pub struct EnvSampler {
+    layout: Layout,
+    width: usize,
+    height: usize,
+    kind: Kind,
+    table: Table,
+    /// Texel solid angles of equirect rows (empty for other kinds).
+    row_omega: Vec<f64>,
+    /// `cos(theta)` at each equirect row boundary (`height + 1` entries).
+    row_cos: Vec<f64>,
+    report: BuildReport,
+}
+
+impl EnvSampler {
+    /// Build a sampler for `img` read in `layout` (which must fit the image). Non-finite and
+    /// negative texels are sanitized first (and counted in the report).
+    pub fn build(img: &HdrImage, layout: Layout, strategy: Strategy, backend: Backend) -> EnvSampler {
+        let t0 = Instant::now();
+        let (w, h) = (img.width(), img.height());
+        let lum = img.sanitized_luminance();
+        let sanitized_texels = img.count_changed_by_sanitizing();
+        let omega = |x: usize, y: usize| -> f64 { layout.texel_solid_angle(w, h, x, y) };
+        let equirect = layout == Layout::Equirect;
+        let row_omega: Vec<f64> = if equirect { (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect() } else { Vec::new() };
+        let row_cos: Vec<f64> = if equirect { (0..=h).map(|y| (PI * y as f64 / h as f64).cos()).collect() } else { Vec::new() };
+        let texel_omega = |x: usize, y: usize| if equirect { row_omega[y] } else { omega(x, y) };
+
+        // Power statistics decide the fallbacks before any table is built.
+        let (total_power, min_lum, max_lum) = power_stats(&lum, w, h, &texel_omega);
+        let mean = total_power / (4.0 * PI);
+        let mut fallback = None;
+        let mut used = strategy;
+        if strategy != Strategy::Uniform {
+            if total_power <= 0.0 {
+                fallback = Some("all-black map (total weight 0): uniform sphere sampling, no tables built".to_string());
+                used = Strategy::Uniform;
+            } else if (max_lum - min_lum) <= 1e-6 * max_lum {
+                fallback = Some(format!(
+                    "constant map (luminance {max_lum:.6e}): env sampling is exactly uniform, no tables built"
+                ));
+                used = Strategy::Uniform;
+            } else if strategy == Strategy::EnvCompensated {
+                if mean - min_lum <= 0.01 * mean {
+                    fallback = Some(format!(
+                        "nearly constant map ((mean - min) = {:.3e} <= 1% of mean {mean:.3e}): compensation removes nothing, using env",
+                        mean - min_lum
+                    ));
+                    used = Strategy::Env;
+                } else if !lum.iter().any(|&l| l as f64 > mean) {
+                    fallback = Some("compensation removes every texel: using env".to_string());
+                    used = Strategy::Env;
+                }
+            }
+        }
+        let kind = match used {
+            Strategy::Uniform => Kind::Uniform,
+            Strategy::EnvClassic if equirect => Kind::EquirectClassic,
+            _ if equirect => Kind::EquirectSolidAngle,
+            _ => Kind::TexelUv,
+        };
+        // Weight of texel (x, y) without the row factor, and the row factor.
+        let base = |x: usize, y: usize| -> f32 {
+            let l = lum[y * w + x];
+            match used {
+                Strategy::EnvCompensated => (l as f64 - mean).max(0.0) as f32,
+                _ => l,
+            }
+        };
+        let classic_row = |y: usize| (PI * (y as f64 + 0.5) / h as f64).sin();
+        let table = match kind {
+            Kind::Uniform => Table::None,
+            _ => match backend {
+                Backend::Cdf => Table::Cdf(match kind {
+                    Kind::EquirectSolidAngle => Distribution2D::from_fn_scaled(w, h, base, |y| row_omega[y]),
+                    Kind::EquirectClassic => Distribution2D::from_fn_scaled(w, h, base, classic_row),
+                    _ => Distribution2D::from_fn(w, h, |x, y| (base(x, y) as f64 * omega(x, y)) as f32),
+                }),
+                Backend::Alias => {
+                    use rayon::prelude::*;
+                    let weights: Vec<f32> = (0..w * h)
+                        .into_par_iter()
+                        .map(|i| {
+                            let (x, y) = (i % w, i / w);
+                            let row = match kind {
+                                Kind::EquirectSolidAngle => row_omega[y],
+                                Kind::EquirectClassic => classic_row(y),
+                                _ => omega(x, y),
+                            };
+                            (base(x, y) as f64 * row) as f32
+                        })
+                        .collect();
+                    Table::Alias(AliasTable::new(&weights))
+                }
+            },
+        };
+        let (total_weight, table_bytes) = match &table {
+            Table::None => (total_power, 0),
+            Table::Cdf(d) => (d.sum(), w * h * 4 + (w + 1) * h * 8 + h * 24),
+            Table::Alias(a) => (a.sum(), w * h * 12),
+        };
+        let report = BuildReport {
+            requested: strategy,
+            used,
+            fallback,
+            backend,
+            layout,
+            width: w,
+            height: h,
+            sanitized_texels,
+            total_weight,
+            seconds: t0.elapsed().as_secs_f64(),
+            table_bytes,
+        };
+        EnvSampler { layout, width: w, height: h, kind, table, row_omega, row_cos, report }
+    }
+
+    pub fn report(&self) -> &BuildReport {
+        &self.report
+    }
+
+    pub fn layout(&self) -> Layout {
+        self.layout
+    }
+
+    /// Texel probability from the tables.
+    #[inline]
+    fn pmf(&self, x: usize, y: usize) -> f32 {
+        match &self.table {
+            Table::None => 1.0 / (self.width * self.height) as f32,
+            Table::Cdf(d) => d.pmf(x, y),
+            Table::Alias(a) => a.pmf(y * self.width + x),
+        }
+    }
+
+    /// Draw a texel and two fresh uniform numbers inside it.
+    #[inline]
+    fn draw_texel(&self, u: [f64; 2]) -> (usize, usize, f32, [f64; 2]) {
+        match &self.table {
+            Table::Cdf(d) => {
+                let t = d.sample_texel(u);
+                (t.x, t.y, t.pmf, t.frac)
+            }
+            Table::Alias(a) => {
+                let (i, remapped) = a.sample(u[0]);
+                (i % self.width, i / self.width, a.pmf(i), [remapped, u[1]])
+            }
+            Table::None => unreachable!("uniform samplers draw no texels"),
+        }
+    }
+
+    /// Draw a direction from `u in [0,1)^2`.
+    #[inline]
+    pub fn sample(&self, u: [f64; 2]) -> EnvSample {
+        match self.kind {
+            Kind::Uniform => {
+                let d = warp::sample_uniform_sphere([u[0] as f32, u[1] as f32]);
+                EnvSample { direction: d, pdf: warp::UNIFORM_SPHERE_PDF }
+            }
+            Kind::EquirectSolidAngle => {
+                let (x, y, pmf, frac) = self.draw_texel(u);
+                let phi = 2.0 * PI * ((x as f64 + frac[0]) / self.width as f64 - 0.5);
+                let (c0, c1) = (self.row_cos[y], self.row_cos[y + 1]);
+                let cos_t = (c0 - frac[1] * (c0 - c1)).clamp(-1.0, 1.0);
+                let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+                let d = Vec3::new((sin_t * phi.cos()) as f32, cos_t as f32, (sin_t * phi.sin()) as f32);
+                EnvSample { direction: d, pdf: (pmf as f64 / self.row_omega[y]) as f32 }
+            }
+            Kind::EquirectClassic => {
+                let (x, y, pmf, frac) = self.draw_texel(u);
+                let d = equirect::uv_to_dir_f64((x as f64 + frac[0]) / self.width as f64, (y as f64 + frac[1]) / self.height as f64)
+                    .as_vec3();
+                EnvSample { direction: d, pdf: self.classic_pdf(pmf, d) }
+            }
+            Kind::TexelUv => {
+                let (x, y, pmf, frac) = self.draw_texel(u);
+                let uv = Vec2::new(
+                    ((x as f64 + frac[0]) / self.width as f64) as f32,
+                    ((y as f64 + frac[1]) / self.height as f64) as f32,
+                );
+                let d = self.layout.uv_to_dir(uv).unwrap_or(Vec3::Y);
+                EnvSample { direction: d, pdf: self.texel_uv_pdf(pmf, uv) }
+            }
+        }
+    }
+
+    #[inline]
+    fn classic_pdf(&self, pmf: f32, d: Vec3) -> f32 {
+        let sin_t = (d.x * d.x + d.z * d.z).sqrt() as f64;
+        if sin_t <= 0.0 {
+            return 0.0;
+        }
+        (pmf as f64 * (self.width * self.height) as f64 / (2.0 * PI * PI * sin_t)) as f32
+    }
+
+    #[inline]
+    fn texel_uv_pdf(&self, pmf: f32, uv: Vec2) -> f32 {
+        let j = self.layout.jacobian(uv) as f64;
+        if j <= 0.0 {
+            return 0.0;
+        }
+        (pmf as f64 * (self.width * self.height) as f64 / j) as f32
+    }
+
+    #[inline]
+    fn texel_of_uv(&self, uv: Vec2) -> (usize, usize) {
+        let x = ((uv.x * self.width as f32).max(0.0) as usize).min(self.width - 1);
+        let y = ((uv.y * self.height as f32).max(0.0) as usize).min(self.height - 1);
+        (x, y)
+    }
+
+    /// Solid-angle density of drawing `d` (unit).
+    #[inline]
+    pub fn pdf(&self, d: Vec3) -> f32 {
+        match self.kind {
+            Kind::Uniform => warp::UNIFORM_SPHERE_PDF,
+            Kind::EquirectSolidAngle => {
+                let (x, y) = self.equirect_texel(d);
+                (self.pmf(x, y) as f64 / self.row_omega[y]) as f32
+            }
+            Kind::EquirectClassic => {
+                let (x, y) = self.equirect_texel(d);
+                self.classic_pdf(self.pmf(x, y), d)
+            }
+            Kind::TexelUv => {
+                let uv = self.layout.dir_to_uv(d);
+                let (x, y) = self.texel_of_uv(uv);
+                self.texel_uv_pdf(self.pmf(x, y), uv)
+            }
+        }
+    }
+
+    /// Equirect texel of a direction (f64 classification, see [`equirect::dir_to_uv_f64`]).
+    #[inline]
+    fn equirect_texel(&self, d: Vec3) -> (usize, usize) {
+        equirect::dir_to_texel(d, self.width, self.height)
+    }
+
+    /// The `u` that [`Self::sample`] maps to `d`; `None` for the alias backend (its mapping
+    /// is not monotonic) or when `d` has zero density.
+    pub fn invert(&self, d: Vec3) -> Option<[f64; 2]> {
+        let dist = match (&self.table, self.kind) {
+            (_, Kind::Uniform) => {
+                let u = warp::invert_uniform_sphere(d);
+                return Some([u[0] as f64, u[1] as f64]);
+            }
+            (Table::Cdf(dist), _) => dist,
+            _ => return None,
+        };
+        match self.kind {
+            Kind::EquirectSolidAngle => {
+                let (x, y) = self.equirect_texel(d);
+                if dist.pmf(x, y) <= 0.0 {
+                    return None;
+                }
+                let uv = equirect::dir_to_uv_f64(d.as_dvec3());
+                let fx = (uv.x * self.width as f64 - x as f64).clamp(0.0, 1.0);
+                let (c0, c1) = (self.row_cos[y], self.row_cos[y + 1]);
+                let fy = ((c0 - d.y as f64) / (c0 - c1)).clamp(0.0, 1.0);
+                Some(dist.invert_texel(x, y, [fx, fy]))
+            }
+            Kind::EquirectClassic | Kind::TexelUv => {
+                let uv = if self.kind == Kind::EquirectClassic { equirect::dir_to_uv(d) } else { self.layout.dir_to_uv(d) };
+                let (x, y) = self.texel_of_uv(uv);
+                if dist.pmf(x, y) <= 0.0 {
+                    return None;
+                }
+                Some(dist.invert([uv.x as f64, uv.y as f64]))
+            }
+            Kind::Uniform => unreachable!(),
+        }
+    }
+}
+
+impl EnvSampler {
+    /// Probability of each cell of a chi-square grid under this sampler's tables: exact for
+    /// the equirect kinds and uniform sampling, quadrature (`sub x sub` points a cell) of the
+    /// pdf for other layouts.
+    pub fn expected_cells(&self, grid: &super::chi2::Grid, sub: usize) -> Vec<f64> {
+        use super::chi2::{expected_equirect_texels, expected_numeric, WithinTexel};
+        match self.kind {
+            Kind::Uniform => vec![1.0 / grid.cells() as f64; grid.cells()],
+            Kind::EquirectSolidAngle => expected_equirect_texels(grid, self.width, self.height, WithinTexel::SolidAngle, |x, y| self.pmf(x, y) as f64),
+            Kind::EquirectClassic => expected_equirect_texels(grid, self.width, self.height, WithinTexel::Uv, |x, y| self.pmf(x, y) as f64),
+            Kind::TexelUv => expected_numeric(grid, (sub, sub), |d| self.pdf(d) as f64),
+        }
+    }
+}
+
+/// Total power, min and max sanitized luminance over texels that cover the sphere.
+fn power_stats(lum: &[f32], w: usize, h: usize, omega: &(impl Fn(usize, usize) -> f64 + Sync)) -> (f64, f64, f64) {
+    use rayon::prelude::*;
+    (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let mut acc = (0.0f64, f64::INFINITY, 0.0f64);
+            for x in 0..w {
+                let o = omega(x, y);
+                if o <= 0.0 {
+                    continue;
+                }
+                let l = lum[y * w + x] as f64;
+                acc.0 += l * o;
+                acc.1 = acc.1.min(l);
+                acc.2 = acc.2.max(l);
+            }
+            acc
+        })
+        .reduce(|| (0.0, f64::INFINITY, 0.0), |a, b| (a.0 + b.0, a.1.min(b.1), a.2.max(b.2)))
+}
