@@ -25,6 +25,7 @@
 //! `Display` is `"<file>: <reason>"`. Bad input never panics: sizes are checked against
 //! [`io::Limits`] before allocation, and decoders report truncation, bad magic and garbage.
 
+pub mod alloc;
 pub mod brdf;
 pub mod cli;
 pub mod error;

@@ -201,3 +201,28 @@ fn results_do_not_depend_on_thread_count() {
     let many = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap().install(|| sampling::draw(&s, 100_000, 5));
     assert_eq!(one, many);
 }
+
+#[test]
+fn guided_search_matches_brute_force() {
+    // Weights with zero runs, a spike and tiny values: every draw must be the bin that a
+    // linear scan of the CDF finds.
+    let mut weights = vec![0.0f32; 257];
+    for (i, w) in weights.iter_mut().enumerate() {
+        *w = match i % 7 {
+            0 | 1 => 0.0,
+            2 => 1e-9,
+            _ => (i % 5) as f32,
+        };
+    }
+    weights[100] = 1e9;
+    let d = Distribution1D::new(&weights);
+    let cdf = d.cdf();
+    let mut rng = sampling::rng_for(8, 0);
+    for k in 0..200_000 {
+        let u = if k < 1000 { k as f64 / 1000.0 } else { sampling::next_2d(&mut rng)[0] };
+        let s = d.sample_discrete(u);
+        let brute = (0..weights.len()).filter(|&i| cdf[i] <= u).max().unwrap();
+        assert_eq!(s.index, brute, "u = {u}");
+        assert!(weights[s.index] > 0.0);
+    }
+}

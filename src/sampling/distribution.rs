@@ -16,6 +16,7 @@ pub struct Distribution1D {
     func: Vec<f32>,
     /// `n + 1` entries, `cdf[0] = 0`, `cdf[n] = 1`.
     cdf: Vec<f64>,
+    guide: Vec<u32>,
     /// Sum of the weights (f64 accumulation).
     sum: f64,
 }
@@ -48,7 +49,9 @@ impl Distribution1D {
         let func: Vec<f32> = weights.iter().map(|&w| clean_weight(w)).collect();
         let mut cdf = vec![0.0f64; func.len() + 1];
         let sum = fill_cdf(&func, &mut cdf);
-        Self { func, cdf, sum }
+        let mut guide = vec![0u32; guide_len(func.len())];
+        fill_guide(&cdf, &mut guide);
+        Self { func, cdf, guide, sum }
     }
 
     /// Build from f64 weights (the sum and CDF stay in f64; `func` is stored as f32).
@@ -68,7 +71,9 @@ impl Distribution1D {
         }
         cdf[n] = 1.0;
         let func = clean.iter().map(|&w| w as f32).collect();
-        Self { func, cdf, sum }
+        let mut guide = vec![0u32; guide_len(n)];
+        fill_guide(&cdf, &mut guide);
+        Self { func, cdf, guide, sum }
     }
 
     pub fn len(&self) -> usize {
@@ -111,9 +116,7 @@ impl Distribution1D {
     #[inline]
     pub fn sample_discrete(&self, u: f64) -> DiscreteSample {
         let u = u.clamp(0.0, ONE_MINUS_EPSILON);
-        let n = self.func.len();
-        // Largest i with cdf[i] <= u, restricted to bins of non-zero width.
-        let index = (self.cdf.partition_point(|&c| c <= u).saturating_sub(1)).min(n - 1);
+        let index = guided_search(&self.cdf, &self.guide, u);
         let lo = self.cdf[index];
         let width = self.cdf[index + 1] - lo;
         let remapped = if width > 0.0 { ((u - lo) / width).clamp(0.0, ONE_MINUS_EPSILON) } else { 0.5 };
@@ -154,6 +157,41 @@ impl Distribution1D {
     }
 }
 
+/// Guide entries per bin: a guide table of `n / GUIDE_BINS_PER_ENTRY` entries narrows each
+/// search to a few bins (Chen and Asau's indexed search), so a draw touches one or two cache
+/// lines of the CDF instead of ~log2(n) scattered ones.
+const GUIDE_BINS_PER_ENTRY: usize = 4;
+
+fn guide_len(n: usize) -> usize {
+    (n / GUIDE_BINS_PER_ENTRY).max(1) + 1
+}
+
+/// `guide[k]` = the bin holding `u = k / G` (largest `i < n` with `cdf[i] <= k / G`), and
+/// `guide[G] = n - 1`.
+fn fill_guide(cdf: &[f64], guide: &mut [u32]) {
+    let n = cdf.len() - 1;
+    let g = guide.len() - 1;
+    let mut i = 0usize;
+    for (k, slot) in guide[..g].iter_mut().enumerate() {
+        let target = k as f64 / g as f64;
+        while i + 1 < n && cdf[i + 1] <= target {
+            i += 1;
+        }
+        *slot = i as u32;
+    }
+    guide[g] = (n - 1) as u32;
+}
+
+/// Largest `i < n` with `cdf[i] <= u` (so zero-width bins are skipped), using the guide.
+#[inline]
+fn guided_search(cdf: &[f64], guide: &[u32], u: f64) -> usize {
+    let g = guide.len() - 1;
+    let k = ((u * g as f64) as usize).min(g - 1);
+    let lo = guide[k] as usize;
+    let hi = guide[k + 1] as usize;
+    lo + cdf[lo + 1..=hi].partition_point(|&c| c <= u)
+}
+
 /// Fill `cdf` (len `func.len() + 1`) from sanitized weights; returns their f64 sum. A zero sum
 /// gives the uniform CDF.
 fn fill_cdf(func: &[f32], cdf: &mut [f64]) -> f64 {
@@ -189,6 +227,8 @@ pub struct Distribution2D {
     func: Vec<f32>,
     /// Conditional CDFs, `width + 1` per row.
     cdf: Vec<f64>,
+    /// Guide tables, `guide_len(width)` per row.
+    guide: Vec<u32>,
     /// Per-row weight sums (of `func`, before `row_scale`).
     row_sums: Vec<f64>,
     /// Factor applied to every weight of a row (e.g. an equirect row's texel solid angle), so
@@ -228,23 +268,38 @@ impl Distribution2D {
         row_scale: impl Fn(usize) -> f64,
     ) -> Self {
         assert!(width > 0 && height > 0, "a distribution needs at least one texel");
-        let mut func = vec![0.0f32; width * height];
-        let mut cdf = vec![0.0f64; (width + 1) * height];
+        let mut func = crate::alloc::filled_vec(width * height, 0.0f32);
+        func.par_chunks_mut(width).enumerate().for_each(|(y, f)| {
+            for (x, v) in f.iter_mut().enumerate() {
+                *v = weight(x, y);
+            }
+        });
+        Self::from_func(func, width, height, row_scale)
+    }
+
+    /// Build from an owned weight buffer (row-major, sanitized in place) and a per-row factor,
+    /// without copying the weights.
+    pub fn from_func(mut func: Vec<f32>, width: usize, height: usize, row_scale: impl Fn(usize) -> f64) -> Self {
+        assert!(width > 0 && height > 0 && func.len() == width * height, "weights must fill the grid");
+        let mut cdf: Vec<f64> = crate::alloc::filled_vec((width + 1) * height, 0.0);
+        let gl = guide_len(width);
+        let mut guide: Vec<u32> = crate::alloc::filled_vec(gl * height, 0);
         let mut row_sums = vec![0.0f64; height];
         func.par_chunks_mut(width)
             .zip(cdf.par_chunks_mut(width + 1))
+            .zip(guide.par_chunks_mut(gl))
             .zip(row_sums.par_iter_mut())
-            .enumerate()
-            .for_each(|(y, ((f, c), s))| {
-                for (x, v) in f.iter_mut().enumerate() {
-                    *v = clean_weight(weight(x, y));
+            .for_each(|(((f, c), g), s)| {
+                for v in f.iter_mut() {
+                    *v = clean_weight(*v);
                 }
                 *s = fill_cdf(f, c);
+                fill_guide(c, g);
             });
         let row_scale: Vec<f64> = (0..height).map(|y| row_scale(y).max(0.0)).collect();
         let scaled: Vec<f64> = row_sums.iter().zip(&row_scale).map(|(s, k)| s * k).collect();
         let marginal = Distribution1D::from_f64(&scaled);
-        Self { width, height, func, cdf, row_sums, row_scale, marginal }
+        Self { width, height, func, cdf, guide, row_sums, row_scale, marginal }
     }
 
     pub fn width(&self) -> usize {
@@ -284,8 +339,10 @@ impl Distribution2D {
         let row = self.marginal.sample_discrete(u[1]);
         let y = row.index;
         let cdf = self.row_cdf(y);
+        let gl = guide_len(self.width);
+        let guide = &self.guide[y * gl..(y + 1) * gl];
         let uc = u[0].clamp(0.0, ONE_MINUS_EPSILON);
-        let x = (cdf.partition_point(|&c| c <= uc).saturating_sub(1)).min(self.width - 1);
+        let x = guided_search(cdf, guide, uc);
         let lo = cdf[x];
         let width = cdf[x + 1] - lo;
         let fx = if width > 0.0 { ((uc - lo) / width).clamp(0.0, ONE_MINUS_EPSILON) } else { 0.5 };

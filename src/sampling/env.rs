@@ -21,7 +21,7 @@
 //! What a map does not need is left out and reported: an all-black map (zero total weight)
 //! and a constant map (where `env` is exactly uniform) build no tables.
 
-use super::alias::AliasTable;
+use super::alias::AliasTable2D;
 use super::distribution::Distribution2D;
 use super::warp;
 use crate::image::HdrImage;
@@ -115,7 +115,7 @@ pub struct BuildReport {
 enum Table {
     None,
     Cdf(Distribution2D),
-    Alias(AliasTable),
+    Alias(AliasTable2D),
 }
 
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -146,41 +146,58 @@ pub struct EnvSampler {
 impl EnvSampler {
     /// Build a sampler for `img` read in `layout` (which must fit the image). Non-finite and
     /// negative texels are sanitized first (and counted in the report).
+    ///
+    /// One parallel pass turns the image into sanitized luminance, which then becomes the
+    /// tables' weight buffer in place; constant and black maps are recognised before any table
+    /// is allocated (an early-exit scan that stops at the first texel that differs).
     pub fn build(img: &HdrImage, layout: Layout, strategy: Strategy, backend: Backend) -> EnvSampler {
         let t0 = Instant::now();
         let (w, h) = (img.width(), img.height());
-        let lum = img.sanitized_luminance();
-        let sanitized_texels = img.count_changed_by_sanitizing();
-        let omega = |x: usize, y: usize| -> f64 { layout.texel_solid_angle(w, h, x, y) };
         let equirect = layout == Layout::Equirect;
         let row_omega: Vec<f64> = if equirect { (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect() } else { Vec::new() };
         let row_cos: Vec<f64> = if equirect { (0..=h).map(|y| (PI * y as f64 / h as f64).cos()).collect() } else { Vec::new() };
-        let texel_omega = |x: usize, y: usize| if equirect { row_omega[y] } else { omega(x, y) };
 
-        // Power statistics decide the fallbacks before any table is built.
-        let (total_power, min_lum, max_lum) = power_stats(&lum, w, h, &texel_omega);
-        let mean = total_power / (4.0 * PI);
+        let constant = if strategy == Strategy::Uniform { None } else { constant_luminance(img, layout) };
         let mut fallback = None;
         let mut used = strategy;
-        if strategy != Strategy::Uniform {
-            if total_power <= 0.0 {
+        let mut lum = Vec::new();
+        let mut sanitized_texels = 0;
+        let mut total_power = 0.0;
+        if let Some(l) = constant {
+            used = Strategy::Uniform;
+            total_power = 4.0 * PI * l as f64;
+            fallback = Some(if l <= 0.0 {
+                "all-black map (total weight 0): uniform sphere sampling, no tables built".to_string()
+            } else {
+                format!("constant map (luminance {l:.6e}): env sampling is exactly uniform, no tables built")
+            });
+            sanitized_texels = img.count_changed_by_sanitizing();
+        } else if strategy != Strategy::Uniform {
+            let rows = luminance_rows(img);
+            sanitized_texels = rows.changed;
+            lum = rows.lum;
+            let (power, min_lum) = if equirect {
+                let p: f64 = rows.row_sums.iter().zip(&row_omega).map(|(s, o)| s * o).sum();
+                (p, rows.min as f64)
+            } else {
+                power_and_min(&lum, w, h, layout)
+            };
+            total_power = power;
+            if power <= 0.0 {
+                // Only reachable when every lit texel lies in an unused cross cell.
                 fallback = Some("all-black map (total weight 0): uniform sphere sampling, no tables built".to_string());
                 used = Strategy::Uniform;
-            } else if (max_lum - min_lum) <= 1e-6 * max_lum {
-                fallback = Some(format!(
-                    "constant map (luminance {max_lum:.6e}): env sampling is exactly uniform, no tables built"
-                ));
-                used = Strategy::Uniform;
             } else if strategy == Strategy::EnvCompensated {
+                let mean = power / (4.0 * PI);
                 if mean - min_lum <= 0.01 * mean {
                     fallback = Some(format!(
                         "nearly constant map ((mean - min) = {:.3e} <= 1% of mean {mean:.3e}): compensation removes nothing, using env",
                         mean - min_lum
                     ));
                     used = Strategy::Env;
-                } else if !lum.iter().any(|&l| l as f64 > mean) {
-                    fallback = Some("compensation removes every texel: using env".to_string());
-                    used = Strategy::Env;
+                } else {
+                    use rayon::prelude::*;
+                    lum.par_iter_mut().for_each(|l| *l = (*l as f64 - mean).max(0.0) as f32);
                 }
             }
         }
@@ -190,45 +207,29 @@ impl EnvSampler {
             _ if equirect => Kind::EquirectSolidAngle,
             _ => Kind::TexelUv,
         };
-        // Weight of texel (x, y) without the row factor, and the row factor.
-        let base = |x: usize, y: usize| -> f32 {
-            let l = lum[y * w + x];
-            match used {
-                Strategy::EnvCompensated => (l as f64 - mean).max(0.0) as f32,
-                _ => l,
-            }
-        };
-        let classic_row = |y: usize| (PI * (y as f64 + 0.5) / h as f64).sin();
-        let table = match kind {
-            Kind::Uniform => Table::None,
-            _ => match backend {
-                Backend::Cdf => Table::Cdf(match kind {
-                    Kind::EquirectSolidAngle => Distribution2D::from_fn_scaled(w, h, base, |y| row_omega[y]),
-                    Kind::EquirectClassic => Distribution2D::from_fn_scaled(w, h, base, classic_row),
-                    _ => Distribution2D::from_fn(w, h, |x, y| (base(x, y) as f64 * omega(x, y)) as f32),
-                }),
-                Backend::Alias => {
-                    use rayon::prelude::*;
-                    let weights: Vec<f32> = (0..w * h)
-                        .into_par_iter()
-                        .map(|i| {
-                            let (x, y) = (i % w, i / w);
-                            let row = match kind {
-                                Kind::EquirectSolidAngle => row_omega[y],
-                                Kind::EquirectClassic => classic_row(y),
-                                _ => omega(x, y),
-                            };
-                            (base(x, y) as f64 * row) as f32
-                        })
-                        .collect();
-                    Table::Alias(AliasTable::new(&weights))
+        if kind == Kind::TexelUv {
+            use rayon::prelude::*;
+            lum.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+                for (x, v) in row.iter_mut().enumerate() {
+                    *v = (*v as f64 * layout.texel_solid_angle(w, h, x, y)) as f32;
                 }
-            },
+            });
+        }
+        let classic_row = |y: usize| (PI * (y as f64 + 0.5) / h as f64).sin();
+        let row_scale = |y: usize| match kind {
+            Kind::EquirectSolidAngle => row_omega[y],
+            Kind::EquirectClassic => classic_row(y),
+            _ => 1.0,
+        };
+        let table = match (kind, backend) {
+            (Kind::Uniform, _) => Table::None,
+            (_, Backend::Cdf) => Table::Cdf(Distribution2D::from_func(lum, w, h, row_scale)),
+            (_, Backend::Alias) => Table::Alias(AliasTable2D::new(&lum, w, h, row_scale)),
         };
         let (total_weight, table_bytes) = match &table {
             Table::None => (total_power, 0),
             Table::Cdf(d) => (d.sum(), w * h * 4 + (w + 1) * h * 8 + h * 24),
-            Table::Alias(a) => (a.sum(), w * h * 12),
+            Table::Alias(a) => (a.sum(), w * h * std::mem::size_of::<super::alias::PackedBin>() + h * 16),
         };
         let report = BuildReport {
             requested: strategy,
@@ -260,7 +261,7 @@ impl EnvSampler {
         match &self.table {
             Table::None => 1.0 / (self.width * self.height) as f32,
             Table::Cdf(d) => d.pmf(x, y),
-            Table::Alias(a) => a.pmf(y * self.width + x),
+            Table::Alias(a) => a.pmf(x, y),
         }
     }
 
@@ -272,10 +273,7 @@ impl EnvSampler {
                 let t = d.sample_texel(u);
                 (t.x, t.y, t.pmf, t.frac)
             }
-            Table::Alias(a) => {
-                let (i, remapped) = a.sample(u[0]);
-                (i % self.width, i / self.width, a.pmf(i), [remapped, u[1]])
-            }
+            Table::Alias(a) => a.sample(u),
             Table::None => unreachable!("uniform samplers draw no texels"),
         }
     }
@@ -418,24 +416,92 @@ impl EnvSampler {
     }
 }
 
-/// Total power, min and max sanitized luminance over texels that cover the sphere.
-fn power_stats(lum: &[f32], w: usize, h: usize, omega: &(impl Fn(usize, usize) -> f64 + Sync)) -> (f64, f64, f64) {
+/// Sanitized luminance of every texel with per-row sums, in one parallel pass.
+struct LuminanceRows {
+    lum: Vec<f32>,
+    row_sums: Vec<f64>,
+    min: f32,
+    changed: u64,
+}
+
+fn luminance_rows(img: &HdrImage) -> LuminanceRows {
+    use crate::image::{luminance, sanitize_channel};
+    use rayon::prelude::*;
+    let (w, h) = (img.width(), img.height());
+    let fill = |inf_replacement: f32, lum: &mut Vec<f32>, row_sums: &mut Vec<f64>| -> (f32, u64, bool) {
+        lum.par_chunks_mut(w)
+            .zip(row_sums.par_iter_mut())
+            .enumerate()
+            .map(|(y, (row, sum))| {
+                let (mut s, mut min, mut changed, mut pos_inf) = (0.0f64, f32::INFINITY, 0u64, false);
+                for (l, p) in row.iter_mut().zip(img.row(y)) {
+                    let bad = p.iter().any(|c| !c.is_finite() || *c < 0.0);
+                    let v = if bad {
+                        changed += 1;
+                        pos_inf |= p.contains(&f32::INFINITY);
+                        luminance(p.map(|c| sanitize_channel(c, inf_replacement)))
+                    } else {
+                        luminance(*p)
+                    };
+                    *l = v;
+                    s += v as f64;
+                    min = min.min(v);
+                }
+                *sum = s;
+                (min, changed, pos_inf)
+            })
+            .reduce(|| (f32::INFINITY, 0, false), |a, b| (a.0.min(b.0), a.1 + b.1, a.2 | b.2))
+    };
+    let mut lum: Vec<f32> = crate::alloc::filled_vec(w * h, 0.0);
+    let mut row_sums = vec![0.0f64; h];
+    let (mut min, changed, pos_inf) = fill(0.0, &mut lum, &mut row_sums);
+    if pos_inf {
+        // +Inf becomes the largest finite value, known only now: a second pass (rare).
+        min = fill(img.max_finite_channel(), &mut lum, &mut row_sums).0;
+    }
+    LuminanceRows { lum, row_sums, min, changed }
+}
+
+/// The sanitized luminance if every texel that covers the sphere has the same one. Stops at
+/// the first texel that differs, so a real map costs next to nothing.
+fn constant_luminance(img: &HdrImage, layout: Layout) -> Option<f32> {
+    use crate::image::{luminance, sanitize_channel};
+    use rayon::prelude::*;
+    let (w, h) = (img.width(), img.height());
+    let covers = |x: usize, y: usize| layout.atlas().is_none() || layout.texel_solid_angle(w, h, x, y) > 0.0;
+    // A +Inf texel's sanitized value depends on the whole image: such maps are not treated as
+    // constant here (the full build then handles them, black ones included).
+    let first = (0..w * h).find(|&i| covers(i % w, i / w))?;
+    let p0 = img.pixels()[first];
+    if p0.contains(&f32::INFINITY) {
+        return None;
+    }
+    let value = luminance(p0.map(|c| sanitize_channel(c, 0.0)));
+    let differs = img.pixels().par_iter().enumerate().any(|(i, p)| {
+        covers(i % w, i / w)
+            && (p.contains(&f32::INFINITY)
+                || (luminance(p.map(|c| sanitize_channel(c, 0.0))) - value).abs() > 1e-6 * value.abs().max(f32::MIN_POSITIVE))
+    });
+    (!differs).then_some(value)
+}
+
+/// Total power and minimum luminance over texels that cover the sphere, for any layout.
+fn power_and_min(lum: &[f32], w: usize, h: usize, layout: Layout) -> (f64, f64) {
     use rayon::prelude::*;
     (0..h)
         .into_par_iter()
         .map(|y| {
-            let mut acc = (0.0f64, f64::INFINITY, 0.0f64);
+            let mut acc = (0.0f64, f64::INFINITY);
             for x in 0..w {
-                let o = omega(x, y);
+                let o = layout.texel_solid_angle(w, h, x, y);
                 if o <= 0.0 {
                     continue;
                 }
                 let l = lum[y * w + x] as f64;
                 acc.0 += l * o;
                 acc.1 = acc.1.min(l);
-                acc.2 = acc.2.max(l);
             }
             acc
         })
-        .reduce(|| (0.0, f64::INFINITY, 0.0), |a, b| (a.0 + b.0, a.1.min(b.1), a.2.max(b.2)))
+        .reduce(|| (0.0, f64::INFINITY), |a, b| (a.0 + b.0, a.1.min(b.1)))
 }

@@ -1,0 +1,47 @@
+//! Large buffers backed by transparent huge pages where the OS allows it.
+//!
+//! An 8192 x 4096 map's sampling tables are ~400 MB; first-touching them with 4 KiB pages costs
+//! about 100 000 page faults, a large share of the build time. On Linux with THP in `madvise`
+//! mode (the common default) the buffers are marked `MADV_HUGEPAGE` before first touch, so they
+//! fault in 2 MiB at a time. Elsewhere this is a plain `Vec`.
+
+/// Buffers smaller than this are left alone (huge pages would not pay off).
+const HUGE_THRESHOLD_BYTES: usize = 8 << 20;
+
+/// A `Vec<T>` of `n` copies of `value`, its memory advised for huge pages before it is
+/// written, and written in parallel so that first-touch faults spread over the cores.
+pub fn filled_vec<T: Copy + Send + Sync>(n: usize, value: T) -> Vec<T> {
+    use rayon::prelude::*;
+    let mut v: Vec<T> = Vec::with_capacity(n);
+    advise_huge(v.as_ptr() as usize, n * std::mem::size_of::<T>());
+    v.spare_capacity_mut()[..n].par_chunks_mut(1 << 16).for_each(|chunk| {
+        for slot in chunk {
+            slot.write(value);
+        }
+    });
+    // SAFETY: the parallel loop above wrote all `n` slots of the reserved capacity.
+    unsafe { v.set_len(n) };
+    v
+}
+
+#[cfg(target_os = "linux")]
+fn advise_huge(start: usize, bytes: usize) {
+    if bytes < HUGE_THRESHOLD_BYTES {
+        return;
+    }
+    let page = 4096usize;
+    let aligned = start.div_ceil(page) * page;
+    let end = start + bytes;
+    if end <= aligned {
+        return;
+    }
+    // SAFETY: the range lies inside a live allocation of at least `bytes` bytes (the Vec's
+    // capacity), starts on a page boundary, and MADV_HUGEPAGE only changes how the kernel backs
+    // the pages, never their contents. A failure (e.g. THP disabled) is harmless and ignored.
+    unsafe {
+        libc::madvise(aligned as *mut libc::c_void, end - aligned, libc::MADV_HUGEPAGE);
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn advise_huge(_start: usize, _bytes: usize) {}
