@@ -1,38 +1,11 @@
 //! `envscope convert IN OUT --to LAYOUT [--size N]`.
 
-use super::{face_paths, load_input, CliError, CliResult, InputLayout, LimitArgs};
+use super::{face_paths, load_input, CliError, CliResult, LayoutArg, LimitArgs};
 use crate::error::{Error, WithPath};
 use crate::io::{exr::ExrPrecision, SaveOptions};
 use crate::mapping::{resample, Layout};
 use crate::tonemap::ToneMap;
 use std::path::{Path, PathBuf};
-
-/// Output layout.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum TargetLayout {
-    Equirect,
-    CubeFaces,
-    CubeCross,
-    CubeVcross,
-    CubeStrip,
-    CubeVstrip,
-    Octahedral,
-    EqualArea,
-}
-
-impl TargetLayout {
-    fn image_layout(self) -> Layout {
-        match self {
-            TargetLayout::Equirect => Layout::Equirect,
-            TargetLayout::CubeFaces | TargetLayout::CubeStrip => Layout::CubeStrip,
-            TargetLayout::CubeCross => Layout::CubeCross,
-            TargetLayout::CubeVcross => Layout::CubeVcross,
-            TargetLayout::CubeVstrip => Layout::CubeVstrip,
-            TargetLayout::Octahedral => Layout::Octahedral,
-            TargetLayout::EqualArea => Layout::EqualArea,
-        }
-    }
-}
 
 #[derive(Debug, clap::Args)]
 pub struct ConvertArgs {
@@ -43,14 +16,14 @@ pub struct ConvertArgs {
     pub output: PathBuf,
     /// Output layout
     #[arg(long, value_enum)]
-    pub to: TargetLayout,
+    pub to: LayoutArg,
     /// Output size: equirect width (height = width/2), cube face edge, or octahedral edge.
     /// Default: about the input's texel count
     #[arg(long)]
     pub size: Option<usize>,
     /// Input layout (default: detected from the aspect ratio)
     #[arg(long, value_enum)]
-    pub layout: Option<InputLayout>,
+    pub layout: Option<LayoutArg>,
     /// Sub-samples per axis per output texel (default: chosen from the resolution ratio)
     #[arg(long)]
     pub supersample: Option<u32>,
@@ -114,7 +87,7 @@ pub fn run(a: &ConvertArgs) -> CliResult {
         tonemap: a.tonemap,
         exposure_ev: a.exposure,
     };
-    if a.to == TargetLayout::CubeFaces {
+    if a.to == LayoutArg::CubeFaces {
         let faces = resample::split_faces(&out, Layout::CubeStrip).with_path(&a.output)?;
         for (face, path) in faces.iter().zip(output_face_paths(&a.output)?) {
             crate::io::save(&path, face, &opts)?;

@@ -1,6 +1,6 @@
 //! `envscope info FILE [--json]`.
 
-use super::{load_input, CliResult, InputLayout, LimitArgs};
+use super::{load_input, CliResult, LayoutArg, LimitArgs};
 use crate::image::Statistics;
 use crate::io::Loaded;
 use serde_json::json;
@@ -15,7 +15,7 @@ pub struct InfoArgs {
     pub json: bool,
     /// Input layout (default: detected from the aspect ratio)
     #[arg(long, value_enum)]
-    pub layout: Option<InputLayout>,
+    pub layout: Option<LayoutArg>,
     #[command(flatten)]
     pub limits: LimitArgs,
 }

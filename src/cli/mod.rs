@@ -53,9 +53,11 @@ impl LimitArgs {
     }
 }
 
-/// Input layout: detected from the aspect ratio unless given.
+/// A layout on the command line: `--layout` (input; detected from the aspect ratio unless
+/// given) and `convert --to` (output). `cube-faces` means six separate files, handled as a
+/// strip in memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum InputLayout {
+pub enum LayoutArg {
     Equirect,
     CubeFaces,
     CubeCross,
@@ -66,17 +68,17 @@ pub enum InputLayout {
     EqualArea,
 }
 
-impl InputLayout {
+impl LayoutArg {
     /// The single-image layout (six separate faces are assembled into a strip).
     pub fn image_layout(self) -> Layout {
         match self {
-            InputLayout::Equirect => Layout::Equirect,
-            InputLayout::CubeFaces | InputLayout::CubeStrip => Layout::CubeStrip,
-            InputLayout::CubeCross => Layout::CubeCross,
-            InputLayout::CubeVcross => Layout::CubeVcross,
-            InputLayout::CubeVstrip => Layout::CubeVstrip,
-            InputLayout::Octahedral => Layout::Octahedral,
-            InputLayout::EqualArea => Layout::EqualArea,
+            LayoutArg::Equirect => Layout::Equirect,
+            LayoutArg::CubeFaces | LayoutArg::CubeStrip => Layout::CubeStrip,
+            LayoutArg::CubeCross => Layout::CubeCross,
+            LayoutArg::CubeVcross => Layout::CubeVcross,
+            LayoutArg::CubeVstrip => Layout::CubeVstrip,
+            LayoutArg::Octahedral => Layout::Octahedral,
+            LayoutArg::EqualArea => Layout::EqualArea,
         }
     }
 }
@@ -134,10 +136,10 @@ pub fn run(cli: Cli) -> ExitCode {
 /// a strip. Returns the image, its layout and the load record of the (first) file.
 pub(crate) fn load_input(
     path: &std::path::Path,
-    layout: Option<InputLayout>,
+    layout: Option<LayoutArg>,
     limits: &Limits,
 ) -> Result<(crate::io::Loaded, Layout), CliError> {
-    if layout == Some(InputLayout::CubeFaces) {
+    if layout == Some(LayoutArg::CubeFaces) {
         return load_faces(path, limits);
     }
     let loaded = crate::io::load(path, limits)?;

@@ -1,6 +1,6 @@
 //! `envscope sample` and `envscope pdf`.
 
-use super::{load_input, CliError, CliResult, InputLayout, LimitArgs};
+use super::{load_input, CliError, CliResult, LayoutArg, LimitArgs};
 use crate::error::{Error, WithPath};
 use crate::io::{exr::ExrPrecision, SaveOptions};
 use crate::mapping::{equirect, Layout};
@@ -71,7 +71,7 @@ pub struct SampleArgs {
     pub backend: BackendArg,
     /// Input layout (default: detected from the aspect ratio)
     #[arg(long, value_enum)]
-    pub layout: Option<InputLayout>,
+    pub layout: Option<LayoutArg>,
     #[command(flatten)]
     pub limits: LimitArgs,
 }
@@ -168,7 +168,7 @@ pub struct PdfArgs {
     #[arg(long)]
     pub width: Option<usize>,
     #[arg(long, value_enum)]
-    pub layout: Option<InputLayout>,
+    pub layout: Option<LayoutArg>,
     #[command(flatten)]
     pub limits: LimitArgs,
 }

@@ -203,6 +203,24 @@ impl Layout {
         self.uv_to_dir(uv)
     }
 
+    /// The texel of a `width x height` image in this layout that contains direction `d`
+    /// (equirect is classified in f64, see [`equirect::dir_to_texel`]).
+    pub fn texel_of_dir(self, width: usize, height: usize, d: Vec3) -> (usize, usize) {
+        let texel = |t: f32, n: usize| ((t * n as f32).max(0.0) as usize).min(n - 1);
+        match self.atlas() {
+            None if self == Layout::Equirect => equirect::dir_to_texel(d, width, height),
+            None => {
+                let uv = self.dir_to_uv(d);
+                (texel(uv.x, width), texel(uv.y, height))
+            }
+            Some(atlas) => {
+                let n = width / atlas.cols;
+                let (face, fuv) = cube::dir_to_face_uv(d);
+                atlas.face_texel_to_atlas_texel(n, face, texel(fuv.x, n), texel(fuv.y, n))
+            }
+        }
+    }
+
     /// Per-texel solid angles of a whole image, row-major. Equirect rows share one value, so
     /// callers that only need equirect can use [`equirect::texel_solid_angle`] directly.
     pub fn solid_angles(self, width: usize, height: usize) -> Vec<f64> {

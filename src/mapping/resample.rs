@@ -60,22 +60,37 @@ pub fn halve(img: &HdrImage, layout: Layout) -> HdrImage {
         }
     };
     HdrImage::from_fn(w / 2, h / 2, |px, py| {
-        let mut sum = [0.0f64; 3];
-        let mut total = 0.0f64;
+        let mut acc = WeightedMean::default();
         for (x, y) in [(2 * px, 2 * py), (2 * px + 1, 2 * py), (2 * px, 2 * py + 1), (2 * px + 1, 2 * py + 1)] {
-            let wgt = weight(x, y);
-            let c = img.get(x, y);
-            for k in 0..3 {
-                sum[k] += c[k] as f64 * wgt;
-            }
-            total += wgt;
+            acc.add(img.get(x, y), weight(x, y));
         }
-        if total > 0.0 {
-            sum.map(|v| (v / total) as f32)
+        acc.mean()
+    })
+}
+
+/// Weighted average of colours in f64 (black when no weight was added).
+#[derive(Default)]
+struct WeightedMean {
+    sum: [f64; 3],
+    weight: f64,
+}
+
+impl WeightedMean {
+    #[inline]
+    fn add(&mut self, c: Rgb, w: f64) {
+        for (s, v) in self.sum.iter_mut().zip(c) {
+            *s += v as f64 * w;
+        }
+        self.weight += w;
+    }
+
+    fn mean(&self) -> Rgb {
+        if self.weight > 0.0 {
+            self.sum.map(|s| (s / self.weight) as f32)
         } else {
             [0.0; 3]
         }
-    })
+    }
 }
 
 /// Bilinear read of `img` (in `layout`) in direction `d`.
@@ -113,20 +128,8 @@ pub fn sample_bilinear(img: &HdrImage, layout: Layout, d: Vec3) -> Rgb {
 
 /// Nearest-texel read of `img` (in `layout`) in direction `d`.
 pub fn sample_nearest(img: &HdrImage, layout: Layout, d: Vec3) -> Rgb {
-    let (w, h) = (img.width(), img.height());
-    let texel = |t: f32, n: usize| ((t * n as f32).floor().max(0.0) as usize).min(n - 1);
-    match layout.atlas() {
-        None => {
-            let uv = layout.dir_to_uv(d);
-            img.get(texel(uv.x, w), texel(uv.y, h))
-        }
-        Some(atlas) => {
-            let n = w / atlas.cols;
-            let (face, fuv) = cube::dir_to_face_uv(d);
-            let (x, y) = atlas.face_texel_to_atlas_texel(n, face, texel(fuv.x, n), texel(fuv.y, n));
-            img.get(x, y)
-        }
-    }
+    let (x, y) = layout.texel_of_dir(img.width(), img.height(), d);
+    img.get(x, y)
 }
 
 /// The border of an octahedral map wraps onto itself mirrored about each edge's midpoint.
@@ -198,8 +201,7 @@ pub fn resample(
             None => 2,
         };
         let inv_k = 1.0 / k as f32;
-        let mut sum = [0.0f64; 3];
-        let mut weight = 0.0f64;
+        let mut acc = WeightedMean::default();
         for sy in 0..k {
             for sx in 0..k {
                 let uv = Vec2::new(
@@ -207,23 +209,15 @@ pub fn resample(
                     (y as f32 + (sy as f32 + 0.5) * inv_k) / dst_h as f32,
                 );
                 let Some(dir) = dst_layout.uv_to_dir(uv) else { continue };
-                let j = dst_layout.jacobian(uv) as f64;
                 let c = if downsampling {
                     sample_nearest(src, src_layout, dir)
                 } else {
                     sample_bilinear(src, src_layout, dir)
                 };
-                for ch in 0..3 {
-                    sum[ch] += c[ch] as f64 * j;
-                }
-                weight += j;
+                acc.add(c, dst_layout.jacobian(uv) as f64);
             }
         }
-        if weight > 0.0 {
-            sum.map(|s| (s / weight) as f32)
-        } else {
-            [0.0; 3]
-        }
+        acc.mean()
     }))
 }
 

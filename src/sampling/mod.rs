@@ -14,7 +14,7 @@ pub mod warp;
 pub use env::{Backend, EnvSample, EnvSampler, Strategy};
 
 use crate::image::{luminance, sanitize_channel, HdrImage};
-use crate::mapping::{cube, Layout};
+use crate::mapping::Layout;
 use glam::Vec3;
 use rand::Rng;
 use rand_pcg::Pcg32;
@@ -66,19 +66,7 @@ impl LuminanceLookup {
 
     #[inline]
     pub fn at(&self, d: Vec3) -> f32 {
-        let texel = |t: f32, n: usize| ((t * n as f32).max(0.0) as usize).min(n - 1);
-        let (x, y) = match self.layout.atlas() {
-            None if self.layout == Layout::Equirect => crate::mapping::equirect::dir_to_texel(d, self.width, self.height),
-            None => {
-                let uv = self.layout.dir_to_uv(d);
-                (texel(uv.x, self.width), texel(uv.y, self.height))
-            }
-            Some(atlas) => {
-                let n = self.width / atlas.cols;
-                let (face, fuv) = cube::dir_to_face_uv(d);
-                atlas.face_texel_to_atlas_texel(n, face, texel(fuv.x, n), texel(fuv.y, n))
-            }
-        };
+        let (x, y) = self.layout.texel_of_dir(self.width, self.height, d);
         self.lum[y * self.width + x]
     }
 }
