@@ -196,6 +196,10 @@ fn run_sampling(a: &SamplingBenchArgs) -> CliResult {
     };
     let cdf_rate = sample_rate(&cdf);
     let alias_rate = sample_rate(&alias);
+    // Same-run baseline: uniform sphere sampling does the same RNG and trigonometry work with
+    // no table access, so the ratio shows what the tables cost.
+    let uniform = EnvSampler::build(&img, Layout::Equirect, Strategy::Uniform, Backend::Cdf);
+    let uniform_rate = sample_rate(&uniform);
     let pdf_rate = rate(&|c| {
         let mut rng = sampling::rng_for(9, c as u64);
         let count = sampling::CHUNK.min(n - c * sampling::CHUNK);
@@ -216,13 +220,21 @@ fn run_sampling(a: &SamplingBenchArgs) -> CliResult {
                    "cdf_build_seconds": cdf_build, "alias_build_seconds": alias_build,
                    "cdf_build_over_bound": cdf_build / bound, "alias_build_over_bound": alias_build / bound,
                    "cdf_samples_per_second": cdf_rate, "alias_samples_per_second": alias_rate,
+                   "uniform_samples_per_second": uniform_rate,
                    "pdf_per_second": pdf_rate, "n": n})
         );
     } else {
         println!("map             {w}x{h} ({:.0} MB linear RGB), {threads} threads", image_bytes as f64 / 1e6);
         println!("copy bandwidth  {:.2} GB/s -> reading the map once takes {:.4} s (the bound)", bandwidth / 1e9, bound);
         println!("build (env)     CDF {:.4} s ({:.1}x the bound), alias {:.4} s ({:.1}x)", cdf_build, cdf_build / bound, alias_build, alias_build / bound);
-        println!("sampling        CDF {:.2} M/s, alias {:.2} M/s", cdf_rate / 1e6, alias_rate / 1e6);
+        println!(
+            "sampling        CDF {:.2} M/s, alias {:.2} M/s (baseline uniform sphere {:.2} M/s: CDF {:.2}x, alias {:.2}x of it)",
+            cdf_rate / 1e6,
+            alias_rate / 1e6,
+            uniform_rate / 1e6,
+            cdf_rate / uniform_rate,
+            alias_rate / uniform_rate
+        );
         println!("pdf             {:.2} M/s", pdf_rate / 1e6);
     }
     Ok(())

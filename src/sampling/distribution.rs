@@ -102,14 +102,16 @@ impl Distribution1D {
         &self.cdf
     }
 
-    /// Probability of bin `i`.
+    /// Probability of bin `i`: the width of its CDF step, which is exactly the probability that
+    /// [`Self::sample_discrete`] picks it (for a zero sum, `1 / n`).
     #[inline]
     pub fn pmf(&self, i: usize) -> f32 {
-        if self.sum > 0.0 {
-            (self.func[i] as f64 / self.sum) as f32
-        } else {
-            1.0 / self.func.len() as f32
-        }
+        self.pmf_f64(i) as f32
+    }
+
+    #[inline]
+    pub fn pmf_f64(&self, i: usize) -> f64 {
+        self.cdf[i + 1] - self.cdf[i]
     }
 
     /// Pick a bin.
@@ -120,7 +122,7 @@ impl Distribution1D {
         let lo = self.cdf[index];
         let width = self.cdf[index + 1] - lo;
         let remapped = if width > 0.0 { ((u - lo) / width).clamp(0.0, ONE_MINUS_EPSILON) } else { 0.5 };
-        DiscreteSample { index, pmf: self.pmf(index), remapped }
+        DiscreteSample { index, pmf: width as f32, remapped }
     }
 
     /// Continuous sample in `[0, 1)` with its density.
@@ -223,17 +225,12 @@ fn fill_cdf(func: &[f32], cdf: &mut [f64]) -> f64 {
 pub struct Distribution2D {
     width: usize,
     height: usize,
-    /// Conditional weights, row-major.
-    func: Vec<f32>,
     /// Conditional CDFs, `width + 1` per row.
     cdf: Vec<f64>,
     /// Guide tables, `guide_len(width)` per row.
     guide: Vec<u32>,
-    /// Per-row weight sums (of `func`, before `row_scale`).
+    /// Per-row weight sums (before the row factor).
     row_sums: Vec<f64>,
-    /// Factor applied to every weight of a row (e.g. an equirect row's texel solid angle), so
-    /// the conditionals need not store it.
-    row_scale: Vec<f64>,
     marginal: Distribution1D,
 }
 
@@ -277,8 +274,8 @@ impl Distribution2D {
         Self::from_func(func, width, height, row_scale)
     }
 
-    /// Build from an owned weight buffer (row-major, sanitized in place) and a per-row factor,
-    /// without copying the weights.
+    /// Build from an owned weight buffer (row-major, sanitized in place) and a per-row factor
+    /// (e.g. an equirect row's texel solid angle, so the conditionals need not include it).
     pub fn from_func(mut func: Vec<f32>, width: usize, height: usize, row_scale: impl Fn(usize) -> f64) -> Self {
         assert!(width > 0 && height > 0 && func.len() == width * height, "weights must fill the grid");
         let mut cdf: Vec<f64> = crate::alloc::filled_vec((width + 1) * height, 0.0);
@@ -296,10 +293,12 @@ impl Distribution2D {
                 *s = fill_cdf(f, c);
                 fill_guide(c, g);
             });
-        let row_scale: Vec<f64> = (0..height).map(|y| row_scale(y).max(0.0)).collect();
-        let scaled: Vec<f64> = row_sums.iter().zip(&row_scale).map(|(s, k)| s * k).collect();
+        // The weights live on only as CDF steps (which is also what pmf reads), so the buffer
+        // is dropped here.
+        drop(func);
+        let scaled: Vec<f64> = row_sums.iter().enumerate().map(|(y, s)| s * row_scale(y).max(0.0)).collect();
         let marginal = Distribution1D::from_f64(&scaled);
-        Self { width, height, func, cdf, guide, row_sums, row_scale, marginal }
+        Self { width, height, cdf, guide, row_sums, marginal }
     }
 
     pub fn width(&self) -> usize {
@@ -324,13 +323,13 @@ impl Distribution2D {
         &self.cdf[y * (self.width + 1)..(y + 1) * (self.width + 1)]
     }
 
-    /// Probability of texel `(x, y)`.
+    /// Probability of texel `(x, y)`: the product of the marginal and conditional CDF steps,
+    /// i.e. exactly how often [`Self::sample_texel`] picks it. (Reading the CDF rather than the
+    /// weights also keeps a draw to the cache lines the search already touched.)
     #[inline]
     pub fn pmf(&self, x: usize, y: usize) -> f32 {
-        if self.marginal.sum <= 0.0 {
-            return 1.0 / (self.width * self.height) as f32;
-        }
-        (self.func[y * self.width + x] as f64 * self.row_scale[y] / self.marginal.sum) as f32
+        let cdf = self.row_cdf(y);
+        (self.marginal.pmf_f64(y) * (cdf[x + 1] - cdf[x])) as f32
     }
 
     /// Draw a texel with `u = [u_for_x, u_for_y]`.
@@ -346,7 +345,8 @@ impl Distribution2D {
         let lo = cdf[x];
         let width = cdf[x + 1] - lo;
         let fx = if width > 0.0 { ((uc - lo) / width).clamp(0.0, ONE_MINUS_EPSILON) } else { 0.5 };
-        TexelSample { x, y, pmf: self.pmf(x, y), frac: [fx, row.remapped] }
+        let pmf = (self.marginal.pmf_f64(y) * width) as f32;
+        TexelSample { x, y, pmf, frac: [fx, row.remapped] }
     }
 
     /// Continuous sample in `[0,1)^2` and its density.

@@ -140,6 +140,8 @@ pub struct EnvSampler {
     row_omega: Vec<f64>,
     /// `cos(theta)` at each equirect row boundary (`height + 1` entries).
     row_cos: Vec<f64>,
+    /// `(cos, sin)` of phi at each equirect column's left edge.
+    col_cos_sin: Vec<(f64, f64)>,
     report: BuildReport,
 }
 
@@ -156,6 +158,11 @@ impl EnvSampler {
         let equirect = layout == Layout::Equirect;
         let row_omega: Vec<f64> = if equirect { (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect() } else { Vec::new() };
         let row_cos: Vec<f64> = if equirect { (0..=h).map(|y| (PI * y as f64 / h as f64).cos()).collect() } else { Vec::new() };
+        let col_cos_sin: Vec<(f64, f64)> = if equirect {
+            (0..w).map(|x| (2.0 * PI * (x as f64 / w as f64 - 0.5)).sin_cos()).map(|(s, c)| (c, s)).collect()
+        } else {
+            Vec::new()
+        };
 
         let constant = if strategy == Strategy::Uniform { None } else { constant_luminance(img, layout) };
         let mut fallback = None;
@@ -228,7 +235,7 @@ impl EnvSampler {
         };
         let (total_weight, table_bytes) = match &table {
             Table::None => (total_power, 0),
-            Table::Cdf(d) => (d.sum(), w * h * 4 + (w + 1) * h * 8 + h * 24),
+            Table::Cdf(d) => (d.sum(), (w + 1) * h * 8 + (w / 4 + 2) * h * 4 + h * 24),
             Table::Alias(a) => (a.sum(), w * h * std::mem::size_of::<super::alias::PackedBin>() + h * 16),
         };
         let report = BuildReport {
@@ -244,7 +251,7 @@ impl EnvSampler {
             seconds: t0.elapsed().as_secs_f64(),
             table_bytes,
         };
-        EnvSampler { layout, width: w, height: h, kind, table, row_omega, row_cos, report }
+        EnvSampler { layout, width: w, height: h, kind, table, row_omega, row_cos, col_cos_sin, report }
     }
 
     pub fn report(&self) -> &BuildReport {
@@ -288,11 +295,11 @@ impl EnvSampler {
             }
             Kind::EquirectSolidAngle => {
                 let (x, y, pmf, frac) = self.draw_texel(u);
-                let phi = 2.0 * PI * ((x as f64 + frac[0]) / self.width as f64 - 0.5);
+                let (cos_p, sin_p) = self.column_cos_sin(x, frac[0]);
                 let (c0, c1) = (self.row_cos[y], self.row_cos[y + 1]);
                 let cos_t = (c0 - frac[1] * (c0 - c1)).clamp(-1.0, 1.0);
                 let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
-                let d = Vec3::new((sin_t * phi.cos()) as f32, cos_t as f32, (sin_t * phi.sin()) as f32);
+                let d = Vec3::new((sin_t * cos_p) as f32, cos_t as f32, (sin_t * sin_p) as f32);
                 EnvSample { direction: d, pdf: (pmf as f64 / self.row_omega[y]) as f32 }
             }
             Kind::EquirectClassic => {
@@ -311,6 +318,25 @@ impl EnvSampler {
                 EnvSample { direction: d, pdf: self.texel_uv_pdf(pmf, uv) }
             }
         }
+    }
+
+    /// `cos` and `sin` of `phi` at fraction `frac` across equirect column `x`: the column's
+    /// left edge from a table plus a short Taylor series of the offset (|delta| <= 2 pi / W),
+    /// full f64 accuracy without a libm call (which costs about as much as the whole rest of a
+    /// draw) for maps at least 256 texels wide.
+    #[inline]
+    fn column_cos_sin(&self, x: usize, frac: f64) -> (f64, f64) {
+        let step = 2.0 * PI / self.width as f64;
+        if self.width < 256 {
+            let phi = (x as f64 + frac) * step - PI;
+            return (phi.cos(), phi.sin());
+        }
+        let (c0, s0) = self.col_cos_sin[x];
+        let d = frac * step;
+        let d2 = d * d;
+        let sin_d = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0));
+        let cos_d = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0));
+        (c0 * cos_d - s0 * sin_d, s0 * cos_d + c0 * sin_d)
     }
 
     #[inline]
