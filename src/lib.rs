@@ -26,6 +26,7 @@
 //! [`io::Limits`] before allocation, and decoders report truncation, bad magic and garbage.
 
 pub mod alloc;
+pub mod bake;
 pub mod brdf;
 pub mod cli;
 pub mod error;

@@ -71,3 +71,17 @@ impl Masking {
         }
     }
 }
+
+/// Schlick's Fresnel weight `(1 - cos)^5` (the part multiplied by `1 - F0`).
+#[inline]
+pub fn schlick_weight(cos_theta: f32) -> f32 {
+    let m = (1.0 - cos_theta).clamp(0.0, 1.0);
+    let m2 = m * m;
+    m2 * m2 * m
+}
+
+/// Schlick's Fresnel `F0 + (1 - F0) (1 - cos)^5` for one channel.
+#[inline]
+pub fn fresnel_schlick(f0: f32, cos_theta: f32) -> f32 {
+    f0 + (1.0 - f0) * schlick_weight(cos_theta)
+}

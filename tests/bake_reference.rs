@@ -1,0 +1,184 @@
+//! Bake products against references: the BRDF LUT against high-sample integration and an
+//! independent hemisphere quadrature, SH irradiance and the irradiance cube against exact
+//! convolution, white furnace tests, and ringing control under a sun.
+
+mod support;
+
+use envscope::bake::brdf_lut::{integrate, BrdfLut};
+use envscope::bake::irradiance::{ConvolutionSource, IrradianceCube};
+use envscope::bake::sh::{fibonacci_sphere, ShIrradiance, Windowing};
+use envscope::brdf::ggx::{self, Masking};
+use envscope::mapping::Layout;
+use glam::Vec3;
+use std::f64::consts::PI;
+
+const MASKINGS: [Masking; 3] = [Masking::Separable, Masking::HeightCorrelated, Masking::Karis];
+
+#[test]
+fn lut_matches_high_sample_reference() {
+    let lut = BrdfLut::bake(16, Masking::Separable, 1024);
+    for masking in MASKINGS {
+        let lut = if masking == Masking::Separable { lut.clone() } else { BrdfLut::bake(16, masking, 1024) };
+        for j in 0..16 {
+            for i in 0..16 {
+                let nov = (i as f32 + 0.5) / 16.0;
+                let rough = (j as f32 + 0.5) / 16.0;
+                let (s, b) = integrate(nov, rough, masking, 1 << 16);
+                let t = lut.texel(i, j);
+                assert!((t[0] - s).abs() < 2e-3 && (t[1] - b).abs() < 2e-3, "{masking:?} ({nov}, {rough}): {t:?} vs ({s}, {b})");
+                assert!((t[2] - (t[0] + t[1])).abs() < 1e-6);
+            }
+        }
+    }
+}
+
+/// Independent reference: midpoint quadrature of `f cos` over the hemisphere of `l` in
+/// `(cos theta, phi)`, with `f = D G F / (4 NoL NoV)`, for F0 = 0 (-> bias) and F0 = 1
+/// (-> scale + bias).
+fn hemisphere_quadrature(nov: f32, roughness: f32, masking: Masking) -> (f64, f64) {
+    let alpha = roughness * roughness;
+    let v = Vec3::new((1.0 - nov * nov).sqrt(), 0.0, nov);
+    let (nc, np) = (2000, 800);
+    let (mut albedo, mut bias) = (0.0f64, 0.0f64);
+    for a in 0..nc {
+        let c = (a as f64 + 0.5) / nc as f64;
+        let s = (1.0 - c * c).sqrt();
+        for b in 0..np {
+            let phi = 2.0 * PI * (b as f64 + 0.5) / np as f64;
+            let l = Vec3::new((s * phi.cos()) as f32, (s * phi.sin()) as f32, c as f32);
+            let h = (v + l).normalize();
+            let d = ggx::d(h, alpha) as f64;
+            let g = masking.g2(l, v, alpha) as f64;
+            let f_cos = d * g / (4.0 * nov as f64);
+            let fc = ggx::schlick_weight(v.dot(h)) as f64;
+            albedo += f_cos;
+            bias += f_cos * fc;
+        }
+    }
+    let dw = 2.0 * PI / (nc * np) as f64;
+    (albedo * dw, bias * dw)
+}
+
+#[test]
+fn lut_matches_independent_quadrature() {
+    for masking in MASKINGS {
+        for (nov, rough) in [(0.5f32, 0.5f32), (0.9, 0.7), (0.2, 0.9), (0.7, 0.35)] {
+            let (s, b) = integrate(nov, rough, masking, 1 << 14);
+            let (albedo, bias) = hemisphere_quadrature(nov, rough, masking);
+            assert!(((s + b) as f64 - albedo).abs() < 2e-3, "{masking:?} ({nov},{rough}): albedo {} vs {albedo}", s + b);
+            assert!((b as f64 - bias).abs() < 2e-3, "{masking:?} ({nov},{rough}): bias {b} vs {bias}");
+        }
+    }
+}
+
+#[test]
+fn lut_extremes_are_finite_and_physical() {
+    for masking in MASKINGS {
+        for nov in [0.0f32, 1e-6, 1e-3, 0.5, 1.0] {
+            for rough in [0.0f32, 1e-4, 0.02, 0.5, 1.0] {
+                let (s, b) = integrate(nov, rough, masking, 1024);
+                assert!(s.is_finite() && b.is_finite(), "{masking:?} ({nov}, {rough})");
+                assert!(s >= 0.0 && b >= 0.0, "{masking:?} ({nov}, {rough}): {s} {b}");
+                // Smith single scattering never gains energy; Karis's approximation may by a little.
+                let bound = if masking == Masking::Karis { 1.05 } else { 1.0 + 2e-3 };
+                assert!(s + b <= bound, "{masking:?} ({nov}, {rough}): albedo {}", s + b);
+            }
+        }
+        // A mirror seen head-on keeps all energy.
+        let (s, b) = integrate(1.0, 0.0, masking, 64);
+        assert!((s + b - 1.0).abs() < 1e-6 && b.abs() < 1e-6);
+    }
+    // Height-correlated masking shadows less than separable, so keeps at least as much energy.
+    for (nov, rough) in [(0.3f32, 0.8f32), (0.6, 0.5)] {
+        let (s1, b1) = integrate(nov, rough, Masking::Separable, 4096);
+        let (s2, b2) = integrate(nov, rough, Masking::HeightCorrelated, 4096);
+        assert!(s2 + b2 >= s1 + b1 - 1e-6);
+    }
+}
+
+#[test]
+fn lut_lookup_and_metadata() {
+    let lut = BrdfLut::bake(32, Masking::Karis, 256);
+    let t = lut.texel(5, 7);
+    let l = lut.lookup((5.0 + 0.5) / 32.0, (7.0 + 0.5) / 32.0);
+    assert!((0..3).all(|k| (t[k] - l[k]).abs() < 1e-6), "lookup at a texel centre returns the texel");
+    let meta = lut.metadata();
+    assert!(meta.iter().any(|(k, v)| k == "envscope:axes" && v.contains("row j = 0 at roughness near 0")));
+}
+
+#[test]
+fn white_furnace_sh_and_irradiance_cube() {
+    let l = 1.7f32;
+    let img = support::constant(256, 128, l);
+    let sh = ShIrradiance::project(&img, Layout::Equirect, Windowing::Auto);
+    assert_eq!(sh.window_t, 0.0, "a constant map does not ring");
+    for d in fibonacci_sphere(200) {
+        for c in sh.irradiance(d) {
+            assert!((c as f64 - PI * l as f64).abs() < 1e-5, "SH: {c}");
+        }
+    }
+    let cube = IrradianceCube::bake(&img, Layout::Equirect, 8);
+    for p in cube.strip.pixels() {
+        for &c in p {
+            assert!((c as f64 - PI * l as f64).abs() < 1e-4 * PI * l as f64, "cube: {c}");
+        }
+    }
+}
+
+#[test]
+fn sh_irradiance_close_to_exact_on_smooth_map() {
+    let img = support::gradient(128, 64);
+    let sh = ShIrradiance::project(&img, Layout::Equirect, Windowing::None);
+    let exact = ConvolutionSource::new(&img, Layout::Equirect);
+    let mut worst = 0.0f64;
+    for d in fibonacci_sphere(500) {
+        let a = sh.irradiance(d);
+        let b = exact.irradiance(d);
+        for k in 0..3 {
+            worst = worst.max(((a[k] - b[k]) / b[k]).abs() as f64);
+        }
+    }
+    assert!(worst < 0.03, "SH9 vs exact irradiance: worst relative error {worst}");
+}
+
+#[test]
+fn sun_rings_without_window_and_auto_window_removes_it() {
+    let img = support::hot_texel(128, 64, 40, 20, 0.01, 3e4);
+    let plain = ShIrradiance::project(&img, Layout::Equirect, Windowing::None);
+    let dirs = fibonacci_sphere(20_000);
+    let min_of = |sh: &ShIrradiance| dirs.iter().flat_map(|&d| sh.irradiance(d)).fold(f32::INFINITY, f32::min);
+    assert!(min_of(&plain) < 0.0, "the plain projection rings negative under a sun");
+    let auto = ShIrradiance::project(&img, Layout::Equirect, Windowing::Auto);
+    assert!(auto.window_t > 0.0);
+    assert!(min_of(&auto) >= -1e-4 * PI as f32 * 0.01, "windowed irradiance is non-negative: {}", min_of(&auto));
+    // The window keeps the mean (band 0) exactly.
+    assert_eq!(auto.irradiance_coefficients()[0], plain.irradiance_coefficients()[0]);
+}
+
+#[test]
+fn irradiance_source_reduction_is_accurate_on_real_hdri() {
+    let img = envscope::io::load_default().image;
+    let reduced = ConvolutionSource::new(&img, Layout::Equirect);
+    assert!(reduced.width * reduced.height <= envscope::bake::irradiance::MAX_SOURCE_TEXELS);
+    // Full-resolution exact convolution at a few normals.
+    let clean = img.sanitized().0;
+    let (w, h) = (clean.width(), clean.height());
+    for n in [Vec3::Y, -Vec3::Y, Vec3::X, Vec3::new(0.8, 0.1, 0.6).normalize(), -Vec3::Z] {
+        let mut full = [0.0f64; 3];
+        for y in 0..h {
+            let omega = envscope::mapping::equirect::texel_solid_angle(w, h, y);
+            for x in 0..w {
+                let d = Layout::Equirect.texel_dir(w, h, x, y).unwrap();
+                let cos = n.dot(d).max(0.0) as f64;
+                let c = clean.get(x, y);
+                for k in 0..3 {
+                    full[k] += c[k] as f64 * omega * cos;
+                }
+            }
+        }
+        let r = reduced.irradiance(n);
+        for k in 0..3 {
+            assert!(((r[k] as f64 - full[k]) / full[k]).abs() < 1e-3, "normal {n}: {} vs {}", r[k], full[k]);
+        }
+    }
+}
