@@ -7,7 +7,13 @@
 //! - [`io`]: load/save `.hdr`, `.exr`, `.png`/`.jpg` with size limits and typed errors.
 //! - [`mapping`]: equirect, cube and octahedral layouts (direction <-> uv, exact texel solid
 //!   angles) and conversion between them.
+//! - [`sampling`]: piecewise-constant distributions, alias tables, warps, environment
+//!   samplers (`env`, `env-classic`, `env-compensated`, `uniform`), the chi-square harness and
+//!   power estimators that report error against time.
+//! - [`brdf`]: GGX `D`, Smith masking variants, Schlick Fresnel.
+//! - [`bake`]: split-sum products so far: BRDF LUT, SH9 irradiance, irradiance cube map.
 //! - [`tonemap`]: exposure, tone maps, sRGB, colour maps (PNG export and the viewer).
+//! - [`alloc`]: large buffers on transparent huge pages (Linux).
 //! - [`cli`]: the `envscope` command line, a thin layer over the above.
 //!
 //! The core modules never depend on egui or wgpu: `cargo test --no-default-features` builds

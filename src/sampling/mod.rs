@@ -1,5 +1,5 @@
 //! Sampling: piecewise-constant distributions ([`distribution`]), alias tables ([`alias`]),
-//! warps ([`warp`]), environment-map samplers ([`env`]), the chi-square harness ([`chi2`]),
+//! warps ([`warp`]), environment-map samplers ([`env`](mod@env)), the chi-square harness ([`chi2`]),
 //! and estimators that report their error with the time they took.
 //!
 //! Randomness: every routine takes a seed; streams are split per chunk of samples (PCG32
