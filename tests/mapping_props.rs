@@ -259,3 +259,25 @@ fn layout_detection_by_aspect() {
     assert!(Layout::CubeCross.validate(1002, 750).is_err(), "faces must be whole texels");
     assert!(Layout::Octahedral.validate(64, 32).is_err());
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(20000))]
+
+    /// The fast texel classification agrees with a pure f64 classification everywhere,
+    /// including right at texel edges.
+    #[test]
+    fn dir_to_texel_matches_f64(d in dir_strategy(), edge in 0u32..4, wi in 0usize..4) {
+        let (w, h) = [(8192usize, 4096usize), (1024, 512), (37, 23), (1, 1)][wi];
+        // Half of the cases are pushed onto a texel edge in u or v.
+        let mut d = d;
+        if edge > 1 {
+            let uv = equirect::dir_to_uv_f64(d.as_dvec3());
+            let u = if edge == 2 { (uv.x * w as f64).round() / w as f64 } else { uv.x };
+            let v = if edge == 3 { ((uv.y * h as f64).round() / h as f64).clamp(0.0, 1.0) } else { uv.y };
+            d = equirect::uv_to_dir_f64(u + 1e-9, v).as_vec3();
+        }
+        let uv = equirect::dir_to_uv_f64(d.as_dvec3());
+        let expect = (((uv.x * w as f64) as usize).min(w - 1), ((uv.y * h as f64) as usize).min(h - 1));
+        prop_assert_eq!(equirect::dir_to_texel(d, w, h), expect);
+    }
+}

@@ -38,8 +38,20 @@ pub fn dir_to_uv_f64(d: DVec3) -> glam::DVec2 {
 }
 
 /// Equirect texel `(x, y)` of a `width x height` grid containing direction `d`.
+///
+/// The f32 uv is used when it lies clearly inside a texel (farther from each edge than a
+/// generous bound on f32 `atan2` error, 4e-7 in uv); only directions near an edge are
+/// classified again in f64, so the result is the f64 answer at close to f32 cost.
 #[inline]
 pub fn dir_to_texel(d: Vec3, width: usize, height: usize) -> (usize, usize) {
+    let uv = dir_to_uv(d);
+    let fx = uv.x * width as f32;
+    let fy = uv.y * height as f32;
+    let (ex, ey) = ((4e-7 * width as f32).min(0.5), (4e-7 * height as f32).min(0.5));
+    let (rx, ry) = (fx - fx.floor(), fy - fy.floor());
+    if rx > ex && rx < 1.0 - ex && ry > ey && ry < 1.0 - ey {
+        return ((fx as usize).min(width - 1), (fy as usize).min(height - 1));
+    }
     let uv = dir_to_uv_f64(d.as_dvec3());
     let x = ((uv.x * width as f64) as usize).min(width - 1);
     let y = ((uv.y * height as f64) as usize).min(height - 1);
