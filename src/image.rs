@@ -151,8 +151,7 @@ impl HdrImage {
             .par_iter()
             .map(|p| p.map(|c| sanitize_channel(c, inf_replacement)))
             .collect();
-        let changed_texels =
-            self.pixels.par_iter().filter(|p| p.iter().any(|&c| needs_sanitizing(c))).count() as u64;
+        let changed_texels = self.count_changed_by_sanitizing();
         (
             HdrImage { width: self.width, height: self.height, pixels },
             SanitizeReport { counts, changed_texels, inf_replacement },

@@ -13,7 +13,7 @@ pub mod warp;
 
 pub use env::{Backend, EnvSample, EnvSampler, Strategy};
 
-use crate::image::{luminance, sanitize_channel, HdrImage};
+use crate::image::HdrImage;
 use crate::mapping::Layout;
 use glam::Vec3;
 use rand::Rng;
@@ -59,9 +59,7 @@ pub struct LuminanceLookup {
 
 impl LuminanceLookup {
     pub fn new(img: &HdrImage, layout: Layout) -> Self {
-        let r = img.inf_replacement();
-        let lum = img.pixels().par_iter().map(|p| luminance(p.map(|c| sanitize_channel(c, r)))).collect();
-        Self { layout, width: img.width(), height: img.height(), lum }
+        Self { layout, width: img.width(), height: img.height(), lum: img.sanitized_luminance() }
     }
 
     #[inline]
