@@ -182,3 +182,53 @@ fn irradiance_source_reduction_is_accurate_on_real_hdri() {
         }
     }
 }
+
+mod prefilter {
+    use super::support;
+    use envscope::bake::prefilter::{bake_mip, frame, lobe_normalization, reference, PrefilterSource};
+    use envscope::mapping::Layout;
+    use glam::Vec3;
+
+    #[test]
+    fn frame_is_orthonormal() {
+        for n in envscope::bake::sh::fibonacci_sphere(500).into_iter().chain([Vec3::Z, -Vec3::Z, Vec3::Y]) {
+            let (t, b) = frame(n);
+            assert!(t.dot(b).abs() < 1e-5 && t.dot(n).abs() < 1e-5 && b.dot(n).abs() < 1e-5);
+            assert!((t.cross(b) - n).length() < 1e-4, "right-handed around {n}");
+        }
+    }
+
+    #[test]
+    fn white_furnace_mips_stay_constant() {
+        let img = support::constant(64, 32, 2.0);
+        let src = PrefilterSource::new(&img, Layout::Equirect);
+        for level in [1, 3, 5] {
+            let mip = bake_mip(&src, 16, level, 6, 256);
+            for p in mip.strip.pixels() {
+                for &c in p {
+                    assert!((c - 2.0).abs() < 0.02, "level {level}: {c}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn estimator_matches_brute_force_with_a_hot_texel() {
+        // Sky 1 with a 1e4 texel: the lobe and the environment strategies must agree with the
+        // exact sum over all texels within 2% at high sample counts.
+        let img = support::hot_texel(64, 32, 20, 12, 1.0, 1e4);
+        let src = PrefilterSource::new(&img, Layout::Equirect);
+        let sun = Layout::Equirect.texel_dir(64, 32, 20, 12).unwrap();
+        for roughness in [0.3f32, 0.6, 1.0] {
+            let alpha = roughness * roughness;
+            let norm = lobe_normalization(alpha);
+            for n in [sun, (sun + Vec3::Y * 0.5).normalize(), -sun, Vec3::Y] {
+                let got = src.estimate(n, alpha, 4096, [0.3, 0.7], norm);
+                let want = reference(&img, Layout::Equirect, n, alpha);
+                let (g, w) = (envscope::luminance(got), envscope::luminance(want));
+                assert!(g.is_finite());
+                assert!((g - w).abs() <= 0.02 * w, "roughness {roughness} n {n}: {g} vs {w}");
+            }
+        }
+    }
+}

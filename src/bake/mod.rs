@@ -8,6 +8,7 @@
 
 pub mod brdf_lut;
 pub mod irradiance;
+pub mod prefilter;
 pub mod sh;
 
 /// Van der Corput radical inverse in base 2.

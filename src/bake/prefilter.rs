@@ -1,0 +1,261 @@
+//! GGX-prefiltered radiance (the split sum's first factor, Karis 2013 with `n = v = r`) and its
+//! brute-force reference.
+//!
+//! For a normal `n` and width `alpha` the prefiltered value is
+//! `P(n) = integral L(l) (n.l)+ D(h) dl / integral (n.l)+ D(h) dl` with `h = normalize(n + l)`:
+//! Karis's estimator `sum L(l_k) (n.l_k) / sum (n.l_k)` over GGX NDF samples converges to it.
+//!
+//! The estimator here combines two strategies with the balance heuristic (multiple importance
+//! sampling): GGX lobe samples (`pdf = D(h) / 4` for `v = n`) and environment samples drawn in
+//! proportion to the map's luminance ([`crate::sampling::EnvSampler`]). The lobe strategy covers
+//! smooth skies, the environment strategy finds a sun anywhere in GGX's long tail, so a sun of
+//! 30000 gives no fireflies at 64 samples a strategy. Points are a Hammersley set with a
+//! per-texel Cranley-Patterson rotation (deterministic, decorrelated between texels). The
+//! denominator is the lobe's own normalisation `W(alpha) = E[(n.l)+]`, computed once per
+//! roughness. Radiance is read from the sanitized source as the piecewise-constant function the
+//! environment pdf describes, so the estimator is unbiased with respect to
+//! [`reference`], which sums over every source texel with its exact solid angle.
+//!
+//! Mip `m` of `M` has roughness `m / (M - 1)` and `alpha = roughness^2`; mip 0 is the mirror,
+//! the source resampled to the cube ([`crate::mapping::resample`]). Cube mips are stored as
+//! 6:1 strips in KTX2 face order.
+
+use super::hammersley;
+use crate::brdf::ggx;
+use crate::image::{HdrImage, Rgb};
+use crate::mapping::{resample, Layout};
+use crate::sampling::{warp, Backend, EnvSampler, Strategy};
+use glam::Vec3;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Roughness of mip `m` in a chain of `mips` levels.
+pub fn mip_roughness(m: usize, mips: usize) -> f32 {
+    if mips <= 1 {
+        0.0
+    } else {
+        m as f32 / (mips - 1) as f32
+    }
+}
+
+/// A right-handed orthonormal frame with `n` as its third axis (Duff et al. 2017).
+#[inline]
+pub fn frame(n: Vec3) -> (Vec3, Vec3) {
+    let sign = 1.0f32.copysign(n.z);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    (Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x), Vec3::new(b, sign + n.y * n.y * a, -n.y))
+}
+
+/// `W(alpha) = integral (n.l)+ D(h) / 4 dl`, the expected `(n.l)+` of a lobe sample.
+pub fn lobe_normalization(alpha: f32) -> f64 {
+    let n = 4096u32;
+    let mut sum = 0.0f64;
+    for k in 0..n {
+        let h = warp::sample_ggx_ndf(alpha, hammersley(k, n));
+        sum += (2.0 * h.z * h.z - 1.0).max(0.0) as f64;
+    }
+    sum / n as f64
+}
+
+/// The sanitized source and its environment sampler, shared by all mips.
+pub struct PrefilterSource {
+    image: HdrImage,
+    layout: Layout,
+    env: EnvSampler,
+}
+
+impl PrefilterSource {
+    pub fn new(img: &HdrImage, layout: Layout) -> PrefilterSource {
+        let image = img.sanitized().0;
+        let env = EnvSampler::build(&image, layout, Strategy::Env, Backend::Cdf);
+        PrefilterSource { image, layout, env }
+    }
+
+    #[inline]
+    fn radiance(&self, d: Vec3) -> Rgb {
+        resample::sample_nearest(&self.image, self.layout, d)
+    }
+
+    /// The MIS estimate of `P(n)` with `samples` points per strategy, `rotation` the
+    /// Cranley-Patterson offset and `norm = lobe_normalization(alpha)`.
+    pub fn estimate(&self, n: Vec3, alpha: f32, samples: u32, rotation: [f32; 2], norm: f64) -> Rgb {
+        let (t, b) = frame(n);
+        let mut acc = [0.0f64; 3];
+        let alpha = alpha.max(warp::MIN_ALPHA);
+        for k in 0..samples {
+            let p = hammersley(k, samples);
+            let u = [(p[0] + rotation[0]).fract(), (p[1] + rotation[1]).fract()];
+            // Lobe strategy.
+            let h = warp::sample_ggx_ndf(alpha, u);
+            let l_local = Vec3::new(2.0 * h.z * h.x, 2.0 * h.z * h.y, 2.0 * h.z * h.z - 1.0);
+            if l_local.z > 0.0 {
+                let l = (t * l_local.x + b * l_local.y + n * l_local.z).normalize();
+                let p_lobe = ggx::d(h, alpha) as f64 / 4.0;
+                let p_env = self.env.pdf(l) as f64;
+                let w = l_local.z as f64 * p_lobe / (p_lobe + p_env);
+                let c = self.radiance(l);
+                for ch in 0..3 {
+                    acc[ch] += c[ch] as f64 * w;
+                }
+            }
+            // Environment strategy, with a second rotation so the two sets differ.
+            let s = self.env.sample([((u[0] + 0.5).fract()) as f64, ((u[1] + 0.25).fract()) as f64]);
+            let cos = n.dot(s.direction);
+            if cos > 0.0 && s.pdf > 0.0 {
+                let h = (n + s.direction).normalize();
+                let h_local = Vec3::new(h.dot(t), h.dot(b), h.dot(n));
+                let p_lobe = ggx::d(h_local, alpha) as f64 / 4.0;
+                let w = cos as f64 * p_lobe / (p_lobe + s.pdf as f64);
+                let c = self.radiance(s.direction);
+                for ch in 0..3 {
+                    acc[ch] += c[ch] as f64 * w;
+                }
+            }
+        }
+        let scale = 1.0 / (samples as f64 * norm.max(1e-30));
+        acc.map(|v| (v * scale) as f32)
+    }
+
+    /// Brute-force `P(n)` over every source texel (see [`reference`]).
+    pub fn reference(&self, n: Vec3, alpha: f32) -> Rgb {
+        reference(&self.image, self.layout, n, alpha)
+    }
+}
+
+/// Brute-force prefiltered radiance over every texel of `img` (already sanitized), each texel
+/// split into `k x k` sub-texels with exact solid angles when the lobe is narrow compared with
+/// a texel (`k ~ 8 x texel angle / lobe angle`, at most 16), so `D` is integrated across the
+/// texel instead of read at its centre.
+pub fn reference(img: &HdrImage, layout: Layout, n: Vec3, alpha: f32) -> Rgb {
+    let (w, h) = (img.width(), img.height());
+    let (t, b) = frame(n);
+    let alpha = alpha.max(warp::MIN_ALPHA);
+    let texel_angle = (4.0 * std::f64::consts::PI / (w * h) as f64).sqrt();
+    let lobe_angle = 2.0 * (alpha as f64).atan();
+    let k = ((8.0 * texel_angle / lobe_angle).ceil() as usize).clamp(1, 16);
+    let (fw, fh) = (w * k, h * k);
+    let (num, den) = (0..fh)
+        .into_par_iter()
+        .map(|fy| {
+            let mut num = [0.0f64; 3];
+            let mut den = 0.0f64;
+            for fx in 0..fw {
+                let omega = layout.texel_solid_angle(fw, fh, fx, fy);
+                let Some(l) = layout.texel_dir(fw, fh, fx, fy) else { continue };
+                let cos = n.dot(l);
+                if cos <= 0.0 || omega <= 0.0 {
+                    continue;
+                }
+                let hv = (n + l).normalize();
+                let d = ggx::d(Vec3::new(hv.dot(t), hv.dot(b), hv.dot(n)), alpha) as f64;
+                let wgt = cos as f64 * d * omega;
+                let c = img.get(fx / k, fy / k);
+                for ch in 0..3 {
+                    num[ch] += c[ch] as f64 * wgt;
+                }
+                den += wgt;
+            }
+            (num, den)
+        })
+        .reduce(|| ([0.0; 3], 0.0), |a, b| ([a.0[0] + b.0[0], a.0[1] + b.0[1], a.0[2] + b.0[2]], a.1 + b.1));
+    if den > 0.0 {
+        num.map(|v| (v / den) as f32)
+    } else {
+        [0.0; 3]
+    }
+}
+
+/// One baked mip.
+#[derive(Clone, Debug)]
+pub struct Mip {
+    pub level: usize,
+    pub roughness: f32,
+    pub size: usize,
+    /// Six faces side by side (KTX2 order), `6 size x size`.
+    pub strip: HdrImage,
+    pub seconds: f64,
+}
+
+/// Cranley-Patterson rotation for texel `i` (a hash, so neighbouring texels decorrelate).
+#[inline]
+fn rotation(i: usize) -> [f32; 2] {
+    let mut x = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xD1B5_4A32_D192_ED03;
+    x ^= x >> 31;
+    x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x ^= x >> 29;
+    [((x >> 40) as f32) / (1u64 << 24) as f32, (((x >> 16) & 0xFF_FFFF) as f32) / (1u64 << 24) as f32]
+}
+
+/// Bake mip `level` of a `mips`-level chain with face edge `size >> level`.
+pub fn bake_mip(src: &PrefilterSource, size: usize, level: usize, mips: usize, samples: u32) -> Mip {
+    let t0 = Instant::now();
+    let face = (size >> level).max(1);
+    let roughness = mip_roughness(level, mips);
+    let (w, h) = Layout::CubeStrip.dims_for_size(face);
+    let strip = if level == 0 {
+        resample::resample(&src.image, src.layout, Layout::CubeStrip, w, h, None).expect("valid layouts")
+    } else {
+        let alpha = roughness * roughness;
+        let norm = lobe_normalization(alpha);
+        HdrImage::from_fn(w, h, |x, y| {
+            let n = Layout::CubeStrip.texel_dir(w, h, x, y).expect("strips have no empty cells");
+            src.estimate(n, alpha, samples, rotation(y * w + x), norm)
+        })
+    };
+    Mip { level, roughness, size: face, strip, seconds: t0.elapsed().as_secs_f64() }
+}
+
+/// Error of one mip against the brute-force reference at fixed directions.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct MipError {
+    pub level: usize,
+    pub roughness: f32,
+    pub samples: u32,
+    pub mean_relative_luminance_error: f64,
+    pub max_relative_luminance_error: f64,
+    pub directions: usize,
+    /// Time of the reference evaluation (not part of the bake).
+    pub reference_seconds: f64,
+}
+
+/// The fixed directions the error reports use: a 64-point Fibonacci sphere plus the brightest
+/// source texel's direction (where a sun makes or breaks a bake).
+pub fn error_directions(src: &PrefilterSource) -> Vec<Vec3> {
+    let mut dirs = super::sh::fibonacci_sphere(64);
+    if let Some(b) = src.image.statistics(src.layout).brightest {
+        dirs.push(Vec3::from(b.direction));
+    }
+    dirs
+}
+
+/// Compare the estimator with the reference at [`error_directions`]. Mip 0 is compared as
+/// the resampled source against the source itself at those directions.
+pub fn mip_error(src: &PrefilterSource, mip: &Mip, samples: u32) -> MipError {
+    let t0 = Instant::now();
+    let dirs = error_directions(src);
+    let alpha = mip.roughness * mip.roughness;
+    let norm = lobe_normalization(alpha);
+    let errs: Vec<f64> = dirs
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| {
+            let (got, want) = if mip.level == 0 {
+                (resample::sample_bilinear(&mip.strip, Layout::CubeStrip, d), resample::sample_bilinear(&src.image, src.layout, d))
+            } else {
+                (src.estimate(d, alpha, samples, rotation(i), norm), src.reference(d, alpha))
+            };
+            let (yg, yw) = (crate::luminance(got) as f64, crate::luminance(want) as f64);
+            (yg - yw).abs() / yw.max(1e-12)
+        })
+        .collect();
+    MipError {
+        level: mip.level,
+        roughness: mip.roughness,
+        samples,
+        mean_relative_luminance_error: errs.iter().sum::<f64>() / errs.len() as f64,
+        max_relative_luminance_error: errs.iter().cloned().fold(0.0, f64::max),
+        directions: dirs.len(),
+        reference_seconds: t0.elapsed().as_secs_f64(),
+    }
+}
