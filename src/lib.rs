@@ -39,6 +39,7 @@ pub mod error;
 pub mod image;
 pub mod io;
 pub mod mapping;
+pub mod progress;
 pub mod sampling;
 pub mod tonemap;
 

@@ -8,7 +8,9 @@
 
 pub mod brdf_lut;
 pub mod irradiance;
+pub mod plan;
 pub mod prefilter;
+pub mod run;
 pub mod sh;
 
 /// Van der Corput radical inverse in base 2.

@@ -58,18 +58,97 @@ pub fn lobe_normalization(alpha: f32) -> f64 {
     sum / n as f64
 }
 
+/// GGX `D` for `v = n` as a function of `c = n.l`: `cos^2(theta_h) = (1 + c) / 2`, so no half
+/// vector is needed.
+#[inline]
+fn d_of_cos(c: f32, alpha: f32) -> f64 {
+    let a2 = (alpha * alpha) as f64;
+    let ch2 = (1.0 + c as f64) * 0.5;
+    let t = ch2 * (a2 - 1.0) + 1.0;
+    a2 / (std::f64::consts::PI * t * t)
+}
+
+/// Directions, solid angles and radiance of every texel of a (sanitized) image, for exact
+/// convolution.
+pub struct TexelSet {
+    dirs: Vec<Vec3>,
+    omega: Vec<f64>,
+    radiance: Vec<Rgb>,
+}
+
+impl TexelSet {
+    /// Texels of `img` split `k x k` (sub-texels share their texel's radiance).
+    pub fn new(img: &HdrImage, layout: Layout, k: usize) -> TexelSet {
+        let (fw, fh) = (img.width() * k, img.height() * k);
+        let mut set = TexelSet { dirs: Vec::new(), omega: Vec::new(), radiance: Vec::new() };
+        for fy in 0..fh {
+            for fx in 0..fw {
+                let omega = layout.texel_solid_angle(fw, fh, fx, fy);
+                if let (Some(d), true) = (layout.texel_dir(fw, fh, fx, fy), omega > 0.0) {
+                    set.dirs.push(d);
+                    set.omega.push(omega);
+                    set.radiance.push(img.get(fx / k, fy / k));
+                }
+            }
+        }
+        set
+    }
+
+    /// `sum L cos D omega / sum cos D omega` at normal `n`.
+    pub fn prefiltered(&self, n: Vec3, alpha: f32) -> Rgb {
+        let alpha = alpha.max(warp::MIN_ALPHA);
+        let mut num = [0.0f64; 3];
+        let mut den = 0.0f64;
+        for ((d, o), c) in self.dirs.iter().zip(&self.omega).zip(&self.radiance) {
+            let cos = n.dot(*d);
+            if cos <= 0.0 {
+                continue;
+            }
+            let wgt = cos as f64 * d_of_cos(cos, alpha) * o;
+            for ch in 0..3 {
+                num[ch] += c[ch] as f64 * wgt;
+            }
+            den += wgt;
+        }
+        if den > 0.0 {
+            num.map(|v| (v / den) as f32)
+        } else {
+            [0.0; 3]
+        }
+    }
+}
+
 /// The sanitized source and its environment sampler, shared by all mips.
 pub struct PrefilterSource {
     image: HdrImage,
     layout: Layout,
     env: EnvSampler,
+    /// The colour of a constant map, whose every mip is that colour (no filtering needed).
+    constant: Option<Rgb>,
 }
 
 impl PrefilterSource {
     pub fn new(img: &HdrImage, layout: Layout) -> PrefilterSource {
         let image = img.sanitized().0;
         let env = EnvSampler::build(&image, layout, Strategy::Env, Backend::Cdf);
-        PrefilterSource { image, layout, env }
+        let first = image.pixels()[0];
+        let constant = image.pixels().iter().all(|p| *p == first).then_some(first);
+        PrefilterSource { image, layout, env, constant }
+    }
+
+    /// The source halved (power-preserving) while its texels stay below 1/8 of the lobe's
+    /// angular width and it keeps at least [`REDUCED_SOURCE_MIN_TEXELS`] texels.
+    pub fn reduced_for(&self, alpha: f32) -> HdrImage {
+        let lobe_angle = 2.0 * (alpha.max(warp::MIN_ALPHA) as f64).atan();
+        let mut img = self.image.clone();
+        loop {
+            let (w, h) = (img.width(), img.height());
+            let halved_texel_angle = 2.0 * (4.0 * std::f64::consts::PI / (w * h) as f64).sqrt();
+            if w * h / 4 < REDUCED_SOURCE_MIN_TEXELS || halved_texel_angle > lobe_angle / 8.0 || w % 2 != 0 || h % 2 != 0 {
+                return img;
+            }
+            img = resample::halve(&img, self.layout);
+        }
     }
 
     #[inline]
@@ -129,7 +208,6 @@ impl PrefilterSource {
 /// texel instead of read at its centre.
 pub fn reference(img: &HdrImage, layout: Layout, n: Vec3, alpha: f32) -> Rgb {
     let (w, h) = (img.width(), img.height());
-    let (t, b) = frame(n);
     let alpha = alpha.max(warp::MIN_ALPHA);
     let texel_angle = (4.0 * std::f64::consts::PI / (w * h) as f64).sqrt();
     let lobe_angle = 2.0 * (alpha as f64).atan();
@@ -147,9 +225,7 @@ pub fn reference(img: &HdrImage, layout: Layout, n: Vec3, alpha: f32) -> Rgb {
                 if cos <= 0.0 || omega <= 0.0 {
                     continue;
                 }
-                let hv = (n + l).normalize();
-                let d = ggx::d(Vec3::new(hv.dot(t), hv.dot(b), hv.dot(n)), alpha) as f64;
-                let wgt = cos as f64 * d * omega;
+                let wgt = cos as f64 * d_of_cos(cos, alpha) * omega;
                 let c = img.get(fx / k, fy / k);
                 for ch in 0..3 {
                     num[ch] += c[ch] as f64 * wgt;
@@ -165,6 +241,13 @@ pub fn reference(img: &HdrImage, layout: Layout, n: Vec3, alpha: f32) -> Rgb {
         [0.0; 3]
     }
 }
+
+/// Mips with faces at most this big and roughness at least [`EXACT_MIN_ROUGHNESS`] are baked
+/// by exact convolution over a reduced source instead of sampling.
+pub const EXACT_MAX_FACE: usize = 32;
+pub const EXACT_MIN_ROUGHNESS: f32 = 0.3;
+/// The reduced source for exact convolution keeps at least this many texels (128 x 64).
+pub const REDUCED_SOURCE_MIN_TEXELS: usize = 128 * 64;
 
 /// One baked mip.
 #[derive(Clone, Debug)]
@@ -193,8 +276,20 @@ pub fn bake_mip(src: &PrefilterSource, size: usize, level: usize, mips: usize, s
     let face = (size >> level).max(1);
     let roughness = mip_roughness(level, mips);
     let (w, h) = Layout::CubeStrip.dims_for_size(face);
-    let strip = if level == 0 {
+    let strip = if let Some(c) = src.constant {
+        // Every filter of a constant map is that constant: nothing to compute.
+        HdrImage::filled(w, h, c)
+    } else if level == 0 {
         resample::resample(&src.image, src.layout, Layout::CubeStrip, w, h, None).expect("valid layouts")
+    } else if face <= EXACT_MAX_FACE && roughness >= EXACT_MIN_ROUGHNESS {
+        // Small, rough mips: the exact sum over a source reduced to suit the lobe is cheaper
+        // than sampling and has no noise.
+        let alpha = roughness * roughness;
+        let set = TexelSet::new(&src.reduced_for(alpha), src.layout, 1);
+        HdrImage::from_fn(w, h, |x, y| {
+            let n = Layout::CubeStrip.texel_dir(w, h, x, y).expect("strips have no empty cells");
+            set.prefiltered(n, alpha)
+        })
     } else {
         let alpha = roughness * roughness;
         let norm = lobe_normalization(alpha);
@@ -231,17 +326,28 @@ pub fn error_directions(src: &PrefilterSource) -> Vec<Vec3> {
 
 /// Compare the estimator with the reference at [`error_directions`]. Mip 0 is compared as
 /// the resampled source against the source itself at those directions.
+/// The error is that of the method the mip was baked with (sampling, or exact convolution over
+/// the reduced source), evaluated at the directions themselves rather than read back from
+/// texels, so it measures filtering, not the mip's resolution.
 pub fn mip_error(src: &PrefilterSource, mip: &Mip, samples: u32) -> MipError {
     let t0 = Instant::now();
     let dirs = error_directions(src);
     let alpha = mip.roughness * mip.roughness;
     let norm = lobe_normalization(alpha);
+    let exact = mip.level > 0 && mip.size <= EXACT_MAX_FACE && mip.roughness >= EXACT_MIN_ROUGHNESS;
+    let reduced = exact.then(|| TexelSet::new(&src.reduced_for(alpha), src.layout, 1));
     let errs: Vec<f64> = dirs
         .iter()
         .enumerate()
         .map(|(i, &d)| {
             let (got, want) = if mip.level == 0 {
-                (resample::sample_bilinear(&mip.strip, Layout::CubeStrip, d), resample::sample_bilinear(&src.image, src.layout, d))
+                // The mirror: the cube texel holding d against the source averaged over that
+                // texel's solid angle with 32 x 32 sub-samples.
+                let (w, h) = (mip.strip.width(), mip.strip.height());
+                let (x, y) = Layout::CubeStrip.texel_of_dir(w, h, d);
+                (mip.strip.get(x, y), resample::average_over_texel(&src.image, src.layout, Layout::CubeStrip, w, h, x, y, Some(32)))
+            } else if let Some(set) = &reduced {
+                (set.prefiltered(d, alpha), src.reference(d, alpha))
             } else {
                 (src.estimate(d, alpha, samples, rotation(i), norm), src.reference(d, alpha))
             };

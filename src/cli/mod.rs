@@ -2,6 +2,7 @@
 //! own file and is a thin layer over the library. Failures print `error: <file>: <reason>` on
 //! stderr and exit with status 1.
 
+mod bake;
 mod bench;
 mod convert;
 mod info;
@@ -32,6 +33,8 @@ pub enum Command {
     Sample(sample::SampleArgs),
     /// Write the pdf (per steradian) of a strategy on an equirect grid as EXR
     Pdf(sample::PdfArgs),
+    /// Bake split-sum IBL products (prefiltered specular cube, BRDF LUT, SH9, irradiance)
+    Bake(bake::BakeArgs),
     /// Benchmarks that report figures against a baseline measured in the same run
     Bench(bench::BenchArgs),
 }
@@ -121,6 +124,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Some(Command::Convert(a)) => convert::run(&a),
         Some(Command::Sample(a)) => sample::run_sample(&a),
         Some(Command::Pdf(a)) => sample::run_pdf(&a),
+        Some(Command::Bake(a)) => bake::run(&a),
         Some(Command::Bench(a)) => bench::run(&a),
     };
     match result {

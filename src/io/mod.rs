@@ -5,8 +5,10 @@
 //! format and the file's magic number must agree with it. Every header size is checked against
 //! [`Limits`] before pixels are allocated.
 
+pub mod dds;
 pub mod exr;
 pub mod hdr;
+pub mod ktx2;
 pub mod ldr;
 
 use crate::error::{Error, ErrorKind, WithPath};

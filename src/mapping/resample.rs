@@ -19,7 +19,7 @@ use crate::image::{HdrImage, Rgb};
 use glam::{Vec2, Vec3};
 
 /// Largest supersampling factor per axis chosen automatically.
-pub const MAX_AUTO_SUPERSAMPLE: u32 = 32;
+pub const MAX_AUTO_SUPERSAMPLE: u32 = 16;
 
 /// Texels of a `w x h` image in `layout` that carry data (cube atlases leave cells unused).
 fn used_texels(layout: Layout, w: usize, h: usize) -> usize {
@@ -185,40 +185,55 @@ pub fn resample(
     } else {
         src
     };
+    Ok(HdrImage::from_fn(dst_w, dst_h, |x, y| average_over_texel(src, src_layout, dst_layout, dst_w, dst_h, x, y, supersample)))
+}
+
+/// The value [`resample`] gives output texel `(x, y)`: the source averaged over the texel's
+/// solid angle (see the module docs for the filter and the sub-sample count `supersample`
+/// picks or fixes). `src` must already be reduced if [`resample`] would halve it.
+#[allow(clippy::too_many_arguments)]
+pub fn average_over_texel(
+    src: &HdrImage,
+    src_layout: Layout,
+    dst_layout: Layout,
+    dst_w: usize,
+    dst_h: usize,
+    x: usize,
+    y: usize,
+    supersample: Option<u32>,
+) -> Rgb {
     let src_texel_area = 1.0 / (src.width() * src.height()) as f32;
     let dst_texel_area = 1.0 / (dst_w * dst_h) as f32;
-    Ok(HdrImage::from_fn(dst_w, dst_h, |x, y| {
-        let centre = Vec2::new((x as f32 + 0.5) / dst_w as f32, (y as f32 + 0.5) / dst_h as f32);
-        let Some(centre_dir) = dst_layout.uv_to_dir(centre) else { return [0.0; 3] };
-        // Local ratio of output to source texel solid angle.
-        let omega_src = src_layout.jacobian(src_layout.dir_to_uv(centre_dir)) * src_texel_area;
-        let omega_dst = dst_layout.jacobian(centre) * dst_texel_area;
-        let ratio = if omega_src > 0.0 { omega_dst / omega_src } else { f32::INFINITY };
-        let downsampling = ratio >= 1.0;
-        let k = match supersample {
-            Some(k) => k.max(1),
-            None if downsampling => ((4.0 * ratio.sqrt()).ceil().min(MAX_AUTO_SUPERSAMPLE as f32) as u32).max(2),
-            None => 2,
-        };
-        let inv_k = 1.0 / k as f32;
-        let mut acc = WeightedMean::default();
-        for sy in 0..k {
-            for sx in 0..k {
-                let uv = Vec2::new(
-                    (x as f32 + (sx as f32 + 0.5) * inv_k) / dst_w as f32,
-                    (y as f32 + (sy as f32 + 0.5) * inv_k) / dst_h as f32,
-                );
-                let Some(dir) = dst_layout.uv_to_dir(uv) else { continue };
-                let c = if downsampling {
-                    sample_nearest(src, src_layout, dir)
-                } else {
-                    sample_bilinear(src, src_layout, dir)
-                };
-                acc.add(c, dst_layout.jacobian(uv) as f64);
-            }
+    let centre = Vec2::new((x as f32 + 0.5) / dst_w as f32, (y as f32 + 0.5) / dst_h as f32);
+    let Some(centre_dir) = dst_layout.uv_to_dir(centre) else { return [0.0; 3] };
+    // Local ratio of output to source texel solid angle.
+    let omega_src = src_layout.jacobian(src_layout.dir_to_uv(centre_dir)) * src_texel_area;
+    let omega_dst = dst_layout.jacobian(centre) * dst_texel_area;
+    let ratio = if omega_src > 0.0 { omega_dst / omega_src } else { f32::INFINITY };
+    let downsampling = ratio >= 1.0;
+    let k = match supersample {
+        Some(k) => k.max(1),
+        None if downsampling => ((4.0 * ratio.sqrt()).ceil().min(MAX_AUTO_SUPERSAMPLE as f32) as u32).max(2),
+        None => 2,
+    };
+    let inv_k = 1.0 / k as f32;
+    let mut acc = WeightedMean::default();
+    for sy in 0..k {
+        for sx in 0..k {
+            let uv = Vec2::new(
+                (x as f32 + (sx as f32 + 0.5) * inv_k) / dst_w as f32,
+                (y as f32 + (sy as f32 + 0.5) * inv_k) / dst_h as f32,
+            );
+            let Some(dir) = dst_layout.uv_to_dir(uv) else { continue };
+            let c = if downsampling {
+                sample_nearest(src, src_layout, dir)
+            } else {
+                sample_bilinear(src, src_layout, dir)
+            };
+            acc.add(c, dst_layout.jacobian(uv) as f64);
         }
-        acc.mean()
-    }))
+    }
+    acc.mean()
 }
 
 /// Split a cube atlas into its six faces, in KTX2 order, each upright.

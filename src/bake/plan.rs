@@ -1,0 +1,156 @@
+//! What a scene needs baked, and why the rest is left out.
+//!
+//! Input is the scene JSON of the tracer (`spheres[].material`, `ground.material`,
+//! `env.hide`) or a plain list of materials (`[{"type": "conductor", "roughness": 0.3}, ...]`).
+//! Materials: `diffuse` (needs irradiance and SH), `conductor` with `alpha` or `roughness`
+//! (`alpha = roughness^2`; `alpha = 0` is a mirror). Rules: irradiance and SH only if a diffuse
+//! material exists; specular mips and the BRDF LUT only if a glossy conductor exists, and then
+//! only the mips its roughness falls between (a roughness `r` sits at mip position
+//! `r (M - 1)`, so its two neighbours); mip 0 only if a mirror or a visible sky needs it (or a
+//! roughness next to it). Without a scene everything is baked.
+
+use serde::Serialize;
+use serde_json::Value;
+
+/// One product of the bake and whether it is made.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PlanEntry {
+    pub product: String,
+    pub needed: bool,
+    pub reason: String,
+}
+
+/// The plan for one bake.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Plan {
+    pub entries: Vec<PlanEntry>,
+    /// Mip levels of the specular chain that are baked.
+    pub mips_needed: Vec<usize>,
+    pub mip_count: usize,
+    pub lut: bool,
+    pub sh: bool,
+    pub irradiance: bool,
+}
+
+/// A material as far as baking cares.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Material {
+    Diffuse,
+    /// GGX conductor with width `alpha` (0: mirror).
+    Conductor { alpha: f32 },
+}
+
+/// What a scene uses.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SceneNeeds {
+    pub materials: Vec<Material>,
+    pub sky_visible: bool,
+}
+
+fn parse_material(v: &Value) -> Result<Material, String> {
+    let kind = v.get("type").and_then(Value::as_str).ok_or("material without a \"type\"")?;
+    match kind {
+        "diffuse" => Ok(Material::Diffuse),
+        "conductor" => {
+            let alpha = match (v.get("alpha").and_then(Value::as_f64), v.get("roughness").and_then(Value::as_f64)) {
+                (Some(a), _) => a,
+                (None, Some(r)) => r * r,
+                (None, None) => return Err("conductor needs \"alpha\" or \"roughness\"".into()),
+            };
+            if !(0.0..=1.0).contains(&alpha) {
+                return Err(format!("conductor alpha {alpha} outside [0, 1]"));
+            }
+            Ok(Material::Conductor { alpha: alpha as f32 })
+        }
+        other => Err(format!("unknown material type {other:?} (expected diffuse or conductor)")),
+    }
+}
+
+impl SceneNeeds {
+    /// Parse a scene JSON object or a materials list.
+    pub fn from_json(v: &Value) -> Result<SceneNeeds, String> {
+        if let Some(list) = v.as_array() {
+            let materials = list.iter().map(parse_material).collect::<Result<_, _>>()?;
+            return Ok(SceneNeeds { materials, sky_visible: false });
+        }
+        let mut materials = Vec::new();
+        for s in v.get("spheres").and_then(Value::as_array).map(|a| a.as_slice()).unwrap_or(&[]) {
+            materials.push(parse_material(s.get("material").ok_or("sphere without a material")?)?);
+        }
+        if let Some(g) = v.get("ground") {
+            materials.push(parse_material(g.get("material").ok_or("ground without a material")?)?);
+        }
+        let sky_visible = !v.get("env").and_then(|e| e.get("hide")).and_then(Value::as_bool).unwrap_or(false);
+        Ok(SceneNeeds { materials, sky_visible })
+    }
+}
+
+/// Plan a bake of a `mip_count`-level chain for `scene` (None: bake everything).
+pub fn plan(scene: Option<&SceneNeeds>, mip_count: usize) -> Plan {
+    let mut entries = Vec::new();
+    let Some(scene) = scene else {
+        for m in 0..mip_count {
+            entries.push(PlanEntry { product: format!("specular mip {m}"), needed: true, reason: "no scene given: everything is baked".into() });
+        }
+        for p in ["brdf LUT", "SH9 irradiance", "irradiance cube"] {
+            entries.push(PlanEntry { product: p.into(), needed: true, reason: "no scene given: everything is baked".into() });
+        }
+        return Plan { entries, mips_needed: (0..mip_count).collect(), mip_count, lut: true, sh: true, irradiance: true };
+    };
+    let diffuse = scene.materials.contains(&Material::Diffuse);
+    let glossy: Vec<f32> = scene
+        .materials
+        .iter()
+        .filter_map(|m| match *m {
+            Material::Conductor { alpha } if alpha > 0.0 => Some(alpha.sqrt()),
+            _ => None,
+        })
+        .collect();
+    let mirror = scene.materials.iter().any(|m| matches!(m, Material::Conductor { alpha } if *alpha == 0.0));
+    let mut why: Vec<Vec<String>> = vec![Vec::new(); mip_count];
+    for &r in &glossy {
+        let pos = r * (mip_count.saturating_sub(1)) as f32;
+        let (lo, hi) = (pos.floor() as usize, (pos.ceil() as usize).min(mip_count - 1));
+        for m in [lo, hi] {
+            let reason = format!("roughness {r:.3} interpolates between mips {lo} and {hi}");
+            if !why[m].contains(&reason) {
+                why[m].push(reason);
+            }
+        }
+    }
+    if mirror && mip_count > 0 {
+        why[0].push("a mirror (alpha 0) reflects the sharp environment".into());
+    }
+    if scene.sky_visible && mip_count > 0 {
+        why[0].push("the sky is visible to the camera".into());
+    }
+    let mut mips_needed = Vec::new();
+    for (m, reasons) in why.iter().enumerate() {
+        let needed = !reasons.is_empty();
+        if needed {
+            mips_needed.push(m);
+        }
+        let reason = if needed {
+            reasons.join("; ")
+        } else if glossy.is_empty() && m > 0 {
+            "no glossy material".to_string()
+        } else {
+            "no material's roughness is near this level".to_string()
+        };
+        entries.push(PlanEntry { product: format!("specular mip {m}"), needed, reason });
+    }
+    let lut = !glossy.is_empty();
+    entries.push(PlanEntry {
+        product: "brdf LUT".into(),
+        needed: lut,
+        reason: if lut { "glossy conductors use the split sum".into() } else { "no glossy material".into() },
+    });
+    for p in ["SH9 irradiance", "irradiance cube"] {
+        entries.push(PlanEntry {
+            product: p.into(),
+            needed: diffuse,
+            reason: if diffuse { "a diffuse material is lit by irradiance".into() } else { "no diffuse material".into() },
+        });
+    }
+    Plan { entries, mips_needed, mip_count, lut, sh: diffuse, irradiance: diffuse }
+}

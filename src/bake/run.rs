@@ -1,0 +1,306 @@
+//! A whole bake: plan, products, their times and errors, and export.
+//!
+//! Output files (in the output folder): `specular.ktx2` (cube, full mip chain; levels the plan
+//! skips are zero and listed in the `envscope:skipped-levels` key), `irradiance.ktx2`,
+//! `brdf_lut.ktx2` (RG: scale, bias), `sh9.json`, `gltf_ibl.json` (an
+//! `EXT_lights_image_based` fragment), `plan.json`; with `exr`: `specular_mip<m>.exr`
+//! (horizontal crosses), `irradiance.exr`, `brdf_lut.exr` (RGB: scale, bias, albedo); with
+//! `dds`: `specular.dds`, `irradiance.dds` (RGBA16F). Skipped products write no file.
+
+use super::brdf_lut::BrdfLut;
+use super::irradiance::IrradianceCube;
+use super::plan::{plan, Plan, SceneNeeds};
+use super::prefilter::{bake_mip, mip_error, Mip, MipError, PrefilterSource};
+use super::sh::{ShIrradiance, Windowing};
+use crate::brdf::ggx::Masking;
+use crate::error::{Error, ErrorKind, WithPath};
+use crate::image::HdrImage;
+use crate::io::ktx2::{KtxFormat, KtxLevel};
+use crate::mapping::{resample, Layout};
+use crate::progress::Progress;
+use serde::Serialize;
+use serde_json::json;
+use std::path::Path;
+use std::time::Instant;
+
+/// Bake settings (the CLI's defaults).
+#[derive(Clone, Debug)]
+pub struct BakeOptions {
+    /// Specular cube face edge.
+    pub size: usize,
+    /// Mip count (default: a full chain to 1x1).
+    pub mips: Option<usize>,
+    /// Samples per strategy per texel for the sampled specular mips.
+    pub samples: u32,
+    pub lut_size: usize,
+    pub lut_samples: u32,
+    pub masking: Masking,
+    pub irradiance_size: usize,
+    pub sh_window: Windowing,
+    /// Write 32-bit float KTX2 instead of 16-bit.
+    pub float32: bool,
+    pub exr: bool,
+    pub dds: bool,
+}
+
+impl Default for BakeOptions {
+    fn default() -> Self {
+        BakeOptions {
+            size: 256,
+            mips: None,
+            samples: 64,
+            lut_size: 128,
+            lut_samples: 1024,
+            masking: Masking::Separable,
+            irradiance_size: 32,
+            sh_window: Windowing::Auto,
+            float32: false,
+            exr: false,
+            dds: false,
+        }
+    }
+}
+
+impl BakeOptions {
+    pub fn mip_count(&self) -> usize {
+        self.mips.unwrap_or_else(|| (usize::BITS - self.size.max(1).leading_zeros()) as usize).max(1)
+    }
+}
+
+/// Time and error of one product.
+#[derive(Clone, Debug, Serialize)]
+pub struct ProductReport {
+    pub product: String,
+    pub seconds: f64,
+    pub error: Option<serde_json::Value>,
+}
+
+/// Everything a bake made.
+pub struct Baked {
+    pub plan: Plan,
+    pub mips: Vec<Option<Mip>>,
+    pub mip_errors: Vec<MipError>,
+    pub lut: Option<BrdfLut>,
+    pub sh: Option<ShIrradiance>,
+    pub irradiance: Option<IrradianceCube>,
+    pub reports: Vec<ProductReport>,
+    pub seconds: f64,
+}
+
+/// Bake `img` (read in `layout`) for `scene` (None: everything).
+pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &BakeOptions, progress: &dyn Progress) -> Result<Baked, ErrorKind> {
+    let t0 = Instant::now();
+    let mip_count = opts.mip_count();
+    let plan = plan(scene, mip_count);
+    let mut reports = Vec::new();
+    progress.update(0.0, "preparing source");
+    let src = PrefilterSource::new(img, layout);
+    let mut mips: Vec<Option<Mip>> = vec![None; mip_count];
+    let mut mip_errors = Vec::new();
+    let steps = (plan.mips_needed.len() + 3) as f64;
+    for (i, &m) in plan.mips_needed.iter().enumerate() {
+        if progress.cancelled() {
+            return Err(ErrorKind::Invalid("bake cancelled".into()));
+        }
+        progress.update(i as f64 / steps, &format!("specular mip {m}"));
+        let mip = bake_mip(&src, opts.size, m, mip_count, opts.samples);
+        let err = mip_error(&src, &mip, opts.samples);
+        reports.push(ProductReport {
+            product: format!("specular mip {m}"),
+            seconds: mip.seconds,
+            error: Some(serde_json::to_value(&err).expect("json")),
+        });
+        mip_errors.push(err);
+        mips[m] = Some(mip);
+    }
+    let base = plan.mips_needed.len() as f64;
+    let lut = plan.lut.then(|| {
+        progress.update(base / steps, "BRDF LUT");
+        let lut = BrdfLut::bake(opts.lut_size, opts.masking, opts.lut_samples);
+        // Error: a sparse grid of texels against 16x the samples.
+        let mut worst = 0.0f64;
+        let step = (opts.lut_size / 8).max(1);
+        for j in (0..opts.lut_size).step_by(step) {
+            for i in (0..opts.lut_size).step_by(step) {
+                let (s, b) = super::brdf_lut::integrate((i as f32 + 0.5) / opts.lut_size as f32, (j as f32 + 0.5) / opts.lut_size as f32, opts.masking, opts.lut_samples * 16);
+                let t = lut.texel(i, j);
+                worst = worst.max(((t[0] - s).abs()).max((t[1] - b).abs()) as f64);
+            }
+        }
+        reports.push(ProductReport { product: "brdf LUT".into(), seconds: lut.seconds, error: Some(json!({"max_abs_error_vs_16x_samples": worst})) });
+        lut
+    });
+    let (sh, irradiance) = if plan.sh {
+        progress.update((base + 1.0) / steps, "SH9 and irradiance");
+        let sh = ShIrradiance::project(img, layout, opts.sh_window);
+        let cube = IrradianceCube::bake(img, layout, opts.irradiance_size);
+        // Errors against exact convolution at the fixed directions.
+        let exact = super::irradiance::ConvolutionSource::new(img, layout);
+        let dirs = super::sh::fibonacci_sphere(64);
+        let rel = |a: f32, b: f32| ((a - b) as f64).abs() / (b as f64).abs().max(1e-12);
+        let (mut sh_mean, mut sh_max, mut cube_mean, mut cube_max) = (0.0, 0.0f64, 0.0, 0.0f64);
+        for &d in &dirs {
+            let want = crate::luminance(exact.irradiance(d));
+            let e1 = rel(crate::luminance(sh.irradiance(d)), want);
+            let e2 = rel(crate::luminance(cube.lookup(d)), want);
+            sh_mean += e1 / dirs.len() as f64;
+            cube_mean += e2 / dirs.len() as f64;
+            sh_max = sh_max.max(e1);
+            cube_max = cube_max.max(e2);
+        }
+        reports.push(ProductReport {
+            product: "SH9 irradiance".into(),
+            seconds: sh.seconds,
+            error: Some(json!({"mean_relative_luminance_error": sh_mean, "max_relative_luminance_error": sh_max, "window_t": sh.window_t})),
+        });
+        reports.push(ProductReport {
+            product: "irradiance cube".into(),
+            seconds: cube.seconds,
+            error: Some(json!({"mean_relative_luminance_error": cube_mean, "max_relative_luminance_error": cube_max, "note": "nearest texel of the cube vs exact convolution at the direction"})),
+        });
+        (Some(sh), Some(cube))
+    } else {
+        (None, None)
+    };
+    progress.update(1.0, "done");
+    Ok(Baked { plan, mips, mip_errors, lut, sh, irradiance, reports, seconds: t0.elapsed().as_secs_f64() })
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".partial");
+    std::fs::write(&tmp, bytes).with_path(path)?;
+    std::fs::rename(&tmp, path).with_path(path)
+}
+
+/// Write a bake's files into `dir` (created if needed). Returns the paths written.
+pub fn export(baked: &Baked, dir: &Path, opts: &BakeOptions) -> Result<Vec<std::path::PathBuf>, Error> {
+    std::fs::create_dir_all(dir).with_path(dir)?;
+    let mut written = Vec::new();
+    let format = if opts.float32 { KtxFormat::Rgba32F } else { KtxFormat::Rgba16F };
+    // Specular chain: skipped levels are zero and listed.
+    if baked.mips.iter().any(Option::is_some) {
+        let size = opts.size;
+        let faces: Vec<[HdrImage; 6]> = baked
+            .mips
+            .iter()
+            .enumerate()
+            .map(|(m, mip)| {
+                let s = (size >> m).max(1);
+                match mip {
+                    Some(mip) => resample::split_faces(&mip.strip, Layout::CubeStrip).expect("strip"),
+                    None => std::array::from_fn(|_| HdrImage::new(s, s)),
+                }
+            })
+            .collect();
+        let skipped: Vec<String> = baked.mips.iter().enumerate().filter(|(_, m)| m.is_none()).map(|(i, _)| i.to_string()).collect();
+        let roughness: Vec<String> = (0..baked.mips.len()).map(|m| format!("{:.4}", super::prefilter::mip_roughness(m, baked.mips.len()))).collect();
+        let meta = vec![
+            ("envscope:product".to_string(), "specular (GGX prefiltered radiance, n = v = r)".to_string()),
+            ("envscope:roughness-per-level".to_string(), roughness.join(",")),
+            ("envscope:skipped-levels".to_string(), skipped.join(",")),
+        ];
+        let levels: Vec<KtxLevel> = faces.iter().map(|f| KtxLevel { faces: f.iter().collect() }).collect();
+        let path = dir.join("specular.ktx2");
+        write(&path, &crate::io::ktx2::encode(&levels, format, &meta).with_path(&path)?)?;
+        written.push(path);
+        if opts.exr {
+            for (m, f) in faces.iter().enumerate() {
+                if baked.mips[m].is_none() {
+                    continue;
+                }
+                let cross = resample::join_faces(f, Layout::CubeCross).with_path(dir)?;
+                let path = dir.join(format!("specular_mip{m}.exr"));
+                crate::io::save(&path, &cross, &crate::io::SaveOptions { exr_precision: crate::io::exr::ExrPrecision::Float, ..Default::default() })?;
+                written.push(path);
+            }
+        }
+        if opts.dds {
+            let path = dir.join("specular.dds");
+            let levels: Vec<Vec<&HdrImage>> = faces.iter().map(|f| f.iter().collect()).collect();
+            write(&path, &crate::io::dds::encode_cube_rgba16f(&levels).with_path(&path)?)?;
+            written.push(path);
+        }
+    }
+    if let Some(cube) = &baked.irradiance {
+        let faces = resample::split_faces(&cube.strip, Layout::CubeStrip).expect("strip");
+        let path = dir.join("irradiance.ktx2");
+        let meta = vec![("envscope:product".to_string(), "irradiance (exact cosine convolution)".to_string())];
+        write(&path, &crate::io::ktx2::encode(&[KtxLevel { faces: faces.iter().collect() }], format, &meta).with_path(&path)?)?;
+        written.push(path);
+        if opts.exr {
+            let path = dir.join("irradiance.exr");
+            crate::io::save(&path, &resample::join_faces(&faces, Layout::CubeCross).with_path(dir)?, &Default::default())?;
+            written.push(path);
+        }
+        if opts.dds {
+            let path = dir.join("irradiance.dds");
+            write(&path, &crate::io::dds::encode_cube_rgba16f(&[faces.iter().collect()]).with_path(&path)?)?;
+            written.push(path);
+        }
+    }
+    if let Some(lut) = &baked.lut {
+        let path = dir.join("brdf_lut.ktx2");
+        let lut_format = if opts.float32 { KtxFormat::Rg32F } else { KtxFormat::Rg16F };
+        write(&path, &crate::io::ktx2::encode(&[KtxLevel { faces: vec![&lut.image] }], lut_format, &lut.metadata()).with_path(&path)?)?;
+        written.push(path);
+        if opts.exr {
+            let path = dir.join("brdf_lut.exr");
+            crate::io::save(&path, &lut.image, &crate::io::SaveOptions { exr_precision: crate::io::exr::ExrPrecision::Float, exr_attributes: lut.metadata(), ..Default::default() })?;
+            written.push(path);
+        }
+    }
+    if let Some(sh) = &baked.sh {
+        let path = dir.join("sh9.json");
+        let v = json!({
+            "basis": "real SH, order [L00, L1-1, L10, L11, L2-2, L2-1, L20, L21, L22], standard polynomials in world (x, y, z), +Y up",
+            "radiance_coefficients": sh.radiance,
+            "irradiance_coefficients": sh.irradiance_coefficients(),
+            "irradiance": "E(n) = sum irradiance_coefficients[i] * Y_i(n)",
+            "window": "heat kernel exp(-t l (l + 1)) per band l",
+            "window_t": sh.window_t,
+        });
+        write(&path, serde_json::to_string_pretty(&v).expect("json").as_bytes())?;
+        written.push(path);
+        // glTF EXT_lights_image_based fragment: irradiance coefficients plus the specular images
+        // as one glTF image per face and level (the per-face files come with --format exr).
+        let levels = baked.mips.len();
+        let names = ["px", "nx", "py", "ny", "pz", "nz"];
+        let images: Vec<serde_json::Value> = (0..levels).flat_map(|m| names.iter().map(move |f| json!({"uri": format!("specular_m{m}_{f}.hdr"), "mimeType": "image/vnd.radiance"}))).collect();
+        let specular: Vec<Vec<usize>> = (0..levels).map(|m| (0..6).map(|f| m * 6 + f).collect()).collect();
+        let frag = json!({
+            "extensionsUsed": ["EXT_lights_image_based"],
+            "extensions": {"EXT_lights_image_based": {"lights": [{
+                "name": "envscope",
+                "rotation": [0.0, 0.0, 0.0, 1.0],
+                "intensity": 1.0,
+                "irradianceCoefficients": sh.irradiance_coefficients(),
+                "specularImageSize": opts.size,
+                "specularImages": specular,
+            }]}},
+            "images": images,
+        });
+        let path = dir.join("gltf_ibl.json");
+        write(&path, serde_json::to_string_pretty(&frag).expect("json").as_bytes())?;
+        written.push(path);
+        // The per-face specular images the fragment names.
+        if baked.mips.iter().any(Option::is_some) {
+            for (m, mip) in baked.mips.iter().enumerate() {
+                let Some(mip) = mip else { continue };
+                let faces = resample::split_faces(&mip.strip, Layout::CubeStrip).expect("strip");
+                for (f, img) in faces.iter().enumerate() {
+                    let path = dir.join(format!("specular_m{m}_{}.hdr", names[f]));
+                    crate::io::save(&path, img, &Default::default())?;
+                    written.push(path);
+                }
+            }
+        }
+    }
+    let plan_path = dir.join("plan.json");
+    let v = json!({"plan": baked.plan, "products": baked.reports, "total_seconds": baked.seconds, "options": {
+        "size": opts.size, "mips": opts.mip_count(), "samples": opts.samples, "lut_size": opts.lut_size,
+        "lut_samples": opts.lut_samples, "masking": opts.masking, "irradiance_size": opts.irradiance_size}});
+    write(&plan_path, serde_json::to_string_pretty(&v).expect("json").as_bytes())?;
+    written.push(plan_path);
+    Ok(written)
+}

@@ -1,0 +1,192 @@
+//! KTX2 writing (uncompressed float formats), built on the `ktx2` crate's header, level-index
+//! and data-format-descriptor types (the crate itself only reads).
+//!
+//! Formats: RGBA16F / RGBA32F (cube maps with mips, 2D images) and RG16F / RG32F (the BRDF
+//! LUT). Level data is stored smallest level first, as the spec recommends, each level aligned
+//! to the texel size; cube faces are in KTX2 order `+X, -X, +Y, -Y, +Z, -Z` with
+//! `KTXorientation = rd` (rows top to bottom).
+
+use crate::error::ErrorKind;
+use crate::image::HdrImage;
+use ktx2::{ChannelTypeQualifiers, DataFormatFlags, DfdBlockHeaderBasic, DfdHeader, Format, Header, Index, LevelIndex, SampleInformation};
+use std::num::NonZeroU8;
+
+/// Texel format of a written KTX2 file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KtxFormat {
+    Rgba16F,
+    Rgba32F,
+    Rg16F,
+    Rg32F,
+}
+
+impl KtxFormat {
+    fn vk_format(self) -> u32 {
+        match self {
+            KtxFormat::Rgba16F => 97,
+            KtxFormat::Rgba32F => 109,
+            KtxFormat::Rg16F => 83,
+            KtxFormat::Rg32F => 103,
+        }
+    }
+    fn channels(self) -> usize {
+        match self {
+            KtxFormat::Rgba16F | KtxFormat::Rgba32F => 4,
+            KtxFormat::Rg16F | KtxFormat::Rg32F => 2,
+        }
+    }
+    fn channel_bytes(self) -> usize {
+        match self {
+            KtxFormat::Rgba16F | KtxFormat::Rg16F => 2,
+            KtxFormat::Rgba32F | KtxFormat::Rg32F => 4,
+        }
+    }
+    fn texel_bytes(self) -> usize {
+        self.channels() * self.channel_bytes()
+    }
+}
+
+/// One mip level: one image per face (1 or 6), all the same size.
+pub struct KtxLevel<'a> {
+    pub faces: Vec<&'a HdrImage>,
+}
+
+fn encode_texels(img: &HdrImage, format: KtxFormat, out: &mut Vec<u8>) {
+    for p in img.pixels() {
+        let vals = [p[0], p[1], p[2], 1.0];
+        for &v in &vals[..format.channels()] {
+            match format.channel_bytes() {
+                2 => out.extend_from_slice(&half::f16::from_f32(v).to_le_bytes()),
+                _ => out.extend_from_slice(&v.to_le_bytes()),
+            }
+        }
+    }
+}
+
+fn dfd(format: KtxFormat) -> Vec<u8> {
+    let bits = (format.channel_bytes() * 8) as u16;
+    let mut block = Vec::new();
+    let header = DfdBlockHeaderBasic {
+        color_model: ktx2::ColorModel::new(1),        // RGBSDA
+        color_primaries: ktx2::ColorPrimaries::new(1), // BT.709
+        transfer_function: ktx2::TransferFunction::new(1), // linear
+        flags: DataFormatFlags::STRAIGHT_ALPHA,
+        texel_block_dimensions: [NonZeroU8::new(1).unwrap(); 4],
+        bytes_planes: [format.texel_bytes() as u8, 0, 0, 0, 0, 0, 0, 0],
+    };
+    block.extend_from_slice(&header.as_bytes());
+    let channel_ids = [0u8, 1, 2, 15];
+    for (k, &id) in channel_ids[..format.channels()].iter().enumerate() {
+        let s = SampleInformation {
+            bit_offset: k as u16 * bits,
+            bit_length: NonZeroU8::new(bits as u8).unwrap(),
+            channel_type: id,
+            channel_type_qualifiers: ChannelTypeQualifiers::FLOAT | ChannelTypeQualifiers::SIGNED,
+            sample_positions: [0; 4],
+            lower: (-1.0f32).to_bits(),
+            upper: 1.0f32.to_bits(),
+        };
+        block.extend_from_slice(&s.as_bytes());
+    }
+    let block_size = (DfdHeader::LENGTH + block.len()) as u16;
+    let mut out = Vec::new();
+    out.extend_from_slice(&((4 + block_size as u32).to_le_bytes()));
+    out.extend_from_slice(&DfdHeader::BASIC.as_bytes(block_size));
+    out.extend_from_slice(&block);
+    out
+}
+
+fn kvd(pairs: &[(String, String)]) -> Vec<u8> {
+    let mut all: Vec<(String, String)> = vec![("KTXorientation".into(), "rd".into())];
+    all.extend(pairs.iter().cloned());
+    all.sort_by(|a, b| a.0.cmp(&b.0));
+    let mut out = Vec::new();
+    for (k, v) in all {
+        let len = k.len() + 1 + v.len() + 1;
+        out.extend_from_slice(&(len as u32).to_le_bytes());
+        out.extend_from_slice(k.as_bytes());
+        out.push(0);
+        out.extend_from_slice(v.as_bytes());
+        out.push(0);
+        while out.len() % 4 != 0 {
+            out.push(0);
+        }
+    }
+    out
+}
+
+/// Encode levels (level 0 first) as a KTX2 file.
+pub fn encode(levels: &[KtxLevel], format: KtxFormat, metadata: &[(String, String)]) -> Result<Vec<u8>, ErrorKind> {
+    let first = levels.first().and_then(|l| l.faces.first()).ok_or_else(|| ErrorKind::Invalid("KTX2 needs at least one level".into()))?;
+    let faces = levels[0].faces.len();
+    if faces != 1 && faces != 6 {
+        return Err(ErrorKind::Invalid(format!("KTX2 needs 1 or 6 faces, got {faces}")));
+    }
+    let (w, h) = (first.width(), first.height());
+    if faces == 6 && w != h {
+        return Err(ErrorKind::Invalid("cube faces must be square".into()));
+    }
+    for (m, l) in levels.iter().enumerate() {
+        let (lw, lh) = ((w >> m).max(1), (h >> m).max(1));
+        if l.faces.len() != faces || l.faces.iter().any(|f| f.width() != lw || f.height() != lh) {
+            return Err(ErrorKind::Invalid(format!("KTX2 level {m} must hold {faces} images of {lw}x{lh}")));
+        }
+    }
+    let dfd = dfd(format);
+    let kvd = kvd(metadata);
+    let index_end = Header::LENGTH + levels.len() * LevelIndex::LENGTH;
+    let dfd_offset = index_end;
+    let kvd_offset = dfd_offset + dfd.len();
+    let data_start = kvd_offset + kvd.len();
+    let align = format.texel_bytes().max(4);
+    // Encode each level's texels.
+    let encoded: Vec<Vec<u8>> = levels
+        .iter()
+        .map(|l| {
+            let mut bytes = Vec::new();
+            for f in &l.faces {
+                encode_texels(f, format, &mut bytes);
+            }
+            bytes
+        })
+        .collect();
+    // Smallest level first in the file.
+    let mut offsets = vec![0u64; levels.len()];
+    let mut body = Vec::new();
+    for m in (0..levels.len()).rev() {
+        while (data_start + body.len()) % align != 0 {
+            body.push(0);
+        }
+        offsets[m] = (data_start + body.len()) as u64;
+        body.extend_from_slice(&encoded[m]);
+    }
+    let header = Header {
+        format: Format::new(format.vk_format()),
+        type_size: format.channel_bytes() as u32,
+        pixel_width: w as u32,
+        pixel_height: h as u32,
+        pixel_depth: 0,
+        layer_count: 0,
+        face_count: faces as u32,
+        level_count: levels.len() as u32,
+        supercompression_scheme: None,
+        index: Index {
+            dfd_byte_offset: dfd_offset as u32,
+            dfd_byte_length: dfd.len() as u32,
+            kvd_byte_offset: if kvd.is_empty() { 0 } else { kvd_offset as u32 },
+            kvd_byte_length: kvd.len() as u32,
+            sgd_byte_offset: 0,
+            sgd_byte_length: 0,
+        },
+    };
+    let mut out = Vec::with_capacity(kvd_offset + kvd.len() + body.len());
+    out.extend_from_slice(&header.as_bytes());
+    for (m, bytes) in encoded.iter().enumerate() {
+        let li = LevelIndex { byte_offset: offsets[m], byte_length: bytes.len() as u64, uncompressed_byte_length: bytes.len() as u64 };
+        out.extend_from_slice(&li.as_bytes());
+    }
+    out.extend_from_slice(&dfd);
+    out.extend_from_slice(&kvd);
+    out.extend_from_slice(&body);
+    Ok(out)
+}

@@ -1,0 +1,27 @@
+//! Progress reporting and cancellation for long work, implemented by the CLI (indicatif) and,
+//! later, the app's background jobs.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Receives progress and answers whether to stop.
+pub trait Progress: Sync {
+    /// `fraction` in `[0, 1]` of the whole job, with what is being done now.
+    fn update(&self, fraction: f64, stage: &str);
+    /// True when the job should stop as soon as it can.
+    fn cancelled(&self) -> bool {
+        false
+    }
+}
+
+/// Progress that goes nowhere, with an optional cancel flag.
+#[derive(Default)]
+pub struct Silent {
+    pub cancel: AtomicBool,
+}
+
+impl Progress for Silent {
+    fn update(&self, _fraction: f64, _stage: &str) {}
+    fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+}
