@@ -125,6 +125,9 @@ pub struct PrefilterSource {
     env: EnvSampler,
     /// The colour of a constant map, whose every mip is that colour (no filtering needed).
     constant: Option<Rgb>,
+    /// Power-preserving halvings of `image` (level 0 is `image` itself) down to
+    /// [`REDUCED_SOURCE_MIN_TEXELS`].
+    pyramid: Vec<HdrImage>,
 }
 
 impl PrefilterSource {
@@ -133,22 +136,35 @@ impl PrefilterSource {
         let env = EnvSampler::build(&image, layout, Strategy::Env, Backend::Cdf);
         let first = image.pixels()[0];
         let constant = image.pixels().iter().all(|p| *p == first).then_some(first);
-        PrefilterSource { image, layout, env, constant }
+        let mut pyramid = vec![image.clone()];
+        loop {
+            let last = pyramid.last().expect("level 0");
+            let (w, h) = (last.width(), last.height());
+            if w * h / 4 < REDUCED_SOURCE_MIN_TEXELS || w % 2 != 0 || h % 2 != 0 || layout.validate(w / 2, h / 2).is_err() {
+                break;
+            }
+            let next = resample::halve(last, layout);
+            pyramid.push(next);
+        }
+        PrefilterSource { image, layout, env, constant, pyramid }
     }
 
-    /// The source halved (power-preserving) while its texels stay below 1/8 of the lobe's
-    /// angular width and it keeps at least [`REDUCED_SOURCE_MIN_TEXELS`] texels.
-    pub fn reduced_for(&self, alpha: f32) -> HdrImage {
+    /// Index of the coarsest pyramid level whose texels are at most `fraction` of the lobe's
+    /// angular width (0, the source, if none is fine enough).
+    fn level_index(&self, alpha: f32, fraction: f64) -> usize {
         let lobe_angle = 2.0 * (alpha.max(warp::MIN_ALPHA) as f64).atan();
-        let mut img = self.image.clone();
-        loop {
-            let (w, h) = (img.width(), img.height());
-            let halved_texel_angle = 2.0 * (4.0 * std::f64::consts::PI / (w * h) as f64).sqrt();
-            if w * h / 4 < REDUCED_SOURCE_MIN_TEXELS || halved_texel_angle > lobe_angle / 8.0 || w % 2 != 0 || h % 2 != 0 {
-                return img;
-            }
-            img = resample::halve(&img, self.layout);
-        }
+        (0..self.pyramid.len())
+            .rev()
+            .find(|&i| {
+                let img = &self.pyramid[i];
+                (4.0 * std::f64::consts::PI / (img.width() * img.height()) as f64).sqrt() <= lobe_angle * fraction
+            })
+            .unwrap_or(0)
+    }
+
+    /// The source the exact convolution of rough mips uses: texels at most 1/8 of the lobe.
+    pub fn reduced_for(&self, alpha: f32) -> &HdrImage {
+        &self.pyramid[self.level_index(alpha, 1.0 / 8.0)]
     }
 
     #[inline]
@@ -196,9 +212,14 @@ impl PrefilterSource {
         acc.map(|v| (v * scale) as f32)
     }
 
-    /// Brute-force `P(n)` over every source texel (see [`reference`]).
+    /// Brute-force `P(n)` (see [`reference`]) over the source, or over a power-preserving
+    /// halving of it whose texels are at most 1/32 of the lobe's width and at least one level
+    /// finer than what the exact mips use, so that the report checks the reduction too while
+    /// staying affordable on 4K maps.
     pub fn reference(&self, n: Vec3, alpha: f32) -> Rgb {
-        reference(&self.image, self.layout, n, alpha)
+        let bake_level = self.level_index(alpha, 1.0 / 8.0);
+        let level = self.level_index(alpha, 1.0 / 32.0).min(bake_level.saturating_sub(1));
+        reference(&self.pyramid[level], self.layout, n, alpha)
     }
 }
 
@@ -285,7 +306,7 @@ pub fn bake_mip(src: &PrefilterSource, size: usize, level: usize, mips: usize, s
         // Small, rough mips: the exact sum over a source reduced to suit the lobe is cheaper
         // than sampling and has no noise.
         let alpha = roughness * roughness;
-        let set = TexelSet::new(&src.reduced_for(alpha), src.layout, 1);
+        let set = TexelSet::new(src.reduced_for(alpha), src.layout, 1);
         HdrImage::from_fn(w, h, |x, y| {
             let n = Layout::CubeStrip.texel_dir(w, h, x, y).expect("strips have no empty cells");
             set.prefiltered(n, alpha)
@@ -335,7 +356,7 @@ pub fn mip_error(src: &PrefilterSource, mip: &Mip, samples: u32) -> MipError {
     let alpha = mip.roughness * mip.roughness;
     let norm = lobe_normalization(alpha);
     let exact = mip.level > 0 && mip.size <= EXACT_MAX_FACE && mip.roughness >= EXACT_MIN_ROUGHNESS;
-    let reduced = exact.then(|| TexelSet::new(&src.reduced_for(alpha), src.layout, 1));
+    let reduced = exact.then(|| TexelSet::new(src.reduced_for(alpha), src.layout, 1));
     let errs: Vec<f64> = dirs
         .iter()
         .enumerate()

@@ -3,9 +3,9 @@
 //! Each output texel averages `k x k` stratified sub-samples of its uv footprint, each weighted
 //! by the output layout's solid-angle Jacobian, so the value is the radiance averaged over the
 //! texel's solid angle. A source much finer than the output is first halved (2x2 texels averaged
-//! with their exact solid angles, which preserves power exactly) until it has less than four
-//! times the output's texels. Then the filter is chosen per output texel from the local ratio
-//! `r` of output to source texel solid angle: where the output is coarser (`r >= 1`) the source
+//! with their exact solid angles, which preserves power exactly) until it has less than 16
+//! times the output's texels, so that 16 sub-samples per axis still see every source texel.
+//! Then the filter is chosen per output texel from the local ratio `r` of output to source texel solid angle: where the output is coarser (`r >= 1`) the source
 //! is read as the piecewise-constant function it is (nearest texel) with `k ~ 4 sqrt(r)`, so
 //! every source texel gets about 16 sub-samples and power carries over, also at the poles of an
 //! equirect source whose texels are tiny; where the output is finer (upsampling) the source is
@@ -29,7 +29,7 @@ fn used_texels(layout: Layout, w: usize, h: usize) -> usize {
     }
 }
 
-/// Halve `src` while it has at least four times `target_texels` and even dimensions (whole
+/// Halve `src` while it has at least 16 times `target_texels` and even dimensions (whole
 /// faces for atlases); `None` if no halving was needed.
 fn halve_while_much_finer(src: &HdrImage, layout: Layout, target_texels: usize) -> Option<HdrImage> {
     let mut current: Option<HdrImage> = None;
@@ -37,7 +37,7 @@ fn halve_while_much_finer(src: &HdrImage, layout: Layout, target_texels: usize) 
         let img = current.as_ref().unwrap_or(src);
         let (w, h) = (img.width(), img.height());
         let face_even = layout.atlas().is_none_or(|a| (w / a.cols) % 2 == 0);
-        if used_texels(layout, w, h) < 4 * target_texels || w % 2 != 0 || h % 2 != 0 || !face_even {
+        if used_texels(layout, w, h) < 16 * target_texels || w % 2 != 0 || h % 2 != 0 || !face_even {
             return current;
         }
         current = Some(halve(img, layout));
