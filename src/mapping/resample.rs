@@ -5,13 +5,14 @@
 //! texel's solid angle. A source much finer than the output is first halved (2x2 texels averaged
 //! with their exact solid angles, which preserves power exactly) until it has less than 16
 //! times the output's texels, so that 16 sub-samples per axis still see every source texel.
-//! Then the filter is chosen per output texel from the local ratio `r` of output to source texel solid angle: where the output is coarser (`r >= 1`) the source
-//! is read as the piecewise-constant function it is (nearest texel) with `k ~ 4 sqrt(r)`, so
-//! every source texel gets about 16 sub-samples and power carries over, also at the poles of an
-//! equirect source whose texels are tiny; where the output is finer (upsampling) the source is
-//! read bilinearly with `k = 2`. Reads are periodic in u for equirect (clamped at
-//! the poles), mirrored across the border of octahedral maps (which is how their edges wrap),
-//! clamped at face edges for cube atlases.
+//! Then the filter is chosen per output texel from the local ratio `r` of output to source
+//! texel solid angle: where the output is coarser (`r >= 1`) the source is read as the
+//! piecewise-constant function it is (nearest texel) with `k ~ 4 sqrt(r)` (at most
+//! [`MAX_AUTO_SUPERSAMPLE`]), so every source texel gets about 16 sub-samples and power
+//! carries over, also at the poles of an equirect source whose texels are tiny; where the
+//! output is finer (upsampling) the source is read bilinearly with `k = 2`. Reads are periodic
+//! in u for equirect (clamped at the poles), mirrored across the border of octahedral maps
+//! (which is how their edges wrap), clamped at face edges for cube atlases.
 
 use super::{cube, Layout};
 use crate::error::ErrorKind;
