@@ -77,6 +77,31 @@ pub fn dir_to_face_uv(d: Vec3) -> (Face, Vec2) {
     (face, Vec2::new((sc * inv + 1.0) * 0.5, (tc * inv + 1.0) * 0.5))
 }
 
+/// f64 twin of [`dir_to_face_uv`].
+#[inline]
+pub fn dir_to_face_uv_f64(d: DVec3) -> (Face, glam::DVec2) {
+    let a = d.abs();
+    let (face, sc, tc, ma) = if a.x >= a.y && a.x >= a.z {
+        if d.x >= 0.0 {
+            (Face::PosX, -d.z, -d.y, a.x)
+        } else {
+            (Face::NegX, d.z, -d.y, a.x)
+        }
+    } else if a.y >= a.z {
+        if d.y >= 0.0 {
+            (Face::PosY, d.x, d.z, a.y)
+        } else {
+            (Face::NegY, d.x, -d.z, a.y)
+        }
+    } else if d.z >= 0.0 {
+        (Face::PosZ, d.x, -d.y, a.z)
+    } else {
+        (Face::NegZ, -d.x, -d.y, a.z)
+    };
+    let inv = if ma > 0.0 { 1.0 / ma } else { 0.0 };
+    (face, glam::DVec2::new((sc * inv + 1.0) * 0.5, (tc * inv + 1.0) * 0.5))
+}
+
 /// Face coordinates `(s, t)` in `[-1,1]^2` to the (unnormalized) point on the unit cube.
 #[inline]
 fn face_st_to_cube_point(face: Face, s: f64, t: f64) -> DVec3 {
@@ -172,6 +197,28 @@ impl CubeAtlas {
             local = Vec2::ONE - local;
         }
         Some((Face::from_index(fi), local))
+    }
+
+    /// f64 twin of [`Self::atlas_uv_to_face_uv`].
+    pub fn atlas_uv_to_face_uv_f64(&self, uv: glam::DVec2) -> Option<(Face, glam::DVec2)> {
+        let x = uv.x * self.cols as f64;
+        let y = uv.y * self.rows as f64;
+        let col = (x.floor().max(0.0) as usize).min(self.cols - 1);
+        let row = (y.floor().max(0.0) as usize).min(self.rows - 1);
+        let fi = self.placement.iter().position(|&(c, r, _)| c == col && r == row)?;
+        let mut local = glam::DVec2::new(x - col as f64, y - row as f64);
+        if self.placement[fi].2 {
+            local = glam::DVec2::ONE - local;
+        }
+        Some((Face::from_index(fi), local))
+    }
+
+    /// f64 twin of [`Self::face_uv_to_atlas_uv`].
+    pub fn face_uv_to_atlas_uv_f64(&self, face: Face, uv: glam::DVec2) -> glam::DVec2 {
+        let (col, row, rot) = self.placement[face.index()];
+        let local = if rot { glam::DVec2::ONE - uv } else { uv };
+        let local = local.clamp(glam::DVec2::ZERO, glam::DVec2::splat(1.0 - 1e-12));
+        glam::DVec2::new((col as f64 + local.x) / self.cols as f64, (row as f64 + local.y) / self.rows as f64)
     }
 
     /// Atlas uv of a face uv. The face's far edges are pulled in by 2^-20 so that the atlas

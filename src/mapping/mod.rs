@@ -149,6 +149,32 @@ impl Layout {
         }
     }
 
+    /// f64 twin of [`Layout::uv_to_dir`], for samplers that must land in the texel they chose.
+    pub fn uv_to_dir_f64(self, uv: glam::DVec2) -> Option<glam::DVec3> {
+        match self {
+            Layout::Equirect => Some(equirect::uv_to_dir_f64(uv.x, uv.y)),
+            Layout::Octahedral => Some(octahedral::uv_to_dir_f64(uv)),
+            Layout::EqualArea => Some(octahedral::equal_area_uv_to_dir_f64(uv)),
+            _ => {
+                let (face, fuv) = self.atlas().expect("cube layout").atlas_uv_to_face_uv_f64(uv)?;
+                Some(cube::face_uv_to_dir_f64(face, fuv.x, fuv.y))
+            }
+        }
+    }
+
+    /// f64 twin of [`Layout::dir_to_uv`].
+    pub fn dir_to_uv_f64(self, d: glam::DVec3) -> glam::DVec2 {
+        match self {
+            Layout::Equirect => equirect::dir_to_uv_f64(d),
+            Layout::Octahedral => octahedral::dir_to_uv_f64(d),
+            Layout::EqualArea => octahedral::equal_area_dir_to_uv_f64(d),
+            _ => {
+                let (face, fuv) = cube::dir_to_face_uv_f64(d);
+                self.atlas().expect("cube layout").face_uv_to_atlas_uv_f64(face, fuv)
+            }
+        }
+    }
+
     /// Image uv of a direction (non-zero).
     pub fn dir_to_uv(self, d: Vec3) -> Vec2 {
         match self {
@@ -204,18 +230,18 @@ impl Layout {
     }
 
     /// The texel of a `width x height` image in this layout that contains direction `d`
-    /// (equirect is classified in f64, see [`equirect::dir_to_texel`]).
+    /// (classified in f64; equirect through the fast exact path of [`equirect::dir_to_texel`]).
     pub fn texel_of_dir(self, width: usize, height: usize, d: Vec3) -> (usize, usize) {
-        let texel = |t: f32, n: usize| ((t * n as f32).max(0.0) as usize).min(n - 1);
+        let texel = |t: f64, n: usize| ((t * n as f64).max(0.0) as usize).min(n - 1);
         match self.atlas() {
             None if self == Layout::Equirect => equirect::dir_to_texel(d, width, height),
             None => {
-                let uv = self.dir_to_uv(d);
+                let uv = self.dir_to_uv_f64(d.as_dvec3());
                 (texel(uv.x, width), texel(uv.y, height))
             }
             Some(atlas) => {
                 let n = width / atlas.cols;
-                let (face, fuv) = cube::dir_to_face_uv(d);
+                let (face, fuv) = cube::dir_to_face_uv_f64(d.as_dvec3());
                 atlas.face_texel_to_atlas_texel(n, face, texel(fuv.x, n), texel(fuv.y, n))
             }
         }

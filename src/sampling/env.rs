@@ -310,12 +310,9 @@ impl EnvSampler {
             }
             Kind::TexelUv => {
                 let (x, y, pmf, frac) = self.draw_texel(u);
-                let uv = Vec2::new(
-                    ((x as f64 + frac[0]) / self.width as f64) as f32,
-                    ((y as f64 + frac[1]) / self.height as f64) as f32,
-                );
-                let d = self.layout.uv_to_dir(uv).unwrap_or(Vec3::Y);
-                EnvSample { direction: d, pdf: self.texel_uv_pdf(pmf, uv) }
+                let uv = glam::DVec2::new((x as f64 + frac[0]) / self.width as f64, (y as f64 + frac[1]) / self.height as f64);
+                let d = self.layout.uv_to_dir_f64(uv).map(|d| d.as_vec3()).unwrap_or(Vec3::Y);
+                EnvSample { direction: d, pdf: self.texel_uv_pdf(pmf, uv.as_vec2()) }
             }
         }
     }
@@ -358,9 +355,9 @@ impl EnvSampler {
     }
 
     #[inline]
-    fn texel_of_uv(&self, uv: Vec2) -> (usize, usize) {
-        let x = ((uv.x * self.width as f32).max(0.0) as usize).min(self.width - 1);
-        let y = ((uv.y * self.height as f32).max(0.0) as usize).min(self.height - 1);
+    fn texel_of_uv(&self, uv: glam::DVec2) -> (usize, usize) {
+        let x = ((uv.x * self.width as f64).max(0.0) as usize).min(self.width - 1);
+        let y = ((uv.y * self.height as f64).max(0.0) as usize).min(self.height - 1);
         (x, y)
     }
 
@@ -378,9 +375,9 @@ impl EnvSampler {
                 self.classic_pdf(self.pmf(x, y), d)
             }
             Kind::TexelUv => {
-                let uv = self.layout.dir_to_uv(d);
+                let uv = self.layout.dir_to_uv_f64(d.as_dvec3());
                 let (x, y) = self.texel_of_uv(uv);
-                self.texel_uv_pdf(self.pmf(x, y), uv)
+                self.texel_uv_pdf(self.pmf(x, y), uv.as_vec2())
             }
         }
     }
@@ -415,12 +412,12 @@ impl EnvSampler {
                 Some(dist.invert_texel(x, y, [fx, fy]))
             }
             Kind::EquirectClassic | Kind::TexelUv => {
-                let uv = if self.kind == Kind::EquirectClassic { equirect::dir_to_uv(d) } else { self.layout.dir_to_uv(d) };
+                let uv = self.layout.dir_to_uv_f64(d.as_dvec3());
                 let (x, y) = self.texel_of_uv(uv);
                 if dist.pmf(x, y) <= 0.0 {
                     return None;
                 }
-                Some(dist.invert([uv.x as f64, uv.y as f64]))
+                Some(dist.invert([uv.x, uv.y]))
             }
             Kind::Uniform => unreachable!(),
         }
