@@ -12,8 +12,10 @@
 //!   power estimators that report error against time.
 //! - [`brdf`]: GGX `D`, Smith masking variants, Schlick Fresnel.
 //! - [`bake`]: split-sum products so far: BRDF LUT, SH9 irradiance, irradiance cube map.
+//! - [`trace`]: the tracer's scene description (JSON), so far used by the bake planner.
 //! - [`tonemap`]: exposure, tone maps, sRGB, colour maps (PNG export and the viewer).
 //! - [`alloc`]: large buffers on transparent huge pages (Linux).
+//! - [`progress`]: progress and cancellation for long work.
 //! - [`cli`]: the `envscope` command line, a thin layer over the above.
 //!
 //! The core modules never depend on egui or wgpu: `cargo test --no-default-features` builds
@@ -42,6 +44,7 @@ pub mod mapping;
 pub mod progress;
 pub mod sampling;
 pub mod tonemap;
+pub mod trace;
 
 pub use error::{Error, ErrorKind};
 pub use image::{luminance, HdrImage, Rgb};

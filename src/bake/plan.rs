@@ -9,6 +9,7 @@
 //! `r (M - 1)`, so its two neighbours); mip 0 only if a mirror or a visible sky needs it (or a
 //! roughness next to it). Without a scene everything is baked.
 
+use crate::trace::scene::{Material as SceneMaterial, Scene};
 use serde::Serialize;
 use serde_json::Value;
 
@@ -67,21 +68,27 @@ fn parse_material(v: &Value) -> Result<Material, String> {
 }
 
 impl SceneNeeds {
-    /// Parse a scene JSON object or a materials list.
+    /// Parse a scene JSON object (validated as a [`Scene`]) or a materials list.
     pub fn from_json(v: &Value) -> Result<SceneNeeds, String> {
         if let Some(list) = v.as_array() {
             let materials = list.iter().map(parse_material).collect::<Result<_, _>>()?;
             return Ok(SceneNeeds { materials, sky_visible: false });
         }
-        let mut materials = Vec::new();
-        for s in v.get("spheres").and_then(Value::as_array).map(|a| a.as_slice()).unwrap_or(&[]) {
-            materials.push(parse_material(s.get("material").ok_or("sphere without a material")?)?);
-        }
-        if let Some(g) = v.get("ground") {
-            materials.push(parse_material(g.get("material").ok_or("ground without a material")?)?);
-        }
-        let sky_visible = !v.get("env").and_then(|e| e.get("hide")).and_then(Value::as_bool).unwrap_or(false);
-        Ok(SceneNeeds { materials, sky_visible })
+        let scene = Scene::from_json_str(&v.to_string()).map_err(|e| e.to_string())?;
+        Ok(SceneNeeds::from_scene(&scene))
+    }
+
+    /// What a tracer scene uses.
+    pub fn from_scene(scene: &Scene) -> SceneNeeds {
+        let materials = scene
+            .materials()
+            .into_iter()
+            .map(|m| match m {
+                SceneMaterial::Diffuse { .. } => Material::Diffuse,
+                SceneMaterial::Conductor { alpha, .. } => Material::Conductor { alpha },
+            })
+            .collect();
+        SceneNeeds { materials, sky_visible: !scene.env.hide }
     }
 }
 

@@ -14,7 +14,7 @@
 //! denominator is the lobe's own normalisation `W(alpha) = E[(n.l)+]`, computed once per
 //! roughness. Radiance is read from the sanitized source as the piecewise-constant function the
 //! environment pdf describes, so the estimator is unbiased with respect to
-//! [`reference`], which sums over every source texel with its exact solid angle.
+//! [`reference()`], which sums over every source texel with its exact solid angle.
 //!
 //! Mip `m` of `M` has roughness `m / (M - 1)` and `alpha = roughness^2`; mip 0 is the mirror,
 //! the source resampled to the cube ([`crate::mapping::resample`]). Cube mips are stored as
@@ -212,7 +212,7 @@ impl PrefilterSource {
         acc.map(|v| (v * scale) as f32)
     }
 
-    /// Brute-force `P(n)` (see [`reference`]) over the source, or over a power-preserving
+    /// Brute-force `P(n)` (see [`reference()`]) over the source, or over a power-preserving
     /// halving of it whose texels are at most 1/32 of the lobe's width and at least one level
     /// finer than what the exact mips use, so that the report checks the reduction too while
     /// staying affordable on 4K maps.

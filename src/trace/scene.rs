@@ -1,0 +1,218 @@
+//! Scene JSON: a pinhole camera, spheres, an optional ground disk and the environment.
+//!
+//! Schema (extra keys are allowed and ignored):
+//! `camera {position, target, up, fov (degrees), fov_axis "x"|"y"}`, `image {width, height}`,
+//! `max_depth` (path segments including the camera ray: 1 = what the camera sees directly),
+//! `spheres [{center, radius, material}]`, `ground {type: "disk", center, radius, material}`
+//! (facing +Y), `env {scale, hide, rotation_y_deg}`. Materials: `{"type": "diffuse", "albedo":
+//! [r, g, b]}` and `{"type": "conductor", "alpha": a}` or `"roughness": r` (`alpha = r^2`; 0 is
+//! a mirror) with optional `"f0": [r, g, b]` (default `[1, 1, 1]`, no Fresnel loss).
+
+use crate::error::{Error, ErrorKind, WithPath};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Camera {
+    pub position: [f32; 3],
+    pub target: [f32; 3],
+    #[serde(default = "default_up")]
+    pub up: [f32; 3],
+    /// Field of view in degrees along `fov_axis`.
+    pub fov: f32,
+    #[serde(default)]
+    pub fov_axis: FovAxis,
+}
+
+fn default_up() -> [f32; 3] {
+    [0.0, 1.0, 0.0]
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FovAxis {
+    X,
+    #[default]
+    Y,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ImageSize {
+    pub width: u32,
+    pub height: u32,
+}
+
+/// A material as written in the file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum MaterialDesc {
+    Diffuse {
+        albedo: [f32; 3],
+    },
+    Conductor {
+        #[serde(default)]
+        alpha: Option<f32>,
+        #[serde(default)]
+        roughness: Option<f32>,
+        #[serde(default = "default_f0")]
+        f0: [f32; 3],
+    },
+}
+
+fn default_f0() -> [f32; 3] {
+    [1.0; 3]
+}
+
+/// A resolved material.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Material {
+    Diffuse { albedo: [f32; 3] },
+    /// GGX conductor of width `alpha` (0: perfect mirror) with Schlick `f0`.
+    Conductor { alpha: f32, f0: [f32; 3] },
+}
+
+impl MaterialDesc {
+    pub fn resolve(&self) -> Result<Material, String> {
+        let unit = |v: &[f32; 3], what: &str| {
+            if v.iter().all(|c| c.is_finite() && (0.0..=1.0).contains(c)) {
+                Ok(*v)
+            } else {
+                Err(format!("{what} {v:?} must be finite and in [0, 1]"))
+            }
+        };
+        match self {
+            MaterialDesc::Diffuse { albedo } => Ok(Material::Diffuse { albedo: unit(albedo, "albedo")? }),
+            MaterialDesc::Conductor { alpha, roughness, f0 } => {
+                let alpha = match (alpha, roughness) {
+                    (Some(a), None) => *a,
+                    (None, Some(r)) => r * r,
+                    (Some(_), Some(_)) => return Err("conductor: give \"alpha\" or \"roughness\", not both".into()),
+                    (None, None) => return Err("conductor needs \"alpha\" or \"roughness\"".into()),
+                };
+                if !(alpha.is_finite() && (0.0..=1.0).contains(&alpha)) {
+                    return Err(format!("conductor alpha {alpha} must be in [0, 1]"));
+                }
+                Ok(Material::Conductor { alpha, f0: unit(f0, "f0")? })
+            }
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SphereDesc {
+    pub center: [f32; 3],
+    pub radius: f32,
+    pub material: MaterialDesc,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GroundDesc {
+    #[serde(rename = "type")]
+    pub kind: String,
+    pub center: [f32; 3],
+    pub radius: f32,
+    pub material: MaterialDesc,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnvDesc {
+    #[serde(default = "one")]
+    pub scale: f32,
+    #[serde(default)]
+    pub hide: bool,
+    #[serde(default)]
+    pub rotation_y_deg: f32,
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+impl Default for EnvDesc {
+    fn default() -> Self {
+        EnvDesc { scale: 1.0, hide: false, rotation_y_deg: 0.0 }
+    }
+}
+
+/// A scene file as written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    pub camera: Camera,
+    pub image: ImageSize,
+    pub max_depth: u32,
+    #[serde(default)]
+    pub spheres: Vec<SphereDesc>,
+    #[serde(default)]
+    pub ground: Option<GroundDesc>,
+    #[serde(default)]
+    pub env: EnvDesc,
+}
+
+/// Largest image edge a scene may ask for.
+pub const MAX_IMAGE_EDGE: u32 = 16384;
+
+impl Scene {
+    /// Parse and validate scene JSON.
+    pub fn from_json_str(text: &str) -> Result<Scene, ErrorKind> {
+        let scene: Scene = serde_json::from_str(text).map_err(|e| ErrorKind::Invalid(format!("scene JSON: {e}")))?;
+        scene.validate().map_err(ErrorKind::Invalid)?;
+        Ok(scene)
+    }
+
+    pub fn load(path: impl AsRef<Path>) -> Result<Scene, Error> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).with_path(path)?;
+        Scene::from_json_str(&text).with_path(path)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let finite = |v: &[f32; 3], what: &str| if v.iter().all(|c| c.is_finite()) { Ok(()) } else { Err(format!("{what} {v:?} is not finite")) };
+        let c = &self.camera;
+        finite(&c.position, "camera.position")?;
+        finite(&c.target, "camera.target")?;
+        finite(&c.up, "camera.up")?;
+        if c.position == c.target {
+            return Err("camera.position equals camera.target".into());
+        }
+        if !(c.fov > 0.0 && c.fov < 180.0) {
+            return Err(format!("camera.fov {} must be in (0, 180) degrees", c.fov));
+        }
+        if self.image.width == 0 || self.image.height == 0 || self.image.width > MAX_IMAGE_EDGE || self.image.height > MAX_IMAGE_EDGE {
+            return Err(format!("image {}x{} must be between 1 and {MAX_IMAGE_EDGE} on each side", self.image.width, self.image.height));
+        }
+        if self.max_depth == 0 {
+            return Err("max_depth must be at least 1 (the camera ray)".into());
+        }
+        for (i, s) in self.spheres.iter().enumerate() {
+            finite(&s.center, &format!("spheres[{i}].center"))?;
+            if !(s.radius.is_finite() && s.radius > 0.0) {
+                return Err(format!("spheres[{i}].radius {} must be positive", s.radius));
+            }
+            s.material.resolve().map_err(|e| format!("spheres[{i}].material: {e}"))?;
+        }
+        if let Some(g) = &self.ground {
+            if g.kind != "disk" {
+                return Err(format!("ground.type {:?}: only \"disk\" is supported", g.kind));
+            }
+            finite(&g.center, "ground.center")?;
+            if !(g.radius.is_finite() && g.radius > 0.0) {
+                return Err(format!("ground.radius {} must be positive", g.radius));
+            }
+            g.material.resolve().map_err(|e| format!("ground.material: {e}"))?;
+        }
+        if !(self.env.scale.is_finite() && self.env.scale >= 0.0 && self.env.rotation_y_deg.is_finite()) {
+            return Err("env.scale must be finite and >= 0, env.rotation_y_deg finite".into());
+        }
+        Ok(())
+    }
+
+    /// Every material in the scene, resolved (validated on load, so this cannot fail then).
+    pub fn materials(&self) -> Vec<Material> {
+        self.spheres
+            .iter()
+            .map(|s| &s.material)
+            .chain(self.ground.iter().map(|g| &g.material))
+            .filter_map(|m| m.resolve().ok())
+            .collect()
+    }
+}
