@@ -15,7 +15,11 @@ fn small_opts() -> BakeOptions {
 
 #[test]
 fn diffuse_only_scene_skips_specular_and_lut_files() {
-    let scene = SceneNeeds::from_json(&json!({"spheres": [{"center": [0, 1, 0], "radius": 1, "material": {"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}}],
+    let scene = SceneNeeds::from_json(&json!({
+        "camera": {"position": [0, 1, 4], "target": [0, 1, 0], "fov": 40.0},
+        "image": {"width": 64, "height": 48},
+        "max_depth": 3,
+        "spheres": [{"center": [0, 1, 0], "radius": 1, "material": {"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}}],
         "ground": {"type": "disk", "center": [0, 0, 0], "radius": 10, "material": {"type": "diffuse", "albedo": [0.5, 0.5, 0.5]}},
         "env": {"hide": true}}))
     .unwrap();
