@@ -55,26 +55,8 @@ impl Face {
 /// Direction (non-zero) to face and face uv in `[0,1]^2`. Ties between axes go to X, then Y.
 #[inline]
 pub fn dir_to_face_uv(d: Vec3) -> (Face, Vec2) {
-    let a = d.abs();
-    let (face, sc, tc, ma) = if a.x >= a.y && a.x >= a.z {
-        if d.x >= 0.0 {
-            (Face::PosX, -d.z, -d.y, a.x)
-        } else {
-            (Face::NegX, d.z, -d.y, a.x)
-        }
-    } else if a.y >= a.z {
-        if d.y >= 0.0 {
-            (Face::PosY, d.x, d.z, a.y)
-        } else {
-            (Face::NegY, d.x, -d.z, a.y)
-        }
-    } else if d.z >= 0.0 {
-        (Face::PosZ, d.x, -d.y, a.z)
-    } else {
-        (Face::NegZ, -d.x, -d.y, a.z)
-    };
-    let inv = if ma > 0.0 { 1.0 / ma } else { 0.0 };
-    (face, Vec2::new((sc * inv + 1.0) * 0.5, (tc * inv + 1.0) * 0.5))
+    let (face, uv) = dir_to_face_uv_f64(d.as_dvec3());
+    (face, uv.as_vec2())
 }
 
 /// f64 twin of [`dir_to_face_uv`].
