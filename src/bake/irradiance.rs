@@ -7,6 +7,7 @@
 //! allow, while the convolution costs outputs x source texels.
 
 use crate::image::{HdrImage, Rgb};
+use super::texels::TexelSet;
 use crate::mapping::{resample, Layout};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -14,11 +15,9 @@ use rayon::prelude::*;
 /// Largest source used for the convolution (256 x 128 equirect).
 pub const MAX_SOURCE_TEXELS: usize = 256 * 128;
 
-/// A reduced, sanitized source ready for convolution: texel directions, solid angles and
-/// radiance.
+/// A reduced, sanitized source ready for convolution.
 pub struct ConvolutionSource {
-    dirs: Vec<Vec3>,
-    weighted: Vec<[f64; 3]>,
+    texels: TexelSet,
     pub width: usize,
     pub height: usize,
 }
@@ -29,33 +28,12 @@ impl ConvolutionSource {
         while src.width() * src.height() > MAX_SOURCE_TEXELS && src.width() % 2 == 0 && src.height() % 2 == 0 {
             src = resample::halve(&src, layout);
         }
-        let (w, h) = (src.width(), src.height());
-        let mut dirs = Vec::with_capacity(w * h);
-        let mut weighted = Vec::with_capacity(w * h);
-        for y in 0..h {
-            for x in 0..w {
-                let omega = layout.texel_solid_angle(w, h, x, y);
-                if let (Some(d), true) = (layout.texel_dir(w, h, x, y), omega > 0.0) {
-                    dirs.push(d);
-                    weighted.push(src.get(x, y).map(|c| c as f64 * omega));
-                }
-            }
-        }
-        ConvolutionSource { dirs, weighted, width: w, height: h }
+        ConvolutionSource { texels: TexelSet::new(&src, layout), width: src.width(), height: src.height() }
     }
 
     /// Irradiance at unit normal `n`.
     pub fn irradiance(&self, n: Vec3) -> Rgb {
-        let mut acc = [0.0f64; 3];
-        for (d, c) in self.dirs.iter().zip(&self.weighted) {
-            let cos = n.dot(*d);
-            if cos > 0.0 {
-                for k in 0..3 {
-                    acc[k] += c[k] * cos as f64;
-                }
-            }
-        }
-        acc.map(|v| v as f32)
+        self.texels.irradiance(n)
     }
 }
 

@@ -12,6 +12,7 @@ pub mod plan;
 pub mod prefilter;
 pub mod run;
 pub mod sh;
+pub mod texels;
 
 /// Van der Corput radical inverse in base 2.
 #[inline]

@@ -21,6 +21,7 @@
 //! 6:1 strips in KTX2 face order.
 
 use super::hammersley;
+use super::texels::{d_of_cos, TexelSet};
 use crate::brdf::ggx;
 use crate::image::{HdrImage, Rgb};
 use crate::mapping::{resample, Layout};
@@ -56,66 +57,6 @@ pub fn lobe_normalization(alpha: f32) -> f64 {
         sum += (2.0 * h.z * h.z - 1.0).max(0.0) as f64;
     }
     sum / n as f64
-}
-
-/// GGX `D` for `v = n` as a function of `c = n.l`: `cos^2(theta_h) = (1 + c) / 2`, so no half
-/// vector is needed.
-#[inline]
-fn d_of_cos(c: f32, alpha: f32) -> f64 {
-    let a2 = (alpha * alpha) as f64;
-    let ch2 = (1.0 + c as f64) * 0.5;
-    let t = ch2 * (a2 - 1.0) + 1.0;
-    a2 / (std::f64::consts::PI * t * t)
-}
-
-/// Directions, solid angles and radiance of every texel of a (sanitized) image, for exact
-/// convolution.
-pub struct TexelSet {
-    dirs: Vec<Vec3>,
-    omega: Vec<f64>,
-    radiance: Vec<Rgb>,
-}
-
-impl TexelSet {
-    /// Texels of `img` split `k x k` (sub-texels share their texel's radiance).
-    pub fn new(img: &HdrImage, layout: Layout, k: usize) -> TexelSet {
-        let (fw, fh) = (img.width() * k, img.height() * k);
-        let mut set = TexelSet { dirs: Vec::new(), omega: Vec::new(), radiance: Vec::new() };
-        for fy in 0..fh {
-            for fx in 0..fw {
-                let omega = layout.texel_solid_angle(fw, fh, fx, fy);
-                if let (Some(d), true) = (layout.texel_dir(fw, fh, fx, fy), omega > 0.0) {
-                    set.dirs.push(d);
-                    set.omega.push(omega);
-                    set.radiance.push(img.get(fx / k, fy / k));
-                }
-            }
-        }
-        set
-    }
-
-    /// `sum L cos D omega / sum cos D omega` at normal `n`.
-    pub fn prefiltered(&self, n: Vec3, alpha: f32) -> Rgb {
-        let alpha = alpha.max(warp::MIN_ALPHA);
-        let mut num = [0.0f64; 3];
-        let mut den = 0.0f64;
-        for ((d, o), c) in self.dirs.iter().zip(&self.omega).zip(&self.radiance) {
-            let cos = n.dot(*d);
-            if cos <= 0.0 {
-                continue;
-            }
-            let wgt = cos as f64 * d_of_cos(cos, alpha) * o;
-            for ch in 0..3 {
-                num[ch] += c[ch] as f64 * wgt;
-            }
-            den += wgt;
-        }
-        if den > 0.0 {
-            num.map(|v| (v / den) as f32)
-        } else {
-            [0.0; 3]
-        }
-    }
 }
 
 /// The sanitized source and its environment sampler, shared by all mips.
@@ -270,6 +211,12 @@ pub const EXACT_MIN_ROUGHNESS: f32 = 0.3;
 /// The reduced source for exact convolution keeps at least this many texels (128 x 64).
 pub const REDUCED_SOURCE_MIN_TEXELS: usize = 128 * 64;
 
+/// Whether mip `level` with faces of `size` and `roughness` is baked by exact convolution
+/// rather than sampled (mip 0 is the resampled source either way).
+pub fn baked_exactly(level: usize, size: usize, roughness: f32) -> bool {
+    level > 0 && size <= EXACT_MAX_FACE && roughness >= EXACT_MIN_ROUGHNESS
+}
+
 /// One baked mip.
 #[derive(Clone, Debug)]
 pub struct Mip {
@@ -302,11 +249,11 @@ pub fn bake_mip(src: &PrefilterSource, size: usize, level: usize, mips: usize, s
         HdrImage::filled(w, h, c)
     } else if level == 0 {
         resample::resample(&src.image, src.layout, Layout::CubeStrip, w, h, None).expect("valid layouts")
-    } else if face <= EXACT_MAX_FACE && roughness >= EXACT_MIN_ROUGHNESS {
+    } else if baked_exactly(level, face, roughness) {
         // Small, rough mips: the exact sum over a source reduced to suit the lobe is cheaper
         // than sampling and has no noise.
         let alpha = roughness * roughness;
-        let set = TexelSet::new(src.reduced_for(alpha), src.layout, 1);
+        let set = TexelSet::new(src.reduced_for(alpha), src.layout);
         HdrImage::from_fn(w, h, |x, y| {
             let n = Layout::CubeStrip.texel_dir(w, h, x, y).expect("strips have no empty cells");
             set.prefiltered(n, alpha)
@@ -355,8 +302,8 @@ pub fn mip_error(src: &PrefilterSource, mip: &Mip, samples: u32) -> MipError {
     let dirs = error_directions(src);
     let alpha = mip.roughness * mip.roughness;
     let norm = lobe_normalization(alpha);
-    let exact = mip.level > 0 && mip.size <= EXACT_MAX_FACE && mip.roughness >= EXACT_MIN_ROUGHNESS;
-    let reduced = exact.then(|| TexelSet::new(src.reduced_for(alpha), src.layout, 1));
+    let exact = baked_exactly(mip.level, mip.size, mip.roughness);
+    let reduced = exact.then(|| TexelSet::new(src.reduced_for(alpha), src.layout));
     let errs: Vec<f64> = dirs
         .iter()
         .enumerate()

@@ -170,7 +170,7 @@ fn write_report(img: &crate::HdrImage, layout: crate::mapping::Layout, opts: &Ba
             let e = mip_error(&src, &mip, spp);
             // Both strategies draw `spp` points, so a texel costs 2 spp samples.
             csv.push_str(&format!("{m},{:.4},{},{:.6},{:.6},{:.6}\n", mip.roughness, 2 * spp, mip.seconds, e.mean_relative_luminance_error, e.max_relative_luminance_error));
-            if mip.size <= crate::bake::prefilter::EXACT_MAX_FACE && mip.roughness >= crate::bake::prefilter::EXACT_MIN_ROUGHNESS {
+            if crate::bake::prefilter::baked_exactly(m, mip.size, mip.roughness) {
                 break; // baked exactly: samples do not apply
             }
         }
