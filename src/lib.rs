@@ -12,7 +12,10 @@
 //!   power estimators that report error against time.
 //! - [`brdf`]: GGX `D`, Smith masking variants, Schlick Fresnel.
 //! - [`bake`]: split-sum products so far: BRDF LUT, SH9 irradiance, irradiance cube map.
-//! - [`trace`]: the tracer's scene description (JSON), so far used by the bake planner.
+//! - [`trace`]: the CPU reference path tracer (scenes, BSDFs, env NEE + MIS, split-sum
+//!   shading, image metrics, error against time).
+//! - [`plot`]: log-log PNG plots (convergence reports).
+//! - [`gpu`] (feature `gpu`): the wgpu/WGSL path tracer, its display pass and formula parity.
 //! - [`tonemap`]: exposure, tone maps, sRGB, colour maps (PNG export and the viewer).
 //! - [`alloc`]: large buffers on transparent huge pages (Linux).
 //! - [`progress`]: progress and cancellation for long work.
@@ -38,9 +41,12 @@ pub mod bake;
 pub mod brdf;
 pub mod cli;
 pub mod error;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 pub mod image;
 pub mod io;
 pub mod mapping;
+pub mod plot;
 pub mod progress;
 pub mod sampling;
 pub mod tonemap;

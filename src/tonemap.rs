@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use std::str::FromStr;
 
 /// sRGB transfer function (linear to encoded), for one channel in `[0, 1]`.
+/// Mirror: `fn srgb_encode` in shaders/tonemap.wgsl.
 #[inline]
 pub fn srgb_encode(x: f32) -> f32 {
     let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
@@ -91,6 +92,7 @@ impl FromStr for ToneMap {
 }
 
 /// Stephen Hill's ACES fit (sRGB primaries in, display-linear out).
+/// Mirror: `fn aces` in shaders/tonemap.wgsl.
 fn aces_fitted(c: Rgb) -> Rgb {
     const IN: [[f32; 3]; 3] = [[0.59719, 0.35458, 0.04823], [0.07600, 0.90834, 0.01566], [0.02840, 0.13383, 0.83777]];
     const OUT: [[f32; 3]; 3] = [[1.60475, -0.53108, -0.07367], [-0.10208, 1.10813, -0.00605], [-0.00327, -0.07276, 1.07602]];

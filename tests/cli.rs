@@ -193,3 +193,114 @@ fn sample_reports_fallback_for_black_map() {
     assert!(out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("all-black"));
 }
+
+fn small_scene(dir: &Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(format!("{}/assets/scenes/balls.json", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    let mut v: Value = serde_json::from_str(&text).unwrap();
+    v["image"] = serde_json::json!({"width": 24, "height": 18});
+    let path = dir.join("small.json");
+    std::fs::write(&path, v.to_string()).unwrap();
+    path
+}
+
+#[test]
+fn render_writes_float_exr_and_json() {
+    let dir = support::temp_dir();
+    let scene = small_scene(dir.path());
+    let hdri = dir.path().join("sky.exr");
+    io::save(&hdri, &support::gradient(64, 32), &SaveOptions::default()).unwrap();
+    let out = dir.path().join("r.exr");
+    let text = ok(&envscope(&["render", "--scene", p(&scene), "--hdri", p(&hdri), "--spp", "4", "--strategy", "mis", "--seed", "3", "--out", p(&out), "--threads", "2", "--json"]));
+    let v: Value = serde_json::from_str(&text).unwrap();
+    for key in ["spp", "seconds", "samples_per_second", "mean"] {
+        assert!(v.get(key).is_some(), "missing {key}: {v}");
+    }
+    assert_eq!(v["spp"], 4);
+    let img = io::load(&out, &io::Limits::default()).unwrap();
+    assert_eq!((img.image.width(), img.image.height()), (24, 18));
+    assert!(img.channels.contains("float"), "{}", img.channels);
+    let mean: f64 = img.image.pixels().iter().map(|p| (p[0] + p[1] + p[2]) as f64 / 3.0).sum::<f64>() / (24.0 * 18.0);
+    assert!((mean - v["mean"].as_f64().unwrap()).abs() < 1e-5);
+    // Split-sum through a bake folder.
+    let bake_dir = dir.path().join("bake");
+    ok(&envscope(&["bake", p(&hdri), "--out", p(&bake_dir), "--scene", p(&scene), "--size", "16", "--samples", "16", "--lut-size", "32"]));
+    let ss = dir.path().join("ss.exr");
+    let text = ok(&envscope(&["render", "--scene", p(&scene), "--hdri", p(&hdri), "--spp", "2", "--shading", "split-sum", "--bake", p(&bake_dir), "--out", p(&ss), "--json"]));
+    let v: Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["shading"], "split-sum");
+    // compare: JSON metrics and a heatmap the size of the image.
+    let heat = dir.path().join("diff.png");
+    let text = ok(&envscope(&["compare", p(&ss), p(&out), "--json", "--heatmap", p(&heat)]));
+    let c: Value = serde_json::from_str(&text).unwrap();
+    for key in ["rmse", "relmse", "mean_abs_error", "max_abs_error"] {
+        assert!(c[key].as_f64().unwrap() > 0.0, "{key}: {c}");
+    }
+    let png = image::open(&heat).unwrap();
+    assert_eq!((png.width(), png.height()), (24, 18));
+}
+
+#[test]
+fn converge_reports_rows_csv_and_plot() {
+    let dir = support::temp_dir();
+    let scene = small_scene(dir.path());
+    let report = dir.path().join("report.json");
+    let csv = dir.path().join("rows.csv");
+    let plot = dir.path().join("plot.png");
+    ok(&envscope(&[
+        "converge", "--scene", p(&scene), "--strategies", "bsdf,mis", "--reference-spp", "64", "--max-seconds", "0.05",
+        "--max-spp", "64", "--out", p(&report), "--csv", p(&csv), "--plot", p(&plot),
+    ]));
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert!(rows.len() >= 2);
+    for r in rows {
+        for key in ["strategy", "spp", "seconds", "rmse", "relmse"] {
+            assert!(r.get(key).is_some(), "row lacks {key}: {r}");
+        }
+        assert!(r["relmse"].as_f64().unwrap() > 0.0);
+    }
+    assert!(rows.iter().any(|r| r["strategy"] == "bsdf") && rows.iter().any(|r| r["strategy"] == "mis"));
+    assert!(v["reference"]["noise_relmse"].as_f64().unwrap() > 0.0);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text.starts_with("strategy,spp,seconds,rmse,relmse"));
+    assert_eq!(text.lines().count(), rows.len() + 1);
+    let img = image::open(&plot).unwrap().to_rgb8();
+    let coloured = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+    assert!(coloured > 1000, "plot looks blank ({coloured} non-white pixels)");
+}
+
+#[test]
+fn render_errors_name_the_file() {
+    let dir = support::temp_dir();
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, r#"{"camera": {"position": [0,0,0], "target": [0,0,0], "fov": 40}, "image": {"width": 4, "height": 4}, "max_depth": 2}"#).unwrap();
+    let out = envscope(&["render", "--scene", p(&bad), "--spp", "1"]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.json") && err.contains("camera.position equals camera.target"), "{err}");
+    let scene = small_scene(dir.path());
+    let out = envscope(&["render", "--scene", p(&scene), "--shading", "split-sum", "--bake", p(&dir.path().join("nope"))]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nope"));
+}
+
+#[cfg(feature = "gpu")]
+#[test]
+fn render_on_the_gpu_prints_the_same_json() {
+    if envscope::gpu::Context::new().is_err() && std::env::var_os("ENVSCOPE_REQUIRE_GPU").is_none() {
+        eprintln!("skipping: no GPU adapter");
+        return;
+    }
+    let dir = support::temp_dir();
+    let scene = small_scene(dir.path());
+    let out = dir.path().join("g.exr");
+    let text = ok(&envscope(&["render", "--scene", p(&scene), "--device", "gpu", "--spp", "8", "--out", p(&out), "--json"]));
+    let v: Value = serde_json::from_str(&text).unwrap();
+    for key in ["spp", "seconds", "samples_per_second", "mean", "device"] {
+        assert!(v.get(key).is_some(), "missing {key}: {v}");
+    }
+    let cpu: Value = serde_json::from_str(&ok(&envscope(&["render", "--scene", p(&scene), "--spp", "64", "--json"]))).unwrap();
+    let (g, c) = (v["mean"].as_f64().unwrap(), cpu["mean"].as_f64().unwrap());
+    assert!((g - c).abs() < 0.1 * c, "GPU mean {g} vs CPU {c}");
+    assert!(io::load(&out, &io::Limits::default()).is_ok());
+}

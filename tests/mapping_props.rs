@@ -281,3 +281,25 @@ proptest! {
         prop_assert_eq!(equirect::dir_to_texel(d, w, h), expect);
     }
 }
+
+#[test]
+fn fast_atan2_matches_libm() {
+    use envscope::mapping::equirect::{dir_to_uv, dir_to_uv_fast, fast_atan2};
+    let mut worst = 0.0f32;
+    for i in 0..2000 {
+        for j in 0..200 {
+            let a = i as f32 / 2000.0 * std::f32::consts::TAU;
+            let r = 10f32.powf(j as f32 / 20.0 - 5.0);
+            let (y, x) = (r * a.sin(), r * a.cos());
+            worst = worst.max((fast_atan2(y, x) - y.atan2(x)).abs());
+        }
+    }
+    assert!(worst < 4e-7, "fast_atan2 max error {worst}");
+    for (y, x) in [(0.0f32, 1.0f32), (0.0, -1.0), (-0.0, -1.0), (1.0, 0.0), (-1.0, 0.0), (0.0, 0.0), (-0.0, -0.0)] {
+        assert!((fast_atan2(y, x) - y.atan2(x)).abs() < 4e-7, "({y}, {x})");
+    }
+    for d in [glam::Vec3::Y, -glam::Vec3::Y, -glam::Vec3::X, glam::Vec3::new(-1.0, 0.0, -1e-9), glam::Vec3::new(0.3, -0.2, 0.9)] {
+        let (a, b) = (dir_to_uv(d), dir_to_uv_fast(d));
+        assert!((a - b).abs().max_element() < 1e-6 || (a.x - b.x).abs() > 0.999, "{d}: {a} vs {b}");
+    }
+}

@@ -80,6 +80,7 @@ impl BrdfLut {
     }
 
     /// Bilinear lookup at `(NdotV, roughness)`, clamped to the texel centres at the borders.
+    /// Mirror: `fn lut_lookup` in shaders/split_sum.wgsl.
     pub fn lookup(&self, n_dot_v: f32, roughness: f32) -> [f32; 3] {
         let n = self.size as f32;
         let x = (n_dot_v.clamp(0.0, 1.0) * n - 0.5).clamp(0.0, n - 1.0);

@@ -40,6 +40,7 @@ pub fn mip_roughness(m: usize, mips: usize) -> f32 {
 }
 
 /// A right-handed orthonormal frame with `n` as its third axis (Duff et al. 2017).
+/// Mirror: `fn frame_t and fn frame_b` in shaders/common.wgsl.
 #[inline]
 pub fn frame(n: Vec3) -> (Vec3, Vec3) {
     let sign = 1.0f32.copysign(n.z);

@@ -10,29 +10,34 @@ use serde::{Deserialize, Serialize};
 use std::f32::consts::PI;
 
 /// GGX normal distribution `D(h)` for a unit half vector in the local frame.
+/// Mirror: `fn ggx_d` in shaders/common.wgsl.
 #[inline]
 pub fn d(h: Vec3, alpha: f32) -> f32 {
-    let cos2 = h.z * h.z;
     if h.z <= 0.0 {
         return 0.0;
     }
     let a2 = alpha * alpha;
-    let t = cos2 * (a2 - 1.0) + 1.0;
+    // 1 + cos^2 (a^2 - 1) written as sin^2 + cos^2 a^2 (h is unit): no cancellation near the
+    // peak of a narrow lobe, where the textbook form loses all digits.
+    let t = (h.x * h.x + h.y * h.y) + h.z * h.z * a2;
     a2 / (PI * t * t)
 }
 
 /// Smith `Lambda(w)` for GGX.
+/// Mirror: `fn ggx_lambda` in shaders/common.wgsl.
 #[inline]
 pub fn lambda(w: Vec3, alpha: f32) -> f32 {
     let cos2 = w.z * w.z;
     if cos2 <= 0.0 {
         return f32::INFINITY;
     }
-    let tan2 = ((1.0 - cos2).max(0.0)) / cos2;
+    // sin^2 from the tangent components (w is unit), not 1 - cos^2.
+    let tan2 = (w.x * w.x + w.y * w.y) / cos2;
     0.5 * ((1.0 + alpha * alpha * tan2).sqrt() - 1.0)
 }
 
 /// Smith masking `G1(w) = 1 / (1 + Lambda(w))` (0 below the horizon).
+/// Mirror: `fn ggx_g1` in shaders/common.wgsl.
 #[inline]
 pub fn g1(w: Vec3, alpha: f32) -> f32 {
     if w.z <= 0.0 {
@@ -56,6 +61,7 @@ pub enum Masking {
 
 impl Masking {
     /// `G2(l, v)` for unit directions in the local frame.
+    /// Mirror: `fn ggx_g2` in shaders/common.wgsl.
     pub fn g2(self, l: Vec3, v: Vec3, alpha: f32) -> f32 {
         if l.z <= 0.0 || v.z <= 0.0 {
             return 0.0;

@@ -1,13 +1,12 @@
 //! `envscope bake FILE... --out DIR`: split-sum products with a progress bar.
 
-use super::{load_input, CliError, CliResult, LayoutArg, LimitArgs};
+use super::{load_input, Bar, CliError, CliResult, LayoutArg, LimitArgs};
 use crate::bake::plan::SceneNeeds;
 use crate::bake::prefilter::{bake_mip, mip_error, PrefilterSource};
 use crate::bake::run::{bake, export, BakeOptions};
 use crate::bake::sh::Windowing;
 use crate::brdf::ggx::Masking;
 use crate::error::{Error, WithPath};
-use crate::progress::Progress;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -69,14 +68,6 @@ pub struct BakeArgs {
     pub limits: LimitArgs,
 }
 
-struct Bar(indicatif::ProgressBar);
-
-impl Progress for Bar {
-    fn update(&self, fraction: f64, stage: &str) {
-        self.0.set_position((fraction * 1000.0) as u64);
-        self.0.set_message(stage.to_string());
-    }
-}
 
 fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, CliError> {
     let mut files = Vec::new();

@@ -21,6 +21,40 @@ pub enum BenchTarget {
     /// Distribution build time, samples/s (CDF and alias) and pdf evaluations/s, with the
     /// machine's memory copy bandwidth measured in the same run
     Sampling(SamplingBenchArgs),
+    /// Path-tracing throughput (camera paths/s) per strategy for a scene, with camera-ray-only
+    /// tracing of the same scene as the baseline
+    Trace(TraceBenchArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchDevice {
+    Cpu,
+    #[cfg(feature = "gpu")]
+    Gpu,
+    #[cfg(feature = "gpu")]
+    Both,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct TraceBenchArgs {
+    /// Scene JSON (default: assets/scenes/balls.json, embedded)
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Environment map (default: the embedded HDRI)
+    #[arg(long)]
+    pub hdri: Option<PathBuf>,
+    /// Samples per pixel of each timed render
+    #[arg(long, default_value_t = 64)]
+    pub spp: u32,
+    /// Timed repetitions (the median is reported)
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub device: BenchDevice,
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub limits: LimitArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -62,6 +96,7 @@ pub fn run(a: &BenchArgs) -> CliResult {
     match &a.target {
         BenchTarget::Io(io) => run_io(io),
         BenchTarget::Sampling(sa) => run_sampling(sa),
+        BenchTarget::Trace(t) => run_trace(t),
     }
 }
 
@@ -236,6 +271,96 @@ fn run_sampling(a: &SamplingBenchArgs) -> CliResult {
             alias_rate / uniform_rate
         );
         println!("pdf             {:.2} M/s", pdf_rate / 1e6);
+    }
+    Ok(())
+}
+
+/// The balls scene, embedded so `bench trace` runs from any folder.
+pub(crate) const BALLS_SCENE: &str = include_str!("../../assets/scenes/balls.json");
+
+fn run_trace(a: &TraceBenchArgs) -> CliResult {
+    use crate::progress::Silent;
+    use crate::trace::scene::Scene;
+    use crate::trace::{LightStrategy, TraceOptions, Tracer};
+    let scene = match &a.scene {
+        Some(p) => Scene::load(p)?,
+        None => Scene::from_json_str(BALLS_SCENE).expect("the embedded balls scene is valid"),
+    };
+    let (env, env_name) = super::trace::load_env_equirect(a.hdri.as_deref(), None, &a.limits.limits())?;
+    let mut camera_only = scene.clone();
+    camera_only.max_depth = 1;
+    let repeat = a.repeat.max(1);
+    let mut devices: Vec<serde_json::Value> = Vec::new();
+    let mut text = Vec::new();
+    #[cfg(feature = "gpu")]
+    let run_cpu = matches!(a.device, BenchDevice::Cpu | BenchDevice::Both);
+    #[cfg(not(feature = "gpu"))]
+    let run_cpu = a.device == BenchDevice::Cpu;
+    // Read by the GPU rows (ratio to the CPU) when the gpu feature is on.
+    #[cfg_attr(not(feature = "gpu"), allow(unused_variables))]
+    let cpu_rates: Vec<f64> = if run_cpu {
+        let time = |tracer: &Tracer| -> Result<f64, CliError> {
+            let mut rates = Vec::new();
+            for k in 0..repeat {
+                let r = tracer.render(a.spp, 1 + k as u64, &Silent::default()).map_err(|e| CliError::Usage(e.to_string()))?;
+                rates.push(r.samples_per_second);
+            }
+            Ok(median(rates))
+        };
+        let baseline = time(&Tracer::new(&camera_only, &env, TraceOptions::default()))?;
+        let mut rows = Vec::new();
+        for strategy in LightStrategy::ALL {
+            rows.push((strategy, time(&Tracer::new(&scene, &env, TraceOptions { strategy, ..Default::default() }))?));
+        }
+        let threads = rayon::current_num_threads();
+        text.push(format!("cpu ({threads} threads): baseline (camera rays only, max_depth 1) {:.3} M/s", baseline / 1e6));
+        for (s, r) in &rows {
+            text.push(format!("  {:<16} {:>9.3} M paths/s  ({:.3}x baseline)", s.name(), r / 1e6, r / baseline));
+        }
+        devices.push(json!({
+            "device": "cpu", "threads": threads, "baseline_camera_rays_per_second": baseline,
+            "strategies": rows.iter().map(|(s, r)| json!({"strategy": s, "paths_per_second": r, "ratio_to_baseline": r / baseline})).collect::<Vec<_>>(),
+        }));
+        rows.iter().map(|r| r.1).collect()
+    } else {
+        Vec::new()
+    };
+    #[cfg(feature = "gpu")]
+    if a.device != BenchDevice::Cpu {
+        use crate::gpu::{tracer::GpuTracer, Context};
+        let ctx = std::sync::Arc::new(Context::new().map_err(|e| CliError::Usage(e.to_string()))?);
+        let name = ctx.describe();
+        let time = |mut tracer: GpuTracer| -> f64 {
+            tracer.render(1, 0); // warm-up: pipeline creation and first submission
+            median((0..repeat).map(|k| tracer.render(a.spp, 1 + k as u64).samples_per_second).collect())
+        };
+        let gpu_err = |e: String| CliError::Usage(e);
+        let baseline = time(GpuTracer::new(ctx.clone(), &camera_only, &env, TraceOptions::default()).map_err(gpu_err)?);
+        let mut rows = Vec::new();
+        for strategy in LightStrategy::ALL {
+            rows.push((strategy, time(GpuTracer::new(ctx.clone(), &scene, &env, TraceOptions { strategy, ..Default::default() }).map_err(gpu_err)?)));
+        }
+        text.push(format!("gpu {name}: baseline (camera rays only) {:.3} M/s", baseline / 1e6));
+        for (i, (s, r)) in rows.iter().enumerate() {
+            let vs_cpu = cpu_rates.get(i).map(|c| format!(", {:.2}x the CPU", r / c)).unwrap_or_default();
+            text.push(format!("  {:<16} {:>9.3} M paths/s  ({:.3}x baseline{vs_cpu})", s.name(), r / 1e6, r / baseline));
+        }
+        devices.push(json!({
+            "device": "gpu", "adapter": name, "baseline_camera_rays_per_second": baseline,
+            "strategies": rows.iter().enumerate().map(|(i, (s, r))| json!({"strategy": s, "paths_per_second": r, "ratio_to_baseline": r / baseline, "ratio_to_cpu": cpu_rates.get(i).map(|c| r / c)})).collect::<Vec<_>>(),
+        }));
+    }
+    if a.json {
+        let v = json!({
+            "env": env_name, "width": scene.image.width, "height": scene.image.height, "max_depth": scene.max_depth, "spp": a.spp,
+            "devices": devices,
+        });
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        println!("{}x{} max_depth {} at {} spp, env {env_name}", scene.image.width, scene.image.height, scene.max_depth, a.spp);
+        for line in text {
+            println!("{line}");
+        }
     }
     Ok(())
 }

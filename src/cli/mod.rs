@@ -7,6 +7,7 @@ mod bench;
 mod convert;
 mod info;
 mod sample;
+mod trace;
 
 use crate::error::Error;
 use crate::io::Limits;
@@ -35,6 +36,12 @@ pub enum Command {
     Pdf(sample::PdfArgs),
     /// Bake split-sum IBL products (prefiltered specular cube, BRDF LUT, SH9, irradiance)
     Bake(bake::BakeArgs),
+    /// Path-trace a scene under an environment (or shade it with split-sum products)
+    Render(trace::RenderArgs),
+    /// Error against run time of tracer strategies against a reference
+    Converge(trace::ConvergeArgs),
+    /// Compare two images: RMSE, relMSE, mean/max error, false-colour difference
+    Compare(trace::CompareArgs),
     /// Benchmarks that report figures against a baseline measured in the same run
     Bench(bench::BenchArgs),
 }
@@ -110,6 +117,25 @@ impl From<Error> for CliError {
 
 pub type CliResult = Result<(), CliError>;
 
+/// A progress bar on stderr (0..1000), the CLI's [`crate::progress::Progress`].
+pub(crate) struct Bar(pub indicatif::ProgressBar);
+
+impl crate::progress::Progress for Bar {
+    fn update(&self, fraction: f64, stage: &str) {
+        self.0.set_position((fraction * 1000.0) as u64);
+        self.0.set_message(stage.to_string());
+    }
+}
+
+impl Bar {
+    /// A bar with the house style: elapsed time, bar, stage.
+    pub(crate) fn new() -> Bar {
+        let bar = indicatif::ProgressBar::new(1000);
+        bar.set_style(indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {msg}").expect("template").progress_chars("=> "));
+        Bar(bar)
+    }
+}
+
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
@@ -125,6 +151,9 @@ pub fn run(cli: Cli) -> ExitCode {
         Some(Command::Sample(a)) => sample::run_sample(&a),
         Some(Command::Pdf(a)) => sample::run_pdf(&a),
         Some(Command::Bake(a)) => bake::run(&a),
+        Some(Command::Render(a)) => trace::run_render(&a),
+        Some(Command::Converge(a)) => trace::run_converge(&a),
+        Some(Command::Compare(a)) => trace::run_compare(&a),
         Some(Command::Bench(a)) => bench::run(&a),
     };
     match result {

@@ -190,3 +190,78 @@ pub fn encode(levels: &[KtxLevel], format: KtxFormat, metadata: &[(String, Strin
     out.extend_from_slice(&body);
     Ok(out)
 }
+
+/// A decoded KTX2 file: `levels[m][face]` (level 0 first) plus its key-value pairs.
+pub struct KtxImage {
+    pub format: KtxFormat,
+    pub levels: Vec<Vec<HdrImage>>,
+    pub metadata: Vec<(String, String)>,
+}
+
+impl KtxImage {
+    /// The value of metadata `key`, if present.
+    pub fn value(&self, key: &str) -> Option<&str> {
+        self.metadata.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str())
+    }
+}
+
+/// Decode a KTX2 file in one of the formats [`encode`] writes (uncompressed RGBA/RG 16F/32F,
+/// 2D or cube, any level count). RG formats decode with the third channel 0.
+pub fn decode(bytes: &[u8], limits: &super::Limits) -> Result<KtxImage, ErrorKind> {
+    let bad = |why: String| ErrorKind::Invalid(format!("KTX2: {why}"));
+    let reader = ktx2::Reader::new(bytes).map_err(|e| bad(format!("{e:?}")))?;
+    let header = reader.header();
+    if header.supercompression_scheme.is_some() {
+        return Err(bad("supercompressed files are not supported".into()));
+    }
+    let vk = header.format.map(|f| f.value()).unwrap_or(0);
+    let format = [KtxFormat::Rgba16F, KtxFormat::Rgba32F, KtxFormat::Rg16F, KtxFormat::Rg32F]
+        .into_iter()
+        .find(|f| f.vk_format() == vk)
+        .ok_or_else(|| bad(format!("VkFormat {vk} is not one of RGBA16F/RGBA32F/RG16F/RG32F")))?;
+    let faces = header.face_count.max(1) as usize;
+    if header.pixel_depth > 1 || header.layer_count > 1 {
+        return Err(bad("3D textures and arrays are not supported".into()));
+    }
+    let (w, h) = (header.pixel_width as usize, (header.pixel_height.max(1)) as usize);
+    limits.check(w as u64, (h * faces) as u64)?;
+    let texel = format.texel_bytes();
+    let mut levels = Vec::new();
+    for (m, level) in reader.levels().enumerate() {
+        let (lw, lh) = ((w >> m).max(1), (h >> m).max(1));
+        let need = faces * lw * lh * texel;
+        if level.data.len() < need {
+            return Err(bad(format!("level {m} holds {} bytes, {faces} faces of {lw}x{lh} need {need}", level.data.len())));
+        }
+        let mut images = Vec::with_capacity(faces);
+        for f in 0..faces {
+            let face_bytes = &level.data[f * lw * lh * texel..(f + 1) * lw * lh * texel];
+            let pixels = face_bytes
+                .chunks_exact(texel)
+                .map(|t| {
+                    let ch = |k: usize| -> f32 {
+                        match format.channel_bytes() {
+                            2 => half::f16::from_le_bytes([t[2 * k], t[2 * k + 1]]).to_f32(),
+                            _ => f32::from_le_bytes([t[4 * k], t[4 * k + 1], t[4 * k + 2], t[4 * k + 3]]),
+                        }
+                    };
+                    if format.channels() == 4 {
+                        [ch(0), ch(1), ch(2)]
+                    } else {
+                        [ch(0), ch(1), 0.0]
+                    }
+                })
+                .collect();
+            images.push(HdrImage::from_pixels(lw, lh, pixels).expect("sized"));
+        }
+        levels.push(images);
+    }
+    if levels.is_empty() {
+        return Err(bad("no levels".into()));
+    }
+    let metadata = reader
+        .key_value_data()
+        .map(|(k, v)| (k.to_string(), String::from_utf8_lossy(v).trim_end_matches('\0').to_string()))
+        .collect();
+    Ok(KtxImage { format, levels, metadata })
+}

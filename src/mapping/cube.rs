@@ -53,6 +53,7 @@ impl Face {
 }
 
 /// Direction (non-zero) to face and face uv in `[0,1]^2`. Ties between axes go to X, then Y.
+/// Mirror: `fn dir_to_face_uv` in shaders/split_sum.wgsl.
 #[inline]
 pub fn dir_to_face_uv(d: Vec3) -> (Face, Vec2) {
     let (face, uv) = dir_to_face_uv_f64(d.as_dvec3());

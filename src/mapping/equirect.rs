@@ -11,6 +11,7 @@ use glam::{DVec3, Vec2, Vec3};
 use std::f64::consts::PI;
 
 /// Direction (need not be normalized, must be non-zero) to equirect uv in `[0,1]^2`.
+/// Mirror: `fn dir_to_uv` in shaders/common.wgsl.
 #[inline]
 pub fn dir_to_uv(d: Vec3) -> Vec2 {
     // theta = atan2(|d.xz|, d.y) equals acos(d.y / |d|) but keeps full precision at the poles,
@@ -22,6 +23,43 @@ pub fn dir_to_uv(d: Vec3) -> Vec2 {
         u -= 1.0;
     }
     Vec2::new(u, theta * std::f32::consts::FRAC_1_PI)
+}
+
+/// `atan(x)` for `x in [-1, 1]`: odd minimax polynomial of degree 11, max error 2e-7 rad
+/// (about 3e-8 in u; a 16K map's texel is 6e-5).
+/// Mirror: `fn atan_unit` in shaders/common.wgsl.
+#[inline]
+pub fn atan_unit(x: f32) -> f32 {
+    let x2 = x * x;
+    x * (0.999_999_3 + x2 * (-0.333_298_6 + x2 * (0.199_465_36 + x2 * (-0.139_085_34 + x2 * (0.096_420_03 + x2 * (-0.055_909_887 + x2 * (0.021_861_23 + x2 * -0.004_054_058)))))))
+}
+
+/// Mirror: `fn fast_atan2` in shaders/common.wgsl.
+/// `atan2(y, x)` from [`atan_unit`]: the same branch cuts as `f32::atan2` (result in
+/// `(-pi, pi]`), max error about 2e-7 rad, several times faster than libm.
+#[inline]
+pub fn fast_atan2(y: f32, x: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    if ax == 0.0 && ay == 0.0 {
+        return if x.is_sign_negative() { PI.copysign(y) } else { 0.0f32.copysign(y) };
+    }
+    let a = if ay <= ax { atan_unit(ay / ax) } else { FRAC_PI_2 - atan_unit(ax / ay) };
+    let a = if x < 0.0 { PI - a } else { a };
+    a.copysign(y)
+}
+
+/// Mirror: `fn dir_to_uv` in shaders/common.wgsl.
+/// [`dir_to_uv`] with [`fast_atan2`]: for filtered lookups (bilinear reads), where an error of
+/// 1e-7 in uv is far below a texel; texel classification uses [`dir_to_texel`].
+#[inline]
+pub fn dir_to_uv_fast(d: Vec3) -> Vec2 {
+    let theta = fast_atan2((d.x * d.x + d.z * d.z).sqrt(), d.y);
+    let mut u = fast_atan2(d.z, d.x) * (0.5 * std::f32::consts::FRAC_1_PI) + 0.5;
+    if u >= 1.0 {
+        u -= 1.0;
+    }
+    Vec2::new(u.max(0.0), theta * std::f32::consts::FRAC_1_PI)
 }
 
 /// f64 twin of [`dir_to_uv`]. Texel lookups of f32 directions go through it: f32 `atan2`
@@ -40,11 +78,12 @@ pub fn dir_to_uv_f64(d: DVec3) -> glam::DVec2 {
 /// Equirect texel `(x, y)` of a `width x height` grid containing direction `d`.
 ///
 /// The f32 uv is used when it lies clearly inside a texel (farther from each edge than a
-/// generous bound on f32 `atan2` error, 4e-7 in uv); only directions near an edge are
+/// generous bound on the f32 error, 4e-7 in uv); only directions near an edge are
 /// classified again in f64, so the result is the f64 answer at close to f32 cost.
 #[inline]
 pub fn dir_to_texel(d: Vec3, width: usize, height: usize) -> (usize, usize) {
-    let uv = dir_to_uv(d);
+    // fast_atan2's error (< 4e-7 rad, so < 1.3e-7 in uv) is inside the 4e-7 band below.
+    let uv = dir_to_uv_fast(d);
     let fx = uv.x * width as f32;
     let fy = uv.y * height as f32;
     let (ex, ey) = ((4e-7 * width as f32).min(0.5), (4e-7 * height as f32).min(0.5));
@@ -59,6 +98,7 @@ pub fn dir_to_texel(d: Vec3, width: usize, height: usize) -> (usize, usize) {
 }
 
 /// Equirect uv to a unit direction. `u` is periodic; `v` is clamped to `[0, 1]`.
+/// Mirror: `fn uv_to_dir` in shaders/common.wgsl.
 #[inline]
 pub fn uv_to_dir(uv: Vec2) -> Vec3 {
     let phi = (uv.x - 0.5) * std::f32::consts::TAU;

@@ -95,6 +95,7 @@ impl WeightedMean {
 }
 
 /// Bilinear read of `img` (in `layout`) in direction `d`.
+/// Mirror: `fn cube_bilinear (cube layouts)` in shaders/split_sum.wgsl.
 pub fn sample_bilinear(img: &HdrImage, layout: Layout, d: Vec3) -> Rgb {
     let (w, h) = (img.width(), img.height());
     match layout {

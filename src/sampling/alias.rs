@@ -92,6 +92,11 @@ impl AliasTable {
         self.pmf[i]
     }
 
+    /// Bin `i`: `(keep, alias)`.
+    pub fn bin(&self, i: usize) -> (f32, u32) {
+        (self.bins[i].keep, self.bins[i].alias)
+    }
+
     /// Draw a bin; returns it and a fresh uniform number in `[0, 1)` left over from `u`.
     #[inline]
     pub fn sample(&self, u: f64) -> (usize, f64) {

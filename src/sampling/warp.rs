@@ -14,6 +14,7 @@ pub const MIN_ALPHA: f32 = 1e-4;
 
 /// Uniform direction on the sphere, `y = 1 - 2 u0`, `phi = 2 pi u1` measured from +X
 /// toward +Z.
+/// Mirror: `fn sample_uniform_sphere` in shaders/common.wgsl.
 #[inline]
 pub fn sample_uniform_sphere(u: [f32; 2]) -> Vec3 {
     let y = 1.0 - 2.0 * u[0];
@@ -35,6 +36,7 @@ pub fn invert_uniform_sphere(d: Vec3) -> [f32; 2] {
 }
 
 /// Shirley-Chiu concentric map from the square to the unit disk.
+/// Mirror: `fn sample_concentric_disk` in shaders/common.wgsl.
 #[inline]
 pub fn sample_concentric_disk(u: [f32; 2]) -> (f32, f32) {
     let a = 2.0 * u[0] - 1.0;
@@ -51,13 +53,18 @@ pub fn sample_concentric_disk(u: [f32; 2]) -> (f32, f32) {
 }
 
 /// Cosine-weighted hemisphere around +Z (Malley's method on the concentric disk).
+/// Mirror: `fn sample_cosine_hemisphere` in shaders/common.wgsl.
 #[inline]
 pub fn sample_cosine_hemisphere(u: [f32; 2]) -> Vec3 {
     let (x, y) = sample_concentric_disk(u);
-    let z = (1.0 - x * x - y * y).max(0.0).sqrt();
+    // z from the disk radius itself (|2u - 1| along the dominant axis), not 1 - x^2 - y^2,
+    // which cancels near the rim and inherits the error of sin/cos.
+    let r = (2.0 * u[0] - 1.0).abs().max((2.0 * u[1] - 1.0).abs());
+    let z = (1.0 - r * r).max(0.0).sqrt();
     Vec3::new(x, y, z)
 }
 
+/// Mirror: `fn cosine_hemisphere_pdf` in shaders/common.wgsl.
 #[inline]
 pub fn cosine_hemisphere_pdf(w: Vec3) -> f32 {
     w.z.max(0.0) * FRAC_1_PI
@@ -82,6 +89,7 @@ pub fn ggx_ndf_pdf(h: Vec3, alpha: f32) -> f32 {
 }
 
 /// Visible-normal sampling of GGX (Heitz 2018) for a view direction `v` above the surface.
+/// Mirror: `fn sample_ggx_vndf` in shaders/common.wgsl.
 #[inline]
 pub fn sample_ggx_vndf(v: Vec3, alpha: f32, u: [f32; 2]) -> Vec3 {
     let alpha = alpha.max(MIN_ALPHA);
@@ -100,6 +108,7 @@ pub fn sample_ggx_vndf(v: Vec3, alpha: f32, u: [f32; 2]) -> Vec3 {
 }
 
 /// Density of [`sample_ggx_vndf`] over half vectors: `G1(v) max(0, v.h) D(h) / v.z`.
+/// Mirror: `fn ggx_vndf_pdf` in shaders/common.wgsl.
 #[inline]
 pub fn ggx_vndf_pdf(v: Vec3, h: Vec3, alpha: f32) -> f32 {
     if v.z <= 0.0 {
@@ -110,12 +119,14 @@ pub fn ggx_vndf_pdf(v: Vec3, h: Vec3, alpha: f32) -> f32 {
 }
 
 /// Mirror `v` about `h`.
+/// Mirror: `fn reflect_about` in shaders/common.wgsl.
 #[inline]
 pub fn reflect(v: Vec3, h: Vec3) -> Vec3 {
     2.0 * v.dot(h) * h - v
 }
 
 /// Density of the reflected direction given the half-vector density: `pdf_h / (4 |v.h|)`.
+/// Mirror: `fn half_to_reflected_pdf` in shaders/common.wgsl.
 #[inline]
 pub fn half_to_reflected_pdf(pdf_h: f32, v: Vec3, h: Vec3) -> f32 {
     let vh = v.dot(h).abs();

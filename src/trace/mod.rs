@@ -1,4 +1,20 @@
-//! The reference path tracer's inputs (issue "CPU tracer"). So far: the scene description
-//! ([`scene`]), shared with the bake planner.
+//! The CPU reference path tracer (issue "CPU tracer"): scenes ([`scene`]), ray intersection
+//! ([`geometry`]), BSDFs ([`material`]), the environment light ([`env`]), the integrator and
+//! split-sum shading ([`render`], [`split_sum`]), image metrics ([`compare`]) and error
+//! against time ([`converge`]).
+//!
+//! Conventions are the crate's: right-handed, +Y up, equirect maps with `v = 0` at the top;
+//! radiance in linear Rec. 709; pixel `(0, 0)` at the top left of the image.
 
+pub mod compare;
+pub mod converge;
+pub mod env;
+pub mod geometry;
+pub mod gpu_light;
+pub mod material;
+pub mod render;
 pub mod scene;
+pub mod split_sum;
+
+pub use env::EnvFilter;
+pub use render::{LightStrategy, Render, TraceOptions, Tracer};

@@ -1,0 +1,147 @@
+// Split-sum shading pass: each camera hit shaded by the baked products (prefiltered specular
+// mips, BRDF LUT, irradiance cube), no visibility or interreflection. Writes the same
+// accumulation format as trace.wgsl. Mirror: trace::render::Tracer::split_sum_radiance and
+// trace::split_sum::SplitSum (src/trace/split_sum.rs).
+
+struct SplitParams {
+    // specular mip count, specular face edge at mip 0, irradiance face edge, LUT size
+    sizes: vec4u,
+}
+
+@group(1) @binding(0) var accum_in: texture_2d<f32>;
+@group(1) @binding(1) var accum_out: texture_storage_2d<rgba32float, write>;
+@group(1) @binding(2) var<uniform> split: SplitParams;
+// Cube strips (+X -X +Y -Y +Z -Z left to right), specular with one texture mip per bake mip.
+@group(1) @binding(3) var specular: texture_2d<f32>;
+@group(1) @binding(4) var irradiance: texture_2d<f32>;
+@group(1) @binding(5) var lut: texture_2d<f32>;
+
+// Face index and face uv of a direction. Mirror: mapping::cube::dir_to_face_uv
+fn dir_to_face_uv(d: vec3f) -> vec3f {
+    let a = abs(d);
+    var face = 0u;
+    var sc = 0.0;
+    var tc = 0.0;
+    var ma = 0.0;
+    if (a.x >= a.y && a.x >= a.z) {
+        ma = a.x;
+        if (d.x >= 0.0) { face = 0u; sc = -d.z; tc = -d.y; } else { face = 1u; sc = d.z; tc = -d.y; }
+    } else if (a.y >= a.z) {
+        ma = a.y;
+        if (d.y >= 0.0) { face = 2u; sc = d.x; tc = d.z; } else { face = 3u; sc = d.x; tc = -d.z; }
+    } else {
+        ma = a.z;
+        if (d.z >= 0.0) { face = 4u; sc = d.x; tc = -d.y; } else { face = 5u; sc = -d.x; tc = -d.y; }
+    }
+    let inv = select(0.0, 1.0 / ma, ma > 0.0);
+    return vec3f(f32(face), (sc * inv + 1.0) * 0.5, (tc * inv + 1.0) * 0.5);
+}
+
+fn strip_texel(which: u32, level: u32, face: u32, i: i32, j: i32, n: u32) -> vec3f {
+    let ci = u32(clamp(i, 0, i32(n) - 1));
+    let cj = u32(clamp(j, 0, i32(n) - 1));
+    let p = vec2u(face * n + ci, cj);
+    if (which == 0u) {
+        return textureLoad(specular, p, level).xyz;
+    }
+    return textureLoad(irradiance, p, 0).xyz;
+}
+
+// Per-face bilinear read, clamped at face edges. Mirror: mapping::resample::sample_bilinear (cube layouts)
+fn cube_bilinear(which: u32, level: u32, n: u32, d: vec3f) -> vec3f {
+    let f = dir_to_face_uv(d);
+    let face = u32(f.x);
+    let px = f.y * f32(n) - 0.5;
+    let py = f.z * f32(n) - 0.5;
+    let x0 = floor(px);
+    let y0 = floor(py);
+    let fx = px - x0;
+    let fy = py - y0;
+    let i = i32(x0);
+    let j = i32(y0);
+    let top = mix(strip_texel(which, level, face, i, j, n), strip_texel(which, level, face, i + 1, j, n), fx);
+    let bottom = mix(strip_texel(which, level, face, i, j + 1, n), strip_texel(which, level, face, i + 1, j + 1, n), fx);
+    return mix(top, bottom, fy);
+}
+
+// Mirror: trace::split_sum::SplitSum::specular
+fn prefiltered(r: vec3f, roughness: f32) -> vec3f {
+    let m = split.sizes.x;
+    if (m <= 1u) {
+        return cube_bilinear(0u, 0u, split.sizes.y, r);
+    }
+    let pos = clamp(roughness, 0.0, 1.0) * f32(m - 1u);
+    let lo = min(u32(floor(pos)), m - 1u);
+    let hi = min(lo + 1u, m - 1u);
+    let t = pos - f32(lo);
+    let a = cube_bilinear(0u, lo, max(split.sizes.y >> lo, 1u), r);
+    if (t == 0.0 || lo == hi) {
+        return a;
+    }
+    return mix(a, cube_bilinear(0u, hi, max(split.sizes.y >> hi, 1u), r), t);
+}
+
+// (scale, bias) at (n.v, roughness), bilinear between texel centres. Mirror: bake::brdf_lut::BrdfLut::lookup
+fn lut_lookup(n_dot_v: f32, roughness: f32) -> vec2f {
+    let size = split.sizes.w;
+    let n = f32(size);
+    let x = clamp(clamp(n_dot_v, 0.0, 1.0) * n - 0.5, 0.0, n - 1.0);
+    let y = clamp(clamp(roughness, 0.0, 1.0) * n - 0.5, 0.0, n - 1.0);
+    let x0 = u32(floor(x));
+    let y0 = u32(floor(y));
+    let x1 = min(x0 + 1u, size - 1u);
+    let y1 = min(y0 + 1u, size - 1u);
+    let fx = x - f32(x0);
+    let fy = y - f32(y0);
+    let t0 = mix(textureLoad(lut, vec2u(x0, y0), 0).xy, textureLoad(lut, vec2u(x1, y0), 0).xy, fx);
+    let t1 = mix(textureLoad(lut, vec2u(x0, y1), 0).xy, textureLoad(lut, vec2u(x1, y1), 0).xy, fx);
+    return mix(t0, t1, fy);
+}
+
+// Mirror: trace::render::Tracer::split_sum_radiance
+fn split_sum_radiance(o: vec3f, d: vec3f) -> vec3f {
+    let hit = intersect(o, d);
+    if (!hit.found) {
+        return select(env_eval(d), vec3f(0.0), params.env.w > 0.5);
+    }
+    let n = hit.normal;
+    let wo = -d;
+    let n_dot_v = dot(wo, n);
+    if (params.counts.z < 2u || n_dot_v <= 0.0) {
+        return vec3f(0.0);
+    }
+    let local_n = env_to_local(n);
+    let r = env_to_local(2.0 * n_dot_v * n - wo);
+    let m = materials[hit.material];
+    var value = vec3f(0.0);
+    if (m.kind.x == 0u) {
+        value = m.color.xyz * cube_bilinear(1u, 0u, split.sizes.z, local_n) * FRAC_1_PI;
+    } else {
+        let roughness = select(sqrt(m.params.x), 0.0, m.kind.x == 2u);
+        let sb = lut_lookup(n_dot_v, roughness);
+        value = prefiltered(r, roughness) * (m.color.xyz * sb.x + vec3f(sb.y));
+    }
+    return value * params.env.z;
+}
+
+@compute @workgroup_size(8, 8, 1)
+fn split_sum_main(@builtin(global_invocation_id) gid: vec3u) {
+    let w = u32(params.right_width.w);
+    let h = u32(params.up_height.w);
+    if (gid.x >= w || gid.y >= h) {
+        return;
+    }
+    let pixel = gid.y * w + gid.x;
+    var acc = textureLoad(accum_in, vec2u(gid.x, gid.y), 0);
+    if (params.frame.y == 0u) {
+        acc = vec4f(0.0);
+    }
+    var added = vec3f(0.0);
+    for (var k = 0u; k < params.frame.z; k = k + 1u) {
+        var rng = rng_new(pixel, params.frame.y + k, params.frame.x);
+        let px = f32(gid.x) + rng_next(&rng);
+        let py = f32(gid.y) + rng_next(&rng);
+        added = added + split_sum_radiance(params.origin_half_x.xyz, camera_dir(px, py));
+    }
+    textureStore(accum_out, vec2u(gid.x, gid.y), vec4f(acc.xyz + added, acc.w + f32(params.frame.z)));
+}

@@ -1,0 +1,129 @@
+// Path-tracing pass: adds params.frame.z samples per pixel to the accumulation (rgb = sum of
+// radiance, a = sample count), ping-ponging between two rgba32float textures.
+// Mirror: trace::render::Tracer::radiance (src/trace/render.rs).
+
+@group(1) @binding(0) var accum_in: texture_2d<f32>;
+@group(1) @binding(1) var accum_out: texture_storage_2d<rgba32float, write>;
+
+fn finite3(v: vec3f) -> bool {
+    return all(v == v) && all(abs(v) < vec3f(3.4e38));
+}
+
+fn bsdf_hit_weight(strategy: u32, pdf_bsdf: f32, dir: vec3f) -> f32 {
+    let can_sample = params.frame.w != 0u;
+    if (strategy == 0u || !can_sample) {
+        return 1.0;
+    }
+    if (strategy == 1u || strategy == 2u) {
+        return 0.0;
+    }
+    return power_heuristic(pdf_bsdf, light_pdf(env_to_local(dir)));
+}
+
+// Mirror: trace::render::Tracer::radiance
+fn radiance(o_in: vec3f, d_in: vec3f, rng: ptr<function, Rng>) -> vec3f {
+    var sum = vec3f(0.0);
+    var throughput = vec3f(1.0);
+    // 0 camera, 1 delta, 2 sampled (with prev_pdf)
+    var prev = 0u;
+    var prev_pdf = 0.0;
+    var o = o_in;
+    var d = d_in;
+    let strategy = params.counts.w;
+    let sample_light = params.frame.w != 0u && strategy != 0u;
+    let mis = strategy == 3u || strategy == 4u;
+    let max_depth = params.counts.z;
+    for (var segment = 1u; segment <= max_depth; segment = segment + 1u) {
+        let hit = intersect(o, d);
+        if (!hit.found) {
+            var w = 1.0;
+            if (prev == 0u) {
+                w = select(1.0, 0.0, params.env.w > 0.5);
+            } else if (prev == 2u) {
+                w = bsdf_hit_weight(strategy, prev_pdf, d);
+            }
+            if (w > 0.0) {
+                sum = sum + throughput * env_eval(d) * w;
+            }
+            break;
+        }
+        if (segment == max_depth) {
+            break;
+        }
+        let n = hit.normal;
+        let wo_world = -d;
+        if (dot(wo_world, n) <= 0.0) {
+            break;
+        }
+        let t = frame_t(n);
+        let b = frame_b(n);
+        let wo = vec3f(dot(wo_world, t), dot(wo_world, b), dot(wo_world, n));
+        let m = materials[hit.material];
+        let delta = m.kind.x == 2u;
+        if (sample_light && !delta) {
+            let u0 = vec2f(rng_next(rng), rng_next(rng));
+            let u1 = vec2f(rng_next(rng), rng_next(rng));
+            let u2 = vec2f(rng_next(rng), rng_next(rng));
+            let ls = light_sample(u0, u1, u2);
+            if (ls.w > 0.0) {
+                let dir = env_to_world(ls.xyz);
+                if (dot(dir, n) > 0.0) {
+                    let li = env_eval(dir);
+                    let wi = vec3f(dot(dir, t), dot(dir, b), dot(dir, n));
+                    let f = bsdf_eval(m, wo, wi);
+                    if (any(f != vec3f(0.0)) && any(li != vec3f(0.0)) && !occluded(offset_origin(hit.point, n, dir), dir)) {
+                        var w = 1.0;
+                        if (mis) {
+                            w = power_heuristic(ls.w, bsdf_pdf(m, wo, wi));
+                        }
+                        let c = throughput * f * li * (w / ls.w);
+                        if (finite3(c)) {
+                            sum = sum + c;
+                        }
+                    }
+                }
+            }
+        }
+        let bs = bsdf_sample(m, wo, vec2f(rng_next(rng), rng_next(rng)));
+        if (!bs.valid) {
+            break;
+        }
+        throughput = throughput * bs.weight;
+        if (all(throughput == vec3f(0.0))) {
+            break;
+        }
+        let nd = normalize(t * bs.wi.x + b * bs.wi.y + n * bs.wi.z);
+        prev = select(2u, 1u, bs.delta);
+        prev_pdf = bs.pdf;
+        o = offset_origin(hit.point, n, nd);
+        d = nd;
+    }
+    return sum;
+}
+
+@compute @workgroup_size(8, 8, 1)
+fn trace_main(@builtin(global_invocation_id) gid: vec3u) {
+    let w = u32(params.right_width.w);
+    let h = u32(params.up_height.w);
+    if (gid.x >= w || gid.y >= h) {
+        return;
+    }
+    let pixel = gid.y * w + gid.x;
+    var acc = textureLoad(accum_in, vec2u(gid.x, gid.y), 0);
+    if (params.frame.y == 0u) {
+        acc = vec4f(0.0);
+    }
+    var added = vec3f(0.0);
+    var count = 0.0;
+    for (var k = 0u; k < params.frame.z; k = k + 1u) {
+        var rng = rng_new(pixel, params.frame.y + k, params.frame.x);
+        let px = f32(gid.x) + rng_next(&rng);
+        let py = f32(gid.y) + rng_next(&rng);
+        let l = radiance(params.origin_half_x.xyz, camera_dir(px, py), &rng);
+        if (finite3(l)) {
+            added = added + l;
+        }
+        count = count + 1.0;
+    }
+    textureStore(accum_out, vec2u(gid.x, gid.y), vec4f(acc.xyz + added, acc.w + count));
+}

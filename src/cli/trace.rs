@@ -1,0 +1,417 @@
+//! `envscope render`, `converge` and `compare`: the CPU path tracer, error against run time,
+//! and image comparison.
+
+use super::bake::MaskingArg;
+use super::{load_input, Bar, CliError, CliResult, LayoutArg, LimitArgs};
+use crate::bake::plan::SceneNeeds;
+use crate::bake::run::{bake, BakeOptions};
+use crate::error::{Error, WithPath};
+use crate::image::HdrImage;
+use crate::io::{exr::ExrPrecision, SaveOptions};
+use crate::mapping::{resample, Layout};
+use crate::progress::Silent;
+use crate::trace::compare::{compare, heatmap, HEATMAP_LOG10_RANGE};
+use crate::trace::converge::{converge, render_reference, ConvergeOptions, ReferenceInfo};
+use crate::trace::scene::Scene;
+use crate::trace::split_sum::SplitSum;
+use crate::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+
+/// Where the environment comes from and how it is read, shared by `render` and `converge`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EnvArgs {
+    /// Scene JSON (assets/scenes/*.json)
+    #[arg(long)]
+    pub scene: PathBuf,
+    /// Environment map (.exr, .hdr, any layout); default: the embedded sunset HDRI
+    #[arg(long)]
+    pub hdri: Option<PathBuf>,
+    #[arg(long, value_enum)]
+    pub layout: Option<LayoutArg>,
+    /// Environment lookup between texel centres
+    #[arg(long, default_value = "bilinear", value_parser = parse_filter)]
+    pub env_filter: EnvFilter,
+    /// Smith masking-shadowing of the conductors
+    #[arg(long, value_enum, default_value = "separable")]
+    pub masking: MaskingArg,
+    /// Worker threads (default: all cores)
+    #[arg(long)]
+    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub limits: LimitArgs,
+}
+
+fn parse_filter(s: &str) -> Result<EnvFilter, String> {
+    s.parse()
+}
+
+fn parse_strategy(s: &str) -> Result<LightStrategy, String> {
+    s.parse()
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ShadingArg {
+    /// Unidirectional path tracing (the reference)
+    Path,
+    /// Split-sum approximation from baked products (no visibility, no interreflection)
+    SplitSum,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DeviceArg {
+    /// The multithreaded CPU tracer
+    Cpu,
+    /// The wgpu tracer on the best adapter found (fails when there is none)
+    #[cfg(feature = "gpu")]
+    Gpu,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub env: EnvArgs,
+    /// Samples per pixel
+    #[arg(long, default_value_t = 16)]
+    pub spp: u32,
+    /// bsdf, env, uniform, mis or mis-compensated
+    #[arg(long, default_value = "mis", value_parser = parse_strategy)]
+    pub strategy: LightStrategy,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output image: .exr (float32 linear), .hdr, or .png (tone-mapped preview)
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print {"spp","seconds","samples_per_second","mean",...} as JSON
+    #[arg(long)]
+    pub json: bool,
+    #[arg(long, value_enum, default_value = "path")]
+    pub shading: ShadingArg,
+    /// Bake folder for --shading split-sum (default: bake what the scene needs in memory)
+    #[arg(long)]
+    pub bake: Option<PathBuf>,
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub device: DeviceArg,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ConvergeArgs {
+    #[command(flatten)]
+    pub env: EnvArgs,
+    /// Comma-separated strategies
+    #[arg(long, default_value = "bsdf,env,mis,mis-compensated", value_delimiter = ',', value_parser = parse_strategy)]
+    pub strategies: Vec<LightStrategy>,
+    /// Reference image (EXR/HDR of the same scene and size)
+    #[arg(long, conflicts_with = "reference_spp")]
+    pub reference: Option<PathBuf>,
+    /// Render the reference at this many spp (MIS, two independent halves)
+    #[arg(long)]
+    pub reference_spp: Option<u32>,
+    /// Time budget per strategy, seconds
+    #[arg(long, default_value_t = 10.0)]
+    pub max_seconds: f64,
+    /// Largest spp of one render
+    #[arg(long, default_value_t = 1 << 16)]
+    pub max_spp: u32,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// JSON report
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Log-log plot of relMSE against seconds (PNG)
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Also save the rendered reference here (EXR)
+    #[arg(long)]
+    pub save_reference: Option<PathBuf>,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct CompareArgs {
+    /// Test image
+    pub a: PathBuf,
+    /// Reference image
+    pub b: PathBuf,
+    #[arg(long)]
+    pub json: bool,
+    /// False-colour per-pixel relMSE (log scale, inferno) as PNG
+    #[arg(long)]
+    pub heatmap: Option<PathBuf>,
+    #[command(flatten)]
+    pub limits: LimitArgs,
+}
+
+/// The environment as an equirect map (other layouts are resampled to about the same
+/// number of texels) and its display name.
+pub fn load_env_equirect(hdri: Option<&Path>, layout: Option<LayoutArg>, limits: &crate::io::Limits) -> Result<(HdrImage, String), CliError> {
+    let Some(path) = hdri else {
+        return Ok((crate::io::load_default().image, crate::io::DEFAULT_HDRI_NAME.to_string()));
+    };
+    let (loaded, layout) = load_input(path, layout, limits)?;
+    let img = loaded.image;
+    if layout == Layout::Equirect {
+        return Ok((img, path.display().to_string()));
+    }
+    let texels = (img.width() * img.height()) as f64;
+    let h = (((texels / 2.0).sqrt() as usize).max(1) + 1) & !1;
+    let eq = resample::resample(&img, layout, Layout::Equirect, 2 * h.max(2), h.max(2), None).with_path(path)?;
+    Ok((eq, format!("{} (resampled from {:?} to {}x{} equirect)", path.display(), layout, 2 * h.max(2), h.max(2))))
+}
+
+fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T, CliError> {
+    match threads {
+        None => Ok(f()),
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build().map_err(|e| CliError::Usage(format!("--threads {n}: {e}")))?;
+            Ok(pool.install(f))
+        }
+    }
+}
+
+fn save_image(path: &Path, img: &HdrImage) -> Result<(), Error> {
+    crate::io::save(path, img, &SaveOptions { exr_precision: ExrPrecision::Float, ..Default::default() })
+}
+
+fn trace_options(e: &EnvArgs, strategy: LightStrategy) -> TraceOptions {
+    TraceOptions { strategy, env_filter: e.env_filter, masking: e.masking.into() }
+}
+
+pub fn run_render(a: &RenderArgs) -> CliResult {
+    let scene = Scene::load(&a.env.scene)?;
+    let (env, env_name) = load_env_equirect(a.env.hdri.as_deref(), a.env.layout, &a.env.limits.limits())?;
+    let options = trace_options(&a.env, a.strategy);
+    let bar = Bar::new();
+    if a.json {
+        bar.0.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let scene_path = a.env.scene.clone();
+    #[cfg(feature = "gpu")]
+    if a.device == DeviceArg::Gpu {
+        return run_render_gpu(a, &scene, &env, &env_name, options);
+    }
+    let outcome = with_threads(a.env.threads, || -> Result<_, CliError> {
+        let tracer = Tracer::new(&scene, &env, options);
+        let (render, products_source) = match a.shading {
+            ShadingArg::Path => (tracer.render(a.spp, a.seed, &bar).with_path(&scene_path)?, None),
+            ShadingArg::SplitSum => {
+                let products = split_sum_products(a, &scene, &env)?;
+                let r = tracer.render_split_sum(&products, a.spp, a.seed, &bar).map_err(|k| Error::new(a.bake.as_deref().unwrap_or(&scene_path), k))?;
+                (r, Some(products.source.clone()))
+            }
+        };
+        Ok((tracer.notes().to_vec(), tracer.setup_seconds(), render, products_source))
+    })??;
+    bar.0.finish_and_clear();
+    let (notes, setup_seconds, render, products_source) = outcome;
+    if let Some(out) = &a.out {
+        save_image(out, &render.image)?;
+    }
+    if a.json {
+        let v = json!({
+            "spp": render.spp,
+            "seconds": render.seconds,
+            "samples_per_second": render.samples_per_second,
+            "mean": render.mean(),
+            "mean_rgb": render.mean_rgb(),
+            "strategy": a.strategy,
+            "shading": match a.shading { ShadingArg::Path => "path", ShadingArg::SplitSum => "split-sum" },
+            "split_sum_products": products_source,
+            "setup_seconds": setup_seconds,
+            "threads": a.env.threads.unwrap_or_else(rayon::current_num_threads),
+            "non_finite_samples": render.non_finite_samples,
+            "width": render.image.width(),
+            "height": render.image.height(),
+            "env": env_name,
+            "plan": notes,
+        });
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        println!(
+            "{}: {}x{} at {} spp, {} in {:.3} s ({:.3} M samples/s), mean {:.5}{}",
+            a.env.scene.display(),
+            render.image.width(),
+            render.image.height(),
+            render.spp,
+            match a.shading {
+                ShadingArg::Path => a.strategy.name(),
+                ShadingArg::SplitSum => "split-sum",
+            },
+            render.seconds,
+            render.samples_per_second / 1e6,
+            render.mean(),
+            a.out.as_ref().map(|o| format!(" -> {}", o.display())).unwrap_or_default()
+        );
+        for n in &notes {
+            println!("  {:<32} {:<8} {}", n.component, if n.used { "used" } else { "skipped" }, n.reason);
+        }
+        if render.non_finite_samples > 0 {
+            println!("  warning: {} non-finite path samples were dropped", render.non_finite_samples);
+        }
+    }
+    Ok(())
+}
+
+fn split_sum_products(a: &RenderArgs, scene: &Scene, env: &HdrImage) -> Result<SplitSum, CliError> {
+    Ok(match &a.bake {
+        Some(dir) => SplitSum::load_dir(dir)?,
+        None => {
+            let needs = SceneNeeds::from_scene(scene);
+            SplitSum::from_baked(&bake(env, Layout::Equirect, Some(&needs), &BakeOptions::default(), &Silent::default()).with_path(&a.env.scene)?)
+        }
+    })
+}
+
+#[cfg(feature = "gpu")]
+fn run_render_gpu(a: &RenderArgs, scene: &Scene, env: &HdrImage, env_name: &str, options: TraceOptions) -> CliResult {
+    use crate::gpu::{tracer::GpuTracer, Context};
+    let ctx = std::sync::Arc::new(Context::new().map_err(|e| CliError::Usage(e.to_string()))?);
+    let device = ctx.describe();
+    let t0 = std::time::Instant::now();
+    let mut tracer = GpuTracer::new(ctx, scene, env, options).map_err(|e| Error::new(&a.env.scene, crate::ErrorKind::Invalid(e)))?;
+    let setup_seconds = t0.elapsed().as_secs_f64();
+    let render = match a.shading {
+        ShadingArg::Path => tracer.render(a.spp, a.seed),
+        ShadingArg::SplitSum => {
+            let products = split_sum_products(a, scene, env)?;
+            tracer.set_split_sum(&products).map_err(|e| Error::new(a.bake.as_deref().unwrap_or(&a.env.scene), crate::ErrorKind::Invalid(e)))?;
+            tracer.render_split_sum(a.spp, a.seed).map_err(CliError::Usage)?
+        }
+    };
+    if let Some(out) = &a.out {
+        save_image(out, &render.image)?;
+    }
+    if a.json {
+        let v = json!({
+            "spp": render.spp,
+            "seconds": render.seconds,
+            "samples_per_second": render.samples_per_second,
+            "mean": render.mean(),
+            "mean_rgb": render.mean_rgb(),
+            "strategy": a.strategy,
+            "shading": match a.shading { ShadingArg::Path => "path", ShadingArg::SplitSum => "split-sum" },
+            "device": device,
+            "setup_seconds": setup_seconds,
+            "width": render.image.width(),
+            "height": render.image.height(),
+            "env": env_name,
+            "plan": tracer.notes(),
+        });
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        println!(
+            "{}: {}x{} at {} spp on {device}, {:.3} s ({:.3} M samples/s), mean {:.5}{}",
+            a.env.scene.display(),
+            render.image.width(),
+            render.image.height(),
+            render.spp,
+            render.seconds,
+            render.samples_per_second / 1e6,
+            render.mean(),
+            a.out.as_ref().map(|o| format!(" -> {}", o.display())).unwrap_or_default()
+        );
+        for n in tracer.notes() {
+            println!("  {:<32} {:<8} {}", n.component, if n.used { "used" } else { "skipped" }, n.reason);
+        }
+    }
+    Ok(())
+}
+
+pub fn run_converge(a: &ConvergeArgs) -> CliResult {
+    if a.strategies.is_empty() {
+        return Err(CliError::Usage("--strategies: give at least one".into()));
+    }
+    if !(a.max_seconds > 0.0 && a.max_seconds.is_finite()) {
+        return Err(CliError::Usage(format!("--max-seconds {} must be positive", a.max_seconds)));
+    }
+    let scene = Scene::load(&a.env.scene)?;
+    let (env, _) = load_env_equirect(a.env.hdri.as_deref(), a.env.layout, &a.env.limits.limits())?;
+    let bar = Bar::new();
+    let scene_path = a.env.scene.clone();
+    let report = with_threads(a.env.threads, || -> Result<_, CliError> {
+        let (reference, info) = match (&a.reference, a.reference_spp) {
+            (Some(path), _) => {
+                let loaded = crate::io::load(path, &a.env.limits.limits())?;
+                (loaded.image, ReferenceInfo { source: path.display().to_string(), spp: None, seconds: None, strategy: None, noise_relmse: None })
+            }
+            (None, Some(spp)) => {
+                bar.0.set_message("reference");
+                render_reference(&scene, &env, trace_options(&a.env, LightStrategy::Mis), spp, a.seed, &Silent::default()).with_path(&scene_path)?
+            }
+            (None, None) => return Err(CliError::Usage("give --reference FILE or --reference-spp N".into())),
+        };
+        if let Some(p) = &a.save_reference {
+            save_image(p, &reference)?;
+        }
+        let opts = ConvergeOptions { strategies: a.strategies.clone(), max_seconds: a.max_seconds, seed: a.seed, trace: trace_options(&a.env, LightStrategy::Mis), max_spp: a.max_spp.max(1) };
+        let path_for_errors = a.reference.clone().unwrap_or_else(|| scene_path.clone());
+        converge(&scene, &env, &reference, info, &opts, &bar).with_path(&path_for_errors).map_err(CliError::from)
+    })??;
+    bar.0.finish_and_clear();
+    let text = serde_json::to_string_pretty(&report).expect("json");
+    std::fs::write(&a.out, text).with_path(&a.out)?;
+    if let Some(csv) = &a.csv {
+        std::fs::write(csv, report.csv()).with_path(csv)?;
+    }
+    if let Some(plot) = &a.plot {
+        let png = crate::plot::loglog_png(
+            &format!("relMSE vs time: {}", a.env.scene.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default()),
+            "seconds",
+            "relMSE",
+            &report.series(),
+            900,
+            600,
+        )
+        .map_err(|e| Error::new(plot, crate::ErrorKind::Invalid(e)))?;
+        std::fs::write(plot, png).with_path(plot)?;
+    }
+    if let Some(n) = report.reference.noise_relmse {
+        println!("reference: {} spp, own noise relMSE {:.3e}", report.reference.spp.unwrap_or(0), n);
+    }
+    println!("{:<16} {:>10} {:>10} {:>12} {:>12}", "strategy", "M paths/s", "seconds", "relMSE", "efficiency");
+    for s in &report.strategies {
+        println!(
+            "{:<16} {:>10.3} {:>10.3} {:>12.4e} {:>12.4e}",
+            s.strategy.name(),
+            s.samples_per_second / 1e6,
+            s.seconds_at_budget,
+            s.relmse_at_budget,
+            1.0 / (s.relmse_at_budget * s.seconds_at_budget).max(1e-300)
+        );
+    }
+    Ok(())
+}
+
+pub fn run_compare(a: &CompareArgs) -> CliResult {
+    let limits = a.limits.limits();
+    let test = crate::io::load(&a.a, &limits)?.image;
+    let reference = crate::io::load(&a.b, &limits)?.image;
+    let e = compare(&test, &reference).map_err(|m| Error::new(&a.a, crate::ErrorKind::Invalid(format!("against {}: {m}", a.b.display()))))?;
+    if let Some(path) = &a.heatmap {
+        let (w, h, rgb) = heatmap(&test, &reference).map_err(|m| Error::new(&a.a, crate::ErrorKind::Invalid(m)))?;
+        let img = image::RgbImage::from_raw(w as u32, h as u32, rgb).expect("sized");
+        img.save_with_format(path, image::ImageFormat::Png).map_err(|err| Error::new(path, crate::ErrorKind::Invalid(err.to_string())))?;
+    }
+    if a.json {
+        let v = json!({
+            "rmse": e.rmse, "relmse": e.relmse, "mean_abs_error": e.mean_abs_error, "max_abs_error": e.max_abs_error,
+            "non_finite_pixels": e.non_finite_pixels, "pixels": e.pixels,
+            "heatmap": a.heatmap.as_ref().map(|p| p.display().to_string()),
+            "heatmap_scale": format!("log10 per-pixel relMSE from {} to {}, inferno; magenta = non-finite", HEATMAP_LOG10_RANGE.0, HEATMAP_LOG10_RANGE.1),
+        });
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        println!(
+            "{} vs {}: RMSE {:.6e}, relMSE {:.6e}, mean abs {:.6e}, max abs {:.6e}, non-finite pixels {}",
+            a.a.display(),
+            a.b.display(),
+            e.rmse,
+            e.relmse,
+            e.mean_abs_error,
+            e.max_abs_error,
+            e.non_finite_pixels
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,532 @@
+//! The GPU path tracer: scene upload, the light table, progressive accumulation (ping-pong
+//! rgba32float textures: rgb = radiance sum, a = samples), read-back and the display pass.
+
+use super::types::{GpuDisplay, GpuMaterial, GpuParams, GpuSphere};
+use super::Context;
+use crate::brdf::ggx::Masking;
+use crate::image::HdrImage;
+use crate::mapping::{resample, Layout};
+use crate::tonemap::ToneMap;
+use crate::trace::env::{bilinear_support_weights, EnvFilter, EnvLight};
+use crate::trace::geometry::Geometry;
+use crate::trace::gpu_light::{GpuLightKind, GpuLightTable};
+use crate::trace::material::Bsdf;
+use crate::trace::render::{light_plan, Camera, LightStrategy, PlanNote, Render, TraceOptions};
+use crate::trace::scene::Scene;
+use crate::trace::split_sum::SplitSum;
+use std::sync::Arc;
+use std::time::Instant;
+use wgpu::util::DeviceExt;
+
+/// Samples per pixel in one dispatch of [`GpuTracer::render`].
+pub const SAMPLES_PER_PASS: u32 = 8;
+
+fn strategy_index(s: LightStrategy) -> u32 {
+    match s {
+        LightStrategy::Bsdf => 0,
+        LightStrategy::Env => 1,
+        LightStrategy::Uniform => 2,
+        LightStrategy::Mis => 3,
+        LightStrategy::MisCompensated => 4,
+    }
+}
+
+fn masking_index(m: Masking) -> u32 {
+    match m {
+        Masking::Separable => 0,
+        Masking::HeightCorrelated => 1,
+        Masking::Karis => 2,
+    }
+}
+
+fn storage<T: bytemuck::Pod>(ctx: &Context, label: &str, data: &[T]) -> wgpu::Buffer {
+    ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytemuck::cast_slice(data), usage: wgpu::BufferUsages::STORAGE })
+}
+
+fn rgba32_texture(ctx: &Context, label: &str, img: &HdrImage, mips: &[&HdrImage]) -> wgpu::Texture {
+    let levels: Vec<&HdrImage> = std::iter::once(img).chain(mips.iter().copied()).collect();
+    let tex = ctx.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d { width: img.width() as u32, height: img.height() as u32, depth_or_array_layers: 1 },
+        mip_level_count: levels.len() as u32,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba32Float,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    for (m, level) in levels.iter().enumerate() {
+        let data: Vec<f32> = level.pixels().iter().flat_map(|p| [p[0], p[1], p[2], 1.0]).collect();
+        ctx.queue.write_texture(
+            wgpu::TexelCopyTextureInfo { texture: &tex, mip_level: m as u32, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            bytemuck::cast_slice(&data),
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(level.width() as u32 * 16), rows_per_image: Some(level.height() as u32) },
+            wgpu::Extent3d { width: level.width() as u32, height: level.height() as u32, depth_or_array_layers: 1 },
+        );
+    }
+    tex
+}
+
+fn layout_entry(binding: u32, ty: wgpu::BindingType) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry { binding, visibility: wgpu::ShaderStages::COMPUTE, ty, count: None }
+}
+
+fn storage_ro() -> wgpu::BindingType {
+    wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None }
+}
+
+fn uniform() -> wgpu::BindingType {
+    wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }
+}
+
+fn float_texture() -> wgpu::BindingType {
+    wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: false }, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false }
+}
+
+fn storage_texture_write() -> wgpu::BindingType {
+    wgpu::BindingType::StorageTexture { access: wgpu::StorageTextureAccess::WriteOnly, format: wgpu::TextureFormat::Rgba32Float, view_dimension: wgpu::TextureViewDimension::D2 }
+}
+
+/// Split-sum products on the GPU.
+struct SplitSumGpu {
+    group: [wgpu::BindGroup; 2],
+}
+
+/// A scene prepared on the GPU with one strategy.
+pub struct GpuTracer {
+    ctx: Arc<Context>,
+    width: u32,
+    height: u32,
+    params: GpuParams,
+    params_buffer: wgpu::Buffer,
+    scene_group: wgpu::BindGroup,
+    pub(crate) scene_layout: wgpu::BindGroupLayout,
+    accum: [wgpu::Texture; 2],
+    accum_groups: [wgpu::BindGroup; 2],
+    trace_pipeline: wgpu::ComputePipeline,
+    split_layout: wgpu::BindGroupLayout,
+    split_pipeline: wgpu::ComputePipeline,
+    split: Option<SplitSumGpu>,
+    /// Index of the texture holding the latest accumulation.
+    current: usize,
+    samples: u32,
+    seed: u32,
+    notes: Vec<PlanNote>,
+    bsdfs: Vec<Bsdf>,
+    owners: Vec<String>,
+    pub light_table_note: String,
+}
+
+impl GpuTracer {
+    /// Upload `scene` lit by the equirect `env` for `options`.
+    pub fn new(ctx: Arc<Context>, scene: &Scene, env: &HdrImage, options: TraceOptions) -> Result<GpuTracer, String> {
+        let geometry = Geometry::from_scene(scene);
+        let bsdfs: Vec<Bsdf> = geometry.materials.iter().map(|m| Bsdf::new(m, options.masking)).collect();
+        let wanted = light_plan(scene, &bsdfs, options.strategy);
+        let light = EnvLight::new(env, scene.env.scale, scene.env.rotation_y_deg, options.env_filter, None);
+        let mut notes = Vec::new();
+        // The map itself: halved (power-preserving) until it fits the device's texture limit.
+        let max_dim = ctx.limits.max_texture_dimension_2d as usize;
+        let mut map = light.image().clone();
+        while (map.width() > max_dim || map.height() > max_dim) && map.width() % 2 == 0 && map.height() % 2 == 0 {
+            map = resample::halve(&map, Layout::Equirect);
+        }
+        if map.width() > max_dim || map.height() > max_dim {
+            return Err(format!("the {}x{} map exceeds the device's {max_dim} texture limit and cannot be halved evenly", light.image().width(), light.image().height()));
+        }
+        if map.width() != light.image().width() {
+            notes.push(PlanNote { component: "GPU environment texture".into(), used: true, reason: format!("{}x{}, halved from {}x{} to fit the device's {max_dim} texture limit", map.width(), map.height(), light.image().width(), light.image().height()) });
+        }
+        let table = match wanted {
+            None => GpuLightTable::trivial(GpuLightKind::None, "the strategy or scene samples no light".into()),
+            Some(_) if light.black => GpuLightTable::trivial(GpuLightKind::None, "the map is black: there is no light to sample".into()),
+            Some(strategy) => {
+                let weights = match options.env_filter {
+                    EnvFilter::Bilinear => bilinear_support_weights(&map),
+                    EnvFilter::Nearest => HdrImage::from_fn(map.width(), map.height(), |x, y| {
+                        let l = crate::luminance(map.get(x, y));
+                        [l, l, l]
+                    }),
+                };
+                GpuLightTable::build(&weights, strategy)
+            }
+        };
+        notes.push(PlanNote { component: "GPU light table".into(), used: table.kind != GpuLightKind::None, reason: format!("{} ({} bytes)", table.note, table.bytes()) });
+        let camera = Camera::from_scene(scene);
+        let (sin_r, cos_r) = scene.env.rotation_y_deg.to_radians().sin_cos();
+        let disk = geometry.disk();
+        let mut params = GpuParams {
+            origin_half_x: [camera.origin.x, camera.origin.y, camera.origin.z, camera.half_x],
+            forward_half_y: [camera.forward.x, camera.forward.y, camera.forward.z, camera.half_y],
+            right_width: [camera.right.x, camera.right.y, camera.right.z, camera.width],
+            up_height: [camera.up.x, camera.up.y, camera.up.z, camera.height],
+            env: [cos_r, sin_r, scene.env.scale, if scene.env.hide { 1.0 } else { 0.0 }],
+            counts: [geometry.spheres().len() as u32, disk.is_some() as u32, scene.max_depth, strategy_index(options.strategy)],
+            dims: [map.width() as u32, map.height() as u32, table.width, table.height],
+            frame: [0, 0, 0, table.kind as u32],
+            disk: disk.map_or([0.0; 4], |d| [d.center.x, d.center.y, d.center.z, d.radius2]),
+            flags: [disk.map_or(0, |d| d.material as u32), (options.env_filter == EnvFilter::Nearest) as u32, masking_index(options.masking), 0],
+        };
+        if params.frame[3] == GpuLightKind::None as u32 && options.strategy != LightStrategy::Bsdf {
+            // Without a light sampler, light-only strategies must take escaped paths (weight 1).
+            params.frame[3] = 0;
+        }
+        let mut spheres: Vec<GpuSphere> = geometry.spheres().iter().map(|s| GpuSphere { center_radius: [s.center.x, s.center.y, s.center.z, s.radius], material: [s.material as u32, 0, 0, 0] }).collect();
+        if spheres.is_empty() {
+            spheres.push(GpuSphere::default());
+        }
+        let mut materials: Vec<GpuMaterial> = bsdfs
+            .iter()
+            .map(|b| match *b {
+                Bsdf::Diffuse { albedo } => GpuMaterial { color: [albedo.x, albedo.y, albedo.z, 0.0], params: [0.0; 4], kind: [0; 4] },
+                Bsdf::Glossy { alpha, f0, .. } => GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [alpha, 0.0, 0.0, 0.0], kind: [1, 0, 0, 0] },
+                Bsdf::Mirror { f0 } => GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [0.0; 4], kind: [2, 0, 0, 0] },
+            })
+            .collect();
+        if materials.is_empty() {
+            materials.push(GpuMaterial::default());
+        }
+        let device = &ctx.device;
+        let params_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("params"), contents: bytemuck::bytes_of(&params), usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST });
+        let spheres_buffer = storage(&ctx, "spheres", &spheres);
+        let materials_buffer = storage(&ctx, "materials", &materials);
+        let rows_alias = storage(&ctx, "light rows alias", &table.rows_alias);
+        let bins = storage(&ctx, "light bins", &table.bins);
+        let rows = storage(&ctx, "light rows", &table.rows);
+        let env_tex = rgba32_texture(&ctx, "env", &map, &[]);
+        let env_view = env_tex.create_view(&Default::default());
+        let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("scene"),
+            entries: &[
+                layout_entry(0, uniform()),
+                layout_entry(1, storage_ro()),
+                layout_entry(2, storage_ro()),
+                layout_entry(3, float_texture()),
+                layout_entry(4, storage_ro()),
+                layout_entry(5, storage_ro()),
+                layout_entry(6, storage_ro()),
+            ],
+        });
+        let scene_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("scene"),
+            layout: &scene_layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: params_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: spheres_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: materials_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&env_view) },
+                wgpu::BindGroupEntry { binding: 4, resource: rows_alias.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 5, resource: bins.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 6, resource: rows.as_entire_binding() },
+            ],
+        });
+        let (width, height) = (scene.image.width, scene.image.height);
+        let make_accum = |label: &str| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: wgpu::TextureFormat::Rgba32Float,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            })
+        };
+        let accum = [make_accum("accum 0"), make_accum("accum 1")];
+        let accum_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("accum"), entries: &[layout_entry(0, float_texture()), layout_entry(1, storage_texture_write())] });
+        let views: Vec<wgpu::TextureView> = accum.iter().map(|t| t.create_view(&Default::default())).collect();
+        let accum_group = |read: usize| {
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("accum"),
+                layout: &accum_layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&views[read]) },
+                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&views[1 - read]) },
+                ],
+            })
+        };
+        let accum_groups = [accum_group(0), accum_group(1)];
+        let pipeline = |name: &str, source: String, entry: &str, group1: &wgpu::BindGroupLayout| {
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(name), source: wgpu::ShaderSource::Wgsl(source.into()) });
+            let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(name), bind_group_layouts: &[Some(&scene_layout), Some(group1)], immediate_size: 0 });
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor { label: Some(name), layout: Some(&layout), module: &module, entry_point: Some(entry), compilation_options: Default::default(), cache: None })
+        };
+        let trace_pipeline = pipeline("trace", super::module_source(super::TRACE_WGSL), "trace_main", &accum_layout);
+        let split_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("split-sum"),
+            entries: &[
+                layout_entry(0, float_texture()),
+                layout_entry(1, storage_texture_write()),
+                layout_entry(2, uniform()),
+                layout_entry(3, float_texture()),
+                layout_entry(4, float_texture()),
+                layout_entry(5, float_texture()),
+            ],
+        });
+        let split_pipeline = pipeline("split-sum", super::module_source(super::SPLIT_SUM_WGSL), "split_sum_main", &split_layout);
+        Ok(GpuTracer {
+            ctx,
+            width,
+            height,
+            params,
+            params_buffer,
+            scene_group,
+            scene_layout,
+            accum,
+            accum_groups,
+            trace_pipeline,
+            split_layout,
+            split_pipeline,
+            split: None,
+            current: 0,
+            samples: 0,
+            seed: 1,
+            notes,
+            bsdfs,
+            owners: geometry.owners.clone(),
+            light_table_note: table.note,
+        })
+    }
+
+    pub fn context(&self) -> &Arc<Context> {
+        &self.ctx
+    }
+
+    pub fn notes(&self) -> &[PlanNote] {
+        &self.notes
+    }
+
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Samples per pixel accumulated since the last reset.
+    pub fn samples(&self) -> u32 {
+        self.samples
+    }
+
+    pub(crate) fn scene_group(&self) -> &wgpu::BindGroup {
+        &self.scene_group
+    }
+
+    /// Start a new accumulation with `seed`.
+    pub fn reset(&mut self, seed: u64) {
+        self.samples = 0;
+        self.seed = (seed ^ (seed >> 32)) as u32;
+    }
+
+    fn dispatch(&mut self, k: u32, split: bool) {
+        self.params.frame[0] = self.seed;
+        self.params.frame[1] = self.samples;
+        self.params.frame[2] = k;
+        self.params.flags[3] = split as u32;
+        self.ctx.queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(if split { "split-sum" } else { "trace" }), timestamp_writes: None });
+            if split {
+                let s = self.split.as_ref().expect("split-sum products uploaded");
+                pass.set_pipeline(&self.split_pipeline);
+                pass.set_bind_group(1, &s.group[self.current], &[]);
+            } else {
+                pass.set_pipeline(&self.trace_pipeline);
+                pass.set_bind_group(1, &self.accum_groups[self.current], &[]);
+            }
+            pass.set_bind_group(0, &self.scene_group, &[]);
+            pass.dispatch_workgroups(self.width.div_ceil(8), self.height.div_ceil(8), 1);
+        }
+        self.ctx.queue.submit([encoder.finish()]);
+        self.current = 1 - self.current;
+        self.samples += k;
+    }
+
+    /// Add `k` path-traced samples per pixel (one dispatch).
+    pub fn add_samples(&mut self, k: u32) {
+        self.dispatch(k.max(1), false);
+    }
+
+    /// The latest accumulation (rgb sum, a = samples), for display.
+    pub fn accumulation(&self) -> &wgpu::Texture {
+        &self.accum[self.current]
+    }
+
+    /// Read the accumulation back as the per-pixel mean.
+    pub fn read_image(&self) -> HdrImage {
+        let raw = self.read_accumulation();
+        let pixels = raw.chunks_exact(4).map(|p| if p[3] > 0.0 { [p[0] / p[3], p[1] / p[3], p[2] / p[3]] } else { [0.0; 3] }).collect();
+        HdrImage::from_pixels(self.width as usize, self.height as usize, pixels).expect("sized")
+    }
+
+    fn read_accumulation(&self) -> Vec<f32> {
+        let row_bytes = self.width * 16;
+        let padded = row_bytes.div_ceil(256) * 256;
+        let buffer = self.ctx.device.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: (padded * self.height) as u64, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo { texture: &self.accum[self.current], mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyBufferInfo { buffer: &buffer, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(self.height) } },
+            wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
+        );
+        self.ctx.queue.submit([encoder.finish()]);
+        let bytes = self.ctx.read_buffer(&buffer);
+        let mut out = Vec::with_capacity((self.width * self.height * 4) as usize);
+        for y in 0..self.height as usize {
+            let row = &bytes[y * padded as usize..y * padded as usize + row_bytes as usize];
+            out.extend_from_slice(bytemuck::cast_slice::<u8, f32>(row));
+        }
+        out
+    }
+
+    fn render_mode(&mut self, spp: u32, seed: u64, split: bool) -> Render {
+        let spp = spp.max(1);
+        self.reset(seed);
+        let t0 = Instant::now();
+        let mut left = spp;
+        while left > 0 {
+            let k = left.min(SAMPLES_PER_PASS);
+            self.dispatch(k, split);
+            left -= k;
+        }
+        self.ctx.wait();
+        let seconds = t0.elapsed().as_secs_f64();
+        let image = self.read_image();
+        Render { image, spp, seconds, samples_per_second: (self.width * self.height) as f64 * spp as f64 / seconds.max(1e-9), non_finite_samples: 0 }
+    }
+
+    /// Path-trace `spp` samples per pixel from scratch. `seconds` covers the dispatches up to
+    /// GPU completion, not the read-back. Non-finite samples are dropped as on the CPU but not
+    /// counted (`non_finite_samples` is 0).
+    pub fn render(&mut self, spp: u32, seed: u64) -> Render {
+        self.render_mode(spp, seed, false)
+    }
+
+    /// Upload split-sum products (checked against the scene's materials).
+    pub fn set_split_sum(&mut self, products: &SplitSum) -> Result<(), String> {
+        products.covers(&self.bsdfs, &self.owners)?;
+        let ctx = self.ctx.clone();
+        let size0 = products.specular.iter().flatten().next().map_or(1, |s| s.height());
+        // Skipped levels upload as zeros (the coverage check proved the scene never reads them).
+        let levels: Vec<HdrImage> = (0..products.specular.len().max(1))
+            .map(|m| {
+                let n = (size0 >> m).max(1);
+                products.specular.get(m).and_then(|l| l.clone()).filter(|l| l.height() == n).unwrap_or_else(|| HdrImage::new(6 * n, n))
+            })
+            .collect();
+        let level_refs: Vec<&HdrImage> = levels[1..].iter().collect();
+        let spec = rgba32_texture(&ctx, "specular", &levels[0], &level_refs);
+        let irr_img = products.irradiance.clone().unwrap_or_else(|| HdrImage::new(6, 1));
+        let irr = rgba32_texture(&ctx, "irradiance", &irr_img, &[]);
+        let lut_img = products.lut.as_ref().map(|l| l.image.clone()).unwrap_or_else(|| HdrImage::filled(1, 1, [1.0, 0.0, 1.0]));
+        let lut = rgba32_texture(&ctx, "lut", &lut_img, &[]);
+        let sizes = [levels.len() as u32, size0 as u32, irr_img.height() as u32, lut_img.width() as u32];
+        let sizes_buffer = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("split sizes"), contents: bytemuck::cast_slice(&sizes), usage: wgpu::BufferUsages::UNIFORM });
+        let views: Vec<wgpu::TextureView> = self.accum.iter().map(|t| t.create_view(&Default::default())).collect();
+        let (sv, iv, lv) = (spec.create_view(&Default::default()), irr.create_view(&Default::default()), lut.create_view(&Default::default()));
+        let group = |read: usize| {
+            ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("split-sum"),
+                layout: &self.split_layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&views[read]) },
+                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&views[1 - read]) },
+                    wgpu::BindGroupEntry { binding: 2, resource: sizes_buffer.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&sv) },
+                    wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(&iv) },
+                    wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(&lv) },
+                ],
+            })
+        };
+        self.split = Some(SplitSumGpu { group: [group(0), group(1)] });
+        Ok(())
+    }
+
+    /// Shade with the uploaded split-sum products at `spp` (jittered like the tracer).
+    pub fn render_split_sum(&mut self, spp: u32, seed: u64) -> Result<Render, String> {
+        if self.split.is_none() {
+            return Err("no split-sum products uploaded".into());
+        }
+        Ok(self.render_mode(spp, seed, true))
+    }
+
+    /// The display pass: the latest accumulation through exposure and a tone map, as 8-bit
+    /// RGBA rows (the app draws the same pass into its panel).
+    pub fn display_rgba8(&self, exposure_ev: f32, tonemap: ToneMap) -> Result<Vec<u8>, String> {
+        let tm = match tonemap {
+            ToneMap::Clamp => 0.0,
+            ToneMap::Reinhard => 1.0,
+            ToneMap::AcesFitted => 2.0,
+            other => return Err(format!("tone map {} is drawn on the CPU", other.name())),
+        };
+        let device = &self.ctx.device;
+        let display = GpuDisplay { params: [exposure_ev.exp2(), 0.0, tm, 0.0] };
+        let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("display"), contents: bytemuck::bytes_of(&display), usage: wgpu::BufferUsages::UNIFORM });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("display"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry { binding: 0, visibility: wgpu::ShaderStages::FRAGMENT, ty: uniform(), count: None },
+                wgpu::BindGroupLayoutEntry { binding: 1, visibility: wgpu::ShaderStages::FRAGMENT, ty: float_texture(), count: None },
+            ],
+        });
+        let view = self.accum[self.current].create_view(&Default::default());
+        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("display"),
+            layout: &layout,
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: ubuf.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&view) }],
+        });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("tonemap"), source: wgpu::ShaderSource::Wgsl(super::TONEMAP_WGSL.into()) });
+        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("display"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
+        let format = wgpu::TextureFormat::Rgba8Unorm;
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("display"),
+            layout: Some(&pl),
+            vertex: wgpu::VertexState { module: &module, entry_point: Some("vs_main"), compilation_options: Default::default(), buffers: &[] },
+            fragment: Some(wgpu::FragmentState { module: &module, entry_point: Some("fs_main"), compilation_options: Default::default(), targets: &[Some(format.into())] }),
+            primitive: Default::default(),
+            depth_stencil: None,
+            multisample: Default::default(),
+            multiview_mask: None,
+            cache: None,
+        });
+        let target = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("display target"),
+            size: wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let tview = target.create_view(&Default::default());
+        let row_bytes = self.width * 4;
+        let padded = row_bytes.div_ceil(256) * 256;
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor { label: Some("display readback"), size: (padded * self.height) as u64, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let mut encoder = device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("display"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment { view: &tview, depth_slice: None, resolve_target: None, ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store } })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&pipeline);
+            pass.set_bind_group(0, &group, &[]);
+            pass.draw(0..3, 0..1);
+        }
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo { texture: &target, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyBufferInfo { buffer: &buffer, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(self.height) } },
+            wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
+        );
+        self.ctx.queue.submit([encoder.finish()]);
+        let bytes = self.ctx.read_buffer(&buffer);
+        let mut out = Vec::with_capacity((row_bytes * self.height) as usize);
+        for y in 0..self.height as usize {
+            out.extend_from_slice(&bytes[y * padded as usize..y * padded as usize + row_bytes as usize]);
+        }
+        Ok(out)
+    }
+}

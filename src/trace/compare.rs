@@ -1,0 +1,84 @@
+//! Image error metrics against a reference, and the false-colour difference image.
+//!
+//! `relMSE = mean over pixels and channels of (x - ref)^2 / (ref^2 + 1e-2)`: the squared error
+//! relative to the reference, with `1e-2` keeping black reference pixels from dominating.
+//! Non-finite test pixels count as errors and are reported, never propagated into the means.
+
+use crate::image::HdrImage;
+use serde::Serialize;
+
+/// The `1e-2` of relMSE's denominator.
+pub const RELMSE_EPSILON: f64 = 1e-2;
+
+/// Errors of an image against a reference.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ImageError {
+    pub rmse: f64,
+    pub relmse: f64,
+    pub mean_abs_error: f64,
+    pub max_abs_error: f64,
+    /// Pixels of the test image that were NaN or infinite (skipped in the sums).
+    pub non_finite_pixels: u64,
+    pub pixels: u64,
+}
+
+/// Compare `test` against `reference` (same size).
+pub fn compare(test: &HdrImage, reference: &HdrImage) -> Result<ImageError, String> {
+    if (test.width(), test.height()) != (reference.width(), reference.height()) {
+        return Err(format!("sizes differ: {}x{} vs reference {}x{}", test.width(), test.height(), reference.width(), reference.height()));
+    }
+    let (mut se, mut rel, mut abs, mut max) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let mut bad = 0u64;
+    let mut n = 0u64;
+    for (a, r) in test.pixels().iter().zip(reference.pixels()) {
+        if !a.iter().all(|c| c.is_finite()) {
+            bad += 1;
+            continue;
+        }
+        for k in 0..3 {
+            let (x, y) = (a[k] as f64, if r[k].is_finite() { r[k] as f64 } else { 0.0 });
+            let d = x - y;
+            se += d * d;
+            rel += d * d / (y * y + RELMSE_EPSILON);
+            abs += d.abs();
+            max = max.max(d.abs());
+        }
+        n += 3;
+    }
+    let n_f = n.max(1) as f64;
+    Ok(ImageError {
+        rmse: (se / n_f).sqrt(),
+        relmse: rel / n_f,
+        mean_abs_error: abs / n_f,
+        max_abs_error: max,
+        non_finite_pixels: bad,
+        pixels: test.pixels().len() as u64,
+    })
+}
+
+/// Range of the heatmap's colour scale in log10 of the per-pixel relative squared error.
+pub const HEATMAP_LOG10_RANGE: (f32, f32) = (-6.0, 0.0);
+
+/// Per-pixel relMSE (mean over channels) mapped log-scale through inferno, as 8-bit RGB rows;
+/// non-finite pixels are magenta. Returns `(width, height, rgb bytes)`.
+pub fn heatmap(test: &HdrImage, reference: &HdrImage) -> Result<(usize, usize, Vec<u8>), String> {
+    if (test.width(), test.height()) != (reference.width(), reference.height()) {
+        return Err("sizes differ".into());
+    }
+    let (lo, hi) = HEATMAP_LOG10_RANGE;
+    let mut out = Vec::with_capacity(test.pixels().len() * 3);
+    for (a, r) in test.pixels().iter().zip(reference.pixels()) {
+        if !a.iter().all(|c| c.is_finite()) {
+            out.extend_from_slice(&[255, 0, 255]);
+            continue;
+        }
+        let e: f64 = (0..3).map(|k| {
+            let y = r[k] as f64;
+            let d = a[k] as f64 - y;
+            d * d / (y * y + RELMSE_EPSILON)
+        }).sum::<f64>() / 3.0;
+        let t = (((e.max(1e-30).log10() as f32) - lo) / (hi - lo)).clamp(0.0, 1.0);
+        out.extend_from_slice(&crate::tonemap::to_u8(crate::tonemap::inferno(t)));
+    }
+    Ok((test.width(), test.height(), out))
+}

@@ -1,0 +1,216 @@
+//! The environment as a light: lookup (bilinear or nearest), rotation about +Y, scale, and the
+//! direction sampler the light-sampling strategies draw from.
+//!
+//! Conventions: the map is equirect (see [`crate::mapping::equirect`]); `rotation_y_deg`
+//! turns the map about +Y by the right-hand rule, so a feature at +X moves toward -Z for a
+//! positive angle. World direction `d` reads the map at `R^-1 d`. Bilinear lookup is periodic
+//! in u and clamped at the poles (texel centres of the first and last rows).
+//!
+//! Unbiasedness of light sampling needs a density that is positive wherever the lookup is.
+//! The bilinear lookup spreads each texel half a texel into its neighbours, so with it the
+//! sampler's weights are the texel averages of the bilinear reconstruction (a separable
+//! `[1/8, 3/4, 1/8]` filter, periodic in u, edge-replicated in v): never zero next to a
+//! bright texel, and otherwise the shape of the map.
+
+use crate::image::HdrImage;
+use crate::mapping::{equirect, Layout};
+use crate::sampling::env::BuildReport;
+use crate::sampling::{Backend, EnvSampler, Strategy};
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::str::FromStr;
+
+/// How the map is read between texel centres.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EnvFilter {
+    #[default]
+    Bilinear,
+    Nearest,
+}
+
+impl EnvFilter {
+    pub fn name(self) -> &'static str {
+        match self {
+            EnvFilter::Bilinear => "bilinear",
+            EnvFilter::Nearest => "nearest",
+        }
+    }
+}
+
+impl fmt::Display for EnvFilter {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for EnvFilter {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "bilinear" => Ok(EnvFilter::Bilinear),
+            "nearest" => Ok(EnvFilter::Nearest),
+            _ => Err(format!("unknown env filter {s:?}; expected bilinear or nearest")),
+        }
+    }
+}
+
+/// A sampled light direction.
+#[derive(Clone, Copy, Debug)]
+pub struct LightSample {
+    pub dir: Vec3,
+    pub pdf: f32,
+    pub radiance: Vec3,
+}
+
+/// The environment light of a render.
+pub struct EnvLight {
+    /// Sanitized, scaled radiance (equirect).
+    image: HdrImage,
+    filter: EnvFilter,
+    cos_rot: f32,
+    sin_rot: f32,
+    sampler: Option<EnvSampler>,
+    /// Every texel is zero: nothing to look up or sample.
+    pub black: bool,
+    /// Texels that were NaN, Inf or negative and were replaced.
+    pub sanitized_texels: u64,
+}
+
+impl EnvLight {
+    /// `img` must be equirect. `sample_with`: the strategy of the light sampler to build, or
+    /// `None` when the integrator does not sample the light.
+    pub fn new(img: &HdrImage, scale: f32, rotation_y_deg: f32, filter: EnvFilter, sample_with: Option<Strategy>) -> EnvLight {
+        let (mut image, report) = img.sanitized();
+        let scale = if scale.is_finite() { scale.max(0.0) } else { 0.0 };
+        if scale != 1.0 {
+            for p in image.pixels_mut() {
+                *p = p.map(|c| c * scale);
+            }
+        }
+        let black = image.pixels().iter().all(|p| p[0] == 0.0 && p[1] == 0.0 && p[2] == 0.0);
+        let (sin_rot, cos_rot) = rotation_y_deg.to_radians().sin_cos();
+        let sampler = match sample_with {
+            Some(strategy) if !black => Some(match filter {
+                EnvFilter::Nearest => EnvSampler::build(&image, Layout::Equirect, strategy, Backend::Alias),
+                EnvFilter::Bilinear => EnvSampler::build(&bilinear_support_weights(&image), Layout::Equirect, strategy, Backend::Alias),
+            }),
+            _ => None,
+        };
+        EnvLight { image, filter, cos_rot, sin_rot, sampler, black, sanitized_texels: report.changed_texels }
+    }
+
+    pub fn image(&self) -> &HdrImage {
+        &self.image
+    }
+
+    pub fn filter(&self) -> EnvFilter {
+        self.filter
+    }
+
+    /// What building the sampler did (None: no sampler was built).
+    pub fn sampler_report(&self) -> Option<&BuildReport> {
+        self.sampler.as_ref().map(|s| s.report())
+    }
+
+    pub fn can_sample(&self) -> bool {
+        self.sampler.is_some()
+    }
+
+    /// Mirror: `fn env_to_local` in shaders/common.wgsl.
+    #[inline]
+    pub fn to_local(&self, d: Vec3) -> Vec3 {
+        Vec3::new(self.cos_rot * d.x - self.sin_rot * d.z, d.y, self.sin_rot * d.x + self.cos_rot * d.z)
+    }
+
+    /// Mirror: `fn env_to_world` in shaders/common.wgsl.
+    #[inline]
+    pub fn to_world(&self, d: Vec3) -> Vec3 {
+        Vec3::new(self.cos_rot * d.x + self.sin_rot * d.z, d.y, -self.sin_rot * d.x + self.cos_rot * d.z)
+    }
+
+    /// Radiance arriving from world direction `d` (unit).
+    /// Mirror: `fn env_eval` in shaders/common.wgsl.
+    #[inline]
+    pub fn eval(&self, d: Vec3) -> Vec3 {
+        if self.black {
+            return Vec3::ZERO;
+        }
+        let local = self.to_local(d);
+        let (w, h) = (self.image.width(), self.image.height());
+        match self.filter {
+            EnvFilter::Nearest => {
+                let (x, y) = equirect::dir_to_texel(local, w, h);
+                Vec3::from(self.image.get(x, y))
+            }
+            EnvFilter::Bilinear => {
+                let uv = equirect::dir_to_uv_fast(local);
+                let px = uv.x * w as f32 - 0.5;
+                let py = uv.y * h as f32 - 0.5;
+                // px, py >= -0.5, so floor is truncation shifted by one below zero (libm's
+                // floorf is a call on baseline x86-64).
+                let (xi, yi) = (floor_i64(px), floor_i64(py));
+                let (fx, fy) = (px - xi as f32, py - yi as f32);
+                // px is in [-0.5, w - 0.5): one wrap at most, without an integer division.
+                let x0 = if xi < 0 { w - 1 } else { (xi as usize).min(w - 1) };
+                let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
+                let y0 = yi.clamp(0, h as i64 - 1) as usize;
+                let y1 = (yi + 1).clamp(0, h as i64 - 1) as usize;
+                let px = |x: usize, y: usize| Vec3::from(self.image.get(x, y));
+                let top = px(x0, y0).lerp(px(x1, y0), fx);
+                let bottom = px(x0, y1).lerp(px(x1, y1), fx);
+                top.lerp(bottom, fy)
+            }
+        }
+    }
+
+    /// Draw a direction from the light sampler (None without one, or on a zero-density draw).
+    #[inline]
+    pub fn sample(&self, u: [f64; 2]) -> Option<LightSample> {
+        let s = self.sampler.as_ref()?.sample(u);
+        if !(s.pdf > 0.0 && s.pdf.is_finite()) {
+            return None;
+        }
+        let dir = self.to_world(s.direction);
+        Some(LightSample { dir, pdf: s.pdf, radiance: self.eval(dir) })
+    }
+
+    /// Density of [`Self::sample`] at world direction `d` (0 without a sampler).
+    #[inline]
+    pub fn pdf(&self, d: Vec3) -> f32 {
+        self.sampler.as_ref().map_or(0.0, |s| s.pdf(self.to_local(d)))
+    }
+}
+
+#[inline]
+fn floor_i64(x: f32) -> i64 {
+    let t = x as i64;
+    t - ((x < t as f32) as i64)
+}
+
+/// Texel averages of the bilinear reconstruction of `img`'s luminance, as a grey image: the
+/// weights whose piecewise-constant density covers the bilinear lookup's support.
+pub fn bilinear_support_weights(img: &HdrImage) -> HdrImage {
+    let (w, h) = (img.width(), img.height());
+    let lum: Vec<f32> = img.pixels().iter().map(|&p| crate::luminance(p)).collect();
+    const SIDE: f32 = 0.125;
+    const MID: f32 = 0.75;
+    // Along u (periodic).
+    let mut horiz = vec![0.0f32; w * h];
+    for y in 0..h {
+        let row = &lum[y * w..(y + 1) * w];
+        for x in 0..w {
+            let l = row[if x == 0 { w - 1 } else { x - 1 }];
+            let r = row[if x + 1 == w { 0 } else { x + 1 }];
+            horiz[y * w + x] = MID * row[x] + SIDE * (l + r);
+        }
+    }
+    // Along v (edge-replicated: the lookup clamps at the poles).
+    HdrImage::from_fn(w, h, |x, y| {
+        let up = horiz[y.saturating_sub(1) * w + x];
+        let down = horiz[(y + 1).min(h - 1) * w + x];
+        let v = MID * horiz[y * w + x] + SIDE * (up + down);
+        [v, v, v]
+    })
+}

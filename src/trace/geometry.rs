@@ -1,0 +1,172 @@
+//! Rays against the tracer's primitives: spheres and the ground disk (facing +Y).
+//!
+//! Every primitive reports its outward (front) normal; whether a hit is on the front is the
+//! integrator's business (materials are one-sided). Secondary rays start a small,
+//! scale-relative distance off the surface along the normal ([`offset_origin`]) rather than
+//! relying on a `t_min`, so grazing rays neither self-intersect nor skip thin gaps.
+
+use super::scene::{Material, Scene};
+use glam::Vec3;
+
+/// A ray with a unit direction.
+#[derive(Clone, Copy, Debug)]
+pub struct Ray {
+    pub origin: Vec3,
+    pub dir: Vec3,
+}
+
+/// The nearest intersection along a ray.
+#[derive(Clone, Copy, Debug)]
+pub struct Hit {
+    pub t: f32,
+    pub point: Vec3,
+    /// Outward unit normal of the primitive (front side).
+    pub normal: Vec3,
+    /// Index into [`Geometry::materials`].
+    pub material: usize,
+}
+
+/// A sphere with outward normals.
+#[derive(Clone, Copy, Debug)]
+pub struct Sphere {
+    pub center: Vec3,
+    pub radius: f32,
+    pub material: usize,
+}
+
+/// A disk in the plane `y = center.y`, facing +Y.
+#[derive(Clone, Copy, Debug)]
+pub struct Disk {
+    pub center: Vec3,
+    pub radius2: f32,
+    pub material: usize,
+}
+
+/// The scene's primitives and materials.
+#[derive(Clone, Debug)]
+pub struct Geometry {
+    spheres: Vec<Sphere>,
+    disk: Option<Disk>,
+    pub materials: Vec<Material>,
+    /// Human-readable name of each material's owner (`spheres[2]`, `ground`).
+    pub owners: Vec<String>,
+}
+
+impl Geometry {
+    pub fn from_scene(scene: &Scene) -> Geometry {
+        let mut materials = Vec::new();
+        let mut owners = Vec::new();
+        let mut spheres = Vec::new();
+        for (i, s) in scene.spheres.iter().enumerate() {
+            if let Ok(m) = s.material.resolve() {
+                spheres.push(Sphere { center: Vec3::from(s.center), radius: s.radius, material: materials.len() });
+                materials.push(m);
+                owners.push(format!("spheres[{i}]"));
+            }
+        }
+        let disk = scene.ground.as_ref().and_then(|g| {
+            let m = g.material.resolve().ok()?;
+            materials.push(m);
+            owners.push("ground".into());
+            Some(Disk { center: Vec3::from(g.center), radius2: g.radius * g.radius, material: materials.len() - 1 })
+        });
+        Geometry { spheres, disk, materials, owners }
+    }
+
+    pub fn spheres(&self) -> &[Sphere] {
+        &self.spheres
+    }
+
+    pub fn disk(&self) -> Option<&Disk> {
+        self.disk.as_ref()
+    }
+
+    /// Nearest hit with `t > 0`.
+    /// Mirror: `fn intersect` in shaders/common.wgsl.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        let mut best_t = f32::INFINITY;
+        let mut best: Option<(usize, bool)> = None; // (index, is_disk)
+        for (i, s) in self.spheres.iter().enumerate() {
+            if let Some(t) = sphere_t(s, ray, best_t) {
+                best_t = t;
+                best = Some((i, false));
+            }
+        }
+        if let Some(d) = &self.disk {
+            if let Some(t) = disk_t(d, ray, best_t) {
+                best_t = t;
+                best = Some((0, true));
+            }
+        }
+        let (i, is_disk) = best?;
+        let point = ray.origin + best_t * ray.dir;
+        if is_disk {
+            let d = self.disk.as_ref().expect("disk");
+            Some(Hit { t: best_t, point: Vec3::new(point.x, d.center.y, point.z), normal: Vec3::Y, material: d.material })
+        } else {
+            let s = &self.spheres[i];
+            // Re-project onto the sphere so the offset origin of the next ray is exact.
+            let normal = (point - s.center).normalize_or(Vec3::Y);
+            Some(Hit { t: best_t, point: s.center + normal * s.radius, normal, material: s.material })
+        }
+    }
+
+    /// Whether anything blocks `ray` (the environment is at infinity).
+    /// Mirror: `fn occluded` in shaders/common.wgsl.
+    #[inline]
+    pub fn occluded(&self, ray: &Ray) -> bool {
+        self.spheres.iter().any(|s| sphere_t(s, ray, f32::INFINITY).is_some())
+            || self.disk.as_ref().is_some_and(|d| disk_t(d, ray, f32::INFINITY).is_some())
+    }
+}
+
+/// Sphere intersection in the numerically robust form of Haines et al. (Ray Tracing Gems,
+/// ch. 7): the discriminant from the ray's closest approach, not `b^2 - c`, which cancels
+/// catastrophically for small spheres far away.
+/// Mirror: `fn sphere_t` in shaders/common.wgsl.
+#[inline]
+pub fn sphere_t(s: &Sphere, ray: &Ray, t_max: f32) -> Option<f32> {
+    let f = ray.origin - s.center;
+    let b = -f.dot(ray.dir);
+    let closest = f + b * ray.dir;
+    let r2 = s.radius * s.radius;
+    let disc = r2 - closest.length_squared();
+    if disc < 0.0 {
+        return None;
+    }
+    let c = f.length_squared() - r2;
+    let q = b + b.signum() * disc.sqrt();
+    let (t0, t1) = if q == 0.0 { (0.0, 0.0) } else { (c / q, q) };
+    let (near, far) = if t0 < t1 { (t0, t1) } else { (t1, t0) };
+    let t = if near > 0.0 { near } else { far };
+    (t > 0.0 && t < t_max).then_some(t)
+}
+
+/// Mirror: `fn disk_t` in shaders/common.wgsl.
+#[inline]
+pub fn disk_t(d: &Disk, ray: &Ray, t_max: f32) -> Option<f32> {
+    if ray.dir.y.abs() < 1e-12 {
+        return None;
+    }
+    let t = (d.center.y - ray.origin.y) / ray.dir.y;
+    if !(t > 0.0 && t < t_max) {
+        return None;
+    }
+    let p = ray.origin + t * ray.dir;
+    let (dx, dz) = (p.x - d.center.x, p.z - d.center.z);
+    (dx * dx + dz * dz <= d.radius2).then_some(t)
+}
+
+/// Origin for a ray leaving `point` on the side of `normal` that `dir` points to: a step of
+/// `1e-4 x max(1, |point|)` along the normal, large enough to clear f32 rounding of the hit.
+/// Mirror: `fn offset_origin` in shaders/common.wgsl.
+#[inline]
+pub fn offset_origin(point: Vec3, normal: Vec3, dir: Vec3) -> Vec3 {
+    let eps = 1e-4 * point.abs().max_element().max(1.0);
+    if dir.dot(normal) >= 0.0 {
+        point + normal * eps
+    } else {
+        point - normal * eps
+    }
+}

@@ -1,0 +1,505 @@
+//! The reference path tracer: unidirectional, environment light only, with next-event
+//! estimation and multiple importance sampling, and the split-sum shading of the same scene.
+//!
+//! Conventions: `max_depth` counts path segments including the camera ray (1: only what the
+//! camera sees directly). Pixel `(x, y)` covers `[x, x+1) x [y, y+1)` with `y = 0` the top row;
+//! the box filter jitters uniformly inside it. Each pixel draws from its own random stream
+//! (`rng_for(seed, pixel index)`), so a render depends on the seed only, not on the thread
+//! count or the order tiles finish in.
+//!
+//! Strategies (see [`LightStrategy`]): `bsdf` finds the environment only by BSDF sampling;
+//! `env` and `uniform` only by light sampling (next-event estimation; BSDF sampling then only
+//! extends the path); `mis` and `mis-compensated` do both and weight them with the power
+//! heuristic. Delta lobes (mirrors) skip light sampling and take the environment they hit
+//! with weight 1 under every strategy.
+
+use super::env::{EnvFilter, EnvLight};
+use super::geometry::{offset_origin, Geometry, Ray};
+use super::material::{power_heuristic, Bsdf};
+use super::scene::{FovAxis, Scene};
+use super::split_sum::SplitSum;
+use crate::bake::prefilter::frame;
+use crate::brdf::ggx::Masking;
+use crate::error::ErrorKind;
+use crate::image::HdrImage;
+use crate::progress::Progress;
+use crate::sampling::{next_2d, Strategy};
+use glam::{DVec3, Vec3};
+use rand::Rng;
+use rand_pcg::Pcg32;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::str::FromStr;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// How the integrator finds the environment.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LightStrategy {
+    /// BSDF sampling only; the environment is found when a path escapes.
+    Bsdf,
+    /// Light sampling only, from the map's luminance (`env` sampler).
+    Env,
+    /// Light sampling only, uniform over the sphere.
+    Uniform,
+    /// BSDF and `env` light sampling, power heuristic.
+    #[default]
+    Mis,
+    /// BSDF and compensated (`env-compensated`) light sampling, power heuristic.
+    MisCompensated,
+}
+
+impl LightStrategy {
+    pub const ALL: [LightStrategy; 5] = [LightStrategy::Bsdf, LightStrategy::Env, LightStrategy::Uniform, LightStrategy::Mis, LightStrategy::MisCompensated];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            LightStrategy::Bsdf => "bsdf",
+            LightStrategy::Env => "env",
+            LightStrategy::Uniform => "uniform",
+            LightStrategy::Mis => "mis",
+            LightStrategy::MisCompensated => "mis-compensated",
+        }
+    }
+
+    /// The light sampler this strategy draws from, if any.
+    pub fn light_sampler(self) -> Option<Strategy> {
+        match self {
+            LightStrategy::Bsdf => None,
+            LightStrategy::Env | LightStrategy::Mis => Some(Strategy::Env),
+            LightStrategy::Uniform => Some(Strategy::Uniform),
+            LightStrategy::MisCompensated => Some(Strategy::EnvCompensated),
+        }
+    }
+
+    pub fn is_mis(self) -> bool {
+        matches!(self, LightStrategy::Mis | LightStrategy::MisCompensated)
+    }
+}
+
+impl fmt::Display for LightStrategy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for LightStrategy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        LightStrategy::ALL
+            .into_iter()
+            .find(|x| x.name() == s)
+            .ok_or_else(|| format!("unknown strategy {s:?}; expected bsdf, env, uniform, mis or mis-compensated"))
+    }
+}
+
+/// Tracer settings shared by the CLI, the app and the tests.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct TraceOptions {
+    pub strategy: LightStrategy,
+    pub env_filter: EnvFilter,
+    pub masking: Masking,
+}
+
+/// A pinhole camera.
+#[derive(Clone, Copy, Debug)]
+pub struct Camera {
+    pub origin: Vec3,
+    pub forward: Vec3,
+    pub right: Vec3,
+    pub up: Vec3,
+    /// Half-extent of the image plane at distance 1, along x and y.
+    pub half_x: f32,
+    pub half_y: f32,
+    pub width: f32,
+    pub height: f32,
+}
+
+impl Camera {
+    pub fn from_scene(scene: &Scene) -> Camera {
+        let c = &scene.camera;
+        let origin = Vec3::from(c.position);
+        let forward = (Vec3::from(c.target) - origin).normalize();
+        // A degenerate `up` (parallel to the view) falls back to any perpendicular axis.
+        let right = forward.cross(Vec3::from(c.up)).try_normalize().unwrap_or_else(|| forward.any_orthonormal_vector());
+        let up = right.cross(forward);
+        let (w, h) = (scene.image.width as f32, scene.image.height as f32);
+        let t = (c.fov.to_radians() * 0.5).tan();
+        let (half_x, half_y) = match c.fov_axis {
+            FovAxis::Y => (t * w / h, t),
+            FovAxis::X => (t, t * h / w),
+        };
+        Camera { origin, forward, right, up, half_x, half_y, width: w, height: h }
+    }
+
+    /// The ray through image position `(px, py)` in pixels (`y` down).
+    /// Mirror: `fn camera_dir` in shaders/common.wgsl.
+    #[inline]
+    pub fn ray(&self, px: f32, py: f32) -> Ray {
+        let sx = (2.0 * px / self.width - 1.0) * self.half_x;
+        let sy = (1.0 - 2.0 * py / self.height) * self.half_y;
+        Ray { origin: self.origin, dir: (self.forward + sx * self.right + sy * self.up).normalize() }
+    }
+}
+
+/// One line of what a render uses and leaves out, and why.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PlanNote {
+    pub component: String,
+    pub used: bool,
+    pub reason: String,
+}
+
+/// A finished render.
+#[derive(Clone, Debug)]
+pub struct Render {
+    pub image: HdrImage,
+    pub spp: u32,
+    pub seconds: f64,
+    /// Camera paths per second.
+    pub samples_per_second: f64,
+    /// Path samples that came out NaN or infinite and were dropped (expected 0).
+    pub non_finite_samples: u64,
+}
+
+impl Render {
+    /// Mean over pixels and channels.
+    pub fn mean(&self) -> f64 {
+        let m = self.mean_rgb();
+        (m[0] + m[1] + m[2]) / 3.0
+    }
+
+    pub fn mean_rgb(&self) -> [f64; 3] {
+        let mut s = [0.0f64; 3];
+        for p in self.image.pixels() {
+            for k in 0..3 {
+                s[k] += p[k] as f64;
+            }
+        }
+        let n = self.image.pixels().len().max(1) as f64;
+        s.map(|v| v / n)
+    }
+}
+
+/// Where the previous segment came from, for the weight of the environment it finds.
+#[derive(Clone, Copy)]
+enum Prev {
+    Camera,
+    Delta,
+    Sampled(f32),
+}
+
+/// A scene and environment prepared for rendering with one strategy.
+pub struct Tracer {
+    camera: Camera,
+    geometry: Geometry,
+    bsdfs: Vec<Bsdf>,
+    light: EnvLight,
+    max_depth: u32,
+    hide_env: bool,
+    env_scale: f32,
+    options: TraceOptions,
+    width: usize,
+    height: usize,
+    notes: Vec<PlanNote>,
+    setup_seconds: f64,
+}
+
+/// The random stream of pixel `index` for a render with `seed`. The seed goes through
+/// SplitMix64 first: PCG states that differ by a small integer (seeds 1, 2, 3, ... of a
+/// convergence run) give correlated sequences.
+pub fn pixel_rng(seed: u64, index: u64) -> Pcg32 {
+    let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    Pcg32::new(z ^ (z >> 31), index)
+}
+
+/// The light sampler a render needs: the strategy's, unless no surface is shaded
+/// (`max_depth` 1 or no objects) or every material is a delta lobe. (A black map is
+/// recognised when the light is built.) Shared by the CPU and GPU tracers.
+pub fn light_plan(scene: &Scene, bsdfs: &[Bsdf], strategy: LightStrategy) -> Option<Strategy> {
+    let any_surface_lit = scene.max_depth >= 2 && !bsdfs.is_empty();
+    let all_delta = bsdfs.iter().all(Bsdf::is_delta);
+    strategy.light_sampler().filter(|_| any_surface_lit && !all_delta)
+}
+
+/// Image rows per parallel work item.
+const TILE_ROWS: usize = 2;
+
+impl Tracer {
+    /// Prepare `scene` lit by `env` (an equirect map; the CLI resamples other layouts).
+    /// Builds only what the strategy and the scene need and notes what it left out.
+    pub fn new(scene: &Scene, env: &HdrImage, options: TraceOptions) -> Tracer {
+        let t0 = Instant::now();
+        let geometry = Geometry::from_scene(scene);
+        let bsdfs: Vec<Bsdf> = geometry.materials.iter().map(|m| Bsdf::new(m, options.masking)).collect();
+        let any_surface_lit = scene.max_depth >= 2 && !bsdfs.is_empty();
+        let all_delta = bsdfs.iter().all(Bsdf::is_delta);
+        let wants_light = light_plan(scene, &bsdfs, options.strategy);
+        let light = EnvLight::new(env, scene.env.scale, scene.env.rotation_y_deg, options.env_filter, wants_light);
+        let mut notes = Vec::new();
+        let note = |c: &str, used: bool, r: String| PlanNote { component: c.into(), used, reason: r };
+        notes.push(match (options.strategy.light_sampler(), light.sampler_report()) {
+            (None, _) => note("light sampler", false, "the bsdf strategy samples no light".into()),
+            (Some(_), _) if !any_surface_lit => note("light sampler", false, "no surface is shaded (max_depth 1 or no objects)".into()),
+            (Some(_), _) if all_delta => note("light sampler", false, "every material is a mirror: delta lobes skip light sampling".into()),
+            (Some(_), _) if light.black => note("light sampler", false, "the map is black: there is no light to sample".into()),
+            (Some(s), Some(r)) => note(
+                "light sampler",
+                true,
+                match &r.fallback {
+                    Some(why) => format!("{s} requested, {} used: {why}", r.used),
+                    None => format!("{} over {}x{} texels ({}, {} table bytes, {:.3} s)", r.used, r.width, r.height, options.env_filter, r.table_bytes, r.seconds),
+                },
+            ),
+            (Some(_), None) => note("light sampler", false, "not built".into()),
+        });
+        let glossy = bsdfs.iter().any(|b| matches!(b, Bsdf::Glossy { .. }));
+        notes.push(note(
+            "GGX visible-normal sampling",
+            glossy,
+            if glossy { format!("glossy conductors, masking {:?}", options.masking) } else { "no glossy conductor in the scene".into() },
+        ));
+        let diffuse = bsdfs.iter().any(|b| matches!(b, Bsdf::Diffuse { .. }));
+        notes.push(note("cosine-weighted Lambert sampling", diffuse, if diffuse { "diffuse materials".into() } else { "no diffuse material in the scene".into() }));
+        let mirror = bsdfs.iter().any(Bsdf::is_delta);
+        notes.push(note(
+            "delta (mirror) lobes",
+            mirror,
+            if mirror { "mirrors reflect by their delta lobe; light sampling is skipped there".into() } else { "no mirror in the scene".into() },
+        ));
+        if light.sanitized_texels > 0 {
+            notes.push(note("map sanitizing", true, format!("{} NaN/Inf/negative texels replaced before lookup and sampling", light.sanitized_texels)));
+        }
+        Tracer {
+            camera: Camera::from_scene(scene),
+            geometry,
+            bsdfs,
+            light,
+            max_depth: scene.max_depth,
+            hide_env: scene.env.hide,
+            env_scale: scene.env.scale,
+            options,
+            width: scene.image.width as usize,
+            height: scene.image.height as usize,
+            notes,
+            setup_seconds: t0.elapsed().as_secs_f64(),
+        }
+    }
+
+    pub fn notes(&self) -> &[PlanNote] {
+        &self.notes
+    }
+
+    pub fn options(&self) -> TraceOptions {
+        self.options
+    }
+
+    /// Seconds spent in [`Self::new`] (mostly building the light sampler).
+    pub fn setup_seconds(&self) -> f64 {
+        self.setup_seconds
+    }
+
+    pub fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    pub fn light(&self) -> &EnvLight {
+        &self.light
+    }
+
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    pub fn bsdfs(&self) -> &[Bsdf] {
+        &self.bsdfs
+    }
+
+    pub fn env_scale(&self) -> f32 {
+        self.env_scale
+    }
+
+    pub fn hide_env(&self) -> bool {
+        self.hide_env
+    }
+
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    pub fn max_depth(&self) -> u32 {
+        self.max_depth
+    }
+
+    /// Whether this tracer's integrator samples the light at all (a sampler was built).
+    pub fn samples_light(&self) -> bool {
+        self.light.can_sample()
+    }
+
+    /// Weight of environment radiance found by a BSDF-sampled ray of density `pdf_bsdf`.
+    #[inline]
+    fn bsdf_hit_weight(&self, pdf_bsdf: f32, dir: Vec3) -> f32 {
+        match self.options.strategy {
+            LightStrategy::Bsdf => 1.0,
+            // Light sampling covers these paths; counting them again would double them.
+            LightStrategy::Env | LightStrategy::Uniform if self.light.can_sample() => 0.0,
+            LightStrategy::Env | LightStrategy::Uniform => 1.0,
+            LightStrategy::Mis | LightStrategy::MisCompensated if self.light.can_sample() => power_heuristic(pdf_bsdf, self.light.pdf(dir)),
+            LightStrategy::Mis | LightStrategy::MisCompensated => 1.0,
+        }
+    }
+
+    /// Radiance along one camera ray: one path sample.
+    /// Mirror: `fn radiance` in shaders/trace.wgsl.
+    pub fn radiance(&self, camera_ray: Ray, rng: &mut Pcg32) -> Vec3 {
+        let mut sum = Vec3::ZERO;
+        let mut throughput = Vec3::ONE;
+        let mut prev = Prev::Camera;
+        let mut ray = camera_ray;
+        let sample_light = self.light.can_sample();
+        for segment in 1..=self.max_depth {
+            let Some(hit) = self.geometry.intersect(&ray) else {
+                let w = match prev {
+                    Prev::Camera => (!self.hide_env) as u8 as f32,
+                    Prev::Delta => 1.0,
+                    Prev::Sampled(pdf) => self.bsdf_hit_weight(pdf, ray.dir),
+                };
+                if w > 0.0 {
+                    sum += throughput * self.light.eval(ray.dir) * w;
+                }
+                break;
+            };
+            if segment == self.max_depth {
+                break;
+            }
+            let n = hit.normal;
+            let wo_world = -ray.dir;
+            if wo_world.dot(n) <= 0.0 {
+                break; // one-sided: the back of a surface is black
+            }
+            let (t, b) = frame(n);
+            let to_local = |v: Vec3| Vec3::new(v.dot(t), v.dot(b), v.dot(n));
+            let wo = to_local(wo_world);
+            let bsdf = &self.bsdfs[hit.material];
+            if sample_light && !bsdf.is_delta() {
+                if let Some(ls) = self.light.sample(next_2d(rng)) {
+                    if ls.dir.dot(n) > 0.0 && ls.radiance != Vec3::ZERO {
+                        let wi = to_local(ls.dir);
+                        let f = bsdf.eval(wo, wi);
+                        if f != Vec3::ZERO && !self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n, ls.dir), dir: ls.dir }) {
+                            let w = if self.options.strategy.is_mis() { power_heuristic(ls.pdf, bsdf.pdf(wo, wi)) } else { 1.0 };
+                            sum += throughput * f * ls.radiance * (w / ls.pdf);
+                        }
+                    }
+                }
+            }
+            let Some(bs) = bsdf.sample(wo, [rng.random::<f32>(), rng.random::<f32>()]) else { break };
+            throughput *= bs.weight;
+            if throughput == Vec3::ZERO {
+                break;
+            }
+            let dir = (t * bs.wi.x + b * bs.wi.y + n * bs.wi.z).normalize();
+            prev = if bs.delta { Prev::Delta } else { Prev::Sampled(bs.pdf) };
+            ray = Ray { origin: offset_origin(hit.point, n, dir), dir };
+        }
+        sum
+    }
+
+    /// Split-sum shading along one camera ray: each camera hit is shaded by the baked
+    /// products (prefiltered radiance at the reflected direction and roughness, LUT scale and
+    /// bias, irradiance), with no visibility and no interreflection, which is exactly the
+    /// approximation's error against [`Self::radiance`].
+    /// Mirror: `fn split_sum_radiance` in shaders/split_sum.wgsl.
+    pub fn split_sum_radiance(&self, products: &SplitSum, ray: Ray) -> Vec3 {
+        let Some(hit) = self.geometry.intersect(&ray) else {
+            return if self.hide_env { Vec3::ZERO } else { self.light.eval(ray.dir) };
+        };
+        let n = hit.normal;
+        let wo = -ray.dir;
+        let n_dot_v = wo.dot(n);
+        if self.max_depth < 2 || n_dot_v <= 0.0 {
+            return Vec3::ZERO;
+        }
+        // The bake is of the unrotated, unscaled map.
+        let local_n = self.light.to_local(n);
+        let r = self.light.to_local(2.0 * n_dot_v * n - wo);
+        let value = match self.bsdfs[hit.material] {
+            Bsdf::Diffuse { albedo } => albedo * products.irradiance(local_n) * std::f32::consts::FRAC_1_PI,
+            Bsdf::Glossy { alpha, f0, .. } => {
+                let roughness = alpha.sqrt();
+                let (scale, bias) = products.lut(n_dot_v, roughness);
+                products.specular(r, roughness) * (f0 * scale + Vec3::splat(bias))
+            }
+            Bsdf::Mirror { f0 } => {
+                let (scale, bias) = products.lut(n_dot_v, 0.0);
+                products.specular(r, 0.0) * (f0 * scale + Vec3::splat(bias))
+            }
+        };
+        value * self.env_scale
+    }
+
+    /// Path-trace the image at `spp` samples per pixel.
+    pub fn render(&self, spp: u32, seed: u64, progress: &dyn Progress) -> Result<Render, ErrorKind> {
+        self.render_with(spp, seed, progress, |ray, rng| self.radiance(ray, rng))
+    }
+
+    /// Render the split-sum approximation with the same camera, jitter and seed handling.
+    pub fn render_split_sum(&self, products: &SplitSum, spp: u32, seed: u64, progress: &dyn Progress) -> Result<Render, ErrorKind> {
+        products.covers(&self.bsdfs, &self.geometry.owners).map_err(ErrorKind::Invalid)?;
+        self.render_with(spp, seed, progress, |ray, _| self.split_sum_radiance(products, ray))
+    }
+
+    fn render_with(&self, spp: u32, seed: u64, progress: &dyn Progress, shade: impl Fn(Ray, &mut Pcg32) -> Vec3 + Sync) -> Result<Render, ErrorKind> {
+        let spp = spp.max(1);
+        let t0 = Instant::now();
+        let (w, h) = (self.width, self.height);
+        let mut pixels = vec![[0.0f32; 3]; w * h];
+        let tiles = h.div_ceil(TILE_ROWS);
+        let done = AtomicUsize::new(0);
+        let non_finite = AtomicU64::new(0);
+        let cancelled = AtomicBool::new(false);
+        pixels.par_chunks_mut(w * TILE_ROWS).enumerate().for_each(|(tile, chunk)| {
+            if cancelled.load(Ordering::Relaxed) || progress.cancelled() {
+                cancelled.store(true, Ordering::Relaxed);
+                return;
+            }
+            let mut bad = 0u64;
+            for (k, px) in chunk.iter_mut().enumerate() {
+                let index = tile * w * TILE_ROWS + k;
+                let (x, y) = ((index % w) as f32, (index / w) as f32);
+                let mut rng = pixel_rng(seed, index as u64);
+                let mut acc = DVec3::ZERO;
+                for _ in 0..spp {
+                    let ray = self.camera.ray(x + rng.random::<f32>(), y + rng.random::<f32>());
+                    let l = shade(ray, &mut rng);
+                    if l.is_finite() {
+                        acc += l.as_dvec3();
+                    } else {
+                        bad += 1;
+                    }
+                }
+                *px = (acc / spp as f64).as_vec3().to_array();
+            }
+            if bad > 0 {
+                non_finite.fetch_add(bad, Ordering::Relaxed);
+            }
+            let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress.update(finished as f64 / tiles as f64, "rendering");
+        });
+        if cancelled.load(Ordering::Relaxed) {
+            return Err(ErrorKind::Invalid("render cancelled".into()));
+        }
+        let seconds = t0.elapsed().as_secs_f64();
+        Ok(Render {
+            image: HdrImage::from_pixels(w, h, pixels).expect("sized"),
+            spp,
+            seconds,
+            samples_per_second: (w * h) as f64 * spp as f64 / seconds.max(1e-9),
+            non_finite_samples: non_finite.into_inner(),
+        })
+    }
+}

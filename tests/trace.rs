@@ -1,0 +1,392 @@
+//! The CPU reference tracer: white furnace, unbiasedness per strategy against a long render
+//! and against an exact integral under a one-texel sun, MIS weights, stiff maps, thread-count
+//! independence, the alpha-0 mirror, and the split-sum mode against its analytic cases.
+
+mod support;
+
+use envscope::bake::plan::{Material as PlanMaterial, SceneNeeds};
+use envscope::bake::run::{bake, export, BakeOptions};
+use envscope::image::HdrImage;
+use envscope::progress::Silent;
+use envscope::sampling::rng_for;
+use envscope::trace::geometry::Ray;
+use envscope::trace::material::power_heuristic;
+use envscope::trace::scene::Scene;
+use envscope::trace::split_sum::SplitSum;
+use envscope::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
+use envscope::mapping::Layout;
+use glam::Vec3;
+
+const ALL: [LightStrategy; 5] = LightStrategy::ALL;
+
+fn scene(name: &str) -> Scene {
+    Scene::load(format!("{}/assets/scenes/{name}.json", env!("CARGO_MANIFEST_DIR"))).unwrap()
+}
+
+fn small(mut s: Scene, w: u32, h: u32) -> Scene {
+    s.image.width = w;
+    s.image.height = h;
+    s
+}
+
+fn opts(strategy: LightStrategy) -> TraceOptions {
+    TraceOptions { strategy, ..Default::default() }
+}
+
+fn render(s: &Scene, env: &HdrImage, o: TraceOptions, spp: u32, seed: u64) -> envscope::trace::Render {
+    Tracer::new(s, env, o).render(spp, seed, &Silent::default()).unwrap()
+}
+
+/// Mean and standard error of the mean.
+fn mean_se(xs: &[f64]) -> (f64, f64) {
+    let n = xs.len() as f64;
+    let m = xs.iter().sum::<f64>() / n;
+    let var = xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, (var / n).sqrt())
+}
+
+fn pixel_values(img: &HdrImage) -> Vec<f64> {
+    img.pixels().iter().map(|p| (p[0] + p[1] + p[2]) as f64 / 3.0).collect()
+}
+
+#[test]
+fn white_furnace_is_exact_with_bsdf_sampling() {
+    let s = small(scene("furnace"), 24, 24);
+    let env = support::constant(8, 4, 0.5);
+    let r = render(&s, &env, opts(LightStrategy::Bsdf), 3, 7);
+    for p in r.image.pixels() {
+        for c in p {
+            assert!((c - 0.5).abs() <= 2e-6, "furnace pixel {c} != 0.5");
+        }
+    }
+}
+
+#[test]
+fn white_furnace_holds_for_every_light_sampling_strategy() {
+    let s = small(scene("furnace"), 32, 32);
+    let env = support::constant(16, 8, 0.5);
+    for strategy in ALL {
+        let tracer = Tracer::new(&s, &env, opts(strategy));
+        // A constant map needs no table: the sampler is uniform and the plan says so.
+        if strategy != LightStrategy::Bsdf {
+            let note = tracer.notes().iter().find(|n| n.component == "light sampler").unwrap();
+            assert!(note.reason.contains("no tables built") || strategy == LightStrategy::Uniform, "{strategy}: {}", note.reason);
+        }
+        let r = tracer.render(4, 11, &Silent::default()).unwrap();
+        let values = pixel_values(&r.image);
+        let (m, se) = mean_se(&values);
+        assert!(values.iter().all(|v| v.is_finite() && *v >= 0.0));
+        assert!((m - 0.5).abs() <= 5.0 * se + 1e-6, "{strategy}: furnace mean {m} vs 0.5 (se {se})");
+    }
+}
+
+/// Sky gradient with a 3x2-texel sun 100x brighter than the sky's mean.
+fn sun_map() -> HdrImage {
+    let mut img = support::gradient(64, 32);
+    for (x, y) in [(40, 9), (41, 9), (42, 9), (40, 10), (41, 10), (42, 10)] {
+        img.set(x, y, [150.0, 140.0, 120.0]);
+    }
+    img
+}
+
+/// Per-region means of a render (4x4-pixel regions, channels averaged).
+fn region_means(img: &HdrImage) -> Vec<f64> {
+    let (w, h) = (img.width(), img.height());
+    let mut out = Vec::new();
+    for ry in (0..h).step_by(4) {
+        for rx in (0..w).step_by(4) {
+            let mut s = 0.0;
+            let mut n = 0.0;
+            for y in ry..(ry + 4).min(h) {
+                for x in rx..(rx + 4).min(w) {
+                    let p = img.get(x, y);
+                    s += (p[0] + p[1] + p[2]) as f64 / 3.0;
+                    n += 1.0;
+                }
+            }
+            out.push(s / n);
+        }
+    }
+    out
+}
+
+/// Means and variances (of one render) per region over several renders.
+fn region_stats(renders: &[HdrImage]) -> (Vec<f64>, Vec<f64>) {
+    let per: Vec<Vec<f64>> = renders.iter().map(region_means).collect();
+    let k = per.len() as f64;
+    let regions = per[0].len();
+    let mean: Vec<f64> = (0..regions).map(|r| per.iter().map(|v| v[r]).sum::<f64>() / k).collect();
+    let var: Vec<f64> = (0..regions).map(|r| per.iter().map(|v| (v[r] - mean[r]).powi(2)).sum::<f64>() / (k - 1.0)).collect();
+    (mean, var)
+}
+
+#[test]
+fn every_strategy_is_unbiased_against_a_long_render_under_a_sun() {
+    let mut s = small(scene("balls"), 32, 24);
+    s.max_depth = 3;
+    // The middle ball becomes a coloured mirror (delta paths through MIS); the alpha-0.05
+    // lobe it replaces makes light-only sampling heavy-tailed enough that 4-spp means are far
+    // from normal, which this test's z-scores assume.
+    s.spheres[1].material = envscope::trace::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
+    let env = sun_map();
+    // Reference: 32 independent 32-spp MIS renders (1024 spp; 32 renders so that its variance
+    // estimate has enough degrees of freedom).
+    let reference: Vec<HdrImage> = (0..32).map(|k| render(&s, &env, opts(LightStrategy::Mis), 32, 1000 + k).image).collect();
+    let (ref_mean, ref_var) = region_stats(&reference);
+    for strategy in ALL {
+        let tracer = Tracer::new(&s, &env, opts(strategy));
+        // Uniform light sampling meets the sun rarely (heavy tails): twice the renders.
+        let count = if strategy == LightStrategy::Uniform { 512 } else { 256 };
+        let renders: Vec<HdrImage> = (0..count).map(|k| tracer.render(4, 5000 + k, &Silent::default()).unwrap().image).collect();
+        let (mean, var) = region_stats(&renders);
+        let mut worst = 0.0f64;
+        let mut sum_z2 = 0.0;
+        for r in 0..mean.len() {
+            let se = (var[r] / renders.len() as f64 + ref_var[r] / reference.len() as f64).sqrt();
+            let z = (mean[r] - ref_mean[r]) / se.max(1e-12);
+            worst = worst.max(z.abs());
+            sum_z2 += z * z;
+        }
+        // 48 regions: the Sidak-corrected two-sided 1e-3 bound is |z| < 4.4; the sum of z^2
+        // is chi-square-like with 48 dof (the 1e-4 quantile is about 95).
+        assert!(worst < 4.6, "{strategy}: worst region z = {worst:.2}");
+        assert!(sum_z2 < 110.0, "{strategy}: sum of z^2 = {sum_z2:.1} over {} regions", mean.len());
+    }
+}
+
+/// `E(n) = integral L(w) max(0, n.w) dw` of a piecewise-constant equirect map, by 16x16
+/// equal-solid-angle sub-samples per texel (f64).
+fn exact_irradiance(img: &HdrImage, n: Vec3) -> [f64; 3] {
+    let (w, h) = (img.width(), img.height());
+    let mut e = [0.0f64; 3];
+    let sub = 16;
+    let dphi = std::f64::consts::TAU / w as f64;
+    for y in 0..h {
+        let c0 = (std::f64::consts::PI * y as f64 / h as f64).cos();
+        let c1 = (std::f64::consts::PI * (y + 1) as f64 / h as f64).cos();
+        for x in 0..w {
+            let mut lobe = 0.0;
+            for j in 0..sub {
+                let cos_t = c0 + (c1 - c0) * (j as f64 + 0.5) / sub as f64;
+                let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+                for i in 0..sub {
+                    let phi = (x as f64 + (i as f64 + 0.5) / sub as f64) * dphi - std::f64::consts::PI;
+                    let d = [sin_t * phi.cos(), cos_t, sin_t * phi.sin()];
+                    lobe += (n.x as f64 * d[0] + n.y as f64 * d[1] + n.z as f64 * d[2]).max(0.0);
+                }
+            }
+            let omega = dphi * (c0 - c1);
+            let p = img.get(x, y);
+            for k in 0..3 {
+                e[k] += p[k] as f64 * lobe / (sub * sub) as f64 * omega;
+            }
+        }
+    }
+    e
+}
+
+#[test]
+fn one_texel_sun_a_million_times_the_sky_stays_unbiased() {
+    // A lone diffuse ball, one bounce; the camera ray hits the ball's centre head-on, so the
+    // expected radiance is albedo / pi x E(+Z) of the nearest-filtered map exactly.
+    let mut s = scene("furnace");
+    s.max_depth = 2;
+    let mut env = support::gradient(64, 32);
+    env.set(44, 11, [2e6, 2e6, 2e6]);
+    let expected = exact_irradiance(&env, Vec3::Z).map(|e| e / std::f64::consts::PI);
+    let ray = Ray { origin: Vec3::new(0.0, 0.0, 3.0), dir: -Vec3::Z };
+    for strategy in [LightStrategy::Env, LightStrategy::Mis, LightStrategy::MisCompensated, LightStrategy::Uniform] {
+        let tracer = Tracer::new(&s, &env, TraceOptions { strategy, env_filter: EnvFilter::Nearest, ..Default::default() });
+        let n = 200_000;
+        let mut rng = rng_for(3, 0);
+        let xs: Vec<f64> = (0..n).map(|_| tracer.radiance(ray, &mut rng).x as f64).collect();
+        let (m, se) = mean_se(&xs);
+        assert!((m - expected[0]).abs() <= 5.0 * se + 1e-4 * expected[0], "{strategy}: {m} vs exact {} (se {se})", expected[0]);
+    }
+}
+
+#[test]
+fn mis_weights_sum_to_one() {
+    let pdfs = [0.0f32, 1e-30, 1e-6, 0.3, 1.0, 7.5, 1e4, 1e9, 3e19];
+    for &a in &pdfs {
+        for &b in &pdfs {
+            let (wa, wb) = (power_heuristic(a, b), power_heuristic(b, a));
+            assert!(wa.is_finite() && wb.is_finite() && (0.0..=1.0).contains(&wa));
+            if a > 0.0 || b > 0.0 {
+                assert!((wa + wb - 1.0).abs() < 1e-6, "w({a}, {b}) + w({b}, {a}) = {}", wa + wb);
+            }
+        }
+    }
+    // And with the densities the tracer pairs: a BSDF and the light sampler at real directions.
+    let s = scene("balls");
+    let env = sun_map();
+    let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
+    let bsdf = tracer.bsdfs()[1];
+    let mut rng = rng_for(9, 0);
+    let wo = Vec3::new(0.3, 0.2, 0.932).normalize();
+    for _ in 0..1000 {
+        use rand::Rng;
+        let Some(bs) = bsdf.sample(wo, [rng.random(), rng.random()]) else { continue };
+        let p_light = tracer.light().pdf(bs.wi);
+        let sum = power_heuristic(bs.pdf, p_light) + power_heuristic(p_light, bsdf.pdf(wo, bs.wi));
+        assert!((sum - 1.0).abs() < 1e-3, "sum {sum}: pdf {} vs re-evaluated {}", bs.pdf, bsdf.pdf(wo, bs.wi));
+    }
+}
+
+#[test]
+fn stiff_maps_give_finite_images() {
+    let s = small(scene("balls"), 16, 12);
+    let mut nan_map = support::gradient(32, 16);
+    nan_map.set(3, 3, [f32::NAN, 1.0, 1.0]);
+    nan_map.set(4, 3, [f32::INFINITY, 0.0, 0.0]);
+    nan_map.set(5, 3, [-0.01, -2.0, 0.5]);
+    let maps = [
+        ("sun 1e9", support::hot_texel(256, 128, 100, 30, 0.1, 1e9)),
+        ("black", support::constant(32, 16, 0.0)),
+        ("nan/inf/negative", nan_map),
+        ("1x1", support::constant(1, 1, 0.7)),
+        ("3x2", support::noise(3, 2, 4, 2.0)),
+        ("sun at the pole", support::hot_texel(64, 32, 0, 0, 0.0, 1e6)),
+    ];
+    for (name, env) in &maps {
+        for strategy in ALL {
+            let r = render(&s, env, opts(strategy), 2, 5);
+            assert_eq!(r.non_finite_samples, 0, "{name} / {strategy}");
+            assert!(r.image.pixels().iter().flatten().all(|c| c.is_finite() && *c >= 0.0), "{name} / {strategy}: non-finite or negative pixel");
+            if *name == "black" {
+                assert!(r.image.pixels().iter().flatten().all(|&c| c == 0.0), "black map renders black");
+            }
+        }
+    }
+}
+
+#[test]
+fn renders_do_not_depend_on_the_thread_count() {
+    let s = small(scene("balls"), 24, 18);
+    let env = sun_map();
+    let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| tracer.render(3, 42, &Silent::default()).unwrap());
+    let three = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap().install(|| tracer.render(3, 42, &Silent::default()).unwrap());
+    assert!(one.image.pixels() == three.image.pixels(), "1 and 3 threads differ");
+    let other_seed = tracer.render(3, 43, &Silent::default()).unwrap();
+    assert!(one.image.pixels() != other_seed.image.pixels(), "the seed must matter");
+}
+
+fn mirror_scene(alpha: f32, f0: [f32; 3]) -> Scene {
+    let json = format!(
+        r#"{{"camera": {{"position": [0, 0, 3], "target": [0, 0, 0], "fov": 40}}, "image": {{"width": 24, "height": 24}},
+            "max_depth": 4, "spheres": [{{"center": [0, 0, 0], "radius": 1, "material": {{"type": "conductor", "alpha": {alpha}, "f0": [{}, {}, {}]}}}}]}}"#,
+        f0[0], f0[1], f0[2]
+    );
+    Scene::from_json_str(&json).unwrap()
+}
+
+#[test]
+fn alpha_zero_is_a_perfect_mirror() {
+    // Under a constant sky a mirror with F0 = 1 returns the sky exactly.
+    let env = support::constant(16, 8, 0.25);
+    for strategy in ALL {
+        let r = render(&mirror_scene(0.0, [1.0; 3]), &env, opts(strategy), 2, 1);
+        assert!(r.image.pixels().iter().flatten().all(|c| (c - 0.25).abs() < 1e-6), "{strategy}");
+    }
+    // Delta lobes skip light sampling, so every strategy draws the same image.
+    let env = support::gradient(64, 32);
+    let s = mirror_scene(0.0, [0.9, 0.6, 0.3]);
+    let base = render(&s, &env, opts(LightStrategy::Bsdf), 2, 3);
+    for strategy in ALL {
+        let r = render(&s, &env, opts(strategy), 2, 3);
+        assert!(r.image.pixels() == base.image.pixels(), "{strategy} differs from bsdf on a mirror");
+    }
+    // A barely rough conductor (glossy code path, MIS) converges to the mirror.
+    let mirror = render(&s, &env, opts(LightStrategy::Bsdf), 64, 3);
+    let glossy = render(&mirror_scene(2e-4, [0.9, 0.6, 0.3]), &env, opts(LightStrategy::Mis), 64, 3);
+    let e = envscope::trace::compare::compare(&glossy.image, &mirror.image).unwrap();
+    assert!(e.relmse < 2e-3, "alpha 2e-4 vs mirror relMSE {}", e.relmse);
+}
+
+#[test]
+fn rotation_turns_the_environment() {
+    // A one-bounce ball lit by a map rotated by 90 degrees matches the unrotated map seen
+    // from a camera turned the other way... checked through the light itself.
+    let s = scene("furnace");
+    let env = support::gradient(64, 32);
+    let mut rotated = s.clone();
+    rotated.env.rotation_y_deg = 90.0;
+    let a = Tracer::new(&s, &env, opts(LightStrategy::Mis));
+    let b = Tracer::new(&rotated, &env, opts(LightStrategy::Mis));
+    // +X rotates toward -Z for a positive angle: the rotated light seen toward -Z is the
+    // original seen toward +X.
+    let (la, lb) = (a.light().eval(Vec3::X), b.light().eval(-Vec3::Z));
+    assert!((la - lb).abs().max_element() < 1e-5, "{la} vs {lb}");
+    // And its sampler's pdf moves with it.
+    let (pa, pb) = (a.light().pdf(Vec3::new(0.6, 0.8, 0.0)), b.light().pdf(Vec3::new(0.0, 0.8, -0.6)));
+    assert!((pa - pb).abs() <= 1e-4 * pa, "{pa} vs {pb}");
+}
+
+fn split_sum_products(env: &HdrImage, scene: &Scene) -> SplitSum {
+    let opts = BakeOptions { size: 32, samples: 32, lut_samples: 256, ..Default::default() };
+    SplitSum::from_baked(&bake(env, Layout::Equirect, Some(&SceneNeeds::from_scene(scene)), &opts, &Silent::default()).unwrap())
+}
+
+#[test]
+fn split_sum_passes_the_white_furnace() {
+    let s = small(scene("furnace"), 16, 16);
+    // The irradiance cube sums texel centres; at 256x128 that is exact to 1e-4 for a constant.
+    let env = support::constant(256, 128, 0.5);
+    let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
+    let r = tracer.render_split_sum(&split_sum_products(&env, &s), 1, 1, &Silent::default()).unwrap();
+    for c in r.image.pixels().iter().flatten() {
+        assert!((c - 0.5).abs() < 1e-3, "split-sum furnace {c}");
+    }
+}
+
+#[test]
+fn split_sum_matches_path_tracing_where_it_is_exact() {
+    // One glossy ball, F0 = 1, constant sky, one bounce: the split sum is exact up to its LUT,
+    // so both images agree on the ball.
+    for alpha in [0.04f32, 0.25, 0.64] {
+        let mut s = mirror_scene(alpha, [1.0; 3]);
+        s.max_depth = 2;
+        let env = support::constant(32, 16, 1.0);
+        let tracer = Tracer::new(&s, &env, opts(LightStrategy::Bsdf));
+        let path = tracer.render(256, 2, &Silent::default()).unwrap();
+        let ss = tracer.render_split_sum(&split_sum_products(&env, &s), 4, 2, &Silent::default()).unwrap();
+        let (mp, ms) = (path.mean(), ss.mean());
+        assert!((mp - ms).abs() < 0.01 * mp, "alpha {alpha}: path {mp} vs split-sum {ms}");
+    }
+}
+
+#[test]
+fn split_sum_reads_an_exported_bake_and_names_what_is_missing() {
+    let s = small(scene("balls"), 24, 18);
+    let env = support::gradient(64, 32);
+    let opts_bake = BakeOptions { size: 32, samples: 32, lut_samples: 256, float32: true, ..Default::default() };
+    let baked = bake(&env, Layout::Equirect, Some(&SceneNeeds::from_scene(&s)), &opts_bake, &Silent::default()).unwrap();
+    let dir = support::temp_dir();
+    export(&baked, dir.path(), &opts_bake).unwrap();
+    let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
+    let from_memory = tracer.render_split_sum(&SplitSum::from_baked(&baked), 2, 4, &Silent::default()).unwrap();
+    let from_disk = tracer.render_split_sum(&SplitSum::load_dir(dir.path()).unwrap(), 2, 4, &Silent::default()).unwrap();
+    let e = envscope::trace::compare::compare(&from_disk.image, &from_memory.image).unwrap();
+    assert!(e.max_abs_error < 1e-5, "disk vs memory: {e:?}");
+    // A diffuse-only bake lacks what the conductors need.
+    let diffuse_only = SceneNeeds { materials: vec![PlanMaterial::Diffuse], sky_visible: true };
+    let baked = bake(&env, Layout::Equirect, Some(&diffuse_only), &opts_bake, &Silent::default()).unwrap();
+    let err = tracer.render_split_sum(&SplitSum::from_baked(&baked), 1, 1, &Silent::default()).unwrap_err().to_string();
+    assert!(err.contains("spheres[1]") && (err.contains("LUT") || err.contains("mip")), "{err}");
+}
+
+#[test]
+fn plan_notes_say_what_was_left_out() {
+    let env = support::gradient(32, 16);
+    let diffuse_only = small(scene("furnace"), 8, 8);
+    let t = Tracer::new(&diffuse_only, &env, opts(LightStrategy::Mis));
+    let vndf = t.notes().iter().find(|n| n.component.contains("visible-normal")).unwrap();
+    assert!(!vndf.used && vndf.reason.contains("no glossy"));
+    let t = Tracer::new(&diffuse_only, &env, opts(LightStrategy::Bsdf));
+    assert!(!t.light().can_sample(), "bsdf builds no light sampler");
+    let t = Tracer::new(&mirror_scene(0.0, [1.0; 3]), &env, opts(LightStrategy::Mis));
+    assert!(!t.light().can_sample(), "a mirror-only scene needs no light sampler");
+    let t = Tracer::new(&diffuse_only, &support::constant(8, 4, 0.0), opts(LightStrategy::Mis));
+    assert!(t.notes()[0].reason.contains("black"), "{:?}", t.notes()[0]);
+}
