@@ -15,6 +15,7 @@
 //! - [`trace`]: the CPU reference path tracer (scenes, BSDFs, env NEE + MIS, split-sum
 //!   shading, image metrics, error against time).
 //! - [`plot`]: log-log PNG plots (convergence reports).
+//! - [`app`] (feature `gui`): the desktop explorer (eframe/egui): viewer, pdf heatmap, samples.
 //! - [`gpu`] (feature `gpu`): the wgpu/WGSL path tracer, its display pass and formula parity.
 //! - [`tonemap`]: exposure, tone maps, sRGB, colour maps (PNG export and the viewer).
 //! - [`alloc`]: large buffers on transparent huge pages (Linux).
@@ -37,6 +38,8 @@
 //! [`io::Limits`] before allocation, and decoders report truncation, bad magic and garbage.
 
 pub mod alloc;
+#[cfg(feature = "gui")]
+pub mod app;
 pub mod bake;
 pub mod brdf;
 pub mod cli;

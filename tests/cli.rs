@@ -118,9 +118,25 @@ fn octahedral_input_needs_square() {
 }
 
 #[test]
-fn no_subcommand_prints_help() {
-    let text = ok(&envscope(&[]));
-    assert!(text.contains("info") && text.contains("convert"), "{text}");
+fn help_lists_the_subcommands() {
+    let text = ok(&envscope(&["--help"]));
+    for cmd in ["view", "info", "convert", "sample", "bake", "render", "converge", "compare", "bench"] {
+        assert!(text.contains(cmd), "--help lacks {cmd}: {text}");
+    }
+    // Without the app (core-only build) no arguments print the same help.
+    #[cfg(not(feature = "gui"))]
+    assert!(ok(&envscope(&[])).contains("convert"));
+}
+
+#[cfg(feature = "gui")]
+#[test]
+fn the_app_refuses_a_missing_file_before_opening_a_window() {
+    let out = envscope(&["no-such-map.exr"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no-such-map.exr"));
+    let out = envscope(&["--panel", "mips", "--screenshot", "x.png"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("part two"));
 }
 
 #[test]

@@ -24,6 +24,22 @@ pub enum BenchTarget {
     /// Path-tracing throughput (camera paths/s) per strategy for a scene, with camera-ray-only
     /// tracing of the same scene as the baseline
     Trace(TraceBenchArgs),
+    /// The app's per-map work with a large map: load (decode, statistics, preview), the
+    /// tone-map pass a look change costs, each projection, against a bare decode
+    #[cfg(feature = "gui")]
+    App(AppBenchArgs),
+}
+
+#[cfg(feature = "gui")]
+#[derive(Debug, clap::Args)]
+pub struct AppBenchArgs {
+    /// EXR to open (default: the embedded HDRI upsampled to --size, written to a temporary file)
+    #[arg(long)]
+    pub file: Option<PathBuf>,
+    #[arg(long, default_value = "8192x4096")]
+    pub size: String,
+    #[command(flatten)]
+    pub limits: LimitArgs,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -97,6 +113,8 @@ pub fn run(a: &BenchArgs) -> CliResult {
         BenchTarget::Io(io) => run_io(io),
         BenchTarget::Sampling(sa) => run_sampling(sa),
         BenchTarget::Trace(t) => run_trace(t),
+        #[cfg(feature = "gui")]
+        BenchTarget::App(a) => run_app_bench(a),
     }
 }
 
@@ -361,6 +379,61 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
         for line in text {
             println!("{line}");
         }
+    }
+    Ok(())
+}
+
+#[cfg(feature = "gui")]
+fn run_app_bench(a: &AppBenchArgs) -> CliResult {
+    use crate::app::{jobs::JobProgress, load_map, view};
+    let dir = tempfile::tempdir().map_err(|e| CliError::Usage(e.to_string()))?;
+    let path = match &a.file {
+        Some(p) => p.clone(),
+        None => {
+            let (w, h) = parse_size(&a.size)?;
+            let src = crate::io::load_default().image;
+            let big = resample::resample(&src, Layout::Equirect, Layout::Equirect, w, h, Some(1)).map_err(|e| CliError::Usage(e.to_string()))?;
+            let p = dir.path().join("big.exr");
+            crate::io::save(&p, &big, &SaveOptions { exr_precision: ExrPrecision::Float, ..Default::default() })?;
+            p
+        }
+    };
+    let t0 = Instant::now();
+    let bare = exr::prelude::read_first_rgba_layer_from_file(
+        &path,
+        |res, _| (res.width(), vec![[0f32; 4]; res.width() * res.height()]),
+        |(w, px), pos, (r, g, b, a): (f32, f32, f32, f32)| px[pos.y() * *w + pos.x()] = [r, g, b, a],
+    )
+    .map_err(|e| CliError::Usage(format!("{}: bare exr read failed: {e}", path.display())))?;
+    let bare_s = t0.elapsed().as_secs_f64();
+    drop(bare);
+    let t0 = Instant::now();
+    let map = load_map(Some(&path), 1, &JobProgress::default()).map_err(CliError::Usage)?;
+    let load_s = t0.elapsed().as_secs_f64();
+    let look = view::Look::default();
+    let t0 = Instant::now();
+    let rgba = view::to_rgba8(&map.preview.image, Some(&map.preview.special), &look);
+    let tonemap_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let mut rows = Vec::new();
+    for p in view::Projection::ALL {
+        let t0 = Instant::now();
+        let (w, h) = if p == view::Projection::Perspective {
+            let img = view::perspective(&map.preview.image, &view::LookAround::default(), 640, 400);
+            let _ = view::to_rgba8(&img, None, &look);
+            (640, 400)
+        } else {
+            let (img, special) = view::project_flat(&map.preview, p);
+            let _ = view::to_rgba8(&img, Some(&special), &look);
+            (img.width(), img.height())
+        };
+        rows.push((p.name(), w, h, t0.elapsed().as_secs_f64() * 1e3));
+    }
+    println!("{}: {}x{}", path.display(), map.image.width(), map.image.height());
+    println!("  bare exr decode        {bare_s:.3} s (baseline)");
+    println!("  app load (decode, statistics, preview, histogram) {load_s:.3} s ({:.2}x the bare decode)", load_s / bare_s);
+    println!("  preview {}x{}; tone map of the preview (a look change) {tonemap_ms:.1} ms; {} bytes", map.preview.image.width(), map.preview.image.height(), rgba.len());
+    for (name, w, h, ms) in rows {
+        println!("  projection {name:<12} {w}x{h} built in {ms:.1} ms (once per map; perspective on every turn)");
     }
     Ok(())
 }

@@ -18,14 +18,42 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
-#[command(name = "envscope", version, about = "Explorer and debugger for HDR environment maps", long_about = None)]
+#[command(name = "envscope", version, about = "Explorer and debugger for HDR environment maps", long_about = None, args_conflicts_with_subcommands = true)]
 pub struct Cli {
+    /// Map to open in the app (default: the embedded sunset HDRI)
+    pub file: Option<PathBuf>,
+    #[command(flatten)]
+    pub app: AppArgs,
     #[command(subcommand)]
     pub command: Option<Command>,
 }
 
+/// Options of the desktop app.
+#[derive(Debug, Clone, Args)]
+pub struct AppArgs {
+    /// Save a PNG of the window once background work is done, then exit
+    #[arg(long, value_name = "PNG")]
+    pub screenshot: Option<PathBuf>,
+    /// Panel to show: viewer, pdf or samples
+    #[arg(long)]
+    pub panel: Option<String>,
+    /// Window size WxH
+    #[arg(long, default_value = "1280x800")]
+    pub size: String,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ViewArgs {
+    /// Map to open
+    pub file: PathBuf,
+    #[command(flatten)]
+    pub app: AppArgs,
+}
+
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Open a map in the desktop app
+    View(ViewArgs),
     /// Print size, layout, channels and statistics of an image
     Info(info::InfoArgs),
     /// Convert between layouts (equirect, cube faces/crosses, octahedral, equal-area) and formats
@@ -139,13 +167,8 @@ impl Bar {
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
-        None => {
-            // The desktop app (issue "app I") takes over here once it exists.
-            use clap::CommandFactory;
-            let _ = Cli::command().print_help();
-            println!();
-            Ok(())
-        }
+        None => run_app(cli.file, &cli.app),
+        Some(Command::View(v)) => run_app(Some(v.file), &v.app),
         Some(Command::Info(a)) => info::run(&a),
         Some(Command::Convert(a)) => convert::run(&a),
         Some(Command::Sample(a)) => sample::run_sample(&a),
@@ -163,6 +186,39 @@ pub fn run(cli: Cli) -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+#[cfg(feature = "gui")]
+fn run_app(file: Option<PathBuf>, a: &AppArgs) -> CliResult {
+    use crate::app::{run, AppOptions, Panel};
+    let panel = match a.panel.as_deref() {
+        None => None,
+        Some("viewer") => Some(Panel::Viewer),
+        Some("pdf") => Some(Panel::Pdf),
+        Some("samples") => Some(Panel::Samples),
+        Some(other @ ("mips" | "lut" | "preview" | "convergence")) => {
+            return Err(CliError::Usage(format!("--panel {other}: that view arrives with app part two (issue 8); available: viewer, pdf, samples")))
+        }
+        Some(other) => return Err(CliError::Usage(format!("--panel {other:?}: expected viewer, pdf or samples"))),
+    };
+    let (w, h) = bench::parse_size(&a.size)?;
+    if let Some(f) = &file {
+        if !f.exists() {
+            return Err(CliError::File(Error::new(f, crate::ErrorKind::Invalid("no such file".into()))));
+        }
+    }
+    run(AppOptions { file, screenshot: a.screenshot.clone(), panel, size: (w as u32, h as u32) }).map_err(CliError::Usage)
+}
+
+#[cfg(not(feature = "gui"))]
+fn run_app(file: Option<PathBuf>, _a: &AppArgs) -> CliResult {
+    use clap::CommandFactory;
+    if file.is_some() {
+        return Err(CliError::Usage("this build has no desktop app (built without the `gui` feature); use the subcommands".into()));
+    }
+    let _ = Cli::command().print_help();
+    println!();
+    Ok(())
 }
 
 /// Load an input image in the given or detected layout; six-face cube input is assembled into

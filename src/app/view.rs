@@ -1,0 +1,400 @@
+//! What the viewer draws, as plain functions of the map and the view settings (no egui): the
+//! display preview, tone mapping into RGBA8, the projections and the pixel probe.
+//!
+//! The preview is an equirect copy of the map at most [`PREVIEW_MAX_WIDTH`] wide (a
+//! solid-angle-weighted average of the full map): textures stay small and every frame cheap
+//! with an 8K map loaded, while numbers (probe, statistics, pdf, samples) come from the full
+//! resolution map.
+
+use crate::image::{HdrImage, Rgb};
+use crate::mapping::{equirect, resample, Layout};
+use crate::tonemap::ToneMap;
+use glam::Vec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Widest display preview.
+pub const PREVIEW_MAX_WIDTH: usize = 2048;
+
+/// How the map is projected in the viewer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Projection {
+    Equirect,
+    CubeCross,
+    Octahedral,
+    Perspective,
+}
+
+impl Projection {
+    pub const ALL: [Projection; 4] = [Projection::Equirect, Projection::CubeCross, Projection::Octahedral, Projection::Perspective];
+    pub fn name(self) -> &'static str {
+        match self {
+            Projection::Equirect => "equirect",
+            Projection::CubeCross => "cube cross",
+            Projection::Octahedral => "octahedral",
+            Projection::Perspective => "perspective",
+        }
+    }
+    /// The 2D layout for flat projections.
+    pub fn layout(self) -> Option<Layout> {
+        match self {
+            Projection::Equirect => Some(Layout::Equirect),
+            Projection::CubeCross => Some(Layout::CubeCross),
+            Projection::Octahedral => Some(Layout::Octahedral),
+            Projection::Perspective => None,
+        }
+    }
+}
+
+/// Which channels the viewer shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Channel {
+    Rgb,
+    R,
+    G,
+    B,
+    Luminance,
+}
+
+impl Channel {
+    pub const ALL: [Channel; 5] = [Channel::Rgb, Channel::R, Channel::G, Channel::B, Channel::Luminance];
+    pub fn name(self) -> &'static str {
+        match self {
+            Channel::Rgb => "RGB",
+            Channel::R => "R",
+            Channel::G => "G",
+            Channel::B => "B",
+            Channel::Luminance => "luminance",
+        }
+    }
+    #[inline]
+    pub fn apply(self, c: Rgb) -> Rgb {
+        match self {
+            Channel::Rgb => c,
+            Channel::R => [c[0]; 3],
+            Channel::G => [c[1]; 3],
+            Channel::B => [c[2]; 3],
+            Channel::Luminance => [crate::luminance(c); 3],
+        }
+    }
+}
+
+/// Exposure, tone map and channel.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Look {
+    pub ev: f32,
+    pub offset: f32,
+    pub tonemap: ToneMap,
+    pub channel: Channel,
+    /// Paint NaN (magenta), infinite (cyan) and negative (yellow) texels.
+    pub overlay_special: bool,
+}
+
+impl Default for Look {
+    fn default() -> Self {
+        Look { ev: 0.0, offset: 0.0, tonemap: ToneMap::Clamp, channel: Channel::Rgb, overlay_special: true }
+    }
+}
+
+/// Special-value class of a texel, for the overlay.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Special {
+    None,
+    Nan,
+    Inf,
+    Negative,
+}
+
+pub fn classify(c: Rgb) -> Special {
+    if c.iter().any(|v| v.is_nan()) {
+        Special::Nan
+    } else if c.iter().any(|v| v.is_infinite()) {
+        Special::Inf
+    } else if c.iter().any(|v| *v < 0.0) {
+        Special::Negative
+    } else {
+        Special::None
+    }
+}
+
+/// The equirect display preview of a map and, per preview texel, the worst special value of
+/// the full-resolution texels it covers.
+pub struct Preview {
+    pub image: HdrImage,
+    pub special: Vec<Special>,
+}
+
+/// Build the preview of `img` (read in `layout`).
+pub fn preview(img: &HdrImage, layout: Layout) -> Preview {
+    let (w, h) = (img.width(), img.height());
+    let (pw, ph) = match layout {
+        Layout::Equirect => {
+            let pw = w.min(PREVIEW_MAX_WIDTH);
+            (pw, ((h * pw) / w).max(1))
+        }
+        _ => {
+            let texels = (w * h).min(PREVIEW_MAX_WIDTH * PREVIEW_MAX_WIDTH / 2);
+            let ph = ((texels as f64 / 2.0).sqrt() as usize).max(1);
+            (2 * ph, ph)
+        }
+    };
+    let image = if layout == Layout::Equirect && w % pw == 0 && h % ph == 0 && w / pw == h / ph {
+        equirect_block_average(img, w / pw)
+    } else {
+        let (sanitized, _) = img.sanitized();
+        if layout == Layout::Equirect && (pw, ph) == (w, h) {
+            sanitized
+        } else {
+            resample::resample(&sanitized, layout, Layout::Equirect, pw, ph, None).unwrap_or_else(|_| HdrImage::new(pw, ph))
+        }
+    };
+    // Special values: which preview texel each full texel falls in (rows scanned in
+    // parallel; only the rare special texels are located).
+    let found: Vec<(usize, Special)> = (0..h)
+        .into_par_iter()
+        .flat_map_iter(|y| {
+            img.row(y).iter().enumerate().filter_map(move |(x, &c)| {
+                let s = classify(c);
+                if s == Special::None {
+                    return None;
+                }
+                let d = layout.texel_dir(w, h, x, y)?;
+                let (px, py) = equirect::dir_to_texel(d, pw, ph);
+                Some((py * pw + px, s))
+            })
+        })
+        .collect();
+    let mut special = vec![Special::None; pw * ph];
+    let rank = |s: Special| match s {
+        Special::None => 0,
+        Special::Negative => 1,
+        Special::Inf => 2,
+        Special::Nan => 3,
+    };
+    for (i, s) in found {
+        if rank(s) > rank(special[i]) {
+            special[i] = s;
+        }
+    }
+    Preview { image, special }
+}
+
+/// Equirect `k x k` block averages weighted by each fine row's solid angle (power-preserving),
+/// sanitizing on the fly: the preview of an equirect map at an integer reduction.
+fn equirect_block_average(img: &HdrImage, k: usize) -> HdrImage {
+    let (w, h) = (img.width(), img.height());
+    let (pw, ph) = (w / k, h / k);
+    let inf = img.inf_replacement();
+    let row_weight: Vec<f64> = (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect();
+    let mut out = HdrImage::new(pw, ph);
+    out.pixels_mut().par_chunks_mut(pw).enumerate().for_each(|(py, row)| {
+        let mut acc = vec![[0.0f64; 3]; pw];
+        let mut wsum = 0.0;
+        for y in py * k..(py + 1) * k {
+            let wy = row_weight[y];
+            wsum += wy * k as f64;
+            for (x, c) in img.row(y).iter().enumerate() {
+                let a = &mut acc[x / k];
+                for ch in 0..3 {
+                    a[ch] += crate::image::sanitize_channel(c[ch], inf) as f64 * wy;
+                }
+            }
+        }
+        for (p, a) in row.iter_mut().zip(&acc) {
+            *p = if wsum > 0.0 { a.map(|v| (v / wsum) as f32) } else { [0.0; 3] };
+        }
+    });
+    out
+}
+
+/// Tone-map `img` into RGBA8 rows with `look`; `special` (same size, optional) paints the
+/// overlay.
+pub fn to_rgba8(img: &HdrImage, special: Option<&[Special]>, look: &Look) -> Vec<u8> {
+    let fast = FastToneMap::new(look);
+    let mut out = vec![0u8; img.pixels().len() * 4];
+    out.par_chunks_mut(4 * img.width().max(1)).enumerate().for_each(|(y, row)| {
+        for (x, px) in row.chunks_exact_mut(4).enumerate() {
+            let i = y * img.width() + x;
+            let overlay = if look.overlay_special { special.map_or(Special::None, |s| s[i]) } else { Special::None };
+            let rgb = match overlay {
+                Special::Nan => [255, 0, 255],
+                Special::Inf => [0, 255, 255],
+                Special::Negative => [255, 220, 0],
+                Special::None => fast.apply(look.channel.apply(img.pixels()[i])),
+            };
+            px.copy_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
+        }
+    });
+    out
+}
+
+/// [`ToneMap::apply`] then 8-bit quantization, with the sRGB curve from a table: clamp,
+/// Reinhard and ACES end in `srgb_encode` of a value in `[0, 1]`, which a 4096-entry table
+/// gives to within one 8-bit step (the `powf` it saves is most of the cost).
+struct FastToneMap {
+    look: Look,
+    gain: f32,
+    srgb: Vec<u8>,
+}
+
+impl FastToneMap {
+    const N: usize = 4096;
+    fn new(look: &Look) -> Self {
+        let srgb = (0..Self::N).map(|i| (crate::tonemap::srgb_encode(i as f32 / (Self::N - 1) as f32) * 255.0 + 0.5) as u8).collect();
+        FastToneMap { look: *look, gain: look.ev.exp2(), srgb }
+    }
+
+    #[inline]
+    fn encode(&self, v: f32) -> u8 {
+        let t = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
+        self.srgb[(t * (Self::N - 1) as f32 + 0.5) as usize]
+    }
+
+    #[inline]
+    fn apply(&self, c: Rgb) -> [u8; 3] {
+        let lin = c.map(|v| if v.is_finite() { v * self.gain + self.look.offset } else { 0.0 });
+        match self.look.tonemap {
+            ToneMap::Clamp => lin.map(|v| self.encode(v)),
+            ToneMap::Reinhard => lin.map(|v| self.encode(v.max(0.0) / (1.0 + v.max(0.0)))),
+            _ => crate::tonemap::to_u8(self.look.tonemap.apply(c, self.look.ev, self.look.offset)),
+        }
+    }
+}
+
+/// The preview re-projected into a flat layout (equirect is the preview itself).
+pub fn project_flat(preview: &Preview, projection: Projection) -> (HdrImage, Vec<Special>) {
+    let (pw, ph) = (preview.image.width(), preview.image.height());
+    let (layout, w, h) = match projection {
+        Projection::Equirect | Projection::Perspective => return (preview.image.clone(), preview.special.clone()),
+        Projection::CubeCross => {
+            let n = (pw / 5).clamp(8, 384);
+            (Layout::CubeCross, 4 * n, 3 * n)
+        }
+        Projection::Octahedral => {
+            let n = ph.clamp(16, 1024);
+            (Layout::Octahedral, n, n)
+        }
+    };
+    let img = HdrImage::from_fn(w, h, |x, y| {
+        let uv = glam::Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+        match layout.uv_to_dir(uv) {
+            Some(d) => resample::sample_bilinear(&preview.image, Layout::Equirect, d),
+            None => [0.0; 3],
+        }
+    });
+    if preview.special.iter().all(|s| *s == Special::None) {
+        return (img, vec![Special::None; w * h]);
+    }
+    let special = (0..w * h)
+        .into_par_iter()
+        .map(|i| {
+            let uv = glam::Vec2::new(((i % w) as f32 + 0.5) / w as f32, ((i / w) as f32 + 0.5) / h as f32);
+            layout.uv_to_dir(uv).map_or(Special::None, |d| {
+                let (x, y) = equirect::dir_to_texel(d, pw, ph);
+                preview.special[y * pw + x]
+            })
+        })
+        .collect();
+    (img, special)
+}
+
+/// A look-around camera: yaw about +Y (0 looks along -Z), pitch, vertical field of view.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LookAround {
+    pub yaw_deg: f32,
+    pub pitch_deg: f32,
+    pub fov_deg: f32,
+}
+
+impl Default for LookAround {
+    fn default() -> Self {
+        LookAround { yaw_deg: 0.0, pitch_deg: 0.0, fov_deg: 75.0 }
+    }
+}
+
+impl LookAround {
+    /// Direction through `(sx, sy)` in `[-1, 1]^2` (y up) of an image of aspect `aspect`.
+    pub fn dir(&self, sx: f32, sy: f32, aspect: f32) -> Vec3 {
+        let (yaw, pitch) = (self.yaw_deg.to_radians(), self.pitch_deg.to_radians());
+        let forward = Vec3::new(yaw.sin() * pitch.cos(), pitch.sin(), -yaw.cos() * pitch.cos());
+        let right = forward.cross(Vec3::Y).try_normalize().unwrap_or(Vec3::X);
+        let up = right.cross(forward);
+        let t = (self.fov_deg.to_radians() * 0.5).tan();
+        (forward + right * (sx * t * aspect) + up * (sy * t)).normalize()
+    }
+}
+
+/// Render the perspective view of the preview at `w x h`.
+pub fn perspective(preview: &HdrImage, cam: &LookAround, w: usize, h: usize) -> HdrImage {
+    let aspect = w as f32 / h.max(1) as f32;
+    HdrImage::from_fn(w, h, |x, y| {
+        let sx = 2.0 * (x as f32 + 0.5) / w as f32 - 1.0;
+        let sy = 1.0 - 2.0 * (y as f32 + 0.5) / h as f32;
+        resample::sample_bilinear(preview, Layout::Equirect, cam.dir(sx, sy, aspect))
+    })
+}
+
+/// What the probe reads at a direction, from the full-resolution map.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Probe {
+    pub texel: (usize, usize),
+    pub rgb: Rgb,
+    pub luminance: f32,
+    pub dir: Vec3,
+    pub theta_deg: f32,
+    pub phi_deg: f32,
+}
+
+pub fn probe(img: &HdrImage, layout: Layout, d: Vec3) -> Probe {
+    let d = d.normalize_or(Vec3::Y);
+    let (x, y) = layout.texel_of_dir(img.width(), img.height(), d);
+    let rgb = img.get(x, y);
+    Probe {
+        texel: (x, y),
+        rgb,
+        luminance: crate::luminance(rgb),
+        dir: d,
+        theta_deg: d.y.clamp(-1.0, 1.0).acos().to_degrees(),
+        phi_deg: d.z.atan2(d.x).to_degrees(),
+    }
+}
+
+/// Histogram of log2 luminance: `bins` bins over `[lo, hi]` EV (texels at or below zero
+/// luminance and non-finite ones are counted separately).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LogHistogram {
+    pub lo: f32,
+    pub hi: f32,
+    pub counts: Vec<u64>,
+    pub zero_or_negative: u64,
+    pub non_finite: u64,
+}
+
+pub fn log_histogram(img: &HdrImage, bins: usize, lo: f32, hi: f32) -> LogHistogram {
+    let (counts, zero, bad) = img
+        .pixels()
+        .par_chunks(1 << 16)
+        .map(|chunk| {
+            let mut c = vec![0u64; bins];
+            let (mut z, mut b) = (0u64, 0u64);
+            for p in chunk {
+                let l = crate::luminance(*p);
+                if !l.is_finite() {
+                    b += 1;
+                } else if l <= 0.0 {
+                    z += 1;
+                } else {
+                    let t = ((l.log2() - lo) / (hi - lo) * bins as f32).floor();
+                    c[(t.max(0.0) as usize).min(bins - 1)] += 1;
+                }
+            }
+            (c, z, b)
+        })
+        .reduce(|| (vec![0; bins], 0, 0), |(mut a, za, ba), (b, zb, bb)| {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x += y;
+            }
+            (a, za + zb, ba + bb)
+        });
+    LogHistogram { lo, hi, counts, zero_or_negative: zero, non_finite: bad }
+}
