@@ -190,8 +190,7 @@ fn equirect_block_average(img: &HdrImage, k: usize) -> HdrImage {
     out.pixels_mut().par_chunks_mut(pw).enumerate().for_each(|(py, row)| {
         let mut acc = vec![[0.0f64; 3]; pw];
         let mut wsum = 0.0;
-        for y in py * k..(py + 1) * k {
-            let wy = row_weight[y];
+        for (y, &wy) in row_weight.iter().enumerate().take((py + 1) * k).skip(py * k) {
             wsum += wy * k as f64;
             for (x, c) in img.row(y).iter().enumerate() {
                 let a = &mut acc[x / k];
