@@ -178,3 +178,18 @@ fn the_preview_preserves_power_and_finds_special_texels() {
     assert_eq!(p.special.iter().filter(|s| **s == Special::Negative).count(), 1);
     assert_eq!(pb.special.iter().filter(|s| **s == Special::Inf).count(), 1);
 }
+
+#[test]
+fn a_broken_file_at_start_falls_back_to_the_default_map() {
+    if !gpu_available() {
+        return;
+    }
+    let dir = support::temp_dir();
+    let bad = dir.path().join("broken.hdr");
+    std::fs::write(&bad, b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 99999 +X 99999\n").unwrap();
+    let mut h = harness(AppOptions { file: Some(bad), ..Default::default() });
+    settle(&mut h);
+    let app = h.state();
+    assert!(app.map.as_ref().is_some_and(|m| m.name.contains("embedded")), "the default map is shown");
+    assert!(app.toasts.iter().any(|t| t.error && t.detail.as_deref().unwrap_or("").contains("broken.hdr")));
+}

@@ -388,7 +388,7 @@ impl EnvscopeApp {
 
     /// Whether any background job is running.
     pub fn busy(&self) -> bool {
-        self.load_job.is_some() || self.pdf_job.is_some() || self.sample_job.is_some() || self.dialog_job.is_some()
+        self.load_job.is_some() || self.pdf_job.is_some() || self.sample_job.is_some() || self.dialog_job.is_some() || self.cache.busy()
     }
 
     /// Whether commands are queued for the next frame.
@@ -439,6 +439,11 @@ impl EnvscopeApp {
                         if self.settings.panel == Panel::Pdf {
                             self.push(Command::BuildPdf(self.settings.pdf_strategy));
                         }
+                    }
+                    Err(e) if self.map.is_none() => {
+                        // Nothing loaded yet (a bad file on the command line): show the default map.
+                        self.toast("could not open the file; showing the default map", Some(e), true);
+                        self.push(Command::OpenDefault);
                     }
                     Err(e) => self.toast("could not open the file; the current map stays loaded", Some(e), true),
                 }
@@ -574,6 +579,7 @@ impl EnvscopeApp {
             && self.load_job.is_none()
             && self.pdf_job.is_none()
             && self.sample_job.is_none()
+            && !self.cache.busy()
             && self.pending.is_empty()
             && match self.settings.panel {
                 Panel::Pdf => self.pdf.is_some(),

@@ -16,9 +16,27 @@ type Projected = Arc<(HdrImage, Vec<Special>)>;
 #[derive(Default)]
 pub struct TextureCache {
     display: Option<(String, TextureHandle)>,
+    /// The display image being prepared off the UI thread: its key and the job.
+    display_job: Option<(String, super::jobs::Job<DisplayImage>)>,
     projected: Option<(u64, Projection, Projected)>,
     pdf: Option<(String, TextureHandle)>,
     samples: Option<(String, [TextureHandle; 4])>,
+}
+
+/// A tone-mapped display image made by a job, with the flat projection it computed (cached
+/// for the next look change).
+pub struct DisplayImage {
+    width: usize,
+    height: usize,
+    rgba: Vec<u8>,
+    projected: Option<(u64, Projection, Projected)>,
+}
+
+impl TextureCache {
+    /// Whether a display image is being prepared.
+    pub fn busy(&self) -> bool {
+        self.display_job.is_some()
+    }
 }
 
 fn texture(ctx: &egui::Context, name: &str, w: usize, h: usize, rgba: &[u8]) -> TextureHandle {
@@ -255,37 +273,67 @@ fn handle_pan_zoom(app: &mut EnvscopeApp, response: &egui::Response, rect: Rect)
     }
 }
 
-/// The flat image (or perspective render) of the current projection, as a texture.
-fn display_texture(app: &mut EnvscopeApp, ctx: &egui::Context, map: &Arc<MapData>, persp_size: (usize, usize)) -> (TextureHandle, Vec2) {
+/// The flat image (or perspective render) of the current projection, as a texture. Tone
+/// mapping and projecting run as a job so no frame waits for them: until the new image is
+/// ready the previous one stays on screen (`None` before the first).
+fn display_texture(app: &mut EnvscopeApp, ctx: &egui::Context, map: &Arc<MapData>, persp_size: (usize, usize)) -> Option<(TextureHandle, Vec2)> {
     let proj = app.settings.projection;
     let look = app.settings.look;
+    let look_around = app.settings.look_around;
     let key = match proj {
-        Projection::Perspective => format!("{}-{:?}-{:?}-{:?}-{:?}", map.id, look, proj, app.settings.look_around, persp_size),
+        Projection::Perspective => format!("{}-{:?}-{:?}-{:?}-{:?}", map.id, look, proj, look_around, persp_size),
         _ => format!("{}-{:?}-{:?}", map.id, look, proj),
     };
-    if let Some((k, t)) = &app.cache.display {
-        if *k == key {
-            return (t.clone(), t.size_vec2());
+    // Collect a finished job.
+    if let Some((k, job)) = &app.cache.display_job {
+        if let super::jobs::Poll::Done(r) = job.poll() {
+            let k = k.clone();
+            app.cache.display_job = None;
+            match r {
+                Ok(img) => {
+                    if let Some(p) = img.projected {
+                        app.cache.projected = Some(p);
+                    }
+                    let t = texture(ctx, "display", img.width, img.height, &img.rgba);
+                    app.cache.display = Some((k, t));
+                }
+                Err(e) => app.toast("display image not made", Some(e), true),
+            }
         }
     }
-    let (img, special) = match proj {
-        Projection::Perspective => (view::perspective(&map.preview.image, &app.settings.look_around, persp_size.0, persp_size.1), None),
-        _ => {
-            let cached = match &app.cache.projected {
-                Some((id, p, data)) if *id == map.id && *p == proj => data.clone(),
-                _ => {
-                    let data = Arc::new(view::project_flat(&map.preview, proj));
-                    app.cache.projected = Some((map.id, proj, data.clone()));
-                    data
-                }
+    let current = app.cache.display.as_ref().map(|(k, t)| (k.clone(), t.clone()));
+    if current.as_ref().is_none_or(|(k, _)| *k != key) && app.cache.display_job.is_none() {
+        let map = map.clone();
+        let cached = match &app.cache.projected {
+            Some((id, p, data)) if *id == map.id && *p == proj => Some(data.clone()),
+            _ => None,
+        };
+        let c = ctx.clone();
+        let job = super::jobs::Job::spawn("display", move || c.request_repaint(), move |_| {
+            let (img, special, projected) = match proj {
+                Projection::Perspective => (Arc::new((view::perspective(&map.preview.image, &look_around, persp_size.0, persp_size.1), Vec::new())), false, None),
+                Projection::Equirect => (Arc::new((HdrImage::new(0, 0), Vec::new())), true, None),
+                _ => match cached {
+                    Some(data) => (data, true, None),
+                    None => {
+                        let data: Projected = Arc::new(view::project_flat(&map.preview, proj));
+                        (data.clone(), true, Some((map.id, proj, data)))
+                    }
+                },
             };
-            (cached.0.clone(), Some(cached.1.clone()))
-        }
-    };
-    let rgba = view::to_rgba8(&img, special.as_deref(), &look);
-    let t = texture(ctx, "display", img.width(), img.height(), &rgba);
-    app.cache.display = Some((key, t.clone()));
-    (t.clone(), t.size_vec2())
+            // Equirect reads the preview itself (no copy).
+            let (src, sp): (&HdrImage, Option<&[Special]>) = match proj {
+                Projection::Equirect => (&map.preview.image, Some(&map.preview.special)),
+                _ => (&img.0, special.then_some(img.1.as_slice())),
+            };
+            Ok(DisplayImage { width: src.width(), height: src.height(), rgba: view::to_rgba8(src, sp, &look), projected })
+        });
+        app.cache.display_job = Some((key, job));
+    }
+    current.map(|(_, t)| {
+        let size = t.size_vec2();
+        (t, size)
+    })
 }
 
 fn viewer_view(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
@@ -313,8 +361,9 @@ fn viewer_view(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
                 app.settings.look_around.fov_deg = (app.settings.look_around.fov_deg * (-scroll * 0.002).exp()).clamp(10.0, 150.0);
             }
         }
-        let (tex, _) = display_texture(app, ui.ctx(), &map, (w, h));
-        painter.image(tex.id(), rect, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
+        if let Some((tex, _)) = display_texture(app, ui.ctx(), &map, (w, h)) {
+            painter.image(tex.id(), rect, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
+        }
         app.probe = response.hover_pos().map(|p| {
             let sx = 2.0 * (p.x - rect.left()) / rect.width() - 1.0;
             let sy = 1.0 - 2.0 * (p.y - rect.top()) / rect.height();
@@ -323,7 +372,10 @@ fn viewer_view(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
         return;
     }
     handle_pan_zoom(app, &response, rect);
-    let (tex, size) = display_texture(app, ui.ctx(), &map, (0, 0));
+    let Some((tex, size)) = display_texture(app, ui.ctx(), &map, (0, 0)) else {
+        painter.text(rect.center(), egui::Align2::CENTER_CENTER, "preparing the display…", egui::FontId::proportional(16.0), Color32::LIGHT_GRAY);
+        return;
+    };
     let img_rect = image_rect(rect, size, &app.pan_zoom);
     painter.with_clip_rect(rect).image(tex.id(), img_rect, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
     app.probe = response.hover_pos().filter(|p| img_rect.contains(*p)).and_then(|p| {
