@@ -205,11 +205,26 @@ pub fn run_render(a: &RenderArgs) -> CliResult {
     })??;
     bar.0.finish_and_clear();
     let (notes, setup_seconds, render, products_source) = outcome;
+    let extra = json!({
+        "split_sum_products": products_source,
+        "threads": a.env.threads.unwrap_or_else(rayon::current_num_threads),
+        "non_finite_samples": render.non_finite_samples,
+    });
+    report_render(a, &render, &notes, setup_seconds, &env_name, None, extra)
+}
+
+/// Save and print a finished render (both devices): `--json` or a summary with the plan.
+/// `device` is `None` for the CPU tracer; `extra` holds device-specific JSON keys.
+fn report_render(a: &RenderArgs, render: &crate::trace::Render, notes: &[crate::trace::render::PlanNote], setup_seconds: f64, env_name: &str, device: Option<&str>, extra: serde_json::Value) -> CliResult {
     if let Some(out) = &a.out {
         save_image(out, &render.image)?;
     }
+    let mode = match a.shading {
+        ShadingArg::Path => a.strategy.name(),
+        ShadingArg::SplitSum => "split-sum",
+    };
     if a.json {
-        let v = json!({
+        let mut v = json!({
             "spp": render.spp,
             "seconds": render.seconds,
             "samples_per_second": render.samples_per_second,
@@ -217,33 +232,36 @@ pub fn run_render(a: &RenderArgs) -> CliResult {
             "mean_rgb": render.mean_rgb(),
             "strategy": a.strategy,
             "shading": match a.shading { ShadingArg::Path => "path", ShadingArg::SplitSum => "split-sum" },
-            "split_sum_products": products_source,
             "setup_seconds": setup_seconds,
-            "threads": a.env.threads.unwrap_or_else(rayon::current_num_threads),
-            "non_finite_samples": render.non_finite_samples,
             "width": render.image.width(),
             "height": render.image.height(),
             "env": env_name,
             "plan": notes,
         });
+        if let (Some(map), serde_json::Value::Object(more)) = (v.as_object_mut(), extra) {
+            map.extend(more);
+        }
+        if let (Some(map), Some(d)) = (v.as_object_mut(), device) {
+            map.insert("device".into(), json!(d));
+        }
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
     } else {
+        let how = match device {
+            None => format!(", {mode} in"),
+            Some(d) => format!(" on {d},"),
+        };
         println!(
-            "{}: {}x{} at {} spp, {} in {:.3} s ({:.3} M samples/s), mean {:.5}{}",
+            "{}: {}x{} at {} spp{how} {:.3} s ({:.3} M samples/s), mean {:.5}{}",
             a.env.scene.display(),
             render.image.width(),
             render.image.height(),
             render.spp,
-            match a.shading {
-                ShadingArg::Path => a.strategy.name(),
-                ShadingArg::SplitSum => "split-sum",
-            },
             render.seconds,
             render.samples_per_second / 1e6,
             render.mean(),
             a.out.as_ref().map(|o| format!(" -> {}", o.display())).unwrap_or_default()
         );
-        for n in &notes {
+        for n in notes {
             println!("  {:<32} {:<8} {}", n.component, if n.used { "used" } else { "skipped" }, n.reason);
         }
         if render.non_finite_samples > 0 {
@@ -279,43 +297,7 @@ fn run_render_gpu(a: &RenderArgs, scene: &Scene, env: &HdrImage, env_name: &str,
             tracer.render_split_sum(a.spp, a.seed).map_err(CliError::Usage)?
         }
     };
-    if let Some(out) = &a.out {
-        save_image(out, &render.image)?;
-    }
-    if a.json {
-        let v = json!({
-            "spp": render.spp,
-            "seconds": render.seconds,
-            "samples_per_second": render.samples_per_second,
-            "mean": render.mean(),
-            "mean_rgb": render.mean_rgb(),
-            "strategy": a.strategy,
-            "shading": match a.shading { ShadingArg::Path => "path", ShadingArg::SplitSum => "split-sum" },
-            "device": device,
-            "setup_seconds": setup_seconds,
-            "width": render.image.width(),
-            "height": render.image.height(),
-            "env": env_name,
-            "plan": tracer.notes(),
-        });
-        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
-    } else {
-        println!(
-            "{}: {}x{} at {} spp on {device}, {:.3} s ({:.3} M samples/s), mean {:.5}{}",
-            a.env.scene.display(),
-            render.image.width(),
-            render.image.height(),
-            render.spp,
-            render.seconds,
-            render.samples_per_second / 1e6,
-            render.mean(),
-            a.out.as_ref().map(|o| format!(" -> {}", o.display())).unwrap_or_default()
-        );
-        for n in tracer.notes() {
-            println!("  {:<32} {:<8} {}", n.component, if n.used { "used" } else { "skipped" }, n.reason);
-        }
-    }
-    Ok(())
+    report_render(a, &render, tracer.notes(), setup_seconds, env_name, Some(&device), json!({}))
 }
 
 pub fn run_converge(a: &ConvergeArgs) -> CliResult {

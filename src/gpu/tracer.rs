@@ -114,7 +114,6 @@ pub struct GpuTracer {
     notes: Vec<PlanNote>,
     bsdfs: Vec<Bsdf>,
     owners: Vec<String>,
-    pub light_table_note: String,
 }
 
 impl GpuTracer {
@@ -122,7 +121,7 @@ impl GpuTracer {
     pub fn new(ctx: Arc<Context>, scene: &Scene, env: &HdrImage, options: TraceOptions) -> Result<GpuTracer, String> {
         let geometry = Geometry::from_scene(scene);
         let bsdfs: Vec<Bsdf> = geometry.materials.iter().map(|m| Bsdf::new(m, options.masking)).collect();
-        let wanted = light_plan(scene, &bsdfs, options.strategy);
+        let wanted = light_plan(scene, &bsdfs, options.strategy).ok();
         let light = EnvLight::new(env, scene.env.scale, scene.env.rotation_y_deg, options.env_filter, None);
         let mut notes = Vec::new();
         // The map itself: halved (power-preserving) until it fits the device's texture limit.
@@ -285,7 +284,6 @@ impl GpuTracer {
             notes,
             bsdfs,
             owners: geometry.owners.clone(),
-            light_table_note: table.note,
         })
     }
 

@@ -218,12 +218,18 @@ pub fn pixel_rng(seed: u64, index: u64) -> Pcg32 {
 }
 
 /// The light sampler a render needs: the strategy's, unless no surface is shaded
-/// (`max_depth` 1 or no objects) or every material is a delta lobe. (A black map is
-/// recognised when the light is built.) Shared by the CPU and GPU tracers.
-pub fn light_plan(scene: &Scene, bsdfs: &[Bsdf], strategy: LightStrategy) -> Option<Strategy> {
-    let any_surface_lit = scene.max_depth >= 2 && !bsdfs.is_empty();
-    let all_delta = bsdfs.iter().all(Bsdf::is_delta);
-    strategy.light_sampler().filter(|_| any_surface_lit && !all_delta)
+/// (`max_depth` 1 or no objects) or every material is a delta lobe; otherwise why none is
+/// needed. (A black map is recognised when the light is built.) Shared by the CPU and GPU
+/// tracers.
+pub fn light_plan(scene: &Scene, bsdfs: &[Bsdf], strategy: LightStrategy) -> Result<Strategy, &'static str> {
+    let sampler = strategy.light_sampler().ok_or("the bsdf strategy samples no light")?;
+    if scene.max_depth < 2 || bsdfs.is_empty() {
+        return Err("no surface is shaded (max_depth 1 or no objects)");
+    }
+    if bsdfs.iter().all(Bsdf::is_delta) {
+        return Err("every material is a mirror: delta lobes skip light sampling");
+    }
+    Ok(sampler)
 }
 
 /// Image rows per parallel work item.
@@ -236,18 +242,14 @@ impl Tracer {
         let t0 = Instant::now();
         let geometry = Geometry::from_scene(scene);
         let bsdfs: Vec<Bsdf> = geometry.materials.iter().map(|m| Bsdf::new(m, options.masking)).collect();
-        let any_surface_lit = scene.max_depth >= 2 && !bsdfs.is_empty();
-        let all_delta = bsdfs.iter().all(Bsdf::is_delta);
         let wants_light = light_plan(scene, &bsdfs, options.strategy);
-        let light = EnvLight::new(env, scene.env.scale, scene.env.rotation_y_deg, options.env_filter, wants_light);
+        let light = EnvLight::new(env, scene.env.scale, scene.env.rotation_y_deg, options.env_filter, wants_light.ok());
         let mut notes = Vec::new();
         let note = |c: &str, used: bool, r: String| PlanNote { component: c.into(), used, reason: r };
-        notes.push(match (options.strategy.light_sampler(), light.sampler_report()) {
-            (None, _) => note("light sampler", false, "the bsdf strategy samples no light".into()),
-            (Some(_), _) if !any_surface_lit => note("light sampler", false, "no surface is shaded (max_depth 1 or no objects)".into()),
-            (Some(_), _) if all_delta => note("light sampler", false, "every material is a mirror: delta lobes skip light sampling".into()),
-            (Some(_), _) if light.black => note("light sampler", false, "the map is black: there is no light to sample".into()),
-            (Some(s), Some(r)) => note(
+        notes.push(match (wants_light, light.sampler_report()) {
+            (Err(why), _) => note("light sampler", false, why.into()),
+            (Ok(_), _) if light.black => note("light sampler", false, "the map is black: there is no light to sample".into()),
+            (Ok(s), Some(r)) => note(
                 "light sampler",
                 true,
                 match &r.fallback {
@@ -255,7 +257,7 @@ impl Tracer {
                     None => format!("{} over {}x{} texels ({}, {} table bytes, {:.3} s)", r.used, r.width, r.height, options.env_filter, r.table_bytes, r.seconds),
                 },
             ),
-            (Some(_), None) => note("light sampler", false, "not built".into()),
+            (Ok(_), None) => note("light sampler", false, "not built".into()),
         });
         let glossy = bsdfs.iter().any(|b| matches!(b, Bsdf::Glossy { .. }));
         notes.push(note(
@@ -311,33 +313,8 @@ impl Tracer {
         &self.light
     }
 
-    pub fn geometry(&self) -> &Geometry {
-        &self.geometry
-    }
-
     pub fn bsdfs(&self) -> &[Bsdf] {
         &self.bsdfs
-    }
-
-    pub fn env_scale(&self) -> f32 {
-        self.env_scale
-    }
-
-    pub fn hide_env(&self) -> bool {
-        self.hide_env
-    }
-
-    pub fn camera(&self) -> &Camera {
-        &self.camera
-    }
-
-    pub fn max_depth(&self) -> u32 {
-        self.max_depth
-    }
-
-    /// Whether this tracer's integrator samples the light at all (a sampler was built).
-    pub fn samples_light(&self) -> bool {
-        self.light.can_sample()
     }
 
     /// Weight of environment radiance found by a BSDF-sampled ray of density `pdf_bsdf`.
