@@ -193,3 +193,220 @@ fn a_broken_file_at_start_falls_back_to_the_default_map() {
     assert!(app.map.as_ref().is_some_and(|m| m.name.contains("embedded")), "the default map is shown");
     assert!(app.toasts.iter().any(|t| t.error && t.detail.as_deref().unwrap_or("").contains("broken.hdr")));
 }
+
+fn small_bake() -> envscope::app::mips::BakeSettings {
+    envscope::app::mips::BakeSettings { size: 16, samples: 16, lut_size: 16, lut_samples: 64, irradiance_size: 4, ..Default::default() }
+}
+
+#[test]
+fn mips_bake_shows_every_level_with_errors_plan_and_export() {
+    use envscope::app::mips::{MipLayout, MipProduct, PlanFor};
+    if !gpu_available() {
+        return;
+    }
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    // Planned for the balls scene: roughness 0.224 and 0.548 on a 5-level chain sit between
+    // mips 0-1 and 2-3, the visible sky needs mip 0, so mip 4 is skipped.
+    h.state_mut().push(Command::SetBakeSettings(envscope::app::mips::BakeSettings { plan_for: PlanFor::CurrentScene, ..small_bake() }));
+    h.state_mut().push(Command::ShowPanel(Panel::Mips));
+    settle(&mut h);
+    let bake = h.state().bake.clone().expect("the Mips panel bakes");
+    assert_eq!(bake.baked.mips.len(), 5);
+    assert!(bake.baked.mips[..4].iter().all(Option::is_some) && bake.baked.mips[4].is_none());
+    assert!(bake.baked.plan.entries.iter().any(|e| e.product == "specular mip 4" && !e.needed && e.reason.contains("roughness")));
+    assert!(bake.baked.reports.iter().filter(|r| r.product.starts_with("specular")).all(|r| r.error.is_some()), "each mip reports its error");
+    h.get_by_label("mip 4 (skipped)");
+    h.get_by_label("skipped: specular mip 4");
+    h.get_by_label("specular mip 3");
+    h.snapshot("mips");
+    // Each level and layout draws something different.
+    let mip0 = h.render().unwrap();
+    h.get_by_label("mip 3").click();
+    settle(&mut h);
+    assert_eq!(h.state().mip_product, MipProduct::Specular(3));
+    let mip3 = h.render().unwrap();
+    let differing = mip0.pixels().zip(mip3.pixels()).filter(|(a, b)| a != b).count();
+    assert!(differing > 1000, "mip 3 looks like mip 0 ({differing} pixels differ)");
+    for l in MipLayout::ALL {
+        h.get_by_label(l.name()).click();
+        settle(&mut h);
+        assert_eq!(h.state().settings.mip_layout, l);
+    }
+    h.get_by_label("irradiance").click();
+    settle(&mut h);
+    assert_eq!(h.state().mip_product, MipProduct::Irradiance);
+    assert!(h.query_by_label_contains("this level was skipped").is_none());
+    // Export into a folder (the dialog is bypassed).
+    let dir = support::temp_dir();
+    h.state_mut().push(Command::ExportBake(Some(dir.path().to_path_buf())));
+    settle(&mut h);
+    let (_, files) = h.state().exported.clone().expect("exported");
+    for name in ["specular.ktx2", "irradiance.ktx2", "brdf_lut.ktx2", "sh9.json", "gltf_ibl.json", "plan.json", "specular.dds", "specular_mip0.exr"] {
+        assert!(files.iter().any(|f| f.ends_with(name)) && dir.path().join(name).is_file(), "{name} written");
+    }
+    let ktx = envscope::io::ktx2::decode(&std::fs::read(dir.path().join("specular.ktx2")).unwrap(), &Default::default()).unwrap();
+    assert_eq!(ktx.levels.len(), 5);
+}
+
+#[test]
+fn lut_panel_reads_out_scale_bias_and_multiple_scattering() {
+    use envscope::app::lut::{readout, LutSettings};
+    use envscope::brdf::ggx::Masking;
+    if !gpu_available() {
+        return;
+    }
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    let settings = LutSettings { size: 32, samples: 256, slice_n_dot_v: 0.3, slice_roughness: 0.7, ..Default::default() };
+    h.state_mut().push(Command::SetLutSettings(settings.clone()));
+    h.state_mut().push(Command::ShowPanel(Panel::Lut));
+    settle(&mut h);
+    let lut = h.state().lut.as_ref().expect("LUT baked").lut.clone();
+    assert_eq!((lut.size, lut.masking), (32, Masking::Separable));
+    let o = readout(&lut, 0.3, 0.7);
+    // The readout agrees with a fresh integral at that point (texel centres are 1/64 off, so
+    // compare loosely) and its terms are consistent.
+    let (s, b) = envscope::bake::brdf_lut::integrate(0.3, 0.7, Masking::Separable, 4096);
+    assert!((o.scale - s).abs() < 0.03 && (o.bias - b).abs() < 0.03, "{o:?} vs ({s}, {b})");
+    assert!((o.albedo - (o.scale + o.bias)).abs() < 1e-6 && (o.multiple_scattering - (1.0 - o.albedo)).abs() < 1e-6);
+    assert!(o.multiple_scattering > 0.05, "rough GGX loses energy to single scattering: {o:?}");
+    h.get_by_label(&format!("{:.5}", o.scale));
+    h.get_by_label(&format!("{:.5}", o.multiple_scattering));
+    h.snapshot("lut");
+    // Height-correlated masking shadows less, so it keeps more energy.
+    h.get_by_label("HeightCorrelated").click();
+    settle(&mut h);
+    let hc = h.state().lut.as_ref().unwrap().lut.clone();
+    assert_eq!(hc.masking, Masking::HeightCorrelated);
+    let o2 = readout(&hc, 0.3, 0.7);
+    assert!(o2.albedo > o.albedo + 1e-3, "height-correlated E {} vs separable {}", o2.albedo, o.albedo);
+    // Moving a slice does not bake again.
+    let ptr = std::sync::Arc::as_ptr(&hc);
+    h.state_mut().push(Command::SetLutSettings(LutSettings { masking: Masking::HeightCorrelated, slice_roughness: 0.2, ..settings }));
+    settle(&mut h);
+    assert_eq!(std::sync::Arc::as_ptr(&h.state().lut.as_ref().unwrap().lut), ptr);
+}
+
+fn preview_status(h: &Harness<'static, EnvscopeApp>) -> std::sync::Arc<std::sync::Mutex<envscope::app::preview::PreviewStatus>> {
+    h.state().preview.as_ref().expect("preview started").status.clone()
+}
+
+#[test]
+fn preview_accumulates_beside_split_sum_and_tracks_error_against_time() {
+    use envscope::app::live::PreviewSettings;
+    use envscope::app::preview::Device;
+    if !gpu_available() {
+        return;
+    }
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    let settings = PreviewSettings { target_spp: 16, reference_spp: 64, sweep_seconds: 0.15, ..Default::default() };
+    h.state_mut().push(Command::SetPreviewSettings(settings.clone()));
+    h.state_mut().push(Command::ShowPanel(Panel::Preview));
+    settle(&mut h);
+    let status = preview_status(&h);
+    let first = {
+        let s = status.lock().unwrap();
+        assert_eq!(s.spp, 16);
+        assert!(s.device.starts_with("wgpu"), "{}", s.device);
+        assert!(s.notice.is_none() && s.error.is_none());
+        let e = s.split_relmse.expect("split-sum compared");
+        assert!(e.is_finite() && e > 0.0);
+        s.images.clone().expect("images")
+    };
+    h.get_by_label("16 spp");
+    h.snapshot("preview");
+    // A material edit and an orbit each start a new accumulation of a different picture.
+    let mut scene = h.state().edited_scene.clone();
+    if let envscope::trace::scene::MaterialDesc::Conductor { alpha, roughness, .. } = &mut scene.spheres[2].material {
+        *alpha = Some(0.9);
+        *roughness = None;
+    }
+    h.state_mut().push(Command::SetPreviewScene(Box::new(scene)));
+    settle(&mut h);
+    let edited = status.lock().unwrap().images.clone().unwrap();
+    assert_eq!(status.lock().unwrap().spp, 16);
+    assert!(first.trace != edited.trace, "the material edit changed nothing");
+    let mut orbit = h.state().orbit;
+    orbit.yaw_deg += 30.0;
+    h.state_mut().push(Command::SetOrbit(orbit));
+    settle(&mut h);
+    assert!(status.lock().unwrap().images.clone().unwrap().trace != edited.trace, "the orbit changed nothing");
+    // A reference, then relMSE against compute time for the running accumulation and for
+    // every strategy in turn.
+    h.state_mut().push(Command::RenderReference);
+    settle(&mut h);
+    {
+        let s = status.lock().unwrap();
+        assert_eq!(s.reference.as_ref().and_then(|r| r.spp), Some(64));
+        let e = s.reference_relmse.expect("scored against the reference");
+        assert!(e.is_finite() && e > 0.0 && e < 1.0, "{e}");
+        assert!(!s.live.is_empty());
+    }
+    h.state_mut().push(Command::RunAllStrategies);
+    settle(&mut h);
+    {
+        let s = status.lock().unwrap();
+        assert_eq!(s.curves.len(), 5);
+        for c in &s.curves {
+            assert!(!c.points.is_empty() && c.points.iter().all(|p| p.0 > 0.0 && p.1.is_finite() && p.1 > 0.0), "{}: {:?}", c.label, c.points);
+        }
+    }
+    // The CPU tracer on request.
+    h.state_mut().push(Command::SetPreviewSettings(PreviewSettings { device: Device::Cpu, ..settings }));
+    settle(&mut h);
+    let s = status.lock().unwrap();
+    assert!(s.device.starts_with("CPU"), "{}", s.device);
+    assert_eq!(s.spp, 16);
+}
+
+#[test]
+fn preview_without_a_gpu_runs_the_cpu_tracer_with_a_notice() {
+    if !gpu_available() {
+        return;
+    }
+    let mut h = harness(AppOptions { no_gpu: true, ..Default::default() });
+    settle(&mut h);
+    h.state_mut().push(Command::SetPreviewSettings(envscope::app::live::PreviewSettings { target_spp: 4, ..Default::default() }));
+    h.state_mut().push(Command::ShowPanel(Panel::Preview));
+    settle(&mut h);
+    let status = preview_status(&h);
+    let s = status.lock().unwrap();
+    assert!(s.device.starts_with("CPU"), "{}", s.device);
+    assert!(s.notice.as_deref().unwrap_or("").contains("CPU tracer runs instead"), "{:?}", s.notice);
+    assert_eq!(s.spp, 4);
+    drop(s);
+    h.get_by_label_contains("CPU tracer runs instead");
+}
+
+#[test]
+fn convergence_plots_each_strategy_and_exports_csv() {
+    use envscope::app::convergence::ConvergeSettings;
+    use envscope::trace::render::LightStrategy;
+    if !gpu_available() {
+        return;
+    }
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    h.state_mut().push(Command::SetConvergeSettings(ConvergeSettings { strategies: vec![LightStrategy::Bsdf, LightStrategy::Mis], budget_seconds: 0.2, reference_spp: 32, seed: 3 }));
+    h.state_mut().push(Command::ShowPanel(Panel::Convergence));
+    h.state_mut().push(Command::RunConvergence);
+    settle(&mut h);
+    let c = h.state().convergence.clone().expect("study finished");
+    assert_eq!(c.report.strategies.len(), 2);
+    for s in [LightStrategy::Bsdf, LightStrategy::Mis] {
+        let rows: Vec<_> = c.report.rows.iter().filter(|r| r.strategy == s).collect();
+        assert!(rows.len() >= 2, "{s}: {} points", rows.len());
+        assert!(rows.iter().all(|r| r.relmse.is_finite() && r.relmse > 0.0 && r.seconds > 0.0));
+    }
+    h.get_by_label("Efficiency at the budget: 1 / (relMSE x seconds)");
+    assert!(h.query_all_by_label("mis").count() >= 1);
+    let dir = support::temp_dir();
+    let path = dir.path().join("convergence.csv");
+    h.state_mut().push(Command::ExportCsv(Some(path.clone())));
+    settle(&mut h);
+    let csv = std::fs::read_to_string(&path).unwrap();
+    assert!(csv.starts_with("strategy,spp,seconds,rmse,relmse,efficiency,at_budget\n"));
+    assert_eq!(csv.lines().count(), c.report.rows.len() + 1);
+}

@@ -134,9 +134,10 @@ fn the_app_refuses_a_missing_file_before_opening_a_window() {
     let out = envscope(&["no-such-map.exr"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no-such-map.exr"));
-    let out = envscope(&["--panel", "mips", "--screenshot", "x.png"]);
+    let out = envscope(&["--panel", "mirrors", "--screenshot", "x.png"]);
     assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("part two"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("mirrors") && err.contains("convergence"), "{err}");
 }
 
 #[test]

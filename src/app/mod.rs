@@ -1,6 +1,8 @@
 //! The desktop explorer (eframe + egui on wgpu): open a map, look at it (exposure, tone maps,
 //! channels, projections, pixel probe, histogram, statistics, special-value overlay), see its
-//! sampling pdf per strategy, and draw samples with a chi-square check.
+//! sampling pdf per strategy, draw samples with a chi-square check, bake and browse the
+//! split-sum products ([`mips`], [`lut`]), watch the wgpu path tracer beside split-sum
+//! ([`live`] over the [`preview`] worker) and measure error against time ([`convergence`]).
 //!
 //! Structure: [`EnvscopeApp`] holds plain data (settings, the loaded map, results, toasts);
 //! every change goes through a [`Command`]; panels ([`panels`]) are functions that draw the
@@ -8,8 +10,13 @@
 //! [`jobs::Job`]s on background threads with progress and a cancel button, so the UI never
 //! blocks. A file that fails to load becomes a toast and the current map stays.
 
+pub mod convergence;
 pub mod jobs;
+pub mod live;
+pub mod lut;
+pub mod mips;
 pub mod panels;
+pub mod preview;
 pub mod view;
 
 use crate::image::{HdrImage, Statistics};
@@ -30,15 +37,23 @@ pub enum Panel {
     Viewer,
     Pdf,
     Samples,
+    Mips,
+    Lut,
+    Preview,
+    Convergence,
 }
 
 impl Panel {
-    pub const ALL: [Panel; 3] = [Panel::Viewer, Panel::Pdf, Panel::Samples];
+    pub const ALL: [Panel; 7] = [Panel::Viewer, Panel::Pdf, Panel::Samples, Panel::Mips, Panel::Lut, Panel::Preview, Panel::Convergence];
     pub fn name(self) -> &'static str {
         match self {
             Panel::Viewer => "Viewer",
             Panel::Pdf => "PDF",
             Panel::Samples => "Samples",
+            Panel::Mips => "Mips",
+            Panel::Lut => "BRDF LUT",
+            Panel::Preview => "Preview",
+            Panel::Convergence => "Convergence",
         }
     }
 }
@@ -51,11 +66,13 @@ pub struct AppOptions {
     pub screenshot: Option<PathBuf>,
     pub panel: Option<Panel>,
     pub size: (u32, u32),
+    /// Keep the live preview off the GPU (it runs the CPU tracer and says so).
+    pub no_gpu: bool,
 }
 
 impl Default for AppOptions {
     fn default() -> Self {
-        AppOptions { file: None, screenshot: None, panel: None, size: (1280, 800) }
+        AppOptions { file: None, screenshot: None, panel: None, size: (1280, 800), no_gpu: false }
     }
 }
 
@@ -72,6 +89,11 @@ pub struct Settings {
     pub sample_log2: u32,
     pub sample_seed: u64,
     pub sample_strategy: Strategy,
+    pub bake: mips::BakeSettings,
+    pub mip_layout: mips::MipLayout,
+    pub lut: lut::LutSettings,
+    pub preview: live::PreviewSettings,
+    pub converge: convergence::ConvergeSettings,
 }
 
 impl Default for Settings {
@@ -86,6 +108,11 @@ impl Default for Settings {
             sample_log2: 14,
             sample_seed: 1,
             sample_strategy: Strategy::Env,
+            bake: Default::default(),
+            mip_layout: mips::MipLayout::Cross,
+            lut: Default::default(),
+            preview: Default::default(),
+            converge: Default::default(),
         }
     }
 }
@@ -132,6 +159,9 @@ pub struct SampleResult {
     pub seconds: f64,
 }
 
+/// An export: the folder and the files written into it.
+pub type Exported = (PathBuf, Vec<PathBuf>);
+
 /// A notification.
 #[derive(Clone, Debug)]
 pub struct Toast {
@@ -156,6 +186,27 @@ pub enum Command {
     CancelJobs,
     DismissToast(usize),
     ResetView,
+    SetBakeSettings(mips::BakeSettings),
+    Bake,
+    /// Export the bake into a folder (None: ask with a dialog).
+    ExportBake(Option<PathBuf>),
+    ShowMip(mips::MipProduct, mips::MipLayout),
+    /// New LUT options; the LUT is baked again when masking, size or samples changed.
+    SetLutSettings(lut::LutSettings),
+    SetPreviewSettings(live::PreviewSettings),
+    /// Material edits of the preview scene.
+    SetPreviewScene(Box<crate::trace::scene::Scene>),
+    SetOrbit(preview::Orbit),
+    RenderReference,
+    /// Load a reference image (None: ask with a dialog).
+    LoadReference(Option<PathBuf>),
+    ClearReference,
+    RunAllStrategies,
+    CancelPreviewWork,
+    SetConvergeSettings(convergence::ConvergeSettings),
+    RunConvergence,
+    /// Write the convergence rows as CSV (None: ask with a dialog).
+    ExportCsv(Option<PathBuf>),
 }
 
 /// Pan and zoom of flat projections (not persisted).
@@ -202,6 +253,28 @@ pub struct EnvscopeApp {
     pdf_job: Option<Job<PdfResult>>,
     sample_job: Option<Job<SampleResult>>,
     pending: Vec<Command>,
+    pub bake: Option<Arc<mips::BakeResult>>,
+    bake_job: Option<Job<mips::BakeResult>>,
+    export_job: Option<Job<Option<Exported>>>,
+    /// The last export.
+    pub exported: Option<Exported>,
+    pub mip_product: mips::MipProduct,
+    pub lut: Option<lut::LutResult>,
+    lut_job: Option<Job<lut::LutResult>>,
+    /// `(NdotV, roughness)` under the cursor on the LUT image.
+    pub lut_hover: Option<(f32, f32)>,
+    pub preview: Option<preview::Preview>,
+    /// The picked scene with the user's material edits (camera from `orbit`).
+    pub edited_scene: crate::trace::scene::Scene,
+    pub orbit: preview::Orbit,
+    reference_job: Option<Job<Option<(HdrImage, String)>>>,
+    pub convergence: Option<Arc<convergence::ConvergeResult>>,
+    converge_job: Option<Job<convergence::ConvergeResult>>,
+    csv_job: Option<Job<Option<PathBuf>>>,
+    pub csv_written: Option<PathBuf>,
+    /// The loaded map as an equirect image for the tracers (the map itself when it is one).
+    trace_env: Option<(u64, Arc<HdrImage>)>,
+    no_gpu: bool,
     pub(crate) cache: panels::TextureCache,
     screenshot: Option<Screenshot>,
     /// Exit status for screenshot mode: set when the PNG is written or writing failed.
@@ -329,6 +402,11 @@ pub fn draw_samples(map: &MapData, strategy: Strategy, n: usize, seed: u64, prog
 impl EnvscopeApp {
     /// A new app; starts loading `opts.file` (or the embedded default map).
     pub fn new(settings: Settings, opts: &AppOptions, ctx: Option<egui::Context>) -> EnvscopeApp {
+        let mut settings = settings;
+        let scene = crate::trace::scene::Scene::builtin(&settings.preview.scene).unwrap_or_else(|| {
+            settings.preview.scene = "balls".into();
+            crate::trace::scene::Scene::builtin("balls").expect("balls")
+        });
         let mut app = EnvscopeApp {
             settings,
             map: None,
@@ -345,6 +423,24 @@ impl EnvscopeApp {
             pdf_job: None,
             sample_job: None,
             pending: Vec::new(),
+            bake: None,
+            bake_job: None,
+            export_job: None,
+            exported: None,
+            mip_product: mips::MipProduct::Specular(0),
+            lut: None,
+            lut_job: None,
+            lut_hover: None,
+            preview: None,
+            orbit: preview::Orbit::from_scene(&scene),
+            edited_scene: scene,
+            reference_job: None,
+            convergence: None,
+            converge_job: None,
+            csv_job: None,
+            csv_written: None,
+            trace_env: None,
+            no_gpu: opts.no_gpu,
             cache: Default::default(),
             screenshot: opts.screenshot.clone().map(|path| Screenshot { path, first_frame: None, frame_ms: Vec::new(), settled_frames: 0, requested: false, image: Default::default(), started: Instant::now() }),
             screenshot_result: Default::default(),
@@ -362,6 +458,24 @@ impl EnvscopeApp {
             match app.settings.panel {
                 Panel::Pdf => app.push(Command::BuildPdf(app.settings.pdf_strategy)),
                 Panel::Samples => app.push(Command::DrawSamples { strategy: app.settings.sample_strategy, log2_n: app.settings.sample_log2, seed: app.settings.sample_seed }),
+                Panel::Mips => {
+                    // A smaller bake than the default so the debug build's screenshot is quick.
+                    app.settings.bake.size = 128;
+                    app.settings.bake.samples = 32;
+                    app.push(Command::Bake);
+                }
+                Panel::Lut => app.push(Command::SetLutSettings(app.settings.lut.clone())),
+                Panel::Preview => {
+                    // A short accumulation and a reference, so the error plot has points.
+                    app.settings.preview.target_spp = 64;
+                    app.settings.preview.reference_spp = 256;
+                    app.push(Command::RenderReference);
+                }
+                Panel::Convergence => {
+                    app.settings.converge.budget_seconds = 0.5;
+                    app.settings.converge.reference_spp = 64;
+                    app.push(Command::RunConvergence);
+                }
                 Panel::Viewer => {}
             }
         }
@@ -388,7 +502,18 @@ impl EnvscopeApp {
 
     /// Whether any background job is running.
     pub fn busy(&self) -> bool {
-        self.load_job.is_some() || self.pdf_job.is_some() || self.sample_job.is_some() || self.dialog_job.is_some() || self.cache.busy()
+        self.load_job.is_some()
+            || self.pdf_job.is_some()
+            || self.sample_job.is_some()
+            || self.dialog_job.is_some()
+            || self.cache.busy()
+            || self.bake_job.is_some()
+            || self.export_job.is_some()
+            || self.lut_job.is_some()
+            || self.reference_job.is_some()
+            || self.converge_job.is_some()
+            || self.csv_job.is_some()
+            || (self.settings.panel == Panel::Preview && self.preview.as_ref().is_some_and(|p| p.busy()))
     }
 
     /// Whether commands are queued for the next frame.
@@ -408,7 +533,24 @@ impl EnvscopeApp {
         if let Some(j) = &self.sample_job {
             v.push((j.label.clone(), j.progress.fraction(), j.progress.stage()));
         }
+        for j in [self.bake_job.as_ref().map(|j| (&j.label, &j.progress)), self.lut_job.as_ref().map(|j| (&j.label, &j.progress)), self.converge_job.as_ref().map(|j| (&j.label, &j.progress))].into_iter().flatten() {
+            v.push((j.0.clone(), j.1.fraction(), j.1.stage()));
+        }
         v
+    }
+
+    /// The loaded map as an equirect image for the tracers.
+    pub fn trace_env(&mut self) -> Option<Arc<HdrImage>> {
+        let map = self.map.as_ref()?;
+        if let Some((id, env)) = &self.trace_env {
+            if *id == map.id {
+                return Some(env.clone());
+            }
+        }
+        // Other layouts trace through the viewer's equirect preview of the map.
+        let env = if map.layout == Layout::Equirect { map.image.clone() } else { Arc::new(map.preview.image.clone()) };
+        self.trace_env = Some((map.id, env.clone()));
+        Some(env)
     }
 
     /// Apply queued commands and collect finished jobs.
@@ -432,6 +574,8 @@ impl EnvscopeApp {
                         self.map = Some(Arc::new(map));
                         self.pdf = None;
                         self.samples = None;
+                        self.bake = None;
+                        self.convergence = None;
                         self.pan_zoom = PanZoom::default();
                         if !self.stable_for_snapshots {
                             self.toast(format!("loaded {name} in {secs:.2} s"), None, false);
@@ -479,6 +623,84 @@ impl EnvscopeApp {
                 }
             }
         }
+        if let Some(job) = &self.bake_job {
+            if let Poll::Done(r) = job.poll() {
+                self.bake_job = None;
+                match r {
+                    Ok(b) if self.map.as_ref().is_some_and(|m| m.id == b.map_id) => {
+                        // Show the first level that was baked.
+                        let first = b.baked.mips.iter().position(Option::is_some);
+                        self.mip_product = match first {
+                            Some(m) => mips::MipProduct::Specular(m),
+                            None if b.baked.irradiance.is_some() => mips::MipProduct::Irradiance,
+                            None => mips::MipProduct::Specular(0),
+                        };
+                        self.bake = Some(Arc::new(b));
+                    }
+                    Ok(_) => {}
+                    Err(e) => self.toast("bake failed", Some(e), true),
+                }
+            }
+        }
+        if let Some(job) = &self.export_job {
+            if let Poll::Done(r) = job.poll() {
+                self.export_job = None;
+                match r {
+                    Ok(Some((dir, files))) => {
+                        self.toast(format!("exported {} files to {}", files.len(), dir.display()), None, false);
+                        self.exported = Some((dir, files));
+                    }
+                    Ok(None) => {}
+                    Err(e) => self.toast("export failed", Some(e), true),
+                }
+            }
+        }
+        if let Some(job) = &self.lut_job {
+            if let Poll::Done(r) = job.poll() {
+                self.lut_job = None;
+                match r {
+                    Ok(l) => self.lut = Some(l),
+                    Err(e) => self.toast("LUT not baked", Some(e), true),
+                }
+            }
+        }
+        if let Some(job) = &self.reference_job {
+            if let Poll::Done(r) = job.poll() {
+                self.reference_job = None;
+                match r {
+                    Ok(Some((img, source))) => {
+                        if let Some(p) = &self.preview {
+                            p.load_reference(img, source);
+                        }
+                    }
+                    Ok(None) => {}
+                    Err(e) => self.toast("reference not loaded", Some(e), true),
+                }
+            }
+        }
+        if let Some(job) = &self.converge_job {
+            if let Poll::Done(r) = job.poll() {
+                self.converge_job = None;
+                match r {
+                    Ok(c) if self.map.as_ref().is_some_and(|m| m.id == c.map_id) => self.convergence = Some(Arc::new(c)),
+                    Ok(_) => {}
+                    Err(e) => self.toast("convergence study failed", Some(e), true),
+                }
+            }
+        }
+        if let Some(job) = &self.csv_job {
+            if let Poll::Done(r) = job.poll() {
+                self.csv_job = None;
+                match r {
+                    Ok(Some(p)) => {
+                        self.toast(format!("wrote {}", p.display()), None, false);
+                        self.csv_written = Some(p);
+                    }
+                    Ok(None) => {}
+                    Err(e) => self.toast("CSV not written", Some(e), true),
+                }
+            }
+        }
         self.toasts.retain(|t| t.error || t.created.elapsed().as_secs_f32() < 6.0);
     }
 
@@ -506,6 +728,12 @@ impl EnvscopeApp {
                 self.settings.panel = p;
                 if p == Panel::Pdf && self.pdf.as_ref().is_none_or(|r| r.strategy != self.settings.pdf_strategy) && self.pdf_job.is_none() {
                     self.apply(Command::BuildPdf(self.settings.pdf_strategy));
+                }
+                if p == Panel::Mips && self.bake.is_none() && self.bake_job.is_none() {
+                    self.apply(Command::Bake);
+                }
+                if p == Panel::Lut && self.lut.is_none() && self.lut_job.is_none() {
+                    self.apply(Command::SetLutSettings(self.settings.lut.clone()));
                 }
             }
             Command::SetLook(l) => self.settings.look = l,
@@ -535,8 +763,136 @@ impl EnvscopeApp {
                 }
             }
             Command::CancelJobs => {
-                for p in [self.load_job.as_ref().map(|j| j.progress.clone()), self.pdf_job.as_ref().map(|j| j.progress.clone()), self.sample_job.as_ref().map(|j| j.progress.clone())].into_iter().flatten() {
+                for p in [
+                    self.load_job.as_ref().map(|j| j.progress.clone()),
+                    self.pdf_job.as_ref().map(|j| j.progress.clone()),
+                    self.sample_job.as_ref().map(|j| j.progress.clone()),
+                    self.bake_job.as_ref().map(|j| j.progress.clone()),
+                    self.lut_job.as_ref().map(|j| j.progress.clone()),
+                    self.converge_job.as_ref().map(|j| j.progress.clone()),
+                ]
+                .into_iter()
+                .flatten()
+                {
                     p.cancel();
+                }
+                if let Some(p) = &self.preview {
+                    p.cancel();
+                }
+            }
+            Command::SetBakeSettings(b) => self.settings.bake = b,
+            Command::Bake => {
+                if let Some(map) = self.map.clone() {
+                    let options = self.settings.bake.options();
+                    let scene = match self.settings.bake.plan_for {
+                        mips::PlanFor::Everything => None,
+                        mips::PlanFor::CurrentScene => Some((self.settings.preview.scene.clone(), crate::bake::plan::SceneNeeds::from_scene(&live::current_scene(self)))),
+                    };
+                    self.bake_job = Some(Job::spawn("bake", self.repaint_fn(), move |pr| mips::run_bake(&map, options, scene, pr)));
+                } else if self.load_job.is_some() {
+                    self.pending.push(Command::Bake);
+                }
+            }
+            Command::ExportBake(dir) => {
+                if let (Some(b), None) = (self.bake.clone(), &self.export_job) {
+                    self.export_job = Some(Job::spawn("export", self.repaint_fn(), move |_| {
+                        let dir = match dir {
+                            Some(d) => d,
+                            None => match rfd::FileDialog::new().set_title("Export the bake into a folder").pick_folder() {
+                                Some(d) => d,
+                                None => return Ok(None),
+                            },
+                        };
+                        mips::run_export(&b, &dir).map(|files| Some((dir, files)))
+                    }));
+                }
+            }
+            Command::ShowMip(p, l) => {
+                self.mip_product = p;
+                self.settings.mip_layout = l;
+            }
+            Command::SetLutSettings(l) => {
+                let rebake = self.lut.as_ref().is_none_or(|r| r.lut.masking != l.masking || r.lut.size != l.size.clamp(4, 1024) || r.lut.samples != l.samples.max(1));
+                self.settings.lut = l.clone();
+                if rebake {
+                    self.lut_job = Some(Job::spawn(format!("LUT: {:?}", l.masking), self.repaint_fn(), move |pr| lut::run_lut(&l, pr)));
+                }
+            }
+            Command::SetPreviewSettings(p) => {
+                if p.scene != self.settings.preview.scene {
+                    if let Some(scene) = crate::trace::scene::Scene::builtin(&p.scene) {
+                        self.orbit = preview::Orbit::from_scene(&scene);
+                        self.edited_scene = scene;
+                    }
+                }
+                self.settings.preview = p;
+            }
+            Command::SetPreviewScene(s) => self.edited_scene = *s,
+            Command::SetOrbit(o) => self.orbit = o,
+            Command::RenderReference => {
+                if self.map.is_none() {
+                    self.pending.push(Command::RenderReference);
+                    return;
+                }
+                self.sync_preview(true);
+                if let Some(p) = &self.preview {
+                    p.render_reference(self.settings.preview.reference_spp);
+                }
+            }
+            Command::LoadReference(path) => {
+                if self.reference_job.is_none() {
+                    self.reference_job = Some(Job::spawn("reference", self.repaint_fn(), move |_| {
+                        let path = match path {
+                            Some(p) => p,
+                            None => match rfd::FileDialog::new().add_filter("HDR images", &["exr", "hdr"]).pick_file() {
+                                Some(p) => p,
+                                None => return Ok(None),
+                            },
+                        };
+                        let loaded = crate::io::load(&path, &limits()).map_err(|e| e.to_string())?;
+                        Ok(Some((loaded.image, path.display().to_string())))
+                    }));
+                }
+            }
+            Command::ClearReference => {
+                if let Some(p) = &self.preview {
+                    p.clear_reference();
+                }
+            }
+            Command::RunAllStrategies => {
+                self.sync_preview(true);
+                if let Some(p) = &self.preview {
+                    p.run_all(self.settings.preview.sweep_seconds, self.settings.preview.reference_spp);
+                }
+            }
+            Command::CancelPreviewWork => {
+                if let Some(p) = &self.preview {
+                    p.cancel();
+                }
+            }
+            Command::SetConvergeSettings(c) => self.settings.converge = c,
+            Command::RunConvergence => {
+                if let (Some(env), Some(id)) = (self.trace_env(), self.map.as_ref().map(|m| m.id)) {
+                    let scene = live::current_scene(self);
+                    let name = self.settings.preview.scene.clone();
+                    let settings = self.settings.converge.clone();
+                    self.converge_job = Some(Job::spawn(format!("converge: {name}"), self.repaint_fn(), move |pr| convergence::run_converge(&scene, name, id, &env, &settings, pr)));
+                } else if self.load_job.is_some() {
+                    self.pending.push(Command::RunConvergence);
+                }
+            }
+            Command::ExportCsv(path) => {
+                if let (Some(c), None) = (self.convergence.clone(), &self.csv_job) {
+                    self.csv_job = Some(Job::spawn("csv", self.repaint_fn(), move |_| {
+                        let path = match path {
+                            Some(p) => p,
+                            None => match rfd::FileDialog::new().add_filter("CSV", &["csv"]).set_file_name("convergence.csv").save_file() {
+                                Some(p) => p,
+                                None => return Ok(None),
+                            },
+                        };
+                        convergence::write_csv(&c.report, &path).map(Some)
+                    }));
                 }
             }
             Command::DismissToast(i) => {
@@ -563,6 +919,7 @@ impl EnvscopeApp {
             self.push(Command::Open(p));
         }
         self.process();
+        self.sync_preview(self.settings.panel == Panel::Preview);
         panels::draw(self, ui);
         if self.busy() {
             ui.ctx().request_repaint_after(std::time::Duration::from_millis(50));
@@ -571,21 +928,47 @@ impl EnvscopeApp {
         self.last_frame_ms = t0.elapsed().as_secs_f32() * 1000.0;
     }
 
+    /// Start the preview worker when first needed, hand it the current request while the
+    /// Preview panel is shown, and hold it otherwise.
+    fn sync_preview(&mut self, shown: bool) {
+        if !shown {
+            if let Some(p) = &self.preview {
+                p.pause(true);
+            }
+            return;
+        }
+        let Some(env) = self.trace_env() else { return };
+        let id = self.map.as_ref().map_or(0, |m| m.id);
+        if self.preview.is_none() {
+            let disabled = self.no_gpu.then(|| "the GPU is turned off (--no-gpu)".to_string());
+            self.preview = Some(preview::Preview::start(self.repaint_fn(), disabled));
+        }
+        let request = live::request(self);
+        if let Some(p) = &mut self.preview {
+            p.pause(false);
+            p.request(&request, id, &env);
+        }
+    }
+
     /// Screenshot mode: once nothing is running (and the panel's content exists), let a few
     /// frames settle, grab the window, write the PNG, close.
     fn screenshot_step(&mut self, ctx: &egui::Context) {
-        let Some(shot) = &mut self.screenshot else { return };
+        if self.screenshot.is_none() {
+            return;
+        }
         let ready = self.map.is_some()
-            && self.load_job.is_none()
-            && self.pdf_job.is_none()
-            && self.sample_job.is_none()
-            && !self.cache.busy()
+            && !self.busy()
             && self.pending.is_empty()
             && match self.settings.panel {
                 Panel::Pdf => self.pdf.is_some(),
                 Panel::Samples => self.samples.is_some(),
                 Panel::Viewer => true,
+                Panel::Mips => self.bake.is_some(),
+                Panel::Lut => self.lut.is_some(),
+                Panel::Preview => self.preview.as_ref().is_some_and(|p| p.status.lock().is_ok_and(|s| s.done && s.activity.is_none() && s.reference.is_some())),
+                Panel::Convergence => self.convergence.is_some(),
             };
+        let Some(shot) = &mut self.screenshot else { return };
         let timed_out = shot.started.elapsed().as_secs() > 300;
         if (ready || timed_out) && !shot.requested {
             shot.settled_frames += 1;

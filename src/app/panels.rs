@@ -21,6 +21,10 @@ pub struct TextureCache {
     projected: Option<(u64, Projection, Projected)>,
     pdf: Option<(String, TextureHandle)>,
     samples: Option<(String, [TextureHandle; 4])>,
+    pub(crate) mip: Option<(String, TextureHandle, Arc<HdrImage>)>,
+    pub(crate) lut: Option<(String, TextureHandle)>,
+    /// The preview's textures and the status version they show.
+    pub(crate) preview: Option<(u64, [TextureHandle; 3])>,
 }
 
 /// A tone-mapped display image made by a job, with the flat projection it computed (cached
@@ -52,12 +56,20 @@ pub fn draw(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
             Panel::Viewer => viewer_controls(app, ui),
             Panel::Pdf => pdf_controls(app, ui),
             Panel::Samples => sample_controls(app, ui),
+            Panel::Mips => super::mips::controls(app, ui),
+            Panel::Lut => super::lut::controls(app, ui),
+            Panel::Preview => super::live::controls(app, ui),
+            Panel::Convergence => super::convergence::controls(app, ui),
         });
     });
     egui::CentralPanel::default().show(ui, |ui| match app.settings.panel {
         Panel::Viewer => viewer_view(app, ui),
         Panel::Pdf => pdf_view(app, ui),
         Panel::Samples => samples_view(app, ui),
+        Panel::Mips => super::mips::view(app, ui),
+        Panel::Lut => super::lut::view(app, ui),
+        Panel::Preview => super::live::view(app, ui),
+        Panel::Convergence => super::convergence::view(app, ui),
     });
     toasts(app, ui.ctx());
 }
@@ -156,7 +168,7 @@ fn toasts(app: &mut EnvscopeApp, ctx: &egui::Context) {
     }
 }
 
-fn look_controls(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
+pub(crate) fn look_controls(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
     let mut look = app.settings.look;
     ui.add(egui::Slider::new(&mut look.ev, -16.0..=16.0).text("exposure (EV)").step_by(0.1));
     ui.add(egui::Slider::new(&mut look.offset, -1.0..=1.0).text("offset"));

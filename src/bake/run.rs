@@ -41,6 +41,10 @@ pub struct BakeOptions {
     pub float32: bool,
     pub exr: bool,
     pub dds: bool,
+    /// Measure each product against its brute-force reference (the reports' `error`). The live
+    /// preview turns this off: it only needs the products, and the references cost more than
+    /// the bake.
+    pub measure_errors: bool,
 }
 
 impl Default for BakeOptions {
@@ -57,6 +61,7 @@ impl Default for BakeOptions {
             float32: false,
             exr: false,
             dds: false,
+            measure_errors: true,
         }
     }
 }
@@ -104,19 +109,23 @@ pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &B
         }
         progress.update(i as f64 / steps, &format!("specular mip {m}"));
         let mip = bake_mip(&src, opts.size, m, mip_count, opts.samples);
-        let err = mip_error(&src, &mip, opts.samples);
+        let err = opts.measure_errors.then(|| mip_error(&src, &mip, opts.samples));
         reports.push(ProductReport {
             product: format!("specular mip {m}"),
             seconds: mip.seconds,
-            error: Some(serde_json::to_value(&err).expect("json")),
+            error: err.as_ref().map(|e| serde_json::to_value(e).expect("json")),
         });
-        mip_errors.push(err);
+        mip_errors.extend(err);
         mips[m] = Some(mip);
     }
     let base = plan.mips_needed.len() as f64;
     let lut = plan.lut.then(|| {
         progress.update(base / steps, "BRDF LUT");
         let lut = BrdfLut::bake(opts.lut_size, opts.masking, opts.lut_samples);
+        if !opts.measure_errors {
+            reports.push(ProductReport { product: "brdf LUT".into(), seconds: lut.seconds, error: None });
+            return lut;
+        }
         // Error: a sparse grid of texels against 16x the samples.
         let mut worst = 0.0f64;
         let step = (opts.lut_size / 8).max(1);
@@ -134,6 +143,12 @@ pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &B
         progress.update((base + 1.0) / steps, "SH9 and irradiance");
         let sh = ShIrradiance::project(img, layout, opts.sh_window);
         let cube = IrradianceCube::bake(img, layout, opts.irradiance_size);
+        if !opts.measure_errors {
+            reports.push(ProductReport { product: "SH9 irradiance".into(), seconds: sh.seconds, error: None });
+            reports.push(ProductReport { product: "irradiance cube".into(), seconds: cube.seconds, error: None });
+            progress.update(1.0, "done");
+            return Ok(Baked { plan, mips, mip_errors, lut, sh: Some(sh), irradiance: Some(cube), reports, seconds: t0.elapsed().as_secs_f64() });
+        }
         // Errors against exact convolution at the fixed directions.
         let exact = super::irradiance::ConvolutionSource::new(img, layout);
         let dirs = super::sh::fibonacci_sphere(64);

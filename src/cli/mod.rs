@@ -34,12 +34,15 @@ pub struct AppArgs {
     /// Save a PNG of the window once background work is done, then exit
     #[arg(long, value_name = "PNG")]
     pub screenshot: Option<PathBuf>,
-    /// Panel to show: viewer, pdf or samples
+    /// Panel to show: viewer, pdf, samples, mips, lut, preview or convergence
     #[arg(long)]
     pub panel: Option<String>,
     /// Window size WxH
     #[arg(long, default_value = "1280x800")]
     pub size: String,
+    /// Run the live preview on the CPU tracer instead of the GPU
+    #[arg(long)]
+    pub no_gpu: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -196,10 +199,11 @@ fn run_app(file: Option<PathBuf>, a: &AppArgs) -> CliResult {
         Some("viewer") => Some(Panel::Viewer),
         Some("pdf") => Some(Panel::Pdf),
         Some("samples") => Some(Panel::Samples),
-        Some(other @ ("mips" | "lut" | "preview" | "convergence")) => {
-            return Err(CliError::Usage(format!("--panel {other}: that view arrives with app part two (issue 8); available: viewer, pdf, samples")))
-        }
-        Some(other) => return Err(CliError::Usage(format!("--panel {other:?}: expected viewer, pdf or samples"))),
+        Some("mips") => Some(Panel::Mips),
+        Some("lut") => Some(Panel::Lut),
+        Some("preview") => Some(Panel::Preview),
+        Some("convergence") => Some(Panel::Convergence),
+        Some(other) => return Err(CliError::Usage(format!("--panel {other:?}: expected viewer, pdf, samples, mips, lut, preview or convergence"))),
     };
     let (w, h) = bench::parse_size(&a.size)?;
     if let Some(f) = &file {
@@ -207,7 +211,7 @@ fn run_app(file: Option<PathBuf>, a: &AppArgs) -> CliResult {
             return Err(CliError::File(Error::new(f, crate::ErrorKind::Invalid("no such file".into()))));
         }
     }
-    run(AppOptions { file, screenshot: a.screenshot.clone(), panel, size: (w as u32, h as u32) }).map_err(CliError::Usage)
+    run(AppOptions { file, screenshot: a.screenshot.clone(), panel, size: (w as u32, h as u32), no_gpu: a.no_gpu }).map_err(CliError::Usage)
 }
 
 #[cfg(not(feature = "gui"))]

@@ -308,6 +308,20 @@ impl GpuTracer {
         &self.scene_group
     }
 
+    /// Move the camera to `scene`'s and start a new accumulation (the image size must stay).
+    pub fn set_camera(&mut self, scene: &Scene) -> Result<(), String> {
+        if (scene.image.width, scene.image.height) != (self.width, self.height) {
+            return Err(format!("image size {}x{} differs from the tracer's {}x{}", scene.image.width, scene.image.height, self.width, self.height));
+        }
+        let c = Camera::from_scene(scene);
+        self.params.origin_half_x = [c.origin.x, c.origin.y, c.origin.z, c.half_x];
+        self.params.forward_half_y = [c.forward.x, c.forward.y, c.forward.z, c.half_y];
+        self.params.right_width = [c.right.x, c.right.y, c.right.z, c.width];
+        self.params.up_height = [c.up.x, c.up.y, c.up.z, c.height];
+        self.samples = 0;
+        Ok(())
+    }
+
     /// Start a new accumulation with `seed`.
     pub fn reset(&mut self, seed: u64) {
         self.samples = 0;

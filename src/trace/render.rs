@@ -296,6 +296,13 @@ impl Tracer {
         &self.notes
     }
 
+    /// Move the camera to `scene`'s (same image size; nothing else is rebuilt).
+    pub fn set_camera(&mut self, scene: &Scene) {
+        self.camera = Camera::from_scene(scene);
+        self.width = scene.image.width as usize;
+        self.height = scene.image.height as usize;
+    }
+
     pub fn options(&self) -> TraceOptions {
         self.options
     }

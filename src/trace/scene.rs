@@ -134,6 +134,14 @@ impl Default for EnvDesc {
     }
 }
 
+/// The scenes shipped in `assets/scenes`, embedded so the app and tests need no files:
+/// `(name, JSON)`.
+pub const BUILTIN: [(&str, &str); 3] = [
+    ("balls", include_str!("../../assets/scenes/balls.json")),
+    ("grid", include_str!("../../assets/scenes/grid.json")),
+    ("furnace", include_str!("../../assets/scenes/furnace.json")),
+];
+
 /// A scene file as written.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Scene {
@@ -157,6 +165,11 @@ impl Scene {
         let scene: Scene = serde_json::from_str(text).map_err(|e| ErrorKind::Invalid(format!("scene JSON: {e}")))?;
         scene.validate().map_err(ErrorKind::Invalid)?;
         Ok(scene)
+    }
+
+    /// One of the [`BUILTIN`] scenes by name.
+    pub fn builtin(name: &str) -> Option<Scene> {
+        BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, text)| Scene::from_json_str(text).expect("built-in scenes are valid"))
     }
 
     pub fn load(path: impl AsRef<Path>) -> Result<Scene, Error> {

@@ -1,0 +1,774 @@
+//! The live preview: a worker thread that owns a path tracer (the wgpu tracer, or the CPU
+//! tracer when no adapter works), accumulates samples of the current view and publishes
+//! tone-mapped images of the path-traced render, the split-sum render of the same view and
+//! their false-colour difference, with spp, samples/s and the error against a reference.
+//! The UI only sends [`PreviewRequest`]s and uploads what is published, so a slow device never
+//! stalls a frame.
+//!
+//! Time on the error curves is the worker's compute time since the accumulation started
+//! (dispatch to device completion); the read-back and tone mapping for display are left out so
+//! that curves of different strategies compare at equal work. The split-sum products are baked
+//! once per map with every product (materials can be edited live, so no level can be left
+//! out), without the brute-force error pass (the Mips panel measures that).
+
+use super::view::Look;
+use crate::bake::run::{bake, BakeOptions};
+use crate::gpu::tracer::GpuTracer;
+use crate::gpu::Context;
+use crate::image::HdrImage;
+use crate::mapping::Layout;
+use crate::progress::{Progress, Silent};
+use crate::trace::compare;
+use crate::trace::converge::{mix_seed, ReferenceInfo};
+use crate::trace::render::{LightStrategy, PlanNote, TraceOptions, Tracer};
+use crate::trace::scene::Scene;
+use crate::trace::split_sum::SplitSum;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Where the preview traces.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Device {
+    Gpu,
+    Cpu,
+}
+
+impl Device {
+    pub fn name(self) -> &'static str {
+        match self {
+            Device::Gpu => "GPU (wgpu)",
+            Device::Cpu => "CPU tracer",
+        }
+    }
+}
+
+/// What the preview should show.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PreviewRequest {
+    pub scene: Scene,
+    pub strategy: LightStrategy,
+    pub device: Device,
+    /// Accumulation stops here (the worker then idles).
+    pub target_spp: u32,
+    pub seed: u64,
+    pub look: Look,
+}
+
+/// Tone-mapped RGBA8 images of one published state.
+pub struct PreviewImages {
+    pub width: usize,
+    pub height: usize,
+    pub trace: Vec<u8>,
+    pub split: Vec<u8>,
+    /// Per-pixel relMSE of split-sum against the path-traced image (inferno, log scale
+    /// [`compare::HEATMAP_LOG10_RANGE`]).
+    pub diff: Vec<u8>,
+}
+
+/// One relMSE-against-time curve.
+#[derive(Clone, Debug)]
+pub struct Curve {
+    pub label: String,
+    pub strategy: LightStrategy,
+    /// `(compute seconds, relMSE)`.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// The worker's latest state, read by the UI.
+#[derive(Default)]
+pub struct PreviewStatus {
+    /// Bumped whenever `images` changes.
+    pub version: u64,
+    pub images: Option<Arc<PreviewImages>>,
+    pub spp: u32,
+    pub compute_seconds: f64,
+    pub samples_per_second: f64,
+    /// What traces: the adapter, or the CPU tracer.
+    pub device: String,
+    /// Why the requested device is not the one in use.
+    pub notice: Option<String>,
+    pub notes: Vec<PlanNote>,
+    /// relMSE of the split-sum image against the reference when one exists, else against the
+    /// current path-traced image (`split_against` says which).
+    pub split_relmse: Option<f64>,
+    pub split_against: &'static str,
+    pub split_note: String,
+    /// Seconds the split-sum bake took.
+    pub split_seconds: f64,
+    pub reference: Option<ReferenceInfo>,
+    /// relMSE of the current accumulation against the reference.
+    pub reference_relmse: Option<f64>,
+    /// The running accumulation's curve (empty without a reference).
+    pub live: Vec<(f64, f64)>,
+    /// Finished curves, one per strategy run ("Run every strategy").
+    pub curves: Vec<Curve>,
+    /// Long work in progress (a reference render, a strategy sweep): label and fraction.
+    pub activity: Option<(String, f64)>,
+    pub error: Option<String>,
+    /// The accumulation reached the target spp.
+    pub done: bool,
+}
+
+enum Msg {
+    Request(Box<PreviewRequest>, u64, Arc<HdrImage>),
+    RenderReference(u32),
+    LoadReference(HdrImage, String),
+    ClearReference,
+    RunAll(f64, u32),
+    Shutdown,
+}
+
+/// The UI's handle on the worker.
+pub struct Preview {
+    tx: Sender<Msg>,
+    pub status: Arc<Mutex<PreviewStatus>>,
+    cancel: Arc<AtomicBool>,
+    paused: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    last: Option<(PreviewRequest, u64)>,
+}
+
+impl Preview {
+    /// Start the worker; `repaint` wakes the UI when something is published. With
+    /// `gpu_disabled` (why), the GPU device choice falls back to the CPU tracer.
+    pub fn start(repaint: impl Fn() + Send + 'static, gpu_disabled: Option<String>) -> Preview {
+        let (tx, rx) = channel();
+        let status: Arc<Mutex<PreviewStatus>> = Default::default();
+        let cancel = Arc::new(AtomicBool::new(false));
+        let paused = Arc::new(AtomicBool::new(false));
+        let (s, c, p) = (status.clone(), cancel.clone(), paused.clone());
+        let thread = std::thread::Builder::new()
+            .name("envscope preview".into())
+            .spawn(move || {
+                let mut w = Worker::new(s.clone(), c, p, Box::new(repaint));
+                w.gpu = gpu_disabled.map(Err);
+                let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| w.run(rx)));
+                if let Err(e) = r {
+                    let why = e.downcast_ref::<String>().cloned().or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+                    if let Ok(mut st) = s.lock() {
+                        st.error = Some(format!("the preview worker stopped: {why}"));
+                    }
+                }
+            })
+            .expect("spawn preview thread");
+        Preview { tx, status, cancel, paused, thread: Some(thread), last: None }
+    }
+
+    /// Show `request` for map `map_id` (nothing happens if it is what is shown already).
+    pub fn request(&mut self, request: &PreviewRequest, map_id: u64, env: &Arc<HdrImage>) {
+        if self.last.as_ref().is_some_and(|(r, id)| r == request && *id == map_id) {
+            return;
+        }
+        self.last = Some((request.clone(), map_id));
+        // Busy until the worker publishes for this request.
+        if let Ok(mut s) = self.status.lock() {
+            s.done = false;
+        }
+        let _ = self.tx.send(Msg::Request(Box::new(request.clone()), map_id, env.clone()));
+    }
+
+    pub fn render_reference(&self, spp: u32) {
+        self.cancel.store(false, Ordering::Relaxed);
+        self.mark_activity("reference: starting");
+        let _ = self.tx.send(Msg::RenderReference(spp));
+    }
+
+    pub fn load_reference(&self, image: HdrImage, source: String) {
+        let _ = self.tx.send(Msg::LoadReference(image, source));
+    }
+
+    pub fn clear_reference(&self) {
+        let _ = self.tx.send(Msg::ClearReference);
+    }
+
+    /// Run each strategy for `seconds` of compute against the reference (rendered first at
+    /// `reference_spp` if there is none) and keep its curve.
+    pub fn run_all(&self, seconds: f64, reference_spp: u32) {
+        self.cancel.store(false, Ordering::Relaxed);
+        self.mark_activity("every strategy: starting");
+        let _ = self.tx.send(Msg::RunAll(seconds, reference_spp));
+    }
+
+    fn mark_activity(&self, label: &str) {
+        if let Ok(mut s) = self.status.lock() {
+            s.activity = Some((label.to_string(), 0.0));
+        }
+    }
+
+    /// Hold the accumulation (the panel is hidden) or let it go on.
+    pub fn pause(&self, paused: bool) {
+        self.paused.store(paused, Ordering::Relaxed);
+    }
+
+    /// Stop a reference render or a strategy sweep.
+    pub fn cancel(&self) {
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+
+    /// Whether the worker is accumulating or doing long work.
+    pub fn busy(&self) -> bool {
+        !self.paused.load(Ordering::Relaxed) && self.status.lock().map(|s| !s.done || s.activity.is_some()).unwrap_or(false)
+    }
+}
+
+impl Drop for Preview {
+    fn drop(&mut self) {
+        self.cancel.store(true, Ordering::Relaxed);
+        let _ = self.tx.send(Msg::Shutdown);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+enum Backend {
+    Gpu(Box<GpuTracer>),
+    Cpu { tracer: Box<Tracer>, sum: Vec<[f64; 3]>, spp: u32 },
+}
+
+/// The reference and what it belongs to.
+struct Reference {
+    scene_key: String,
+    map_id: u64,
+    image: HdrImage,
+}
+
+struct Worker {
+    status: Arc<Mutex<PreviewStatus>>,
+    cancel: Arc<AtomicBool>,
+    paused: Arc<AtomicBool>,
+    repaint: Box<dyn Fn() + Send>,
+    gpu: Option<Result<Arc<Context>, String>>,
+    request: Option<PreviewRequest>,
+    map: Option<(u64, Arc<HdrImage>)>,
+    backend: Option<Backend>,
+    /// The request the backend was built for.
+    built: Option<PreviewRequest>,
+    products: Option<(u64, Arc<SplitSum>)>,
+    split: Option<(HdrImage, Vec<u8>)>,
+    reference: Option<Reference>,
+    compute_seconds: f64,
+    /// Samples per pixel per step (adapted so a step takes about 50 ms).
+    step_spp: u32,
+    batch: u64,
+    live: Vec<(f64, f64)>,
+    last_publish: Option<Instant>,
+}
+
+fn scene_key(scene: &Scene) -> String {
+    serde_json::to_string(scene).unwrap_or_default()
+}
+
+fn rgba_from_rgb(rgb: &[u8]) -> Vec<u8> {
+    rgb.chunks_exact(3).flat_map(|c| [c[0], c[1], c[2], 255]).collect()
+}
+
+fn display(img: &HdrImage, look: &Look) -> Vec<u8> {
+    let mut look = *look;
+    look.overlay_special = false;
+    super::view::to_rgba8(img, None, &look)
+}
+
+impl Worker {
+    fn new(status: Arc<Mutex<PreviewStatus>>, cancel: Arc<AtomicBool>, paused: Arc<AtomicBool>, repaint: Box<dyn Fn() + Send>) -> Worker {
+        Worker {
+            status,
+            cancel,
+            paused,
+            repaint,
+            gpu: None,
+            request: None,
+            map: None,
+            backend: None,
+            built: None,
+            products: None,
+            split: None,
+            reference: None,
+            compute_seconds: 0.0,
+            step_spp: 1,
+            batch: 0,
+            live: Vec::new(),
+            last_publish: None,
+        }
+    }
+
+    fn set_status(&self, f: impl FnOnce(&mut PreviewStatus)) {
+        if let Ok(mut s) = self.status.lock() {
+            f(&mut s);
+        }
+        (self.repaint)();
+    }
+
+    fn spp(&self) -> u32 {
+        match &self.backend {
+            Some(Backend::Gpu(t)) => t.samples(),
+            Some(Backend::Cpu { spp, .. }) => *spp,
+            None => 0,
+        }
+    }
+
+    fn run(&mut self, rx: Receiver<Msg>) {
+        loop {
+            let idle = self.paused.load(Ordering::Relaxed) || self.backend.is_none() || self.request.as_ref().is_none_or(|r| self.spp() >= r.target_spp);
+            let msg = if idle {
+                match rx.recv_timeout(Duration::from_millis(200)) {
+                    Ok(m) => Some(m),
+                    Err(RecvTimeoutError::Timeout) => None,
+                    Err(RecvTimeoutError::Disconnected) => return,
+                }
+            } else {
+                rx.try_recv().ok()
+            };
+            if let Some(m) = msg {
+                // Take every queued request and keep the newest (a camera drag sends many).
+                let mut msgs = vec![m];
+                msgs.extend(rx.try_iter());
+                for m in msgs {
+                    match m {
+                        Msg::Shutdown => return,
+                        Msg::Request(r, id, env) => {
+                            if self.map.as_ref().is_none_or(|(m, _)| *m != id) {
+                                self.map = Some((id, env));
+                            }
+                            self.request = Some(*r);
+                        }
+                        Msg::RenderReference(spp) => {
+                            self.sync();
+                            self.render_reference(spp);
+                        }
+                        Msg::LoadReference(img, source) => self.load_reference(img, source),
+                        Msg::ClearReference => {
+                            self.reference = None;
+                            self.live.clear();
+                            self.set_status(|s| {
+                                s.reference = None;
+                                s.reference_relmse = None;
+                                s.live.clear();
+                            });
+                        }
+                        Msg::RunAll(seconds, reference_spp) => {
+                            self.sync();
+                            self.run_all(seconds, reference_spp);
+                        }
+                    }
+                }
+            }
+            if self.paused.load(Ordering::Relaxed) {
+                continue;
+            }
+            self.sync();
+            if self.backend.is_some() && self.request.as_ref().is_some_and(|r| self.spp() < r.target_spp) {
+                self.step();
+                let due = self.last_publish.is_none_or(|t| t.elapsed() > Duration::from_millis(120));
+                let done = self.request.as_ref().is_some_and(|r| self.spp() >= r.target_spp);
+                if due || done {
+                    self.publish(None);
+                }
+            }
+        }
+    }
+
+    /// Make the backend match the request: rebuild on a new scene, strategy, device or map,
+    /// move the camera when only the camera changed, redisplay on a look change.
+    fn sync(&mut self) {
+        let (Some(req), Some((map_id, env))) = (self.request.clone(), self.map.clone()) else { return };
+        let built = self.built.clone();
+        let same_map = self.products.as_ref().is_some_and(|(id, _)| *id == map_id);
+        match &built {
+            Some(b) if same_map && b.strategy == req.strategy && b.device == req.device && scene_without_camera(&b.scene) == scene_without_camera(&req.scene) && b.seed == req.seed => {
+                if b.scene.camera != req.scene.camera {
+                    let ok = match &mut self.backend {
+                        Some(Backend::Gpu(t)) => t.set_camera(&req.scene).is_ok(),
+                        Some(Backend::Cpu { tracer, sum, spp }) => {
+                            tracer.set_camera(&req.scene);
+                            sum.iter_mut().for_each(|p| *p = [0.0; 3]);
+                            *spp = 0;
+                            true
+                        }
+                        None => false,
+                    };
+                    if !ok {
+                        self.build(&req, map_id, &env);
+                    }
+                } else if b.target_spp != req.target_spp || b.look != req.look {
+                    self.built = Some(req.clone());
+                    if let Some((img, _)) = &self.split {
+                        let rgba = display(img, &req.look);
+                        self.split = Some((img.clone(), rgba));
+                    }
+                    self.publish(Some(&req));
+                    return;
+                } else {
+                    return;
+                }
+            }
+            _ => self.build(&req, map_id, &env),
+        }
+        // A new accumulation: new split-sum view, empty curve.
+        self.built = Some(req.clone());
+        self.compute_seconds = 0.0;
+        self.batch = 0;
+        self.live.clear();
+        self.render_split(&req);
+        if let Some(Backend::Gpu(t)) = &mut self.backend {
+            t.reset(req.seed);
+        }
+        self.set_status(|s| {
+            s.live.clear();
+            s.done = false;
+        });
+    }
+
+    fn gpu_context(&mut self) -> Result<Arc<Context>, String> {
+        self.gpu.get_or_insert_with(|| Context::new().map(Arc::new).map_err(|e| e.0)).clone()
+    }
+
+    fn build(&mut self, req: &PreviewRequest, map_id: u64, env: &Arc<HdrImage>) {
+        self.backend = None;
+        if self.products.as_ref().is_none_or(|(id, _)| *id != map_id) {
+            self.set_status(|s| s.activity = Some(("baking split-sum products".into(), 0.0)));
+            let opts = BakeOptions { size: 128, samples: 64, lut_size: 64, lut_samples: 512, measure_errors: false, ..Default::default() };
+            let t0 = Instant::now();
+            match bake(env, Layout::Equirect, None, &opts, &Silent::default()) {
+                Ok(b) => {
+                    let note = format!("split-sum products: every product baked in memory ({}-texel faces, {} mips); materials are edited live, so nothing is left out", opts.size, opts.mip_count());
+                    let seconds = t0.elapsed().as_secs_f64();
+                    self.products = Some((map_id, Arc::new(SplitSum::from_baked(&b))));
+                    self.set_status(|s| {
+                        s.split_note = note;
+                        s.split_seconds = seconds;
+                        s.activity = None;
+                    });
+                }
+                Err(e) => {
+                    let why = e.to_string();
+                    self.set_status(|s| {
+                        s.error = Some(format!("split-sum bake failed: {why}"));
+                        s.activity = None;
+                    });
+                    return;
+                }
+            }
+        }
+        let options = TraceOptions { strategy: req.strategy, ..Default::default() };
+        let mut notice = None;
+        if req.device == Device::Gpu {
+            match self.gpu_context() {
+                Ok(ctx) => match GpuTracer::new(ctx.clone(), &req.scene, env, options) {
+                    Ok(t) => {
+                        let device = format!("wgpu: {}", ctx.describe());
+                        let notes = t.notes().to_vec();
+                        self.backend = Some(Backend::Gpu(Box::new(t)));
+                        self.set_status(|s| {
+                            s.device = device;
+                            s.notice = None;
+                            s.notes = notes;
+                            s.error = None;
+                        });
+                    }
+                    Err(e) => notice = Some(format!("the GPU tracer could not take this scene ({e}); the CPU tracer runs instead")),
+                },
+                Err(e) => notice = Some(format!("no GPU adapter works ({e}); the CPU tracer runs instead")),
+            }
+        }
+        if self.backend.is_none() {
+            let tracer = Tracer::new(&req.scene, env, options);
+            let (w, h) = tracer.size();
+            let notes = tracer.notes().to_vec();
+            self.backend = Some(Backend::Cpu { tracer: Box::new(tracer), sum: vec![[0.0; 3]; w * h], spp: 0 });
+            let device = format!("CPU tracer ({} threads)", rayon::current_num_threads());
+            self.set_status(|s| {
+                s.device = device;
+                s.notice = notice;
+                s.notes = notes;
+                s.error = None;
+            });
+        }
+        self.step_spp = 1;
+    }
+
+    /// Shade the view with the split-sum products (16 jittered spp on the GPU, 4 on the CPU:
+    /// only pixel coverage is random).
+    fn render_split(&mut self, req: &PreviewRequest) {
+        let Some((_, products)) = self.products.clone() else { return };
+        let img = match &mut self.backend {
+            Some(Backend::Gpu(t)) => {
+                if t.set_split_sum(&products).is_err() {
+                    return;
+                }
+                match t.render_split_sum(16, req.seed ^ 0x5_0117) {
+                    Ok(r) => r.image,
+                    Err(_) => return,
+                }
+            }
+            Some(Backend::Cpu { tracer, .. }) => match tracer.render_split_sum(&products, 4, req.seed ^ 0x5_0117, &Silent::default()) {
+                Ok(r) => r.image,
+                Err(_) => return,
+            },
+            None => return,
+        };
+        let rgba = display(&img, &req.look);
+        self.split = Some((img, rgba));
+    }
+
+    /// One accumulation step (about 50 ms of device work).
+    fn step(&mut self) {
+        let Some(req) = self.request.clone() else { return };
+        let left = req.target_spp.saturating_sub(self.spp());
+        let k = self.step_spp.min(left).max(1);
+        let t0 = Instant::now();
+        match &mut self.backend {
+            Some(Backend::Gpu(t)) => {
+                t.add_samples(k);
+                t.context().wait();
+            }
+            Some(Backend::Cpu { tracer, sum, spp }) => {
+                let seed = mix_seed(req.seed, 0xC0FFEE, self.batch);
+                if let Ok(r) = tracer.render(k, seed, &Silent::default()) {
+                    for (s, p) in sum.iter_mut().zip(r.image.pixels()) {
+                        for c in 0..3 {
+                            s[c] += p[c] as f64 * k as f64;
+                        }
+                    }
+                    *spp += k;
+                }
+            }
+            None => return,
+        }
+        self.batch += 1;
+        let dt = t0.elapsed().as_secs_f64();
+        self.compute_seconds += dt;
+        let cap = crate::gpu::tracer::SAMPLES_PER_PASS;
+        self.step_spp = if dt < 0.025 { (k * 2).min(cap) } else if dt > 0.1 { (k / 2).max(1) } else { k };
+    }
+
+    fn image(&self) -> Option<HdrImage> {
+        match &self.backend {
+            Some(Backend::Gpu(t)) => Some(t.read_image()),
+            Some(Backend::Cpu { tracer, sum, spp }) => {
+                let (w, h) = tracer.size();
+                let n = (*spp).max(1) as f64;
+                HdrImage::from_pixels(w, h, sum.iter().map(|s| [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32]).collect())
+            }
+            None => None,
+        }
+    }
+
+    fn reference_for(&self, req: &PreviewRequest) -> Option<&Reference> {
+        let id = self.map.as_ref()?.0;
+        self.reference.as_ref().filter(|r| r.map_id == id && r.scene_key == scene_key(&req.scene))
+    }
+
+    /// Read the accumulation back, score it and hand the images to the UI.
+    fn publish(&mut self, look_change: Option<&PreviewRequest>) {
+        let Some(req) = look_change.cloned().or_else(|| self.request.clone()) else { return };
+        let Some(img) = self.image() else { return };
+        let spp = self.spp();
+        let (w, h) = (img.width(), img.height());
+        let trace = display(&img, &req.look);
+        // Split-sum is judged against the converged reference when there is one, so the
+        // difference shows the approximation's error rather than the preview's noise.
+        let (truth, split_against) = match self.reference_for(&req) {
+            Some(r) => (&r.image, "reference"),
+            None => (&img, "path traced"),
+        };
+        let (split, diff, split_relmse) = match &self.split {
+            Some((simg, rgba)) => {
+                let diff = compare::heatmap(simg, truth).map(|(_, _, rgb)| rgba_from_rgb(&rgb)).unwrap_or_else(|_| vec![0; w * h * 4]);
+                (rgba.clone(), diff, compare::compare(simg, truth).ok().map(|e| e.relmse))
+            }
+            None => (vec![0; w * h * 4], vec![0; w * h * 4], None),
+        };
+        let reference_relmse = self.reference_for(&req).and_then(|r| compare::compare(&img, &r.image).ok()).map(|e| e.relmse);
+        if let (Some(e), None) = (reference_relmse, look_change) {
+            if spp > 0 && self.live.last().is_none_or(|p| p.0 < self.compute_seconds) {
+                self.live.push((self.compute_seconds, e));
+            }
+        }
+        let sps = (w * h) as f64 * spp as f64 / self.compute_seconds.max(1e-9);
+        let live = self.live.clone();
+        let compute_seconds = self.compute_seconds;
+        let images = Arc::new(PreviewImages { width: w, height: h, trace, split, diff });
+        self.last_publish = Some(Instant::now());
+        self.set_status(|s| {
+            s.version += 1;
+            s.images = Some(images);
+            s.spp = spp;
+            s.compute_seconds = compute_seconds;
+            s.samples_per_second = sps;
+            s.split_relmse = split_relmse;
+            s.split_against = split_against;
+            s.reference_relmse = reference_relmse;
+            s.live = live;
+            s.done = spp >= req.target_spp;
+        });
+    }
+
+    /// Render a reference of the current view with MIS on the current device, in chunks so it
+    /// can be cancelled.
+    fn render_reference(&mut self, spp: u32) {
+        if let Err(e) = self.render_reference_inner(spp) {
+            self.set_status(|s| s.error = Some(format!("reference not rendered: {e}")));
+        }
+        self.set_status(|s| s.activity = None);
+    }
+
+    fn render_reference_inner(&mut self, spp: u32) -> Result<(), String> {
+        let (Some(req), Some((map_id, env))) = (self.request.clone(), self.map.clone()) else { return Err("no scene or map yet".into()) };
+        let spp = spp.max(2);
+        let options = TraceOptions { strategy: LightStrategy::Mis, ..Default::default() };
+        let t0 = Instant::now();
+        let label = format!("reference: {spp} spp (mis)");
+        let seed = mix_seed(req.seed, 0x2EF, 7);
+        let image = match &self.backend {
+            Some(Backend::Gpu(t)) => {
+                let ctx = t.context().clone();
+                let mut rt = GpuTracer::new(ctx.clone(), &req.scene, &env, options)?;
+                rt.reset(seed);
+                while rt.samples() < spp {
+                    if self.cancel.load(Ordering::Relaxed) {
+                        return Ok(());
+                    }
+                    rt.add_samples((spp - rt.samples()).min(crate::gpu::tracer::SAMPLES_PER_PASS));
+                    ctx.wait();
+                    let f = rt.samples() as f64 / spp as f64;
+                    let l = label.clone();
+                    self.set_status(|s| s.activity = Some((l, f)));
+                }
+                rt.read_image()
+            }
+            Some(Backend::Cpu { .. }) => {
+                struct P<'a>(&'a Mutex<PreviewStatus>, &'a AtomicBool, String);
+                impl Progress for P<'_> {
+                    fn update(&self, f: f64, _stage: &str) {
+                        if let Ok(mut s) = self.0.lock() {
+                            s.activity = Some((self.2.clone(), f));
+                        }
+                    }
+                    fn cancelled(&self) -> bool {
+                        self.1.load(Ordering::Relaxed)
+                    }
+                }
+                match crate::trace::converge::render_reference(&req.scene, &env, options, spp, seed, &P(&self.status, &self.cancel, label.clone())) {
+                    Ok((img, _)) => img,
+                    Err(_) if self.cancel.load(Ordering::Relaxed) => return Ok(()),
+                    Err(e) => return Err(e.to_string()),
+                }
+            }
+            None => return Err("the tracer is not ready".into()),
+        };
+        let info = ReferenceInfo { source: format!("rendered here ({})", self.status.lock().map(|s| s.device.clone()).unwrap_or_default()), spp: Some(spp), seconds: Some(t0.elapsed().as_secs_f64()), strategy: Some(LightStrategy::Mis), noise_relmse: None };
+        self.reference = Some(Reference { scene_key: scene_key(&req.scene), map_id, image });
+        self.restart();
+        self.set_status(|s| s.reference = Some(info));
+        Ok(())
+    }
+
+    fn load_reference(&mut self, image: HdrImage, source: String) {
+        let (Some(req), Some((map_id, _))) = (self.request.clone(), self.map.clone()) else { return };
+        let (w, h) = (req.scene.image.width as usize, req.scene.image.height as usize);
+        if (image.width(), image.height()) != (w, h) {
+            let msg = format!("{source}: the reference is {}x{} but the preview renders {w}x{h}", image.width(), image.height());
+            self.set_status(|s| s.error = Some(msg));
+            return;
+        }
+        let info = ReferenceInfo { source, spp: None, seconds: None, strategy: None, noise_relmse: None };
+        self.reference = Some(Reference { scene_key: scene_key(&req.scene), map_id, image });
+        self.restart();
+        self.set_status(|s| {
+            s.reference = Some(info);
+            s.error = None;
+        });
+    }
+
+    /// Start the accumulation again (so its curve starts at zero seconds).
+    fn restart(&mut self) {
+        self.built = None;
+        self.sync();
+    }
+
+    /// Each strategy in turn for `seconds` of compute, keeping its curve (a reference of
+    /// `reference_spp` is rendered first if there is none).
+    fn run_all(&mut self, seconds: f64, reference_spp: u32) {
+        self.run_all_inner(seconds, reference_spp);
+        self.set_status(|s| s.activity = None);
+    }
+
+    fn run_all_inner(&mut self, seconds: f64, reference_spp: u32) {
+        let Some(user) = self.request.clone() else { return };
+        if self.reference_for(&user).is_none() {
+            self.render_reference(reference_spp);
+            if self.reference_for(&user).is_none() {
+                return;
+            }
+        }
+        let device = self.status.lock().map(|s| s.device.clone()).unwrap_or_default();
+        let n = LightStrategy::ALL.len();
+        for (i, strategy) in LightStrategy::ALL.into_iter().enumerate() {
+            self.request = Some(PreviewRequest { strategy, target_spp: u32::MAX, ..user.clone() });
+            self.built = None;
+            self.sync();
+            while self.compute_seconds < seconds {
+                if self.cancel.load(Ordering::Relaxed) {
+                    self.request = Some(user);
+                    self.built = None;
+                    return;
+                }
+                self.step();
+                if self.last_publish.is_none_or(|t| t.elapsed() > Duration::from_millis(120)) {
+                    self.publish(None);
+                }
+                let f = (i as f64 + self.compute_seconds / seconds) / n as f64;
+                self.set_status(|s| s.activity = Some((format!("every strategy: {strategy}"), f)));
+            }
+            self.publish(None);
+            let curve = Curve { label: format!("{strategy} ({device})"), strategy, points: self.live.clone() };
+            self.set_status(|s| {
+                s.curves.retain(|c| c.label != curve.label);
+                s.curves.push(curve);
+            });
+        }
+        self.request = Some(user);
+        self.built = None;
+    }
+}
+
+/// The scene with its camera blanked, to tell camera moves from other edits.
+fn scene_without_camera(scene: &Scene) -> String {
+    let mut s = scene.clone();
+    s.camera.position = [0.0; 3];
+    s.camera.target = [0.0, 0.0, -1.0];
+    scene_key(&s)
+}
+
+/// An orbit around the scene camera's target.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Orbit {
+    pub yaw_deg: f32,
+    pub pitch_deg: f32,
+    pub distance: f32,
+}
+
+impl Orbit {
+    /// The orbit that reproduces `scene`'s camera.
+    pub fn from_scene(scene: &Scene) -> Orbit {
+        let c = &scene.camera;
+        let d = glam::Vec3::from(c.position) - glam::Vec3::from(c.target);
+        let distance = d.length().max(1e-3);
+        Orbit { yaw_deg: d.z.atan2(d.x).to_degrees(), pitch_deg: (d.y / distance).clamp(-1.0, 1.0).asin().to_degrees(), distance }
+    }
+
+    /// `scene` with its camera placed on this orbit (target and up kept).
+    pub fn apply(&self, scene: &Scene) -> Scene {
+        let mut s = scene.clone();
+        let (yaw, pitch) = (self.yaw_deg.to_radians(), self.pitch_deg.clamp(-89.0, 89.0).to_radians());
+        let offset = glam::Vec3::new(pitch.cos() * yaw.cos(), pitch.sin(), pitch.cos() * yaw.sin()) * self.distance;
+        let p = glam::Vec3::from(s.camera.target) + offset;
+        s.camera.position = p.to_array();
+        s.camera.up = [0.0, 1.0, 0.0];
+        s
+    }
+}
