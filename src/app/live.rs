@@ -303,7 +303,8 @@ pub fn view(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
             ui.image((split.id(), Vec2::new(w, h)));
         });
         ui.vertical(|ui| {
-            ui.label(format!("split-sum vs {} (relMSE, log 1e-6..1)", if st.split_against.is_empty() { "path traced" } else { st.split_against }));
+            let against = if st.split_against.is_empty() { "path traced" } else { st.split_against };
+            ui.label("split-sum error").on_hover_text(format!("per-pixel relMSE of split-sum against the {against} image, inferno on log10 from 1e-6 to 1"));
             ui.image((diff.id(), Vec2::new(w, h)));
         });
     });

@@ -251,7 +251,7 @@ struct Worker {
     split: Option<(HdrImage, Vec<u8>)>,
     reference: Option<Reference>,
     compute_seconds: f64,
-    /// Samples per pixel per step (adapted so a step takes about 50 ms).
+    /// Samples per pixel per step (see [`Worker::step`]).
     step_spp: u32,
     batch: u64,
     live: Vec<(f64, f64)>,
@@ -514,7 +514,10 @@ impl Worker {
         self.split = Some((img, rgba));
     }
 
-    /// One accumulation step (about 50 ms of device work).
+    /// One accumulation step. Its samples per pixel double while a step takes under 60 ms and
+    /// halve above 250 ms (at most `SAMPLES_PER_PASS`): long enough that per-dispatch overhead
+    /// stays small (at 1-2 spp per step lavapipe ran at 0.56x its one-shot rate, at this size
+    /// 0.91x), short enough that a camera drag is answered within a step.
     fn step(&mut self) {
         let Some(req) = self.request.clone() else { return };
         let left = req.target_spp.saturating_sub(self.spp());
@@ -542,7 +545,7 @@ impl Worker {
         let dt = t0.elapsed().as_secs_f64();
         self.compute_seconds += dt;
         let cap = crate::gpu::tracer::SAMPLES_PER_PASS;
-        self.step_spp = if dt < 0.025 { (k * 2).min(cap) } else if dt > 0.1 { (k / 2).max(1) } else { k };
+        self.step_spp = if dt < 0.06 { (k * 2).min(cap) } else if dt > 0.25 { (k / 2).max(1) } else { k };
     }
 
     fn image(&self) -> Option<HdrImage> {

@@ -28,6 +28,24 @@ pub enum BenchTarget {
     /// tone-map pass a look change costs, each projection, against a bare decode
     #[cfg(feature = "gui")]
     App(AppBenchArgs),
+    /// The app's live preview worker (progressive accumulation with read-back, tone mapping and
+    /// split-sum difference for display) on the GPU and the CPU, against one-shot renders of
+    /// the same scene on the same device
+    #[cfg(feature = "gui")]
+    Preview(PreviewBenchArgs),
+}
+
+#[cfg(feature = "gui")]
+#[derive(Debug, clap::Args)]
+pub struct PreviewBenchArgs {
+    /// Built-in scene (balls, grid, furnace)
+    #[arg(long, default_value = "balls")]
+    pub scene: String,
+    /// Compute seconds of accumulation per device
+    #[arg(long, default_value_t = 5.0)]
+    pub seconds: f64,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[cfg(feature = "gui")]
@@ -115,6 +133,8 @@ pub fn run(a: &BenchArgs) -> CliResult {
         BenchTarget::Trace(t) => run_trace(t),
         #[cfg(feature = "gui")]
         BenchTarget::App(a) => run_app_bench(a),
+        #[cfg(feature = "gui")]
+        BenchTarget::Preview(p) => run_preview_bench(p),
     }
 }
 
@@ -434,6 +454,78 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
     println!("  preview {}x{}; tone map of the preview (a look change) {tonemap_ms:.1} ms; {} bytes", map.preview.image.width(), map.preview.image.height(), rgba.len());
     for (name, w, h, ms) in rows {
         println!("  projection {name:<12} {w}x{h} built in {ms:.1} ms (once per map; perspective on every turn)");
+    }
+    Ok(())
+}
+
+#[cfg(feature = "gui")]
+fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
+    use crate::app::preview::{Device, Preview, PreviewRequest};
+    use crate::trace::render::{LightStrategy, TraceOptions, Tracer};
+    let scene = crate::trace::scene::Scene::builtin(&a.scene).ok_or_else(|| CliError::Usage(format!("--scene {:?}: expected one of balls, grid, furnace", a.scene)))?;
+    let env = std::sync::Arc::new(crate::io::load_default().image);
+    let pixels = (scene.image.width * scene.image.height) as f64;
+    let mut rows = Vec::new();
+    for device in [Device::Gpu, Device::Cpu] {
+        // Baseline: one-shot renders of the same scene and strategy on the same device.
+        let baseline = match device {
+            Device::Gpu => match crate::gpu::Context::new() {
+                Ok(ctx) => {
+                    let mut t = crate::gpu::tracer::GpuTracer::new(std::sync::Arc::new(ctx), &scene, &env, TraceOptions::default()).map_err(CliError::Usage)?;
+                    let _ = t.render(8, 1);
+                    t.render(64, 2).samples_per_second
+                }
+                Err(e) => {
+                    eprintln!("bench preview: no GPU adapter ({}); GPU row skipped", e.0);
+                    continue;
+                }
+            },
+            Device::Cpu => Tracer::new(&scene, &env, TraceOptions::default()).render(16, 2, &crate::progress::Silent::default()).map_err(|k| CliError::Usage(k.to_string()))?.samples_per_second,
+        };
+        let mut preview = Preview::start(|| {}, None);
+        let request = PreviewRequest { scene: scene.clone(), strategy: LightStrategy::Mis, device, target_spp: u32::MAX, seed: 1, look: Default::default() };
+        let t0 = Instant::now();
+        preview.request(&request, 1, &env);
+        let mut started = None;
+        let (spp, compute, label, publishes) = loop {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            let s = preview.status.lock().map_err(|_| CliError::Usage("preview status poisoned".into()))?;
+            if let Some(e) = &s.error {
+                return Err(CliError::Usage(e.clone()));
+            }
+            // Wall time counts from the first published image (the split-sum bake comes first).
+            if started.is_none() && s.spp > 0 {
+                started = Some((Instant::now(), s.spp, s.version));
+            }
+            if s.compute_seconds >= a.seconds {
+                break (s.spp, s.compute_seconds, s.device.clone(), s.version);
+            }
+            if t0.elapsed().as_secs_f64() > 20.0 * a.seconds + 120.0 {
+                return Err(CliError::Usage("the preview did not accumulate".into()));
+            }
+        };
+        let (t_first, spp_first, version_first) = started.unwrap_or((t0, 0, 0));
+        let wall = t_first.elapsed().as_secs_f64();
+        let compute_rate = pixels * spp as f64 / compute.max(1e-9);
+        let wall_rate = pixels * (spp - spp_first) as f64 / wall.max(1e-9);
+        let publish_hz = (publishes - version_first) as f64 / wall.max(1e-9);
+        drop(preview);
+        rows.push((device, label, baseline, compute_rate, wall_rate, publish_hz, spp));
+    }
+    if a.json {
+        let v: Vec<_> = rows
+            .iter()
+            .map(|(d, label, base, c, w, hz, spp)| json!({"device": d.name(), "adapter": label, "one_shot_paths_per_second": base, "preview_compute_paths_per_second": c, "preview_wall_paths_per_second": w, "ratio_wall_to_one_shot": w / base, "images_per_second": hz, "spp": spp}))
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&json!({"scene": a.scene, "seconds": a.seconds, "rows": v})).expect("json"));
+        return Ok(());
+    }
+    println!("live preview, scene {} ({}x{}), mis, {} s of compute per device", a.scene, scene.image.width, scene.image.height, a.seconds);
+    for (_, label, base, c, w, hz, spp) in &rows {
+        println!("  {label}");
+        println!("    one-shot render        {:.2} M paths/s (baseline)", base / 1e6);
+        println!("    preview, compute time  {:.2} M paths/s ({:.2}x)", c / 1e6, c / base);
+        println!("    preview, wall time     {:.2} M paths/s ({:.2}x; read-back, tone map and difference {hz:.1} times/s), {spp} spp", w / 1e6, w / base);
     }
     Ok(())
 }
