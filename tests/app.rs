@@ -344,6 +344,24 @@ fn preview_accumulates_beside_split_sum_and_tracks_error_against_time() {
         assert!(e.is_finite() && e > 0.0 && e < 1.0, "{e}");
         assert!(!s.live.is_empty());
     }
+    // A loaded reference must match the preview's size; one that does replaces the rendered one.
+    let dir = support::temp_dir();
+    let small = dir.path().join("small.exr");
+    envscope::io::save(&small, &support::constant(64, 32, 1.0), &Default::default()).unwrap();
+    h.state_mut().push(Command::LoadReference(Some(small)));
+    settle(&mut h);
+    assert!(status.lock().unwrap().error.as_deref().unwrap_or("").contains("the reference is 64x32 but the preview renders 256x192"));
+    let grey = dir.path().join("grey.exr");
+    envscope::io::save(&grey, &support::constant(256, 192, 0.5), &Default::default()).unwrap();
+    h.state_mut().push(Command::LoadReference(Some(grey.clone())));
+    settle(&mut h);
+    {
+        let s = status.lock().unwrap();
+        assert_eq!(s.reference.as_ref().map(|r| r.source.clone()), Some(grey.display().to_string()));
+        assert!(s.error.is_none());
+    }
+    h.state_mut().push(Command::RenderReference);
+    settle(&mut h);
     h.state_mut().push(Command::RunAllStrategies);
     settle(&mut h);
     {

@@ -138,6 +138,9 @@ pub struct PdfResult {
     /// `log10 pdf` per preview texel (NaN where the pdf is 0).
     pub log_pdf: HdrImage,
     pub log_range: (f32, f32),
+    /// `log_pdf` through inferno over `log_range` as RGBA8 (black where the pdf is 0), made on
+    /// the job so the panel's first frame only uploads it.
+    pub heatmap: Vec<u8>,
     /// `(x, y, probability)` of the full-resolution texels with the most probability.
     pub top: Vec<(usize, usize, f64)>,
     pub seconds: f64,
@@ -157,6 +160,8 @@ pub struct SampleResult {
     pub chi2: Chi2Result,
     pub estimates: Vec<Estimate>,
     pub seconds: f64,
+    /// The panel's images for the look they were made with (see [`panels::sample_images`]).
+    pub images: Option<(Look, [panels::Rgba8; 4])>,
 }
 
 /// An export: the folder and the files written into it.
@@ -229,6 +234,8 @@ struct Screenshot {
     first_frame: Option<f64>,
     /// UI time of the frames drawn with the map loaded.
     frame_ms: Vec<f32>,
+    /// eframe's CPU time of those frames.
+    frame_cpu_ms: Vec<f32>,
     settled_frames: u32,
     requested: bool,
     image: Arc<std::sync::Mutex<Option<Arc<egui::ColorImage>>>>,
@@ -245,6 +252,8 @@ pub struct EnvscopeApp {
     pub pan_zoom: PanZoom,
     pub probe: Option<view::Probe>,
     pub last_frame_ms: f32,
+    /// eframe's CPU time of the previous whole frame (UI, tessellation, paint submission).
+    pub last_frame_cpu_ms: Option<f32>,
     /// Hide run-to-run varying text (timings, load toasts) so snapshots are reproducible.
     pub stable_for_snapshots: bool,
     next_map_id: u64,
@@ -364,13 +373,19 @@ pub fn build_pdf(map: &MapData, strategy: Strategy, progress: &jobs::JobProgress
             a
         });
     top.retain(|t| t.2 > 0.0);
+    let (lo, hi) = log_range;
+    let mut heatmap = vec![0u8; log_pdf.pixels().len() * 4];
+    heatmap.par_chunks_mut(4).zip(log_pdf.pixels().par_iter()).for_each(|(out, p)| {
+        let c = if p[0].is_finite() { crate::tonemap::to_u8(crate::tonemap::inferno((p[0] - lo) / (hi - lo))) } else { [0, 0, 0] };
+        out.copy_from_slice(&[c[0], c[1], c[2], 255]);
+    });
     progress.update(1.0, "done");
-    Ok(PdfResult { map_id: map.id, strategy, sampler, log_pdf, log_range, top, seconds: t0.elapsed().as_secs_f64() })
+    Ok(PdfResult { map_id: map.id, strategy, sampler, log_pdf, log_range, heatmap, top, seconds: t0.elapsed().as_secs_f64() })
 }
 
 /// Draw samples, histogram them against the strategy's expectation and estimate the map's
 /// power with every strategy at the same count (job thread).
-pub fn draw_samples(map: &MapData, strategy: Strategy, n: usize, seed: u64, progress: &jobs::JobProgress) -> Result<SampleResult, String> {
+pub fn draw_samples(map: &MapData, strategy: Strategy, n: usize, seed: u64, look: Look, progress: &jobs::JobProgress) -> Result<SampleResult, String> {
     use crate::progress::Progress;
     let t0 = Instant::now();
     progress.update(0.0, "building sampler");
@@ -395,8 +410,11 @@ pub fn draw_samples(map: &MapData, strategy: Strategy, n: usize, seed: u64, prog
         let sm = est_sampler.as_ref().unwrap_or(&sampler);
         estimates.push(sampling::estimate_power(sm, &lookup, n, seed ^ 0x5eed, Some(map.stats.total_power)));
     }
+    let mut samples = SampleResult { map_id: map.id, strategy, n, seed, dirs, grid, observed, expected, chi2: result, estimates, seconds: t0.elapsed().as_secs_f64(), images: None };
+    progress.update(0.95, "images");
+    samples.images = Some((look, panels::sample_images(map, &samples, &look)));
     progress.update(1.0, "done");
-    Ok(SampleResult { map_id: map.id, strategy, n, seed, dirs, grid, observed, expected, chi2: result, estimates, seconds: t0.elapsed().as_secs_f64() })
+    Ok(samples)
 }
 
 impl EnvscopeApp {
@@ -416,6 +434,7 @@ impl EnvscopeApp {
             pan_zoom: PanZoom::default(),
             probe: None,
             last_frame_ms: 0.0,
+            last_frame_cpu_ms: None,
             stable_for_snapshots: false,
             next_map_id: 1,
             load_job: None,
@@ -442,7 +461,7 @@ impl EnvscopeApp {
             trace_env: None,
             no_gpu: opts.no_gpu,
             cache: Default::default(),
-            screenshot: opts.screenshot.clone().map(|path| Screenshot { path, first_frame: None, frame_ms: Vec::new(), settled_frames: 0, requested: false, image: Default::default(), started: Instant::now() }),
+            screenshot: opts.screenshot.clone().map(|path| Screenshot { path, first_frame: None, frame_ms: Vec::new(), frame_cpu_ms: Vec::new(), settled_frames: 0, requested: false, image: Default::default(), started: Instant::now() }),
             screenshot_result: Default::default(),
             repaint: ctx,
         };
@@ -757,7 +776,8 @@ impl EnvscopeApp {
                 self.settings.sample_seed = seed;
                 if let Some(map) = self.map.clone() {
                     let n = 1usize << self.settings.sample_log2;
-                    self.sample_job = Some(Job::spawn(format!("samples: {strategy}"), self.repaint_fn(), move |pr| draw_samples(&map, strategy, n, seed, pr)));
+                    let look = self.settings.look;
+                    self.sample_job = Some(Job::spawn(format!("samples: {strategy}"), self.repaint_fn(), move |pr| draw_samples(&map, strategy, n, seed, look, pr)));
                 } else if self.load_job.is_some() {
                     self.pending.push(Command::DrawSamples { strategy, log2_n, seed });
                 }
@@ -990,6 +1010,7 @@ impl EnvscopeApp {
                 shot.first_frame = Some(shot.started.elapsed().as_secs_f64());
             }
             shot.frame_ms.push(self.last_frame_ms);
+            shot.frame_cpu_ms.extend(self.last_frame_cpu_ms);
         }
         let taken = shot.image.lock().ok().and_then(|mut s| s.take());
         if let Some(img) = taken {
@@ -1003,6 +1024,16 @@ impl EnvscopeApp {
                     ms[ms.len() - 1],
                     ms.len()
                 );
+            }
+            let mut cpu = shot.frame_cpu_ms.clone();
+            cpu.sort_by(|a, b| a.total_cmp(b));
+            if !cpu.is_empty() {
+                eprintln!("envscope: whole-frame CPU time (eframe: UI, tessellation, paint submission): median {:.2} ms, max {:.2} ms", cpu[cpu.len() / 2], cpu[cpu.len() - 1]);
+            }
+            if let Some(p) = &self.preview {
+                if let Ok(s) = p.status.lock() {
+                    eprintln!("envscope: preview {} spp, {:.2} M samples/s over {:.2} s of compute on {}", s.spp, s.samples_per_second / 1e6, s.compute_seconds, s.device);
+                }
             }
             let result = save_color_image(&shot.path, &img);
             if let Ok(mut r) = self.screenshot_result.lock() {
@@ -1024,7 +1055,8 @@ fn save_color_image(path: &Path, img: &egui::ColorImage) -> Result<PathBuf, Stri
 const SETTINGS_KEY: &str = "envscope-settings";
 
 impl eframe::App for EnvscopeApp {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        self.last_frame_cpu_ms = frame.info().cpu_usage.map(|s| s * 1000.0);
         EnvscopeApp::ui(self, ui);
     }
 

@@ -460,21 +460,7 @@ fn pdf_texture(app: &mut EnvscopeApp, ctx: &egui::Context, pdf: &PdfResult) -> T
             return t.clone();
         }
     }
-    let (lo, hi) = pdf.log_range;
-    let rgba: Vec<u8> = pdf
-        .log_pdf
-        .pixels()
-        .iter()
-        .flat_map(|p| {
-            if p[0].is_finite() {
-                let c = tonemap::to_u8(tonemap::inferno((p[0] - lo) / (hi - lo)));
-                [c[0], c[1], c[2], 255]
-            } else {
-                [0, 0, 0, 255]
-            }
-        })
-        .collect();
-    let t = texture(ctx, "pdf", pdf.log_pdf.width(), pdf.log_pdf.height(), &rgba);
+    let t = texture(ctx, "pdf", pdf.log_pdf.width(), pdf.log_pdf.height(), &pdf.heatmap);
     app.cache.pdf = Some((key, t.clone()));
     t
 }
@@ -575,17 +561,15 @@ fn sample_controls(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
     }
 }
 
-/// Scatter over the map, both hemispheres, the histogram and the expected counts.
-fn sample_textures(app: &mut EnvscopeApp, ctx: &egui::Context, map: &MapData, s: &SampleResult) -> [TextureHandle; 4] {
-    let key = format!("{}-{:?}-{}-{}-{:?}", s.map_id, s.strategy, s.n, s.seed, app.settings.look);
-    if let Some((k, t)) = &app.cache.samples {
-        if *k == key {
-            return t.clone();
-        }
-    }
+/// An RGBA8 image: width, height, bytes.
+pub type Rgba8 = (usize, usize, Vec<u8>);
+
+/// Scatter over the map, both hemispheres, the histogram and the expected counts, as RGBA8
+/// images (made on the samples job for the look of the time; again here if the look changed).
+pub fn sample_images(map: &MapData, s: &SampleResult, look: &view::Look) -> [Rgba8; 4] {
     let pv = &map.preview.image;
     let (pw, ph) = (pv.width(), pv.height());
-    let mut look = app.settings.look;
+    let mut look = *look;
     look.overlay_special = false;
     let mut base = view::to_rgba8(pv, None, &look);
     for px in base.chunks_exact_mut(4) {
@@ -598,7 +582,6 @@ fn sample_textures(app: &mut EnvscopeApp, ctx: &egui::Context, map: &MapData, s:
         let (x, y) = equirect::dir_to_texel(*d, pw, ph);
         base[(y * pw + x) * 4..(y * pw + x) * 4 + 4].copy_from_slice(&dot);
     }
-    let scatter = texture(ctx, "scatter", pw, ph, &base);
     // Hemispheres seen from +Z (left) and -Z (right), orthographic.
     let n = 256usize;
     let mut sphere = vec![0u8; 2 * n * n * 4];
@@ -629,10 +612,9 @@ fn sample_textures(app: &mut EnvscopeApp, ctx: &egui::Context, map: &MapData, s:
         let i = (y * 2 * n + side * n + x) * 4;
         sphere[i..i + 4].copy_from_slice(&dot);
     }
-    let sphere_tex = texture(ctx, "sphere", 2 * n, n, &sphere);
-    // Histogram and expectation on one linear scale.
+    // Histogram and expectation on one scale: log(1 + count), so that a sun's cell does not
+    // hide the sky's structure.
     let g = s.grid;
-    // log(1 + count) so that a sun's cell does not hide the sky's structure.
     let max = s.observed.iter().chain(&s.expected).copied().fold(0.0, f64::max).max(1e-9).ln_1p();
     let cells = |v: &[f64]| -> Vec<u8> {
         v.iter()
@@ -642,9 +624,26 @@ fn sample_textures(app: &mut EnvscopeApp, ctx: &egui::Context, map: &MapData, s:
             })
             .collect()
     };
-    let hist = texture(ctx, "histogram", g.phi_bins, g.cos_theta_bins, &cells(&s.observed));
-    let expd = texture(ctx, "expected", g.phi_bins, g.cos_theta_bins, &cells(&s.expected));
-    let out = [scatter, sphere_tex, hist, expd];
+    [(pw, ph, base), (2 * n, n, sphere), (g.phi_bins, g.cos_theta_bins, cells(&s.observed)), (g.phi_bins, g.cos_theta_bins, cells(&s.expected))]
+}
+
+fn sample_textures(app: &mut EnvscopeApp, ctx: &egui::Context, map: &MapData, s: &SampleResult) -> [TextureHandle; 4] {
+    let key = format!("{}-{:?}-{}-{}-{:?}", s.map_id, s.strategy, s.n, s.seed, app.settings.look);
+    if let Some((k, t)) = &app.cache.samples {
+        if *k == key {
+            return t.clone();
+        }
+    }
+    let fresh;
+    let images = match &s.images {
+        Some((look, images)) if *look == app.settings.look => images,
+        _ => {
+            fresh = sample_images(map, s, &app.settings.look);
+            &fresh
+        }
+    };
+    let names = ["scatter", "sphere", "histogram", "expected"];
+    let out: [TextureHandle; 4] = std::array::from_fn(|i| texture(ctx, names[i], images[i].0, images[i].1, &images[i].2));
     app.cache.samples = Some((key, out.clone()));
     out
 }

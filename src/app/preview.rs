@@ -177,6 +177,7 @@ impl Preview {
     }
 
     pub fn load_reference(&self, image: HdrImage, source: String) {
+        self.mark_activity("reference: checking");
         let _ = self.tx.send(Msg::LoadReference(image, source));
     }
 
@@ -256,7 +257,12 @@ struct Worker {
     batch: u64,
     live: Vec<(f64, f64)>,
     last_publish: Option<Instant>,
+    /// Why the traced map is smaller than the loaded one, if it is.
+    map_note: Option<PlanNote>,
 }
+
+/// The widest map the preview traces (see [`Worker::reduce`]).
+pub const PREVIEW_MAX_WIDTH: usize = 4096;
 
 fn scene_key(scene: &Scene) -> String {
     serde_json::to_string(scene).unwrap_or_default()
@@ -292,6 +298,7 @@ impl Worker {
             batch: 0,
             live: Vec::new(),
             last_publish: None,
+            map_note: None,
         }
     }
 
@@ -331,7 +338,7 @@ impl Worker {
                         Msg::Shutdown => return,
                         Msg::Request(r, id, env) => {
                             if self.map.as_ref().is_none_or(|(m, _)| *m != id) {
-                                self.map = Some((id, env));
+                                self.map = Some((id, self.reduce(env)));
                             }
                             self.request = Some(*r);
                         }
@@ -339,7 +346,10 @@ impl Worker {
                             self.sync();
                             self.render_reference(spp);
                         }
-                        Msg::LoadReference(img, source) => self.load_reference(img, source),
+                        Msg::LoadReference(img, source) => {
+                            self.load_reference(img, source);
+                            self.set_status(|s| s.activity = None);
+                        }
                         Msg::ClearReference => {
                             self.reference = None;
                             self.live.clear();
@@ -422,6 +432,23 @@ impl Worker {
         });
     }
 
+    /// The map the preview traces: halved (power-preserving) while wider than
+    /// [`PREVIEW_MAX_WIDTH`]. The preview renders a few hundred pixels, and each tracer (the
+    /// running one, a reference one) holds the map, its light tables and, on a software
+    /// adapter, its texture in host memory: at 8192x4096 that was 3.1 GB resident.
+    fn reduce(&mut self, env: Arc<HdrImage>) -> Arc<HdrImage> {
+        if env.width() <= PREVIEW_MAX_WIDTH {
+            self.map_note = None;
+            return env;
+        }
+        let mut img = crate::mapping::resample::halve(&env, Layout::Equirect);
+        while img.width() > PREVIEW_MAX_WIDTH && img.width() % 2 == 0 && img.height() % 2 == 0 {
+            img = crate::mapping::resample::halve(&img, Layout::Equirect);
+        }
+        self.map_note = Some(PlanNote { component: "preview map".into(), used: true, reason: format!("{}x{}, halved from {}x{} (power-preserving) to bound the preview's memory; Convergence traces the full map", img.width(), img.height(), env.width(), env.height()) });
+        Arc::new(img)
+    }
+
     fn gpu_context(&mut self) -> Result<Arc<Context>, String> {
         self.gpu.get_or_insert_with(|| Context::new().map(Arc::new).map_err(|e| e.0)).clone()
     }
@@ -460,7 +487,7 @@ impl Worker {
                 Ok(ctx) => match GpuTracer::new(ctx.clone(), &req.scene, env, options) {
                     Ok(t) => {
                         let device = format!("wgpu: {}", ctx.describe());
-                        let notes = t.notes().to_vec();
+                        let notes: Vec<PlanNote> = self.map_note.iter().cloned().chain(t.notes().iter().cloned()).collect();
                         self.backend = Some(Backend::Gpu(Box::new(t)));
                         self.set_status(|s| {
                             s.device = device;
@@ -477,7 +504,7 @@ impl Worker {
         if self.backend.is_none() {
             let tracer = Tracer::new(&req.scene, env, options);
             let (w, h) = tracer.size();
-            let notes = tracer.notes().to_vec();
+            let notes: Vec<PlanNote> = self.map_note.iter().cloned().chain(tracer.notes().iter().cloned()).collect();
             self.backend = Some(Backend::Cpu { tracer: Box::new(tracer), sum: vec![[0.0; 3]; w * h], spp: 0 });
             let device = format!("CPU tracer ({} threads)", rayon::current_num_threads());
             self.set_status(|s| {
