@@ -428,3 +428,54 @@ fn convergence_plots_each_strategy_and_exports_csv() {
     assert!(csv.starts_with("strategy,spp,seconds,rmse,relmse,efficiency,at_budget\n"));
     assert_eq!(csv.lines().count(), c.report.rows.len() + 1);
 }
+
+#[test]
+fn preview_and_bake_stay_finite_on_stiff_maps() {
+    use envscope::app::live::PreviewSettings;
+    use envscope::app::preview::Device;
+    if !gpu_available() {
+        return;
+    }
+    let dir = support::temp_dir();
+    // A 7x3 map (not 2:1) with a one-texel sun 1e6 brighter than the sky, NaN, Inf and a
+    // negative texel; and an all-black 4x2 map.
+    let mut stiff = support::constant(7, 3, 0.5);
+    stiff.set(3, 0, [5e5, 5e5, 5e5]);
+    stiff.set(1, 1, [f32::NAN, 0.0, 0.0]);
+    stiff.set(5, 2, [f32::INFINITY, 1.0, 1.0]);
+    stiff.set(6, 1, [-0.01, 0.2, 0.2]);
+    let stiff_path = dir.path().join("stiff.exr");
+    envscope::io::save(&stiff_path, &stiff, &Default::default()).unwrap();
+    let black_path = dir.path().join("black.exr");
+    envscope::io::save(&black_path, &support::constant(4, 2, 0.0), &Default::default()).unwrap();
+    for path in [stiff_path, black_path] {
+        for device in [Device::Gpu, Device::Cpu] {
+            let mut h = harness(AppOptions { file: Some(path.clone()), ..Default::default() });
+            settle(&mut h);
+            assert!(h.state().toasts.iter().all(|t| !t.error), "{:?}", h.state().toasts);
+            h.state_mut().push(Command::SetPreviewSettings(PreviewSettings { target_spp: 4, device, ..Default::default() }));
+            h.state_mut().push(Command::ShowPanel(Panel::Preview));
+            settle(&mut h);
+            let status = preview_status(&h);
+            let s = status.lock().unwrap();
+            assert!(s.error.is_none(), "{}: {:?}", path.display(), s.error);
+            assert_eq!(s.spp, 4);
+            let e = s.split_relmse.expect("split-sum compared");
+            assert!(e.is_finite(), "{}: split-sum relMSE {e}", path.display());
+            assert!(s.samples_per_second.is_finite());
+        }
+        let mut h = harness(AppOptions { file: Some(path.clone()), ..Default::default() });
+        settle(&mut h);
+        h.state_mut().push(Command::SetBakeSettings(small_bake()));
+        h.state_mut().push(Command::ShowPanel(Panel::Mips));
+        settle(&mut h);
+        let bake = h.state().bake.clone().expect("baked");
+        for m in bake.baked.mips.iter().flatten() {
+            assert!(m.strip.pixels().iter().all(|p| p.iter().all(|c| c.is_finite() && *c >= 0.0)), "{}: mip {} not finite", path.display(), m.level);
+        }
+        for r in &bake.baked.reports {
+            // serde_json writes a non-finite number as null.
+            assert!(!r.error.as_ref().map(|e| e.to_string()).unwrap_or_default().contains("null"), "{}: {} error {:?}", path.display(), r.product, r.error);
+        }
+    }
+}

@@ -130,7 +130,7 @@ pub fn product_image(baked: &Baked, product: MipProduct, layout: MipLayout) -> O
         MipLayout::Equirect => {
             let n = strip.height().max(1);
             let w = (4 * n).clamp(8, 1024);
-            resample::resample(strip, Layout::CubeStrip, Layout::Equirect, w, w / 2, Some(2)).ok()
+            resample::resample(strip, Layout::CubeStrip, Layout::Equirect, w, w / 2, Some(1)).ok()
         }
     }
 }

@@ -481,6 +481,8 @@ impl EnvscopeApp {
                     // A smaller bake than the default so the debug build's screenshot is quick.
                     app.settings.bake.size = 128;
                     app.settings.bake.samples = 32;
+                    // Planned for the balls scene, so the shot shows levels left out and why.
+                    app.settings.bake.plan_for = mips::PlanFor::CurrentScene;
                     app.push(Command::Bake);
                 }
                 Panel::Lut => app.push(Command::SetLutSettings(app.settings.lut.clone())),
