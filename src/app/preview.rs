@@ -246,8 +246,9 @@ struct Worker {
     request: Option<PreviewRequest>,
     map: Option<(u64, Arc<HdrImage>)>,
     backend: Option<Backend>,
-    /// The request the backend was built for.
+    /// The request and map the backend was built for.
     built: Option<PreviewRequest>,
+    built_map: Option<u64>,
     products: Option<(u64, Arc<SplitSum>)>,
     split: Option<(HdrImage, Vec<u8>)>,
     reference: Option<Reference>,
@@ -290,6 +291,7 @@ impl Worker {
             map: None,
             backend: None,
             built: None,
+            built_map: None,
             products: None,
             split: None,
             reference: None,
@@ -385,8 +387,11 @@ impl Worker {
     /// move the camera when only the camera changed, redisplay on a look change.
     fn sync(&mut self) {
         let (Some(req), Some((map_id, env))) = (self.request.clone(), self.map.clone()) else { return };
+        let same_map = self.built_map == Some(map_id);
+        if same_map && self.built.as_ref() == Some(&req) {
+            return;
+        }
         let built = self.built.clone();
-        let same_map = self.products.as_ref().is_some_and(|(id, _)| *id == map_id);
         match &built {
             Some(b) if same_map && b.strategy == req.strategy && b.device == req.device && scene_without_camera(&b.scene) == scene_without_camera(&req.scene) && b.seed == req.seed => {
                 if b.scene.camera != req.scene.camera {
@@ -419,6 +424,7 @@ impl Worker {
         }
         // A new accumulation: new split-sum view, empty curve.
         self.built = Some(req.clone());
+        self.built_map = Some(map_id);
         self.compute_seconds = 0.0;
         self.batch = 0;
         self.live.clear();
