@@ -274,6 +274,26 @@ fn lut_panel_reads_out_scale_bias_and_multiple_scattering() {
     h.get_by_label(&format!("{:.5}", o.scale));
     h.get_by_label(&format!("{:.5}", o.multiple_scattering));
     h.snapshot("lut");
+    // The readout follows the cursor: the table's centre is (0.5, 0.5); a click moves the slices.
+    let table = h.get_by_label("BRDF LUT table").rect();
+    h.hover_at(table.center());
+    h.step();
+    h.step();
+    let (nv, r) = h.state().lut_hover.expect("hovering the table");
+    assert!((nv - 0.5).abs() < 0.02 && (r - 0.5).abs() < 0.02, "cursor at ({nv}, {r})");
+    h.get_by_label("Readout under the cursor");
+    h.get_by_label(&format!("{:.5}", readout(&lut, nv, r).scale));
+    let target = table.center() + eframe::egui::vec2(table.width() * 0.25, -table.height() * 0.25);
+    h.hover_at(target);
+    h.step();
+    h.drag_at(target);
+    h.step();
+    h.drop_at(target);
+    settle(&mut h);
+    let s = &h.state().settings.lut;
+    assert!(s.slice_n_dot_v > 0.6 && s.slice_roughness > 0.6, "slices at ({}, {})", s.slice_n_dot_v, s.slice_roughness);
+    h.state_mut().push(Command::SetLutSettings(settings.clone()));
+    settle(&mut h);
     // Height-correlated masking shadows less, so it keeps more energy.
     h.get_by_label("HeightCorrelated").click();
     settle(&mut h);
@@ -328,10 +348,17 @@ fn preview_accumulates_beside_split_sum_and_tracks_error_against_time() {
     let edited = status.lock().unwrap().images.clone().unwrap();
     assert_eq!(status.lock().unwrap().spp, 16);
     assert!(first.trace != edited.trace, "the material edit changed nothing");
-    let mut orbit = h.state().orbit;
-    orbit.yaw_deg += 30.0;
-    h.state_mut().push(Command::SetOrbit(orbit));
+    // Dragging the path-traced image orbits the camera (0.4 degrees per point).
+    let yaw = h.state().orbit.yaw_deg;
+    let image = h.get_by_label("path-traced preview").rect();
+    h.drag_at(image.center());
+    h.step();
+    h.hover_at(image.center() + eframe::egui::vec2(50.0, 0.0));
+    h.step();
+    h.drop_at(image.center() + eframe::egui::vec2(50.0, 0.0));
     settle(&mut h);
+    let turned = h.state().orbit.yaw_deg - yaw;
+    assert!((turned - 20.0).abs() < 4.0, "a 50-point drag turned the orbit by {turned} degrees");
     assert!(status.lock().unwrap().images.clone().unwrap().trace != edited.trace, "the orbit changed nothing");
     // A reference, then relMSE against compute time for the running accumulation and for
     // every strategy in turn.

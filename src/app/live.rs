@@ -285,7 +285,7 @@ pub fn view(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
     ui.horizontal(|ui| {
         ui.vertical(|ui| {
             ui.label("path traced");
-            let r = ui.add(egui::Image::new((trace.id(), Vec2::new(w, h))).sense(Sense::click_and_drag()));
+            let r = ui.add(egui::Image::new((trace.id(), Vec2::new(w, h))).alt_text("path-traced preview").sense(Sense::click_and_drag()));
             if r.dragged() {
                 let d = r.drag_delta();
                 orbit.yaw_deg += d.x * 0.4;
@@ -300,12 +300,12 @@ pub fn view(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
         });
         ui.vertical(|ui| {
             ui.label("split-sum (same view)");
-            ui.image((split.id(), Vec2::new(w, h)));
+            ui.add(egui::Image::new((split.id(), Vec2::new(w, h))).alt_text("split-sum preview"));
         });
         ui.vertical(|ui| {
             let against = if st.split_against.is_empty() { "path traced" } else { st.split_against };
             ui.label("split-sum error").on_hover_text(format!("per-pixel relMSE of split-sum against the {against} image, inferno on log10 from 1e-6 to 1"));
-            ui.image((diff.id(), Vec2::new(w, h)));
+            ui.add(egui::Image::new((diff.id(), Vec2::new(w, h))).alt_text("split-sum error image"));
         });
     });
     if orbit != app.orbit {

@@ -217,6 +217,7 @@ pub fn view(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
                 plot.hline(egui_plot::HLine::new("slice roughness", sr).color(Color32::WHITE));
                 plot.pointer_coordinate()
             });
+        r.response.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Image, true, "BRDF LUT table"));
         if let Some(p) = r.inner.filter(|p| (0.0..=1.0).contains(&p.x) && (0.0..=1.0).contains(&p.y)) {
             if r.response.hovered() {
                 hover = Some((p.x as f32, p.y as f32));
