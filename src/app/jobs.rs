@@ -86,3 +86,14 @@ impl<T: Send + 'static> Job<T> {
         }
     }
 }
+
+/// The result of the job in `slot` if it has finished (the slot is then emptied).
+pub fn take_finished<T: Send + 'static>(slot: &mut Option<Job<T>>) -> Option<Result<T, String>> {
+    match slot.as_ref()?.poll() {
+        Poll::Running => None,
+        Poll::Done(r) => {
+            *slot = None;
+            Some(r)
+        }
+    }
+}

@@ -57,6 +57,13 @@ impl Default for LutSettings {
     }
 }
 
+impl LutSettings {
+    /// What the bake uses: masking, size and samples as clamped for [`BrdfLut::bake`].
+    pub fn bake_params(&self) -> (Masking, usize, u32) {
+        (self.masking, self.size.clamp(4, 1024), self.samples.max(1))
+    }
+}
+
 /// A baked LUT.
 pub struct LutResult {
     pub lut: Arc<BrdfLut>,
@@ -65,7 +72,8 @@ pub struct LutResult {
 /// Bake the LUT (job thread).
 pub fn run_lut(settings: &LutSettings, progress: &JobProgress) -> Result<LutResult, String> {
     progress.update(0.1, &format!("{:?} masking, {} samples per texel", settings.masking, settings.samples));
-    let lut = BrdfLut::bake(settings.size.clamp(4, 1024), settings.masking, settings.samples.max(1));
+    let (masking, size, samples) = settings.bake_params();
+    let lut = BrdfLut::bake(size, masking, samples);
     progress.update(1.0, "done");
     Ok(LutResult { lut: Arc::new(lut) })
 }
@@ -101,11 +109,7 @@ pub fn controls(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
         }
     });
     egui::Grid::new("lut options").num_columns(2).show(ui, |ui| {
-        let l = ui.label("size");
-        let mut e = s.size.max(1).ilog2();
-        ui.add(egui::Slider::new(&mut e, 3..=9).custom_formatter(|x, _| format!("{}", 1u64 << x as u32))).labelled_by(l.id);
-        s.size = 1 << e;
-        ui.end_row();
+        super::panels::pow2_row(ui, "size", &mut s.size, 3..=9);
         let l = ui.label("samples per texel");
         ui.add(egui::Slider::new(&mut s.samples, 16..=8192).logarithmic(true)).labelled_by(l.id);
         ui.end_row();

@@ -160,16 +160,9 @@ pub fn controls(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
                 ui.selectable_value(&mut s.plan_for, PlanFor::CurrentScene, format!("scene {} (Preview panel)", app.settings.preview.scene));
             }).response.labelled_by(plan_label.id);
         ui.end_row();
-        let pow2 = |ui: &mut egui::Ui, label: &str, v: &mut usize, lo: u32, hi: u32| {
-            let l = ui.label(label);
-            let mut e = (*v).max(1).ilog2();
-            ui.add(egui::Slider::new(&mut e, lo..=hi).custom_formatter(|x, _| format!("{}", 1u64 << x as u32))).labelled_by(l.id);
-            *v = 1 << e;
-            ui.end_row();
-        };
-        pow2(ui, "face size", &mut s.size, 2, 10);
-        pow2(ui, "LUT size", &mut s.lut_size, 3, 9);
-        pow2(ui, "irradiance face", &mut s.irradiance_size, 1, 7);
+        super::panels::pow2_row(ui, "face size", &mut s.size, 2..=10);
+        super::panels::pow2_row(ui, "LUT size", &mut s.lut_size, 3..=9);
+        super::panels::pow2_row(ui, "irradiance face", &mut s.irradiance_size, 1..=7);
         let l = ui.label("mips (0: full chain)");
         ui.add(egui::Slider::new(&mut s.mips, 0..=12)).labelled_by(l.id);
         ui.end_row();
@@ -295,9 +288,7 @@ fn mip_texture(app: &mut EnvscopeApp, ctx: &egui::Context) -> Option<(TextureHan
         }
     }
     let img = Arc::new(product_image(&result.baked, app.mip_product, app.settings.mip_layout)?);
-    let mut look = app.settings.look;
-    look.overlay_special = false;
-    let rgba = super::view::to_rgba8(&img, None, &look);
+    let rgba = super::view::to_rgba8(&img, None, &app.settings.look);
     let t = ctx.load_texture("mip", egui::ColorImage::from_rgba_unmultiplied([img.width(), img.height()], &rgba), egui::TextureOptions::NEAREST);
     app.cache.mip = Some((key, t.clone(), img.clone()));
     Some((t, img))

@@ -24,7 +24,7 @@ use crate::mapping::Layout;
 use crate::sampling::chi2::{self, Chi2Result};
 use crate::sampling::{self, EnvSampler, Estimate, LuminanceLookup, Strategy};
 use eframe::egui;
-use jobs::{Job, Poll};
+use jobs::{take_finished, Job};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -544,20 +544,15 @@ impl EnvscopeApp {
 
     /// Running jobs as (label, fraction, stage).
     pub fn job_status(&self) -> Vec<(String, f64, String)> {
-        let mut v = Vec::new();
-        if let Some(j) = &self.load_job {
-            v.push((j.label.clone(), j.progress.fraction(), j.progress.stage()));
+        self.progress_jobs().into_iter().map(|(label, p)| (label.to_string(), p.fraction(), p.stage())).collect()
+    }
+
+    /// The running jobs that report progress and can be cancelled: label and progress.
+    fn progress_jobs(&self) -> Vec<(&str, &jobs::JobProgress)> {
+        fn entry<T>(j: &Option<Job<T>>) -> Option<(&str, &jobs::JobProgress)> {
+            j.as_ref().map(|j| (j.label.as_str(), &*j.progress))
         }
-        if let Some(j) = &self.pdf_job {
-            v.push((j.label.clone(), j.progress.fraction(), j.progress.stage()));
-        }
-        if let Some(j) = &self.sample_job {
-            v.push((j.label.clone(), j.progress.fraction(), j.progress.stage()));
-        }
-        for j in [self.bake_job.as_ref().map(|j| (&j.label, &j.progress)), self.lut_job.as_ref().map(|j| (&j.label, &j.progress)), self.converge_job.as_ref().map(|j| (&j.label, &j.progress))].into_iter().flatten() {
-            v.push((j.0.clone(), j.1.fraction(), j.1.stage()));
-        }
-        v
+        [entry(&self.load_job), entry(&self.pdf_job), entry(&self.sample_job), entry(&self.bake_job), entry(&self.lut_job), entry(&self.converge_job)].into_iter().flatten().collect()
     }
 
     /// The loaded map as an equirect image for the tracers.
@@ -580,146 +575,116 @@ impl EnvscopeApp {
         for c in pending {
             self.apply(c);
         }
-        if let Some(job) = &self.load_job {
-            if let Poll::Done(r) = job.poll() {
-                self.load_job = None;
-                match r {
-                    Ok(map) => {
-                        if let Some(p) = &map.path {
-                            self.settings.recent.retain(|r| r != p);
-                            self.settings.recent.insert(0, p.clone());
-                            self.settings.recent.truncate(10);
-                        }
-                        let name = map.name.clone();
-                        let secs = map.load_seconds;
-                        self.map = Some(Arc::new(map));
-                        self.pdf = None;
-                        self.samples = None;
-                        self.bake = None;
-                        self.convergence = None;
-                        self.pan_zoom = PanZoom::default();
-                        if !self.stable_for_snapshots {
-                            self.toast(format!("loaded {name} in {secs:.2} s"), None, false);
-                        }
-                        if self.settings.panel == Panel::Pdf {
-                            self.push(Command::BuildPdf(self.settings.pdf_strategy));
-                        }
+        if let Some(r) = take_finished(&mut self.load_job) {
+            match r {
+                Ok(map) => {
+                    if let Some(p) = &map.path {
+                        self.settings.recent.retain(|r| r != p);
+                        self.settings.recent.insert(0, p.clone());
+                        self.settings.recent.truncate(10);
                     }
-                    Err(e) if self.map.is_none() => {
-                        // Nothing loaded yet (a bad file on the command line): show the default map.
-                        self.toast("could not open the file; showing the default map", Some(e), true);
-                        self.push(Command::OpenDefault);
+                    let name = map.name.clone();
+                    let secs = map.load_seconds;
+                    self.map = Some(Arc::new(map));
+                    self.pdf = None;
+                    self.samples = None;
+                    self.bake = None;
+                    self.convergence = None;
+                    self.pan_zoom = PanZoom::default();
+                    if !self.stable_for_snapshots {
+                        self.toast(format!("loaded {name} in {secs:.2} s"), None, false);
                     }
-                    Err(e) => self.toast("could not open the file; the current map stays loaded", Some(e), true),
-                }
-            }
-        }
-        if let Some(job) = &self.dialog_job {
-            if let Poll::Done(r) = job.poll() {
-                self.dialog_job = None;
-                match r {
-                    Ok(Some(p)) => self.push(Command::Open(p)),
-                    Ok(None) => {}
-                    Err(e) => self.toast("file dialog unavailable (drop a file on the window instead)", Some(e), true),
-                }
-            }
-        }
-        if let Some(job) = &self.pdf_job {
-            if let Poll::Done(r) = job.poll() {
-                self.pdf_job = None;
-                match r {
-                    Ok(p) if self.map.as_ref().is_some_and(|m| m.id == p.map_id) => self.pdf = Some(p),
-                    Ok(_) => {}
-                    Err(e) => self.toast("pdf not built", Some(e), true),
-                }
-            }
-        }
-        if let Some(job) = &self.sample_job {
-            if let Poll::Done(r) = job.poll() {
-                self.sample_job = None;
-                match r {
-                    Ok(s) if self.map.as_ref().is_some_and(|m| m.id == s.map_id) => self.samples = Some(s),
-                    Ok(_) => {}
-                    Err(e) => self.toast("samples not drawn", Some(e), true),
-                }
-            }
-        }
-        if let Some(job) = &self.bake_job {
-            if let Poll::Done(r) = job.poll() {
-                self.bake_job = None;
-                match r {
-                    Ok(b) if self.map.as_ref().is_some_and(|m| m.id == b.map_id) => {
-                        // Show the first level that was baked.
-                        let first = b.baked.mips.iter().position(Option::is_some);
-                        self.mip_product = match first {
-                            Some(m) => mips::MipProduct::Specular(m),
-                            None if b.baked.irradiance.is_some() => mips::MipProduct::Irradiance,
-                            None => mips::MipProduct::Specular(0),
-                        };
-                        self.bake = Some(Arc::new(b));
+                    if self.settings.panel == Panel::Pdf {
+                        self.push(Command::BuildPdf(self.settings.pdf_strategy));
                     }
-                    Ok(_) => {}
-                    Err(e) => self.toast("bake failed", Some(e), true),
                 }
+                Err(e) if self.map.is_none() => {
+                    // Nothing loaded yet (a bad file on the command line): show the default map.
+                    self.toast("could not open the file; showing the default map", Some(e), true);
+                    self.push(Command::OpenDefault);
+                }
+                Err(e) => self.toast("could not open the file; the current map stays loaded", Some(e), true),
             }
         }
-        if let Some(job) = &self.export_job {
-            if let Poll::Done(r) = job.poll() {
-                self.export_job = None;
-                match r {
-                    Ok(Some((dir, files))) => {
-                        self.toast(format!("exported {} files to {}", files.len(), dir.display()), None, false);
-                        self.exported = Some((dir, files));
+        if let Some(r) = take_finished(&mut self.dialog_job) {
+            match r {
+                Ok(Some(p)) => self.push(Command::Open(p)),
+                Ok(None) => {}
+                Err(e) => self.toast("file dialog unavailable (drop a file on the window instead)", Some(e), true),
+            }
+        }
+        if let Some(r) = take_finished(&mut self.pdf_job) {
+            match r {
+                Ok(p) if self.map.as_ref().is_some_and(|m| m.id == p.map_id) => self.pdf = Some(p),
+                Ok(_) => {}
+                Err(e) => self.toast("pdf not built", Some(e), true),
+            }
+        }
+        if let Some(r) = take_finished(&mut self.sample_job) {
+            match r {
+                Ok(s) if self.map.as_ref().is_some_and(|m| m.id == s.map_id) => self.samples = Some(s),
+                Ok(_) => {}
+                Err(e) => self.toast("samples not drawn", Some(e), true),
+            }
+        }
+        if let Some(r) = take_finished(&mut self.bake_job) {
+            match r {
+                Ok(b) if self.map.as_ref().is_some_and(|m| m.id == b.map_id) => {
+                    // Show the first level that was baked.
+                    let first = b.baked.mips.iter().position(Option::is_some);
+                    self.mip_product = match first {
+                        Some(m) => mips::MipProduct::Specular(m),
+                        None if b.baked.irradiance.is_some() => mips::MipProduct::Irradiance,
+                        None => mips::MipProduct::Specular(0),
+                    };
+                    self.bake = Some(Arc::new(b));
+                }
+                Ok(_) => {}
+                Err(e) => self.toast("bake failed", Some(e), true),
+            }
+        }
+        if let Some(r) = take_finished(&mut self.export_job) {
+            match r {
+                Ok(Some((dir, files))) => {
+                    self.toast(format!("exported {} files to {}", files.len(), dir.display()), None, false);
+                    self.exported = Some((dir, files));
+                }
+                Ok(None) => {}
+                Err(e) => self.toast("export failed", Some(e), true),
+            }
+        }
+        if let Some(r) = take_finished(&mut self.lut_job) {
+            match r {
+                Ok(l) => self.lut = Some(l),
+                Err(e) => self.toast("LUT not baked", Some(e), true),
+            }
+        }
+        if let Some(r) = take_finished(&mut self.reference_job) {
+            match r {
+                Ok(Some((img, source))) => {
+                    if let Some(p) = &self.preview {
+                        p.load_reference(img, source);
                     }
-                    Ok(None) => {}
-                    Err(e) => self.toast("export failed", Some(e), true),
                 }
+                Ok(None) => {}
+                Err(e) => self.toast("reference not loaded", Some(e), true),
             }
         }
-        if let Some(job) = &self.lut_job {
-            if let Poll::Done(r) = job.poll() {
-                self.lut_job = None;
-                match r {
-                    Ok(l) => self.lut = Some(l),
-                    Err(e) => self.toast("LUT not baked", Some(e), true),
-                }
+        if let Some(r) = take_finished(&mut self.converge_job) {
+            match r {
+                Ok(c) if self.map.as_ref().is_some_and(|m| m.id == c.map_id) => self.convergence = Some(Arc::new(c)),
+                Ok(_) => {}
+                Err(e) => self.toast("convergence study failed", Some(e), true),
             }
         }
-        if let Some(job) = &self.reference_job {
-            if let Poll::Done(r) = job.poll() {
-                self.reference_job = None;
-                match r {
-                    Ok(Some((img, source))) => {
-                        if let Some(p) = &self.preview {
-                            p.load_reference(img, source);
-                        }
-                    }
-                    Ok(None) => {}
-                    Err(e) => self.toast("reference not loaded", Some(e), true),
+        if let Some(r) = take_finished(&mut self.csv_job) {
+            match r {
+                Ok(Some(p)) => {
+                    self.toast(format!("wrote {}", p.display()), None, false);
+                    self.csv_written = Some(p);
                 }
-            }
-        }
-        if let Some(job) = &self.converge_job {
-            if let Poll::Done(r) = job.poll() {
-                self.converge_job = None;
-                match r {
-                    Ok(c) if self.map.as_ref().is_some_and(|m| m.id == c.map_id) => self.convergence = Some(Arc::new(c)),
-                    Ok(_) => {}
-                    Err(e) => self.toast("convergence study failed", Some(e), true),
-                }
-            }
-        }
-        if let Some(job) = &self.csv_job {
-            if let Poll::Done(r) = job.poll() {
-                self.csv_job = None;
-                match r {
-                    Ok(Some(p)) => {
-                        self.toast(format!("wrote {}", p.display()), None, false);
-                        self.csv_written = Some(p);
-                    }
-                    Ok(None) => {}
-                    Err(e) => self.toast("CSV not written", Some(e), true),
-                }
+                Ok(None) => {}
+                Err(e) => self.toast("CSV not written", Some(e), true),
             }
         }
         self.toasts.retain(|t| t.error || t.created.elapsed().as_secs_f32() < 6.0);
@@ -785,17 +750,7 @@ impl EnvscopeApp {
                 }
             }
             Command::CancelJobs => {
-                for p in [
-                    self.load_job.as_ref().map(|j| j.progress.clone()),
-                    self.pdf_job.as_ref().map(|j| j.progress.clone()),
-                    self.sample_job.as_ref().map(|j| j.progress.clone()),
-                    self.bake_job.as_ref().map(|j| j.progress.clone()),
-                    self.lut_job.as_ref().map(|j| j.progress.clone()),
-                    self.converge_job.as_ref().map(|j| j.progress.clone()),
-                ]
-                .into_iter()
-                .flatten()
-                {
+                for (_, p) in self.progress_jobs() {
                     p.cancel();
                 }
                 if let Some(p) = &self.preview {
@@ -834,7 +789,7 @@ impl EnvscopeApp {
                 self.settings.mip_layout = l;
             }
             Command::SetLutSettings(l) => {
-                let rebake = self.lut.as_ref().is_none_or(|r| r.lut.masking != l.masking || r.lut.size != l.size.clamp(4, 1024) || r.lut.samples != l.samples.max(1));
+                let rebake = self.lut.as_ref().is_none_or(|r| (r.lut.masking, r.lut.size, r.lut.samples) != l.bake_params());
                 self.settings.lut = l.clone();
                 if rebake {
                     self.lut_job = Some(Job::spawn(format!("LUT: {:?}", l.masking), self.repaint_fn(), move |pr| lut::run_lut(&l, pr)));

@@ -168,6 +168,15 @@ fn toasts(app: &mut EnvscopeApp, ctx: &egui::Context) {
     }
 }
 
+/// A grid row: `label` and a slider over the powers of two `2^exponents` for `value`.
+pub(crate) fn pow2_row(ui: &mut egui::Ui, label: &str, value: &mut usize, exponents: std::ops::RangeInclusive<u32>) {
+    let l = ui.label(label);
+    let mut e = (*value).max(1).ilog2();
+    ui.add(egui::Slider::new(&mut e, exponents).custom_formatter(|x, _| format!("{}", 1u64 << x as u32))).labelled_by(l.id);
+    *value = 1 << e;
+    ui.end_row();
+}
+
 pub(crate) fn look_controls(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
     let mut look = app.settings.look;
     ui.add(egui::Slider::new(&mut look.ev, -16.0..=16.0).text("exposure (EV)").step_by(0.1));
@@ -569,9 +578,7 @@ pub type Rgba8 = (usize, usize, Vec<u8>);
 pub fn sample_images(map: &MapData, s: &SampleResult, look: &view::Look) -> [Rgba8; 4] {
     let pv = &map.preview.image;
     let (pw, ph) = (pv.width(), pv.height());
-    let mut look = *look;
-    look.overlay_special = false;
-    let mut base = view::to_rgba8(pv, None, &look);
+    let mut base = view::to_rgba8(pv, None, look);
     for px in base.chunks_exact_mut(4) {
         for c in &mut px[..3] {
             *c /= 3;

@@ -11,7 +11,7 @@
 //! once per map with every product (materials can be edited live, so no level can be left
 //! out), without the brute-force error pass (the Mips panel measures that).
 
-use super::view::Look;
+use super::view::{to_rgba8, Look};
 use crate::bake::run::{bake, BakeOptions};
 use crate::gpu::tracer::GpuTracer;
 use crate::gpu::Context;
@@ -273,12 +273,6 @@ fn rgba_from_rgb(rgb: &[u8]) -> Vec<u8> {
     rgb.chunks_exact(3).flat_map(|c| [c[0], c[1], c[2], 255]).collect()
 }
 
-fn display(img: &HdrImage, look: &Look) -> Vec<u8> {
-    let mut look = *look;
-    look.overlay_special = false;
-    super::view::to_rgba8(img, None, &look)
-}
-
 impl Worker {
     fn new(status: Arc<Mutex<PreviewStatus>>, cancel: Arc<AtomicBool>, paused: Arc<AtomicBool>, repaint: Box<dyn Fn() + Send>) -> Worker {
         Worker {
@@ -411,7 +405,7 @@ impl Worker {
                 } else if b.target_spp != req.target_spp || b.look != req.look {
                     self.built = Some(req.clone());
                     if let Some((img, _)) = &self.split {
-                        let rgba = display(img, &req.look);
+                        let rgba = to_rgba8(img, None, &req.look);
                         self.split = Some((img.clone(), rgba));
                     }
                     self.publish(Some(&req));
@@ -543,7 +537,7 @@ impl Worker {
             },
             None => return,
         };
-        let rgba = display(&img, &req.look);
+        let rgba = to_rgba8(&img, None, &req.look);
         self.split = Some((img, rgba));
     }
 
@@ -604,7 +598,7 @@ impl Worker {
         let Some(img) = self.image() else { return };
         let spp = self.spp();
         let (w, h) = (img.width(), img.height());
-        let trace = display(&img, &req.look);
+        let trace = to_rgba8(&img, None, &req.look);
         // Split-sum is judged against the converged reference when there is one, so the
         // difference shows the approximation's error rather than the preview's noise.
         let (truth, split_against) = match self.reference_for(&req) {
