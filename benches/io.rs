@@ -19,7 +19,7 @@ fn benches(c: &mut Criterion) {
 
     let mut g = c.benchmark_group("analyse_1024x512");
     g.sample_size(10);
-    g.bench_function("statistics", |b| b.iter(|| img.statistics(Layout::Equirect)));
+    g.bench_function("statistics", |b| b.iter(|| envscope::stats::Statistics::of(&img, Layout::Equirect)));
     g.bench_function("to_cube_256", |b| {
         b.iter(|| resample::resample(&img, Layout::Equirect, Layout::CubeCross, 1024, 768, None).unwrap())
     });

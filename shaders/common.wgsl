@@ -2,7 +2,8 @@
 // Every function with a Rust twin names it in a "Mirror" comment; the parity tests
 // (tests/gpu.rs) run both on fixed inputs. Conventions are the crate's: right-handed, +Y up,
 // equirect u = atan2(d.z, d.x) / (2 pi) + 0.5, v = acos(d.y) / pi, v = 0 at the top row.
-// This file is prepended to each entry-point file (WGSL has no includes).
+// This file is prepended to each entry-point file (WGSL has no includes), after the integer
+// codes that src/gpu/codes.rs generates (STRATEGY_*, LIGHT_*, MATERIAL_*, MASKING_*, ...).
 
 const PI: f32 = 3.14159265358979;
 const TAU: f32 = 6.28318530717959;
@@ -19,15 +20,15 @@ struct Params {
     up_height: vec4f,
     // cos, sin of the env rotation, env scale, hide (1 = hidden from the camera)
     env: vec4f,
-    // sphere count, has disk, max_depth, strategy (0 bsdf, 1 env, 2 uniform, 3 mis, 4 mis-compensated)
+    // sphere count, has disk, max_depth, strategy (STRATEGY_*)
     counts: vec4u,
     // env width, env height, light table width, light table height
     dims: vec4u,
-    // seed, first sample index of this pass, samples this pass, light kind (0 none, 1 uniform, 2 table)
+    // seed, first sample index of this pass, samples this pass, light kind (LIGHT_*)
     frame: vec4u,
     // disk centre xyz, radius^2
     disk: vec4f,
-    // disk material index, env filter (0 bilinear, 1 nearest), masking (0 separable, 1 height-correlated, 2 karis), shading (0 path, 1 split-sum)
+    // disk material index, env filter (ENV_FILTER_*), masking (MASKING_*), unused
     flags: vec4u,
 }
 
@@ -37,7 +38,7 @@ struct Sphere {
     material: vec4u,
 }
 
-// kind: 0 diffuse (color = albedo), 1 glossy, 2 mirror
+// kind.x: MATERIAL_DIFFUSE (color = albedo), MATERIAL_GLOSSY or MATERIAL_MIRROR
 // (color = f0); alpha in params.x. Mirror: gpu::types::GpuMaterial
 struct Material {
     color: vec4f,
@@ -45,7 +46,7 @@ struct Material {
     kind: vec4u,
 }
 
-// Mirror: trace::gpu_light::GpuAliasBin
+// Mirror: gpu::light::GpuAliasBin
 struct AliasBin {
     keep: f32,
     alias_index: u32,
@@ -53,7 +54,7 @@ struct AliasBin {
     alias_pmf: f32,
 }
 
-// Mirror: trace::gpu_light::GpuLightRow
+// Mirror: gpu::light::GpuLightRow
 struct LightRow {
     cos_top: f32,
     cos_bottom: f32,
@@ -64,6 +65,8 @@ struct LightRow {
 // ---------------------------------------------------------------------------------------
 // Random numbers: PCG (RXS-M-XS 32) per pixel and sample, seeded by hashing.
 
+// GPU only: the GPU hashes (pixel, sample, seed) into a stateless stream; the CPU draws from
+// PCG32 streams per pixel. Both are uniform; they are not meant to agree bit for bit.
 fn pcg_hash(x: u32) -> u32 {
     let state = x * 747796405u + 2891336453u;
     let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
@@ -74,10 +77,12 @@ struct Rng {
     state: u32,
 }
 
+// GPU only: see pcg_hash.
 fn rng_new(pixel: u32, sample_index: u32, seed: u32) -> Rng {
     return Rng(pcg_hash(pixel ^ pcg_hash(sample_index ^ pcg_hash(seed))));
 }
 
+// GPU only: see pcg_hash.
 fn rng_next(rng: ptr<function, Rng>) -> f32 {
     (*rng).state = (*rng).state * 747796405u + 2891336453u;
     let s = (*rng).state;
@@ -132,7 +137,7 @@ fn uv_to_dir(uv: vec2f) -> vec3f {
     return vec3f(sin(theta) * cos(phi), cos(theta), sin(theta) * sin(phi));
 }
 
-// Mirror: bake::prefilter::frame (Duff et al. 2017): tangent and bitangent of n.
+// Mirror: sampling::warp::frame (Duff et al. 2017): tangent and bitangent of n.
 fn frame_t(n: vec3f) -> vec3f {
     let s = select(-1.0, 1.0, n.z >= 0.0);
     let a = -1.0 / (s + n.z);
@@ -140,6 +145,7 @@ fn frame_t(n: vec3f) -> vec3f {
     return vec3f(1.0 + s * n.x * n.x * a, s * b, -s * n.x);
 }
 
+// Mirror: sampling::warp::frame (the second axis).
 fn frame_b(n: vec3f) -> vec3f {
     let s = select(-1.0, 1.0, n.z >= 0.0);
     let a = -1.0 / (s + n.z);
@@ -220,18 +226,19 @@ fn ggx_g1(w: vec3f, alpha: f32) -> f32 {
     return 1.0 / (1.0 + ggx_lambda(w, alpha));
 }
 
-// Mirror: brdf::ggx::Masking::g2 (masking: 0 separable, 1 height-correlated, 2 karis)
+// Mirror: brdf::ggx::Masking::g2 (masking: MASKING_*)
 fn ggx_g2(l: vec3f, v: vec3f, alpha: f32, masking: u32) -> f32 {
     if (l.z <= 0.0 || v.z <= 0.0) {
         return 0.0;
     }
-    if (masking == 1u) {
+    if (masking == MASKING_HEIGHT_CORRELATED) {
         return 1.0 / (1.0 + ggx_lambda(l, alpha) + ggx_lambda(v, alpha));
     }
-    if (masking == 2u) {
+    if (masking == MASKING_KARIS) {
         let k = alpha * 0.5;
         return (l.z / (l.z * (1.0 - k) + k)) * (v.z / (v.z * (1.0 - k) + k));
     }
+    // MASKING_SEPARABLE
     return ggx_g1(l, alpha) * ggx_g1(v, alpha);
 }
 
@@ -321,6 +328,7 @@ fn env_to_world(d: vec3f) -> vec3f {
     return vec3f(c * d.x + s * d.z, d.y, -s * d.x + c * d.z);
 }
 
+// GPU only: a texel fetch (the CPU reads `HdrImage::get`).
 fn env_texel(x: u32, y: u32) -> vec3f {
     return textureLoad(env_map, vec2u(x, y), 0).xyz;
 }
@@ -332,7 +340,8 @@ fn env_eval(d: vec3f) -> vec3f {
     let w = params.dims.x;
     let h = params.dims.y;
     let uv = dir_to_uv(local);
-    if (params.flags.y == 1u) {
+    // ENV_FILTER_NEAREST or ENV_FILTER_BILINEAR.
+    if (params.flags.y == ENV_FILTER_NEAREST) {
         let x = min(u32(uv.x * f32(w)), w - 1u);
         let y = min(u32(uv.y * f32(h)), h - 1u);
         return env_texel(x, y);
@@ -354,7 +363,7 @@ fn env_eval(d: vec3f) -> vec3f {
     return mix(top, bottom, fy);
 }
 
-// Returns (index, pmf). Mirror: trace::gpu_light::alias_draw
+// Returns (index, pmf). Mirror: gpu::light::alias_draw
 fn alias_draw_rows(n: u32, u_index: f32, u_coin: f32) -> vec2f {
     let i = min(u32(u_index * f32(n)), n - 1u);
     let b = light_rows_alias[i];
@@ -364,6 +373,7 @@ fn alias_draw_rows(n: u32, u_index: f32, u_coin: f32) -> vec2f {
     return vec2f(f32(b.alias_index), b.alias_pmf);
 }
 
+// Mirror: gpu::light::alias_draw (the per-row tables).
 fn alias_draw_bins(offset: u32, n: u32, u_index: f32, u_coin: f32) -> vec2f {
     let i = min(u32(u_index * f32(n)), n - 1u);
     let b = light_bins[offset + i];
@@ -373,15 +383,16 @@ fn alias_draw_bins(offset: u32, n: u32, u_index: f32, u_coin: f32) -> vec2f {
     return vec2f(f32(b.alias_index), b.alias_pmf);
 }
 
-// A direction in the map's frame and its pdf (xyz, w). Mirror: trace::gpu_light::light_sample
+// A direction in the map's frame and its pdf (xyz, w). Mirror: gpu::light::light_sample
 fn light_sample(u0: vec2f, u1: vec2f, u2: vec2f) -> vec4f {
     let kind = params.frame.w;
-    if (kind == 0u) {
+    if (kind == LIGHT_NONE) {
         return vec4f(0.0, 1.0, 0.0, 0.0);
     }
-    if (kind == 1u) {
+    if (kind == LIGHT_UNIFORM) {
         return vec4f(sample_uniform_sphere(u2), UNIFORM_SPHERE_PDF);
     }
+    // LIGHT_TABLE: a row, a texel in it, a direction uniform in the texel's solid angle.
     let lw = params.dims.z;
     let lh = params.dims.w;
     let ry = alias_draw_rows(lh, u0.x, u0.y);
@@ -396,15 +407,16 @@ fn light_sample(u0: vec2f, u1: vec2f, u2: vec2f) -> vec4f {
     return vec4f(d, ry.y * cx.y * row.inv_omega);
 }
 
-// Mirror: trace::gpu_light::light_pdf
+// Mirror: gpu::light::light_pdf
 fn light_pdf(d: vec3f) -> f32 {
     let kind = params.frame.w;
-    if (kind == 0u) {
+    if (kind == LIGHT_NONE) {
         return 0.0;
     }
-    if (kind == 1u) {
+    if (kind == LIGHT_UNIFORM) {
         return UNIFORM_SPHERE_PDF;
     }
+    // LIGHT_TABLE
     let lw = params.dims.z;
     let lh = params.dims.w;
     let uv = dir_to_uv(d);
@@ -542,10 +554,10 @@ fn bsdf_eval(m: Material, wo: vec3f, wi: vec3f) -> vec3f {
     if (wo.z <= 0.0 || wi.z <= 0.0) {
         return vec3f(0.0);
     }
-    if (m.kind.x == 0u) {
+    if (m.kind.x == MATERIAL_DIFFUSE) {
         return m.color.xyz * (FRAC_1_PI * wi.z);
     }
-    if (m.kind.x == 1u) {
+    if (m.kind.x == MATERIAL_GLOSSY) {
         let hs = wo + wi;
         let len_h = length(hs);
         if (!(len_h > 0.0)) {
@@ -564,10 +576,10 @@ fn bsdf_pdf(m: Material, wo: vec3f, wi: vec3f) -> f32 {
     if (wo.z <= 0.0 || wi.z <= 0.0) {
         return 0.0;
     }
-    if (m.kind.x == 0u) {
+    if (m.kind.x == MATERIAL_DIFFUSE) {
         return cosine_hemisphere_pdf(wi);
     }
-    if (m.kind.x == 1u) {
+    if (m.kind.x == MATERIAL_GLOSSY) {
         let hs = wo + wi;
         let len_h = length(hs);
         if (!(len_h > 0.0)) {
@@ -595,14 +607,14 @@ fn bsdf_sample(m: Material, wo: vec3f, u: vec2f) -> BsdfSample {
     if (wo.z <= 0.0) {
         return s;
     }
-    if (m.kind.x == 0u) {
+    if (m.kind.x == MATERIAL_DIFFUSE) {
         s.wi = sample_cosine_hemisphere(u);
         s.pdf = cosine_hemisphere_pdf(s.wi);
         s.weight = m.color.xyz;
         s.valid = s.wi.z > 0.0 && s.pdf > 0.0;
         return s;
     }
-    if (m.kind.x == 1u) {
+    if (m.kind.x == MATERIAL_GLOSSY) {
         let alpha = m.params.x;
         let h = sample_ggx_vndf(wo, alpha, u);
         let wi = reflect_about(wo, h);

@@ -37,6 +37,7 @@ fn dir_to_face_uv(d: vec3f) -> vec3f {
     return vec3f(f32(face), (sc * inv + 1.0) * 0.5, (tc * inv + 1.0) * 0.5);
 }
 
+// GPU only: a clamped texel fetch from the strip textures (the CPU indexes `HdrImage`).
 fn strip_texel(which: u32, level: u32, face: u32, i: i32, j: i32, n: u32) -> vec3f {
     let ci = u32(clamp(i, 0, i32(n) - 1));
     let cj = u32(clamp(j, 0, i32(n) - 1));
@@ -114,10 +115,10 @@ fn split_sum_radiance(o: vec3f, d: vec3f) -> vec3f {
     let r = env_to_local(2.0 * n_dot_v * n - wo);
     let m = materials[hit.material];
     var value = vec3f(0.0);
-    if (m.kind.x == 0u) {
+    if (m.kind.x == MATERIAL_DIFFUSE) {
         value = m.color.xyz * cube_bilinear(1u, 0u, split.sizes.z, local_n) * FRAC_1_PI;
     } else {
-        let roughness = select(sqrt(m.params.x), 0.0, m.kind.x == 2u);
+        let roughness = select(sqrt(m.params.x), 0.0, m.kind.x == MATERIAL_MIRROR);
         let sb = lut_lookup(n_dot_v, roughness);
         value = prefiltered(r, roughness) * (m.color.xyz * sb.x + vec3f(sb.y));
     }

@@ -1,9 +1,9 @@
-// envscope: standalone (not prefixed with common.wgsl)
+// envscope: standalone (not prefixed with common.wgsl; the generated codes still are)
 // Display pass: accumulation (rgb sum, a = samples) -> exposure -> tone map -> sRGB target.
 // Mirror: tonemap::ToneMap::apply (clamp, reinhard, aces) and tonemap::srgb_encode.
 
 struct Display {
-    // exposure scale 2^ev, offset, tone map (0 clamp, 1 reinhard, 2 aces), unused
+    // exposure scale 2^ev, offset, tone map (TONEMAP_*), unused
     params: vec4f,
 }
 
@@ -50,11 +50,12 @@ fn fs_main(in: VsOut) -> @location(0) vec4f {
     let a = textureLoad(accum, p, 0);
     var c = select(vec3f(0.0), a.xyz / a.w, a.w > 0.0) * display.params.x + vec3f(display.params.y);
     let tm = u32(display.params.z);
-    if (tm == 1u) {
+    if (tm == TONEMAP_REINHARD) {
         c = max(c, vec3f(0.0)) / (vec3f(1.0) + max(c, vec3f(0.0)));
-    } else if (tm == 2u) {
+    } else if (tm == TONEMAP_ACES) {
         c = aces(c);
     }
+    // TONEMAP_CLAMP: clamp only.
     c = clamp(c, vec3f(0.0), vec3f(1.0));
     return vec4f(srgb_encode(c.x), srgb_encode(c.y), srgb_encode(c.z), 1.0);
 }

@@ -5,16 +5,23 @@
 @group(1) @binding(0) var accum_in: texture_2d<f32>;
 @group(1) @binding(1) var accum_out: texture_storage_2d<rgba32float, write>;
 
+// Where the previous segment came from (trace::render's `Prev`).
+const PREV_CAMERA: u32 = 0u;
+const PREV_DELTA: u32 = 1u;
+const PREV_SAMPLED: u32 = 2u;
+
+// GPU only: the CPU tests the accumulated value with `Vec3::is_finite`.
 fn finite3(v: vec3f) -> bool {
     return all(v == v) && all(abs(v) < vec3f(3.4e38));
 }
 
+// Mirror: trace::render::Tracer::bsdf_hit_weight
 fn bsdf_hit_weight(strategy: u32, pdf_bsdf: f32, dir: vec3f) -> f32 {
-    let can_sample = params.frame.w != 0u;
-    if (strategy == 0u || !can_sample) {
+    let can_sample = params.frame.w != LIGHT_NONE;
+    if (strategy == STRATEGY_BSDF || !can_sample) {
         return 1.0;
     }
-    if (strategy == 1u || strategy == 2u) {
+    if (strategy == STRATEGY_ENV || strategy == STRATEGY_UNIFORM) {
         return 0.0;
     }
     return power_heuristic(pdf_bsdf, light_pdf(env_to_local(dir)));
@@ -24,22 +31,21 @@ fn bsdf_hit_weight(strategy: u32, pdf_bsdf: f32, dir: vec3f) -> f32 {
 fn radiance(o_in: vec3f, d_in: vec3f, rng: ptr<function, Rng>) -> vec3f {
     var sum = vec3f(0.0);
     var throughput = vec3f(1.0);
-    // 0 camera, 1 delta, 2 sampled (with prev_pdf)
-    var prev = 0u;
+    var prev = PREV_CAMERA;
     var prev_pdf = 0.0;
     var o = o_in;
     var d = d_in;
     let strategy = params.counts.w;
-    let sample_light = params.frame.w != 0u && strategy != 0u;
-    let mis = strategy == 3u || strategy == 4u;
+    let sample_light = params.frame.w != LIGHT_NONE && strategy != STRATEGY_BSDF;
+    let mis = strategy == STRATEGY_MIS || strategy == STRATEGY_MIS_COMPENSATED;
     let max_depth = params.counts.z;
     for (var segment = 1u; segment <= max_depth; segment = segment + 1u) {
         let hit = intersect(o, d);
         if (!hit.found) {
             var w = 1.0;
-            if (prev == 0u) {
+            if (prev == PREV_CAMERA) {
                 w = select(1.0, 0.0, params.env.w > 0.5);
-            } else if (prev == 2u) {
+            } else if (prev == PREV_SAMPLED) {
                 w = bsdf_hit_weight(strategy, prev_pdf, d);
             }
             if (w > 0.0) {
@@ -59,7 +65,7 @@ fn radiance(o_in: vec3f, d_in: vec3f, rng: ptr<function, Rng>) -> vec3f {
         let b = frame_b(n);
         let wo = vec3f(dot(wo_world, t), dot(wo_world, b), dot(wo_world, n));
         let m = materials[hit.material];
-        let delta = m.kind.x == 2u;
+        let delta = m.kind.x == MATERIAL_MIRROR;
         if (sample_light && !delta) {
             let u0 = vec2f(rng_next(rng), rng_next(rng));
             let u1 = vec2f(rng_next(rng), rng_next(rng));
@@ -93,7 +99,7 @@ fn radiance(o_in: vec3f, d_in: vec3f, rng: ptr<function, Rng>) -> vec3f {
             break;
         }
         let nd = normalize(t * bs.wi.x + b * bs.wi.y + n * bs.wi.z);
-        prev = select(2u, 1u, bs.delta);
+        prev = select(PREV_SAMPLED, PREV_DELTA, bs.delta);
         prev_pdf = bs.pdf;
         o = offset_origin(hit.point, n, nd);
         d = nd;

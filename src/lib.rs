@@ -52,6 +52,8 @@ pub mod mapping;
 pub mod plot;
 pub mod progress;
 pub mod sampling;
+pub mod scene;
+pub mod stats;
 pub mod tonemap;
 pub mod trace;
 

@@ -172,7 +172,7 @@ fn the_preview_preserves_power_and_finds_special_texels() {
     big.set(7, 3, [f32::INFINITY, 1.0, 1.0]);
     let pb = preview(&big, envscope::mapping::Layout::Equirect);
     assert_eq!((pb.image.width(), pb.image.height()), (2048, 1024));
-    let (full, reduced) = (big.sanitized().0.statistics(envscope::mapping::Layout::Equirect).total_power, pb.image.statistics(envscope::mapping::Layout::Equirect).total_power);
+    let (full, reduced) = (envscope::stats::Statistics::of(&big.sanitized().0, envscope::mapping::Layout::Equirect).total_power, envscope::stats::Statistics::of(&pb.image, envscope::mapping::Layout::Equirect).total_power);
     assert!((full - reduced).abs() < 1e-4 * full, "power {full} vs preview {reduced}");
     assert_eq!(p.special.iter().filter(|s| **s == Special::Nan).count(), 1);
     assert_eq!(p.special.iter().filter(|s| **s == Special::Negative).count(), 1);
@@ -339,7 +339,7 @@ fn preview_accumulates_beside_split_sum_and_tracks_error_against_time() {
     h.snapshot("preview");
     // A material edit and an orbit each start a new accumulation of a different picture.
     let mut scene = h.state().edited_scene.clone();
-    if let envscope::trace::scene::MaterialDesc::Conductor { alpha, roughness, .. } = &mut scene.spheres[2].material {
+    if let envscope::scene::MaterialDesc::Conductor { alpha, roughness, .. } = &mut scene.spheres[2].material {
         *alpha = Some(0.9);
         *roughness = None;
     }

@@ -185,7 +185,8 @@ fn irradiance_source_reduction_is_accurate_on_real_hdri() {
 
 mod prefilter {
     use super::support;
-    use envscope::bake::prefilter::{bake_mip, frame, lobe_normalization, reference, PrefilterSource};
+    use envscope::bake::prefilter::{bake_mip, lobe_normalization, reference, PrefilterSource};
+    use envscope::sampling::warp::frame;
     use envscope::mapping::Layout;
     use glam::Vec3;
 

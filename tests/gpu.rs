@@ -13,9 +13,9 @@ use envscope::mapping::equirect;
 use envscope::progress::Silent;
 use envscope::sampling::{warp, Strategy};
 use envscope::trace::env::{bilinear_support_weights, EnvLight};
-use envscope::trace::gpu_light::{self, GpuLightTable};
+use envscope::gpu::light::{self as gpu_light, GpuLightTable};
 use envscope::trace::material::{fresnel_schlick_rgb, power_heuristic};
-use envscope::trace::scene::Scene;
+use envscope::scene::Scene;
 use envscope::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
 use glam::Vec3;
 use std::sync::{Arc, OnceLock};
@@ -145,7 +145,7 @@ fn formulas_match_their_rust_twins() {
     let cpu: Vec<_> = px.iter().map(|p| v4(cam.ray(p[0], p[1]).dir, 0.0)).collect();
     check("camera_dir", 12, px.clone(), px, cpu, 3, 1e-5);
     let a: Vec<_> = dirs.iter().map(|&d| v4(d, 0.0)).collect();
-    let cpu: Vec<_> = dirs.iter().map(|&d| { let (t, b) = envscope::bake::prefilter::frame(d); v4(t, b.x) }).collect();
+    let cpu: Vec<_> = dirs.iter().map(|&d| { let (t, b) = envscope::sampling::warp::frame(d); v4(t, b.x) }).collect();
     check("frame", 13, a.clone(), a, cpu, 4, 1e-5);
     eprintln!("GPU formula parity (worst relative error): {}", report.join(", "));
     assert!(failures.is_empty(), "{}", failures.join("; "));
@@ -184,7 +184,7 @@ fn gpu_renders_agree_with_the_cpu_tracer_per_region() {
     let Some(ctx) = gpu() else { return };
     let mut s = scene("balls", 32, 24);
     s.max_depth = 3;
-    s.spheres[1].material = envscope::trace::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
+    s.spheres[1].material = envscope::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
     let env = sun_map();
     for strategy in LightStrategy::ALL {
         let opts = TraceOptions { strategy, ..Default::default() };

@@ -25,7 +25,7 @@ fn embedded_default_is_real_dwab_exr() {
     assert_eq!((l.image.width(), l.image.height()), (1024, 512));
     assert!(l.detail.contains("DWAB"), "{}", l.detail);
     assert_eq!(l.channels, "RGB float");
-    let s = l.image.statistics(envscope::mapping::Layout::Equirect);
+    let s = envscope::stats::Statistics::of(&l.image, envscope::mapping::Layout::Equirect);
     assert!(s.max > 1000.0, "the sun is there: max {}", s.max);
     assert!(s.negative_texels > 0, "lossy DWAB leaves small negatives, which must be kept raw");
 }

@@ -182,7 +182,7 @@ fn alias_table_frequencies() {
 #[test]
 fn power_estimators_are_unbiased_on_smooth_maps() {
     for (layout, img) in layouts_with_maps() {
-        let exact = img.statistics(layout).total_power;
+        let exact = envscope::stats::Statistics::of(&img, layout).total_power;
         let lookup = sampling::LuminanceLookup::new(&img, layout);
         for strategy in Strategy::ALL {
             let s = EnvSampler::build(&img, layout, strategy, Backend::Cdf);

@@ -2,7 +2,7 @@
 //! bake plan follows what a scene uses.
 
 use envscope::bake::plan::{plan, SceneNeeds};
-use envscope::trace::scene::{Material, Scene};
+use envscope::scene::{Material, Scene};
 
 const SCENES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes");
 

@@ -15,7 +15,7 @@ fn constant_map_power_is_4pi_l_in_every_layout() {
             Layout::Octahedral | Layout::EqualArea => (33, 33),
             _ => layout.dims_for_size(9),
         };
-        let s = support::constant(w, h, l).statistics(layout);
+        let s = envscope::stats::Statistics::of(&support::constant(w, h, l), layout);
         assert!(support::rel_err(s.total_power, 4.0 * PI * l as f64) < 1e-9, "{layout}: {}", s.total_power);
         assert_eq!(s.min, l);
         assert_eq!(s.max, l);
@@ -26,7 +26,7 @@ fn constant_map_power_is_4pi_l_in_every_layout() {
 #[test]
 fn odd_sizes_and_one_texel() {
     for (w, h) in [(1, 1), (2, 1), (3, 2), (1, 17), (17, 1), (1000, 300)] {
-        let s = support::constant(w, h, 1.0).statistics(Layout::Equirect);
+        let s = envscope::stats::Statistics::of(&support::constant(w, h, 1.0), Layout::Equirect);
         assert!(support::rel_err(s.total_power, 4.0 * PI) < 1e-9, "{w}x{h}");
         let b = s.brightest.unwrap();
         assert!(b.direction.iter().all(|c| c.is_finite()));
@@ -37,7 +37,7 @@ fn odd_sizes_and_one_texel() {
 fn brightest_texel_and_direction() {
     let (w, h) = (64, 32);
     let img = support::hot_texel(w, h, 48, 16, 0.1, 1e6);
-    let s = img.statistics(Layout::Equirect);
+    let s = envscope::stats::Statistics::of(&img, Layout::Equirect);
     let b = s.brightest.unwrap();
     assert_eq!((b.x, b.y), (48, 16));
     assert_eq!(b.value, [1e6; 3]);
@@ -52,7 +52,7 @@ fn brightest_texel_and_direction() {
 
 #[test]
 fn all_black_map() {
-    let s = support::constant(16, 8, 0.0).statistics(Layout::Equirect);
+    let s = envscope::stats::Statistics::of(&support::constant(16, 8, 0.0), Layout::Equirect);
     assert_eq!(s.total_power, 0.0);
     assert_eq!(s.max, 0.0);
     assert_eq!(s.nan_texels + s.inf_texels + s.negative_texels, 0);
@@ -72,7 +72,7 @@ fn special_map() -> HdrImage {
 #[test]
 fn special_texels_are_counted_and_kept_raw() {
     let img = special_map();
-    let s = img.statistics(Layout::Equirect);
+    let s = envscope::stats::Statistics::of(&img, Layout::Equirect);
     assert_eq!(s.nan_texels, 2);
     assert_eq!(s.inf_texels, 2);
     assert_eq!(s.negative_texels, 1);
@@ -102,8 +102,8 @@ fn sanitized_view_rules() {
 fn power_uses_sanitized_values() {
     let img = special_map();
     let (clean, _) = img.sanitized();
-    let a = img.statistics(Layout::Equirect).total_power;
-    let b = clean.statistics(Layout::Equirect).total_power;
+    let a = envscope::stats::Statistics::of(&img, Layout::Equirect).total_power;
+    let b = envscope::stats::Statistics::of(&clean, Layout::Equirect).total_power;
     assert!(support::rel_err(a, b) < 1e-12);
 }
 
@@ -113,7 +113,7 @@ fn only_non_finite_map() {
     let (clean, r) = img.sanitized();
     assert_eq!(r.inf_replacement, 0.0, "no finite value to clamp to");
     assert!(clean.pixels().iter().flatten().all(|c| *c == 0.0));
-    let s = img.statistics(Layout::Equirect);
+    let s = envscope::stats::Statistics::of(&img, Layout::Equirect);
     assert_eq!(s.total_power, 0.0);
     assert_eq!(s.inf_texels, 8);
 }

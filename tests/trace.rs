@@ -11,7 +11,7 @@ use envscope::progress::Silent;
 use envscope::sampling::rng_for;
 use envscope::trace::geometry::Ray;
 use envscope::trace::material::power_heuristic;
-use envscope::trace::scene::Scene;
+use envscope::scene::Scene;
 use envscope::trace::split_sum::SplitSum;
 use envscope::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
 use envscope::mapping::Layout;
@@ -127,7 +127,7 @@ fn every_strategy_is_unbiased_against_a_long_render_under_a_sun() {
     // The middle ball becomes a coloured mirror (delta paths through MIS); the alpha-0.05
     // lobe it replaces makes light-only sampling heavy-tailed enough that 4-spp means are far
     // from normal, which this test's z-scores assume.
-    s.spheres[1].material = envscope::trace::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
+    s.spheres[1].material = envscope::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
     let env = sun_map();
     // Reference: 32 independent 32-spp MIS renders (1024 spp; 32 renders so that its variance
     // estimate has enough degrees of freedom).

@@ -9,7 +9,7 @@ use super::{Command, EnvscopeApp};
 use crate::image::HdrImage;
 use crate::trace::converge::{converge, render_reference, ConvergeOptions, ConvergeReport};
 use crate::trace::render::{LightStrategy, TraceOptions};
-use crate::trace::scene::Scene;
+use crate::scene::Scene;
 use eframe::egui::{self, Color32};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

@@ -9,7 +9,7 @@ use super::convergence::strategy_colour;
 use super::preview::{Device, Orbit, PreviewRequest, PreviewStatus};
 use super::{Command, EnvscopeApp};
 use crate::trace::render::LightStrategy;
-use crate::trace::scene::{MaterialDesc, Scene, BUILTIN};
+use crate::scene::{MaterialDesc, Scene, BUILTIN};
 use eframe::egui::{self, Color32, Sense, TextureHandle, Vec2};
 use serde::{Deserialize, Serialize};
 

@@ -19,7 +19,8 @@ pub mod panels;
 pub mod preview;
 pub mod view;
 
-use crate::image::{HdrImage, Statistics};
+use crate::image::HdrImage;
+use crate::stats::Statistics;
 use crate::mapping::Layout;
 use crate::sampling::chi2::{self, Chi2Result};
 use crate::sampling::{self, EnvSampler, Estimate, LuminanceLookup, Strategy};
@@ -200,7 +201,7 @@ pub enum Command {
     SetLutSettings(lut::LutSettings),
     SetPreviewSettings(live::PreviewSettings),
     /// Material edits of the preview scene.
-    SetPreviewScene(Box<crate::trace::scene::Scene>),
+    SetPreviewScene(Box<crate::scene::Scene>),
     SetOrbit(preview::Orbit),
     RenderReference,
     /// Load a reference image (None: ask with a dialog).
@@ -274,7 +275,7 @@ pub struct EnvscopeApp {
     pub lut_hover: Option<(f32, f32)>,
     pub preview: Option<preview::Preview>,
     /// The picked scene with the user's material edits (camera from `orbit`).
-    pub edited_scene: crate::trace::scene::Scene,
+    pub edited_scene: crate::scene::Scene,
     pub orbit: preview::Orbit,
     reference_job: Option<Job<Option<(HdrImage, String)>>>,
     pub convergence: Option<Arc<convergence::ConvergeResult>>,
@@ -312,7 +313,7 @@ pub fn load_map(path: Option<&Path>, id: u64, progress: &jobs::JobProgress) -> R
     let layout = Layout::detect(img.width(), img.height());
     layout.validate(img.width(), img.height()).map_err(|e| format!("{name}: {e}"))?;
     progress.update(0.5, "statistics");
-    let stats = img.statistics(layout);
+    let stats = crate::stats::Statistics::of(&img, layout);
     progress.update(0.7, "preview");
     let preview = view::preview(&img, layout);
     let histogram = view::log_histogram(&img, 96, -16.0, 16.0);
@@ -421,9 +422,9 @@ impl EnvscopeApp {
     /// A new app; starts loading `opts.file` (or the embedded default map).
     pub fn new(settings: Settings, opts: &AppOptions, ctx: Option<egui::Context>) -> EnvscopeApp {
         let mut settings = settings;
-        let scene = crate::trace::scene::Scene::builtin(&settings.preview.scene).unwrap_or_else(|| {
+        let scene = crate::scene::Scene::builtin(&settings.preview.scene).unwrap_or_else(|| {
             settings.preview.scene = "balls".into();
-            crate::trace::scene::Scene::builtin("balls").expect("balls")
+            crate::scene::Scene::builtin("balls").expect("balls")
         });
         let mut app = EnvscopeApp {
             settings,
@@ -797,7 +798,7 @@ impl EnvscopeApp {
             }
             Command::SetPreviewSettings(p) => {
                 if p.scene != self.settings.preview.scene {
-                    if let Some(scene) = crate::trace::scene::Scene::builtin(&p.scene) {
+                    if let Some(scene) = crate::scene::Scene::builtin(&p.scene) {
                         self.orbit = preview::Orbit::from_scene(&scene);
                         self.edited_scene = scene;
                     }

@@ -21,7 +21,7 @@ use crate::progress::{Progress, Silent};
 use crate::trace::compare;
 use crate::trace::converge::{mix_seed, ReferenceInfo};
 use crate::trace::render::{LightStrategy, PlanNote, TraceOptions, Tracer};
-use crate::trace::scene::Scene;
+use crate::scene::Scene;
 use crate::trace::split_sum::SplitSum;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};

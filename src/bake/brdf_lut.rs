@@ -33,7 +33,7 @@ pub fn integrate(n_dot_v: f32, roughness: f32, masking: Masking, samples: u32) -
     }
     let (mut a, mut b) = (0.0f64, 0.0f64);
     for i in 0..samples {
-        let h = warp::sample_ggx_vndf(v, alpha, super::hammersley(i, samples));
+        let h = warp::sample_ggx_vndf(v, alpha, crate::sampling::qmc::hammersley(i, samples));
         let l = warp::reflect(v, h);
         if l.z <= 0.0 {
             continue;

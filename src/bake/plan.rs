@@ -9,7 +9,7 @@
 //! `r (M - 1)`, so its two neighbours); mip 0 only if a mirror or a visible sky needs it (or a
 //! roughness next to it). Without a scene everything is baked.
 
-use crate::trace::scene::{Material as SceneMaterial, Scene};
+use crate::scene::{Material as SceneMaterial, Scene};
 use serde::Serialize;
 use serde_json::Value;
 

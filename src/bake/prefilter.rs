@@ -20,7 +20,7 @@
 //! the source resampled to the cube ([`crate::mapping::resample`]). Cube mips are stored as
 //! 6:1 strips in KTX2 face order.
 
-use super::hammersley;
+use crate::sampling::qmc::hammersley;
 use super::texels::{d_of_cos, TexelSet};
 use crate::brdf::ggx;
 use crate::image::{HdrImage, Rgb};
@@ -37,16 +37,6 @@ pub fn mip_roughness(m: usize, mips: usize) -> f32 {
     } else {
         m as f32 / (mips - 1) as f32
     }
-}
-
-/// A right-handed orthonormal frame with `n` as its third axis (Duff et al. 2017).
-/// Mirror: `fn frame_t and fn frame_b` in shaders/common.wgsl.
-#[inline]
-pub fn frame(n: Vec3) -> (Vec3, Vec3) {
-    let sign = 1.0f32.copysign(n.z);
-    let a = -1.0 / (sign + n.z);
-    let b = n.x * n.y * a;
-    (Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x), Vec3::new(b, sign + n.y * n.y * a, -n.y))
 }
 
 /// `W(alpha) = integral (n.l)+ D(h) / 4 dl`, the expected `(n.l)+` of a lobe sample.
@@ -117,7 +107,7 @@ impl PrefilterSource {
     /// The MIS estimate of `P(n)` with `samples` points per strategy, `rotation` the
     /// Cranley-Patterson offset and `norm = lobe_normalization(alpha)`.
     pub fn estimate(&self, n: Vec3, alpha: f32, samples: u32, rotation: [f32; 2], norm: f64) -> Rgb {
-        let (t, b) = frame(n);
+        let (t, b) = warp::frame(n);
         let mut acc = [0.0f64; 3];
         let alpha = alpha.max(warp::MIN_ALPHA);
         for k in 0..samples {
@@ -287,7 +277,7 @@ pub struct MipError {
 /// source texel's direction (where a sun makes or breaks a bake).
 pub fn error_directions(src: &PrefilterSource) -> Vec<Vec3> {
     let mut dirs = super::sh::fibonacci_sphere(64);
-    if let Some(b) = src.image.statistics(src.layout).brightest {
+    if let Some(b) = crate::stats::Statistics::of(&src.image, src.layout).brightest {
         dirs.push(Vec3::from(b.direction));
     }
     dirs

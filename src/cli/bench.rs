@@ -318,7 +318,7 @@ pub(crate) const BALLS_SCENE: &str = include_str!("../../assets/scenes/balls.jso
 
 fn run_trace(a: &TraceBenchArgs) -> CliResult {
     use crate::progress::Silent;
-    use crate::trace::scene::Scene;
+    use crate::scene::Scene;
     use crate::trace::{LightStrategy, TraceOptions, Tracer};
     let scene = match &a.scene {
         Some(p) => Scene::load(p)?,
@@ -462,7 +462,7 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
 fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
     use crate::app::preview::{Device, Preview, PreviewRequest};
     use crate::trace::render::{LightStrategy, TraceOptions, Tracer};
-    let scene = crate::trace::scene::Scene::builtin(&a.scene).ok_or_else(|| CliError::Usage(format!("--scene {:?}: expected one of balls, grid, furnace", a.scene)))?;
+    let scene = crate::scene::Scene::builtin(&a.scene).ok_or_else(|| CliError::Usage(format!("--scene {:?}: expected one of balls, grid, furnace", a.scene)))?;
     let env = std::sync::Arc::new(crate::io::load_default().image);
     let pixels = (scene.image.width * scene.image.height) as f64;
     let mut rows = Vec::new();

@@ -1,7 +1,7 @@
 //! `envscope info FILE [--json]`.
 
 use super::{load_input, CliResult, LayoutArg, LimitArgs};
-use crate::image::Statistics;
+use crate::stats::Statistics;
 use crate::io::Loaded;
 use serde_json::json;
 use std::path::PathBuf;
@@ -25,7 +25,7 @@ pub fn run(args: &InfoArgs) -> CliResult {
     let (loaded, layout) = load_input(&args.file, args.layout, &args.limits.limits())?;
     let load_seconds = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
-    let stats = loaded.image.statistics(layout);
+    let stats = crate::stats::Statistics::of(&loaded.image, layout);
     let stats_seconds = t1.elapsed().as_secs_f64();
     let value = info_json(&args.file, &loaded, &stats, load_seconds, stats_seconds);
     if args.json {

@@ -121,7 +121,7 @@ pub fn run_sample(a: &SampleArgs) -> CliResult {
         }
         return Ok(());
     }
-    let reference = loaded.image.statistics(layout).total_power;
+    let reference = crate::stats::Statistics::of(&loaded.image, layout).total_power;
     let est = sampling::estimate_power(&sampler, &LuminanceLookup::new(&loaded.image, layout), a.n, a.seed, Some(reference));
     if a.json {
         println!("{}", json!({"build": report, "sample_seconds": sample_seconds, "samples_per_second": a.n as f64 / sample_seconds, "power": est}));

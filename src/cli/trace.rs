@@ -12,7 +12,7 @@ use crate::mapping::{resample, Layout};
 use crate::progress::Silent;
 use crate::trace::compare::{compare, heatmap, HEATMAP_LOG10_RANGE};
 use crate::trace::converge::{converge, render_reference, ConvergeOptions, ReferenceInfo};
-use crate::trace::scene::Scene;
+use crate::scene::Scene;
 use crate::trace::split_sum::SplitSum;
 use crate::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
 use serde_json::json;

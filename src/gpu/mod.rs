@@ -1,16 +1,19 @@
-//! The wgpu path tracer (issue "GPU tracer"): WGSL in `shaders/` (mapping, sampling, GGX,
-//! the environment light, the scene; one compute pass adds samples to an rgba32float
-//! accumulation), the same scene JSON, strategies, conventions and `max_depth` meaning as the
-//! CPU tracer ([`crate::trace`]).
+//! The wgpu path tracer: WGSL in `shaders/` (mapping, sampling, GGX, the environment light,
+//! the scene; one compute pass adds samples to an rgba32float accumulation), the same scene
+//! JSON, strategies, conventions and `max_depth` meaning as the CPU tracer ([`crate::trace`]).
+//! The integer codes the shaders switch on are generated from the Rust enums ([`codes`]); the
+//! uniform and storage structs are laid out in [`types`] with their sizes asserted.
 //!
 //! Every WGSL function with a Rust twin names it in a `Mirror:` comment and the twin names the
 //! WGSL back; `tests/gpu.rs` compares them on fixed inputs ([`parity`]) and compares whole
 //! renders against the CPU tracer region by region. The light table the GPU samples may be
-//! coarser than the map ([`crate::trace::gpu_light`]); its pdf is the pdf of what is sampled.
+//! coarser than the map ([`crate::gpu::light`]); its pdf is the pdf of what is sampled.
 //!
 //! Headless: [`Context::new`] asks for any adapter (a discrete GPU first, then integrated,
 //! then software such as Mesa's lavapipe) and fails with a message naming what was tried.
 
+pub mod codes;
+pub mod light;
 pub mod parity;
 pub mod tracer;
 pub mod types;
@@ -28,9 +31,15 @@ pub const SPLIT_SUM_WGSL: &str = include_str!("../../shaders/split_sum.wgsl");
 /// WGSL of the display (tone-map) pass.
 pub const TONEMAP_WGSL: &str = include_str!("../../shaders/tonemap.wgsl");
 
-/// A complete module: the library followed by an entry-point file.
+/// A complete module: the generated codes ([`codes::wgsl_constants`]), the library and an
+/// entry-point file.
 pub fn module_source(entry: &str) -> String {
-    format!("{COMMON_WGSL}\n{entry}")
+    format!("{}\n{COMMON_WGSL}\n{entry}", codes::wgsl_constants())
+}
+
+/// A module that does without the library (the display pass): the generated codes and the file.
+pub fn standalone_source(file: &str) -> String {
+    format!("{}\n{file}", codes::wgsl_constants())
 }
 
 /// Every shader module the crate builds, by name (for validation and for the pipelines).
@@ -39,7 +48,7 @@ pub fn all_modules() -> Vec<(&'static str, String)> {
         ("trace", module_source(TRACE_WGSL)),
         ("parity", module_source(PARITY_WGSL)),
         ("split_sum", module_source(SPLIT_SUM_WGSL)),
-        ("tonemap", TONEMAP_WGSL.to_string()),
+        ("tonemap", standalone_source(TONEMAP_WGSL)),
     ]
 }
 

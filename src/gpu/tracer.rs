@@ -1,18 +1,18 @@
 //! The GPU path tracer: scene upload, the light table, progressive accumulation (ping-pong
 //! rgba32float textures: rgb = radiance sum, a = samples), read-back and the display pass.
 
+use super::codes;
 use super::types::{GpuDisplay, GpuMaterial, GpuParams, GpuSphere};
 use super::Context;
-use crate::brdf::ggx::Masking;
 use crate::image::HdrImage;
 use crate::mapping::{resample, Layout};
 use crate::tonemap::ToneMap;
 use crate::trace::env::{bilinear_support_weights, EnvFilter, EnvLight};
 use crate::trace::geometry::Geometry;
-use crate::trace::gpu_light::{GpuLightKind, GpuLightTable};
+use crate::gpu::light::{GpuLightTable, LightKind};
 use crate::trace::material::Bsdf;
-use crate::trace::render::{light_plan, Camera, LightStrategy, PlanNote, Render, TraceOptions};
-use crate::trace::scene::Scene;
+use crate::trace::render::{light_plan, Camera, PlanNote, Render, TraceOptions};
+use crate::scene::Scene;
 use crate::trace::split_sum::SplitSum;
 use std::sync::Arc;
 use std::time::Instant;
@@ -20,24 +20,6 @@ use wgpu::util::DeviceExt;
 
 /// Samples per pixel in one dispatch of [`GpuTracer::render`].
 pub const SAMPLES_PER_PASS: u32 = 8;
-
-fn strategy_index(s: LightStrategy) -> u32 {
-    match s {
-        LightStrategy::Bsdf => 0,
-        LightStrategy::Env => 1,
-        LightStrategy::Uniform => 2,
-        LightStrategy::Mis => 3,
-        LightStrategy::MisCompensated => 4,
-    }
-}
-
-fn masking_index(m: Masking) -> u32 {
-    match m {
-        Masking::Separable => 0,
-        Masking::HeightCorrelated => 1,
-        Masking::Karis => 2,
-    }
-}
 
 fn storage<T: bytemuck::Pod>(ctx: &Context, label: &str, data: &[T]) -> wgpu::Buffer {
     ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytemuck::cast_slice(data), usage: wgpu::BufferUsages::STORAGE })
@@ -137,8 +119,8 @@ impl GpuTracer {
             notes.push(PlanNote { component: "GPU environment texture".into(), used: true, reason: format!("{}x{}, halved from {}x{} to fit the device's {max_dim} texture limit", map.width(), map.height(), light.image().width(), light.image().height()) });
         }
         let table = match wanted {
-            None => GpuLightTable::trivial(GpuLightKind::None, "the strategy or scene samples no light".into()),
-            Some(_) if light.black => GpuLightTable::trivial(GpuLightKind::None, "the map is black: there is no light to sample".into()),
+            None => GpuLightTable::trivial(LightKind::None, "the strategy or scene samples no light".into()),
+            Some(_) if light.black => GpuLightTable::trivial(LightKind::None, "the map is black: there is no light to sample".into()),
             Some(strategy) => {
                 let weights = match options.env_filter {
                     EnvFilter::Bilinear => bilinear_support_weights(&map),
@@ -150,36 +132,35 @@ impl GpuTracer {
                 GpuLightTable::build(&weights, strategy)
             }
         };
-        notes.push(PlanNote { component: "GPU light table".into(), used: table.kind != GpuLightKind::None, reason: format!("{} ({} bytes)", table.note, table.bytes()) });
+        notes.push(PlanNote { component: "GPU light table".into(), used: table.kind != LightKind::None, reason: format!("{} ({} bytes)", table.note, table.bytes()) });
         let camera = Camera::from_scene(scene);
         let (sin_r, cos_r) = scene.env.rotation_y_deg.to_radians().sin_cos();
         let disk = geometry.disk();
-        let mut params = GpuParams {
+        let params = GpuParams {
             origin_half_x: [camera.origin.x, camera.origin.y, camera.origin.z, camera.half_x],
             forward_half_y: [camera.forward.x, camera.forward.y, camera.forward.z, camera.half_y],
             right_width: [camera.right.x, camera.right.y, camera.right.z, camera.width],
             up_height: [camera.up.x, camera.up.y, camera.up.z, camera.height],
             env: [cos_r, sin_r, scene.env.scale, if scene.env.hide { 1.0 } else { 0.0 }],
-            counts: [geometry.spheres().len() as u32, disk.is_some() as u32, scene.max_depth, strategy_index(options.strategy)],
+            counts: [geometry.spheres().len() as u32, disk.is_some() as u32, scene.max_depth, codes::strategy(options.strategy)],
             dims: [map.width() as u32, map.height() as u32, table.width, table.height],
-            frame: [0, 0, 0, table.kind as u32],
+            frame: [0, 0, 0, codes::light_kind(table.kind)],
             disk: disk.map_or([0.0; 4], |d| [d.center.x, d.center.y, d.center.z, d.radius2]),
-            flags: [disk.map_or(0, |d| d.material as u32), (options.env_filter == EnvFilter::Nearest) as u32, masking_index(options.masking), 0],
+            flags: [disk.map_or(0, |d| d.material as u32), codes::env_filter(options.env_filter), codes::masking(options.masking), 0],
         };
-        if params.frame[3] == GpuLightKind::None as u32 && options.strategy != LightStrategy::Bsdf {
-            // Without a light sampler, light-only strategies must take escaped paths (weight 1).
-            params.frame[3] = 0;
-        }
         let mut spheres: Vec<GpuSphere> = geometry.spheres().iter().map(|s| GpuSphere { center_radius: [s.center.x, s.center.y, s.center.z, s.radius], material: [s.material as u32, 0, 0, 0] }).collect();
         if spheres.is_empty() {
             spheres.push(GpuSphere::default());
         }
         let mut materials: Vec<GpuMaterial> = bsdfs
             .iter()
-            .map(|b| match *b {
-                Bsdf::Diffuse { albedo } => GpuMaterial { color: [albedo.x, albedo.y, albedo.z, 0.0], params: [0.0; 4], kind: [0; 4] },
-                Bsdf::Glossy { alpha, f0, .. } => GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [alpha, 0.0, 0.0, 0.0], kind: [1, 0, 0, 0] },
-                Bsdf::Mirror { f0 } => GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [0.0; 4], kind: [2, 0, 0, 0] },
+            .map(|b| {
+                let kind = [codes::material_kind(b), 0, 0, 0];
+                match *b {
+                    Bsdf::Diffuse { albedo } => GpuMaterial { color: [albedo.x, albedo.y, albedo.z, 0.0], params: [0.0; 4], kind },
+                    Bsdf::Glossy { alpha, f0, .. } => GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [alpha, 0.0, 0.0, 0.0], kind },
+                    Bsdf::Mirror { f0 } => GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [0.0; 4], kind },
+                }
             })
             .collect();
         if materials.is_empty() {
@@ -332,7 +313,6 @@ impl GpuTracer {
         self.params.frame[0] = self.seed;
         self.params.frame[1] = self.samples;
         self.params.frame[2] = k;
-        self.params.flags[3] = split as u32;
         self.ctx.queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         {
@@ -464,14 +444,11 @@ impl GpuTracer {
     /// The display pass: the latest accumulation through exposure and a tone map, as 8-bit
     /// RGBA rows (the app draws the same pass into its panel).
     pub fn display_rgba8(&self, exposure_ev: f32, tonemap: ToneMap) -> Result<Vec<u8>, String> {
-        let tm = match tonemap {
-            ToneMap::Clamp => 0.0,
-            ToneMap::Reinhard => 1.0,
-            ToneMap::AcesFitted => 2.0,
-            other => return Err(format!("tone map {} is drawn on the CPU", other.name())),
+        let Some(tm) = codes::tonemap(tonemap) else {
+            return Err(format!("tone map {} is drawn on the CPU", tonemap.name()));
         };
         let device = &self.ctx.device;
-        let display = GpuDisplay { params: [exposure_ev.exp2(), 0.0, tm, 0.0] };
+        let display = GpuDisplay { params: [exposure_ev.exp2(), 0.0, tm as f32, 0.0] };
         let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("display"), contents: bytemuck::bytes_of(&display), usage: wgpu::BufferUsages::UNIFORM });
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("display"),
@@ -486,7 +463,7 @@ impl GpuTracer {
             layout: &layout,
             entries: &[wgpu::BindGroupEntry { binding: 0, resource: ubuf.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&view) }],
         });
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("tonemap"), source: wgpu::ShaderSource::Wgsl(super::TONEMAP_WGSL.into()) });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("tonemap"), source: wgpu::ShaderSource::Wgsl(super::standalone_source(super::TONEMAP_WGSL).into()) });
         let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("display"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
         let format = wgpu::TextureFormat::Rgba8Unorm;
         let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {

@@ -70,7 +70,7 @@ pub struct GpuDisplay {
 
 const _: () = assert!(size_of::<GpuDisplay>() == 16);
 
-const _: () = assert!(size_of::<crate::trace::gpu_light::GpuAliasBin>() == 16);
-const _: () = assert!(offset_of!(crate::trace::gpu_light::GpuAliasBin, pmf) == 8);
-const _: () = assert!(size_of::<crate::trace::gpu_light::GpuLightRow>() == 16);
-const _: () = assert!(offset_of!(crate::trace::gpu_light::GpuLightRow, inv_omega) == 8);
+const _: () = assert!(size_of::<crate::gpu::light::GpuAliasBin>() == 16);
+const _: () = assert!(offset_of!(crate::gpu::light::GpuAliasBin, pmf) == 8);
+const _: () = assert!(size_of::<crate::gpu::light::GpuLightRow>() == 16);
+const _: () = assert!(offset_of!(crate::gpu::light::GpuLightRow, inv_omega) == 8);

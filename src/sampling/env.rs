@@ -165,49 +165,31 @@ impl EnvSampler {
         };
 
         let constant = if strategy == Strategy::Uniform { None } else { constant_luminance(img, layout) };
-        let mut fallback = None;
-        let mut used = strategy;
         let mut lum = Vec::new();
         let mut sanitized_texels = 0;
-        let mut total_power = 0.0;
-        if let Some(l) = constant {
-            used = Strategy::Uniform;
-            total_power = 4.0 * PI * l as f64;
-            fallback = Some(if l <= 0.0 {
-                "all-black map (total weight 0): uniform sphere sampling, no tables built".to_string()
-            } else {
-                format!("constant map (luminance {l:.6e}): env sampling is exactly uniform, no tables built")
-            });
-            sanitized_texels = img.count_changed_by_sanitizing();
-        } else if strategy != Strategy::Uniform {
-            let rows = luminance_rows(img);
-            sanitized_texels = rows.changed;
-            lum = rows.lum;
-            let (power, min_lum) = if equirect {
-                let p: f64 = rows.row_sums.iter().zip(&row_omega).map(|(s, o)| s * o).sum();
-                (p, rows.min as f64)
-            } else {
-                power_and_min(&lum, w, h, layout)
-            };
-            total_power = power;
-            if power <= 0.0 {
-                // Only reachable when every lit texel lies in an unused cross cell.
-                fallback = Some("all-black map (total weight 0): uniform sphere sampling, no tables built".to_string());
-                used = Strategy::Uniform;
-            } else if strategy == Strategy::EnvCompensated {
-                let mean = power / (4.0 * PI);
-                if mean - min_lum <= 0.01 * mean {
-                    fallback = Some(format!(
-                        "nearly constant map ((mean - min) = {:.3e} <= 1% of mean {mean:.3e}): compensation removes nothing, using env",
-                        mean - min_lum
-                    ));
-                    used = Strategy::Env;
-                } else {
-                    use rayon::prelude::*;
-                    lum.par_iter_mut().for_each(|l| *l = (*l as f64 - mean).max(0.0) as f32);
-                }
+        let rule = match constant {
+            Some(l) => {
+                sanitized_texels = img.count_changed_by_sanitizing();
+                weight_rule(strategy, MapWeights { power: 4.0 * PI * l as f64, min_luminance: l as f64, constant: true })
             }
-        }
+            None if strategy == Strategy::Uniform => weight_rule(strategy, MapWeights { power: 0.0, min_luminance: 0.0, constant: false }),
+            None => {
+                let rows = luminance_rows(img);
+                sanitized_texels = rows.changed;
+                lum = rows.lum;
+                let (power, min_luminance) = if equirect {
+                    (rows.row_sums.iter().zip(&row_omega).map(|(s, o)| s * o).sum(), rows.min as f64)
+                } else {
+                    power_and_min(&lum, w, h, layout)
+                };
+                weight_rule(strategy, MapWeights { power, min_luminance, constant: false })
+            }
+        };
+        rule.weighting.apply(&mut lum);
+        let total_power = rule.power;
+        let fallback = rule.fallback;
+        // A sampler must draw something: a map with nothing to sample draws uniformly.
+        let used = if rule.weighting == Weighting::Nothing { Strategy::Uniform } else { rule.used };
         let kind = match used {
             Strategy::Uniform => Kind::Uniform,
             Strategy::EnvClassic if equirect => Kind::EquirectClassic,
@@ -437,6 +419,81 @@ impl EnvSampler {
             Kind::TexelUv => expected_numeric(grid, (sub, sub), |d| self.pdf(d) as f64),
         }
     }
+}
+
+/// What is known of a map's weights before tables are built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MapWeights {
+    /// Integral of the sanitized luminance over the sphere (`sum L Omega`).
+    pub power: f64,
+    /// Smallest luminance over the texels that cover the sphere.
+    pub min_luminance: f64,
+    /// Every covering texel has the same luminance.
+    pub constant: bool,
+}
+
+/// How a strategy weights the texels of a map.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Weighting {
+    /// Nothing to sample: the map is black (total weight 0).
+    Nothing,
+    /// Uniform over the sphere, no tables (the `uniform` strategy, or `env` on a constant map,
+    /// where it is exactly uniform).
+    Uniform,
+    /// Luminance as it is.
+    Luminance,
+    /// `max(luminance - mean, 0)` (MIS compensation; `mean` is the solid-angle average).
+    Compensated { mean: f64 },
+}
+
+impl Weighting {
+    /// Turn per-texel luminance into the table weights in place.
+    pub fn apply(&self, luminance: &mut [f32]) {
+        use rayon::prelude::*;
+        if let Weighting::Compensated { mean } = *self {
+            luminance.par_iter_mut().for_each(|l| *l = (*l as f64 - mean).max(0.0) as f32);
+        }
+    }
+}
+
+/// The decision of [`weight_rule`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct WeightRule {
+    /// The strategy whose density the tables will have.
+    pub used: Strategy,
+    pub weighting: Weighting,
+    /// Why the requested strategy was replaced or its tables skipped.
+    pub fallback: Option<String>,
+    /// The map's total power (`MapWeights::power`).
+    pub power: f64,
+}
+
+/// The one rule for what a strategy does with a map, followed by [`EnvSampler::build`] on the
+/// CPU and by the GPU tracer's light table, so that the two backends fall back alike: a black
+/// map has nothing to sample; `env` (and the classic variant) on a constant map is exactly
+/// uniform and builds no table; compensation that would remove nothing ((mean - min) <= 1% of
+/// mean) is plain `env`.
+pub fn weight_rule(strategy: Strategy, map: MapWeights) -> WeightRule {
+    let rule = |used, weighting, fallback: Option<String>| WeightRule { used, weighting, fallback, power: map.power };
+    if strategy == Strategy::Uniform {
+        return rule(Strategy::Uniform, Weighting::Uniform, None);
+    }
+    if !(map.power > 0.0 && map.power.is_finite()) {
+        return rule(Strategy::Uniform, Weighting::Nothing, Some("all-black map (total weight 0): nothing to importance-sample, no tables built".into()));
+    }
+    if map.constant {
+        let l = map.power / (4.0 * PI);
+        return rule(Strategy::Uniform, Weighting::Uniform, Some(format!("constant map (luminance {l:.6e}): env sampling is exactly uniform, no tables built")));
+    }
+    if strategy == Strategy::EnvCompensated {
+        let mean = map.power / (4.0 * PI);
+        if mean - map.min_luminance <= 0.01 * mean {
+            let why = format!("nearly constant map ((mean - min) = {:.3e} <= 1% of mean {mean:.3e}): compensation removes nothing, using env", mean - map.min_luminance);
+            return rule(Strategy::Env, Weighting::Luminance, Some(why));
+        }
+        return rule(Strategy::EnvCompensated, Weighting::Compensated { mean }, None);
+    }
+    rule(strategy, Weighting::Luminance, None)
 }
 
 /// Sanitized luminance of every texel with per-row sums, in one parallel pass.

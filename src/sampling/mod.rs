@@ -9,6 +9,7 @@ pub mod alias;
 pub mod chi2;
 pub mod distribution;
 pub mod env;
+pub mod qmc;
 pub mod warp;
 
 pub use env::{Backend, EnvSample, EnvSampler, Strategy};

@@ -136,3 +136,13 @@ pub fn half_to_reflected_pdf(pdf_h: f32, v: Vec3, h: Vec3) -> f32 {
         0.0
     }
 }
+
+/// A right-handed orthonormal frame with `n` as its third axis (Duff et al. 2017).
+/// Mirror: `fn frame_t and fn frame_b` in shaders/common.wgsl.
+#[inline]
+pub fn frame(n: Vec3) -> (Vec3, Vec3) {
+    let sign = 1.0f32.copysign(n.z);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    (Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x), Vec3::new(b, sign + n.y * n.y * a, -n.y))
+}

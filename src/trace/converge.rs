@@ -8,7 +8,7 @@
 
 use super::compare::{compare, RELMSE_EPSILON};
 use super::render::{LightStrategy, PlanNote, TraceOptions, Tracer};
-use super::scene::Scene;
+use crate::scene::Scene;
 use crate::error::ErrorKind;
 use crate::image::HdrImage;
 use crate::progress::Progress;

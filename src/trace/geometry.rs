@@ -5,7 +5,7 @@
 //! scale-relative distance off the surface along the normal ([`offset_origin`]) rather than
 //! relying on a `t_min`, so grazing rays neither self-intersect nor skip thin gaps.
 
-use super::scene::{Material, Scene};
+use crate::scene::{Material, Scene};
 use glam::Vec3;
 
 /// A ray with a unit direction.

@@ -6,7 +6,7 @@
 //! [`Bsdf::pdf`] the solid-angle density of [`Bsdf::sample`]. A conductor with `alpha` below
 //! [`warp::MIN_ALPHA`] is a delta lobe (its pdf is not a density; light sampling skips it).
 
-use super::scene::Material;
+use crate::scene::Material;
 use crate::brdf::ggx::{self, Masking};
 use crate::sampling::warp;
 use glam::Vec3;

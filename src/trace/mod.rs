@@ -10,10 +10,8 @@ pub mod compare;
 pub mod converge;
 pub mod env;
 pub mod geometry;
-pub mod gpu_light;
 pub mod material;
 pub mod render;
-pub mod scene;
 pub mod split_sum;
 
 pub use env::EnvFilter;

@@ -16,9 +16,9 @@
 use super::env::{EnvFilter, EnvLight};
 use super::geometry::{offset_origin, Geometry, Ray};
 use super::material::{power_heuristic, Bsdf};
-use super::scene::{FovAxis, Scene};
+use crate::scene::{FovAxis, Scene};
 use super::split_sum::SplitSum;
-use crate::bake::prefilter::frame;
+use crate::sampling::warp::frame;
 use crate::brdf::ggx::Masking;
 use crate::error::ErrorKind;
 use crate::image::HdrImage;
@@ -325,6 +325,7 @@ impl Tracer {
     }
 
     /// Weight of environment radiance found by a BSDF-sampled ray of density `pdf_bsdf`.
+    /// Mirror: `fn bsdf_hit_weight` in shaders/trace.wgsl.
     #[inline]
     fn bsdf_hit_weight(&self, pdf_bsdf: f32, dir: Vec3) -> f32 {
         match self.options.strategy {

@@ -3,7 +3,7 @@
 //! The GPU works in f32 with independent uniforms (no recycled bits), on a distribution that
 //! may be coarser than the map: a 16K map's full-resolution table would not fit a 128 MiB
 //! storage binding (lavapipe's limit). The weight image (luminance, or the bilinear support
-//! weights of [`super::env::bilinear_support_weights`]) is reduced by exact power-preserving
+//! weights of [`crate::trace::env::bilinear_support_weights`]) is reduced by exact power-preserving
 //! 2x2 halvings to at most [`GPU_LIGHT_MAX_TEXELS`]; the GPU then samples a coarse texel by
 //! its power and a direction uniformly in its solid angle, and its pdf is the pdf of exactly
 //! that (`P(row) P(column | row) / Omega(texel)`), so estimators stay unbiased. Lookup of the
@@ -17,6 +17,7 @@ use crate::image::HdrImage;
 use crate::mapping::{equirect, resample, Layout};
 use crate::sampling::alias::AliasTable;
 use crate::sampling::warp;
+use crate::sampling::env::{weight_rule, MapWeights, Weighting};
 use crate::sampling::Strategy;
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
@@ -48,20 +49,12 @@ pub struct GpuLightRow {
     pub _pad: f32,
 }
 
-/// How the GPU draws light directions.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum GpuLightKind {
-    /// No light sampling.
-    None = 0,
-    Uniform = 1,
-    /// From the table.
-    Table = 2,
-}
+pub use super::codes::LightKind;
 
 /// The table (possibly coarser than the map) and what was done to build it.
 #[derive(Clone, Debug)]
 pub struct GpuLightTable {
-    pub kind: GpuLightKind,
+    pub kind: LightKind,
     pub width: u32,
     pub height: u32,
     pub rows_alias: Vec<GpuAliasBin>,
@@ -73,7 +66,7 @@ pub struct GpuLightTable {
 
 impl GpuLightTable {
     /// A table that samples nothing (or uniformly), 1x1 so every binding has data.
-    pub fn trivial(kind: GpuLightKind, note: String) -> GpuLightTable {
+    pub fn trivial(kind: LightKind, note: String) -> GpuLightTable {
         GpuLightTable {
             kind,
             width: 1,
@@ -88,9 +81,6 @@ impl GpuLightTable {
     /// Build from the grey weight image (equirect; luminance per texel, sanitized) for a
     /// strategy (`env` or `env-compensated`; others make no table).
     pub fn build(weights: &HdrImage, strategy: Strategy) -> GpuLightTable {
-        if strategy == Strategy::Uniform {
-            return Self::trivial(GpuLightKind::Uniform, "uniform sphere sampling".into());
-        }
         let mut img = weights.clone();
         let (w0, h0) = (img.width(), img.height());
         while img.width() * img.height() > GPU_LIGHT_MAX_TEXELS && img.width() % 2 == 0 && img.height() % 2 == 0 {
@@ -99,23 +89,24 @@ impl GpuLightTable {
         let (w, h) = (img.width(), img.height());
         let mut note = if (w, h) == (w0, h0) { format!("{w}x{h}, the map's resolution") } else { format!("{w}x{h}, reduced from {w0}x{h0} by power-preserving halving") };
         let omega: Vec<f64> = (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect();
-        let mut lum: Vec<f64> = img.pixels().iter().map(|p| crate::luminance(*p).max(0.0) as f64).collect();
-        let total: f64 = (0..h).map(|y| lum[y * w..(y + 1) * w].iter().sum::<f64>() * omega[y]).sum();
-        if !(total > 0.0 && total.is_finite()) {
-            return Self::trivial(GpuLightKind::None, "all-black map: no light to sample".into());
+        let mut lum: Vec<f32> = img.pixels().iter().map(|p| crate::luminance(*p).max(0.0)).collect();
+        let power: f64 = (0..h).map(|y| lum[y * w..(y + 1) * w].iter().map(|&l| l as f64).sum::<f64>() * omega[y]).sum();
+        let min_luminance = lum.iter().copied().fold(f32::INFINITY, f32::min) as f64;
+        let max_luminance = lum.iter().copied().fold(0.0f32, f32::max) as f64;
+        let constant = max_luminance - min_luminance <= 1e-6 * max_luminance;
+        // The same rule as the CPU sampler (`EnvSampler::build`), on the table's own grid.
+        let rule = weight_rule(strategy, MapWeights { power, min_luminance, constant });
+        match rule.weighting {
+            Weighting::Nothing => return Self::trivial(LightKind::None, rule.fallback.unwrap_or_default()),
+            Weighting::Uniform => return Self::trivial(LightKind::Uniform, rule.fallback.unwrap_or_else(|| "uniform sphere sampling".into())),
+            Weighting::Compensated { .. } => note.push_str(", compensated (mean subtracted)"),
+            Weighting::Luminance => {}
         }
-        if strategy == Strategy::EnvCompensated {
-            let mean = total / (4.0 * std::f64::consts::PI);
-            let min = lum.iter().copied().fold(f64::INFINITY, f64::min);
-            if mean - min > 0.01 * mean {
-                for l in &mut lum {
-                    *l = (*l - mean).max(0.0);
-                }
-                note.push_str(", compensated (mean subtracted)");
-            } else {
-                note.push_str(", nearly constant: env instead of compensated");
-            }
+        if let Some(why) = &rule.fallback {
+            note.push_str(&format!("; {why}"));
         }
+        rule.weighting.apply(&mut lum);
+        let lum: Vec<f64> = lum.into_iter().map(f64::from).collect();
         let row_power: Vec<f64> = (0..h).map(|y| lum[y * w..(y + 1) * w].iter().sum::<f64>() * omega[y]).collect();
         let marginal = AliasTable::from_f64(&row_power);
         let rows_alias = pack(&marginal);
@@ -130,7 +121,7 @@ impl GpuLightTable {
                 GpuLightRow { cos_top: c0 as f32, cos_bottom: c1 as f32, inv_omega: if omega[y] > 0.0 { (1.0 / omega[y]) as f32 } else { 0.0 }, _pad: 0.0 }
             })
             .collect();
-        GpuLightTable { kind: GpuLightKind::Table, width: w as u32, height: h as u32, rows_alias, bins, rows, note }
+        GpuLightTable { kind: LightKind::Table, width: w as u32, height: h as u32, rows_alias, bins, rows, note }
     }
 
     /// Bytes the table uploads.
@@ -148,8 +139,8 @@ fn pack(t: &AliasTable) -> Vec<GpuAliasBin> {
         .collect()
 }
 
-/// One alias draw from two uniforms: `(index, pmf)`. Mirror: `fn alias_draw` in
-/// shaders/common.wgsl.
+/// One alias draw from two uniforms: `(index, pmf)`. Mirror: `fn alias_draw_rows` and
+/// `fn alias_draw_bins` in shaders/common.wgsl.
 #[inline]
 pub fn alias_draw(bins: &[GpuAliasBin], offset: usize, n: u32, u_index: f32, u_coin: f32) -> (u32, f32) {
     let i = ((u_index * n as f32) as u32).min(n - 1);
@@ -166,9 +157,9 @@ pub fn alias_draw(bins: &[GpuAliasBin], offset: usize, n: u32, u_index: f32, u_c
 #[inline]
 pub fn light_sample(t: &GpuLightTable, u: [f32; 6]) -> (Vec3, f32) {
     match t.kind {
-        GpuLightKind::None => (Vec3::Y, 0.0),
-        GpuLightKind::Uniform => (warp::sample_uniform_sphere([u[4], u[5]]), warp::UNIFORM_SPHERE_PDF),
-        GpuLightKind::Table => {
+        LightKind::None => (Vec3::Y, 0.0),
+        LightKind::Uniform => (warp::sample_uniform_sphere([u[4], u[5]]), warp::UNIFORM_SPHERE_PDF),
+        LightKind::Table => {
             let (y, p_row) = alias_draw(&t.rows_alias, 0, t.height, u[0], u[1]);
             let (x, p_col) = alias_draw(&t.bins, (y * t.width) as usize, t.width, u[2], u[3]);
             let row = t.rows[y as usize];
@@ -186,9 +177,9 @@ pub fn light_sample(t: &GpuLightTable, u: [f32; 6]) -> (Vec3, f32) {
 #[inline]
 pub fn light_pdf(t: &GpuLightTable, d: Vec3) -> f32 {
     match t.kind {
-        GpuLightKind::None => 0.0,
-        GpuLightKind::Uniform => warp::UNIFORM_SPHERE_PDF,
-        GpuLightKind::Table => {
+        LightKind::None => 0.0,
+        LightKind::Uniform => warp::UNIFORM_SPHERE_PDF,
+        LightKind::Table => {
             let uv = equirect::dir_to_uv_fast(d);
             let x = ((uv.x * t.width as f32) as u32).min(t.width - 1);
             let y = ((uv.y * t.height as f32) as u32).min(t.height - 1);

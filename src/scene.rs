@@ -137,9 +137,9 @@ impl Default for EnvDesc {
 /// The scenes shipped in `assets/scenes`, embedded so the app and tests need no files:
 /// `(name, JSON)`.
 pub const BUILTIN: [(&str, &str); 3] = [
-    ("balls", include_str!("../../assets/scenes/balls.json")),
-    ("grid", include_str!("../../assets/scenes/grid.json")),
-    ("furnace", include_str!("../../assets/scenes/furnace.json")),
+    ("balls", include_str!("../assets/scenes/balls.json")),
+    ("grid", include_str!("../assets/scenes/grid.json")),
+    ("furnace", include_str!("../assets/scenes/furnace.json")),
 ];
 
 /// A scene file as written.

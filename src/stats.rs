@@ -1,0 +1,147 @@
+//! Summary numbers of a map read in a layout, as `envscope info` prints them and the app's
+//! Viewer lists them: luminance range and mean, total power (the integral of luminance over
+//! the sphere, with exact texel solid angles), the brightest texel and the special-value
+//! counts.
+//!
+//! Above [`crate::mapping`] (solid angles depend on the layout) and [`crate::image`].
+
+use crate::image::{luminance, sanitize_channel, HdrImage, Rgb};
+use crate::mapping::{equirect, Layout};
+use glam::Vec3;
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// The brightest texel (by sanitized luminance).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Brightest {
+    pub x: usize,
+    pub y: usize,
+    /// Unit direction through the texel centre.
+    pub direction: [f32; 3],
+    /// Sanitized RGB.
+    pub value: Rgb,
+    pub luminance: f32,
+}
+
+/// Summary numbers of an image, as `envscope info` prints them.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Statistics {
+    pub width: usize,
+    pub height: usize,
+    pub layout: Layout,
+    /// Smallest luminance over finite texels (can be negative).
+    pub min: f32,
+    /// Largest luminance over finite texels.
+    pub max: f32,
+    /// Mean luminance over finite texels (a plain texel average, not solid-angle weighted).
+    pub mean_luminance: f32,
+    /// Integral of sanitized luminance over the sphere, `sum Y * Omega(texel)` (W / sr * sr).
+    pub total_power: f64,
+    pub brightest: Option<Brightest>,
+    pub nan_texels: u64,
+    pub inf_texels: u64,
+    pub negative_texels: u64,
+}
+
+impl Statistics {
+    /// Statistics of `img` read in `layout`. Luminance extremes and the mean are over raw
+    /// finite texels; total power and the brightest texel use the sanitized values, since they
+    /// are what sampling and baking integrate.
+    pub fn of(img: &HdrImage, layout: Layout) -> Statistics {
+        let (w, h) = (img.width(), img.height());
+        let counts = img.count_special();
+        let inf_replacement = if counts.pos_inf_texels > 0 { img.max_finite_channel() } else { 0.0 };
+        let per_row: Vec<RowStats> = (0..h)
+            .into_par_iter()
+            .map(|y| {
+                let mut acc = RowStats::default();
+                let equirect_omega = (layout == Layout::Equirect).then(|| equirect::texel_solid_angle(w, h, y));
+                for (x, &p) in img.row(y).iter().enumerate() {
+                    let omega = match equirect_omega {
+                        Some(o) => o,
+                        None => layout.texel_solid_angle(w, h, x, y),
+                    };
+                    if omega == 0.0 {
+                        continue; // unused cell of a cube cross
+                    }
+                    if p.iter().all(|c| c.is_finite()) {
+                        let y_raw = luminance(p) as f64;
+                        acc.min = acc.min.min(y_raw);
+                        acc.max = acc.max.max(y_raw);
+                        acc.sum += y_raw;
+                        acc.finite += 1;
+                    }
+                    let s = p.map(|c| sanitize_channel(c, inf_replacement));
+                    let y_s = luminance(s) as f64;
+                    acc.power += y_s * omega;
+                    if y_s > acc.brightest_lum || acc.brightest.is_none() {
+                        acc.brightest_lum = y_s;
+                        acc.brightest = Some((x, y, s));
+                    }
+                }
+                acc
+            })
+            .collect();
+        let mut total = RowStats::default();
+        for r in &per_row {
+            total.min = total.min.min(r.min);
+            total.max = total.max.max(r.max);
+            total.sum += r.sum;
+            total.finite += r.finite;
+            total.power += r.power;
+            if let Some(b) = r.brightest {
+                if total.brightest.is_none() || r.brightest_lum > total.brightest_lum {
+                    total.brightest_lum = r.brightest_lum;
+                    total.brightest = Some(b);
+                }
+            }
+        }
+        let brightest = total.brightest.map(|(x, y, value)| Brightest {
+            x,
+            y,
+            direction: layout.texel_dir(w, h, x, y).unwrap_or(Vec3::Y).to_array(),
+            value,
+            luminance: total.brightest_lum as f32,
+        });
+        let finite = total.finite.max(1) as f64;
+        Statistics {
+            width: w,
+            height: h,
+            layout,
+            min: if total.finite > 0 { total.min as f32 } else { 0.0 },
+            max: if total.finite > 0 { total.max as f32 } else { 0.0 },
+            mean_luminance: (total.sum / finite) as f32,
+            total_power: total.power,
+            brightest,
+            nan_texels: counts.nan_texels,
+            inf_texels: counts.inf_texels,
+            negative_texels: counts.negative_texels,
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+struct RowStats {
+    min: f64,
+    max: f64,
+    sum: f64,
+    finite: u64,
+    power: f64,
+    brightest_lum: f64,
+    brightest: Option<(usize, usize, Rgb)>,
+}
+
+impl Default for RowStats {
+    fn default() -> Self {
+        Self {
+            min: f64::INFINITY,
+            max: f64::NEG_INFINITY,
+            sum: 0.0,
+            finite: 0,
+            power: 0.0,
+            brightest_lum: f64::NEG_INFINITY,
+            brightest: None,
+        }
+    }
+}
+
