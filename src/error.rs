@@ -16,7 +16,7 @@ pub enum ErrorKind {
     ZeroSize { width: u64, height: u64 },
     #[error(
         "image is {width}x{height} ({texels} texels), over the limit of {max_width}x{max_height} \
-         and {max_texels} texels (raise it with --max-texels / --max-dim)"
+         and {max_texels} texels"
     )]
     TooLarge {
         width: u64,
@@ -40,8 +40,71 @@ pub enum ErrorKind {
     Image(String),
     #[error("layout: {0}")]
     Layout(String),
+    #[error("{0} cancelled")]
+    Cancelled(&'static str),
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Products(#[from] MissingProduct),
+    #[error(transparent)]
+    SizeMismatch(#[from] SizeMismatch),
     #[error("{0}")]
     Invalid(String),
+}
+
+/// Two images that cannot be compared pixel by pixel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("sizes differ: {test_width}x{test_height} vs reference {reference_width}x{reference_height}")]
+pub struct SizeMismatch {
+    pub test_width: usize,
+    pub test_height: usize,
+    pub reference_width: usize,
+    pub reference_height: usize,
+}
+
+/// A name that is none of the accepted values (a strategy, a tone map, a filter).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown {what} {given:?}; expected {expected}")]
+pub struct UnknownName {
+    pub what: &'static str,
+    pub given: String,
+    pub expected: String,
+}
+
+/// What is wrong with a scene (or a materials list): where, and what.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SceneError {
+    #[error("scene JSON: {0}")]
+    Json(String),
+    /// `at` is the JSON path of the offending value (`spheres[2].material`, `materials[1]`).
+    #[error("{at}: {problem}")]
+    Field { at: String, problem: String },
+}
+
+impl SceneError {
+    pub fn field(at: impl Into<String>, problem: impl Into<String>) -> Self {
+        SceneError::Field { at: at.into(), problem: problem.into() }
+    }
+
+    /// The same problem one level further down a JSON path (`at` prefixed by `outer`).
+    pub fn within(self, outer: &str) -> Self {
+        match self {
+            SceneError::Field { at, problem } if at.is_empty() => SceneError::Field { at: outer.to_string(), problem },
+            SceneError::Field { at, problem } => SceneError::Field { at: format!("{outer}.{at}"), problem },
+            other => other,
+        }
+    }
+}
+
+/// A baked product that shading needs and a set of products lacks.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum MissingProduct {
+    #[error("{from}: no irradiance cube, which the diffuse material of {owner} needs")]
+    Irradiance { from: String, owner: String },
+    #[error("{from}: no BRDF LUT, which the conductor of {owner} needs")]
+    BrdfLut { from: String, owner: String },
+    #[error("{from}: specular mip {mip} is missing or was skipped by the bake plan, and the conductor of {owner} (roughness {roughness:.3}) reads it; bake with this scene (--scene) or without one")]
+    SpecularMip { from: String, owner: String, mip: usize, roughness: f32 },
 }
 
 /// An [`ErrorKind`] about a named file. `Display` is `"<file>: <reason>"`.

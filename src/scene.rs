@@ -8,7 +8,7 @@
 //! [r, g, b]}` and `{"type": "conductor", "alpha": a}` or `"roughness": r` (`alpha = r^2`; 0 is
 //! a mirror) with optional `"f0": [r, g, b]` (default `[1, 1, 1]`, no Fresnel loss).
 
-use crate::error::{Error, ErrorKind, WithPath};
+use crate::error::{Error, SceneError, WithPath};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -72,26 +72,36 @@ pub enum Material {
 }
 
 impl MaterialDesc {
-    pub fn resolve(&self) -> Result<Material, String> {
+    /// Check the values and resolve `alpha` / `roughness`; errors name the field (`albedo`,
+    /// `alpha`, `roughness`, `f0`) for the caller to prefix with where the material sits.
+    pub fn resolve(&self) -> Result<Material, SceneError> {
         let unit = |v: &[f32; 3], what: &str| {
             if v.iter().all(|c| c.is_finite() && (0.0..=1.0).contains(c)) {
                 Ok(*v)
             } else {
-                Err(format!("{what} {v:?} must be finite and in [0, 1]"))
+                Err(SceneError::field(what, format!("{v:?} must be finite and in [0, 1]")))
             }
         };
         match self {
             MaterialDesc::Diffuse { albedo } => Ok(Material::Diffuse { albedo: unit(albedo, "albedo")? }),
             MaterialDesc::Conductor { alpha, roughness, f0 } => {
                 let alpha = match (alpha, roughness) {
-                    (Some(a), None) => *a,
-                    (None, Some(r)) => r * r,
-                    (Some(_), Some(_)) => return Err("conductor: give \"alpha\" or \"roughness\", not both".into()),
-                    (None, None) => return Err("conductor needs \"alpha\" or \"roughness\"".into()),
+                    (Some(a), None) => {
+                        if !(a.is_finite() && (0.0..=1.0).contains(a)) {
+                            return Err(SceneError::field("alpha", format!("{a} must be in [0, 1]")));
+                        }
+                        *a
+                    }
+                    (None, Some(r)) => {
+                        // Checked on roughness itself: its square would hide a negative value.
+                        if !(r.is_finite() && (0.0..=1.0).contains(r)) {
+                            return Err(SceneError::field("roughness", format!("{r} must be in [0, 1]")));
+                        }
+                        r * r
+                    }
+                    (Some(_), Some(_)) => return Err(SceneError::field("", "conductor: give \"alpha\" or \"roughness\", not both")),
+                    (None, None) => return Err(SceneError::field("", "conductor needs \"alpha\" or \"roughness\"")),
                 };
-                if !(alpha.is_finite() && (0.0..=1.0).contains(&alpha)) {
-                    return Err(format!("conductor alpha {alpha} must be in [0, 1]"));
-                }
                 Ok(Material::Conductor { alpha, f0: unit(f0, "f0")? })
             }
         }
@@ -161,9 +171,9 @@ pub const MAX_IMAGE_EDGE: u32 = 16384;
 
 impl Scene {
     /// Parse and validate scene JSON.
-    pub fn from_json_str(text: &str) -> Result<Scene, ErrorKind> {
-        let scene: Scene = serde_json::from_str(text).map_err(|e| ErrorKind::Invalid(format!("scene JSON: {e}")))?;
-        scene.validate().map_err(ErrorKind::Invalid)?;
+    pub fn from_json_str(text: &str) -> Result<Scene, SceneError> {
+        let scene: Scene = serde_json::from_str(text).map_err(|e| SceneError::Json(e.to_string()))?;
+        scene.validate()?;
         Ok(scene)
     }
 
@@ -178,43 +188,43 @@ impl Scene {
         Scene::from_json_str(&text).with_path(path)
     }
 
-    fn validate(&self) -> Result<(), String> {
-        let finite = |v: &[f32; 3], what: &str| if v.iter().all(|c| c.is_finite()) { Ok(()) } else { Err(format!("{what} {v:?} is not finite")) };
+    fn validate(&self) -> Result<(), SceneError> {
+        let finite = |v: &[f32; 3], at: &str| if v.iter().all(|c| c.is_finite()) { Ok(()) } else { Err(SceneError::field(at, format!("{v:?} is not finite"))) };
         let c = &self.camera;
         finite(&c.position, "camera.position")?;
         finite(&c.target, "camera.target")?;
         finite(&c.up, "camera.up")?;
         if c.position == c.target {
-            return Err("camera.position equals camera.target".into());
+            return Err(SceneError::field("camera", "camera.position equals camera.target"));
         }
         if !(c.fov > 0.0 && c.fov < 180.0) {
-            return Err(format!("camera.fov {} must be in (0, 180) degrees", c.fov));
+            return Err(SceneError::field("camera.fov", format!("{} must be in (0, 180) degrees", c.fov)));
         }
         if self.image.width == 0 || self.image.height == 0 || self.image.width > MAX_IMAGE_EDGE || self.image.height > MAX_IMAGE_EDGE {
-            return Err(format!("image {}x{} must be between 1 and {MAX_IMAGE_EDGE} on each side", self.image.width, self.image.height));
+            return Err(SceneError::field("image", format!("{}x{} must be between 1 and {MAX_IMAGE_EDGE} on each side", self.image.width, self.image.height)));
         }
         if self.max_depth == 0 {
-            return Err("max_depth must be at least 1 (the camera ray)".into());
+            return Err(SceneError::field("max_depth", "must be at least 1 (the camera ray)"));
         }
         for (i, s) in self.spheres.iter().enumerate() {
             finite(&s.center, &format!("spheres[{i}].center"))?;
             if !(s.radius.is_finite() && s.radius > 0.0) {
-                return Err(format!("spheres[{i}].radius {} must be positive", s.radius));
+                return Err(SceneError::field(format!("spheres[{i}].radius"), format!("{} must be positive", s.radius)));
             }
-            s.material.resolve().map_err(|e| format!("spheres[{i}].material: {e}"))?;
+            s.material.resolve().map_err(|e| e.within(&format!("spheres[{i}].material")))?;
         }
         if let Some(g) = &self.ground {
             if g.kind != "disk" {
-                return Err(format!("ground.type {:?}: only \"disk\" is supported", g.kind));
+                return Err(SceneError::field("ground.type", format!("{:?}: only \"disk\" is supported", g.kind)));
             }
             finite(&g.center, "ground.center")?;
             if !(g.radius.is_finite() && g.radius > 0.0) {
-                return Err(format!("ground.radius {} must be positive", g.radius));
+                return Err(SceneError::field("ground.radius", format!("{} must be positive", g.radius)));
             }
-            g.material.resolve().map_err(|e| format!("ground.material: {e}"))?;
+            g.material.resolve().map_err(|e| e.within("ground.material"))?;
         }
         if !(self.env.scale.is_finite() && self.env.scale >= 0.0 && self.env.rotation_y_deg.is_finite()) {
-            return Err("env.scale must be finite and >= 0, env.rotation_y_deg finite".into());
+            return Err(SceneError::field("env", "scale must be finite and >= 0, rotation_y_deg finite"));
         }
         Ok(())
     }

@@ -82,11 +82,11 @@ impl ToneMap {
 }
 
 impl FromStr for ToneMap {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = crate::error::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
         ToneMap::ALL.into_iter().find(|t| t.name() == s).ok_or_else(|| {
             let names: Vec<_> = ToneMap::ALL.iter().map(|t| t.name()).collect();
-            format!("unknown tone map {s:?}; expected one of {}", names.join(", "))
+            crate::error::UnknownName { what: "tone map", given: s.into(), expected: format!("one of {}", names.join(", ")) }
         })
     }
 }

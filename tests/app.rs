@@ -214,8 +214,8 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
     let bake = h.state().bake.clone().expect("the Mips panel bakes");
     assert_eq!(bake.baked.mips.len(), 5);
     assert!(bake.baked.mips[..4].iter().all(Option::is_some) && bake.baked.mips[4].is_none());
-    assert!(bake.baked.plan.entries.iter().any(|e| e.product == "specular mip 4" && !e.needed && e.reason.contains("roughness")));
-    assert!(bake.baked.reports.iter().filter(|r| r.product.starts_with("specular")).all(|r| r.error.is_some()), "each mip reports its error");
+    assert!(bake.baked.plan.entries.iter().any(|e| e.product == envscope::bake::plan::Product::SpecularMip(4) && !e.needed && e.reason.contains("roughness")));
+    assert!(bake.baked.reports.iter().filter(|r| matches!(r.product, envscope::bake::plan::Product::SpecularMip(_))).all(|r| r.error.is_some()), "each mip reports its error");
     h.get_by_label("mip 4 (skipped)");
     h.get_by_label("skipped: specular mip 4");
     h.get_by_label("specular mip 3");
@@ -502,7 +502,7 @@ fn preview_and_bake_stay_finite_on_stiff_maps() {
         }
         for r in &bake.baked.reports {
             // serde_json writes a non-finite number as null.
-            assert!(!r.error.as_ref().map(|e| e.to_string()).unwrap_or_default().contains("null"), "{}: {} error {:?}", path.display(), r.product, r.error);
+            assert!(r.error.as_ref().is_none_or(|e| e.is_finite()), "{}: {} error {:?}", path.display(), r.product, r.error);
         }
     }
 }

@@ -51,7 +51,7 @@ fn plan_keeps_only_the_neighbouring_roughness_levels() {
     // roughness 0.3 sits at 0.3 * 8 = 2.4: mips 2 and 3; the mirror needs mip 0.
     assert_eq!(p.mips_needed, vec![0, 2, 3]);
     assert!(p.lut && !p.sh && !p.irradiance);
-    let mip5 = p.entries.iter().find(|e| e.product == "specular mip 5").unwrap();
+    let mip5 = p.entries.iter().find(|e| e.product == envscope::bake::plan::Product::SpecularMip(5)).unwrap();
     assert!(!mip5.needed && mip5.reason.contains("roughness"));
     // No scene: everything.
     let all = plan(None, 9);

@@ -137,8 +137,7 @@ pub fn product_image(baked: &Baked, product: MipProduct, layout: MipLayout) -> O
 
 fn error_summary(r: &crate::bake::run::ProductReport) -> (String, String) {
     let Some(e) = &r.error else { return ("-".into(), "-".into()) };
-    let f = |k: &str| e.get(k).and_then(|v| v.as_f64());
-    match (f("mean_relative_luminance_error"), f("max_relative_luminance_error"), f("max_abs_error_vs_16x_samples")) {
+    match (e.mean_relative(), e.max_relative(), e.max_abs()) {
         (Some(mean), Some(max), _) => (format!("{:.2}%", 100.0 * mean), format!("{:.2}%", 100.0 * max)),
         (_, _, Some(abs)) => ("-".into(), format!("{abs:.1e} abs")),
         _ => ("-".into(), "-".into()),
@@ -254,7 +253,7 @@ fn reports(app: &EnvscopeApp, ui: &mut egui::Ui, result: &BakeResult) {
                 ui.end_row();
                 for r in &baked.reports {
                     let (mean, max) = error_summary(r);
-                    ui.label(&r.product);
+                    ui.label(r.product.to_string());
                     ui.monospace(if app.stable_for_snapshots { "-".to_string() } else { format!("{:.3}", r.seconds) });
                     ui.monospace(mean);
                     ui.monospace(max);
@@ -316,7 +315,7 @@ pub fn view(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
     });
     let Some((tex, img)) = mip_texture(app, ui.ctx()) else {
         let why = match product {
-            MipProduct::Specular(m) => baked.plan.entries.iter().find(|e| e.product == format!("specular mip {m}")).map(|e| e.reason.clone()).unwrap_or_default(),
+            MipProduct::Specular(m) => baked.plan.entry(crate::bake::plan::Product::SpecularMip(m)).map(|e| e.reason.clone()).unwrap_or_default(),
             MipProduct::Irradiance => "not baked".into(),
         };
         ui.centered_and_justified(|ui| ui.label(format!("this level was skipped by the plan: {why}")));

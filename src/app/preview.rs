@@ -656,7 +656,7 @@ impl Worker {
         let image = match &self.backend {
             Some(Backend::Gpu(t)) => {
                 let ctx = t.context().clone();
-                let mut rt = GpuTracer::new(ctx.clone(), &req.scene, &env, options)?;
+                let mut rt = GpuTracer::new(ctx.clone(), &req.scene, &env, options).map_err(|e| e.to_string())?;
                 rt.reset(seed);
                 while rt.samples() < spp {
                     if self.cancel.load(Ordering::Relaxed) {

@@ -9,16 +9,51 @@
 //! `r (M - 1)`, so its two neighbours); mip 0 only if a mirror or a visible sky needs it (or a
 //! roughness next to it). Without a scene everything is baked.
 
-use crate::scene::{Material as SceneMaterial, Scene};
+use crate::error::SceneError;
+use crate::scene::{Material as SceneMaterial, MaterialDesc, Scene};
 use serde::Serialize;
 use serde_json::Value;
+
+/// A product of the bake. Written (in plan.json, reports, the app) as its name:
+/// `specular mip 3`, `brdf LUT`, `SH9 irradiance`, `irradiance cube`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Product {
+    SpecularMip(usize),
+    BrdfLut,
+    Sh9,
+    IrradianceCube,
+}
+
+impl std::fmt::Display for Product {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Product::SpecularMip(m) => write!(f, "specular mip {m}"),
+            Product::BrdfLut => f.write_str("brdf LUT"),
+            Product::Sh9 => f.write_str("SH9 irradiance"),
+            Product::IrradianceCube => f.write_str("irradiance cube"),
+        }
+    }
+}
+
+impl Serialize for Product {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
 
 /// One product of the bake and whether it is made.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PlanEntry {
-    pub product: String,
+    pub product: Product,
     pub needed: bool,
     pub reason: String,
+}
+
+impl Plan {
+    /// The entry of `product` (every product of the chain has one).
+    pub fn entry(&self, product: Product) -> Option<&PlanEntry> {
+        self.entries.iter().find(|e| e.product == product)
+    }
 }
 
 /// The plan for one bake.
@@ -48,33 +83,29 @@ pub struct SceneNeeds {
     pub sky_visible: bool,
 }
 
-fn parse_material(v: &Value) -> Result<Material, String> {
-    let kind = v.get("type").and_then(Value::as_str).ok_or("material without a \"type\"")?;
-    match kind {
-        "diffuse" => Ok(Material::Diffuse),
-        "conductor" => {
-            let alpha = match (v.get("alpha").and_then(Value::as_f64), v.get("roughness").and_then(Value::as_f64)) {
-                (Some(a), _) => a,
-                (None, Some(r)) => r * r,
-                (None, None) => return Err("conductor needs \"alpha\" or \"roughness\"".into()),
-            };
-            if !(0.0..=1.0).contains(&alpha) {
-                return Err(format!("conductor alpha {alpha} outside [0, 1]"));
-            }
-            Ok(Material::Conductor { alpha: alpha as f32 })
-        }
-        other => Err(format!("unknown material type {other:?} (expected diffuse or conductor)")),
+/// A materials-list entry, with the same rules as a scene's materials
+/// ([`crate::scene::MaterialDesc::resolve`]).
+fn parse_material(v: &Value) -> Result<Material, SceneError> {
+    let mut v = v.clone();
+    // A plan needs no colour: a diffuse entry may leave its albedo out.
+    if let Some(o) = v.as_object_mut().filter(|o| o.get("type").and_then(Value::as_str) == Some("diffuse")) {
+        o.entry("albedo").or_insert(serde_json::json!([0.5, 0.5, 0.5]));
     }
+    let desc: MaterialDesc = serde_json::from_value(v).map_err(|e| SceneError::field("", e.to_string()))?;
+    Ok(match desc.resolve()? {
+        SceneMaterial::Diffuse { .. } => Material::Diffuse,
+        SceneMaterial::Conductor { alpha, .. } => Material::Conductor { alpha },
+    })
 }
 
 impl SceneNeeds {
     /// Parse a scene JSON object (validated as a [`Scene`]) or a materials list.
-    pub fn from_json(v: &Value) -> Result<SceneNeeds, String> {
+    pub fn from_json(v: &Value) -> Result<SceneNeeds, SceneError> {
         if let Some(list) = v.as_array() {
-            let materials = list.iter().map(parse_material).collect::<Result<_, _>>()?;
+            let materials = list.iter().enumerate().map(|(i, m)| parse_material(m).map_err(|e| e.within(&format!("materials[{i}]")))).collect::<Result<_, _>>()?;
             return Ok(SceneNeeds { materials, sky_visible: false });
         }
-        let scene = Scene::from_json_str(&v.to_string()).map_err(|e| e.to_string())?;
+        let scene = Scene::from_json_str(&v.to_string())?;
         Ok(SceneNeeds::from_scene(&scene))
     }
 
@@ -97,10 +128,10 @@ pub fn plan(scene: Option<&SceneNeeds>, mip_count: usize) -> Plan {
     let mut entries = Vec::new();
     let Some(scene) = scene else {
         for m in 0..mip_count {
-            entries.push(PlanEntry { product: format!("specular mip {m}"), needed: true, reason: "no scene given: everything is baked".into() });
+            entries.push(PlanEntry { product: Product::SpecularMip(m), needed: true, reason: "no scene given: everything is baked".into() });
         }
-        for p in ["brdf LUT", "SH9 irradiance", "irradiance cube"] {
-            entries.push(PlanEntry { product: p.into(), needed: true, reason: "no scene given: everything is baked".into() });
+        for product in [Product::BrdfLut, Product::Sh9, Product::IrradianceCube] {
+            entries.push(PlanEntry { product, needed: true, reason: "no scene given: everything is baked".into() });
         }
         return Plan { entries, mips_needed: (0..mip_count).collect(), mip_count, lut: true, sh: true, irradiance: true };
     };
@@ -144,17 +175,17 @@ pub fn plan(scene: Option<&SceneNeeds>, mip_count: usize) -> Plan {
         } else {
             "no material's roughness is near this level".to_string()
         };
-        entries.push(PlanEntry { product: format!("specular mip {m}"), needed, reason });
+        entries.push(PlanEntry { product: Product::SpecularMip(m), needed, reason });
     }
     let lut = !glossy.is_empty();
     entries.push(PlanEntry {
-        product: "brdf LUT".into(),
+        product: Product::BrdfLut,
         needed: lut,
         reason: if lut { "glossy conductors use the split sum".into() } else { "no glossy material".into() },
     });
-    for p in ["SH9 irradiance", "irradiance cube"] {
+    for product in [Product::Sh9, Product::IrradianceCube] {
         entries.push(PlanEntry {
-            product: p.into(),
+            product,
             needed: diffuse,
             reason: if diffuse { "a diffuse material is lit by irradiance".into() } else { "no diffuse material".into() },
         });

@@ -261,7 +261,7 @@ pub fn bake_mip(src: &PrefilterSource, size: usize, level: usize, mips: usize, s
 }
 
 /// Error of one mip against the brute-force reference at fixed directions.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct MipError {
     pub level: usize,
     pub roughness: f32,

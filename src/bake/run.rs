@@ -9,7 +9,7 @@
 
 use super::brdf_lut::BrdfLut;
 use super::irradiance::IrradianceCube;
-use super::plan::{plan, Plan, SceneNeeds};
+use super::plan::{plan, Plan, Product, SceneNeeds};
 use super::prefilter::{bake_mip, mip_error, Mip, MipError, PrefilterSource};
 use super::sh::{ShIrradiance, Windowing};
 use crate::brdf::ggx::Masking;
@@ -75,9 +75,62 @@ impl BakeOptions {
 /// Time and error of one product.
 #[derive(Clone, Debug, Serialize)]
 pub struct ProductReport {
-    pub product: String,
+    pub product: Product,
     pub seconds: f64,
-    pub error: Option<serde_json::Value>,
+    pub error: Option<ProductError>,
+}
+
+/// A product's error against its reference, as plan.json writes it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum ProductError {
+    /// Prefiltered radiance at fixed directions against the integral over every source texel.
+    Specular(MipError),
+    /// The LUT at a sparse grid of texels against 16x the samples.
+    Lut { max_abs_error_vs_16x_samples: f64 },
+    /// SH9 or the irradiance cube at fixed directions against exact convolution.
+    Irradiance {
+        mean_relative_luminance_error: f64,
+        max_relative_luminance_error: f64,
+        /// The SH deringing window (SH9 only).
+        #[serde(skip_serializing_if = "Option::is_none")]
+        window_t: Option<f64>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        note: Option<&'static str>,
+    },
+}
+
+impl ProductError {
+    /// Mean relative luminance error, where the product reports one.
+    pub fn mean_relative(&self) -> Option<f64> {
+        match self {
+            ProductError::Specular(e) => Some(e.mean_relative_luminance_error),
+            ProductError::Irradiance { mean_relative_luminance_error, .. } => Some(*mean_relative_luminance_error),
+            ProductError::Lut { .. } => None,
+        }
+    }
+
+    /// Largest relative luminance error, where the product reports one.
+    pub fn max_relative(&self) -> Option<f64> {
+        match self {
+            ProductError::Specular(e) => Some(e.max_relative_luminance_error),
+            ProductError::Irradiance { max_relative_luminance_error, .. } => Some(*max_relative_luminance_error),
+            ProductError::Lut { .. } => None,
+        }
+    }
+
+    /// Largest absolute error (the LUT's).
+    pub fn max_abs(&self) -> Option<f64> {
+        match self {
+            ProductError::Lut { max_abs_error_vs_16x_samples } => Some(*max_abs_error_vs_16x_samples),
+            _ => None,
+        }
+    }
+
+    /// Every figure is a finite number.
+    pub fn is_finite(&self) -> bool {
+        [self.mean_relative(), self.max_relative(), self.max_abs()].into_iter().flatten().all(f64::is_finite)
+    }
 }
 
 /// Everything a bake made.
@@ -105,16 +158,12 @@ pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &B
     let steps = (plan.mips_needed.len() + 3) as f64;
     for (i, &m) in plan.mips_needed.iter().enumerate() {
         if progress.cancelled() {
-            return Err(ErrorKind::Invalid("bake cancelled".into()));
+            return Err(ErrorKind::Cancelled("bake"));
         }
         progress.update(i as f64 / steps, &format!("specular mip {m}"));
         let mip = bake_mip(&src, opts.size, m, mip_count, opts.samples);
         let err = opts.measure_errors.then(|| mip_error(&src, &mip, opts.samples));
-        reports.push(ProductReport {
-            product: format!("specular mip {m}"),
-            seconds: mip.seconds,
-            error: err.as_ref().map(|e| serde_json::to_value(e).expect("json")),
-        });
+        reports.push(ProductReport { product: Product::SpecularMip(m), seconds: mip.seconds, error: err.clone().map(ProductError::Specular) });
         mip_errors.extend(err);
         mips[m] = Some(mip);
     }
@@ -123,7 +172,7 @@ pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &B
         progress.update(base / steps, "BRDF LUT");
         let lut = BrdfLut::bake(opts.lut_size, opts.masking, opts.lut_samples);
         if !opts.measure_errors {
-            reports.push(ProductReport { product: "brdf LUT".into(), seconds: lut.seconds, error: None });
+            reports.push(ProductReport { product: Product::BrdfLut, seconds: lut.seconds, error: None });
             return lut;
         }
         // Error: a sparse grid of texels against 16x the samples.
@@ -136,7 +185,7 @@ pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &B
                 worst = worst.max(((t[0] - s).abs()).max((t[1] - b).abs()) as f64);
             }
         }
-        reports.push(ProductReport { product: "brdf LUT".into(), seconds: lut.seconds, error: Some(json!({"max_abs_error_vs_16x_samples": worst})) });
+        reports.push(ProductReport { product: Product::BrdfLut, seconds: lut.seconds, error: Some(ProductError::Lut { max_abs_error_vs_16x_samples: worst }) });
         lut
     });
     let (sh, irradiance) = if plan.sh {
@@ -144,8 +193,8 @@ pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &B
         let sh = ShIrradiance::project(img, layout, opts.sh_window);
         let cube = IrradianceCube::bake(img, layout, opts.irradiance_size);
         if !opts.measure_errors {
-            reports.push(ProductReport { product: "SH9 irradiance".into(), seconds: sh.seconds, error: None });
-            reports.push(ProductReport { product: "irradiance cube".into(), seconds: cube.seconds, error: None });
+            reports.push(ProductReport { product: Product::Sh9, seconds: sh.seconds, error: None });
+            reports.push(ProductReport { product: Product::IrradianceCube, seconds: cube.seconds, error: None });
             progress.update(1.0, "done");
             return Ok(Baked { plan, mips, mip_errors, lut, sh: Some(sh), irradiance: Some(cube), reports, seconds: t0.elapsed().as_secs_f64() });
         }
@@ -164,14 +213,19 @@ pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &B
             cube_max = cube_max.max(e2);
         }
         reports.push(ProductReport {
-            product: "SH9 irradiance".into(),
+            product: Product::Sh9,
             seconds: sh.seconds,
-            error: Some(json!({"mean_relative_luminance_error": sh_mean, "max_relative_luminance_error": sh_max, "window_t": sh.window_t})),
+            error: Some(ProductError::Irradiance { mean_relative_luminance_error: sh_mean, max_relative_luminance_error: sh_max, window_t: Some(sh.window_t), note: None }),
         });
         reports.push(ProductReport {
-            product: "irradiance cube".into(),
+            product: Product::IrradianceCube,
             seconds: cube.seconds,
-            error: Some(json!({"mean_relative_luminance_error": cube_mean, "max_relative_luminance_error": cube_max, "note": "nearest texel of the cube vs exact convolution at the direction"})),
+            error: Some(ProductError::Irradiance {
+                mean_relative_luminance_error: cube_mean,
+                max_relative_luminance_error: cube_max,
+                window_t: None,
+                note: Some("nearest texel of the cube vs exact convolution at the direction"),
+            }),
         });
         (Some(sh), Some(cube))
     } else {

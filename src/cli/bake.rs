@@ -109,7 +109,7 @@ pub fn run(a: &BakeArgs) -> CliResult {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_path(p)?;
             let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::new(p, crate::ErrorKind::Invalid(format!("not JSON: {e}"))))?;
-            Some(SceneNeeds::from_json(&v).map_err(|e| Error::new(p, crate::ErrorKind::Invalid(e)))?)
+            Some(SceneNeeds::from_json(&v).map_err(|e| Error::new(p, e))?)
         }
         None => None,
     };
@@ -135,12 +135,12 @@ pub fn run(a: &BakeArgs) -> CliResult {
             written.len()
         );
         for r in &baked.reports {
-            let err = r.error.as_ref().map(|e| e.to_string()).unwrap_or_default();
-            println!("  {:<18} {:>8.4} s  {}", r.product, r.seconds, err);
+            let err = r.error.as_ref().map(|e| serde_json::to_string(e).expect("json")).unwrap_or_default();
+            println!("  {:<18} {:>8.4} s  {}", r.product.to_string(), r.seconds, err);
         }
         for e in &baked.plan.entries {
             if !e.needed {
-                println!("  skipped {:<12} {}", e.product, e.reason);
+                println!("  skipped {:<12} {}", e.product.to_string(), e.reason);
             }
         }
         if a.report {

@@ -372,7 +372,7 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
             tracer.render(1, 0); // warm-up: pipeline creation and first submission
             median((0..repeat).map(|k| tracer.render(a.spp, 1 + k as u64).samples_per_second).collect())
         };
-        let gpu_err = |e: String| CliError::Usage(e);
+        let gpu_err = CliError::Gpu;
         let baseline = time(GpuTracer::new(ctx.clone(), &camera_only, &env, TraceOptions::default()).map_err(gpu_err)?);
         let mut rows = Vec::new();
         for strategy in LightStrategy::ALL {
@@ -471,7 +471,7 @@ fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
         let baseline = match device {
             Device::Gpu => match crate::gpu::Context::new() {
                 Ok(ctx) => {
-                    let mut t = crate::gpu::tracer::GpuTracer::new(std::sync::Arc::new(ctx), &scene, &env, TraceOptions::default()).map_err(CliError::Usage)?;
+                    let mut t = crate::gpu::tracer::GpuTracer::new(std::sync::Arc::new(ctx), &scene, &env, TraceOptions::default())?;
                     let _ = t.render(8, 1);
                     t.render(64, 2).samples_per_second
                 }

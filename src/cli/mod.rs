@@ -13,7 +13,6 @@ use crate::error::Error;
 use crate::io::Limits;
 use crate::mapping::Layout;
 use clap::{Args, Parser, Subcommand};
-use std::fmt;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -124,25 +123,24 @@ impl LayoutArg {
     }
 }
 
-/// A CLI failure: about a file, or about the invocation.
-#[derive(Debug)]
+/// A CLI failure: about a file, about the invocation, or the GPU.
+#[derive(Debug, thiserror::Error)]
 pub enum CliError {
-    File(Error),
+    #[error("{0}{hint}", hint = size_hint(.0))]
+    File(#[from] Error),
+    #[error("{0}")]
     Usage(String),
+    #[cfg(feature = "gpu")]
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
 }
 
-impl fmt::Display for CliError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            CliError::File(e) => write!(f, "{e}"),
-            CliError::Usage(s) => f.write_str(s),
-        }
-    }
-}
-
-impl From<Error> for CliError {
-    fn from(e: Error) -> Self {
-        CliError::File(e)
+/// What a user of the command line can do about a map over the size limits.
+fn size_hint(e: &Error) -> &'static str {
+    if matches!(e.kind, crate::ErrorKind::TooLarge { .. }) {
+        " (raise it with --max-texels / --max-dim)"
+    } else {
+        ""
     }
 }
 

@@ -42,11 +42,11 @@ pub struct EnvArgs {
     pub limits: LimitArgs,
 }
 
-fn parse_filter(s: &str) -> Result<EnvFilter, String> {
+fn parse_filter(s: &str) -> Result<EnvFilter, crate::error::UnknownName> {
     s.parse()
 }
 
-fn parse_strategy(s: &str) -> Result<LightStrategy, String> {
+fn parse_strategy(s: &str) -> Result<LightStrategy, crate::error::UnknownName> {
     s.parse()
 }
 
@@ -287,14 +287,14 @@ fn run_render_gpu(a: &RenderArgs, scene: &Scene, env: &HdrImage, env_name: &str,
     let ctx = std::sync::Arc::new(Context::new().map_err(|e| CliError::Usage(e.to_string()))?);
     let device = ctx.describe();
     let t0 = std::time::Instant::now();
-    let mut tracer = GpuTracer::new(ctx, scene, env, options).map_err(|e| Error::new(&a.env.scene, crate::ErrorKind::Invalid(e)))?;
+    let mut tracer = GpuTracer::new(ctx, scene, env, options).map_err(|e| Error::new(&a.env.scene, crate::ErrorKind::Invalid(e.to_string())))?;
     let setup_seconds = t0.elapsed().as_secs_f64();
     let render = match a.shading {
         ShadingArg::Path => tracer.render(a.spp, a.seed),
         ShadingArg::SplitSum => {
             let products = split_sum_products(a, scene, env)?;
-            tracer.set_split_sum(&products).map_err(|e| Error::new(a.bake.as_deref().unwrap_or(&a.env.scene), crate::ErrorKind::Invalid(e)))?;
-            tracer.render_split_sum(a.spp, a.seed).map_err(CliError::Usage)?
+            tracer.set_split_sum(&products).map_err(|e| Error::new(a.bake.as_deref().unwrap_or(&a.env.scene), crate::ErrorKind::Invalid(e.to_string())))?;
+            tracer.render_split_sum(a.spp, a.seed)?
         }
     };
     report_render(a, &render, tracer.notes(), setup_seconds, env_name, Some(&device), json!({}))
@@ -345,7 +345,7 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
             900,
             600,
         )
-        .map_err(|e| Error::new(plot, crate::ErrorKind::Invalid(e)))?;
+        .map_err(|e| Error::new(plot, crate::ErrorKind::Invalid(e.to_string())))?;
         std::fs::write(plot, png).with_path(plot)?;
     }
     if let Some(n) = report.reference.noise_relmse {
@@ -371,7 +371,7 @@ pub fn run_compare(a: &CompareArgs) -> CliResult {
     let reference = crate::io::load(&a.b, &limits)?.image;
     let e = compare(&test, &reference).map_err(|m| Error::new(&a.a, crate::ErrorKind::Invalid(format!("against {}: {m}", a.b.display()))))?;
     if let Some(path) = &a.heatmap {
-        let (w, h, rgb) = heatmap(&test, &reference).map_err(|m| Error::new(&a.a, crate::ErrorKind::Invalid(m)))?;
+        let (w, h, rgb) = heatmap(&test, &reference).map_err(|m| Error::new(&a.a, m))?;
         let img = image::RgbImage::from_raw(w as u32, h as u32, rgb).expect("sized");
         img.save_with_format(path, image::ImageFormat::Png).map_err(|err| Error::new(path, crate::ErrorKind::Invalid(err.to_string())))?;
     }

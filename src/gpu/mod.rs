@@ -64,6 +64,21 @@ impl fmt::Display for GpuUnavailable {
 
 impl std::error::Error for GpuUnavailable {}
 
+/// Why the GPU tracer could not do what was asked.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    #[error("the {width}x{height} map exceeds the device's {max} texture limit and cannot be halved evenly")]
+    MapTooLarge { width: usize, height: usize, max: usize },
+    #[error("image size {width}x{height} differs from the tracer's {tracer_width}x{tracer_height}")]
+    SizeChanged { width: u32, height: u32, tracer_width: u32, tracer_height: u32 },
+    #[error(transparent)]
+    Products(#[from] crate::error::MissingProduct),
+    #[error("no split-sum products uploaded")]
+    NoSplitSum,
+    #[error("tone map {0} is drawn on the CPU")]
+    CpuToneMap(&'static str),
+}
+
 /// A device and queue with the adapter's description.
 pub struct Context {
     pub device: wgpu::Device,

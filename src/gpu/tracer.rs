@@ -3,7 +3,7 @@
 
 use super::codes;
 use super::types::{GpuDisplay, GpuMaterial, GpuParams, GpuSphere};
-use super::Context;
+use super::{Context, GpuError};
 use crate::image::HdrImage;
 use crate::mapping::{resample, Layout};
 use crate::tonemap::ToneMap;
@@ -100,7 +100,7 @@ pub struct GpuTracer {
 
 impl GpuTracer {
     /// Upload `scene` lit by the equirect `env` for `options`.
-    pub fn new(ctx: Arc<Context>, scene: &Scene, env: &HdrImage, options: TraceOptions) -> Result<GpuTracer, String> {
+    pub fn new(ctx: Arc<Context>, scene: &Scene, env: &HdrImage, options: TraceOptions) -> Result<GpuTracer, GpuError> {
         let geometry = Geometry::from_scene(scene);
         let bsdfs: Vec<Bsdf> = geometry.materials.iter().map(|m| Bsdf::new(m, options.masking)).collect();
         let wanted = light_plan(scene, &bsdfs, options.strategy).ok();
@@ -113,7 +113,7 @@ impl GpuTracer {
             map = resample::halve(&map, Layout::Equirect);
         }
         if map.width() > max_dim || map.height() > max_dim {
-            return Err(format!("the {}x{} map exceeds the device's {max_dim} texture limit and cannot be halved evenly", light.image().width(), light.image().height()));
+            return Err(GpuError::MapTooLarge { width: light.image().width(), height: light.image().height(), max: max_dim });
         }
         if map.width() != light.image().width() {
             notes.push(PlanNote { component: "GPU environment texture".into(), used: true, reason: format!("{}x{}, halved from {}x{} to fit the device's {max_dim} texture limit", map.width(), map.height(), light.image().width(), light.image().height()) });
@@ -290,9 +290,9 @@ impl GpuTracer {
     }
 
     /// Move the camera to `scene`'s and start a new accumulation (the image size must stay).
-    pub fn set_camera(&mut self, scene: &Scene) -> Result<(), String> {
+    pub fn set_camera(&mut self, scene: &Scene) -> Result<(), GpuError> {
         if (scene.image.width, scene.image.height) != (self.width, self.height) {
-            return Err(format!("image size {}x{} differs from the tracer's {}x{}", scene.image.width, scene.image.height, self.width, self.height));
+            return Err(GpuError::SizeChanged { width: scene.image.width, height: scene.image.height, tracer_width: self.width, tracer_height: self.height });
         }
         let c = Camera::from_scene(scene);
         self.params.origin_half_x = [c.origin.x, c.origin.y, c.origin.z, c.half_x];
@@ -394,7 +394,7 @@ impl GpuTracer {
     }
 
     /// Upload split-sum products (checked against the scene's materials).
-    pub fn set_split_sum(&mut self, products: &SplitSum) -> Result<(), String> {
+    pub fn set_split_sum(&mut self, products: &SplitSum) -> Result<(), GpuError> {
         products.covers(&self.bsdfs, &self.owners)?;
         let ctx = self.ctx.clone();
         let size0 = products.specular.iter().flatten().next().map_or(1, |s| s.height());
@@ -434,18 +434,18 @@ impl GpuTracer {
     }
 
     /// Shade with the uploaded split-sum products at `spp` (jittered like the tracer).
-    pub fn render_split_sum(&mut self, spp: u32, seed: u64) -> Result<Render, String> {
+    pub fn render_split_sum(&mut self, spp: u32, seed: u64) -> Result<Render, GpuError> {
         if self.split.is_none() {
-            return Err("no split-sum products uploaded".into());
+            return Err(GpuError::NoSplitSum);
         }
         Ok(self.render_mode(spp, seed, true))
     }
 
     /// The display pass: the latest accumulation through exposure and a tone map, as 8-bit
     /// RGBA rows (the app draws the same pass into its panel).
-    pub fn display_rgba8(&self, exposure_ev: f32, tonemap: ToneMap) -> Result<Vec<u8>, String> {
+    pub fn display_rgba8(&self, exposure_ev: f32, tonemap: ToneMap) -> Result<Vec<u8>, GpuError> {
         let Some(tm) = codes::tonemap(tonemap) else {
-            return Err(format!("tone map {} is drawn on the CPU", tonemap.name()));
+            return Err(GpuError::CpuToneMap(tonemap.name()));
         };
         let device = &self.ctx.device;
         let display = GpuDisplay { params: [exposure_ev.exp2(), 0.0, tm as f32, 0.0] };

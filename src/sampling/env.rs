@@ -63,10 +63,12 @@ impl fmt::Display for Strategy {
 }
 
 impl FromStr for Strategy {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Strategy::ALL.into_iter().find(|x| x.name() == s).ok_or_else(|| {
-            format!("unknown strategy {s:?}; expected env, env-classic, env-compensated or uniform")
+    type Err = crate::error::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Strategy::ALL.into_iter().find(|x| x.name() == s).ok_or_else(|| crate::error::UnknownName {
+            what: "strategy",
+            given: s.into(),
+            expected: "env, env-classic, env-compensated or uniform".into(),
         })
     }
 }

@@ -4,6 +4,7 @@
 //! relative to the reference, with `1e-2` keeping black reference pixels from dominating.
 //! Non-finite test pixels count as errors and are reported, never propagated into the means.
 
+use crate::error::SizeMismatch;
 use crate::image::HdrImage;
 use serde::Serialize;
 
@@ -22,11 +23,16 @@ pub struct ImageError {
     pub pixels: u64,
 }
 
-/// Compare `test` against `reference` (same size).
-pub fn compare(test: &HdrImage, reference: &HdrImage) -> Result<ImageError, String> {
-    if (test.width(), test.height()) != (reference.width(), reference.height()) {
-        return Err(format!("sizes differ: {}x{} vs reference {}x{}", test.width(), test.height(), reference.width(), reference.height()));
+fn same_size(test: &HdrImage, reference: &HdrImage) -> Result<(), SizeMismatch> {
+    if (test.width(), test.height()) == (reference.width(), reference.height()) {
+        return Ok(());
     }
+    Err(SizeMismatch { test_width: test.width(), test_height: test.height(), reference_width: reference.width(), reference_height: reference.height() })
+}
+
+/// Compare `test` against `reference` (same size).
+pub fn compare(test: &HdrImage, reference: &HdrImage) -> Result<ImageError, SizeMismatch> {
+    same_size(test, reference)?;
     let (mut se, mut rel, mut abs, mut max) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     let mut bad = 0u64;
     let mut n = 0u64;
@@ -61,10 +67,8 @@ pub const HEATMAP_LOG10_RANGE: (f32, f32) = (-6.0, 0.0);
 
 /// Per-pixel relMSE (mean over channels) mapped log-scale through inferno, as 8-bit RGB rows;
 /// non-finite pixels are magenta. Returns `(width, height, rgb bytes)`.
-pub fn heatmap(test: &HdrImage, reference: &HdrImage) -> Result<(usize, usize, Vec<u8>), String> {
-    if (test.width(), test.height()) != (reference.width(), reference.height()) {
-        return Err("sizes differ".into());
-    }
+pub fn heatmap(test: &HdrImage, reference: &HdrImage) -> Result<(usize, usize, Vec<u8>), SizeMismatch> {
+    same_size(test, reference)?;
     let (lo, hi) = HEATMAP_LOG10_RANGE;
     let mut out = Vec::with_capacity(test.pixels().len() * 3);
     for (a, r) in test.pixels().iter().zip(reference.pixels()) {

@@ -129,7 +129,7 @@ pub fn converge(scene: &Scene, env: &HdrImage, reference: &HdrImage, reference_i
         let mut spp = 1u32;
         let mut k = 0u64;
         let score = |render: &super::render::Render, at_budget: bool| -> Result<Row, ErrorKind> {
-            let e = compare(&render.image, reference).map_err(ErrorKind::Invalid)?;
+            let e = compare(&render.image, reference)?;
             Ok(Row { strategy, spp: render.spp, seconds: render.seconds, rmse: e.rmse, relmse: e.relmse, efficiency: 1.0 / (e.relmse * render.seconds).max(1e-300), at_budget })
         };
         let (last_spp, last_seconds) = loop {

@@ -46,12 +46,12 @@ impl fmt::Display for EnvFilter {
 }
 
 impl FromStr for EnvFilter {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = crate::error::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "bilinear" => Ok(EnvFilter::Bilinear),
             "nearest" => Ok(EnvFilter::Nearest),
-            _ => Err(format!("unknown env filter {s:?}; expected bilinear or nearest")),
+            _ => Err(crate::error::UnknownName { what: "env filter", given: s.into(), expected: "bilinear or nearest".into() }),
         }
     }
 }

@@ -86,12 +86,13 @@ impl fmt::Display for LightStrategy {
 }
 
 impl FromStr for LightStrategy {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        LightStrategy::ALL
-            .into_iter()
-            .find(|x| x.name() == s)
-            .ok_or_else(|| format!("unknown strategy {s:?}; expected bsdf, env, uniform, mis or mis-compensated"))
+    type Err = crate::error::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        LightStrategy::ALL.into_iter().find(|x| x.name() == s).ok_or_else(|| crate::error::UnknownName {
+            what: "strategy",
+            given: s.into(),
+            expected: "bsdf, env, uniform, mis or mis-compensated".into(),
+        })
     }
 }
 
@@ -434,7 +435,7 @@ impl Tracer {
 
     /// Render the split-sum approximation with the same camera, jitter and seed handling.
     pub fn render_split_sum(&self, products: &SplitSum, spp: u32, seed: u64, progress: &dyn Progress) -> Result<Render, ErrorKind> {
-        products.covers(&self.bsdfs, &self.geometry.owners).map_err(ErrorKind::Invalid)?;
+        products.covers(&self.bsdfs, &self.geometry.owners)?;
         self.render_with(spp, seed, progress, |ray, _| self.split_sum_radiance(products, ray))
     }
 
@@ -476,7 +477,7 @@ impl Tracer {
             progress.update(finished as f64 / tiles as f64, "rendering");
         });
         if cancelled.load(Ordering::Relaxed) {
-            return Err(ErrorKind::Invalid("render cancelled".into()));
+            return Err(ErrorKind::Cancelled("render"));
         }
         let seconds = t0.elapsed().as_secs_f64();
         Ok(Render {

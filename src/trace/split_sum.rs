@@ -10,7 +10,7 @@ use super::material::Bsdf;
 use crate::bake::brdf_lut::BrdfLut;
 use crate::bake::run::Baked;
 use crate::brdf::ggx::Masking;
-use crate::error::{Error, ErrorKind, WithPath};
+use crate::error::{Error, ErrorKind, MissingProduct, WithPath};
 use crate::image::HdrImage;
 use crate::io::{ktx2, Limits};
 use crate::mapping::{resample, Layout};
@@ -107,15 +107,16 @@ impl SplitSum {
     }
 
     /// Whether these products hold everything `bsdfs` need; the error names what is missing.
-    pub fn covers(&self, bsdfs: &[Bsdf], owners: &[String]) -> Result<(), String> {
-        let from = &self.source;
+    pub fn covers(&self, bsdfs: &[Bsdf], owners: &[String]) -> Result<(), MissingProduct> {
+        let from = || self.source.clone();
         for (b, owner) in bsdfs.iter().zip(owners) {
+            let owner = owner.clone();
             match *b {
                 Bsdf::Diffuse { .. } if self.irradiance.is_none() => {
-                    return Err(format!("{from}: no irradiance cube, which the diffuse material of {owner} needs"));
+                    return Err(MissingProduct::Irradiance { from: from(), owner });
                 }
                 Bsdf::Glossy { .. } | Bsdf::Mirror { .. } if self.lut.is_none() => {
-                    return Err(format!("{from}: no BRDF LUT, which the conductor of {owner} needs"));
+                    return Err(MissingProduct::BrdfLut { from: from(), owner });
                 }
                 Bsdf::Glossy { .. } | Bsdf::Mirror { .. } => {
                     let roughness = alpha_or_zero(b).sqrt();
@@ -123,7 +124,7 @@ impl SplitSum {
                     for m in [lo, hi] {
                         let needed = m == lo || t > 0.0;
                         if needed && self.specular.get(m).is_none_or(Option::is_none) {
-                            return Err(format!("{from}: specular mip {m} is missing or was skipped by the bake plan, and the conductor of {owner} (roughness {roughness:.3}) reads it; bake with this scene (--scene) or without one"));
+                            return Err(MissingProduct::SpecularMip { from: from(), owner, mip: m, roughness });
                         }
                     }
                 }
