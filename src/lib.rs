@@ -49,6 +49,7 @@ pub mod gpu;
 pub mod image;
 pub mod io;
 pub mod mapping;
+pub mod model;
 pub mod plot;
 pub mod progress;
 pub mod sampling;

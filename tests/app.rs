@@ -8,12 +8,12 @@ mod support;
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
-use envscope::app::{AppOptions, Command, EnvscopeApp, Panel, Settings};
+use envscope::app::{AppOptions, Command, EnvscopeApp, PanelId, Settings};
 use std::time::{Duration, Instant};
 
 fn harness(opts: AppOptions) -> Harness<'static, EnvscopeApp> {
     let mut app = EnvscopeApp::new(Settings::default(), &opts, None);
-    app.stable_for_snapshots = true;
+    app.shared.stable_for_snapshots = true;
     Harness::builder().with_size(eframe::egui::Vec2::new(1100.0, 700.0)).wgpu().build_ui_state(|ui, app: &mut EnvscopeApp| app.ui(ui), app)
 }
 
@@ -54,19 +54,19 @@ fn panels_open_and_show_their_content() {
     }
     let mut h = harness(AppOptions::default());
     settle(&mut h);
-    assert!(h.state().map.as_ref().is_some_and(|m| m.name.contains("embedded")));
+    assert!(h.state().shared.map.as_ref().is_some_and(|m| m.name.contains("embedded")));
     h.get_by_label("PDF").click();
     settle(&mut h);
-    assert_eq!(h.state().settings.panel, Panel::Pdf);
-    let pdf = h.state().pdf.as_ref().expect("the pdf panel builds the pdf");
+    assert_eq!(h.state().shown, PanelId::Pdf);
+    let pdf = h.state().panels.pdf.result.as_ref().expect("the pdf panel builds the pdf");
     assert!(!pdf.top.is_empty() && pdf.top[0].2 > 0.0);
     h.snapshot("pdf");
     h.get_by_label("Samples").click();
     settle(&mut h);
-    assert_eq!(h.state().settings.panel, Panel::Samples);
+    assert_eq!(h.state().shown, PanelId::Samples);
     h.get_by_label("Draw 16384 samples").click();
     settle(&mut h);
-    let s = h.state().samples.as_ref().expect("samples drawn");
+    let s = h.state().panels.samples.result.as_ref().expect("samples drawn");
     assert_eq!(s.n, 16384);
     assert!(s.chi2.pass, "chi-square of env on the default map: p = {}", s.chi2.p_value);
     assert_eq!(s.estimates.len(), 4);
@@ -84,7 +84,7 @@ fn exposure_and_tone_map_change_the_picture() {
     let mut h = harness(AppOptions::default());
     settle(&mut h);
     let before = mean_brightness(&h.render().unwrap());
-    let mut look = h.state().settings.look;
+    let mut look = h.state().shared.look;
     look.ev = 3.0;
     h.state_mut().push(Command::SetLook(look));
     settle(&mut h);
@@ -95,10 +95,10 @@ fn exposure_and_tone_map_change_the_picture() {
     settle(&mut h);
     let false_colour = mean_brightness(&h.render().unwrap());
     assert!((false_colour - brighter).abs() > 1.0, "switching tone map changes the picture");
-    for p in envscope::app::view::Projection::ALL {
+    for p in envscope::model::display::Projection::ALL {
         h.state_mut().push(Command::SetProjection(p));
         settle(&mut h);
-        assert_eq!(h.state().settings.projection, p);
+        assert_eq!(h.state().panels.viewer.settings.projection, p);
     }
 }
 
@@ -112,12 +112,12 @@ fn a_broken_file_shows_a_toast_and_keeps_the_map() {
     std::fs::write(&bad, b"v/1\x01 this is not an EXR file").unwrap();
     let mut h = harness(AppOptions::default());
     settle(&mut h);
-    let id = h.state().map.as_ref().unwrap().id;
+    let id = h.state().shared.map.as_ref().unwrap().id;
     h.state_mut().push(Command::Open(bad.clone()));
     settle(&mut h);
     let app = h.state();
-    assert_eq!(app.map.as_ref().unwrap().id, id, "the loaded map stays");
-    let toast = app.toasts.iter().find(|t| t.error).expect("an error toast");
+    assert_eq!(app.shared.map.as_ref().unwrap().id, id, "the loaded map stays");
+    let toast = app.shared.toasts.iter().find(|t| t.error).expect("an error toast");
     assert!(toast.detail.as_deref().unwrap_or("").contains("broken.exr"), "{toast:?}");
     // And the toast is on screen.
     h.get_by_label("could not open the file; the current map stays loaded");
@@ -131,17 +131,17 @@ fn opens_a_file_given_on_the_command_line() {
     let dir = support::temp_dir();
     let path = dir.path().join("sky.exr");
     envscope::io::save(&path, &support::gradient(64, 32), &Default::default()).unwrap();
-    let mut h = harness(AppOptions { file: Some(path.clone()), panel: Some(Panel::Pdf), ..Default::default() });
+    let mut h = harness(AppOptions { file: Some(path.clone()), panel: Some(PanelId::Pdf), ..Default::default() });
     settle(&mut h);
     let app = h.state();
-    assert_eq!(app.map.as_ref().unwrap().image.width(), 64);
-    assert_eq!(app.settings.recent.first(), Some(&path));
-    assert!(app.pdf.is_some());
+    assert_eq!(app.shared.map.as_ref().unwrap().image.width(), 64);
+    assert_eq!(app.shared.recent.first(), Some(&path));
+    assert!(app.panels.pdf.result.is_some());
 }
 
 #[test]
 fn the_tone_map_table_matches_the_reference_curve() {
-    use envscope::app::view::{to_rgba8, Look};
+    use envscope::model::display::{to_rgba8, Look};
     use envscope::tonemap::ToneMap;
     let img = support::noise(256, 64, 9, 4.0);
     for tm in ToneMap::ALL {
@@ -162,15 +162,15 @@ fn the_tone_map_table_matches_the_reference_curve() {
 
 #[test]
 fn the_preview_preserves_power_and_finds_special_texels() {
-    use envscope::app::view::{preview, Special};
+    use envscope::model::display::{display_map, Special};
     let mut img = support::gradient(512, 256);
     img.set(100, 40, [f32::NAN, 0.0, 0.0]);
     img.set(300, 200, [-1.0, 0.0, 0.0]);
-    let p = preview(&img, envscope::mapping::Layout::Equirect);
+    let p = display_map(&img, envscope::mapping::Layout::Equirect);
     assert_eq!((p.image.width(), p.image.height()), (512, 256));
     let mut big = support::gradient(4096, 2048);
     big.set(7, 3, [f32::INFINITY, 1.0, 1.0]);
-    let pb = preview(&big, envscope::mapping::Layout::Equirect);
+    let pb = display_map(&big, envscope::mapping::Layout::Equirect);
     assert_eq!((pb.image.width(), pb.image.height()), (2048, 1024));
     let (full, reduced) = (envscope::stats::Statistics::of(&big.sanitized().0, envscope::mapping::Layout::Equirect).total_power, envscope::stats::Statistics::of(&pb.image, envscope::mapping::Layout::Equirect).total_power);
     assert!((full - reduced).abs() < 1e-4 * full, "power {full} vs preview {reduced}");
@@ -190,17 +190,17 @@ fn a_broken_file_at_start_falls_back_to_the_default_map() {
     let mut h = harness(AppOptions { file: Some(bad), ..Default::default() });
     settle(&mut h);
     let app = h.state();
-    assert!(app.map.as_ref().is_some_and(|m| m.name.contains("embedded")), "the default map is shown");
-    assert!(app.toasts.iter().any(|t| t.error && t.detail.as_deref().unwrap_or("").contains("broken.hdr")));
+    assert!(app.shared.map.as_ref().is_some_and(|m| m.name.contains("embedded")), "the default map is shown");
+    assert!(app.shared.toasts.iter().any(|t| t.error && t.detail.as_deref().unwrap_or("").contains("broken.hdr")));
 }
 
-fn small_bake() -> envscope::app::mips::BakeSettings {
-    envscope::app::mips::BakeSettings { size: 16, samples: 16, lut_size: 16, lut_samples: 64, irradiance_size: 4, ..Default::default() }
+fn small_bake() -> envscope::model::bake::BakeSettings {
+    envscope::model::bake::BakeSettings { size: 16, samples: 16, lut_size: 16, lut_samples: 64, irradiance_size: 4, ..Default::default() }
 }
 
 #[test]
 fn mips_bake_shows_every_level_with_errors_plan_and_export() {
-    use envscope::app::mips::{MipLayout, MipProduct, PlanFor};
+    use envscope::model::bake::{MipLayout, MipProduct, PlanFor};
     if !gpu_available() {
         return;
     }
@@ -208,10 +208,10 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
     settle(&mut h);
     // Planned for the balls scene: roughness 0.224 and 0.548 on a 5-level chain sit between
     // mips 0-1 and 2-3, the visible sky needs mip 0, so mip 4 is skipped.
-    h.state_mut().push(Command::SetBakeSettings(envscope::app::mips::BakeSettings { plan_for: PlanFor::CurrentScene, ..small_bake() }));
-    h.state_mut().push(Command::ShowPanel(Panel::Mips));
+    h.state_mut().push(Command::SetBakeSettings(envscope::model::bake::BakeSettings { plan_for: PlanFor::CurrentScene, ..small_bake() }));
+    h.state_mut().push(Command::ShowPanel(PanelId::Mips));
     settle(&mut h);
-    let bake = h.state().bake.clone().expect("the Mips panel bakes");
+    let bake = h.state().panels.mips.result.clone().expect("the Mips panel bakes");
     assert_eq!(bake.baked.mips.len(), 5);
     assert!(bake.baked.mips[..4].iter().all(Option::is_some) && bake.baked.mips[4].is_none());
     assert!(bake.baked.plan.entries.iter().any(|e| e.product == envscope::bake::plan::Product::SpecularMip(4) && !e.needed && e.reason.contains("roughness")));
@@ -224,24 +224,24 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
     let mip0 = h.render().unwrap();
     h.get_by_label("mip 3").click();
     settle(&mut h);
-    assert_eq!(h.state().mip_product, MipProduct::Specular(3));
+    assert_eq!(h.state().panels.mips.product, MipProduct::Specular(3));
     let mip3 = h.render().unwrap();
     let differing = mip0.pixels().zip(mip3.pixels()).filter(|(a, b)| a != b).count();
     assert!(differing > 1000, "mip 3 looks like mip 0 ({differing} pixels differ)");
     for l in MipLayout::ALL {
         h.get_by_label(l.name()).click();
         settle(&mut h);
-        assert_eq!(h.state().settings.mip_layout, l);
+        assert_eq!(h.state().panels.mips.layout, l);
     }
     h.get_by_label("irradiance").click();
     settle(&mut h);
-    assert_eq!(h.state().mip_product, MipProduct::Irradiance);
+    assert_eq!(h.state().panels.mips.product, MipProduct::Irradiance);
     assert!(h.query_by_label_contains("this level was skipped").is_none());
     // Export into a folder (the dialog is bypassed).
     let dir = support::temp_dir();
     h.state_mut().push(Command::ExportBake(Some(dir.path().to_path_buf())));
     settle(&mut h);
-    let (_, files) = h.state().exported.clone().expect("exported");
+    let (_, files) = h.state().panels.mips.exported.clone().expect("exported");
     for name in ["specular.ktx2", "irradiance.ktx2", "brdf_lut.ktx2", "sh9.json", "gltf_ibl.json", "plan.json", "specular.dds", "specular_mip0.exr"] {
         assert!(files.iter().any(|f| f.ends_with(name)) && dir.path().join(name).is_file(), "{name} written");
     }
@@ -251,7 +251,7 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
 
 #[test]
 fn lut_panel_reads_out_scale_bias_and_multiple_scattering() {
-    use envscope::app::lut::{readout, LutSettings};
+    use envscope::model::lut::{readout, LutSettings};
     use envscope::brdf::ggx::Masking;
     if !gpu_available() {
         return;
@@ -260,9 +260,9 @@ fn lut_panel_reads_out_scale_bias_and_multiple_scattering() {
     settle(&mut h);
     let settings = LutSettings { size: 32, samples: 256, slice_n_dot_v: 0.3, slice_roughness: 0.7, ..Default::default() };
     h.state_mut().push(Command::SetLutSettings(settings.clone()));
-    h.state_mut().push(Command::ShowPanel(Panel::Lut));
+    h.state_mut().push(Command::ShowPanel(PanelId::Lut));
     settle(&mut h);
-    let lut = h.state().lut.as_ref().expect("LUT baked").lut.clone();
+    let lut = h.state().panels.lut.result.as_ref().expect("LUT baked").lut.clone();
     assert_eq!((lut.size, lut.masking), (32, Masking::Separable));
     let o = readout(&lut, 0.3, 0.7);
     // The readout agrees with a fresh integral at that point (texel centres are 1/64 off, so
@@ -279,7 +279,7 @@ fn lut_panel_reads_out_scale_bias_and_multiple_scattering() {
     h.hover_at(table.center());
     h.step();
     h.step();
-    let (nv, r) = h.state().lut_hover.expect("hovering the table");
+    let (nv, r) = h.state().panels.lut.hover.expect("hovering the table");
     assert!((nv - 0.5).abs() < 0.02 && (r - 0.5).abs() < 0.02, "cursor at ({nv}, {r})");
     h.get_by_label("Readout under the cursor");
     h.get_by_label(&format!("{:.5}", readout(&lut, nv, r).scale));
@@ -290,14 +290,14 @@ fn lut_panel_reads_out_scale_bias_and_multiple_scattering() {
     h.step();
     h.drop_at(target);
     settle(&mut h);
-    let s = &h.state().settings.lut;
+    let s = &h.state().panels.lut.settings;
     assert!(s.slice_n_dot_v > 0.6 && s.slice_roughness > 0.6, "slices at ({}, {})", s.slice_n_dot_v, s.slice_roughness);
     h.state_mut().push(Command::SetLutSettings(settings.clone()));
     settle(&mut h);
     // Height-correlated masking shadows less, so it keeps more energy.
     h.get_by_label("HeightCorrelated").click();
     settle(&mut h);
-    let hc = h.state().lut.as_ref().unwrap().lut.clone();
+    let hc = h.state().panels.lut.result.as_ref().unwrap().lut.clone();
     assert_eq!(hc.masking, Masking::HeightCorrelated);
     let o2 = readout(&hc, 0.3, 0.7);
     assert!(o2.albedo > o.albedo + 1e-3, "height-correlated E {} vs separable {}", o2.albedo, o.albedo);
@@ -305,17 +305,17 @@ fn lut_panel_reads_out_scale_bias_and_multiple_scattering() {
     let ptr = std::sync::Arc::as_ptr(&hc);
     h.state_mut().push(Command::SetLutSettings(LutSettings { masking: Masking::HeightCorrelated, slice_roughness: 0.2, ..settings }));
     settle(&mut h);
-    assert_eq!(std::sync::Arc::as_ptr(&h.state().lut.as_ref().unwrap().lut), ptr);
+    assert_eq!(std::sync::Arc::as_ptr(&h.state().panels.lut.result.as_ref().unwrap().lut), ptr);
 }
 
-fn preview_status(h: &Harness<'static, EnvscopeApp>) -> std::sync::Arc<std::sync::Mutex<envscope::app::preview::PreviewStatus>> {
-    h.state().preview.as_ref().expect("preview started").status.clone()
+fn preview_status(h: &Harness<'static, EnvscopeApp>) -> std::sync::Arc<std::sync::Mutex<envscope::model::preview::PreviewStatus>> {
+    h.state().panels.preview.worker.as_ref().expect("preview started").status.clone()
 }
 
 #[test]
 fn preview_accumulates_beside_split_sum_and_tracks_error_against_time() {
-    use envscope::app::live::PreviewSettings;
-    use envscope::app::preview::Device;
+    use envscope::app::panels::PreviewSettings;
+    use envscope::model::preview::Device;
     if !gpu_available() {
         return;
     }
@@ -323,7 +323,7 @@ fn preview_accumulates_beside_split_sum_and_tracks_error_against_time() {
     settle(&mut h);
     let settings = PreviewSettings { target_spp: 16, reference_spp: 64, sweep_seconds: 0.15, ..Default::default() };
     h.state_mut().push(Command::SetPreviewSettings(settings.clone()));
-    h.state_mut().push(Command::ShowPanel(Panel::Preview));
+    h.state_mut().push(Command::ShowPanel(PanelId::Preview));
     settle(&mut h);
     let status = preview_status(&h);
     let first = {
@@ -338,7 +338,7 @@ fn preview_accumulates_beside_split_sum_and_tracks_error_against_time() {
     h.get_by_label("16 spp");
     h.snapshot("preview");
     // A material edit and an orbit each start a new accumulation of a different picture.
-    let mut scene = h.state().edited_scene.clone();
+    let mut scene = h.state().shared.scene.edited.clone();
     if let envscope::scene::MaterialDesc::Conductor { alpha, roughness, .. } = &mut scene.spheres[2].material {
         *alpha = Some(0.9);
         *roughness = None;
@@ -349,7 +349,7 @@ fn preview_accumulates_beside_split_sum_and_tracks_error_against_time() {
     assert_eq!(status.lock().unwrap().spp, 16);
     assert!(first.trace != edited.trace, "the material edit changed nothing");
     // Dragging the path-traced image orbits the camera (0.4 degrees per point).
-    let yaw = h.state().orbit.yaw_deg;
+    let yaw = h.state().shared.scene.orbit.yaw_deg;
     let image = h.get_by_label("path-traced preview").rect();
     h.drag_at(image.center());
     h.step();
@@ -357,7 +357,7 @@ fn preview_accumulates_beside_split_sum_and_tracks_error_against_time() {
     h.step();
     h.drop_at(image.center() + eframe::egui::vec2(50.0, 0.0));
     settle(&mut h);
-    let turned = h.state().orbit.yaw_deg - yaw;
+    let turned = h.state().shared.scene.orbit.yaw_deg - yaw;
     assert!((turned - 20.0).abs() < 4.0, "a 50-point drag turned the orbit by {turned} degrees");
     assert!(status.lock().unwrap().images.clone().unwrap().trace != edited.trace, "the orbit changed nothing");
     // A reference, then relMSE against compute time for the running accumulation and for
@@ -413,8 +413,8 @@ fn preview_without_a_gpu_runs_the_cpu_tracer_with_a_notice() {
     }
     let mut h = harness(AppOptions { no_gpu: true, ..Default::default() });
     settle(&mut h);
-    h.state_mut().push(Command::SetPreviewSettings(envscope::app::live::PreviewSettings { target_spp: 4, ..Default::default() }));
-    h.state_mut().push(Command::ShowPanel(Panel::Preview));
+    h.state_mut().push(Command::SetPreviewSettings(envscope::app::panels::PreviewSettings { target_spp: 4, ..Default::default() }));
+    h.state_mut().push(Command::ShowPanel(PanelId::Preview));
     settle(&mut h);
     let status = preview_status(&h);
     let s = status.lock().unwrap();
@@ -427,7 +427,7 @@ fn preview_without_a_gpu_runs_the_cpu_tracer_with_a_notice() {
 
 #[test]
 fn convergence_plots_each_strategy_and_exports_csv() {
-    use envscope::app::convergence::ConvergeSettings;
+    use envscope::model::converge::ConvergeSettings;
     use envscope::trace::render::LightStrategy;
     if !gpu_available() {
         return;
@@ -435,10 +435,10 @@ fn convergence_plots_each_strategy_and_exports_csv() {
     let mut h = harness(AppOptions::default());
     settle(&mut h);
     h.state_mut().push(Command::SetConvergeSettings(ConvergeSettings { strategies: vec![LightStrategy::Bsdf, LightStrategy::Mis], budget_seconds: 0.2, reference_spp: 32, seed: 3 }));
-    h.state_mut().push(Command::ShowPanel(Panel::Convergence));
+    h.state_mut().push(Command::ShowPanel(PanelId::Convergence));
     h.state_mut().push(Command::RunConvergence);
     settle(&mut h);
-    let c = h.state().convergence.clone().expect("study finished");
+    let c = h.state().panels.convergence.result.clone().expect("study finished");
     assert_eq!(c.report.strategies.len(), 2);
     for s in [LightStrategy::Bsdf, LightStrategy::Mis] {
         let rows: Vec<_> = c.report.rows.iter().filter(|r| r.strategy == s).collect();
@@ -458,8 +458,8 @@ fn convergence_plots_each_strategy_and_exports_csv() {
 
 #[test]
 fn preview_and_bake_stay_finite_on_stiff_maps() {
-    use envscope::app::live::PreviewSettings;
-    use envscope::app::preview::Device;
+    use envscope::app::panels::PreviewSettings;
+    use envscope::model::preview::Device;
     if !gpu_available() {
         return;
     }
@@ -479,9 +479,9 @@ fn preview_and_bake_stay_finite_on_stiff_maps() {
         for device in [Device::Gpu, Device::Cpu] {
             let mut h = harness(AppOptions { file: Some(path.clone()), ..Default::default() });
             settle(&mut h);
-            assert!(h.state().toasts.iter().all(|t| !t.error), "{:?}", h.state().toasts);
+            assert!(h.state().shared.toasts.iter().all(|t| !t.error), "{:?}", h.state().shared.toasts);
             h.state_mut().push(Command::SetPreviewSettings(PreviewSettings { target_spp: 4, device, ..Default::default() }));
-            h.state_mut().push(Command::ShowPanel(Panel::Preview));
+            h.state_mut().push(Command::ShowPanel(PanelId::Preview));
             settle(&mut h);
             let status = preview_status(&h);
             let s = status.lock().unwrap();
@@ -494,9 +494,9 @@ fn preview_and_bake_stay_finite_on_stiff_maps() {
         let mut h = harness(AppOptions { file: Some(path.clone()), ..Default::default() });
         settle(&mut h);
         h.state_mut().push(Command::SetBakeSettings(small_bake()));
-        h.state_mut().push(Command::ShowPanel(Panel::Mips));
+        h.state_mut().push(Command::ShowPanel(PanelId::Mips));
         settle(&mut h);
-        let bake = h.state().bake.clone().expect("baked");
+        let bake = h.state().panels.mips.result.clone().expect("baked");
         for m in bake.baked.mips.iter().flatten() {
             assert!(m.strip.pixels().iter().all(|p| p.iter().all(|c| c.is_finite() && *c >= 0.0)), "{}: mip {} not finite", path.display(), m.level);
         }

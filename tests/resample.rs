@@ -11,7 +11,7 @@ fn real_hdri() -> HdrImage {
 }
 
 fn power(img: &HdrImage, layout: Layout) -> f64 {
-    envscope::stats::Statistics::of(&img, layout).total_power
+    envscope::stats::Statistics::of(img, layout).total_power
 }
 
 #[test]

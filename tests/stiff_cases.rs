@@ -27,7 +27,7 @@ fn check_sampler(name: &str, img: &HdrImage, strategy: Strategy, backend: Backen
 }
 
 fn check_unbiased(name: &str, img: &HdrImage, s: &EnvSampler, n: usize) {
-    let exact = envscope::stats::Statistics::of(&img, Layout::Equirect).total_power;
+    let exact = envscope::stats::Statistics::of(img, Layout::Equirect).total_power;
     let e = sampling::estimate_power(s, &sampling::LuminanceLookup::new(img, Layout::Equirect), n, 99, Some(exact));
     assert!(e.mean.is_finite() && e.std_error.is_finite(), "{name}");
     assert!((e.mean - exact).abs() <= 5.0 * e.std_error + 1e-5 * exact, "{name} {}: {} +- {} vs {exact}", s.report().used, e.mean, e.std_error);

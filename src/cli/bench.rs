@@ -24,18 +24,15 @@ pub enum BenchTarget {
     /// Path-tracing throughput (camera paths/s) per strategy for a scene, with camera-ray-only
     /// tracing of the same scene as the baseline
     Trace(TraceBenchArgs),
-    /// The app's per-map work with a large map: load (decode, statistics, preview), the
+    /// The app's per-map work with a large map: load (decode, statistics, display copy), the
     /// tone-map pass a look change costs, each projection, against a bare decode
-    #[cfg(feature = "gui")]
     App(AppBenchArgs),
     /// The app's live preview worker (progressive accumulation with read-back, tone mapping and
     /// split-sum difference for display) on the GPU and the CPU, against one-shot renders of
     /// the same scene on the same device
-    #[cfg(feature = "gui")]
     Preview(PreviewBenchArgs),
 }
 
-#[cfg(feature = "gui")]
 #[derive(Debug, clap::Args)]
 pub struct PreviewBenchArgs {
     /// Built-in scene (balls, grid, furnace)
@@ -48,7 +45,6 @@ pub struct PreviewBenchArgs {
     pub json: bool,
 }
 
-#[cfg(feature = "gui")]
 #[derive(Debug, clap::Args)]
 pub struct AppBenchArgs {
     /// EXR to open (default: the embedded HDRI upsampled to --size, written to a temporary file)
@@ -131,9 +127,7 @@ pub fn run(a: &BenchArgs) -> CliResult {
         BenchTarget::Io(io) => run_io(io),
         BenchTarget::Sampling(sa) => run_sampling(sa),
         BenchTarget::Trace(t) => run_trace(t),
-        #[cfg(feature = "gui")]
         BenchTarget::App(a) => run_app_bench(a),
-        #[cfg(feature = "gui")]
         BenchTarget::Preview(p) => run_preview_bench(p),
     }
 }
@@ -403,9 +397,10 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
     Ok(())
 }
 
-#[cfg(feature = "gui")]
 fn run_app_bench(a: &AppBenchArgs) -> CliResult {
-    use crate::app::{jobs::JobProgress, load_map, view};
+    use crate::model::display as view;
+    use crate::model::jobs::JobProgress;
+    use crate::model::map::load_map;
     let dir = tempfile::tempdir().map_err(|e| CliError::Usage(e.to_string()))?;
     let path = match &a.file {
         Some(p) => p.clone(),
@@ -428,21 +423,21 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
     let bare_s = t0.elapsed().as_secs_f64();
     drop(bare);
     let t0 = Instant::now();
-    let map = load_map(Some(&path), 1, &JobProgress::default()).map_err(CliError::Usage)?;
+    let map = load_map(Some(&path), 1, &a.limits.limits(), &JobProgress::default()).map_err(|e| CliError::Usage(e.to_string()))?;
     let load_s = t0.elapsed().as_secs_f64();
     let look = view::Look::default();
     let t0 = Instant::now();
-    let rgba = view::to_rgba8(&map.preview.image, Some(&map.preview.special), &look);
+    let rgba = view::to_rgba8(&map.display.image, Some(&map.display.special), &look);
     let tonemap_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut rows = Vec::new();
     for p in view::Projection::ALL {
         let t0 = Instant::now();
         let (w, h) = if p == view::Projection::Perspective {
-            let img = view::perspective(&map.preview.image, &view::LookAround::default(), 640, 400);
+            let img = view::perspective(&map.display.image, &view::LookAround::default(), 640, 400);
             let _ = view::to_rgba8(&img, None, &look);
             (640, 400)
         } else {
-            let (img, special) = view::project_flat(&map.preview, p);
+            let (img, special) = view::project_flat(&map.display, p);
             let _ = view::to_rgba8(&img, Some(&special), &look);
             (img.width(), img.height())
         };
@@ -450,17 +445,16 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
     }
     println!("{}: {}x{}", path.display(), map.image.width(), map.image.height());
     println!("  bare exr decode        {bare_s:.3} s (baseline)");
-    println!("  app load (decode, statistics, preview, histogram) {load_s:.3} s ({:.2}x the bare decode)", load_s / bare_s);
-    println!("  preview {}x{}; tone map of the preview (a look change) {tonemap_ms:.1} ms; {} bytes", map.preview.image.width(), map.preview.image.height(), rgba.len());
+    println!("  app load (decode, statistics, display copy, histogram) {load_s:.3} s ({:.2}x the bare decode)", load_s / bare_s);
+    println!("  display copy {}x{}; its tone map (a look change) {tonemap_ms:.1} ms; {} bytes", map.display.image.width(), map.display.image.height(), rgba.len());
     for (name, w, h, ms) in rows {
         println!("  projection {name:<12} {w}x{h} built in {ms:.1} ms (once per map; perspective on every turn)");
     }
     Ok(())
 }
 
-#[cfg(feature = "gui")]
 fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
-    use crate::app::preview::{Device, Preview, PreviewRequest};
+    use crate::model::preview::{Device, Preview, PreviewRequest};
     use crate::trace::render::{LightStrategy, TraceOptions, Tracer};
     let scene = crate::scene::Scene::builtin(&a.scene).ok_or_else(|| CliError::Usage(format!("--scene {:?}: expected one of balls, grid, furnace", a.scene)))?;
     let env = std::sync::Arc::new(crate::io::load_default().image);
@@ -469,6 +463,12 @@ fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
     for device in [Device::Gpu, Device::Cpu] {
         // Baseline: one-shot renders of the same scene and strategy on the same device.
         let baseline = match device {
+            #[cfg(not(feature = "gpu"))]
+            Device::Gpu => {
+                eprintln!("bench preview: this build has no GPU tracer (built without the `gpu` feature); GPU row skipped");
+                continue;
+            }
+            #[cfg(feature = "gpu")]
             Device::Gpu => match crate::gpu::Context::new() {
                 Ok(ctx) => {
                     let mut t = crate::gpu::tracer::GpuTracer::new(std::sync::Arc::new(ctx), &scene, &env, TraceOptions::default())?;

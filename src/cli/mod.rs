@@ -191,17 +191,13 @@ pub fn run(cli: Cli) -> ExitCode {
 
 #[cfg(feature = "gui")]
 fn run_app(file: Option<PathBuf>, a: &AppArgs) -> CliResult {
-    use crate::app::{run, AppOptions, Panel};
+    use crate::app::{run, AppOptions, PanelId};
     let panel = match a.panel.as_deref() {
         None => None,
-        Some("viewer") => Some(Panel::Viewer),
-        Some("pdf") => Some(Panel::Pdf),
-        Some("samples") => Some(Panel::Samples),
-        Some("mips") => Some(Panel::Mips),
-        Some("lut") => Some(Panel::Lut),
-        Some("preview") => Some(Panel::Preview),
-        Some("convergence") => Some(Panel::Convergence),
-        Some(other) => return Err(CliError::Usage(format!("--panel {other:?}: expected viewer, pdf, samples, mips, lut, preview or convergence"))),
+        Some(name) => Some(PanelId::from_cli_name(name).ok_or_else(|| {
+            let names: Vec<&str> = PanelId::ALL.iter().map(|p| p.cli_name()).collect();
+            CliError::Usage(format!("--panel {name:?}: expected one of {}", names.join(", ")))
+        })?),
     };
     let (w, h) = bench::parse_size(&a.size)?;
     if let Some(f) = &file {
@@ -209,7 +205,7 @@ fn run_app(file: Option<PathBuf>, a: &AppArgs) -> CliResult {
             return Err(CliError::File(Error::new(f, crate::ErrorKind::Invalid("no such file".into()))));
         }
     }
-    run(AppOptions { file, screenshot: a.screenshot.clone(), panel, size: (w as u32, h as u32), no_gpu: a.no_gpu }).map_err(CliError::Usage)
+    run(AppOptions { file, screenshot: a.screenshot.clone(), panel, size: (w as u32, h as u32), no_gpu: a.no_gpu }).map_err(|e| CliError::Usage(e.to_string()))
 }
 
 #[cfg(not(feature = "gui"))]

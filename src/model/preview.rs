@@ -11,9 +11,11 @@
 //! once per map with every product (materials can be edited live, so no level can be left
 //! out), without the brute-force error pass (the Mips panel measures that).
 
-use super::view::{to_rgba8, Look};
+use super::display::{to_rgba8, Look};
 use crate::bake::run::{bake, BakeOptions};
+#[cfg(feature = "gpu")]
 use crate::gpu::tracer::GpuTracer;
+#[cfg(feature = "gpu")]
 use crate::gpu::Context;
 use crate::image::HdrImage;
 use crate::mapping::Layout;
@@ -226,6 +228,7 @@ impl Drop for Preview {
 }
 
 enum Backend {
+    #[cfg(feature = "gpu")]
     Gpu(Box<GpuTracer>),
     Cpu { tracer: Box<Tracer>, sum: Vec<[f64; 3]>, spp: u32 },
 }
@@ -242,7 +245,8 @@ struct Worker {
     cancel: Arc<AtomicBool>,
     paused: Arc<AtomicBool>,
     repaint: Box<dyn Fn() + Send>,
-    gpu: Option<Result<Arc<Context>, String>>,
+    /// The GPU device once asked for, or why there is none.
+    gpu: Option<Result<GpuDevice, String>>,
     request: Option<PreviewRequest>,
     map: Option<(u64, Arc<HdrImage>)>,
     backend: Option<Backend>,
@@ -261,6 +265,17 @@ struct Worker {
     /// Why the traced map is smaller than the loaded one, if it is.
     map_note: Option<PlanNote>,
 }
+
+#[cfg(feature = "gpu")]
+type GpuDevice = Arc<Context>;
+#[cfg(not(feature = "gpu"))]
+type GpuDevice = ();
+
+/// Samples per pixel in one accumulation step at most (see [`Worker::step`]): one GPU pass.
+const MAX_STEP_SPP: u32 = 8;
+
+#[cfg(feature = "gpu")]
+const _: () = assert!(MAX_STEP_SPP == crate::gpu::tracer::SAMPLES_PER_PASS);
 
 /// The widest map the preview traces (see [`Worker::reduce`]).
 pub const PREVIEW_MAX_WIDTH: usize = 4096;
@@ -307,6 +322,7 @@ impl Worker {
 
     fn spp(&self) -> u32 {
         match &self.backend {
+            #[cfg(feature = "gpu")]
             Some(Backend::Gpu(t)) => t.samples(),
             Some(Backend::Cpu { spp, .. }) => *spp,
             None => 0,
@@ -390,6 +406,7 @@ impl Worker {
             Some(b) if same_map && b.strategy == req.strategy && b.device == req.device && scene_without_camera(&b.scene) == scene_without_camera(&req.scene) && b.seed == req.seed => {
                 if b.scene.camera != req.scene.camera {
                     let ok = match &mut self.backend {
+                        #[cfg(feature = "gpu")]
                         Some(Backend::Gpu(t)) => t.set_camera(&req.scene).is_ok(),
                         Some(Backend::Cpu { tracer, sum, spp }) => {
                             tracer.set_camera(&req.scene);
@@ -423,6 +440,7 @@ impl Worker {
         self.batch = 0;
         self.live.clear();
         self.render_split(&req);
+        #[cfg(feature = "gpu")]
         if let Some(Backend::Gpu(t)) = &mut self.backend {
             t.reset(req.seed);
         }
@@ -449,6 +467,7 @@ impl Worker {
         Arc::new(img)
     }
 
+    #[cfg(feature = "gpu")]
     fn gpu_context(&mut self) -> Result<Arc<Context>, String> {
         self.gpu.get_or_insert_with(|| Context::new().map(Arc::new).map_err(|e| e.0)).clone()
     }
@@ -482,6 +501,14 @@ impl Worker {
         }
         let options = TraceOptions { strategy: req.strategy, ..Default::default() };
         let mut notice = None;
+        #[cfg(not(feature = "gpu"))]
+        if req.device == Device::Gpu {
+            notice = Some(match &self.gpu {
+                Some(Err(why)) => format!("{why}; the CPU tracer runs instead"),
+                _ => "this build has no GPU tracer (built without the `gpu` feature); the CPU tracer runs instead".to_string(),
+            });
+        }
+        #[cfg(feature = "gpu")]
         if req.device == Device::Gpu {
             match self.gpu_context() {
                 Ok(ctx) => match GpuTracer::new(ctx.clone(), &req.scene, env, options) {
@@ -522,6 +549,7 @@ impl Worker {
     fn render_split(&mut self, req: &PreviewRequest) {
         let Some((_, products)) = self.products.clone() else { return };
         let img = match &mut self.backend {
+            #[cfg(feature = "gpu")]
             Some(Backend::Gpu(t)) => {
                 if t.set_split_sum(&products).is_err() {
                     return;
@@ -542,7 +570,7 @@ impl Worker {
     }
 
     /// One accumulation step. Its samples per pixel double while a step takes under 60 ms and
-    /// halve above 250 ms (at most `SAMPLES_PER_PASS`): long enough that per-dispatch overhead
+    /// halve above 250 ms (at most [`MAX_STEP_SPP`]): long enough that per-dispatch overhead
     /// stays small (at 1-2 spp per step lavapipe ran at 0.56x its one-shot rate, at this size
     /// 0.91x), short enough that a camera drag is answered within a step.
     fn step(&mut self) {
@@ -551,6 +579,7 @@ impl Worker {
         let k = self.step_spp.min(left).max(1);
         let t0 = Instant::now();
         match &mut self.backend {
+            #[cfg(feature = "gpu")]
             Some(Backend::Gpu(t)) => {
                 t.add_samples(k);
                 t.context().wait();
@@ -571,12 +600,13 @@ impl Worker {
         self.batch += 1;
         let dt = t0.elapsed().as_secs_f64();
         self.compute_seconds += dt;
-        let cap = crate::gpu::tracer::SAMPLES_PER_PASS;
+        let cap = MAX_STEP_SPP;
         self.step_spp = if dt < 0.06 { (k * 2).min(cap) } else if dt > 0.25 { (k / 2).max(1) } else { k };
     }
 
     fn image(&self) -> Option<HdrImage> {
         match &self.backend {
+            #[cfg(feature = "gpu")]
             Some(Backend::Gpu(t)) => Some(t.read_image()),
             Some(Backend::Cpu { tracer, sum, spp }) => {
                 let (w, h) = tracer.size();
@@ -654,6 +684,7 @@ impl Worker {
         let label = format!("reference: {spp} spp (mis)");
         let seed = mix_seed(req.seed, 0x2EF, 7);
         let image = match &self.backend {
+            #[cfg(feature = "gpu")]
             Some(Backend::Gpu(t)) => {
                 let ctx = t.context().clone();
                 let mut rt = GpuTracer::new(ctx.clone(), &req.scene, &env, options).map_err(|e| e.to_string())?;
@@ -791,7 +822,8 @@ impl Orbit {
         Orbit { yaw_deg: d.z.atan2(d.x).to_degrees(), pitch_deg: (d.y / distance).clamp(-1.0, 1.0).asin().to_degrees(), distance }
     }
 
-    /// `scene` with its camera placed on this orbit (target and up kept).
+    /// `scene` with its camera placed on this orbit: the target is kept and up is +Y (the
+    /// orbit's yaw turns about +Y and its pitch is clamped short of the poles).
     pub fn apply(&self, scene: &Scene) -> Scene {
         let mut s = scene.clone();
         let (yaw, pitch) = (self.yaw_deg.to_radians(), self.pitch_deg.clamp(-89.0, 89.0).to_radians());
@@ -800,5 +832,31 @@ impl Orbit {
         s.camera.position = p.to_array();
         s.camera.up = [0.0, 1.0, 0.0];
         s
+    }
+}
+
+/// The scene the Preview, the bake plan and the convergence study use: a built-in scene
+/// (`crate::scene::BUILTIN`) with the user's material edits, its camera on an orbit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenePick {
+    pub name: String,
+    /// The built-in with the user's material edits (its own camera).
+    pub edited: Scene,
+    pub orbit: Orbit,
+}
+
+impl ScenePick {
+    /// The built-in scene `name` as shipped (`balls` if there is no such scene).
+    pub fn builtin(name: &str) -> ScenePick {
+        let (name, scene) = match Scene::builtin(name) {
+            Some(s) => (name.to_string(), s),
+            None => ("balls".to_string(), Scene::builtin("balls").expect("balls is built in")),
+        };
+        ScenePick { name, orbit: Orbit::from_scene(&scene), edited: scene }
+    }
+
+    /// The scene with the camera on the orbit.
+    pub fn current(&self) -> Scene {
+        self.orbit.apply(&self.edited)
     }
 }

@@ -1,10 +1,11 @@
-//! What the viewer draws, as plain functions of the map and the view settings (no egui): the
-//! display preview, tone mapping into RGBA8, the projections and the pixel probe.
+//! What the panels draw, as plain functions of the map and the view settings (no egui): the
+//! display copy of a map, tone mapping into RGBA8, the projections, the pixel probe and the
+//! luminance histogram.
 //!
-//! The preview is an equirect copy of the map at most [`PREVIEW_MAX_WIDTH`] wide (a
-//! solid-angle-weighted average of the full map): textures stay small and every frame cheap
-//! with an 8K map loaded, while numbers (probe, statistics, pdf, samples) come from the full
-//! resolution map.
+//! The display copy ([`DisplayMap`]) is an equirect copy of the map at most
+//! [`DISPLAY_MAX_WIDTH`] wide (a solid-angle-weighted average of the full map): textures stay
+//! small and every frame cheap with an 8K map loaded, while numbers (probe, statistics, pdf,
+//! samples) come from the full-resolution map.
 
 use crate::image::{HdrImage, Rgb};
 use crate::mapping::{equirect, resample, Layout};
@@ -13,8 +14,8 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// Widest display preview.
-pub const PREVIEW_MAX_WIDTH: usize = 2048;
+/// Widest display copy.
+pub const DISPLAY_MAX_WIDTH: usize = 2048;
 
 /// How the map is projected in the viewer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -117,23 +118,23 @@ pub fn classify(c: Rgb) -> Special {
     }
 }
 
-/// The equirect display preview of a map and, per preview texel, the worst special value of
-/// the full-resolution texels it covers.
-pub struct Preview {
+/// The equirect display copy of a map and, per texel of it, the worst special value of the
+/// full-resolution texels it covers.
+pub struct DisplayMap {
     pub image: HdrImage,
     pub special: Vec<Special>,
 }
 
-/// Build the preview of `img` (read in `layout`).
-pub fn preview(img: &HdrImage, layout: Layout) -> Preview {
+/// Build the display copy of `img` (read in `layout`).
+pub fn display_map(img: &HdrImage, layout: Layout) -> DisplayMap {
     let (w, h) = (img.width(), img.height());
     let (pw, ph) = match layout {
         Layout::Equirect => {
-            let pw = w.min(PREVIEW_MAX_WIDTH);
+            let pw = w.min(DISPLAY_MAX_WIDTH);
             (pw, ((h * pw) / w).max(1))
         }
         _ => {
-            let texels = (w * h).min(PREVIEW_MAX_WIDTH * PREVIEW_MAX_WIDTH / 2);
+            let texels = (w * h).min(DISPLAY_MAX_WIDTH * DISPLAY_MAX_WIDTH / 2);
             let ph = ((texels as f64 / 2.0).sqrt() as usize).max(1);
             (2 * ph, ph)
         }
@@ -148,7 +149,7 @@ pub fn preview(img: &HdrImage, layout: Layout) -> Preview {
             resample::resample(&sanitized, layout, Layout::Equirect, pw, ph, None).unwrap_or_else(|_| HdrImage::new(pw, ph))
         }
     };
-    // Special values: which preview texel each full texel falls in (rows scanned in
+    // Special values: which display texel each full texel falls in (rows scanned in
     // parallel; only the rare special texels are located).
     let found: Vec<(usize, Special)> = (0..h)
         .into_par_iter()
@@ -176,11 +177,11 @@ pub fn preview(img: &HdrImage, layout: Layout) -> Preview {
             special[i] = s;
         }
     }
-    Preview { image, special }
+    DisplayMap { image, special }
 }
 
 /// Equirect `k x k` block averages weighted by each fine row's solid angle (power-preserving),
-/// sanitizing on the fly: the preview of an equirect map at an integer reduction.
+/// sanitizing on the fly: the display copy of an equirect map at an integer reduction.
 fn equirect_block_average(img: &HdrImage, k: usize) -> HdrImage {
     let (w, h) = (img.width(), img.height());
     let (pw, ph) = (w / k, h / k);
@@ -260,11 +261,11 @@ impl FastToneMap {
     }
 }
 
-/// The preview re-projected into a flat layout (equirect is the preview itself).
-pub fn project_flat(preview: &Preview, projection: Projection) -> (HdrImage, Vec<Special>) {
-    let (pw, ph) = (preview.image.width(), preview.image.height());
+/// The display copy re-projected into a flat layout (equirect is the copy itself).
+pub fn project_flat(display: &DisplayMap, projection: Projection) -> (HdrImage, Vec<Special>) {
+    let (pw, ph) = (display.image.width(), display.image.height());
     let (layout, w, h) = match projection {
-        Projection::Equirect | Projection::Perspective => return (preview.image.clone(), preview.special.clone()),
+        Projection::Equirect | Projection::Perspective => return (display.image.clone(), display.special.clone()),
         Projection::CubeCross => {
             let n = (pw / 5).clamp(8, 384);
             (Layout::CubeCross, 4 * n, 3 * n)
@@ -277,11 +278,11 @@ pub fn project_flat(preview: &Preview, projection: Projection) -> (HdrImage, Vec
     let img = HdrImage::from_fn(w, h, |x, y| {
         let uv = glam::Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
         match layout.uv_to_dir(uv) {
-            Some(d) => resample::sample_bilinear(&preview.image, Layout::Equirect, d),
+            Some(d) => resample::sample_bilinear(&display.image, Layout::Equirect, d),
             None => [0.0; 3],
         }
     });
-    if preview.special.iter().all(|s| *s == Special::None) {
+    if display.special.iter().all(|s| *s == Special::None) {
         return (img, vec![Special::None; w * h]);
     }
     let special = (0..w * h)
@@ -290,7 +291,7 @@ pub fn project_flat(preview: &Preview, projection: Projection) -> (HdrImage, Vec
             let uv = glam::Vec2::new(((i % w) as f32 + 0.5) / w as f32, ((i / w) as f32 + 0.5) / h as f32);
             layout.uv_to_dir(uv).map_or(Special::None, |d| {
                 let (x, y) = equirect::dir_to_texel(d, pw, ph);
-                preview.special[y * pw + x]
+                display.special[y * pw + x]
             })
         })
         .collect();
@@ -323,13 +324,13 @@ impl LookAround {
     }
 }
 
-/// Render the perspective view of the preview at `w x h`.
-pub fn perspective(preview: &HdrImage, cam: &LookAround, w: usize, h: usize) -> HdrImage {
+/// Render the perspective view of the display copy at `w x h`.
+pub fn perspective(display: &HdrImage, cam: &LookAround, w: usize, h: usize) -> HdrImage {
     let aspect = w as f32 / h.max(1) as f32;
     HdrImage::from_fn(w, h, |x, y| {
         let sx = 2.0 * (x as f32 + 0.5) / w as f32 - 1.0;
         let sy = 1.0 - 2.0 * (y as f32 + 0.5) / h as f32;
-        resample::sample_bilinear(preview, Layout::Equirect, cam.dir(sx, sy, aspect))
+        resample::sample_bilinear(display, Layout::Equirect, cam.dir(sx, sy, aspect))
     })
 }
 
@@ -397,3 +398,6 @@ pub fn log_histogram(img: &HdrImage, bins: usize, lo: f32, hi: f32) -> LogHistog
         });
     LogHistogram { lo, hi, counts, zero_or_negative: zero, non_finite: bad }
 }
+
+/// An RGBA8 image: width, height, row-major bytes.
+pub type Rgba8 = (usize, usize, Vec<u8>);

@@ -1,0 +1,127 @@
+//! Every change to the app's settings and results, and the one place they are applied.
+
+use super::{EnvscopeApp, PanelId};
+use crate::model::bake::{BakeSettings, MipLayout, MipProduct};
+use crate::model::converge::ConvergeSettings;
+use crate::model::display::{Look, LookAround, Projection};
+use crate::model::lut::LutSettings;
+use crate::model::preview::Orbit;
+use crate::model::samples::SampleSettings;
+use crate::sampling::Strategy;
+use crate::scene::Scene;
+use std::path::PathBuf;
+
+use super::panels::{PanZoom, PreviewSettings};
+
+/// A change to the app, queued by a panel (or a test) and applied at the start of the next
+/// frame.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Command {
+    Open(PathBuf),
+    OpenDefault,
+    OpenDialog,
+    ShowPanel(PanelId),
+    SetLook(Look),
+    SetProjection(Projection),
+    SetLookAround(LookAround),
+    SetPanZoom(PanZoom),
+    /// Pan and zoom back to fit, look-around back to its start.
+    ResetView,
+    BuildPdf(Strategy),
+    SetSampleSettings(SampleSettings),
+    DrawSamples(SampleSettings),
+    /// Stop every job (and the preview's reference render or sweep).
+    CancelJobs,
+    /// Stop one job (its registry id).
+    CancelJob(u64),
+    DismissToast(usize),
+    SetBakeSettings(BakeSettings),
+    Bake,
+    /// Export the bake into a folder (None: ask with a dialog).
+    ExportBake(Option<PathBuf>),
+    ShowMip(MipProduct, MipLayout),
+    /// New LUT options; the LUT is baked again when masking, size or samples changed.
+    SetLutSettings(LutSettings),
+    SetPreviewSettings(PreviewSettings),
+    /// Pick a built-in scene (its materials and camera as shipped).
+    PickScene(String),
+    /// Material edits of the preview scene.
+    SetPreviewScene(Box<Scene>),
+    SetOrbit(Orbit),
+    RenderReference,
+    /// Load a reference image (None: ask with a dialog).
+    LoadReference(Option<PathBuf>),
+    ClearReference,
+    RunAllStrategies,
+    CancelPreviewWork,
+    SetConvergeSettings(ConvergeSettings),
+    RunConvergence,
+    /// Write the convergence rows as CSV (None: ask with a dialog).
+    ExportCsv(Option<PathBuf>),
+}
+
+impl Command {
+    /// Commands that work on the loaded map: while a map is loading they wait for it.
+    fn needs_map(&self) -> bool {
+        matches!(self, Command::BuildPdf(_) | Command::DrawSamples(_) | Command::Bake | Command::RenderReference | Command::RunAllStrategies | Command::RunConvergence)
+    }
+}
+
+/// Apply one command.
+pub fn apply(app: &mut EnvscopeApp, c: Command) {
+    if c.needs_map() && app.shared.map.is_none() {
+        if app.loading() {
+            app.shared.push(c);
+        }
+        return;
+    }
+    let (shared, panels) = (&mut app.shared, &mut app.panels);
+    match c {
+        Command::Open(p) => app.open(Some(p)),
+        Command::OpenDefault => app.open(None),
+        Command::OpenDialog => app.open_dialog(),
+        Command::ShowPanel(p) => {
+            app.shown = p;
+            app.panels.get_mut(p).needs(&mut app.shared);
+        }
+        Command::SetLook(l) => shared.look = l,
+        Command::SetProjection(p) => panels.viewer.set_projection(p),
+        Command::SetLookAround(l) => panels.viewer.settings.look_around = l,
+        Command::SetPanZoom(pz) => panels.viewer.pan_zoom = pz,
+        Command::ResetView => panels.viewer.reset_view(),
+        Command::BuildPdf(s) => panels.pdf.build(shared, s),
+        Command::SetSampleSettings(s) => panels.samples.settings = s,
+        Command::DrawSamples(s) => panels.samples.draw(shared, s),
+        Command::CancelJobs => {
+            shared.jobs.cancel_all();
+            panels.preview.cancel();
+        }
+        Command::CancelJob(id) => shared.jobs.cancel(id),
+        Command::DismissToast(i) => {
+            if i < shared.toasts.len() {
+                shared.toasts.remove(i);
+            }
+        }
+        Command::SetBakeSettings(b) => panels.mips.settings = b,
+        Command::Bake => panels.mips.bake(shared),
+        Command::ExportBake(dir) => panels.mips.export(shared, dir),
+        Command::ShowMip(p, l) => panels.mips.show(p, l),
+        Command::SetLutSettings(l) => panels.lut.set(shared, l),
+        Command::SetPreviewSettings(p) => panels.preview.settings = p,
+        Command::PickScene(name) => {
+            if name != shared.scene.name {
+                shared.scene = crate::model::preview::ScenePick::builtin(&name);
+            }
+        }
+        Command::SetPreviewScene(s) => shared.scene.edited = *s,
+        Command::SetOrbit(o) => shared.scene.orbit = o,
+        Command::RenderReference => panels.preview.render_reference(shared),
+        Command::LoadReference(path) => panels.preview.load_reference(shared, path),
+        Command::ClearReference => panels.preview.clear_reference(),
+        Command::RunAllStrategies => panels.preview.run_all(shared),
+        Command::CancelPreviewWork => panels.preview.cancel(),
+        Command::SetConvergeSettings(c) => panels.convergence.settings = c,
+        Command::RunConvergence => panels.convergence.run(shared),
+        Command::ExportCsv(path) => panels.convergence.export_csv(shared, path),
+    }
+}

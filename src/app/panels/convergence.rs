@@ -1,0 +1,204 @@
+//! The Convergence panel: `envscope converge` on a job for the Preview's scene and the loaded
+//! map ([`crate::model::converge`]): relMSE against seconds on log-log axes, a table of
+//! efficiency `1 / (relMSE x seconds)` at the budget, and the rows as CSV.
+
+use crate::app::{Command, Panel, PanelId, Shared};
+use crate::model::converge::{run_converge, write_csv, ConvergeResult, ConvergeSettings};
+use crate::model::jobs::{take_finished, Job};
+use crate::trace::render::LightStrategy;
+use eframe::egui::{self, Color32};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+pub struct ConvergencePanel {
+    pub settings: ConvergeSettings,
+    pub result: Option<Arc<ConvergeResult>>,
+    /// The last CSV written.
+    pub csv_written: Option<PathBuf>,
+    job: Option<Job<ConvergeResult>>,
+    csv_job: Option<Job<Option<PathBuf>>>,
+}
+
+/// The colour of a strategy's curve (also on the Preview's plot).
+pub fn strategy_colour(s: LightStrategy) -> Color32 {
+    match s {
+        LightStrategy::Bsdf => Color32::from_rgb(230, 120, 70),
+        LightStrategy::Env => Color32::from_rgb(90, 170, 240),
+        LightStrategy::Uniform => Color32::from_rgb(170, 170, 170),
+        LightStrategy::Mis => Color32::from_rgb(100, 210, 110),
+        LightStrategy::MisCompensated => Color32::from_rgb(220, 200, 80),
+    }
+}
+
+impl ConvergencePanel {
+    pub fn new(settings: ConvergeSettings) -> ConvergencePanel {
+        ConvergencePanel { settings, result: None, csv_written: None, job: None, csv_job: None }
+    }
+
+    /// Run the study for the current scene and map.
+    pub fn run(&mut self, shared: &mut Shared) {
+        let Some(env) = shared.trace_env() else { return };
+        let (id, scene, name) = (shared.map_id(), shared.scene.current(), shared.scene.name.clone());
+        let settings = self.settings.clone();
+        self.job = Some(shared.jobs.spawn(format!("converge: {name}"), move |pr| run_converge(&scene, name, id, &env, &settings, pr)));
+    }
+
+    /// Write the rows as CSV to `path` (None: ask with a dialog).
+    pub fn export_csv(&mut self, shared: &mut Shared, path: Option<PathBuf>) {
+        let (Some(c), None) = (self.result.clone(), &self.csv_job) else { return };
+        self.csv_job = Some(shared.jobs.spawn("csv", move |_| {
+            let path = match path {
+                Some(p) => p,
+                None => match rfd::FileDialog::new().add_filter("CSV", &["csv"]).set_file_name("convergence.csv").save_file() {
+                    Some(p) => p,
+                    None => return Ok(None),
+                },
+            };
+            write_csv(&c.report, &path).map(Some)
+        }));
+    }
+}
+
+impl Panel for ConvergencePanel {
+    fn id(&self) -> PanelId {
+        PanelId::Convergence
+    }
+
+    fn poll(&mut self, _shown: bool, shared: &mut Shared) {
+        match take_finished(&mut self.job) {
+            Some(Ok(c)) if c.map_id == shared.map_id() => self.result = Some(Arc::new(c)),
+            Some(Ok(_)) => {}
+            Some(Err(e)) => shared.job_ended("convergence study failed", e),
+            None => {}
+        }
+        match take_finished(&mut self.csv_job) {
+            Some(Ok(Some(p))) => {
+                shared.toast(format!("wrote {}", p.display()), None, false);
+                self.csv_written = Some(p);
+            }
+            Some(Ok(None)) => {}
+            Some(Err(e)) => shared.job_ended("CSV not written", e),
+            None => {}
+        }
+    }
+
+    fn map_loaded(&mut self, _shared: &mut Shared) {
+        self.result = None;
+        self.job = None;
+    }
+
+    fn screenshot_setup(&mut self, shared: &mut Shared) {
+        self.settings.budget_seconds = 0.5;
+        self.settings.reference_spp = 64;
+        shared.push(Command::RunConvergence);
+    }
+
+    fn has_content(&self) -> bool {
+        self.result.is_some()
+    }
+
+    fn controls(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
+        ui.heading("Convergence");
+        ui.label(format!("scene {} (pick it and edit materials in Preview), CPU tracer", shared.scene.name));
+        let mut s = self.settings.clone();
+        ui.label("strategies");
+        ui.horizontal_wrapped(|ui| {
+            for st in LightStrategy::ALL {
+                let mut on = s.strategies.contains(&st);
+                if ui.checkbox(&mut on, st.name()).changed() {
+                    if on {
+                        s.strategies.push(st);
+                        s.strategies.sort_by_key(|x| LightStrategy::ALL.iter().position(|y| y == x));
+                    } else {
+                        s.strategies.retain(|x| *x != st);
+                    }
+                }
+            }
+        });
+        egui::Grid::new("converge options").num_columns(2).show(ui, |ui| {
+            let l = ui.label("budget per strategy (s)");
+            ui.add(egui::Slider::new(&mut s.budget_seconds, 0.1..=60.0).logarithmic(true)).labelled_by(l.id);
+            ui.end_row();
+            let l = ui.label("reference spp");
+            ui.add(egui::Slider::new(&mut s.reference_spp, 16..=16384).logarithmic(true)).labelled_by(l.id);
+            ui.end_row();
+            let l = ui.label("seed");
+            ui.add(egui::DragValue::new(&mut s.seed)).labelled_by(l.id);
+            ui.end_row();
+        });
+        if s != self.settings {
+            shared.push(Command::SetConvergeSettings(s));
+        }
+        if ui.add_enabled(shared.map.is_some(), egui::Button::new("Run")).clicked() {
+            shared.push(Command::RunConvergence);
+        }
+        if ui.add_enabled(self.result.is_some(), egui::Button::new("Export CSV…")).clicked() {
+            shared.push(Command::ExportCsv(None));
+        }
+        if let Some(p) = &self.csv_written {
+            ui.label(format!("written {}", p.display()));
+        }
+        let Some(c) = &self.result else { return };
+        let r = &c.report;
+        ui.separator();
+        ui.heading("Reference");
+        ui.label(format!(
+            "{}: {} spp, {}, its own noise relMSE {}",
+            r.reference.source,
+            r.reference.spp.map_or("-".into(), |s| s.to_string()),
+            r.reference.strategy.map_or("-".into(), |s| s.to_string()),
+            r.reference.noise_relmse.map_or("-".into(), |n| format!("{n:.2e}"))
+        ));
+        ui.label(format!("scene {}; relMSE epsilon {:.0e}", c.scene_name, r.relmse_epsilon));
+    }
+
+    fn view(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
+        let Some(c) = &self.result else {
+            ui.centered_and_justified(|ui| ui.label(if self.job.is_some() { "running…" } else { "press Run to measure relMSE against time for each strategy" }));
+            return;
+        };
+        let r = &c.report;
+        let stable = shared.stable_for_snapshots;
+        let table_h = 40.0 + 22.0 * r.strategies.len() as f32;
+        let plot_h = (ui.available_height() - table_h - 30.0).max(150.0);
+        egui_plot::Plot::new("convergence")
+            .height(plot_h)
+            .legend(egui_plot::Legend::default())
+            .x_axis_label("seconds (log10)")
+            .y_axis_label("relMSE (log10)")
+            .x_axis_formatter(|m, _| format!("1e{:.1}", m.value))
+            .y_axis_formatter(|m, _| format!("1e{:.1}", m.value))
+            .show(ui, |plot| {
+                for s in &r.strategies {
+                    let pts: Vec<[f64; 2]> = r.rows.iter().filter(|row| row.strategy == s.strategy && row.relmse > 0.0 && row.seconds > 0.0).map(|row| [row.seconds.log10(), row.relmse.log10()]).collect();
+                    let colour = strategy_colour(s.strategy);
+                    plot.line(egui_plot::Line::new(s.strategy.name(), pts.clone()).color(colour));
+                    plot.points(egui_plot::Points::new(s.strategy.name(), pts).radius(3.0).color(colour));
+                }
+            });
+        ui.heading("Efficiency at the budget: 1 / (relMSE x seconds)");
+        let efficiency = |relmse: f64, seconds: f64| 1.0 / (relmse * seconds).max(1e-300);
+        let best = r.strategies.iter().map(|s| efficiency(s.relmse_at_budget, s.seconds_at_budget)).fold(0.0, f64::max);
+        egui::Grid::new("efficiency").num_columns(6).striped(true).show(ui, |ui| {
+            for h in ["strategy", "M samples/s", "seconds", "relMSE", "efficiency", "vs best"] {
+                ui.label(h);
+            }
+            ui.end_row();
+            for s in &r.strategies {
+                let eff = efficiency(s.relmse_at_budget, s.seconds_at_budget);
+                ui.colored_label(strategy_colour(s.strategy), s.strategy.name());
+                if stable {
+                    ui.monospace("-");
+                    ui.monospace("-");
+                } else {
+                    ui.monospace(format!("{:.2}", s.samples_per_second / 1e6));
+                    ui.monospace(format!("{:.2}", s.seconds_at_budget));
+                }
+                ui.monospace(format!("{:.3e}", s.relmse_at_budget));
+                ui.monospace(format!("{eff:.3e}"));
+                ui.monospace(format!("{:.2}x", eff / best.max(1e-300)));
+                ui.end_row();
+            }
+        });
+    }
+}

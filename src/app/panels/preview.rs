@@ -1,0 +1,471 @@
+//! The Preview panel: the progressive path tracer ([`crate::model::preview`]) of a built-in scene
+//! under the loaded map, beside the split-sum render of the same view and their false-colour
+//! difference; orbit camera (drag, scroll), scene picker, material edits, strategy and device
+//! pickers, spp and samples/s, and relMSE against compute time once a reference exists
+//! (rendered here or loaded from an EXR of the same size), for the running accumulation and
+//! for every strategy in turn.
+
+use super::convergence::strategy_colour;
+use crate::app::{Command, Panel, PanelId, Shared};
+use crate::image::HdrImage;
+use crate::model::jobs::{take_finished, Job, JobError};
+use crate::model::preview::{Device, Orbit, Preview, PreviewRequest, PreviewStatus};
+use crate::scene::{MaterialDesc, BUILTIN};
+use crate::trace::render::LightStrategy;
+use eframe::egui::{self, Color32, Sense, TextureHandle, Vec2};
+use serde::{Deserialize, Serialize};
+
+/// Preview options (persisted).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PreviewSettings {
+    pub strategy: LightStrategy,
+    pub device: Device,
+    pub target_spp: u32,
+    pub reference_spp: u32,
+    /// Compute seconds per strategy for "Run every strategy".
+    pub sweep_seconds: f64,
+}
+
+impl Default for PreviewSettings {
+    fn default() -> Self {
+        PreviewSettings { strategy: LightStrategy::Mis, device: Device::Gpu, target_spp: 4096, reference_spp: 1024, sweep_seconds: 3.0 }
+    }
+}
+
+pub struct PreviewPanel {
+    pub settings: PreviewSettings,
+    /// The worker, started the first time the panel is shown.
+    pub worker: Option<Preview>,
+    reference_job: Option<Job<Option<(HdrImage, String)>>>,
+    /// The worker's images as textures and the status version they show.
+    textures: Option<(u64, [TextureHandle; 3])>,
+}
+
+impl PreviewPanel {
+    pub fn new(settings: PreviewSettings) -> PreviewPanel {
+        PreviewPanel { settings, worker: None, reference_job: None, textures: None }
+    }
+
+    /// What the worker should show, from the state.
+    pub fn request(&self, shared: &Shared) -> PreviewRequest {
+        let p = &self.settings;
+        PreviewRequest { scene: shared.scene.current(), strategy: p.strategy, device: p.device, target_spp: p.target_spp.max(1), seed: 1, look: shared.look }
+    }
+
+    /// Start the worker when first needed and hand it the current request while shown; hold
+    /// it otherwise.
+    fn sync(&mut self, shown: bool, shared: &mut Shared) {
+        if !shown {
+            if let Some(w) = &self.worker {
+                w.pause(true);
+            }
+            return;
+        }
+        let Some(env) = shared.trace_env() else { return };
+        let id = shared.map_id();
+        if self.worker.is_none() {
+            let disabled = shared.no_gpu.then(|| "the GPU is turned off (--no-gpu)".to_string());
+            self.worker = Some(Preview::start(shared.repaint_fn(), disabled));
+        }
+        let request = self.request(shared);
+        if let Some(w) = &mut self.worker {
+            w.pause(false);
+            w.request(&request, id, &env);
+        }
+    }
+
+    pub fn render_reference(&mut self, shared: &mut Shared) {
+        self.sync(true, shared);
+        if let Some(w) = &self.worker {
+            w.render_reference(self.settings.reference_spp);
+        }
+    }
+
+    /// Load a reference EXR (None: ask with a dialog).
+    pub fn load_reference(&mut self, shared: &mut Shared, path: Option<std::path::PathBuf>) {
+        if self.reference_job.is_some() {
+            return;
+        }
+        self.reference_job = Some(shared.jobs.spawn("reference", move |_| {
+            let path = match path {
+                Some(p) => p,
+                None => match rfd::FileDialog::new().add_filter("HDR images", &["exr", "hdr"]).pick_file() {
+                    Some(p) => p,
+                    None => return Ok(None),
+                },
+            };
+            let loaded = crate::io::load(&path, &crate::io::Limits::default()).map_err(JobError::from)?;
+            Ok(Some((loaded.image, path.display().to_string())))
+        }));
+    }
+
+    pub fn clear_reference(&self) {
+        if let Some(w) = &self.worker {
+            w.clear_reference();
+        }
+    }
+
+    pub fn run_all(&mut self, shared: &mut Shared) {
+        self.sync(true, shared);
+        if let Some(w) = &self.worker {
+            w.run_all(self.settings.sweep_seconds, self.settings.reference_spp);
+        }
+    }
+
+    /// Stop a reference render or a strategy sweep.
+    pub fn cancel(&self) {
+        if let Some(w) = &self.worker {
+            w.cancel();
+        }
+    }
+
+    /// Screenshot mode's report of the preview's throughput.
+    pub fn report_for_screenshot(&self) {
+        if let Some(s) = self.worker.as_ref().and_then(|w| w.status.lock().ok()) {
+            eprintln!("envscope: preview {} spp, {:.2} M samples/s over {:.2} s of compute on {}", s.spp, s.samples_per_second / 1e6, s.compute_seconds, s.device);
+        }
+    }
+
+    /// Upload the worker's latest images when they changed.
+    fn textures(&mut self, ctx: &egui::Context) -> Option<[TextureHandle; 3]> {
+        let status = self.worker.as_ref()?.status.clone();
+        let (version, images) = {
+            let s = status.lock().ok()?;
+            (s.version, s.images.clone())
+        };
+        if let Some((v, t)) = &self.textures {
+            if *v == version {
+                return Some(t.clone());
+            }
+        }
+        let img = images?;
+        let load = |name: &str, rgba: &[u8]| ctx.load_texture(name, egui::ColorImage::from_rgba_unmultiplied([img.width, img.height], rgba), egui::TextureOptions::LINEAR);
+        let t = [load("preview trace", &img.trace), load("preview split", &img.split), load("preview diff", &img.diff)];
+        self.textures = Some((version, t.clone()));
+        Some(t)
+    }
+}
+
+fn material_editor(ui: &mut egui::Ui, label: &str, m: &mut MaterialDesc) {
+    ui.horizontal(|ui| {
+        ui.label(label);
+        match m {
+            MaterialDesc::Diffuse { albedo } => {
+                ui.label("diffuse albedo");
+                ui.color_edit_button_rgb(albedo);
+            }
+            MaterialDesc::Conductor { alpha, roughness, f0 } => {
+                let mut a = alpha.or(roughness.map(|r| r * r)).unwrap_or(0.0);
+                let l = ui.label("conductor alpha");
+                if ui.add(egui::Slider::new(&mut a, 0.0..=1.0).logarithmic(true).smallest_positive(1e-4)).labelled_by(l.id).changed() {
+                    *alpha = Some(a);
+                    *roughness = None;
+                }
+                ui.label("f0");
+                ui.color_edit_button_rgb(f0);
+            }
+        }
+    });
+}
+
+/// A copy of what the panel reads from the worker's status.
+#[derive(Default)]
+struct StatusView {
+    spp: u32,
+    samples_per_second: f64,
+    compute_seconds: f64,
+    device: String,
+    notice: Option<String>,
+    notes: Vec<(bool, String, String)>,
+    split_relmse: Option<f64>,
+    split_against: &'static str,
+    split_note: String,
+    split_seconds: f64,
+    reference: Option<String>,
+    reference_relmse: Option<f64>,
+    activity: Option<(String, f64)>,
+    error: Option<String>,
+}
+
+impl StatusView {
+    fn of(s: &PreviewStatus) -> StatusView {
+        StatusView {
+            spp: s.spp,
+            samples_per_second: s.samples_per_second,
+            compute_seconds: s.compute_seconds,
+            device: s.device.clone(),
+            notice: s.notice.clone(),
+            notes: s.notes.iter().map(|n| (n.used, n.component.clone(), n.reason.clone())).collect(),
+            split_relmse: s.split_relmse,
+            split_against: s.split_against,
+            split_note: s.split_note.clone(),
+            split_seconds: s.split_seconds,
+            reference: s.reference.as_ref().map(|r| {
+                let spp = r.spp.map_or(String::new(), |n| format!(", {n} spp"));
+                let secs = r.seconds.map_or(String::new(), |t| format!(", {t:.1} s"));
+                format!("{}{spp}{secs}", r.source)
+            }),
+            reference_relmse: s.reference_relmse,
+            activity: s.activity.clone(),
+            error: s.error.clone(),
+        }
+    }
+}
+
+impl Panel for PreviewPanel {
+    fn id(&self) -> PanelId {
+        PanelId::Preview
+    }
+
+    fn poll(&mut self, shown: bool, shared: &mut Shared) {
+        match take_finished(&mut self.reference_job) {
+            Some(Ok(Some((img, source)))) => {
+                if let Some(w) = &self.worker {
+                    w.load_reference(img, source);
+                }
+            }
+            Some(Ok(None)) => {}
+            Some(Err(e)) => shared.job_ended("reference not loaded", e),
+            None => {}
+        }
+        self.sync(shown, shared);
+    }
+
+    fn busy(&self, shown: bool) -> bool {
+        shown && self.worker.as_ref().is_some_and(|w| w.busy())
+    }
+
+    fn screenshot_setup(&mut self, shared: &mut Shared) {
+        // A short accumulation and a reference, so the error plot has points.
+        self.settings.target_spp = 64;
+        self.settings.reference_spp = 256;
+        shared.push(Command::RenderReference);
+    }
+
+    fn has_content(&self) -> bool {
+        self.worker.as_ref().is_some_and(|w| w.status.lock().is_ok_and(|s| s.done && s.activity.is_none() && s.reference.is_some()))
+    }
+
+    fn controls(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
+        ui.heading("Live preview");
+        let mut p = self.settings.clone();
+        let mut scene_name = shared.scene.name.clone();
+        egui::Grid::new("preview options").num_columns(2).show(ui, |ui| {
+            let scene_label = ui.label("scene");
+            egui::ComboBox::from_id_salt("preview scene")
+                .selected_text(&scene_name)
+                .show_ui(ui, |ui| {
+                    for (name, _) in BUILTIN {
+                        ui.selectable_value(&mut scene_name, name.to_string(), name);
+                    }
+                })
+                .response
+                .labelled_by(scene_label.id);
+            ui.end_row();
+            ui.label("device");
+            ui.horizontal(|ui| {
+                ui.selectable_value(&mut p.device, Device::Gpu, Device::Gpu.name());
+                ui.selectable_value(&mut p.device, Device::Cpu, Device::Cpu.name());
+            });
+            ui.end_row();
+            let strategy_label = ui.label("strategy");
+            egui::ComboBox::from_id_salt("preview strategy")
+                .selected_text(p.strategy.name())
+                .show_ui(ui, |ui| {
+                    for s in LightStrategy::ALL {
+                        ui.selectable_value(&mut p.strategy, s, s.name());
+                    }
+                })
+                .response
+                .labelled_by(strategy_label.id);
+            ui.end_row();
+            let l = ui.label("stop at spp");
+            ui.add(egui::Slider::new(&mut p.target_spp, 1..=65536).logarithmic(true)).labelled_by(l.id);
+            ui.end_row();
+        });
+        if scene_name != shared.scene.name {
+            shared.push(Command::PickScene(scene_name));
+        }
+        ui.label("drag the left image to orbit, scroll to dolly");
+        if ui.button("Reset camera").clicked() {
+            shared.push(Command::SetOrbit(Orbit::from_scene(&shared.scene.edited)));
+        }
+        ui.separator();
+        ui.heading("Materials");
+        let mut scene = shared.scene.edited.clone();
+        for (i, s) in scene.spheres.iter_mut().enumerate() {
+            material_editor(ui, &format!("sphere {}", i + 1), &mut s.material);
+        }
+        if let Some(g) = &mut scene.ground {
+            material_editor(ui, "ground", &mut g.material);
+        }
+        let l = ui.label("environment scale");
+        ui.add(egui::Slider::new(&mut scene.env.scale, 0.0..=8.0)).labelled_by(l.id);
+        if scene != shared.scene.edited && scene.materials().len() == shared.scene.edited.materials().len() {
+            shared.push(Command::SetPreviewScene(Box::new(scene)));
+        }
+        let st = match self.worker.as_ref().map(|w| w.status.clone()) {
+            Some(status) => status.lock().map(|s| StatusView::of(&s)).unwrap_or_default(),
+            None => {
+                if p != self.settings {
+                    shared.push(Command::SetPreviewSettings(p));
+                }
+                return;
+            }
+        };
+        ui.separator();
+        ui.heading("Error against time");
+        ui.horizontal(|ui| {
+            let l = ui.label("reference spp");
+            ui.add(egui::DragValue::new(&mut p.reference_spp).range(16..=1 << 20)).labelled_by(l.id);
+        });
+        ui.horizontal(|ui| {
+            let l = ui.label("seconds per strategy");
+            ui.add(egui::DragValue::new(&mut p.sweep_seconds).range(0.1..=120.0).speed(0.1)).labelled_by(l.id);
+        });
+        if p != self.settings {
+            shared.push(Command::SetPreviewSettings(p));
+        }
+        ui.horizontal_wrapped(|ui| {
+            if ui.button("Render reference").clicked() {
+                shared.push(Command::RenderReference);
+            }
+            if ui.button("Load reference…").clicked() {
+                shared.push(Command::LoadReference(None));
+            }
+            if ui.add_enabled(st.reference.is_some(), egui::Button::new("Clear")).clicked() {
+                shared.push(Command::ClearReference);
+            }
+        });
+        if ui.button(format!("Run every strategy ({} s each)", self.settings.sweep_seconds)).clicked() {
+            shared.push(Command::RunAllStrategies);
+        }
+        if let Some((label, f)) = &st.activity {
+            ui.horizontal(|ui| {
+                ui.add(egui::ProgressBar::new(*f as f32).desired_width(160.0).text(label.as_str()));
+                if ui.button("Cancel").clicked() {
+                    shared.push(Command::CancelPreviewWork);
+                }
+            });
+        }
+        match &st.reference {
+            Some(r) => ui.label(format!("reference: {r}")),
+            None => ui.label("no reference yet: render one (MIS) or load an EXR of the same size"),
+        };
+        ui.separator();
+        ui.heading("Plan");
+        for n in &st.notes {
+            ui.label(format!("{} {}: {}", if n.0 { "used" } else { "skipped" }, n.1, n.2));
+        }
+        if !st.split_note.is_empty() {
+            if shared.stable_for_snapshots {
+                ui.label(&st.split_note);
+            } else {
+                ui.label(format!("{} in {:.2} s", st.split_note, st.split_seconds));
+            }
+        }
+    }
+
+    fn view(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
+        let Some(status) = self.worker.as_ref().map(|w| w.status.clone()) else {
+            ui.centered_and_justified(|ui| ui.label("starting the preview…"));
+            return;
+        };
+        let st = status.lock().map(|s| StatusView::of(&s)).unwrap_or_default();
+        let stable = shared.stable_for_snapshots;
+        // Status line: what traces and how fast.
+        ui.horizontal_wrapped(|ui| {
+            ui.label(format!("{} spp", st.spp));
+            if !stable {
+                ui.separator();
+                ui.label(format!("{:.2} M samples/s", st.samples_per_second / 1e6));
+                ui.separator();
+                ui.label(format!("{:.2} s of compute", st.compute_seconds));
+                ui.separator();
+                ui.label(&st.device);
+            }
+            if let Some(e) = st.split_relmse {
+                ui.separator();
+                ui.label(format!("split-sum vs {}: relMSE {e:.3e}", st.split_against));
+            }
+            if let Some(e) = st.reference_relmse {
+                ui.separator();
+                ui.label(format!("path traced vs reference: relMSE {e:.3e}"));
+            }
+        });
+        if let Some(n) = &st.notice {
+            egui::Frame::new().fill(Color32::from_rgb(110, 80, 20)).inner_margin(6.0).show(ui, |ui| {
+                ui.colored_label(Color32::WHITE, n);
+            });
+        }
+        if let Some(e) = &st.error {
+            egui::Frame::new().fill(Color32::from_rgb(110, 30, 30)).inner_margin(6.0).show(ui, |ui| {
+                ui.colored_label(Color32::WHITE, e);
+            });
+        }
+        let Some([trace, split, diff]) = self.textures(ui.ctx()) else {
+            ui.centered_and_justified(|ui| ui.label("preparing the scene (baking split-sum products, uploading the map)…"));
+            return;
+        };
+        let aspect = trace.size_vec2().y / trace.size_vec2().x.max(1.0);
+        let avail = ui.available_size();
+        let w = ((avail.x - 24.0) / 3.0).max(64.0);
+        let h = w * aspect;
+        let mut orbit = shared.scene.orbit;
+        ui.horizontal(|ui| {
+            ui.vertical(|ui| {
+                ui.label("path traced");
+                let r = ui.add(egui::Image::new((trace.id(), Vec2::new(w, h))).alt_text("path-traced preview").sense(Sense::click_and_drag()));
+                if r.dragged() {
+                    let d = r.drag_delta();
+                    orbit.yaw_deg += d.x * 0.4;
+                    orbit.pitch_deg = (orbit.pitch_deg + d.y * 0.4).clamp(-89.0, 89.0);
+                }
+                if r.hovered() {
+                    let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+                    if scroll != 0.0 {
+                        orbit.distance = (orbit.distance * (-scroll * 0.002).exp()).clamp(0.05, 1e4);
+                    }
+                }
+            });
+            ui.vertical(|ui| {
+                ui.label("split-sum (same view)");
+                ui.add(egui::Image::new((split.id(), Vec2::new(w, h))).alt_text("split-sum preview"));
+            });
+            ui.vertical(|ui| {
+                let against = if st.split_against.is_empty() { "path traced" } else { st.split_against };
+                ui.label("split-sum error").on_hover_text(format!("per-pixel relMSE of split-sum against the {against} image, inferno on log10 from 1e-6 to 1"));
+                ui.add(egui::Image::new((diff.id(), Vec2::new(w, h))).alt_text("split-sum error image"));
+            });
+        });
+        if orbit != shared.scene.orbit {
+            shared.push(Command::SetOrbit(orbit));
+        }
+        let (live, curves) = status.lock().map(|s| (s.live.clone(), s.curves.clone())).unwrap_or_default();
+        if live.is_empty() && curves.is_empty() {
+            ui.label("relMSE against time appears here once a reference exists");
+            return;
+        }
+        if stable {
+            return;
+        }
+        let strategy = self.settings.strategy;
+        egui_plot::Plot::new("live error")
+            .height(ui.available_height().max(120.0))
+            .legend(egui_plot::Legend::default())
+            .x_axis_label("compute seconds (log10)")
+            .y_axis_label("relMSE vs reference (log10)")
+            .x_axis_formatter(|m, _| format!("1e{:.1}", m.value))
+            .y_axis_formatter(|m, _| format!("1e{:.1}", m.value))
+            .show(ui, |plot| {
+                let log = |pts: &[(f64, f64)]| -> Vec<[f64; 2]> { pts.iter().filter(|p| p.0 > 0.0 && p.1 > 0.0).map(|p| [p.0.log10(), p.1.log10()]).collect() };
+                for c in &curves {
+                    plot.line(egui_plot::Line::new(c.label.clone(), log(&c.points)).color(strategy_colour(c.strategy)));
+                }
+                if !live.is_empty() {
+                    plot.line(egui_plot::Line::new(format!("running: {strategy}"), log(&live)).color(Color32::WHITE).width(2.0));
+                }
+            });
+    }
+}

@@ -1,0 +1,94 @@
+//! Screenshot mode (`--screenshot PNG`): once nothing is running and the shown panel has its
+//! content, let a few frames settle, grab the window, write the PNG and close; on the way,
+//! time the frames drawn with the map loaded.
+
+use super::{AppError, EnvscopeApp};
+use eframe::egui;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// Longest wait for the panel's content before the shot is taken anyway (and reported).
+const TIMEOUT_SECONDS: u64 = 300;
+
+pub(super) struct Screenshot {
+    path: PathBuf,
+    /// When the map was first drawn, from the app's start.
+    first_frame: Option<f64>,
+    /// UI time of the frames drawn with the map loaded.
+    frame_ms: Vec<f32>,
+    /// eframe's CPU time of those frames.
+    frame_cpu_ms: Vec<f32>,
+    settled_frames: u32,
+    requested: bool,
+    image: Arc<Mutex<Option<Arc<egui::ColorImage>>>>,
+    started: Instant,
+}
+
+impl Screenshot {
+    pub(super) fn new(path: PathBuf) -> Screenshot {
+        Screenshot { path, first_frame: None, frame_ms: Vec::new(), frame_cpu_ms: Vec::new(), settled_frames: 0, requested: false, image: Default::default(), started: Instant::now() }
+    }
+}
+
+fn median_and_max(mut v: Vec<f32>) -> Option<(f32, f32)> {
+    v.sort_by(|a, b| a.total_cmp(b));
+    Some((*v.get(v.len() / 2)?, *v.last()?))
+}
+
+/// One frame of screenshot mode (nothing outside it).
+pub(super) fn step(app: &mut EnvscopeApp, ctx: &egui::Context) {
+    if app.screenshot.is_none() {
+        return;
+    }
+    let ready = app.shared.map.is_some() && !app.busy() && !app.has_pending() && app.panels.get(app.shown).has_content();
+    let (last_ms, last_cpu_ms, map_loaded) = (app.last_frame_ms, app.last_frame_cpu_ms, app.shared.map.is_some());
+    let Some(shot) = &mut app.screenshot else { return };
+    let timed_out = shot.started.elapsed().as_secs() > TIMEOUT_SECONDS;
+    if (ready || timed_out) && !shot.requested {
+        shot.settled_frames += 1;
+        if shot.settled_frames >= 3 {
+            shot.requested = true;
+            let slot = shot.image.clone();
+            let c = ctx.clone();
+            ctx.request_screenshot(move |img| {
+                if let Ok(mut s) = slot.lock() {
+                    *s = Some(img);
+                }
+                c.request_repaint();
+            });
+        }
+        ctx.request_repaint();
+    }
+    if map_loaded {
+        shot.first_frame.get_or_insert(shot.started.elapsed().as_secs_f64());
+        shot.frame_ms.push(last_ms);
+        shot.frame_cpu_ms.extend(last_cpu_ms);
+    }
+    let Some(img) = shot.image.lock().ok().and_then(|mut s| s.take()) else { return };
+    if let Some((median, max)) = median_and_max(shot.frame_ms.clone()) {
+        eprintln!(
+            "envscope: map on screen {:.3} s after start; UI time per frame with it: median {median:.2} ms, max {max:.2} ms over {} frames",
+            shot.first_frame.unwrap_or(0.0),
+            shot.frame_ms.len()
+        );
+    }
+    if let Some((median, max)) = median_and_max(shot.frame_cpu_ms.clone()) {
+        eprintln!("envscope: whole-frame CPU time (eframe: UI, tessellation, paint submission): median {median:.2} ms, max {max:.2} ms");
+    }
+    let path = shot.path.clone();
+    app.panels.preview.report_for_screenshot();
+    let result = if timed_out && !ready { Err(AppError::Screenshot("timed out waiting for background work".into())) } else { save_color_image(&path, &img) };
+    if let Ok(mut r) = app.screenshot_result.lock() {
+        *r = Some(result);
+    }
+    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+}
+
+fn save_color_image(path: &Path, img: &egui::ColorImage) -> Result<PathBuf, AppError> {
+    let [w, h] = img.size;
+    let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_array()).collect();
+    let out = image::RgbaImage::from_raw(w as u32, h as u32, bytes).ok_or_else(|| AppError::Screenshot(format!("{}: the window image has the wrong size", path.display())))?;
+    out.save_with_format(path, image::ImageFormat::Png).map_err(|e| AppError::Screenshot(format!("{}: {e}", path.display())))?;
+    Ok(path.to_path_buf())
+}

@@ -1,0 +1,165 @@
+//! The Mips panel's model: bake options as the panel edits them, a finished bake, and each
+//! product laid out for display (cross, the six faces, or equirect).
+//!
+//! Faces are in the crate's cube order (+X, -X, +Y, -Y, +Z, -Z; see `mapping::cube`).
+
+use super::jobs::{JobError, JobProgress};
+use super::map::MapData;
+use crate::bake::plan::SceneNeeds;
+use crate::bake::run::{bake, export, BakeOptions, Baked};
+use crate::brdf::ggx::Masking;
+use crate::image::HdrImage;
+use crate::mapping::{resample, Layout};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// What the bake is planned for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PlanFor {
+    /// Every product at every level.
+    Everything,
+    /// The preview's scene with its material edits.
+    CurrentScene,
+}
+
+/// Bake options as the panel edits them (persisted).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct BakeSettings {
+    pub size: usize,
+    /// 0: a full chain to 1x1.
+    pub mips: usize,
+    pub samples: u32,
+    pub lut_size: usize,
+    pub lut_samples: u32,
+    pub masking: Masking,
+    pub irradiance_size: usize,
+    pub plan_for: PlanFor,
+    pub exr: bool,
+    pub dds: bool,
+    pub float32: bool,
+}
+
+impl Default for BakeSettings {
+    fn default() -> Self {
+        let d = BakeOptions::default();
+        BakeSettings {
+            size: d.size,
+            mips: 0,
+            samples: d.samples,
+            lut_size: d.lut_size,
+            lut_samples: d.lut_samples,
+            masking: d.masking,
+            irradiance_size: d.irradiance_size,
+            plan_for: PlanFor::Everything,
+            exr: true,
+            dds: true,
+            float32: false,
+        }
+    }
+}
+
+impl BakeSettings {
+    pub fn options(&self) -> BakeOptions {
+        BakeOptions {
+            size: self.size.clamp(1, 4096),
+            mips: (self.mips > 0).then_some(self.mips),
+            samples: self.samples.max(1),
+            lut_size: self.lut_size.clamp(1, 1024),
+            lut_samples: self.lut_samples.max(1),
+            masking: self.masking,
+            irradiance_size: self.irradiance_size.clamp(1, 512),
+            float32: self.float32,
+            exr: self.exr,
+            dds: self.dds,
+            ..Default::default()
+        }
+    }
+}
+
+/// A finished bake.
+pub struct BakeResult {
+    pub map_id: u64,
+    pub baked: Arc<Baked>,
+    pub options: BakeOptions,
+    /// What the plan was made for ("everything" or the scene's name).
+    pub planned_for: String,
+}
+
+/// Which product the panel shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MipProduct {
+    Specular(usize),
+    Irradiance,
+}
+
+/// How a cube is laid out on screen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MipLayout {
+    Cross,
+    Faces,
+    Equirect,
+}
+
+impl MipLayout {
+    pub const ALL: [MipLayout; 3] = [MipLayout::Cross, MipLayout::Faces, MipLayout::Equirect];
+    pub fn name(self) -> &'static str {
+        match self {
+            MipLayout::Cross => "cross",
+            MipLayout::Faces => "faces",
+            MipLayout::Equirect => "equirect",
+        }
+    }
+}
+
+/// Bake the map for `scene` (`(name, needs)`; None: everything).
+pub fn run_bake(map: &MapData, options: BakeOptions, scene: Option<(String, SceneNeeds)>, progress: &JobProgress) -> Result<BakeResult, JobError> {
+    let planned_for = scene.as_ref().map_or_else(|| "everything (no scene)".to_string(), |(n, _)| format!("scene {n}"));
+    let baked = bake(&map.image, map.layout, scene.as_ref().map(|(_, s)| s), &options, progress).map_err(|e| match e {
+        crate::error::ErrorKind::Cancelled(_) => JobError::Cancelled,
+        other => JobError::failed(format!("{}: {other}", map.name)),
+    })?;
+    Ok(BakeResult { map_id: map.id, baked: Arc::new(baked), options, planned_for })
+}
+
+/// Write the bake's files into `dir`.
+pub fn run_export(result: &BakeResult, dir: &Path) -> Result<Vec<PathBuf>, JobError> {
+    Ok(export(&result.baked, dir, &result.options)?)
+}
+
+/// The first product a bake made (what the panel shows first).
+pub fn first_product(baked: &Baked) -> MipProduct {
+    match baked.mips.iter().position(Option::is_some) {
+        Some(m) => MipProduct::Specular(m),
+        None if baked.irradiance.is_some() => MipProduct::Irradiance,
+        None => MipProduct::Specular(0),
+    }
+}
+
+/// The image of `product` laid out as `layout` (None: that level was skipped).
+pub fn product_image(baked: &Baked, product: MipProduct, layout: MipLayout) -> Option<HdrImage> {
+    let strip = match product {
+        MipProduct::Specular(m) => &baked.mips.get(m)?.as_ref()?.strip,
+        MipProduct::Irradiance => &baked.irradiance.as_ref()?.strip,
+    };
+    match layout {
+        MipLayout::Faces => Some(strip.clone()),
+        MipLayout::Cross => resample::split_faces(strip, Layout::CubeStrip).ok().and_then(|f| resample::join_faces(&f, Layout::CubeCross).ok()),
+        MipLayout::Equirect => {
+            let n = strip.height().max(1);
+            let w = (4 * n).clamp(8, 1024);
+            resample::resample(strip, Layout::CubeStrip, Layout::Equirect, w, w / 2, Some(1)).ok()
+        }
+    }
+}
+
+/// A product's mean and max error as the table prints them ("-" where it has none).
+pub fn error_summary(r: &crate::bake::run::ProductReport) -> (String, String) {
+    let Some(e) = &r.error else { return ("-".into(), "-".into()) };
+    match (e.mean_relative(), e.max_relative(), e.max_abs()) {
+        (Some(mean), Some(max), _) => (format!("{:.2}%", 100.0 * mean), format!("{:.2}%", 100.0 * max)),
+        (_, _, Some(abs)) => ("-".into(), format!("{abs:.1e} abs")),
+        _ => ("-".into(), "-".into()),
+    }
+}

@@ -1,0 +1,71 @@
+//! The Convergence panel's model: `envscope converge` for the current scene and map (CPU
+//! tracer): a MIS reference rendered in two halves (its own noise reported), then 1, 2, 4, ...
+//! spp per strategy while the next doubling fits the budget and one render sized to the
+//! budget; the rows as CSV.
+
+use super::jobs::{JobError, JobProgress};
+use crate::image::HdrImage;
+use crate::progress::Progress;
+use crate::scene::Scene;
+use crate::trace::converge::{converge, render_reference, ConvergeOptions, ConvergeReport};
+use crate::trace::render::{LightStrategy, TraceOptions};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Study options (persisted).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ConvergeSettings {
+    pub strategies: Vec<LightStrategy>,
+    /// Budget per strategy, seconds.
+    pub budget_seconds: f64,
+    pub reference_spp: u32,
+    pub seed: u64,
+}
+
+impl Default for ConvergeSettings {
+    fn default() -> Self {
+        ConvergeSettings { strategies: LightStrategy::ALL.to_vec(), budget_seconds: 2.0, reference_spp: 512, seed: 1 }
+    }
+}
+
+/// A finished study.
+pub struct ConvergeResult {
+    pub map_id: u64,
+    pub scene_name: String,
+    pub report: ConvergeReport,
+}
+
+/// Progress of a part of a job: `offset + span x fraction` of the whole bar.
+struct Scaled<'a>(&'a JobProgress, f64, f64);
+
+impl Progress for Scaled<'_> {
+    fn update(&self, f: f64, stage: &str) {
+        self.0.update(self.1 + self.2 * f, stage);
+    }
+    fn cancelled(&self) -> bool {
+        self.0.cancelled()
+    }
+}
+
+/// Render the reference and run the study.
+pub fn run_converge(scene: &Scene, scene_name: String, map_id: u64, env: &Arc<HdrImage>, settings: &ConvergeSettings, progress: &JobProgress) -> Result<ConvergeResult, JobError> {
+    if settings.strategies.is_empty() {
+        return Err(JobError::failed("pick at least one strategy"));
+    }
+    progress.update(0.0, "reference");
+    // The reference takes the first fifth of the bar.
+    let trace = TraceOptions::default();
+    let (reference, info) = render_reference(scene, env, TraceOptions { strategy: LightStrategy::Mis, ..trace }, settings.reference_spp.max(2), settings.seed ^ 0x2EF, &Scaled(progress, 0.0, 0.2))?;
+    let opts = ConvergeOptions { strategies: settings.strategies.clone(), max_seconds: settings.budget_seconds.max(0.01), seed: settings.seed, trace, max_spp: 1 << 16 };
+    let report = converge(scene, env, &reference, info, &opts, &Scaled(progress, 0.2, 0.8))?;
+    progress.update(1.0, "done");
+    Ok(ConvergeResult { map_id, scene_name, report })
+}
+
+/// Write the rows as CSV.
+pub fn write_csv(report: &ConvergeReport, path: &Path) -> Result<PathBuf, JobError> {
+    std::fs::write(path, report.csv()).map_err(|e| JobError::failed(format!("{}: {e}", path.display())))?;
+    Ok(path.to_path_buf())
+}

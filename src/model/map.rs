@@ -1,0 +1,72 @@
+//! A loaded map and what the panels derive from it once, at load time: statistics, the display
+//! copy and the luminance histogram.
+
+use super::display::{self, DisplayMap, LogHistogram};
+use super::jobs::{JobError, JobProgress};
+use crate::image::HdrImage;
+use crate::io::Limits;
+use crate::mapping::Layout;
+use crate::progress::Progress;
+use crate::stats::Statistics;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// A loaded map and everything derived from it at load time.
+pub struct MapData {
+    /// Unique per load (results made for another map are recognised by it).
+    pub id: u64,
+    pub name: String,
+    pub path: Option<PathBuf>,
+    pub image: Arc<HdrImage>,
+    pub layout: Layout,
+    pub stats: Statistics,
+    pub display: Arc<DisplayMap>,
+    pub histogram: LogHistogram,
+    pub load_seconds: f64,
+}
+
+impl MapData {
+    /// The map as an equirect image for the tracers: the map itself when it is one, else its
+    /// equirect display copy.
+    pub fn equirect(&self) -> Arc<HdrImage> {
+        if self.layout == Layout::Equirect {
+            self.image.clone()
+        } else {
+            Arc::new(self.display.image.clone())
+        }
+    }
+}
+
+/// Load `path` (None: the embedded default map) and derive what the panels need.
+pub fn load_map(path: Option<&Path>, id: u64, limits: &Limits, progress: &JobProgress) -> Result<MapData, JobError> {
+    let t0 = Instant::now();
+    progress.update(0.05, "decoding");
+    let (loaded, name) = match path {
+        Some(p) => (crate::io::load(p, limits)?, p.display().to_string()),
+        None => (crate::io::load_default(), crate::io::DEFAULT_HDRI_NAME.to_string()),
+    };
+    if progress.cancelled() {
+        return Err(JobError::Cancelled);
+    }
+    let img = loaded.image;
+    let layout = Layout::detect(img.width(), img.height());
+    layout.validate(img.width(), img.height()).map_err(|e| JobError::failed(format!("{name}: {e}")))?;
+    progress.update(0.5, "statistics");
+    let stats = Statistics::of(&img, layout);
+    progress.update(0.7, "display copy");
+    let display = display::display_map(&img, layout);
+    let histogram = display::log_histogram(&img, 96, -16.0, 16.0);
+    progress.update(1.0, "done");
+    Ok(MapData {
+        id,
+        name,
+        path: path.map(Path::to_path_buf),
+        image: Arc::new(img),
+        layout,
+        stats,
+        display: Arc::new(display),
+        histogram,
+        load_seconds: t0.elapsed().as_secs_f64(),
+    })
+}
