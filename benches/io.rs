@@ -12,7 +12,9 @@ fn benches(c: &mut Criterion) {
 
     let mut g = c.benchmark_group("load_1024x512");
     g.sample_size(10);
-    g.bench_function("exr_dwab_embedded", |b| b.iter(|| io::load_bytes(io::DEFAULT_HDRI, FileFormat::Exr, &limits).unwrap()));
+    g.bench_function("exr_dwab_embedded", |b| {
+        b.iter(|| io::load_bytes(io::DEFAULT_HDRI, FileFormat::Exr, &limits).unwrap())
+    });
     g.bench_function("exr_zip_half", |b| b.iter(|| io::load_bytes(&zip_exr, FileFormat::Exr, &limits).unwrap()));
     g.bench_function("hdr_rle", |b| b.iter(|| io::load_bytes(&hdr, FileFormat::Hdr, &limits).unwrap()));
     g.finish();

@@ -24,13 +24,16 @@ fn benches(c: &mut Criterion) {
         g.throughput(Throughput::Elements(n as u64));
         for backend in [Backend::Cdf, Backend::Alias] {
             let s = EnvSampler::build(img, Layout::Equirect, Strategy::Env, backend);
-            g.bench_function(BenchmarkId::from_parameter(format!("{backend:?}")), |b| b.iter(|| sampling::draw(&s, n, 1)));
+            g.bench_function(BenchmarkId::from_parameter(format!("{backend:?}")), |b| {
+                b.iter(|| sampling::draw(&s, n, 1))
+            });
         }
         let s = EnvSampler::build(img, Layout::Equirect, Strategy::Env, Backend::Cdf);
-        let dirs: Vec<_> = sampling::draw(&EnvSampler::build(img, Layout::Equirect, Strategy::Uniform, Backend::Cdf), n, 2)
-            .into_iter()
-            .map(|x| x.direction)
-            .collect();
+        let dirs: Vec<_> =
+            sampling::draw(&EnvSampler::build(img, Layout::Equirect, Strategy::Uniform, Backend::Cdf), n, 2)
+                .into_iter()
+                .map(|x| x.direction)
+                .collect();
         g.bench_function("pdf", |b| b.iter(|| dirs.iter().map(|&d| s.pdf(d) as f64).sum::<f64>()));
         g.finish();
     }

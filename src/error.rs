@@ -18,14 +18,7 @@ pub enum ErrorKind {
         "image is {width}x{height} ({texels} texels), over the limit of {max_width}x{max_height} \
          and {max_texels} texels"
     )]
-    TooLarge {
-        width: u64,
-        height: u64,
-        texels: u64,
-        max_width: u64,
-        max_height: u64,
-        max_texels: u64,
-    },
+    TooLarge { width: u64, height: u64, texels: u64, max_width: u64, max_height: u64, max_texels: u64 },
     #[error("truncated: {0}")]
     Truncated(String),
     #[error("malformed: {0}")]
@@ -103,7 +96,10 @@ pub enum MissingProduct {
     Irradiance { from: String, owner: String },
     #[error("{from}: no BRDF LUT, which the conductor of {owner} needs")]
     BrdfLut { from: String, owner: String },
-    #[error("{from}: specular mip {mip} is missing or was skipped by the bake plan, and the conductor of {owner} (roughness {roughness:.3}) reads it; bake with this scene (--scene) or without one")]
+    #[error(
+        "{from}: specular mip {mip} is missing or was skipped by the bake plan, and the conductor of {owner} \
+         (roughness {roughness:.3}) reads it; bake with this scene (--scene) or without one"
+    )]
     SpecularMip { from: String, owner: String, mip: usize, roughness: f32 },
 }
 

@@ -145,11 +145,8 @@ impl HdrImage {
             return (self.clone(), SanitizeReport { counts, changed_texels: 0, inf_replacement: 0.0 });
         }
         let inf_replacement = if counts.pos_inf_texels > 0 { self.max_finite_channel() } else { 0.0 };
-        let pixels: Vec<Rgb> = self
-            .pixels
-            .par_iter()
-            .map(|p| p.map(|c| sanitize_channel(c, inf_replacement)))
-            .collect();
+        let pixels: Vec<Rgb> =
+            self.pixels.par_iter().map(|p| p.map(|c| sanitize_channel(c, inf_replacement))).collect();
         let changed_texels = self.count_changed_by_sanitizing();
         (
             HdrImage { width: self.width, height: self.height, pixels },

@@ -3,28 +3,37 @@
 //! An explorer and debugger for HDR environment maps (image-based lighting).
 //!
 //! ## Module map
-//! - [`image`]: [`image::HdrImage`] (linear RGB f32), statistics, the sanitized view.
-//! - [`io`]: load/save `.hdr`, `.exr`, `.png`/`.jpg` with size limits and typed errors.
+//! Listed bottom-up; a module imports only modules above it in this list (the graph is one
+//! way), and the core never imports egui or wgpu.
+//! - [`error`]: typed errors ([`Error`] = path + [`ErrorKind`]); [`progress`]: progress and
+//!   cancellation; [`alloc`]: large buffers on transparent huge pages (Linux); [`plot`]:
+//!   log-log PNG plots.
+//! - [`image`]: [`image::HdrImage`] (linear RGB f32), the sanitized view, special-value counts.
+//! - [`scene`]: the scene JSON (camera, spheres, ground, materials, environment) and the
+//!   built-in scenes, validated with the JSON path of any bad value.
+//! - [`tonemap`]: exposure, tone maps, sRGB, colour maps.
 //! - [`mapping`]: equirect, cube and octahedral layouts (direction <-> uv, exact texel solid
-//!   angles) and conversion between them.
-//! - [`sampling`]: piecewise-constant distributions, alias tables, warps, environment
-//!   samplers (`env`, `env-classic`, `env-compensated`, `uniform`), the chi-square harness and
+//!   angles) and conversion between them; [`io`]: load/save `.hdr`, `.exr`, `.png`/`.jpg`,
+//!   KTX2 and DDS writers, with size limits.
+//! - [`stats`]: a map's statistics in its layout (luminance range, total power, brightest
+//!   texel, special texels).
+//! - [`brdf`]: GGX `D`, Smith masking variants, Schlick Fresnel; [`sampling`]: distributions,
+//!   alias tables, warps, QMC points, the environment samplers (`env`, `env-classic`,
+//!   `env-compensated`, `uniform`) and the weight rule they share, the chi-square harness and
 //!   power estimators that report error against time.
-//! - [`brdf`]: GGX `D`, Smith masking variants, Schlick Fresnel.
-//! - [`bake`]: split-sum products so far: BRDF LUT, SH9 irradiance, irradiance cube map.
-//! - [`trace`]: the CPU reference path tracer (scenes, BSDFs, env NEE + MIS, split-sum
-//!   shading, image metrics, error against time).
-//! - [`plot`]: log-log PNG plots (convergence reports).
-//! - [`app`] (feature `gui`): the desktop explorer (eframe/egui): viewer, pdf heatmap, samples.
-//! - [`gpu`] (feature `gpu`): the wgpu/WGSL path tracer, its display pass and formula parity.
-//! - [`tonemap`]: exposure, tone maps, sRGB, colour maps (PNG export and the viewer).
-//! - [`alloc`]: large buffers on transparent huge pages (Linux).
-//! - [`progress`]: progress and cancellation for long work.
+//! - [`bake`]: split-sum products (prefiltered specular cube, BRDF LUT, SH9, irradiance
+//!   cube), the bake plan for a scene, export.
+//! - [`trace`]: the CPU reference path tracer (BSDFs, env NEE + MIS, split-sum shading, image
+//!   metrics, error against time).
+//! - [`gpu`] (feature `gpu`): the wgpu/WGSL tracer, its light table, the WGSL integer codes
+//!   generated from the Rust enums, formula parity.
+//! - [`model`]: what the app computes, without egui (map loading, display copy, pdf, samples,
+//!   bakes, LUT, convergence, the preview worker, the job registry).
+//! - [`app`] (feature `gui`): the desktop explorer (eframe/egui): Viewer, PDF, Samples, Mips,
+//!   BRDF LUT, Preview and Convergence panels over [`model`].
 //! - [`cli`]: the `envscope` command line, a thin layer over the above.
 //!
-//! The core modules never depend on egui or wgpu: `cargo test --no-default-features` builds
-//! and tests them alone. The `gpu` and `gui` features (on by default) gate the wgpu tracer and
-//! the desktop app.
+//! `cargo test --no-default-features` builds and tests everything but [`gpu`] and [`app`].
 //!
 //! ## Conventions
 //! Right-handed, +Y up. Equirect `u = atan2(d.z, d.x) / (2 pi) + 0.5`, `v = acos(d.y) / pi`,

@@ -34,11 +34,20 @@ const PALETTE: [RGBColor; 8] = [
 
 /// Draw `series` on log-log axes into a `width x height` PNG. Points with non-positive or
 /// non-finite coordinates are left out (they have no place on a log axis).
-pub fn loglog_png(title: &str, x_label: &str, y_label: &str, series: &[Series], width: u32, height: u32) -> Result<Vec<u8>, String> {
+pub fn loglog_png(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    width: u32,
+    height: u32,
+) -> Result<Vec<u8>, String> {
     register_font();
     let clean: Vec<Vec<(f64, f64)>> = series
         .iter()
-        .map(|s| s.points.iter().copied().filter(|&(x, y)| x > 0.0 && y > 0.0 && x.is_finite() && y.is_finite()).collect())
+        .map(|s| {
+            s.points.iter().copied().filter(|&(x, y)| x > 0.0 && y > 0.0 && x.is_finite() && y.is_finite()).collect()
+        })
         .collect();
     let all: Vec<(f64, f64)> = clean.iter().flatten().copied().collect();
     if all.is_empty() {

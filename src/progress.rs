@@ -1,5 +1,5 @@
-//! Progress reporting and cancellation for long work, implemented by the CLI (indicatif) and,
-//! later, the app's background jobs.
+//! Progress reporting and cancellation for long work, implemented by the CLI's progress bar
+//! (indicatif) and the app's background jobs ([`crate::model::jobs::JobProgress`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 

@@ -66,9 +66,14 @@ fn default_f0() -> [f32; 3] {
 /// A resolved material.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Material {
-    Diffuse { albedo: [f32; 3] },
+    Diffuse {
+        albedo: [f32; 3],
+    },
     /// GGX conductor of width `alpha` (0: perfect mirror) with Schlick `f0`.
-    Conductor { alpha: f32, f0: [f32; 3] },
+    Conductor {
+        alpha: f32,
+        f0: [f32; 3],
+    },
 }
 
 impl MaterialDesc {
@@ -99,7 +104,9 @@ impl MaterialDesc {
                         }
                         r * r
                     }
-                    (Some(_), Some(_)) => return Err(SceneError::field("", "conductor: give \"alpha\" or \"roughness\", not both")),
+                    (Some(_), Some(_)) => {
+                        return Err(SceneError::field("", "conductor: give \"alpha\" or \"roughness\", not both"))
+                    }
                     (None, None) => return Err(SceneError::field("", "conductor needs \"alpha\" or \"roughness\"")),
                 };
                 Ok(Material::Conductor { alpha, f0: unit(f0, "f0")? })
@@ -179,7 +186,10 @@ impl Scene {
 
     /// One of the [`BUILTIN`] scenes by name.
     pub fn builtin(name: &str) -> Option<Scene> {
-        BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, text)| Scene::from_json_str(text).expect("built-in scenes are valid"))
+        BUILTIN
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, text)| Scene::from_json_str(text).expect("built-in scenes are valid"))
     }
 
     pub fn load(path: impl AsRef<Path>) -> Result<Scene, Error> {
@@ -189,7 +199,13 @@ impl Scene {
     }
 
     fn validate(&self) -> Result<(), SceneError> {
-        let finite = |v: &[f32; 3], at: &str| if v.iter().all(|c| c.is_finite()) { Ok(()) } else { Err(SceneError::field(at, format!("{v:?} is not finite"))) };
+        let finite = |v: &[f32; 3], at: &str| {
+            if v.iter().all(|c| c.is_finite()) {
+                Ok(())
+            } else {
+                Err(SceneError::field(at, format!("{v:?} is not finite")))
+            }
+        };
         let c = &self.camera;
         finite(&c.position, "camera.position")?;
         finite(&c.target, "camera.target")?;
@@ -200,8 +216,18 @@ impl Scene {
         if !(c.fov > 0.0 && c.fov < 180.0) {
             return Err(SceneError::field("camera.fov", format!("{} must be in (0, 180) degrees", c.fov)));
         }
-        if self.image.width == 0 || self.image.height == 0 || self.image.width > MAX_IMAGE_EDGE || self.image.height > MAX_IMAGE_EDGE {
-            return Err(SceneError::field("image", format!("{}x{} must be between 1 and {MAX_IMAGE_EDGE} on each side", self.image.width, self.image.height)));
+        if self.image.width == 0
+            || self.image.height == 0
+            || self.image.width > MAX_IMAGE_EDGE
+            || self.image.height > MAX_IMAGE_EDGE
+        {
+            return Err(SceneError::field(
+                "image",
+                format!(
+                    "{}x{} must be between 1 and {MAX_IMAGE_EDGE} on each side",
+                    self.image.width, self.image.height
+                ),
+            ));
         }
         if self.max_depth == 0 {
             return Err(SceneError::field("max_depth", "must be at least 1 (the camera ray)"));
@@ -209,7 +235,10 @@ impl Scene {
         for (i, s) in self.spheres.iter().enumerate() {
             finite(&s.center, &format!("spheres[{i}].center"))?;
             if !(s.radius.is_finite() && s.radius > 0.0) {
-                return Err(SceneError::field(format!("spheres[{i}].radius"), format!("{} must be positive", s.radius)));
+                return Err(SceneError::field(
+                    format!("spheres[{i}].radius"),
+                    format!("{} must be positive", s.radius),
+                ));
             }
             s.material.resolve().map_err(|e| e.within(&format!("spheres[{i}].material")))?;
         }

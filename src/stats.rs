@@ -144,4 +144,3 @@ impl Default for RowStats {
         }
     }
 }
-

@@ -48,7 +48,8 @@ pub enum ToneMap {
 }
 
 impl ToneMap {
-    pub const ALL: [ToneMap; 5] = [ToneMap::Clamp, ToneMap::Reinhard, ToneMap::AcesFitted, ToneMap::FalseColour, ToneMap::LogLuminance];
+    pub const ALL: [ToneMap; 5] =
+        [ToneMap::Clamp, ToneMap::Reinhard, ToneMap::AcesFitted, ToneMap::FalseColour, ToneMap::LogLuminance];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -86,7 +87,11 @@ impl FromStr for ToneMap {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         ToneMap::ALL.into_iter().find(|t| t.name() == s).ok_or_else(|| {
             let names: Vec<_> = ToneMap::ALL.iter().map(|t| t.name()).collect();
-            crate::error::UnknownName { what: "tone map", given: s.into(), expected: format!("one of {}", names.join(", ")) }
+            crate::error::UnknownName {
+                what: "tone map",
+                given: s.into(),
+                expected: format!("one of {}", names.join(", ")),
+            }
         })
     }
 }
@@ -95,10 +100,10 @@ impl FromStr for ToneMap {
 /// Mirror: `fn aces` in shaders/tonemap.wgsl.
 fn aces_fitted(c: Rgb) -> Rgb {
     const IN: [[f32; 3]; 3] = [[0.59719, 0.35458, 0.04823], [0.07600, 0.90834, 0.01566], [0.02840, 0.13383, 0.83777]];
-    const OUT: [[f32; 3]; 3] = [[1.60475, -0.53108, -0.07367], [-0.10208, 1.10813, -0.00605], [-0.00327, -0.07276, 1.07602]];
-    let mul = |m: &[[f32; 3]; 3], v: Rgb| -> Rgb {
-        [0, 1, 2].map(|r| m[r][0] * v[0] + m[r][1] * v[1] + m[r][2] * v[2])
-    };
+    const OUT: [[f32; 3]; 3] =
+        [[1.60475, -0.53108, -0.07367], [-0.10208, 1.10813, -0.00605], [-0.00327, -0.07276, 1.07602]];
+    let mul =
+        |m: &[[f32; 3]; 3], v: Rgb| -> Rgb { [0, 1, 2].map(|r| m[r][0] * v[0] + m[r][1] * v[1] + m[r][2] * v[2]) };
     let v = mul(&IN, c.map(|x| x.max(0.0)));
     let rrt_odt = v.map(|x| {
         let a = x * (x + 0.024_578_6) - 0.000_090_537;

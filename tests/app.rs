@@ -14,7 +14,10 @@ use std::time::{Duration, Instant};
 fn harness(opts: AppOptions) -> Harness<'static, EnvscopeApp> {
     let mut app = EnvscopeApp::new(Settings::default(), &opts, None);
     app.shared.stable_for_snapshots = true;
-    Harness::builder().with_size(eframe::egui::Vec2::new(1100.0, 700.0)).wgpu().build_ui_state(|ui, app: &mut EnvscopeApp| app.ui(ui), app)
+    Harness::builder()
+        .with_size(eframe::egui::Vec2::new(1100.0, 700.0))
+        .wgpu()
+        .build_ui_state(|ui, app: &mut EnvscopeApp| app.ui(ui), app)
 }
 
 /// Step until background work is done (bounded).
@@ -44,7 +47,8 @@ fn gpu_available() -> bool {
 }
 
 fn mean_brightness(img: &image::RgbaImage) -> f64 {
-    img.pixels().map(|p| (p.0[0] as f64 + p.0[1] as f64 + p.0[2] as f64) / 3.0).sum::<f64>() / (img.width() * img.height()) as f64
+    img.pixels().map(|p| (p.0[0] as f64 + p.0[1] as f64 + p.0[2] as f64) / 3.0).sum::<f64>()
+        / (img.width() * img.height()) as f64
 }
 
 #[test]
@@ -172,7 +176,10 @@ fn the_preview_preserves_power_and_finds_special_texels() {
     big.set(7, 3, [f32::INFINITY, 1.0, 1.0]);
     let pb = display_map(&big, envscope::mapping::Layout::Equirect);
     assert_eq!((pb.image.width(), pb.image.height()), (2048, 1024));
-    let (full, reduced) = (envscope::stats::Statistics::of(&big.sanitized().0, envscope::mapping::Layout::Equirect).total_power, envscope::stats::Statistics::of(&pb.image, envscope::mapping::Layout::Equirect).total_power);
+    let (full, reduced) = (
+        envscope::stats::Statistics::of(&big.sanitized().0, envscope::mapping::Layout::Equirect).total_power,
+        envscope::stats::Statistics::of(&pb.image, envscope::mapping::Layout::Equirect).total_power,
+    );
     assert!((full - reduced).abs() < 1e-4 * full, "power {full} vs preview {reduced}");
     assert_eq!(p.special.iter().filter(|s| **s == Special::Nan).count(), 1);
     assert_eq!(p.special.iter().filter(|s| **s == Special::Negative).count(), 1);
@@ -195,7 +202,14 @@ fn a_broken_file_at_start_falls_back_to_the_default_map() {
 }
 
 fn small_bake() -> envscope::model::bake::BakeSettings {
-    envscope::model::bake::BakeSettings { size: 16, samples: 16, lut_size: 16, lut_samples: 64, irradiance_size: 4, ..Default::default() }
+    envscope::model::bake::BakeSettings {
+        size: 16,
+        samples: 16,
+        lut_size: 16,
+        lut_samples: 64,
+        irradiance_size: 4,
+        ..Default::default()
+    }
 }
 
 #[test]
@@ -208,14 +222,26 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
     settle(&mut h);
     // Planned for the balls scene: roughness 0.224 and 0.548 on a 5-level chain sit between
     // mips 0-1 and 2-3, the visible sky needs mip 0, so mip 4 is skipped.
-    h.state_mut().push(Command::SetBakeSettings(envscope::model::bake::BakeSettings { plan_for: PlanFor::CurrentScene, ..small_bake() }));
+    h.state_mut().push(Command::SetBakeSettings(envscope::model::bake::BakeSettings {
+        plan_for: PlanFor::CurrentScene,
+        ..small_bake()
+    }));
     h.state_mut().push(Command::ShowPanel(PanelId::Mips));
     settle(&mut h);
     let bake = h.state().panels.mips.result.clone().expect("the Mips panel bakes");
     assert_eq!(bake.baked.mips.len(), 5);
     assert!(bake.baked.mips[..4].iter().all(Option::is_some) && bake.baked.mips[4].is_none());
-    assert!(bake.baked.plan.entries.iter().any(|e| e.product == envscope::bake::plan::Product::SpecularMip(4) && !e.needed && e.reason.contains("roughness")));
-    assert!(bake.baked.reports.iter().filter(|r| matches!(r.product, envscope::bake::plan::Product::SpecularMip(_))).all(|r| r.error.is_some()), "each mip reports its error");
+    assert!(bake.baked.plan.entries.iter().any(|e| e.product == envscope::bake::plan::Product::SpecularMip(4)
+        && !e.needed
+        && e.reason.contains("roughness")));
+    assert!(
+        bake.baked
+            .reports
+            .iter()
+            .filter(|r| matches!(r.product, envscope::bake::plan::Product::SpecularMip(_)))
+            .all(|r| r.error.is_some()),
+        "each mip reports its error"
+    );
     h.get_by_label("mip 4 (skipped)");
     h.get_by_label("skipped: specular mip 4");
     h.get_by_label("specular mip 3");
@@ -242,23 +268,35 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
     h.state_mut().push(Command::ExportBake(Some(dir.path().to_path_buf())));
     settle(&mut h);
     let (_, files) = h.state().panels.mips.exported.clone().expect("exported");
-    for name in ["specular.ktx2", "irradiance.ktx2", "brdf_lut.ktx2", "sh9.json", "gltf_ibl.json", "plan.json", "specular.dds", "specular_mip0.exr"] {
+    for name in [
+        "specular.ktx2",
+        "irradiance.ktx2",
+        "brdf_lut.ktx2",
+        "sh9.json",
+        "gltf_ibl.json",
+        "plan.json",
+        "specular.dds",
+        "specular_mip0.exr",
+    ] {
         assert!(files.iter().any(|f| f.ends_with(name)) && dir.path().join(name).is_file(), "{name} written");
     }
-    let ktx = envscope::io::ktx2::decode(&std::fs::read(dir.path().join("specular.ktx2")).unwrap(), &Default::default()).unwrap();
+    let ktx =
+        envscope::io::ktx2::decode(&std::fs::read(dir.path().join("specular.ktx2")).unwrap(), &Default::default())
+            .unwrap();
     assert_eq!(ktx.levels.len(), 5);
 }
 
 #[test]
 fn lut_panel_reads_out_scale_bias_and_multiple_scattering() {
-    use envscope::model::lut::{readout, LutSettings};
     use envscope::brdf::ggx::Masking;
+    use envscope::model::lut::{readout, LutSettings};
     if !gpu_available() {
         return;
     }
     let mut h = harness(AppOptions::default());
     settle(&mut h);
-    let settings = LutSettings { size: 32, samples: 256, slice_n_dot_v: 0.3, slice_roughness: 0.7, ..Default::default() };
+    let settings =
+        LutSettings { size: 32, samples: 256, slice_n_dot_v: 0.3, slice_roughness: 0.7, ..Default::default() };
     h.state_mut().push(Command::SetLutSettings(settings.clone()));
     h.state_mut().push(Command::ShowPanel(PanelId::Lut));
     settle(&mut h);
@@ -303,12 +341,18 @@ fn lut_panel_reads_out_scale_bias_and_multiple_scattering() {
     assert!(o2.albedo > o.albedo + 1e-3, "height-correlated E {} vs separable {}", o2.albedo, o.albedo);
     // Moving a slice does not bake again.
     let ptr = std::sync::Arc::as_ptr(&hc);
-    h.state_mut().push(Command::SetLutSettings(LutSettings { masking: Masking::HeightCorrelated, slice_roughness: 0.2, ..settings }));
+    h.state_mut().push(Command::SetLutSettings(LutSettings {
+        masking: Masking::HeightCorrelated,
+        slice_roughness: 0.2,
+        ..settings
+    }));
     settle(&mut h);
     assert_eq!(std::sync::Arc::as_ptr(&h.state().panels.lut.result.as_ref().unwrap().lut), ptr);
 }
 
-fn preview_status(h: &Harness<'static, EnvscopeApp>) -> std::sync::Arc<std::sync::Mutex<envscope::model::preview::PreviewStatus>> {
+fn preview_status(
+    h: &Harness<'static, EnvscopeApp>,
+) -> std::sync::Arc<std::sync::Mutex<envscope::model::preview::PreviewStatus>> {
     h.state().panels.preview.worker.as_ref().expect("preview started").status.clone()
 }
 
@@ -377,7 +421,13 @@ fn preview_accumulates_beside_split_sum_and_tracks_error_against_time() {
     envscope::io::save(&small, &support::constant(64, 32, 1.0), &Default::default()).unwrap();
     h.state_mut().push(Command::LoadReference(Some(small)));
     settle(&mut h);
-    assert!(status.lock().unwrap().error.as_deref().unwrap_or("").contains("the reference is 64x32 but the preview renders 256x192"));
+    assert!(status
+        .lock()
+        .unwrap()
+        .error
+        .as_deref()
+        .unwrap_or("")
+        .contains("the reference is 64x32 but the preview renders 256x192"));
     let grey = dir.path().join("grey.exr");
     envscope::io::save(&grey, &support::constant(256, 192, 0.5), &Default::default()).unwrap();
     h.state_mut().push(Command::LoadReference(Some(grey.clone())));
@@ -395,7 +445,12 @@ fn preview_accumulates_beside_split_sum_and_tracks_error_against_time() {
         let s = status.lock().unwrap();
         assert_eq!(s.curves.len(), 5);
         for c in &s.curves {
-            assert!(!c.points.is_empty() && c.points.iter().all(|p| p.0 > 0.0 && p.1.is_finite() && p.1 > 0.0), "{}: {:?}", c.label, c.points);
+            assert!(
+                !c.points.is_empty() && c.points.iter().all(|p| p.0 > 0.0 && p.1.is_finite() && p.1 > 0.0),
+                "{}: {:?}",
+                c.label,
+                c.points
+            );
         }
     }
     // The CPU tracer on request.
@@ -413,7 +468,10 @@ fn preview_without_a_gpu_runs_the_cpu_tracer_with_a_notice() {
     }
     let mut h = harness(AppOptions { no_gpu: true, ..Default::default() });
     settle(&mut h);
-    h.state_mut().push(Command::SetPreviewSettings(envscope::app::panels::PreviewSettings { target_spp: 4, ..Default::default() }));
+    h.state_mut().push(Command::SetPreviewSettings(envscope::app::panels::PreviewSettings {
+        target_spp: 4,
+        ..Default::default()
+    }));
     h.state_mut().push(Command::ShowPanel(PanelId::Preview));
     settle(&mut h);
     let status = preview_status(&h);
@@ -434,7 +492,12 @@ fn convergence_plots_each_strategy_and_exports_csv() {
     }
     let mut h = harness(AppOptions::default());
     settle(&mut h);
-    h.state_mut().push(Command::SetConvergeSettings(ConvergeSettings { strategies: vec![LightStrategy::Bsdf, LightStrategy::Mis], budget_seconds: 0.2, reference_spp: 32, seed: 3 }));
+    h.state_mut().push(Command::SetConvergeSettings(ConvergeSettings {
+        strategies: vec![LightStrategy::Bsdf, LightStrategy::Mis],
+        budget_seconds: 0.2,
+        reference_spp: 32,
+        seed: 3,
+    }));
     h.state_mut().push(Command::ShowPanel(PanelId::Convergence));
     h.state_mut().push(Command::RunConvergence);
     settle(&mut h);
@@ -480,7 +543,11 @@ fn preview_and_bake_stay_finite_on_stiff_maps() {
             let mut h = harness(AppOptions { file: Some(path.clone()), ..Default::default() });
             settle(&mut h);
             assert!(h.state().shared.toasts.iter().all(|t| !t.error), "{:?}", h.state().shared.toasts);
-            h.state_mut().push(Command::SetPreviewSettings(PreviewSettings { target_spp: 4, device, ..Default::default() }));
+            h.state_mut().push(Command::SetPreviewSettings(PreviewSettings {
+                target_spp: 4,
+                device,
+                ..Default::default()
+            }));
             h.state_mut().push(Command::ShowPanel(PanelId::Preview));
             settle(&mut h);
             let status = preview_status(&h);
@@ -498,11 +565,51 @@ fn preview_and_bake_stay_finite_on_stiff_maps() {
         settle(&mut h);
         let bake = h.state().panels.mips.result.clone().expect("baked");
         for m in bake.baked.mips.iter().flatten() {
-            assert!(m.strip.pixels().iter().all(|p| p.iter().all(|c| c.is_finite() && *c >= 0.0)), "{}: mip {} not finite", path.display(), m.level);
+            assert!(
+                m.strip.pixels().iter().all(|p| p.iter().all(|c| c.is_finite() && *c >= 0.0)),
+                "{}: mip {} not finite",
+                path.display(),
+                m.level
+            );
         }
         for r in &bake.baked.reports {
             // serde_json writes a non-finite number as null.
-            assert!(r.error.as_ref().is_none_or(|e| e.is_finite()), "{}: {} error {:?}", path.display(), r.product, r.error);
+            assert!(
+                r.error.as_ref().is_none_or(|e| e.is_finite()),
+                "{}: {} error {:?}",
+                path.display(),
+                r.product,
+                r.error
+            );
         }
     }
+}
+
+#[test]
+fn a_cancelled_pdf_build_stays_cancelled_until_asked_again() {
+    if !gpu_available() {
+        return;
+    }
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    // Showing the panel queues its build for the next frame; Cancel queued behind it reaches
+    // the job before it can finish (the build checks for it after making the sampler).
+    h.state_mut().push(Command::ShowPanel(PanelId::Pdf));
+    h.step();
+    h.state_mut().push(Command::CancelJobs);
+    settle(&mut h);
+    let app = h.state();
+    assert!(app.panels.pdf.result.is_none(), "the cancelled build left no pdf");
+    assert!(app.shared.toasts.iter().all(|t| !t.error), "a cancel is not an error: {:?}", app.shared.toasts);
+    assert_eq!(app.shared.toasts.iter().filter(|t| t.text == "pdf not built: cancelled").count(), 1);
+    // Frames go by with the panel shown: nothing starts it again by itself.
+    for _ in 0..30 {
+        h.step();
+        assert!(!h.state().panels.pdf.building() && !h.state().busy(), "the pdf build restarted by itself");
+    }
+    assert_eq!(h.state().shared.toasts.len(), 1, "notifications pile up: {:?}", h.state().shared.toasts);
+    h.get_by_label("press Build to compute the pdf");
+    h.get_by_label("Build").click();
+    settle(&mut h);
+    assert!(h.state().panels.pdf.result.is_some(), "Build makes the pdf");
 }

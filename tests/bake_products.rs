@@ -10,7 +10,16 @@ use envscope::progress::Silent;
 use serde_json::json;
 
 fn small_opts() -> BakeOptions {
-    BakeOptions { size: 16, samples: 32, lut_size: 16, lut_samples: 256, irradiance_size: 4, exr: true, dds: true, ..Default::default() }
+    BakeOptions {
+        size: 16,
+        samples: 32,
+        lut_size: 16,
+        lut_samples: 256,
+        irradiance_size: 4,
+        exr: true,
+        dds: true,
+        ..Default::default()
+    }
 }
 
 #[test]
@@ -36,7 +45,8 @@ fn diffuse_only_scene_skips_specular_and_lut_files() {
     for present in ["irradiance.ktx2", "sh9.json", "plan.json", "irradiance.exr", "irradiance.dds", "gltf_ibl.json"] {
         assert!(dir.path().join(present).exists(), "{present} missing");
     }
-    let plan_json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("plan.json")).unwrap()).unwrap();
+    let plan_json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("plan.json")).unwrap()).unwrap();
     let entries = plan_json["plan"]["entries"].as_array().unwrap();
     let lut = entries.iter().find(|e| e["product"] == "brdf LUT").unwrap();
     assert_eq!(lut["needed"], false);
@@ -46,7 +56,9 @@ fn diffuse_only_scene_skips_specular_and_lut_files() {
 
 #[test]
 fn plan_keeps_only_the_neighbouring_roughness_levels() {
-    let scene = SceneNeeds::from_json(&json!([{"type": "conductor", "roughness": 0.3}, {"type": "conductor", "alpha": 0.0}])).unwrap();
+    let scene =
+        SceneNeeds::from_json(&json!([{"type": "conductor", "roughness": 0.3}, {"type": "conductor", "alpha": 0.0}]))
+            .unwrap();
     let p = plan(Some(&scene), 9);
     // roughness 0.3 sits at 0.3 * 8 = 2.4: mips 2 and 3; the mirror needs mip 0.
     assert_eq!(p.mips_needed, vec![0, 2, 3]);
@@ -135,14 +147,18 @@ fn ktx2_and_dds_files_read_back() {
     let lut = std::fs::read(dir.path().join("brdf_lut.ktx2")).unwrap();
     let lut_reader = ktx2::Reader::new(&lut[..]).unwrap();
     assert_eq!(lut_reader.header().format, ktx2::Format::new(83));
-    assert!(lut_reader.key_value_data().any(|(k, v)| k == "envscope:axes" && String::from_utf8_lossy(v).contains("row j = 0")));
+    assert!(lut_reader
+        .key_value_data()
+        .any(|(k, v)| k == "envscope:axes" && String::from_utf8_lossy(v).contains("row j = 0")));
     let dds = std::fs::read(dir.path().join("specular.dds")).unwrap();
     assert_eq!(&dds[..4], b"DDS ");
     let texels: usize = (0..opts.mip_count()).map(|m| (16usize >> m).max(1).pow(2)).sum();
     assert_eq!(dds.len(), 4 + 124 + 20 + 6 * texels * 8);
-    let sh: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("sh9.json")).unwrap()).unwrap();
+    let sh: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("sh9.json")).unwrap()).unwrap();
     assert_eq!(sh["irradiance_coefficients"].as_array().unwrap().len(), 9);
-    let gltf: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("gltf_ibl.json")).unwrap()).unwrap();
+    let gltf: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("gltf_ibl.json")).unwrap()).unwrap();
     let light = &gltf["extensions"]["EXT_lights_image_based"]["lights"][0];
     assert_eq!(light["specularImages"].as_array().unwrap().len(), opts.mip_count());
     assert_eq!(light["irradianceCoefficients"].as_array().unwrap().len(), 9);

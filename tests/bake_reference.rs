@@ -25,7 +25,10 @@ fn lut_matches_high_sample_reference() {
                 let rough = (j as f32 + 0.5) / 16.0;
                 let (s, b) = integrate(nov, rough, masking, 1 << 16);
                 let t = lut.texel(i, j);
-                assert!((t[0] - s).abs() < 2e-3 && (t[1] - b).abs() < 2e-3, "{masking:?} ({nov}, {rough}): {t:?} vs ({s}, {b})");
+                assert!(
+                    (t[0] - s).abs() < 2e-3 && (t[1] - b).abs() < 2e-3,
+                    "{masking:?} ({nov}, {rough}): {t:?} vs ({s}, {b})"
+                );
                 assert!((t[2] - (t[0] + t[1])).abs() < 1e-6);
             }
         }
@@ -65,7 +68,11 @@ fn lut_matches_independent_quadrature() {
         for (nov, rough) in [(0.5f32, 0.5f32), (0.9, 0.7), (0.2, 0.9), (0.7, 0.35)] {
             let (s, b) = integrate(nov, rough, masking, 1 << 14);
             let (albedo, bias) = hemisphere_quadrature(nov, rough, masking);
-            assert!(((s + b) as f64 - albedo).abs() < 2e-3, "{masking:?} ({nov},{rough}): albedo {} vs {albedo}", s + b);
+            assert!(
+                ((s + b) as f64 - albedo).abs() < 2e-3,
+                "{masking:?} ({nov},{rough}): albedo {} vs {albedo}",
+                s + b
+            );
             assert!((b as f64 - bias).abs() < 2e-3, "{masking:?} ({nov},{rough}): bias {b} vs {bias}");
         }
     }
@@ -186,8 +193,8 @@ fn irradiance_source_reduction_is_accurate_on_real_hdri() {
 mod prefilter {
     use super::support;
     use envscope::bake::prefilter::{bake_mip, lobe_normalization, reference, PrefilterSource};
-    use envscope::sampling::warp::frame;
     use envscope::mapping::Layout;
+    use envscope::sampling::warp::frame;
     use glam::Vec3;
 
     #[test]

@@ -36,7 +36,21 @@ fn info_json_has_the_contract_keys() {
     img.set(1, 0, [-1.0, 0.0, 0.0]);
     io::save(&path, &img, &SaveOptions::default()).unwrap();
     let v = info_json(&path, &[]);
-    for key in ["width", "height", "layout", "channels", "min", "max", "mean_luminance", "total_power", "brightest", "nan_texels", "inf_texels", "negative_texels", "ldr"] {
+    for key in [
+        "width",
+        "height",
+        "layout",
+        "channels",
+        "min",
+        "max",
+        "mean_luminance",
+        "total_power",
+        "brightest",
+        "nan_texels",
+        "inf_texels",
+        "negative_texels",
+        "ldr",
+    ] {
         assert!(v.get(key).is_some(), "missing key {key}: {v}");
     }
     assert_eq!(v["width"], 64);
@@ -78,7 +92,17 @@ fn convert_cube_faces_and_back_preserves_power() {
         assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(128), Some(128)), "{s}");
     }
     let back = dir.path().join("back.hdr");
-    ok(&envscope(&["convert", p(&dir.path().join("faces_pz.exr")), p(&back), "--layout", "cube-faces", "--to", "equirect", "--size", "512"]));
+    ok(&envscope(&[
+        "convert",
+        p(&dir.path().join("faces_pz.exr")),
+        p(&back),
+        "--layout",
+        "cube-faces",
+        "--to",
+        "equirect",
+        "--size",
+        "512",
+    ]));
     let v = info_json(&back, &[]);
     assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(512), Some(256)));
     let p1 = v["total_power"].as_f64().unwrap();
@@ -90,8 +114,20 @@ fn convert_every_target_layout() {
     let dir = support::temp_dir();
     let src = dir.path().join("g.exr");
     io::save(&src, &support::gradient(128, 64), &SaveOptions::default()).unwrap();
-    for (to, w, h) in [("equirect", 64, 32), ("cube-cross", 64, 48), ("cube-vcross", 48, 64), ("octahedral", 32, 32), ("equal-area", 32, 32)] {
-        let size = if to.starts_with("cube") { "16" } else if to == "equirect" { "64" } else { "32" };
+    for (to, w, h) in [
+        ("equirect", 64, 32),
+        ("cube-cross", 64, 48),
+        ("cube-vcross", 48, 64),
+        ("octahedral", 32, 32),
+        ("equal-area", 32, 32),
+    ] {
+        let size = if to.starts_with("cube") {
+            "16"
+        } else if to == "equirect" {
+            "64"
+        } else {
+            "32"
+        };
         let out = dir.path().join(format!("{to}.exr"));
         ok(&envscope(&["convert", p(&src), p(&out), "--to", to, "--size", size]));
         let layout_args = ["--layout", to];
@@ -154,7 +190,19 @@ fn sample_csv_chi2_json_and_pdf_exr() {
     img.set(40, 10, [200.0; 3]);
     io::save(&src, &img, &SaveOptions::default()).unwrap();
     for strategy in ["env", "env-classic", "env-compensated", "uniform"] {
-        let v: Value = serde_json::from_str(&ok(&envscope(&["sample", p(&src), "--strategy", strategy, "--n", "200000", "--seed", "3", "--chi2", "--json"]))).unwrap();
+        let v: Value = serde_json::from_str(&ok(&envscope(&[
+            "sample",
+            p(&src),
+            "--strategy",
+            strategy,
+            "--n",
+            "200000",
+            "--seed",
+            "3",
+            "--chi2",
+            "--json",
+        ])))
+        .unwrap();
         for key in ["strategy", "n", "chi2", "dof", "p_value", "pass"] {
             assert!(v.get(key).is_some(), "{strategy}: missing {key}: {v}");
         }
@@ -227,7 +275,24 @@ fn render_writes_float_exr_and_json() {
     let hdri = dir.path().join("sky.exr");
     io::save(&hdri, &support::gradient(64, 32), &SaveOptions::default()).unwrap();
     let out = dir.path().join("r.exr");
-    let text = ok(&envscope(&["render", "--scene", p(&scene), "--hdri", p(&hdri), "--spp", "4", "--strategy", "mis", "--seed", "3", "--out", p(&out), "--threads", "2", "--json"]));
+    let text = ok(&envscope(&[
+        "render",
+        "--scene",
+        p(&scene),
+        "--hdri",
+        p(&hdri),
+        "--spp",
+        "4",
+        "--strategy",
+        "mis",
+        "--seed",
+        "3",
+        "--out",
+        p(&out),
+        "--threads",
+        "2",
+        "--json",
+    ]));
     let v: Value = serde_json::from_str(&text).unwrap();
     for key in ["spp", "seconds", "samples_per_second", "mean"] {
         assert!(v.get(key).is_some(), "missing {key}: {v}");
@@ -240,9 +305,37 @@ fn render_writes_float_exr_and_json() {
     assert!((mean - v["mean"].as_f64().unwrap()).abs() < 1e-5);
     // Split-sum through a bake folder.
     let bake_dir = dir.path().join("bake");
-    ok(&envscope(&["bake", p(&hdri), "--out", p(&bake_dir), "--scene", p(&scene), "--size", "16", "--samples", "16", "--lut-size", "32"]));
+    ok(&envscope(&[
+        "bake",
+        p(&hdri),
+        "--out",
+        p(&bake_dir),
+        "--scene",
+        p(&scene),
+        "--size",
+        "16",
+        "--samples",
+        "16",
+        "--lut-size",
+        "32",
+    ]));
     let ss = dir.path().join("ss.exr");
-    let text = ok(&envscope(&["render", "--scene", p(&scene), "--hdri", p(&hdri), "--spp", "2", "--shading", "split-sum", "--bake", p(&bake_dir), "--out", p(&ss), "--json"]));
+    let text = ok(&envscope(&[
+        "render",
+        "--scene",
+        p(&scene),
+        "--hdri",
+        p(&hdri),
+        "--spp",
+        "2",
+        "--shading",
+        "split-sum",
+        "--bake",
+        p(&bake_dir),
+        "--out",
+        p(&ss),
+        "--json",
+    ]));
     let v: Value = serde_json::from_str(&text).unwrap();
     assert_eq!(v["shading"], "split-sum");
     // compare: JSON metrics and a heatmap the size of the image.
@@ -264,8 +357,23 @@ fn converge_reports_rows_csv_and_plot() {
     let csv = dir.path().join("rows.csv");
     let plot = dir.path().join("plot.png");
     ok(&envscope(&[
-        "converge", "--scene", p(&scene), "--strategies", "bsdf,mis", "--reference-spp", "64", "--max-seconds", "0.05",
-        "--max-spp", "64", "--out", p(&report), "--csv", p(&csv), "--plot", p(&plot),
+        "converge",
+        "--scene",
+        p(&scene),
+        "--strategies",
+        "bsdf,mis",
+        "--reference-spp",
+        "64",
+        "--max-seconds",
+        "0.05",
+        "--max-spp",
+        "64",
+        "--out",
+        p(&report),
+        "--csv",
+        p(&csv),
+        "--plot",
+        p(&plot),
     ]));
     let v: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     let rows = v["rows"].as_array().unwrap();
@@ -296,7 +404,8 @@ fn render_errors_name_the_file() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.json") && err.contains("camera.position equals camera.target"), "{err}");
     let scene = small_scene(dir.path());
-    let out = envscope(&["render", "--scene", p(&scene), "--shading", "split-sum", "--bake", p(&dir.path().join("nope"))]);
+    let out =
+        envscope(&["render", "--scene", p(&scene), "--shading", "split-sum", "--bake", p(&dir.path().join("nope"))]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("nope"));
 }
@@ -311,12 +420,14 @@ fn render_on_the_gpu_prints_the_same_json() {
     let dir = support::temp_dir();
     let scene = small_scene(dir.path());
     let out = dir.path().join("g.exr");
-    let text = ok(&envscope(&["render", "--scene", p(&scene), "--device", "gpu", "--spp", "8", "--out", p(&out), "--json"]));
+    let text =
+        ok(&envscope(&["render", "--scene", p(&scene), "--device", "gpu", "--spp", "8", "--out", p(&out), "--json"]));
     let v: Value = serde_json::from_str(&text).unwrap();
     for key in ["spp", "seconds", "samples_per_second", "mean", "device"] {
         assert!(v.get(key).is_some(), "missing {key}: {v}");
     }
-    let cpu: Value = serde_json::from_str(&ok(&envscope(&["render", "--scene", p(&scene), "--spp", "64", "--json"]))).unwrap();
+    let cpu: Value =
+        serde_json::from_str(&ok(&envscope(&["render", "--scene", p(&scene), "--spp", "64", "--json"]))).unwrap();
     let (g, c) = (v["mean"].as_f64().unwrap(), cpu["mean"].as_f64().unwrap());
     assert!((g - c).abs() < 0.1 * c, "GPU mean {g} vs CPU {c}");
     assert!(io::load(&out, &io::Limits::default()).is_ok());

@@ -6,16 +6,16 @@
 mod support;
 
 use envscope::brdf::ggx::{self, Masking};
+use envscope::gpu::light::{self as gpu_light, GpuLightTable};
 use envscope::gpu::tracer::GpuTracer;
 use envscope::gpu::Context;
 use envscope::image::HdrImage;
 use envscope::mapping::equirect;
 use envscope::progress::Silent;
 use envscope::sampling::{warp, Strategy};
-use envscope::trace::env::{bilinear_support_weights, EnvLight};
-use envscope::gpu::light::{self as gpu_light, GpuLightTable};
-use envscope::trace::material::{fresnel_schlick_rgb, power_heuristic};
 use envscope::scene::Scene;
+use envscope::trace::env::{bilinear_support_weights, EnvLight};
+use envscope::trace::material::{fresnel_schlick_rgb, power_heuristic};
 use envscope::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
 use glam::Vec3;
 use std::sync::{Arc, OnceLock};
@@ -51,10 +51,12 @@ fn sun_map() -> HdrImage {
 fn uniforms(n: usize, seed: u64) -> Vec<[f32; 4]> {
     let img = support::noise(n, 1, seed, 1.0);
     let img2 = support::noise(n, 1, seed + 7, 1.0);
-    (0..n).map(|i| {
-        let (a, b) = (img.get(i, 0), img2.get(i, 0));
-        [a[0], a[1], a[2], b[0]]
-    }).collect()
+    (0..n)
+        .map(|i| {
+            let (a, b) = (img.get(i, 0), img2.get(i, 0));
+            [a[0], a[1], a[2], b[0]]
+        })
+        .collect()
 }
 
 fn unit_dirs(n: usize, seed: u64) -> Vec<Vec3> {
@@ -63,7 +65,10 @@ fn unit_dirs(n: usize, seed: u64) -> Vec<Vec3> {
 
 /// Worst |gpu - cpu| / (|cpu| + floor) over all components.
 fn worst(gpu: &[[f32; 4]], cpu: &[[f32; 4]], comps: usize, floor: f32) -> f32 {
-    gpu.iter().zip(cpu).flat_map(|(g, c)| (0..comps).map(move |k| (g[k] - c[k]).abs() / (c[k].abs() + floor))).fold(0.0, f32::max)
+    gpu.iter()
+        .zip(cpu)
+        .flat_map(|(g, c)| (0..comps).map(move |k| (g[k] - c[k]).abs() / (c[k].abs() + floor)))
+        .fold(0.0, f32::max)
 }
 
 #[test]
@@ -80,45 +85,90 @@ fn formulas_match_their_rust_twins() {
     let v4 = |d: Vec3, w: f32| [d.x, d.y, d.z, w];
     let mut report = Vec::new();
     let mut failures: Vec<String> = Vec::new();
-    let mut check = |name: &str, op: u32, a: Vec<[f32; 4]>, b: Vec<[f32; 4]>, cpu: Vec<[f32; 4]>, comps: usize, tol: f32| {
-        let g = tracer.run_parity(op, &a, &b);
-        let e = worst(&g, &cpu, comps, 1e-3);
-        report.push(format!("{name}: {e:.2e}"));
-        if e >= tol {
-            failures.push(format!("{name}: worst relative error {e:.3e} >= {tol:.0e}"));
-        }
-    };
+    let mut check =
+        |name: &str, op: u32, a: Vec<[f32; 4]>, b: Vec<[f32; 4]>, cpu: Vec<[f32; 4]>, comps: usize, tol: f32| {
+            let g = tracer.run_parity(op, &a, &b);
+            let e = worst(&g, &cpu, comps, 1e-3);
+            report.push(format!("{name}: {e:.2e}"));
+            if e >= tol {
+                failures.push(format!("{name}: worst relative error {e:.3e} >= {tol:.0e}"));
+            }
+        };
     // Mapping (away from the seam, where u jumps between 0 and 1).
-    let off_seam: Vec<Vec3> = dirs.iter().copied().filter(|&d| { let u = equirect::dir_to_uv(d).x; u > 1e-4 && u < 1.0 - 1e-4 }).collect();
+    let off_seam: Vec<Vec3> = dirs
+        .iter()
+        .copied()
+        .filter(|&d| {
+            let u = equirect::dir_to_uv(d).x;
+            u > 1e-4 && u < 1.0 - 1e-4
+        })
+        .collect();
     let a: Vec<_> = off_seam.iter().map(|&d| v4(d, 0.0)).collect();
-    let cpu: Vec<_> = off_seam.iter().map(|&d| { let uv = equirect::dir_to_uv_fast(d); [uv.x, uv.y, 0.0, 0.0] }).collect();
+    let cpu: Vec<_> = off_seam
+        .iter()
+        .map(|&d| {
+            let uv = equirect::dir_to_uv_fast(d);
+            [uv.x, uv.y, 0.0, 0.0]
+        })
+        .collect();
     check("dir_to_uv", 0, a.clone(), a.clone(), cpu, 2, 1e-5);
     let cpu: Vec<_> = u.iter().map(|p| v4(equirect::uv_to_dir(glam::Vec2::new(p[0], p[1])), 0.0)).collect();
     check("uv_to_dir", 1, u.clone(), u.clone(), cpu, 3, 1e-5);
     let cpu: Vec<_> = u.iter().map(|p| v4(warp::sample_uniform_sphere([p[0], p[1]]), 0.0)).collect();
     check("sample_uniform_sphere", 2, u.clone(), u.clone(), cpu, 3, 1e-5);
-    let cpu: Vec<_> = u.iter().map(|p| { let w = warp::sample_cosine_hemisphere([p[0], p[1]]); v4(w, warp::cosine_hemisphere_pdf(w)) }).collect();
+    let cpu: Vec<_> = u
+        .iter()
+        .map(|p| {
+            let w = warp::sample_cosine_hemisphere([p[0], p[1]]);
+            v4(w, warp::cosine_hemisphere_pdf(w))
+        })
+        .collect();
     check("sample_cosine_hemisphere", 3, u.clone(), u.clone(), cpu, 4, 1e-5);
     // GGX on upper-hemisphere directions with alpha in [0.01, 1].
-    let upper: Vec<Vec3> = dirs.iter().map(|d| Vec3::new(d.x, d.y.abs().max(0.02), d.z).normalize()).map(|d| Vec3::new(d.x, d.z, d.y)).collect();
+    let upper: Vec<Vec3> = dirs
+        .iter()
+        .map(|d| Vec3::new(d.x, d.y.abs().max(0.02), d.z).normalize())
+        .map(|d| Vec3::new(d.x, d.z, d.y))
+        .collect();
     let alphas: Vec<f32> = u.iter().map(|p| 0.01 + 0.99 * p[3]).collect();
     let a: Vec<_> = upper.iter().zip(&alphas).map(|(&d, &al)| v4(d, al)).collect();
-    let cpu: Vec<_> = upper.iter().zip(&alphas).map(|(&d, &al)| [ggx::d(d, al), ggx::lambda(d, al), ggx::g1(d, al), 0.0]).collect();
+    let cpu: Vec<_> =
+        upper.iter().zip(&alphas).map(|(&d, &al)| [ggx::d(d, al), ggx::lambda(d, al), ggx::g1(d, al), 0.0]).collect();
     check("ggx d/lambda/g1", 4, a.clone(), a.clone(), cpu, 3, 1e-5);
     let b: Vec<_> = upper.iter().rev().map(|&d| v4(d, 0.0)).collect();
-    let cpu: Vec<_> = a.iter().zip(&b).map(|(l, v)| {
-        let (l3, v3) = (Vec3::new(l[0], l[1], l[2]), Vec3::new(v[0], v[1], v[2]));
-        [Masking::Separable.g2(l3, v3, l[3]), Masking::HeightCorrelated.g2(l3, v3, l[3]), Masking::Karis.g2(l3, v3, l[3]), 0.0]
-    }).collect();
+    let cpu: Vec<_> = a
+        .iter()
+        .zip(&b)
+        .map(|(l, v)| {
+            let (l3, v3) = (Vec3::new(l[0], l[1], l[2]), Vec3::new(v[0], v[1], v[2]));
+            [
+                Masking::Separable.g2(l3, v3, l[3]),
+                Masking::HeightCorrelated.g2(l3, v3, l[3]),
+                Masking::Karis.g2(l3, v3, l[3]),
+                0.0,
+            ]
+        })
+        .collect();
     check("ggx g2 (3 maskings)", 5, a.clone(), b, cpu, 3, 1e-5);
-    let cpu: Vec<_> = a.iter().zip(&ub).map(|(v, uu)| {
-        let v3 = Vec3::new(v[0], v[1], v[2]);
-        let h = warp::sample_ggx_vndf(v3, v[3], [uu[0], uu[1]]);
-        v4(h, warp::ggx_vndf_pdf(v3, h, v[3]))
-    }).collect();
+    let cpu: Vec<_> = a
+        .iter()
+        .zip(&ub)
+        .map(|(v, uu)| {
+            let v3 = Vec3::new(v[0], v[1], v[2]);
+            let h = warp::sample_ggx_vndf(v3, v[3], [uu[0], uu[1]]);
+            v4(h, warp::ggx_vndf_pdf(v3, h, v[3]))
+        })
+        .collect();
     check("sample_ggx_vndf + pdf", 6, a.clone(), ub.clone(), cpu, 4, 2e-5);
     let pdfs: Vec<[f32; 4]> = u.iter().map(|p| [p[0] * 1e3, p[1] * 1e-2, 0.0, 0.0]).collect();
-    let cpu: Vec<_> = u.iter().zip(&pdfs).map(|(p, q)| { let f = fresnel_schlick_rgb(Vec3::new(p[0], p[1], p[2]), p[3]); [f.x, f.y, f.z, power_heuristic(q[0], q[1])] }).collect();
+    let cpu: Vec<_> = u
+        .iter()
+        .zip(&pdfs)
+        .map(|(p, q)| {
+            let f = fresnel_schlick_rgb(Vec3::new(p[0], p[1], p[2]), p[3]);
+            [f.x, f.y, f.z, power_heuristic(q[0], q[1])]
+        })
+        .collect();
     check("fresnel + power heuristic", 7, u.clone(), pdfs, cpu, 4, 1e-5);
     // The environment and the light table, against the same table built on the CPU.
     let light = EnvLight::new(&env, s.env.scale, s.env.rotation_y_deg, EnvFilter::Bilinear, None);
@@ -126,26 +176,48 @@ fn formulas_match_their_rust_twins() {
     let cpu: Vec<_> = off_seam.iter().map(|&d| v4(light.eval(d), 0.0)).collect();
     check("env_eval", 8, a.clone(), a.clone(), cpu, 3, 1e-5);
     let table = GpuLightTable::build(&bilinear_support_weights(light.image()), Strategy::Env);
-    let cpu: Vec<_> = u.iter().zip(&ub).map(|(p, q)| { let (d, pdf) = gpu_light::light_sample(&table, [p[0], p[1], p[2], p[3], q[0], q[1]]); v4(d, pdf) }).collect();
+    let cpu: Vec<_> = u
+        .iter()
+        .zip(&ub)
+        .map(|(p, q)| {
+            let (d, pdf) = gpu_light::light_sample(&table, [p[0], p[1], p[2], p[3], q[0], q[1]]);
+            v4(d, pdf)
+        })
+        .collect();
     check("light_sample", 9, u.clone(), ub.clone(), cpu.clone(), 4, 1e-5);
     let sampled: Vec<[f32; 4]> = cpu.iter().map(|c| [c[0], c[1], c[2], 0.0]).collect();
-    let cpu_pdf: Vec<_> = cpu.iter().map(|c| [gpu_light::light_pdf(&table, Vec3::new(c[0], c[1], c[2])), 0.0, 0.0, 0.0]).collect();
+    let cpu_pdf: Vec<_> =
+        cpu.iter().map(|c| [gpu_light::light_pdf(&table, Vec3::new(c[0], c[1], c[2])), 0.0, 0.0, 0.0]).collect();
     check("light_pdf", 10, sampled.clone(), sampled, cpu_pdf, 1, 1e-5);
     // Geometry and camera.
     let origins: Vec<[f32; 4]> = dirs.iter().map(|d| v4(*d * 3.0 + Vec3::new(0.0, 0.6, 0.0), 0.0)).collect();
-    let to_centre: Vec<[f32; 4]> = dirs.iter().zip(&u).map(|(d, p)| v4((-*d + Vec3::new(p[0], p[1], p[2]) * 0.3).normalize(), 0.0)).collect();
+    let to_centre: Vec<[f32; 4]> =
+        dirs.iter().zip(&u).map(|(d, p)| v4((-*d + Vec3::new(p[0], p[1], p[2]) * 0.3).normalize(), 0.0)).collect();
     let sphere = envscope::trace::geometry::Sphere { center: Vec3::new(0.0, 0.6, 0.0), radius: 0.6, material: 0 };
-    let cpu: Vec<_> = origins.iter().zip(&to_centre).map(|(o, d)| {
-        let ray = envscope::trace::geometry::Ray { origin: Vec3::new(o[0], o[1], o[2]), dir: Vec3::new(d[0], d[1], d[2]) };
-        [envscope::trace::geometry::sphere_t(&sphere, &ray, f32::INFINITY).unwrap_or(-1.0), 0.0, 0.0, 0.0]
-    }).collect();
+    let cpu: Vec<_> = origins
+        .iter()
+        .zip(&to_centre)
+        .map(|(o, d)| {
+            let ray = envscope::trace::geometry::Ray {
+                origin: Vec3::new(o[0], o[1], o[2]),
+                dir: Vec3::new(d[0], d[1], d[2]),
+            };
+            [envscope::trace::geometry::sphere_t(&sphere, &ray, f32::INFINITY).unwrap_or(-1.0), 0.0, 0.0, 0.0]
+        })
+        .collect();
     check("sphere_t", 11, origins, to_centre, cpu, 1, 1e-5);
     let cam = envscope::trace::render::Camera::from_scene(&s);
     let px: Vec<[f32; 4]> = u.iter().map(|p| [p[0] * 32.0, p[1] * 24.0, 0.0, 0.0]).collect();
     let cpu: Vec<_> = px.iter().map(|p| v4(cam.ray(p[0], p[1]).dir, 0.0)).collect();
     check("camera_dir", 12, px.clone(), px, cpu, 3, 1e-5);
     let a: Vec<_> = dirs.iter().map(|&d| v4(d, 0.0)).collect();
-    let cpu: Vec<_> = dirs.iter().map(|&d| { let (t, b) = envscope::sampling::warp::frame(d); v4(t, b.x) }).collect();
+    let cpu: Vec<_> = dirs
+        .iter()
+        .map(|&d| {
+            let (t, b) = envscope::sampling::warp::frame(d);
+            v4(t, b.x)
+        })
+        .collect();
     check("frame", 13, a.clone(), a, cpu, 4, 1e-5);
     eprintln!("GPU formula parity (worst relative error): {}", report.join(", "));
     assert!(failures.is_empty(), "{}", failures.join("; "));
@@ -175,7 +247,8 @@ fn region_stats(renders: &[HdrImage]) -> (Vec<f64>, Vec<f64>) {
         .collect();
     let k = per.len() as f64;
     let mean: Vec<f64> = (0..per[0].len()).map(|r| per.iter().map(|v| v[r]).sum::<f64>() / k).collect();
-    let var: Vec<f64> = (0..per[0].len()).map(|r| per.iter().map(|v| (v[r] - mean[r]).powi(2)).sum::<f64>() / (k - 1.0)).collect();
+    let var: Vec<f64> =
+        (0..per[0].len()).map(|r| per.iter().map(|v| (v[r] - mean[r]).powi(2)).sum::<f64>() / (k - 1.0)).collect();
     (mean, var)
 }
 
@@ -184,7 +257,8 @@ fn gpu_renders_agree_with_the_cpu_tracer_per_region() {
     let Some(ctx) = gpu() else { return };
     let mut s = scene("balls", 32, 24);
     s.max_depth = 3;
-    s.spheres[1].material = envscope::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
+    s.spheres[1].material =
+        envscope::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
     let env = sun_map();
     for strategy in LightStrategy::ALL {
         let opts = TraceOptions { strategy, ..Default::default() };
@@ -205,7 +279,10 @@ fn gpu_renders_agree_with_the_cpu_tracer_per_region() {
             sum_z2 += z * z;
         }
         eprintln!("{strategy}: GPU vs CPU worst |z| {worst:.2}, sum z^2 {sum_z2:.1} over {} regions", ma.len());
-        assert!(worst < 5.0 && sum_z2 < 120.0, "{strategy}: GPU and CPU disagree (worst |z| {worst:.2}, sum z^2 {sum_z2:.1})");
+        assert!(
+            worst < 5.0 && sum_z2 < 120.0,
+            "{strategy}: GPU and CPU disagree (worst |z| {worst:.2}, sum z^2 {sum_z2:.1})"
+        );
     }
 }
 
@@ -215,9 +292,17 @@ fn gpu_split_sum_matches_the_cpu_split_sum() {
     let s = scene("balls", 48, 36);
     let env = support::gradient(64, 32);
     let opts = envscope::bake::run::BakeOptions { size: 32, samples: 32, lut_samples: 256, ..Default::default() };
-    let baked = envscope::bake::run::bake(&env, envscope::mapping::Layout::Equirect, Some(&envscope::bake::plan::SceneNeeds::from_scene(&s)), &opts, &Silent::default()).unwrap();
+    let baked = envscope::bake::run::bake(
+        &env,
+        envscope::mapping::Layout::Equirect,
+        Some(&envscope::bake::plan::SceneNeeds::from_scene(&s)),
+        &opts,
+        &Silent::default(),
+    )
+    .unwrap();
     let products = envscope::trace::split_sum::SplitSum::from_baked(&baked);
-    let cpu = Tracer::new(&s, &env, TraceOptions::default()).render_split_sum(&products, 64, 1, &Silent::default()).unwrap();
+    let cpu =
+        Tracer::new(&s, &env, TraceOptions::default()).render_split_sum(&products, 64, 1, &Silent::default()).unwrap();
     let mut gpu = GpuTracer::new(ctx, &s, &env, TraceOptions::default()).unwrap();
     gpu.set_split_sum(&products).unwrap();
     let g = gpu.render_split_sum(64, 2).unwrap();
@@ -236,7 +321,11 @@ fn display_pass_matches_the_cpu_tone_map() {
     let mut gpu = GpuTracer::new(ctx, &s, &env, TraceOptions::default()).unwrap();
     gpu.render(4, 1);
     let img = gpu.read_image();
-    for tm in [envscope::tonemap::ToneMap::Clamp, envscope::tonemap::ToneMap::Reinhard, envscope::tonemap::ToneMap::AcesFitted] {
+    for tm in [
+        envscope::tonemap::ToneMap::Clamp,
+        envscope::tonemap::ToneMap::Reinhard,
+        envscope::tonemap::ToneMap::AcesFitted,
+    ] {
         let rgba = gpu.display_rgba8(-0.5, tm).unwrap();
         let mut worst = 0i32;
         for (i, p) in img.pixels().iter().enumerate() {
@@ -257,11 +346,19 @@ fn stiff_maps_stay_finite_on_the_gpu() {
     nan_map.set(3, 3, [f32::NAN, 1.0, 1.0]);
     nan_map.set(4, 3, [f32::INFINITY, 0.0, 0.0]);
     nan_map.set(5, 3, [-0.01, -2.0, 0.5]);
-    for env in [support::hot_texel(256, 128, 100, 30, 0.1, 1e9), support::constant(32, 16, 0.0), nan_map, support::constant(1, 1, 0.7)] {
+    for env in [
+        support::hot_texel(256, 128, 100, 30, 0.1, 1e9),
+        support::constant(32, 16, 0.0),
+        nan_map,
+        support::constant(1, 1, 0.7),
+    ] {
         for strategy in LightStrategy::ALL {
             let mut t = GpuTracer::new(ctx.clone(), &s, &env, TraceOptions { strategy, ..Default::default() }).unwrap();
             let r = t.render(2, 3);
-            assert!(r.image.pixels().iter().flatten().all(|c| c.is_finite() && *c >= 0.0), "{strategy}: non-finite GPU pixel");
+            assert!(
+                r.image.pixels().iter().flatten().all(|c| c.is_finite() && *c >= 0.0),
+                "{strategy}: non-finite GPU pixel"
+            );
         }
     }
 }

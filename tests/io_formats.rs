@@ -33,7 +33,12 @@ fn embedded_default_is_real_dwab_exr() {
 #[test]
 fn exr_float_round_trip_is_exact() {
     let img = support::noise(37, 19, 7, 1000.0);
-    let bytes = io::save_bytes(&img, FileFormat::Exr, &SaveOptions { exr_precision: ExrPrecision::Float, ..Default::default() }).unwrap();
+    let bytes = io::save_bytes(
+        &img,
+        FileFormat::Exr,
+        &SaveOptions { exr_precision: ExrPrecision::Float, ..Default::default() },
+    )
+    .unwrap();
     let back = io::load_bytes(&bytes, FileFormat::Exr, &limits()).unwrap();
     assert_eq!(back.image, img);
     assert!(back.detail.contains("ZIP16"), "{}", back.detail);
@@ -54,7 +59,12 @@ fn exr_keeps_special_values_raw() {
     img.set(0, 0, [f32::NAN, 1.0, 1.0]);
     img.set(1, 0, [f32::INFINITY, 1.0, 1.0]);
     img.set(2, 0, [-0.5, 1.0, 1.0]);
-    let bytes = io::save_bytes(&img, FileFormat::Exr, &SaveOptions { exr_precision: ExrPrecision::Float, ..Default::default() }).unwrap();
+    let bytes = io::save_bytes(
+        &img,
+        FileFormat::Exr,
+        &SaveOptions { exr_precision: ExrPrecision::Float, ..Default::default() },
+    )
+    .unwrap();
     let back = io::load_bytes(&bytes, FileFormat::Exr, &limits()).unwrap().image;
     assert!(back.get(0, 0)[0].is_nan());
     assert_eq!(back.get(1, 0)[0], f32::INFINITY);
@@ -64,7 +74,10 @@ fn exr_keeps_special_values_raw() {
 #[test]
 fn exr_text_attributes_are_written() {
     let img = support::constant(2, 1, 0.5);
-    let opts = SaveOptions { exr_attributes: vec![("envscope:axes".into(), "row 0 = roughness 0".into())], ..Default::default() };
+    let opts = SaveOptions {
+        exr_attributes: vec![("envscope:axes".into(), "row 0 = roughness 0".into())],
+        ..Default::default()
+    };
     let bytes = io::save_bytes(&img, FileFormat::Exr, &opts).unwrap();
     let meta = exr::meta::MetaData::read_from_buffered(std::io::Cursor::new(&bytes), false).unwrap();
     let v = meta.headers[0].own_attributes.other.get(&Text::from("envscope:axes")).expect("attribute");
@@ -82,7 +95,8 @@ macro_rules! write_exr_bytes {
 #[test]
 fn exr_every_writable_compression_reads_back() {
     let (w, h) = (40, 24);
-    let value = |x: usize, y: usize| -> (f32, f32, f32) { (0.25 + x as f32 * 0.5, 1.0 + y as f32, 2.0 + (x + y) as f32 * 0.1) };
+    let value =
+        |x: usize, y: usize| -> (f32, f32, f32) { (0.25 + x as f32 * 0.5, 1.0 + y as f32, 2.0 + (x + y) as f32 * 0.1) };
     let cases = [
         (Compression::Uncompressed, 0.0),
         (Compression::RLE, 0.0),
@@ -102,7 +116,8 @@ fn exr_every_writable_compression_reads_back() {
         });
         let enc = Encoding { compression, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
         let bytes = write_exr_bytes!(Image::from_layer(Layer::new((w, h), LayerAttributes::default(), enc, channels)));
-        let loaded = io::load_bytes(&bytes, FileFormat::Exr, &limits()).unwrap_or_else(|e| panic!("{compression:?}: {e}"));
+        let loaded =
+            io::load_bytes(&bytes, FileFormat::Exr, &limits()).unwrap_or_else(|e| panic!("{compression:?}: {e}"));
         let mut worst = 0.0f32;
         for y in 0..h {
             for x in 0..w {
@@ -119,9 +134,16 @@ fn exr_every_writable_compression_reads_back() {
 
 #[test]
 fn exr_tiled_rgba_half_with_layer_name() {
-    let channels = SpecificChannels::rgba(|p: Vec2<usize>| (f16::from_f32(p.x() as f32), f16::from_f32(p.y() as f32), f16::ONE, f16::from_f32(0.5)));
-    let enc = Encoding { compression: Compression::ZIP16, blocks: Blocks::Tiles(Vec2(16, 16)), line_order: LineOrder::Increasing };
-    let bytes = write_exr_bytes!(Image::from_layer(Layer::new((50, 30), LayerAttributes::named("beauty"), enc, channels)));
+    let channels = SpecificChannels::rgba(|p: Vec2<usize>| {
+        (f16::from_f32(p.x() as f32), f16::from_f32(p.y() as f32), f16::ONE, f16::from_f32(0.5))
+    });
+    let enc = Encoding {
+        compression: Compression::ZIP16,
+        blocks: Blocks::Tiles(Vec2(16, 16)),
+        line_order: LineOrder::Increasing,
+    };
+    let bytes =
+        write_exr_bytes!(Image::from_layer(Layer::new((50, 30), LayerAttributes::named("beauty"), enc, channels)));
     let l = io::load_bytes(&bytes, FileFormat::Exr, &limits()).unwrap();
     assert_eq!(l.channels, "RGBA half");
     assert_eq!(l.layer.as_deref(), Some("beauty"));
@@ -138,9 +160,22 @@ fn exr_multipart_picks_first_rgb_part_and_names_it() {
         Encoding::FAST_LOSSLESS,
         AnyChannels::sort(smallvec::smallvec![AnyChannel::new("Z", FlatSamples::F32(vec![9.0; 32]))]),
     );
-    let beauty = Layer::new(size, LayerAttributes::named("beauty"), Encoding::FAST_LOSSLESS, SpecificChannels::rgb(|_p: Vec2<usize>| (0.1f32, 0.2f32, 0.3f32)));
-    let second_rgb = Layer::new(size, LayerAttributes::named("other"), Encoding::FAST_LOSSLESS, SpecificChannels::rgb(|_p: Vec2<usize>| (5.0f32, 5.0f32, 5.0f32)));
-    let img = Image::empty(ImageAttributes::new(IntegerBounds::from_dimensions(size))).with_layer(depth).with_layer(beauty).with_layer(second_rgb);
+    let beauty = Layer::new(
+        size,
+        LayerAttributes::named("beauty"),
+        Encoding::FAST_LOSSLESS,
+        SpecificChannels::rgb(|_p: Vec2<usize>| (0.1f32, 0.2f32, 0.3f32)),
+    );
+    let second_rgb = Layer::new(
+        size,
+        LayerAttributes::named("other"),
+        Encoding::FAST_LOSSLESS,
+        SpecificChannels::rgb(|_p: Vec2<usize>| (5.0f32, 5.0f32, 5.0f32)),
+    );
+    let img = Image::empty(ImageAttributes::new(IntegerBounds::from_dimensions(size)))
+        .with_layer(depth)
+        .with_layer(beauty)
+        .with_layer(second_rgb);
     let bytes = write_exr_bytes!(img);
     let l = io::load_bytes(&bytes, FileFormat::Exr, &limits()).unwrap();
     assert_eq!(l.layer.as_deref(), Some("beauty"));
@@ -257,7 +292,9 @@ fn png_is_decoded_from_srgb_and_flagged_ldr() {
 fn png_tone_maps_differ_and_exposure_applies() {
     let img = support::constant(2, 2, 4.0);
     let enc = |tm, ev| {
-        let bytes = io::save_bytes(&img, FileFormat::Png, &SaveOptions { tonemap: tm, exposure_ev: ev, ..Default::default() }).unwrap();
+        let bytes =
+            io::save_bytes(&img, FileFormat::Png, &SaveOptions { tonemap: tm, exposure_ev: ev, ..Default::default() })
+                .unwrap();
         io::load_bytes(&bytes, FileFormat::Png, &limits()).unwrap().image.get(0, 0)[0]
     };
     use envscope::tonemap::ToneMap;

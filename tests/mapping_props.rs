@@ -24,14 +24,26 @@ fn dir_strategy() -> impl Strategy<Value = Vec3> {
 /// Directions that sit on the places mappings get wrong.
 fn special_dirs() -> Vec<Vec3> {
     let mut v = vec![
-        Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z,
-        unit(Vec3::new(1.0, 1.0, 1.0)), unit(Vec3::new(-1.0, 1.0, -1.0)), unit(Vec3::new(1.0, -1.0, -1.0)),
+        Vec3::X,
+        -Vec3::X,
+        Vec3::Y,
+        -Vec3::Y,
+        Vec3::Z,
+        -Vec3::Z,
+        unit(Vec3::new(1.0, 1.0, 1.0)),
+        unit(Vec3::new(-1.0, 1.0, -1.0)),
+        unit(Vec3::new(1.0, -1.0, -1.0)),
         unit(Vec3::new(-1.0, -1.0, 1.0)),
-        unit(Vec3::new(1.0, 1.0, 0.0)), unit(Vec3::new(0.0, 1.0, -1.0)), unit(Vec3::new(-1.0, 0.0, 1.0)),
+        unit(Vec3::new(1.0, 1.0, 0.0)),
+        unit(Vec3::new(0.0, 1.0, -1.0)),
+        unit(Vec3::new(-1.0, 0.0, 1.0)),
         // near the poles
-        unit(Vec3::new(1e-4, 1.0, 2e-4)), unit(Vec3::new(-3e-4, -1.0, 1e-4)),
+        unit(Vec3::new(1e-4, 1.0, 2e-4)),
+        unit(Vec3::new(-3e-4, -1.0, 1e-4)),
         // on and next to the seam (u = 0 / 1 is the -X half-plane z = 0)
-        unit(Vec3::new(-1.0, 0.3, 1e-6)), unit(Vec3::new(-1.0, -0.3, -1e-6)), unit(Vec3::new(-1.0, 0.5, 0.0)),
+        unit(Vec3::new(-1.0, 0.3, 1e-6)),
+        unit(Vec3::new(-1.0, -0.3, -1e-6)),
+        unit(Vec3::new(-1.0, 0.5, 0.0)),
     ];
     // cube edges and corners
     for s in [-1.0f32, 1.0] {
@@ -165,7 +177,8 @@ fn quadrature(layout: Layout, u0: f32, u1: f32, v0: f32, v1: f32, n: usize) -> f
     let mut sum = 0.0f64;
     for a in 0..n {
         for b in 0..n {
-            let uv = Vec2::new(u0 + (u1 - u0) * (a as f32 + 0.5) / n as f32, v0 + (v1 - v0) * (b as f32 + 0.5) / n as f32);
+            let uv =
+                Vec2::new(u0 + (u1 - u0) * (a as f32 + 0.5) / n as f32, v0 + (v1 - v0) * (b as f32 + 0.5) / n as f32);
             sum += layout.jacobian(uv) as f64;
         }
     }
@@ -174,7 +187,9 @@ fn quadrature(layout: Layout, u0: f32, u1: f32, v0: f32, v1: f32, n: usize) -> f
 
 #[test]
 fn exact_solid_angles_match_jacobian_quadrature() {
-    for (layout, w, h) in [(Layout::Equirect, 16, 8), (Layout::CubeCross, 32, 24), (Layout::Octahedral, 9, 9), (Layout::EqualArea, 8, 8)] {
+    for (layout, w, h) in
+        [(Layout::Equirect, 16, 8), (Layout::CubeCross, 32, 24), (Layout::Octahedral, 9, 9), (Layout::EqualArea, 8, 8)]
+    {
         for y in 0..h {
             for x in 0..w {
                 let exact = layout.texel_solid_angle(w, h, x, y);
@@ -298,7 +313,13 @@ fn fast_atan2_matches_libm() {
     for (y, x) in [(0.0f32, 1.0f32), (0.0, -1.0), (-0.0, -1.0), (1.0, 0.0), (-1.0, 0.0), (0.0, 0.0), (-0.0, -0.0)] {
         assert!((fast_atan2(y, x) - y.atan2(x)).abs() < 4e-7, "({y}, {x})");
     }
-    for d in [glam::Vec3::Y, -glam::Vec3::Y, -glam::Vec3::X, glam::Vec3::new(-1.0, 0.0, -1e-9), glam::Vec3::new(0.3, -0.2, 0.9)] {
+    for d in [
+        glam::Vec3::Y,
+        -glam::Vec3::Y,
+        -glam::Vec3::X,
+        glam::Vec3::new(-1.0, 0.0, -1e-9),
+        glam::Vec3::new(0.3, -0.2, 0.9),
+    ] {
         let (a, b) = (dir_to_uv(d), dir_to_uv_fast(d));
         assert!((a - b).abs().max_element() < 1e-6 || (a.x - b.x).abs() > 0.999, "{d}: {a} vs {b}");
     }

@@ -75,7 +75,8 @@ fn equirect_cube_equirect_round_trip_psnr() {
 #[test]
 fn faces_split_and_join_round_trip() {
     let (w, h) = Layout::CubeVcross.dims_for_size(8);
-    let atlas = resample::resample(&support::gradient(64, 32), Layout::Equirect, Layout::CubeVcross, w, h, None).unwrap();
+    let atlas =
+        resample::resample(&support::gradient(64, 32), Layout::Equirect, Layout::CubeVcross, w, h, None).unwrap();
     let faces = resample::split_faces(&atlas, Layout::CubeVcross).unwrap();
     let joined = resample::join_faces(&faces, Layout::CubeVcross).unwrap();
     assert_eq!(joined, atlas);

@@ -14,7 +14,11 @@ const TESTS: usize = 40;
 const N: usize = 1_000_000;
 
 fn maps() -> Vec<(&'static str, HdrImage)> {
-    vec![("sunset", envscope::io::load_default().image), ("gradient", support::gradient(96, 48)), ("noise", support::noise(40, 30, 5, 10.0))]
+    vec![
+        ("sunset", envscope::io::load_default().image),
+        ("gradient", support::gradient(96, 48)),
+        ("noise", support::noise(40, 30, 5, 10.0)),
+    ]
 }
 
 #[test]
@@ -82,12 +86,20 @@ fn warps_pass() {
     warp_test("cosine hemisphere", warp::sample_cosine_hemisphere, |l| warp::cosine_hemisphere_pdf(l) as f64);
     warp_test("uniform sphere", warp::sample_uniform_sphere, |_| warp::UNIFORM_SPHERE_PDF as f64);
     for alpha in [0.1f32, 0.5, 1.0] {
-        warp_test(&format!("GGX NDF alpha {alpha}"), |u| warp::sample_ggx_ndf(alpha, u), |h| warp::ggx_ndf_pdf(h, alpha) as f64);
+        warp_test(
+            &format!("GGX NDF alpha {alpha}"),
+            |u| warp::sample_ggx_ndf(alpha, u),
+            |h| warp::ggx_ndf_pdf(h, alpha) as f64,
+        );
     }
     for (alpha, theta_deg) in [(0.3f32, 30.0f32), (0.6, 85.0), (1.0, 60.0)] {
         let t = theta_deg.to_radians();
         let v = Vec3::new(t.sin(), 0.0, t.cos());
-        warp_test(&format!("GGX VNDF alpha {alpha} view {theta_deg} deg"), |u| warp::sample_ggx_vndf(v, alpha, u), |h| warp::ggx_vndf_pdf(v, h, alpha) as f64);
+        warp_test(
+            &format!("GGX VNDF alpha {alpha} view {theta_deg} deg"),
+            |u| warp::sample_ggx_vndf(v, alpha, u),
+            |h| warp::ggx_vndf_pdf(v, h, alpha) as f64,
+        );
     }
     // The reflected direction from VNDF sampling, with the 1 / (4 v.h) Jacobian.
     let alpha = 0.5f32;

@@ -32,7 +32,11 @@ fn pdf_of_sample_matches_sample_pdf() {
                         continue;
                     }
                     let p = s.pdf(smp.direction);
-                    assert!((p - smp.pdf).abs() <= 1e-4 * smp.pdf, "{layout} {strategy} {backend:?}: pdf {p} vs sample {}", smp.pdf);
+                    assert!(
+                        (p - smp.pdf).abs() <= 1e-4 * smp.pdf,
+                        "{layout} {strategy} {backend:?}: pdf {p} vs sample {}",
+                        smp.pdf
+                    );
                 }
             }
         }
@@ -175,7 +179,12 @@ fn alias_table_frequencies() {
         let p = (weights[i] / sum) as f64;
         assert!((t.pmf(i) as f64 - p).abs() < 1e-7);
         let sigma = (n as f64 * p * (1.0 - p)).sqrt();
-        assert!((counts[i] as f64 - n as f64 * p).abs() <= 5.0 * sigma + 1e-9, "bin {i}: {} vs {}", counts[i], n as f64 * p);
+        assert!(
+            (counts[i] as f64 - n as f64 * p).abs() <= 5.0 * sigma + 1e-9,
+            "bin {i}: {} vs {}",
+            counts[i],
+            n as f64 * p
+        );
     }
 }
 
@@ -188,7 +197,12 @@ fn power_estimators_are_unbiased_on_smooth_maps() {
             let s = EnvSampler::build(&img, layout, strategy, Backend::Cdf);
             let e = sampling::estimate_power(&s, &lookup, 200_000, 17, Some(exact));
             assert!(e.mean.is_finite() && e.std_error.is_finite());
-            assert!((e.mean - exact).abs() <= 5.0 * e.std_error + 1e-6 * exact, "{layout} {strategy}: {} +- {} vs {exact}", e.mean, e.std_error);
+            assert!(
+                (e.mean - exact).abs() <= 5.0 * e.std_error + 1e-6 * exact,
+                "{layout} {strategy}: {} +- {} vs {exact}",
+                e.mean,
+                e.std_error
+            );
         }
     }
 }
@@ -197,8 +211,10 @@ fn power_estimators_are_unbiased_on_smooth_maps() {
 fn results_do_not_depend_on_thread_count() {
     let img = support::noise(64, 32, 8, 3.0);
     let s = EnvSampler::build(&img, Layout::Equirect, Strategy::Env, Backend::Cdf);
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| sampling::draw(&s, 100_000, 5));
-    let many = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap().install(|| sampling::draw(&s, 100_000, 5));
+    let one =
+        rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| sampling::draw(&s, 100_000, 5));
+    let many =
+        rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap().install(|| sampling::draw(&s, 100_000, 5));
     assert_eq!(one, many);
 }
 

@@ -7,7 +7,8 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 fn validate(name: &str, source: &str) -> naga::Module {
-    let module = naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
+    let module =
+        naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
     naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
         .validate(&module)
         .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
@@ -87,7 +88,8 @@ fn wgsl_functions() -> Vec<(String, String, String)> {
                 j -= 1;
                 let prev = lines[j].trim();
                 if prev.starts_with('@') {
-                    entry_point |= prev.starts_with("@compute") || prev.starts_with("@vertex") || prev.starts_with("@fragment");
+                    entry_point |=
+                        prev.starts_with("@compute") || prev.starts_with("@vertex") || prev.starts_with("@fragment");
                 } else if let Some(c) = prev.strip_prefix("//") {
                     comment.push(c.trim().to_string());
                 } else {
@@ -111,7 +113,10 @@ fn every_module_validates_and_every_file_is_built() {
         assert!(!module.entry_points.is_empty(), "{name} has no entry point");
     }
     for (file, text) in wgsl_files() {
-        assert!(modules.iter().any(|(_, src)| src.contains(text.as_str())), "shaders/{file} is in no module the crate builds");
+        assert!(
+            modules.iter().any(|(_, src)| src.contains(text.as_str())),
+            "shaders/{file} is in no module the crate builds"
+        );
     }
     let names: Vec<&str> = modules.iter().map(|(n, _)| *n).collect();
     assert_eq!(names, ["trace", "parity", "split_sum", "tonemap"]);
@@ -121,13 +126,21 @@ fn every_module_validates_and_every_file_is_built() {
 fn every_wgsl_function_names_its_rust_twin_or_says_it_has_none() {
     let rust = rust_sources();
     let defines = |item: &str| {
-        ["fn ", "struct ", "const ", "enum "].iter().any(|k| rust.contains(&format!("{k}{item}(")) || rust.contains(&format!("{k}{item} ")) || rust.contains(&format!("{k}{item}<")) || rust.contains(&format!("{k}{item}:")))
+        ["fn ", "struct ", "const ", "enum "].iter().any(|k| {
+            rust.contains(&format!("{k}{item}("))
+                || rust.contains(&format!("{k}{item} "))
+                || rust.contains(&format!("{k}{item}<"))
+                || rust.contains(&format!("{k}{item}:"))
+        })
     };
     let functions = wgsl_functions();
     assert!(functions.len() >= 40, "only {} WGSL functions found", functions.len());
     for (file, name, comment) in &functions {
         let has_twin = comment.contains("Mirror:");
-        assert!(has_twin || comment.contains("GPU only:"), "shaders/{file}: fn {name} has neither a `Mirror:` comment naming its Rust twin nor a `GPU only:` reason");
+        assert!(
+            has_twin || comment.contains("GPU only:"),
+            "shaders/{file}: fn {name} has neither a `Mirror:` comment naming its Rust twin nor a `GPU only:` reason"
+        );
         if has_twin {
             let target = comment.split("Mirror:").nth(1).unwrap().split_whitespace().next().unwrap();
             let item = target.trim_end_matches(['.', ',', ')']).rsplit("::").next().unwrap();
@@ -154,8 +167,16 @@ fn every_rust_mirror_names_wgsl_that_exists_and_every_twin_points_back() {
         for part in line.split("Mirror: `").skip(1) {
             let (inside, after) = part.split_once('`').unwrap_or_else(|| panic!("unclosed Mirror reference: {line}"));
             // The file follows, possibly after more backticked names ("`fn a` and `fn b` in shaders/x.wgsl").
-            let file = after.split("shaders/").nth(1).and_then(|f| f.split(".wgsl").next()).map(|f| format!("{f}.wgsl")).unwrap_or_else(|| panic!("Mirror reference without a shaders/*.wgsl file: {line}"));
-            let (_, text) = files.iter().find(|(f, _)| *f == file).unwrap_or_else(|| panic!("{line}: shaders/{file} does not exist"));
+            let file = after
+                .split("shaders/")
+                .nth(1)
+                .and_then(|f| f.split(".wgsl").next())
+                .map(|f| format!("{f}.wgsl"))
+                .unwrap_or_else(|| panic!("Mirror reference without a shaders/*.wgsl file: {line}"));
+            let (_, text) = files
+                .iter()
+                .find(|(f, _)| *f == file)
+                .unwrap_or_else(|| panic!("{line}: shaders/{file} does not exist"));
             let mut items: Vec<String> = vec![inside.to_string()];
             items.extend(after.split("shaders/").next().unwrap().split('`').skip(1).step_by(2).map(str::to_string));
             for item in items {
@@ -177,7 +198,11 @@ fn every_rust_mirror_names_wgsl_that_exists_and_every_twin_points_back() {
     assert!(references >= 40, "only {references} Rust Mirror references");
     for (file, name, comment) in wgsl_functions() {
         if comment.contains("Mirror:") {
-            assert!(named.contains(&(file.clone(), name.clone())), "shaders/{file}: fn {name} names a Rust twin, but no Rust doc comment points back at it (`Mirror: `fn {name}` in shaders/{file}`)");
+            assert!(
+                named.contains(&(file.clone(), name.clone())),
+                "shaders/{file}: fn {name} names a Rust twin, but no Rust doc comment points back at it \
+                 (`Mirror: `fn {name}` in shaders/{file}`)"
+            );
         }
     }
 }

@@ -30,7 +30,13 @@ fn check_unbiased(name: &str, img: &HdrImage, s: &EnvSampler, n: usize) {
     let exact = envscope::stats::Statistics::of(img, Layout::Equirect).total_power;
     let e = sampling::estimate_power(s, &sampling::LuminanceLookup::new(img, Layout::Equirect), n, 99, Some(exact));
     assert!(e.mean.is_finite() && e.std_error.is_finite(), "{name}");
-    assert!((e.mean - exact).abs() <= 5.0 * e.std_error + 1e-5 * exact, "{name} {}: {} +- {} vs {exact}", s.report().used, e.mean, e.std_error);
+    assert!(
+        (e.mean - exact).abs() <= 5.0 * e.std_error + 1e-5 * exact,
+        "{name} {}: {} +- {} vs {exact}",
+        s.report().used,
+        e.mean,
+        e.std_error
+    );
 }
 
 #[test]
@@ -60,7 +66,8 @@ fn all_black_map_falls_back_to_uniform() {
             assert!(s.report().fallback.as_deref().unwrap().contains("all-black"));
             assert_eq!(s.report().table_bytes, 0, "no tables for a black map");
             assert!((s.pdf(glam::Vec3::X) - 1.0 / (4.0 * std::f32::consts::PI)).abs() < 1e-7);
-            let e = sampling::estimate_power(&s, &sampling::LuminanceLookup::new(&img, Layout::Equirect), 1000, 1, None);
+            let e =
+                sampling::estimate_power(&s, &sampling::LuminanceLookup::new(&img, Layout::Equirect), 1000, 1, None);
             assert_eq!(e.mean, 0.0);
         }
     }
@@ -127,7 +134,8 @@ fn nan_inf_negative_texels_are_sanitized_and_counted() {
 #[test]
 fn tiny_and_odd_sizes() {
     for (w, h) in [(1, 1), (2, 1), (3, 2), (1, 16), (16, 1), (1000, 300), (7, 13)] {
-        let img = if w * h == 1 { support::constant(1, 1, 3.0) } else { support::noise(w, h, (w * 31 + h) as u64, 4.0) };
+        let img =
+            if w * h == 1 { support::constant(1, 1, 3.0) } else { support::noise(w, h, (w * 31 + h) as u64, 4.0) };
         for strategy in [Strategy::Env, Strategy::EnvClassic, Strategy::EnvCompensated, Strategy::Uniform] {
             for backend in [Backend::Cdf, Backend::Alias] {
                 let name = format!("{w}x{h}");
@@ -143,7 +151,13 @@ fn poles_and_seam_directions_have_finite_pdf() {
     let img = support::gradient(64, 32);
     for strategy in Strategy::ALL {
         let s = EnvSampler::build(&img, Layout::Equirect, strategy, Backend::Cdf);
-        for d in [glam::Vec3::Y, -glam::Vec3::Y, -glam::Vec3::X, glam::Vec3::new(-1.0, 0.0, -1e-7).normalize(), glam::Vec3::new(1e-7, 1.0, 0.0).normalize()] {
+        for d in [
+            glam::Vec3::Y,
+            -glam::Vec3::Y,
+            -glam::Vec3::X,
+            glam::Vec3::new(-1.0, 0.0, -1e-7).normalize(),
+            glam::Vec3::new(1e-7, 1.0, 0.0).normalize(),
+        ] {
             let p = s.pdf(d);
             assert!(p.is_finite() && p >= 0.0, "{strategy} at {d}: {p}");
         }

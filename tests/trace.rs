@@ -7,14 +7,14 @@ mod support;
 use envscope::bake::plan::{Material as PlanMaterial, SceneNeeds};
 use envscope::bake::run::{bake, export, BakeOptions};
 use envscope::image::HdrImage;
+use envscope::mapping::Layout;
 use envscope::progress::Silent;
 use envscope::sampling::rng_for;
+use envscope::scene::Scene;
 use envscope::trace::geometry::Ray;
 use envscope::trace::material::power_heuristic;
-use envscope::scene::Scene;
 use envscope::trace::split_sum::SplitSum;
 use envscope::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
-use envscope::mapping::Layout;
 use glam::Vec3;
 
 const ALL: [LightStrategy; 5] = LightStrategy::ALL;
@@ -70,7 +70,11 @@ fn white_furnace_holds_for_every_light_sampling_strategy() {
         // A constant map needs no table: the sampler is uniform and the plan says so.
         if strategy != LightStrategy::Bsdf {
             let note = tracer.notes().iter().find(|n| n.component == "light sampler").unwrap();
-            assert!(note.reason.contains("no tables built") || strategy == LightStrategy::Uniform, "{strategy}: {}", note.reason);
+            assert!(
+                note.reason.contains("no tables built") || strategy == LightStrategy::Uniform,
+                "{strategy}: {}",
+                note.reason
+            );
         }
         let r = tracer.render(4, 11, &Silent::default()).unwrap();
         let values = pixel_values(&r.image);
@@ -116,7 +120,8 @@ fn region_stats(renders: &[HdrImage]) -> (Vec<f64>, Vec<f64>) {
     let k = per.len() as f64;
     let regions = per[0].len();
     let mean: Vec<f64> = (0..regions).map(|r| per.iter().map(|v| v[r]).sum::<f64>() / k).collect();
-    let var: Vec<f64> = (0..regions).map(|r| per.iter().map(|v| (v[r] - mean[r]).powi(2)).sum::<f64>() / (k - 1.0)).collect();
+    let var: Vec<f64> =
+        (0..regions).map(|r| per.iter().map(|v| (v[r] - mean[r]).powi(2)).sum::<f64>() / (k - 1.0)).collect();
     (mean, var)
 }
 
@@ -127,17 +132,20 @@ fn every_strategy_is_unbiased_against_a_long_render_under_a_sun() {
     // The middle ball becomes a coloured mirror (delta paths through MIS); the alpha-0.05
     // lobe it replaces makes light-only sampling heavy-tailed enough that 4-spp means are far
     // from normal, which this test's z-scores assume.
-    s.spheres[1].material = envscope::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
+    s.spheres[1].material =
+        envscope::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
     let env = sun_map();
     // Reference: 32 independent 32-spp MIS renders (1024 spp; 32 renders so that its variance
     // estimate has enough degrees of freedom).
-    let reference: Vec<HdrImage> = (0..32).map(|k| render(&s, &env, opts(LightStrategy::Mis), 32, 1000 + k).image).collect();
+    let reference: Vec<HdrImage> =
+        (0..32).map(|k| render(&s, &env, opts(LightStrategy::Mis), 32, 1000 + k).image).collect();
     let (ref_mean, ref_var) = region_stats(&reference);
     for strategy in ALL {
         let tracer = Tracer::new(&s, &env, opts(strategy));
         // Uniform light sampling meets the sun rarely (heavy tails): twice the renders.
         let count = if strategy == LightStrategy::Uniform { 512 } else { 256 };
-        let renders: Vec<HdrImage> = (0..count).map(|k| tracer.render(4, 5000 + k, &Silent::default()).unwrap().image).collect();
+        let renders: Vec<HdrImage> =
+            (0..count).map(|k| tracer.render(4, 5000 + k, &Silent::default()).unwrap().image).collect();
         let (mean, var) = region_stats(&renders);
         let mut worst = 0.0f64;
         let mut sum_z2 = 0.0;
@@ -196,12 +204,17 @@ fn one_texel_sun_a_million_times_the_sky_stays_unbiased() {
     let expected = exact_irradiance(&env, Vec3::Z).map(|e| e / std::f64::consts::PI);
     let ray = Ray { origin: Vec3::new(0.0, 0.0, 3.0), dir: -Vec3::Z };
     for strategy in [LightStrategy::Env, LightStrategy::Mis, LightStrategy::MisCompensated, LightStrategy::Uniform] {
-        let tracer = Tracer::new(&s, &env, TraceOptions { strategy, env_filter: EnvFilter::Nearest, ..Default::default() });
+        let tracer =
+            Tracer::new(&s, &env, TraceOptions { strategy, env_filter: EnvFilter::Nearest, ..Default::default() });
         let n = 200_000;
         let mut rng = rng_for(3, 0);
         let xs: Vec<f64> = (0..n).map(|_| tracer.radiance(ray, &mut rng).x as f64).collect();
         let (m, se) = mean_se(&xs);
-        assert!((m - expected[0]).abs() <= 5.0 * se + 1e-4 * expected[0], "{strategy}: {m} vs exact {} (se {se})", expected[0]);
+        assert!(
+            (m - expected[0]).abs() <= 5.0 * se + 1e-4 * expected[0],
+            "{strategy}: {m} vs exact {} (se {se})",
+            expected[0]
+        );
     }
 }
 
@@ -252,7 +265,10 @@ fn stiff_maps_give_finite_images() {
         for strategy in ALL {
             let r = render(&s, env, opts(strategy), 2, 5);
             assert_eq!(r.non_finite_samples, 0, "{name} / {strategy}");
-            assert!(r.image.pixels().iter().flatten().all(|c| c.is_finite() && *c >= 0.0), "{name} / {strategy}: non-finite or negative pixel");
+            assert!(
+                r.image.pixels().iter().flatten().all(|c| c.is_finite() && *c >= 0.0),
+                "{name} / {strategy}: non-finite or negative pixel"
+            );
             if *name == "black" {
                 assert!(r.image.pixels().iter().flatten().all(|&c| c == 0.0), "black map renders black");
             }
@@ -265,8 +281,16 @@ fn renders_do_not_depend_on_the_thread_count() {
     let s = small(scene("balls"), 24, 18);
     let env = sun_map();
     let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| tracer.render(3, 42, &Silent::default()).unwrap());
-    let three = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap().install(|| tracer.render(3, 42, &Silent::default()).unwrap());
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| tracer.render(3, 42, &Silent::default()).unwrap());
+    let three = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .unwrap()
+        .install(|| tracer.render(3, 42, &Silent::default()).unwrap());
     assert!(one.image.pixels() == three.image.pixels(), "1 and 3 threads differ");
     let other_seed = tracer.render(3, 43, &Silent::default()).unwrap();
     assert!(one.image.pixels() != other_seed.image.pixels(), "the seed must matter");
@@ -325,7 +349,9 @@ fn rotation_turns_the_environment() {
 
 fn split_sum_products(env: &HdrImage, scene: &Scene) -> SplitSum {
     let opts = BakeOptions { size: 32, samples: 32, lut_samples: 256, ..Default::default() };
-    SplitSum::from_baked(&bake(env, Layout::Equirect, Some(&SceneNeeds::from_scene(scene)), &opts, &Silent::default()).unwrap())
+    SplitSum::from_baked(
+        &bake(env, Layout::Equirect, Some(&SceneNeeds::from_scene(scene)), &opts, &Silent::default()).unwrap(),
+    )
 }
 
 #[test]
@@ -361,12 +387,14 @@ fn split_sum_reads_an_exported_bake_and_names_what_is_missing() {
     let s = small(scene("balls"), 24, 18);
     let env = support::gradient(64, 32);
     let opts_bake = BakeOptions { size: 32, samples: 32, lut_samples: 256, float32: true, ..Default::default() };
-    let baked = bake(&env, Layout::Equirect, Some(&SceneNeeds::from_scene(&s)), &opts_bake, &Silent::default()).unwrap();
+    let baked =
+        bake(&env, Layout::Equirect, Some(&SceneNeeds::from_scene(&s)), &opts_bake, &Silent::default()).unwrap();
     let dir = support::temp_dir();
     export(&baked, dir.path(), &opts_bake).unwrap();
     let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
     let from_memory = tracer.render_split_sum(&SplitSum::from_baked(&baked), 2, 4, &Silent::default()).unwrap();
-    let from_disk = tracer.render_split_sum(&SplitSum::load_dir(dir.path()).unwrap(), 2, 4, &Silent::default()).unwrap();
+    let from_disk =
+        tracer.render_split_sum(&SplitSum::load_dir(dir.path()).unwrap(), 2, 4, &Silent::default()).unwrap();
     let e = envscope::trace::compare::compare(&from_disk.image, &from_memory.image).unwrap();
     assert!(e.max_abs_error < 1e-5, "disk vs memory: {e:?}");
     // A diffuse-only bake lacks what the conductors need.

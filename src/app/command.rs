@@ -63,7 +63,15 @@ pub enum Command {
 impl Command {
     /// Commands that work on the loaded map: while a map is loading they wait for it.
     fn needs_map(&self) -> bool {
-        matches!(self, Command::BuildPdf(_) | Command::DrawSamples(_) | Command::Bake | Command::RenderReference | Command::RunAllStrategies | Command::RunConvergence)
+        matches!(
+            self,
+            Command::BuildPdf(_)
+                | Command::DrawSamples(_)
+                | Command::Bake
+                | Command::RenderReference
+                | Command::RunAllStrategies
+                | Command::RunConvergence
+        )
     }
 }
 

@@ -13,7 +13,7 @@
 //! - Long work runs as named background jobs ([`crate::model::jobs`]) with progress and
 //!   Cancel; the UI thread never waits. A file that fails to load becomes a notification and
 //!   the current map stays.
-//! - [`shell`] draws the menu, tab bar, job bars, status bar and notifications; [`widgets`]
+//! - `shell` draws the menu, tab bar, job bars, status bar and notifications; [`widgets`]
 //!   holds the widgets several panels use.
 
 pub mod command;
@@ -255,7 +255,13 @@ impl EnvscopeApp {
 
     /// Everything that persists, gathered from the shell and the panels.
     pub fn settings(&self) -> Settings {
-        let mut s = Settings { recent: self.shared.recent.clone(), look: self.shared.look, panel: self.shown, scene: self.shared.scene.name.clone(), ..Default::default() };
+        let mut s = Settings {
+            recent: self.shared.recent.clone(),
+            look: self.shared.look,
+            panel: self.shown,
+            scene: self.shared.scene.name.clone(),
+            ..Default::default()
+        };
         self.panels.save(&mut s);
         s
     }
@@ -285,7 +291,9 @@ impl EnvscopeApp {
         let id = self.next_map_id;
         self.next_map_id += 1;
         let label = match &path {
-            Some(p) => format!("loading {}", p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()),
+            Some(p) => {
+                format!("loading {}", p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
+            }
             None => "loading the default map".to_string(),
         };
         let limits = crate::io::Limits::default();
@@ -313,7 +321,11 @@ impl EnvscopeApp {
             match r {
                 Ok(Some(p)) => self.shared.push(Command::Open(p)),
                 Ok(None) => {}
-                Err(e) => self.shared.toast("file dialog unavailable (drop a file on the window instead)", Some(e.to_string()), true),
+                Err(e) => self.shared.toast(
+                    "file dialog unavailable (drop a file on the window instead)",
+                    Some(e.to_string()),
+                    true,
+                ),
             }
         }
         let shown = self.shown;
@@ -342,13 +354,17 @@ impl EnvscopeApp {
                 let shown = self.shown;
                 self.panels.get_mut(shown).needs(&mut self.shared);
             }
-            Err(JobError::Cancelled) => self.shared.toast("loading cancelled; the current map stays loaded", None, false),
+            Err(JobError::Cancelled) => {
+                self.shared.toast("loading cancelled; the current map stays loaded", None, false)
+            }
             Err(e) if self.shared.map.is_none() => {
                 // Nothing loaded yet (a bad file on the command line): show the default map.
                 self.shared.toast("could not open the file; showing the default map", Some(e.to_string()), true);
                 self.shared.push(Command::OpenDefault);
             }
-            Err(e) => self.shared.toast("could not open the file; the current map stays loaded", Some(e.to_string()), true),
+            Err(e) => {
+                self.shared.toast("could not open the file; the current map stays loaded", Some(e.to_string()), true)
+            }
         }
     }
 
@@ -359,7 +375,9 @@ impl EnvscopeApp {
             self.shared.repaint = Some(ui.ctx().clone());
         }
         // Files dropped on the window.
-        let dropped: Vec<PathBuf> = ui.ctx().input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect());
+        let dropped: Vec<PathBuf> = ui.ctx().input(|i| {
+            i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect()
+        });
         if let Some(p) = dropped.into_iter().next() {
             self.shared.push(Command::Open(p));
         }
@@ -391,7 +409,10 @@ impl eframe::App for EnvscopeApp {
 /// Open the app window and run until it closes.
 pub fn run(opts: AppOptions) -> Result<(), AppError> {
     let native = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default().with_inner_size([opts.size.0 as f32, opts.size.1 as f32]).with_title("envscope").with_drag_and_drop(true),
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([opts.size.0 as f32, opts.size.1 as f32])
+            .with_title("envscope")
+            .with_drag_and_drop(true),
         renderer: eframe::Renderer::Wgpu,
         persist_window: opts.screenshot.is_none(),
         ..Default::default()
@@ -403,7 +424,11 @@ pub fn run(opts: AppOptions) -> Result<(), AppError> {
         "envscope",
         native,
         Box::new(move |cc| {
-            let settings = if screenshot { Settings::default() } else { cc.storage.and_then(|s| eframe::get_value(s, SETTINGS_KEY)).unwrap_or_default() };
+            let settings = if screenshot {
+                Settings::default()
+            } else {
+                cc.storage.and_then(|s| eframe::get_value(s, SETTINGS_KEY)).unwrap_or_default()
+            };
             let mut app = EnvscopeApp::new(settings, &opts, Some(cc.egui_ctx.clone()));
             app.screenshot_result = result_for_app;
             Ok(Box::new(app))

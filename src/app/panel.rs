@@ -17,7 +17,15 @@ pub enum PanelId {
 }
 
 impl PanelId {
-    pub const ALL: [PanelId; 7] = [PanelId::Viewer, PanelId::Pdf, PanelId::Samples, PanelId::Mips, PanelId::Lut, PanelId::Preview, PanelId::Convergence];
+    pub const ALL: [PanelId; 7] = [
+        PanelId::Viewer,
+        PanelId::Pdf,
+        PanelId::Samples,
+        PanelId::Mips,
+        PanelId::Lut,
+        PanelId::Preview,
+        PanelId::Convergence,
+    ];
 
     /// The tab's title.
     pub fn title(self) -> &'static str {

@@ -27,7 +27,16 @@ pub(super) struct Screenshot {
 
 impl Screenshot {
     pub(super) fn new(path: PathBuf) -> Screenshot {
-        Screenshot { path, first_frame: None, frame_ms: Vec::new(), frame_cpu_ms: Vec::new(), settled_frames: 0, requested: false, image: Default::default(), started: Instant::now() }
+        Screenshot {
+            path,
+            first_frame: None,
+            frame_ms: Vec::new(),
+            frame_cpu_ms: Vec::new(),
+            settled_frames: 0,
+            requested: false,
+            image: Default::default(),
+            started: Instant::now(),
+        }
     }
 }
 
@@ -41,7 +50,8 @@ pub(super) fn step(app: &mut EnvscopeApp, ctx: &egui::Context) {
     if app.screenshot.is_none() {
         return;
     }
-    let ready = app.shared.map.is_some() && !app.busy() && !app.has_pending() && app.panels.get(app.shown).has_content();
+    let ready =
+        app.shared.map.is_some() && !app.busy() && !app.has_pending() && app.panels.get(app.shown).has_content();
     let (last_ms, last_cpu_ms, map_loaded) = (app.last_frame_ms, app.last_frame_cpu_ms, app.shared.map.is_some());
     let Some(shot) = &mut app.screenshot else { return };
     let timed_out = shot.started.elapsed().as_secs() > TIMEOUT_SECONDS;
@@ -68,17 +78,25 @@ pub(super) fn step(app: &mut EnvscopeApp, ctx: &egui::Context) {
     let Some(img) = shot.image.lock().ok().and_then(|mut s| s.take()) else { return };
     if let Some((median, max)) = median_and_max(shot.frame_ms.clone()) {
         eprintln!(
-            "envscope: map on screen {:.3} s after start; UI time per frame with it: median {median:.2} ms, max {max:.2} ms over {} frames",
+            "envscope: map on screen {:.3} s after start; UI time per frame with it: median {median:.2} ms, \
+                 max {max:.2} ms over {} frames",
             shot.first_frame.unwrap_or(0.0),
             shot.frame_ms.len()
         );
     }
     if let Some((median, max)) = median_and_max(shot.frame_cpu_ms.clone()) {
-        eprintln!("envscope: whole-frame CPU time (eframe: UI, tessellation, paint submission): median {median:.2} ms, max {max:.2} ms");
+        eprintln!(
+            "envscope: whole-frame CPU time (eframe: UI, tessellation, paint submission): median {median:.2} ms, \
+             max {max:.2} ms"
+        );
     }
     let path = shot.path.clone();
     app.panels.preview.report_for_screenshot();
-    let result = if timed_out && !ready { Err(AppError::Screenshot("timed out waiting for background work".into())) } else { save_color_image(&path, &img) };
+    let result = if timed_out && !ready {
+        Err(AppError::Screenshot("timed out waiting for background work".into()))
+    } else {
+        save_color_image(&path, &img)
+    };
     if let Ok(mut r) = app.screenshot_result.lock() {
         *r = Some(result);
     }
@@ -88,7 +106,9 @@ pub(super) fn step(app: &mut EnvscopeApp, ctx: &egui::Context) {
 fn save_color_image(path: &Path, img: &egui::ColorImage) -> Result<PathBuf, AppError> {
     let [w, h] = img.size;
     let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_array()).collect();
-    let out = image::RgbaImage::from_raw(w as u32, h as u32, bytes).ok_or_else(|| AppError::Screenshot(format!("{}: the window image has the wrong size", path.display())))?;
-    out.save_with_format(path, image::ImageFormat::Png).map_err(|e| AppError::Screenshot(format!("{}: {e}", path.display())))?;
+    let out = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
+        .ok_or_else(|| AppError::Screenshot(format!("{}: the window image has the wrong size", path.display())))?;
+    out.save_with_format(path, image::ImageFormat::Png)
+        .map_err(|e| AppError::Screenshot(format!("{}: {e}", path.display())))?;
     Ok(path.to_path_buf())
 }

@@ -64,7 +64,17 @@ fn top_bar(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
                 }
                 for j in jobs {
                     let eta = j.eta_seconds.map(|s| format!(", {s:.0} s left")).unwrap_or_default();
-                    ui.add(egui::ProgressBar::new(j.fraction as f32).desired_width(140.0).text(format!("{}: {}", j.label, j.stage))).on_hover_text(format!("{}: {} ({:.0}%{eta})", j.label, j.stage, 100.0 * j.fraction));
+                    ui.add(
+                        egui::ProgressBar::new(j.fraction as f32)
+                            .desired_width(140.0)
+                            .text(format!("{}: {}", j.label, j.stage)),
+                    )
+                    .on_hover_text(format!(
+                        "{}: {} ({:.0}%{eta})",
+                        j.label,
+                        j.stage,
+                        100.0 * j.fraction
+                    ));
                 }
             }
         });
@@ -75,8 +85,17 @@ fn status_bar(app: &EnvscopeApp, ui: &mut egui::Ui) {
     let s = &app.shared;
     ui.horizontal(|ui| {
         match &s.map {
-            Some(m) if s.stable_for_snapshots => ui.label(format!("{}  {}x{} {}", m.name, m.image.width(), m.image.height(), m.layout.name())),
-            Some(m) => ui.label(format!("{}  {}x{} {}  loaded in {:.2} s", m.name, m.image.width(), m.image.height(), m.layout.name(), m.load_seconds)),
+            Some(m) if s.stable_for_snapshots => {
+                ui.label(format!("{}  {}x{} {}", m.name, m.image.width(), m.image.height(), m.layout.name()))
+            }
+            Some(m) => ui.label(format!(
+                "{}  {}x{} {}  loaded in {:.2} s",
+                m.name,
+                m.image.width(),
+                m.image.height(),
+                m.layout.name(),
+                m.load_seconds
+            )),
             None => ui.label("no map"),
         };
         if !s.stable_for_snapshots {
@@ -86,8 +105,19 @@ fn status_bar(app: &EnvscopeApp, ui: &mut egui::Ui) {
         if let Some(p) = &s.probe {
             ui.separator();
             ui.monospace(format!(
-                "texel ({}, {})  RGB {:.4e} {:.4e} {:.4e}  Y {:.4e}  dir ({:+.3}, {:+.3}, {:+.3})  theta {:.2}°  phi {:.2}°",
-                p.texel.0, p.texel.1, p.rgb[0], p.rgb[1], p.rgb[2], p.luminance, p.dir.x, p.dir.y, p.dir.z, p.theta_deg, p.phi_deg
+                "texel ({}, {})  RGB {:.4e} {:.4e} {:.4e}  Y {:.4e}  dir ({:+.3}, {:+.3}, {:+.3})  theta \
+                     {:.2}°  phi {:.2}°",
+                p.texel.0,
+                p.texel.1,
+                p.rgb[0],
+                p.rgb[1],
+                p.rgb[2],
+                p.luminance,
+                p.dir.x,
+                p.dir.y,
+                p.dir.z,
+                p.theta_deg,
+                p.phi_deg
             ));
         }
     });

@@ -15,7 +15,8 @@ pub fn texture(ctx: &egui::Context, name: &str, w: usize, h: usize, rgba: &[u8])
 pub fn pow2_row(ui: &mut egui::Ui, label: &str, value: &mut usize, exponents: std::ops::RangeInclusive<u32>) {
     let l = ui.label(label);
     let mut e = (*value).max(1).ilog2();
-    ui.add(egui::Slider::new(&mut e, exponents).custom_formatter(|x, _| format!("{}", 1u64 << x as u32))).labelled_by(l.id);
+    ui.add(egui::Slider::new(&mut e, exponents).custom_formatter(|x, _| format!("{}", 1u64 << x as u32)))
+        .labelled_by(l.id);
     *value = 1 << e;
     ui.end_row();
 }
@@ -49,11 +50,24 @@ pub fn colour_bar(painter: &egui::Painter, rect: Rect, range: (f32, f32), label:
         let t = i as f32 / (steps - 1) as f32;
         let c = tonemap::to_u8(tonemap::inferno(t));
         let y0 = rect.bottom() - rect.height() * (i as f32 + 1.0) / steps as f32;
-        painter.rect_filled(Rect::from_min_max(Pos2::new(rect.left(), y0), Pos2::new(rect.left() + 14.0, y0 + rect.height() / steps as f32 + 1.0)), 0.0, Color32::from_rgb(c[0], c[1], c[2]));
+        painter.rect_filled(
+            Rect::from_min_max(
+                Pos2::new(rect.left(), y0),
+                Pos2::new(rect.left() + 14.0, y0 + rect.height() / steps as f32 + 1.0),
+            ),
+            0.0,
+            Color32::from_rgb(c[0], c[1], c[2]),
+        );
     }
     let font = egui::FontId::monospace(11.0);
     for (t, v) in [(0.0, range.0), (0.5, 0.5 * (range.0 + range.1)), (1.0, range.1)] {
-        painter.text(Pos2::new(rect.left() + 18.0, rect.bottom() - t * rect.height()), egui::Align2::LEFT_CENTER, format!("1e{v:.1}"), font.clone(), Color32::LIGHT_GRAY);
+        painter.text(
+            Pos2::new(rect.left() + 18.0, rect.bottom() - t * rect.height()),
+            egui::Align2::LEFT_CENTER,
+            format!("1e{v:.1}"),
+            font.clone(),
+            Color32::LIGHT_GRAY,
+        );
     }
     painter.text(Pos2::new(rect.left(), rect.top() - 4.0), egui::Align2::LEFT_BOTTOM, label, font, Color32::LIGHT_GRAY);
 }

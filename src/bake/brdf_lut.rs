@@ -96,8 +96,18 @@ impl BrdfLut {
     pub fn metadata(&self) -> Vec<(String, String)> {
         vec![
             ("envscope:product".into(), "brdf-lut".into()),
-            ("envscope:axes".into(), format!("texel (i, j) centre: NdotV = (i + 0.5) / {n}, roughness = (j + 0.5) / {n}; row j = 0 at roughness near 0", n = self.size)),
-            ("envscope:channels".into(), "R = scale, G = bias (F = F0 * scale + bias, Schlick), B = directional albedo for F0 = 1".into()),
+            (
+                "envscope:axes".into(),
+                format!(
+                    "texel (i, j) centre: NdotV = (i + 0.5) / {n}, roughness = (j + 0.5) / {n}; \
+                     row j = 0 at roughness near 0",
+                    n = self.size
+                ),
+            ),
+            (
+                "envscope:channels".into(),
+                "R = scale, G = bias (F = F0 * scale + bias, Schlick), B = directional albedo for F0 = 1".into(),
+            ),
             ("envscope:masking".into(), format!("{:?}", self.masking)),
             ("envscope:samples".into(), self.samples.to_string()),
         ]

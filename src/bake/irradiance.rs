@@ -6,8 +6,8 @@
 //! lobe is so smooth that the reduction changes irradiance by far less than the 1e-3 the tests
 //! allow, while the convolution costs outputs x source texels.
 
-use crate::image::{HdrImage, Rgb};
 use super::texels::TexelSet;
+use crate::image::{HdrImage, Rgb};
 use crate::mapping::{resample, Layout};
 use glam::Vec3;
 use rayon::prelude::*;

@@ -1,6 +1,8 @@
-//! Split-sum IBL products (issue "bake"): the BRDF integration LUT ([`brdf_lut`]), spherical
-//! harmonic irradiance ([`sh`]) and the irradiance cube map by exact convolution
-//! ([`irradiance`]). Every product reports the time it took and its error against a
+//! Split-sum IBL products: the GGX-prefiltered specular cube and its mips ([`prefilter`]), the
+//! BRDF integration LUT ([`brdf_lut`]), spherical-harmonic irradiance ([`sh`]) and the
+//! irradiance cube by exact convolution ([`irradiance`], over texel sets from [`texels`]); what a
+//! scene needs baked and why the rest is left out ([`plan`]); a whole bake with its reports and
+//! its export ([`run`]). Every product reports the time it took and its error against a
 //! reference computed in the same module.
 //!
 //! Conventions: world axes right-handed, +Y up, as everywhere in the crate; `roughness` is the

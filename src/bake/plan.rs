@@ -73,7 +73,9 @@ pub struct Plan {
 pub enum Material {
     Diffuse,
     /// GGX conductor with width `alpha` (0: mirror).
-    Conductor { alpha: f32 },
+    Conductor {
+        alpha: f32,
+    },
 }
 
 /// What a scene uses.
@@ -102,7 +104,11 @@ impl SceneNeeds {
     /// Parse a scene JSON object (validated as a [`Scene`]) or a materials list.
     pub fn from_json(v: &Value) -> Result<SceneNeeds, SceneError> {
         if let Some(list) = v.as_array() {
-            let materials = list.iter().enumerate().map(|(i, m)| parse_material(m).map_err(|e| e.within(&format!("materials[{i}]")))).collect::<Result<_, _>>()?;
+            let materials = list
+                .iter()
+                .enumerate()
+                .map(|(i, m)| parse_material(m).map_err(|e| e.within(&format!("materials[{i}]"))))
+                .collect::<Result<_, _>>()?;
             return Ok(SceneNeeds { materials, sky_visible: false });
         }
         let scene = Scene::from_json_str(&v.to_string())?;
@@ -128,12 +134,23 @@ pub fn plan(scene: Option<&SceneNeeds>, mip_count: usize) -> Plan {
     let mut entries = Vec::new();
     let Some(scene) = scene else {
         for m in 0..mip_count {
-            entries.push(PlanEntry { product: Product::SpecularMip(m), needed: true, reason: "no scene given: everything is baked".into() });
+            entries.push(PlanEntry {
+                product: Product::SpecularMip(m),
+                needed: true,
+                reason: "no scene given: everything is baked".into(),
+            });
         }
         for product in [Product::BrdfLut, Product::Sh9, Product::IrradianceCube] {
             entries.push(PlanEntry { product, needed: true, reason: "no scene given: everything is baked".into() });
         }
-        return Plan { entries, mips_needed: (0..mip_count).collect(), mip_count, lut: true, sh: true, irradiance: true };
+        return Plan {
+            entries,
+            mips_needed: (0..mip_count).collect(),
+            mip_count,
+            lut: true,
+            sh: true,
+            irradiance: true,
+        };
     };
     let diffuse = scene.materials.contains(&Material::Diffuse);
     let glossy: Vec<f32> = scene
@@ -187,7 +204,11 @@ pub fn plan(scene: Option<&SceneNeeds>, mip_count: usize) -> Plan {
         entries.push(PlanEntry {
             product,
             needed: diffuse,
-            reason: if diffuse { "a diffuse material is lit by irradiance".into() } else { "no diffuse material".into() },
+            reason: if diffuse {
+                "a diffuse material is lit by irradiance".into()
+            } else {
+                "no diffuse material".into()
+            },
         });
     }
     Plan { entries, mips_needed, mip_count, lut, sh: diffuse, irradiance: diffuse }

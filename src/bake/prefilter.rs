@@ -20,11 +20,11 @@
 //! the source resampled to the cube ([`crate::mapping::resample`]). Cube mips are stored as
 //! 6:1 strips in KTX2 face order.
 
-use crate::sampling::qmc::hammersley;
 use super::texels::{d_of_cos, TexelSet};
 use crate::brdf::ggx;
 use crate::image::{HdrImage, Rgb};
 use crate::mapping::{resample, Layout};
+use crate::sampling::qmc::hammersley;
 use crate::sampling::{warp, Backend, EnvSampler, Strategy};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -72,7 +72,11 @@ impl PrefilterSource {
         loop {
             let last = pyramid.last().expect("level 0");
             let (w, h) = (last.width(), last.height());
-            if w * h / 4 < REDUCED_SOURCE_MIN_TEXELS || w % 2 != 0 || h % 2 != 0 || layout.validate(w / 2, h / 2).is_err() {
+            if w * h / 4 < REDUCED_SOURCE_MIN_TEXELS
+                || w % 2 != 0
+                || h % 2 != 0
+                || layout.validate(w / 2, h / 2).is_err()
+            {
                 break;
             }
             let next = resample::halve(last, layout);
@@ -304,7 +308,10 @@ pub fn mip_error(src: &PrefilterSource, mip: &Mip, samples: u32) -> MipError {
                 // texel's solid angle with 32 x 32 sub-samples.
                 let (w, h) = (mip.strip.width(), mip.strip.height());
                 let (x, y) = Layout::CubeStrip.texel_of_dir(w, h, d);
-                (mip.strip.get(x, y), resample::average_over_texel(&src.image, src.layout, Layout::CubeStrip, w, h, x, y, Some(32)))
+                (
+                    mip.strip.get(x, y),
+                    resample::average_over_texel(&src.image, src.layout, Layout::CubeStrip, w, h, x, y, Some(32)),
+                )
             } else if let Some(set) = &reduced {
                 (set.prefiltered(d, alpha), src.reference(d, alpha))
             } else {

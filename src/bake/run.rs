@@ -146,7 +146,13 @@ pub struct Baked {
 }
 
 /// Bake `img` (read in `layout`) for `scene` (None: everything).
-pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &BakeOptions, progress: &dyn Progress) -> Result<Baked, ErrorKind> {
+pub fn bake(
+    img: &HdrImage,
+    layout: Layout,
+    scene: Option<&SceneNeeds>,
+    opts: &BakeOptions,
+    progress: &dyn Progress,
+) -> Result<Baked, ErrorKind> {
     let t0 = Instant::now();
     let mip_count = opts.mip_count();
     let plan = plan(scene, mip_count);
@@ -163,7 +169,11 @@ pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &B
         progress.update(i as f64 / steps, &format!("specular mip {m}"));
         let mip = bake_mip(&src, opts.size, m, mip_count, opts.samples);
         let err = opts.measure_errors.then(|| mip_error(&src, &mip, opts.samples));
-        reports.push(ProductReport { product: Product::SpecularMip(m), seconds: mip.seconds, error: err.clone().map(ProductError::Specular) });
+        reports.push(ProductReport {
+            product: Product::SpecularMip(m),
+            seconds: mip.seconds,
+            error: err.clone().map(ProductError::Specular),
+        });
         mip_errors.extend(err);
         mips[m] = Some(mip);
     }
@@ -180,12 +190,21 @@ pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &B
         let step = (opts.lut_size / 8).max(1);
         for j in (0..opts.lut_size).step_by(step) {
             for i in (0..opts.lut_size).step_by(step) {
-                let (s, b) = super::brdf_lut::integrate((i as f32 + 0.5) / opts.lut_size as f32, (j as f32 + 0.5) / opts.lut_size as f32, opts.masking, opts.lut_samples * 16);
+                let (s, b) = super::brdf_lut::integrate(
+                    (i as f32 + 0.5) / opts.lut_size as f32,
+                    (j as f32 + 0.5) / opts.lut_size as f32,
+                    opts.masking,
+                    opts.lut_samples * 16,
+                );
                 let t = lut.texel(i, j);
                 worst = worst.max(((t[0] - s).abs()).max((t[1] - b).abs()) as f64);
             }
         }
-        reports.push(ProductReport { product: Product::BrdfLut, seconds: lut.seconds, error: Some(ProductError::Lut { max_abs_error_vs_16x_samples: worst }) });
+        reports.push(ProductReport {
+            product: Product::BrdfLut,
+            seconds: lut.seconds,
+            error: Some(ProductError::Lut { max_abs_error_vs_16x_samples: worst }),
+        });
         lut
     });
     let (sh, irradiance) = if plan.sh {
@@ -196,7 +215,16 @@ pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &B
             reports.push(ProductReport { product: Product::Sh9, seconds: sh.seconds, error: None });
             reports.push(ProductReport { product: Product::IrradianceCube, seconds: cube.seconds, error: None });
             progress.update(1.0, "done");
-            return Ok(Baked { plan, mips, mip_errors, lut, sh: Some(sh), irradiance: Some(cube), reports, seconds: t0.elapsed().as_secs_f64() });
+            return Ok(Baked {
+                plan,
+                mips,
+                mip_errors,
+                lut,
+                sh: Some(sh),
+                irradiance: Some(cube),
+                reports,
+                seconds: t0.elapsed().as_secs_f64(),
+            });
         }
         // Errors against exact convolution at the fixed directions.
         let exact = super::irradiance::ConvolutionSource::new(img, layout);
@@ -215,7 +243,12 @@ pub fn bake(img: &HdrImage, layout: Layout, scene: Option<&SceneNeeds>, opts: &B
         reports.push(ProductReport {
             product: Product::Sh9,
             seconds: sh.seconds,
-            error: Some(ProductError::Irradiance { mean_relative_luminance_error: sh_mean, max_relative_luminance_error: sh_max, window_t: Some(sh.window_t), note: None }),
+            error: Some(ProductError::Irradiance {
+                mean_relative_luminance_error: sh_mean,
+                max_relative_luminance_error: sh_max,
+                window_t: Some(sh.window_t),
+                note: None,
+            }),
         });
         reports.push(ProductReport {
             product: Product::IrradianceCube,
@@ -262,8 +295,11 @@ pub fn export(baked: &Baked, dir: &Path, opts: &BakeOptions) -> Result<Vec<std::
                 }
             })
             .collect();
-        let skipped: Vec<String> = baked.mips.iter().enumerate().filter(|(_, m)| m.is_none()).map(|(i, _)| i.to_string()).collect();
-        let roughness: Vec<String> = (0..baked.mips.len()).map(|m| format!("{:.4}", super::prefilter::mip_roughness(m, baked.mips.len()))).collect();
+        let skipped: Vec<String> =
+            baked.mips.iter().enumerate().filter(|(_, m)| m.is_none()).map(|(i, _)| i.to_string()).collect();
+        let roughness: Vec<String> = (0..baked.mips.len())
+            .map(|m| format!("{:.4}", super::prefilter::mip_roughness(m, baked.mips.len())))
+            .collect();
         let meta = vec![
             ("envscope:product".to_string(), "specular (GGX prefiltered radiance, n = v = r)".to_string()),
             ("envscope:roughness-per-level".to_string(), roughness.join(",")),
@@ -280,7 +316,14 @@ pub fn export(baked: &Baked, dir: &Path, opts: &BakeOptions) -> Result<Vec<std::
                 }
                 let cross = resample::join_faces(f, Layout::CubeCross).with_path(dir)?;
                 let path = dir.join(format!("specular_mip{m}.exr"));
-                crate::io::save(&path, &cross, &crate::io::SaveOptions { exr_precision: crate::io::exr::ExrPrecision::Float, ..Default::default() })?;
+                crate::io::save(
+                    &path,
+                    &cross,
+                    &crate::io::SaveOptions {
+                        exr_precision: crate::io::exr::ExrPrecision::Float,
+                        ..Default::default()
+                    },
+                )?;
                 written.push(path);
             }
         }
@@ -295,11 +338,18 @@ pub fn export(baked: &Baked, dir: &Path, opts: &BakeOptions) -> Result<Vec<std::
         let faces = resample::split_faces(&cube.strip, Layout::CubeStrip).expect("strip");
         let path = dir.join("irradiance.ktx2");
         let meta = vec![("envscope:product".to_string(), "irradiance (exact cosine convolution)".to_string())];
-        write(&path, &crate::io::ktx2::encode(&[KtxLevel { faces: faces.iter().collect() }], format, &meta).with_path(&path)?)?;
+        write(
+            &path,
+            &crate::io::ktx2::encode(&[KtxLevel { faces: faces.iter().collect() }], format, &meta).with_path(&path)?,
+        )?;
         written.push(path);
         if opts.exr {
             let path = dir.join("irradiance.exr");
-            crate::io::save(&path, &resample::join_faces(&faces, Layout::CubeCross).with_path(dir)?, &Default::default())?;
+            crate::io::save(
+                &path,
+                &resample::join_faces(&faces, Layout::CubeCross).with_path(dir)?,
+                &Default::default(),
+            )?;
             written.push(path);
         }
         if opts.dds {
@@ -311,18 +361,31 @@ pub fn export(baked: &Baked, dir: &Path, opts: &BakeOptions) -> Result<Vec<std::
     if let Some(lut) = &baked.lut {
         let path = dir.join("brdf_lut.ktx2");
         let lut_format = if opts.float32 { KtxFormat::Rg32F } else { KtxFormat::Rg16F };
-        write(&path, &crate::io::ktx2::encode(&[KtxLevel { faces: vec![&lut.image] }], lut_format, &lut.metadata()).with_path(&path)?)?;
+        write(
+            &path,
+            &crate::io::ktx2::encode(&[KtxLevel { faces: vec![&lut.image] }], lut_format, &lut.metadata())
+                .with_path(&path)?,
+        )?;
         written.push(path);
         if opts.exr {
             let path = dir.join("brdf_lut.exr");
-            crate::io::save(&path, &lut.image, &crate::io::SaveOptions { exr_precision: crate::io::exr::ExrPrecision::Float, exr_attributes: lut.metadata(), ..Default::default() })?;
+            crate::io::save(
+                &path,
+                &lut.image,
+                &crate::io::SaveOptions {
+                    exr_precision: crate::io::exr::ExrPrecision::Float,
+                    exr_attributes: lut.metadata(),
+                    ..Default::default()
+                },
+            )?;
             written.push(path);
         }
     }
     if let Some(sh) = &baked.sh {
         let path = dir.join("sh9.json");
         let v = json!({
-            "basis": "real SH, order [L00, L1-1, L10, L11, L2-2, L2-1, L20, L21, L22], standard polynomials in world (x, y, z), +Y up",
+            "basis": "real SH, order [L00, L1-1, L10, L11, L2-2, L2-1, L20, L21, L22], standard polynomials \
+                 in world (x, y, z), +Y up",
             "radiance_coefficients": sh.radiance,
             "irradiance_coefficients": sh.irradiance_coefficients(),
             "irradiance": "E(n) = sum irradiance_coefficients[i] * Y_i(n)",
@@ -335,7 +398,13 @@ pub fn export(baked: &Baked, dir: &Path, opts: &BakeOptions) -> Result<Vec<std::
         // as one glTF image per face and level (the per-face files come with --format exr).
         let levels = baked.mips.len();
         let names = ["px", "nx", "py", "ny", "pz", "nz"];
-        let images: Vec<serde_json::Value> = (0..levels).flat_map(|m| names.iter().map(move |f| json!({"uri": format!("specular_m{m}_{f}.hdr"), "mimeType": "image/vnd.radiance"}))).collect();
+        let images: Vec<serde_json::Value> = (0..levels)
+            .flat_map(|m| {
+                names
+                    .iter()
+                    .map(move |f| json!({"uri": format!("specular_m{m}_{f}.hdr"), "mimeType": "image/vnd.radiance"}))
+            })
+            .collect();
         let specular: Vec<Vec<usize>> = (0..levels).map(|m| (0..6).map(|f| m * 6 + f).collect()).collect();
         let frag = json!({
             "extensionsUsed": ["EXT_lights_image_based"],

@@ -174,11 +174,25 @@ impl EquirectBasisIntegrals {
         // Antiderivatives in c.
         let fc = |c: f64| -> [f64; 6] {
             let s = (1.0 - c * c).max(0.0).sqrt();
-            [c, c * c / 2.0, (c * s + c.clamp(-1.0, 1.0).asin()) / 2.0, -(s * s * s) / 3.0, c - c * c * c / 3.0, c * c * c / 3.0]
+            [
+                c,
+                c * c / 2.0,
+                (c * s + c.clamp(-1.0, 1.0).asin()) / 2.0,
+                -(s * s * s) / 3.0,
+                c - c * c * c / 3.0,
+                c * c * c / 3.0,
+            ]
         };
         // Antiderivatives in phi.
         let fp = |p: f64| -> [f64; 6] {
-            [p, p.sin(), -p.cos(), p.sin().powi(2) / 2.0, p / 2.0 + (2.0 * p).sin() / 4.0, p / 2.0 - (2.0 * p).sin() / 4.0]
+            [
+                p,
+                p.sin(),
+                -p.cos(),
+                p.sin().powi(2) / 2.0,
+                p / 2.0 + (2.0 * p).sin() / 4.0,
+                p / 2.0 - (2.0 * p).sin() / 4.0,
+            ]
         };
         let rows = (0..h)
             .map(|y| {
@@ -215,7 +229,17 @@ impl EquirectBasisIntegrals {
         let i_xx = ss * cos2;
         let i_yy = cc * one_p;
         let i_zz = ss * sin2;
-        [C0 * i_1, C1 * i_y, C1 * i_z, C1 * i_x, C2 * i_xy, C2 * i_yz, C3 * (3.0 * i_zz - i_1), C2 * i_xz, C4 * (i_xx - i_yy)]
+        [
+            C0 * i_1,
+            C1 * i_y,
+            C1 * i_z,
+            C1 * i_x,
+            C2 * i_xy,
+            C2 * i_yz,
+            C3 * (3.0 * i_zz - i_1),
+            C2 * i_xz,
+            C4 * (i_xx - i_yy),
+        ]
     }
 }
 

@@ -68,7 +68,6 @@ pub struct BakeArgs {
     pub limits: LimitArgs,
 }
 
-
 fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, CliError> {
     let mut files = Vec::new();
     for p in inputs {
@@ -76,7 +75,12 @@ fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, CliError> {
             let mut found: Vec<PathBuf> = std::fs::read_dir(p)
                 .with_path(p)?
                 .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|f| matches!(f.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref(), Some("exr" | "hdr")))
+                .filter(|f| {
+                    matches!(
+                        f.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref(),
+                        Some("exr" | "hdr")
+                    )
+                })
                 .collect();
             found.sort();
             if found.is_empty() {
@@ -91,7 +95,15 @@ fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, CliError> {
 }
 
 pub fn run(a: &BakeArgs) -> CliResult {
-    let mut opts = BakeOptions { size: a.size.max(1), mips: a.mips, samples: a.samples.max(1), lut_size: a.lut_size.max(1), masking: a.masking.into(), float32: a.float32, ..Default::default() };
+    let mut opts = BakeOptions {
+        size: a.size.max(1),
+        mips: a.mips,
+        samples: a.samples.max(1),
+        lut_size: a.lut_size.max(1),
+        masking: a.masking.into(),
+        float32: a.float32,
+        ..Default::default()
+    };
     for f in &a.format {
         match f.trim() {
             "ktx2" | "" => {}
@@ -108,7 +120,8 @@ pub fn run(a: &BakeArgs) -> CliResult {
     let scene = match &a.scene {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_path(p)?;
-            let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::new(p, crate::ErrorKind::Invalid(format!("not JSON: {e}"))))?;
+            let v: serde_json::Value = serde_json::from_str(&text)
+                .map_err(|e| Error::new(p, crate::ErrorKind::Invalid(format!("not JSON: {e}"))))?;
             Some(SceneNeeds::from_json(&v).map_err(|e| Error::new(p, e))?)
         }
         None => None,
@@ -119,7 +132,11 @@ pub fn run(a: &BakeArgs) -> CliResult {
         let (loaded, layout) = load_input(file, a.layout, &a.limits.limits())?;
         let dir = if several { a.out.join(file.file_stem().unwrap_or_default()) } else { a.out.clone() };
         let bar = indicatif::ProgressBar::new(1000);
-        bar.set_style(indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {percent:>3}% {msg}").expect("template").progress_chars("=> "));
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {percent:>3}% {msg}")
+                .expect("template")
+                .progress_chars("=> "),
+        );
         bar.set_prefix(file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
         let progress = Bar(bar);
         let baked = bake(&loaded.image, layout, scene.as_ref(), &opts, &progress).with_path(file)?;
@@ -151,7 +168,13 @@ pub fn run(a: &BakeArgs) -> CliResult {
 }
 
 /// report.csv: for each sampled mip and samples per texel, time and error.
-fn write_report(img: &crate::HdrImage, layout: crate::mapping::Layout, opts: &BakeOptions, dir: &Path, mips: &[usize]) -> CliResult {
+fn write_report(
+    img: &crate::HdrImage,
+    layout: crate::mapping::Layout,
+    opts: &BakeOptions,
+    dir: &Path,
+    mips: &[usize],
+) -> CliResult {
     let src = PrefilterSource::new(img, layout);
     let mut csv = String::from("mip,roughness,samples_per_texel,seconds,mean_relative_error,max_relative_error\n");
     let mip_count = opts.mip_count();
@@ -160,7 +183,14 @@ fn write_report(img: &crate::HdrImage, layout: crate::mapping::Layout, opts: &Ba
             let mip = bake_mip(&src, opts.size, m, mip_count, spp);
             let e = mip_error(&src, &mip, spp);
             // Both strategies draw `spp` points, so a texel costs 2 spp samples.
-            csv.push_str(&format!("{m},{:.4},{},{:.6},{:.6},{:.6}\n", mip.roughness, 2 * spp, mip.seconds, e.mean_relative_luminance_error, e.max_relative_luminance_error));
+            csv.push_str(&format!(
+                "{m},{:.4},{},{:.6},{:.6},{:.6}\n",
+                mip.roughness,
+                2 * spp,
+                mip.seconds,
+                e.mean_relative_luminance_error,
+                e.max_relative_luminance_error
+            ));
             if crate::bake::prefilter::baked_exactly(m, mip.size, mip.roughness) {
                 break; // baked exactly: samples do not apply
             }

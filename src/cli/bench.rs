@@ -154,14 +154,22 @@ fn run_io(a: &IoBenchArgs) -> CliResult {
         Some(p) => p.clone(),
         None => {
             let (w, h) = parse_size(&a.size)?;
-            let dir = tempfile::Builder::new().prefix("envscope-bench").tempdir().map_err(|e| CliError::Usage(format!("cannot make a temporary folder: {e}")))?;
+            let dir = tempfile::Builder::new()
+                .prefix("envscope-bench")
+                .tempdir()
+                .map_err(|e| CliError::Usage(format!("cannot make a temporary folder: {e}")))?;
             let path = dir.path().join(format!("bench_{w}x{h}.exr"));
             let src = crate::io::load_default().image.sanitized().0;
             let t = Instant::now();
             let big = resample::resample(&src, Layout::Equirect, Layout::Equirect, w, h, Some(1)).with_path(&path)?;
             let opts = SaveOptions { exr_precision: ExrPrecision::Float, ..Default::default() };
             crate::io::save(&path, &big, &opts)?;
-            eprintln!("made {} ({:.1} MB) in {:.2} s", path.display(), std::fs::metadata(&path).map(|m| m.len() as f64 / 1e6).unwrap_or(0.0), t.elapsed().as_secs_f64());
+            eprintln!(
+                "made {} ({:.1} MB) in {:.2} s",
+                path.display(),
+                std::fs::metadata(&path).map(|m| m.len() as f64 / 1e6).unwrap_or(0.0),
+                t.elapsed().as_secs_f64()
+            );
             _tmp = dir;
             path
         }
@@ -225,7 +233,8 @@ fn run_sampling(a: &SamplingBenchArgs) -> CliResult {
         None => {
             let (w, h) = parse_size(&a.size)?;
             let src = crate::io::load_default().image.sanitized().0;
-            resample::resample(&src, Layout::Equirect, Layout::Equirect, w, h, Some(1)).map_err(|k| CliError::Usage(k.to_string()))?
+            resample::resample(&src, Layout::Equirect, Layout::Equirect, w, h, Some(1))
+                .map_err(|k| CliError::Usage(k.to_string()))?
         }
     };
     let (w, h) = (img.width(), img.height());
@@ -292,10 +301,21 @@ fn run_sampling(a: &SamplingBenchArgs) -> CliResult {
         );
     } else {
         println!("map             {w}x{h} ({:.0} MB linear RGB), {threads} threads", image_bytes as f64 / 1e6);
-        println!("copy bandwidth  {:.2} GB/s -> reading the map once takes {:.4} s (the bound)", bandwidth / 1e9, bound);
-        println!("build (env)     CDF {:.4} s ({:.1}x the bound), alias {:.4} s ({:.1}x)", cdf_build, cdf_build / bound, alias_build, alias_build / bound);
         println!(
-            "sampling        CDF {:.2} M/s, alias {:.2} M/s (baseline uniform sphere {:.2} M/s: CDF {:.2}x, alias {:.2}x of it)",
+            "copy bandwidth  {:.2} GB/s -> reading the map once takes {:.4} s (the bound)",
+            bandwidth / 1e9,
+            bound
+        );
+        println!(
+            "build (env)     CDF {:.4} s ({:.1}x the bound), alias {:.4} s ({:.1}x)",
+            cdf_build,
+            cdf_build / bound,
+            alias_build,
+            alias_build / bound
+        );
+        println!(
+            "sampling        CDF {:.2} M/s, alias {:.2} M/s (baseline uniform sphere {:.2} M/s: CDF {:.2}x, \
+                 alias {:.2}x of it)",
             cdf_rate / 1e6,
             alias_rate / 1e6,
             uniform_rate / 1e6,
@@ -334,7 +354,9 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
         let time = |tracer: &Tracer| -> Result<f64, CliError> {
             let mut rates = Vec::new();
             for k in 0..repeat {
-                let r = tracer.render(a.spp, 1 + k as u64, &Silent::default()).map_err(|e| CliError::Usage(e.to_string()))?;
+                let r = tracer
+                    .render(a.spp, 1 + k as u64, &Silent::default())
+                    .map_err(|e| CliError::Usage(e.to_string()))?;
                 rates.push(r.samples_per_second);
             }
             Ok(median(rates))
@@ -345,13 +367,19 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
             rows.push((strategy, time(&Tracer::new(&scene, &env, TraceOptions { strategy, ..Default::default() }))?));
         }
         let threads = rayon::current_num_threads();
-        text.push(format!("cpu ({threads} threads): baseline (camera rays only, max_depth 1) {:.3} M/s", baseline / 1e6));
+        text.push(format!(
+            "cpu ({threads} threads): baseline (camera rays only, max_depth 1) {:.3} M/s",
+            baseline / 1e6
+        ));
         for (s, r) in &rows {
             text.push(format!("  {:<16} {:>9.3} M paths/s  ({:.3}x baseline)", s.name(), r / 1e6, r / baseline));
         }
         devices.push(json!({
             "device": "cpu", "threads": threads, "baseline_camera_rays_per_second": baseline,
-            "strategies": rows.iter().map(|(s, r)| json!({"strategy": s, "paths_per_second": r, "ratio_to_baseline": r / baseline})).collect::<Vec<_>>(),
+            "strategies": rows
+                .iter()
+                .map(|(s, r)| json!({"strategy": s, "paths_per_second": r, "ratio_to_baseline": r / baseline}))
+                .collect::<Vec<_>>(),
         }));
         rows.iter().map(|r| r.1).collect()
     } else {
@@ -370,26 +398,50 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
         let baseline = time(GpuTracer::new(ctx.clone(), &camera_only, &env, TraceOptions::default()).map_err(gpu_err)?);
         let mut rows = Vec::new();
         for strategy in LightStrategy::ALL {
-            rows.push((strategy, time(GpuTracer::new(ctx.clone(), &scene, &env, TraceOptions { strategy, ..Default::default() }).map_err(gpu_err)?)));
+            rows.push((
+                strategy,
+                time(
+                    GpuTracer::new(ctx.clone(), &scene, &env, TraceOptions { strategy, ..Default::default() })
+                        .map_err(gpu_err)?,
+                ),
+            ));
         }
         text.push(format!("gpu {name}: baseline (camera rays only) {:.3} M/s", baseline / 1e6));
         for (i, (s, r)) in rows.iter().enumerate() {
             let vs_cpu = cpu_rates.get(i).map(|c| format!(", {:.2}x the CPU", r / c)).unwrap_or_default();
-            text.push(format!("  {:<16} {:>9.3} M paths/s  ({:.3}x baseline{vs_cpu})", s.name(), r / 1e6, r / baseline));
+            text.push(format!(
+                "  {:<16} {:>9.3} M paths/s  ({:.3}x baseline{vs_cpu})",
+                s.name(),
+                r / 1e6,
+                r / baseline
+            ));
         }
         devices.push(json!({
             "device": "gpu", "adapter": name, "baseline_camera_rays_per_second": baseline,
-            "strategies": rows.iter().enumerate().map(|(i, (s, r))| json!({"strategy": s, "paths_per_second": r, "ratio_to_baseline": r / baseline, "ratio_to_cpu": cpu_rates.get(i).map(|c| r / c)})).collect::<Vec<_>>(),
+            "strategies": rows
+                .iter()
+                .enumerate()
+                .map(|(i, (s, r))| json!({
+                    "strategy": s,
+                    "paths_per_second": r,
+                    "ratio_to_baseline": r / baseline,
+                    "ratio_to_cpu": cpu_rates.get(i).map(|c| r / c),
+                }))
+                .collect::<Vec<_>>(),
         }));
     }
     if a.json {
         let v = json!({
-            "env": env_name, "width": scene.image.width, "height": scene.image.height, "max_depth": scene.max_depth, "spp": a.spp,
+            "env": env_name, "width": scene.image.width, "height": scene.image.height,
+            "max_depth": scene.max_depth, "spp": a.spp,
             "devices": devices,
         });
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
     } else {
-        println!("{}x{} max_depth {} at {} spp, env {env_name}", scene.image.width, scene.image.height, scene.max_depth, a.spp);
+        println!(
+            "{}x{} max_depth {} at {} spp, env {env_name}",
+            scene.image.width, scene.image.height, scene.max_depth, a.spp
+        );
         for line in text {
             println!("{line}");
         }
@@ -407,7 +459,8 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
         None => {
             let (w, h) = parse_size(&a.size)?;
             let src = crate::io::load_default().image;
-            let big = resample::resample(&src, Layout::Equirect, Layout::Equirect, w, h, Some(1)).map_err(|e| CliError::Usage(e.to_string()))?;
+            let big = resample::resample(&src, Layout::Equirect, Layout::Equirect, w, h, Some(1))
+                .map_err(|e| CliError::Usage(e.to_string()))?;
             let p = dir.path().join("big.exr");
             crate::io::save(&p, &big, &SaveOptions { exr_precision: ExrPrecision::Float, ..Default::default() })?;
             p
@@ -423,7 +476,8 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
     let bare_s = t0.elapsed().as_secs_f64();
     drop(bare);
     let t0 = Instant::now();
-    let map = load_map(Some(&path), 1, &a.limits.limits(), &JobProgress::default()).map_err(|e| CliError::Usage(e.to_string()))?;
+    let map = load_map(Some(&path), 1, &a.limits.limits(), &JobProgress::default())
+        .map_err(|e| CliError::Usage(e.to_string()))?;
     let load_s = t0.elapsed().as_secs_f64();
     let look = view::Look::default();
     let t0 = Instant::now();
@@ -445,8 +499,16 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
     }
     println!("{}: {}x{}", path.display(), map.image.width(), map.image.height());
     println!("  bare exr decode        {bare_s:.3} s (baseline)");
-    println!("  app load (decode, statistics, display copy, histogram) {load_s:.3} s ({:.2}x the bare decode)", load_s / bare_s);
-    println!("  display copy {}x{}; its tone map (a look change) {tonemap_ms:.1} ms; {} bytes", map.display.image.width(), map.display.image.height(), rgba.len());
+    println!(
+        "  app load (decode, statistics, display copy, histogram) {load_s:.3} s ({:.2}x the bare decode)",
+        load_s / bare_s
+    );
+    println!(
+        "  display copy {}x{}; its tone map (a look change) {tonemap_ms:.1} ms; {} bytes",
+        map.display.image.width(),
+        map.display.image.height(),
+        rgba.len()
+    );
     for (name, w, h, ms) in rows {
         println!("  projection {name:<12} {w}x{h} built in {ms:.1} ms (once per map; perspective on every turn)");
     }
@@ -456,7 +518,8 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
 fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
     use crate::model::preview::{Device, Preview, PreviewRequest};
     use crate::trace::render::{LightStrategy, TraceOptions, Tracer};
-    let scene = crate::scene::Scene::builtin(&a.scene).ok_or_else(|| CliError::Usage(format!("--scene {:?}: expected one of balls, grid, furnace", a.scene)))?;
+    let scene = crate::scene::Scene::builtin(&a.scene)
+        .ok_or_else(|| CliError::Usage(format!("--scene {:?}: expected one of balls, grid, furnace", a.scene)))?;
     let env = std::sync::Arc::new(crate::io::load_default().image);
     let pixels = (scene.image.width * scene.image.height) as f64;
     let mut rows = Vec::new();
@@ -465,13 +528,20 @@ fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
         let baseline = match device {
             #[cfg(not(feature = "gpu"))]
             Device::Gpu => {
-                eprintln!("bench preview: this build has no GPU tracer (built without the `gpu` feature); GPU row skipped");
+                eprintln!(
+                    "bench preview: this build has no GPU tracer (built without the `gpu` feature); GPU row skipped"
+                );
                 continue;
             }
             #[cfg(feature = "gpu")]
             Device::Gpu => match crate::gpu::Context::new() {
                 Ok(ctx) => {
-                    let mut t = crate::gpu::tracer::GpuTracer::new(std::sync::Arc::new(ctx), &scene, &env, TraceOptions::default())?;
+                    let mut t = crate::gpu::tracer::GpuTracer::new(
+                        std::sync::Arc::new(ctx),
+                        &scene,
+                        &env,
+                        TraceOptions::default(),
+                    )?;
                     let _ = t.render(8, 1);
                     t.render(64, 2).samples_per_second
                 }
@@ -480,10 +550,22 @@ fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
                     continue;
                 }
             },
-            Device::Cpu => Tracer::new(&scene, &env, TraceOptions::default()).render(16, 2, &crate::progress::Silent::default()).map_err(|k| CliError::Usage(k.to_string()))?.samples_per_second,
+            Device::Cpu => {
+                Tracer::new(&scene, &env, TraceOptions::default())
+                    .render(16, 2, &crate::progress::Silent::default())
+                    .map_err(|k| CliError::Usage(k.to_string()))?
+                    .samples_per_second
+            }
         };
         let mut preview = Preview::start(|| {}, None);
-        let request = PreviewRequest { scene: scene.clone(), strategy: LightStrategy::Mis, device, target_spp: u32::MAX, seed: 1, look: Default::default() };
+        let request = PreviewRequest {
+            scene: scene.clone(),
+            strategy: LightStrategy::Mis,
+            device,
+            target_spp: u32::MAX,
+            seed: 1,
+            look: Default::default(),
+        };
         let t0 = Instant::now();
         preview.request(&request, 1, &env);
         let mut started = None;
@@ -515,17 +597,39 @@ fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
     if a.json {
         let v: Vec<_> = rows
             .iter()
-            .map(|(d, label, base, c, w, hz, spp)| json!({"device": d.name(), "adapter": label, "one_shot_paths_per_second": base, "preview_compute_paths_per_second": c, "preview_wall_paths_per_second": w, "ratio_wall_to_one_shot": w / base, "images_per_second": hz, "spp": spp}))
+            .map(|(d, label, base, c, w, hz, spp)| {
+                json!({
+                    "device": d.name(),
+                    "adapter": label,
+                    "one_shot_paths_per_second": base,
+                    "preview_compute_paths_per_second": c,
+                    "preview_wall_paths_per_second": w,
+                    "ratio_wall_to_one_shot": w / base,
+                    "images_per_second": hz,
+                    "spp": spp,
+                })
+            })
             .collect();
-        println!("{}", serde_json::to_string_pretty(&json!({"scene": a.scene, "seconds": a.seconds, "rows": v})).expect("json"));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json!({"scene": a.scene, "seconds": a.seconds, "rows": v})).expect("json")
+        );
         return Ok(());
     }
-    println!("live preview, scene {} ({}x{}), mis, {} s of compute per device", a.scene, scene.image.width, scene.image.height, a.seconds);
+    println!(
+        "live preview, scene {} ({}x{}), mis, {} s of compute per device",
+        a.scene, scene.image.width, scene.image.height, a.seconds
+    );
     for (_, label, base, c, w, hz, spp) in &rows {
         println!("  {label}");
         println!("    one-shot render        {:.2} M paths/s (baseline)", base / 1e6);
         println!("    preview, compute time  {:.2} M paths/s ({:.2}x)", c / 1e6, c / base);
-        println!("    preview, wall time     {:.2} M paths/s ({:.2}x; read-back, tone map and difference {hz:.1} times/s), {spp} spp", w / 1e6, w / base);
+        println!(
+            "    preview, wall time     {:.2} M paths/s ({:.2}x; read-back, tone map and difference {hz:.1} \
+             times/s), {spp} spp",
+            w / 1e6,
+            w / base
+        );
     }
     Ok(())
 }

@@ -101,9 +101,10 @@ pub fn run(a: &ConvertArgs) -> CliResult {
 }
 
 fn output_face_paths(out: &Path) -> Result<[PathBuf; 6], CliError> {
-    let stem = out.file_stem().and_then(|s| s.to_str()).ok_or_else(|| {
-        CliError::File(Error::new(out, crate::ErrorKind::Invalid("output name has no stem".into())))
-    })?;
+    let stem = out
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .ok_or_else(|| CliError::File(Error::new(out, crate::ErrorKind::Invalid("output name has no stem".into()))))?;
     let ext = out.extension().and_then(|s| s.to_str()).unwrap_or("exr");
     let dir = out.parent().unwrap_or(Path::new(""));
     // face_paths strips the suffix again, which keeps the naming rule in one place.

@@ -1,8 +1,8 @@
 //! `envscope info FILE [--json]`.
 
 use super::{load_input, CliResult, LayoutArg, LimitArgs};
-use crate::stats::Statistics;
 use crate::io::Loaded;
+use crate::stats::Statistics;
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -39,10 +39,16 @@ pub fn run(args: &InfoArgs) -> CliResult {
 /// The `info --json` object. Keys `width, height, layout, channels, min, max, mean_luminance,
 /// total_power, brightest {x, y, direction, value}, nan_texels, inf_texels, negative_texels, ldr`
 /// are a contract; the rest are extras.
-pub fn info_json(file: &std::path::Path, loaded: &Loaded, s: &Statistics, load_seconds: f64, stats_seconds: f64) -> serde_json::Value {
-    let brightest = s.brightest.map(|b| {
-        json!({"x": b.x, "y": b.y, "direction": b.direction, "value": b.value, "luminance": b.luminance})
-    });
+pub fn info_json(
+    file: &std::path::Path,
+    loaded: &Loaded,
+    s: &Statistics,
+    load_seconds: f64,
+    stats_seconds: f64,
+) -> serde_json::Value {
+    let brightest = s
+        .brightest
+        .map(|b| json!({"x": b.x, "y": b.y, "direction": b.direction, "value": b.value, "luminance": b.luminance}));
     json!({
         "file": file.display().to_string(),
         "format": loaded.format,
@@ -71,7 +77,11 @@ fn print_text(file: &std::path::Path, l: &Loaded, s: &Statistics, load_seconds: 
     println!("format          {:?}{}{}", l.format, if l.detail.is_empty() { "" } else { ", " }, l.detail);
     println!("size            {} x {} ({} texels)", s.width, s.height, s.width * s.height);
     println!("layout          {}", s.layout);
-    println!("channels        {}{}", l.channels, l.layer.as_deref().map(|n| format!(" (layer \"{n}\")")).unwrap_or_default());
+    println!(
+        "channels        {}{}",
+        l.channels,
+        l.layer.as_deref().map(|n| format!(" (layer \"{n}\")")).unwrap_or_default()
+    );
     println!("ldr             {}", l.ldr);
     println!("luminance       min {:.6e}  max {:.6e}  mean {:.6e}", s.min, s.max, s.mean_luminance);
     println!("total power     {:.6e} (luminance x sr)", s.total_power);

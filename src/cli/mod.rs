@@ -17,7 +17,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
-#[command(name = "envscope", version, about = "Explorer and debugger for HDR environment maps", long_about = None, args_conflicts_with_subcommands = true)]
+#[command(name = "envscope", version, about = "Explorer and debugger for HDR environment maps", long_about = None)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct Cli {
     /// Map to open in the app (default: the embedded sunset HDRI)
     pub file: Option<PathBuf>,
@@ -160,7 +161,11 @@ impl Bar {
     /// A bar with the house style: elapsed time, bar, stage.
     pub(crate) fn new() -> Bar {
         let bar = indicatif::ProgressBar::new(1000);
-        bar.set_style(indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {msg}").expect("template").progress_chars("=> "));
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {msg}")
+                .expect("template")
+                .progress_chars("=> "),
+        );
         Bar(bar)
     }
 }
@@ -205,14 +210,17 @@ fn run_app(file: Option<PathBuf>, a: &AppArgs) -> CliResult {
             return Err(CliError::File(Error::new(f, crate::ErrorKind::Invalid("no such file".into()))));
         }
     }
-    run(AppOptions { file, screenshot: a.screenshot.clone(), panel, size: (w as u32, h as u32), no_gpu: a.no_gpu }).map_err(|e| CliError::Usage(e.to_string()))
+    run(AppOptions { file, screenshot: a.screenshot.clone(), panel, size: (w as u32, h as u32), no_gpu: a.no_gpu })
+        .map_err(|e| CliError::Usage(e.to_string()))
 }
 
 #[cfg(not(feature = "gui"))]
 fn run_app(file: Option<PathBuf>, _a: &AppArgs) -> CliResult {
     use clap::CommandFactory;
     if file.is_some() {
-        return Err(CliError::Usage("this build has no desktop app (built without the `gui` feature); use the subcommands".into()));
+        return Err(CliError::Usage(
+            "this build has no desktop app (built without the `gui` feature); use the subcommands".into(),
+        ));
     }
     let _ = Cli::command().print_help();
     println!();
@@ -262,23 +270,29 @@ fn load_faces(path: &std::path::Path, limits: &Limits) -> Result<(crate::io::Loa
     for p in &paths {
         let loaded = crate::io::load(p, limits)?;
         if loaded.image.width() != loaded.image.height() {
-            return Err(Error::new(p, crate::ErrorKind::Layout(format!(
-                "a cube face must be square, got {}x{}",
-                loaded.image.width(),
-                loaded.image.height()
-            )))
+            return Err(Error::new(
+                p,
+                crate::ErrorKind::Layout(format!(
+                    "a cube face must be square, got {}x{}",
+                    loaded.image.width(),
+                    loaded.image.height()
+                )),
+            )
             .into());
         }
         if let Some(f) = faces.first() {
             let f: &crate::HdrImage = f;
             if f.width() != loaded.image.width() {
-                return Err(Error::new(p, crate::ErrorKind::Layout(format!(
-                    "face is {}x{}, the first face is {}x{}",
-                    loaded.image.width(),
-                    loaded.image.height(),
-                    f.width(),
-                    f.height()
-                )))
+                return Err(Error::new(
+                    p,
+                    crate::ErrorKind::Layout(format!(
+                        "face is {}x{}, the first face is {}x{}",
+                        loaded.image.width(),
+                        loaded.image.height(),
+                        f.width(),
+                        f.height()
+                    )),
+                )
                 .into());
             }
         }

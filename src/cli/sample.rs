@@ -122,9 +122,18 @@ pub fn run_sample(a: &SampleArgs) -> CliResult {
         return Ok(());
     }
     let reference = crate::stats::Statistics::of(&loaded.image, layout).total_power;
-    let est = sampling::estimate_power(&sampler, &LuminanceLookup::new(&loaded.image, layout), a.n, a.seed, Some(reference));
+    let est =
+        sampling::estimate_power(&sampler, &LuminanceLookup::new(&loaded.image, layout), a.n, a.seed, Some(reference));
     if a.json {
-        println!("{}", json!({"build": report, "sample_seconds": sample_seconds, "samples_per_second": a.n as f64 / sample_seconds, "power": est}));
+        println!(
+            "{}",
+            json!({
+                "build": report,
+                "sample_seconds": sample_seconds,
+                "samples_per_second": a.n as f64 / sample_seconds,
+                "power": est,
+            })
+        );
     } else {
         println!("strategy        {} (requested {}), backend {:?}", report.used, report.requested, report.backend);
         println!("build           {:.4} s, {} MB of tables", report.seconds, report.table_bytes / 1_000_000);
@@ -179,8 +188,12 @@ pub fn run_pdf(a: &PdfArgs) -> CliResult {
     if let Some(why) = &sampler.report().fallback {
         eprintln!("note: {}: {why}", a.file.display());
     }
-    let w = a.width.unwrap_or(if layout == Layout::Equirect { loaded.image.width() } else { 2 * loaded.image.height() }).max(1);
-    let (w, h) = if layout == Layout::Equirect && a.width.is_none() { (w, loaded.image.height()) } else { (w, (w / 2).max(1)) };
+    let w = a
+        .width
+        .unwrap_or(if layout == Layout::Equirect { loaded.image.width() } else { 2 * loaded.image.height() })
+        .max(1);
+    let (w, h) =
+        if layout == Layout::Equirect && a.width.is_none() { (w, loaded.image.height()) } else { (w, (w / 2).max(1)) };
     let img = crate::HdrImage::from_fn(w, h, |x, y| {
         let d = equirect::uv_to_dir(Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32));
         [sampler.pdf(d); 3]

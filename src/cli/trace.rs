@@ -10,9 +10,9 @@ use crate::image::HdrImage;
 use crate::io::{exr::ExrPrecision, SaveOptions};
 use crate::mapping::{resample, Layout};
 use crate::progress::Silent;
+use crate::scene::Scene;
 use crate::trace::compare::{compare, heatmap, HEATMAP_LOG10_RANGE};
 use crate::trace::converge::{converge, render_reference, ConvergeOptions, ReferenceInfo};
-use crate::scene::Scene;
 use crate::trace::split_sum::SplitSum;
 use crate::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
 use serde_json::json;
@@ -145,7 +145,11 @@ pub struct CompareArgs {
 
 /// The environment as an equirect map (other layouts are resampled to about the same
 /// number of texels) and its display name.
-pub fn load_env_equirect(hdri: Option<&Path>, layout: Option<LayoutArg>, limits: &crate::io::Limits) -> Result<(HdrImage, String), CliError> {
+pub fn load_env_equirect(
+    hdri: Option<&Path>,
+    layout: Option<LayoutArg>,
+    limits: &crate::io::Limits,
+) -> Result<(HdrImage, String), CliError> {
     let Some(path) = hdri else {
         return Ok((crate::io::load_default().image, crate::io::DEFAULT_HDRI_NAME.to_string()));
     };
@@ -164,7 +168,10 @@ fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -
     match threads {
         None => Ok(f()),
         Some(n) => {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build().map_err(|e| CliError::Usage(format!("--threads {n}: {e}")))?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n.max(1))
+                .build()
+                .map_err(|e| CliError::Usage(format!("--threads {n}: {e}")))?;
             Ok(pool.install(f))
         }
     }
@@ -197,7 +204,9 @@ pub fn run_render(a: &RenderArgs) -> CliResult {
             ShadingArg::Path => (tracer.render(a.spp, a.seed, &bar).with_path(&scene_path)?, None),
             ShadingArg::SplitSum => {
                 let products = split_sum_products(a, &scene, &env)?;
-                let r = tracer.render_split_sum(&products, a.spp, a.seed, &bar).map_err(|k| Error::new(a.bake.as_deref().unwrap_or(&scene_path), k))?;
+                let r = tracer
+                    .render_split_sum(&products, a.spp, a.seed, &bar)
+                    .map_err(|k| Error::new(a.bake.as_deref().unwrap_or(&scene_path), k))?;
                 (r, Some(products.source.clone()))
             }
         };
@@ -215,7 +224,15 @@ pub fn run_render(a: &RenderArgs) -> CliResult {
 
 /// Save and print a finished render (both devices): `--json` or a summary with the plan.
 /// `device` is `None` for the CPU tracer; `extra` holds device-specific JSON keys.
-fn report_render(a: &RenderArgs, render: &crate::trace::Render, notes: &[crate::trace::render::PlanNote], setup_seconds: f64, env_name: &str, device: Option<&str>, extra: serde_json::Value) -> CliResult {
+fn report_render(
+    a: &RenderArgs,
+    render: &crate::trace::Render,
+    notes: &[crate::trace::render::PlanNote],
+    setup_seconds: f64,
+    env_name: &str,
+    device: Option<&str>,
+    extra: serde_json::Value,
+) -> CliResult {
     if let Some(out) = &a.out {
         save_image(out, &render.image)?;
     }
@@ -276,7 +293,10 @@ fn split_sum_products(a: &RenderArgs, scene: &Scene, env: &HdrImage) -> Result<S
         Some(dir) => SplitSum::load_dir(dir)?,
         None => {
             let needs = SceneNeeds::from_scene(scene);
-            SplitSum::from_baked(&bake(env, Layout::Equirect, Some(&needs), &BakeOptions::default(), &Silent::default()).with_path(&a.env.scene)?)
+            SplitSum::from_baked(
+                &bake(env, Layout::Equirect, Some(&needs), &BakeOptions::default(), &Silent::default())
+                    .with_path(&a.env.scene)?,
+            )
         }
     })
 }
@@ -287,13 +307,16 @@ fn run_render_gpu(a: &RenderArgs, scene: &Scene, env: &HdrImage, env_name: &str,
     let ctx = std::sync::Arc::new(Context::new().map_err(|e| CliError::Usage(e.to_string()))?);
     let device = ctx.describe();
     let t0 = std::time::Instant::now();
-    let mut tracer = GpuTracer::new(ctx, scene, env, options).map_err(|e| Error::new(&a.env.scene, crate::ErrorKind::Invalid(e.to_string())))?;
+    let mut tracer = GpuTracer::new(ctx, scene, env, options)
+        .map_err(|e| Error::new(&a.env.scene, crate::ErrorKind::Invalid(e.to_string())))?;
     let setup_seconds = t0.elapsed().as_secs_f64();
     let render = match a.shading {
         ShadingArg::Path => tracer.render(a.spp, a.seed),
         ShadingArg::SplitSum => {
             let products = split_sum_products(a, scene, env)?;
-            tracer.set_split_sum(&products).map_err(|e| Error::new(a.bake.as_deref().unwrap_or(&a.env.scene), crate::ErrorKind::Invalid(e.to_string())))?;
+            tracer.set_split_sum(&products).map_err(|e| {
+                Error::new(a.bake.as_deref().unwrap_or(&a.env.scene), crate::ErrorKind::Invalid(e.to_string()))
+            })?;
             tracer.render_split_sum(a.spp, a.seed)?
         }
     };
@@ -315,18 +338,41 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
         let (reference, info) = match (&a.reference, a.reference_spp) {
             (Some(path), _) => {
                 let loaded = crate::io::load(path, &a.env.limits.limits())?;
-                (loaded.image, ReferenceInfo { source: path.display().to_string(), spp: None, seconds: None, strategy: None, noise_relmse: None })
+                (
+                    loaded.image,
+                    ReferenceInfo {
+                        source: path.display().to_string(),
+                        spp: None,
+                        seconds: None,
+                        strategy: None,
+                        noise_relmse: None,
+                    },
+                )
             }
             (None, Some(spp)) => {
                 bar.0.set_message("reference");
-                render_reference(&scene, &env, trace_options(&a.env, LightStrategy::Mis), spp, a.seed, &Silent::default()).with_path(&scene_path)?
+                render_reference(
+                    &scene,
+                    &env,
+                    trace_options(&a.env, LightStrategy::Mis),
+                    spp,
+                    a.seed,
+                    &Silent::default(),
+                )
+                .with_path(&scene_path)?
             }
             (None, None) => return Err(CliError::Usage("give --reference FILE or --reference-spp N".into())),
         };
         if let Some(p) = &a.save_reference {
             save_image(p, &reference)?;
         }
-        let opts = ConvergeOptions { strategies: a.strategies.clone(), max_seconds: a.max_seconds, seed: a.seed, trace: trace_options(&a.env, LightStrategy::Mis), max_spp: a.max_spp.max(1) };
+        let opts = ConvergeOptions {
+            strategies: a.strategies.clone(),
+            max_seconds: a.max_seconds,
+            seed: a.seed,
+            trace: trace_options(&a.env, LightStrategy::Mis),
+            max_spp: a.max_spp.max(1),
+        };
         let path_for_errors = a.reference.clone().unwrap_or_else(|| scene_path.clone());
         converge(&scene, &env, &reference, info, &opts, &bar).with_path(&path_for_errors).map_err(CliError::from)
     })??;
@@ -338,7 +384,10 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
     }
     if let Some(plot) = &a.plot {
         let png = crate::plot::loglog_png(
-            &format!("relMSE vs time: {}", a.env.scene.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default()),
+            &format!(
+                "relMSE vs time: {}",
+                a.env.scene.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default()
+            ),
             "seconds",
             "relMSE",
             &report.series(),
@@ -369,18 +418,23 @@ pub fn run_compare(a: &CompareArgs) -> CliResult {
     let limits = a.limits.limits();
     let test = crate::io::load(&a.a, &limits)?.image;
     let reference = crate::io::load(&a.b, &limits)?.image;
-    let e = compare(&test, &reference).map_err(|m| Error::new(&a.a, crate::ErrorKind::Invalid(format!("against {}: {m}", a.b.display()))))?;
+    let e = compare(&test, &reference)
+        .map_err(|m| Error::new(&a.a, crate::ErrorKind::Invalid(format!("against {}: {m}", a.b.display()))))?;
     if let Some(path) = &a.heatmap {
         let (w, h, rgb) = heatmap(&test, &reference).map_err(|m| Error::new(&a.a, m))?;
         let img = image::RgbImage::from_raw(w as u32, h as u32, rgb).expect("sized");
-        img.save_with_format(path, image::ImageFormat::Png).map_err(|err| Error::new(path, crate::ErrorKind::Invalid(err.to_string())))?;
+        img.save_with_format(path, image::ImageFormat::Png)
+            .map_err(|err| Error::new(path, crate::ErrorKind::Invalid(err.to_string())))?;
     }
     if a.json {
         let v = json!({
             "rmse": e.rmse, "relmse": e.relmse, "mean_abs_error": e.mean_abs_error, "max_abs_error": e.max_abs_error,
             "non_finite_pixels": e.non_finite_pixels, "pixels": e.pixels,
             "heatmap": a.heatmap.as_ref().map(|p| p.display().to_string()),
-            "heatmap_scale": format!("log10 per-pixel relMSE from {} to {}, inferno; magenta = non-finite", HEATMAP_LOG10_RANGE.0, HEATMAP_LOG10_RANGE.1),
+            "heatmap_scale": format!(
+                "log10 per-pixel relMSE from {} to {}, inferno; magenta = non-finite",
+                HEATMAP_LOG10_RANGE.0, HEATMAP_LOG10_RANGE.1
+            ),
         });
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
     } else {

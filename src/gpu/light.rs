@@ -16,8 +16,8 @@
 use crate::image::HdrImage;
 use crate::mapping::{equirect, resample, Layout};
 use crate::sampling::alias::AliasTable;
-use crate::sampling::warp;
 use crate::sampling::env::{weight_rule, MapWeights, Weighting};
+use crate::sampling::warp;
 use crate::sampling::Strategy;
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
@@ -87,10 +87,15 @@ impl GpuLightTable {
             img = resample::halve(&img, Layout::Equirect);
         }
         let (w, h) = (img.width(), img.height());
-        let mut note = if (w, h) == (w0, h0) { format!("{w}x{h}, the map's resolution") } else { format!("{w}x{h}, reduced from {w0}x{h0} by power-preserving halving") };
+        let mut note = if (w, h) == (w0, h0) {
+            format!("{w}x{h}, the map's resolution")
+        } else {
+            format!("{w}x{h}, reduced from {w0}x{h0} by power-preserving halving")
+        };
         let omega: Vec<f64> = (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect();
         let mut lum: Vec<f32> = img.pixels().iter().map(|p| crate::luminance(*p).max(0.0)).collect();
-        let power: f64 = (0..h).map(|y| lum[y * w..(y + 1) * w].iter().map(|&l| l as f64).sum::<f64>() * omega[y]).sum();
+        let power: f64 =
+            (0..h).map(|y| lum[y * w..(y + 1) * w].iter().map(|&l| l as f64).sum::<f64>() * omega[y]).sum();
         let min_luminance = lum.iter().copied().fold(f32::INFINITY, f32::min) as f64;
         let max_luminance = lum.iter().copied().fold(0.0f32, f32::max) as f64;
         let constant = max_luminance - min_luminance <= 1e-6 * max_luminance;
@@ -98,7 +103,12 @@ impl GpuLightTable {
         let rule = weight_rule(strategy, MapWeights { power, min_luminance, constant });
         match rule.weighting {
             Weighting::Nothing => return Self::trivial(LightKind::None, rule.fallback.unwrap_or_default()),
-            Weighting::Uniform => return Self::trivial(LightKind::Uniform, rule.fallback.unwrap_or_else(|| "uniform sphere sampling".into())),
+            Weighting::Uniform => {
+                return Self::trivial(
+                    LightKind::Uniform,
+                    rule.fallback.unwrap_or_else(|| "uniform sphere sampling".into()),
+                )
+            }
             Weighting::Compensated { .. } => note.push_str(", compensated (mean subtracted)"),
             Weighting::Luminance => {}
         }
@@ -118,7 +128,12 @@ impl GpuLightTable {
         let rows = (0..h)
             .map(|y| {
                 let (c0, c1) = equirect::row_cos_bounds(h, y);
-                GpuLightRow { cos_top: c0 as f32, cos_bottom: c1 as f32, inv_omega: if omega[y] > 0.0 { (1.0 / omega[y]) as f32 } else { 0.0 }, _pad: 0.0 }
+                GpuLightRow {
+                    cos_top: c0 as f32,
+                    cos_bottom: c1 as f32,
+                    inv_omega: if omega[y] > 0.0 { (1.0 / omega[y]) as f32 } else { 0.0 },
+                    _pad: 0.0,
+                }
             })
             .collect();
         GpuLightTable { kind: LightKind::Table, width: w as u32, height: h as u32, rows_alias, bins, rows, note }

@@ -97,7 +97,11 @@ impl Context {
             compatible_surface: None,
             apply_limit_buckets: false,
         }))
-        .map_err(|e| GpuUnavailable(format!("{e} (on Linux without a GPU install Mesa's lavapipe: apt install mesa-vulkan-drivers libvulkan1)")))?;
+        .map_err(|e| {
+            GpuUnavailable(format!(
+                "{e} (on Linux without a GPU install Mesa's lavapipe: apt install mesa-vulkan-drivers libvulkan1)"
+            ))
+        })?;
         Self::from_adapter(&adapter)
     }
 

@@ -20,14 +20,41 @@ impl GpuTracer {
         let ctx = self.context();
         let device = &ctx.device;
         let n = a.len().max(1);
-        let opb = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("parity op"), contents: bytemuck::cast_slice(&[op, 0, 0, 0]), usage: wgpu::BufferUsages::UNIFORM });
+        let opb = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("parity op"),
+            contents: bytemuck::cast_slice(&[op, 0, 0, 0]),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
         let pad = |v: &[[f32; 4]]| if v.is_empty() { vec![[0.0f32; 4]] } else { v.to_vec() };
-        let ab = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("parity a"), contents: bytemuck::cast_slice(&pad(a)), usage: wgpu::BufferUsages::STORAGE });
-        let bb = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("parity b"), contents: bytemuck::cast_slice(&pad(b)), usage: wgpu::BufferUsages::STORAGE });
+        let ab = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("parity a"),
+            contents: bytemuck::cast_slice(&pad(a)),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let bb = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("parity b"),
+            contents: bytemuck::cast_slice(&pad(b)),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
         let size = (n * 16) as u64;
-        let out = device.create_buffer(&wgpu::BufferDescriptor { label: Some("parity out"), size, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
-        let read = device.create_buffer(&wgpu::BufferDescriptor { label: Some("parity read"), size, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-        let entry = |binding, ty| wgpu::BindGroupLayoutEntry { binding, visibility: wgpu::ShaderStages::COMPUTE, ty, count: None };
+        let out = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("parity out"),
+            size,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let read = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("parity read"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty,
+            count: None,
+        };
         let buf = |ty| wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None };
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("parity"),
@@ -48,9 +75,23 @@ impl GpuTracer {
                 wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() },
             ],
         });
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("parity"), source: wgpu::ShaderSource::Wgsl(super::module_source(super::PARITY_WGSL).into()) });
-        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("parity"), bind_group_layouts: &[Some(&self.scene_layout), Some(&layout)], immediate_size: 0 });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor { label: Some("parity"), layout: Some(&pl), module: &module, entry_point: Some("parity_main"), compilation_options: Default::default(), cache: None });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("parity"),
+            source: wgpu::ShaderSource::Wgsl(super::module_source(super::PARITY_WGSL).into()),
+        });
+        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("parity"),
+            bind_group_layouts: &[Some(&self.scene_layout), Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("parity"),
+            layout: Some(&pl),
+            module: &module,
+            entry_point: Some("parity_main"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
         let mut encoder = device.create_command_encoder(&Default::default());
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());

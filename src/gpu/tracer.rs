@@ -4,15 +4,15 @@
 use super::codes;
 use super::types::{GpuDisplay, GpuMaterial, GpuParams, GpuSphere};
 use super::{Context, GpuError};
+use crate::gpu::light::{GpuLightTable, LightKind};
 use crate::image::HdrImage;
 use crate::mapping::{resample, Layout};
+use crate::scene::Scene;
 use crate::tonemap::ToneMap;
 use crate::trace::env::{bilinear_support_weights, EnvFilter, EnvLight};
 use crate::trace::geometry::Geometry;
-use crate::gpu::light::{GpuLightTable, LightKind};
 use crate::trace::material::Bsdf;
 use crate::trace::render::{light_plan, Camera, PlanNote, Render, TraceOptions};
-use crate::scene::Scene;
 use crate::trace::split_sum::SplitSum;
 use std::sync::Arc;
 use std::time::Instant;
@@ -22,7 +22,11 @@ use wgpu::util::DeviceExt;
 pub const SAMPLES_PER_PASS: u32 = 8;
 
 fn storage<T: bytemuck::Pod>(ctx: &Context, label: &str, data: &[T]) -> wgpu::Buffer {
-    ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytemuck::cast_slice(data), usage: wgpu::BufferUsages::STORAGE })
+    ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents: bytemuck::cast_slice(data),
+        usage: wgpu::BufferUsages::STORAGE,
+    })
 }
 
 fn rgba32_texture(ctx: &Context, label: &str, img: &HdrImage, mips: &[&HdrImage]) -> wgpu::Texture {
@@ -40,9 +44,18 @@ fn rgba32_texture(ctx: &Context, label: &str, img: &HdrImage, mips: &[&HdrImage]
     for (m, level) in levels.iter().enumerate() {
         let data: Vec<f32> = level.pixels().iter().flat_map(|p| [p[0], p[1], p[2], 1.0]).collect();
         ctx.queue.write_texture(
-            wgpu::TexelCopyTextureInfo { texture: &tex, mip_level: m as u32, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyTextureInfo {
+                texture: &tex,
+                mip_level: m as u32,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
             bytemuck::cast_slice(&data),
-            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(level.width() as u32 * 16), rows_per_image: Some(level.height() as u32) },
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(level.width() as u32 * 16),
+                rows_per_image: Some(level.height() as u32),
+            },
             wgpu::Extent3d { width: level.width() as u32, height: level.height() as u32, depth_or_array_layers: 1 },
         );
     }
@@ -54,19 +67,35 @@ fn layout_entry(binding: u32, ty: wgpu::BindingType) -> wgpu::BindGroupLayoutEnt
 }
 
 fn storage_ro() -> wgpu::BindingType {
-    wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None }
+    wgpu::BindingType::Buffer {
+        ty: wgpu::BufferBindingType::Storage { read_only: true },
+        has_dynamic_offset: false,
+        min_binding_size: None,
+    }
 }
 
 fn uniform() -> wgpu::BindingType {
-    wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }
+    wgpu::BindingType::Buffer {
+        ty: wgpu::BufferBindingType::Uniform,
+        has_dynamic_offset: false,
+        min_binding_size: None,
+    }
 }
 
 fn float_texture() -> wgpu::BindingType {
-    wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: false }, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false }
+    wgpu::BindingType::Texture {
+        sample_type: wgpu::TextureSampleType::Float { filterable: false },
+        view_dimension: wgpu::TextureViewDimension::D2,
+        multisampled: false,
+    }
 }
 
 fn storage_texture_write() -> wgpu::BindingType {
-    wgpu::BindingType::StorageTexture { access: wgpu::StorageTextureAccess::WriteOnly, format: wgpu::TextureFormat::Rgba32Float, view_dimension: wgpu::TextureViewDimension::D2 }
+    wgpu::BindingType::StorageTexture {
+        access: wgpu::StorageTextureAccess::WriteOnly,
+        format: wgpu::TextureFormat::Rgba32Float,
+        view_dimension: wgpu::TextureViewDimension::D2,
+    }
 }
 
 /// Split-sum products on the GPU.
@@ -113,14 +142,30 @@ impl GpuTracer {
             map = resample::halve(&map, Layout::Equirect);
         }
         if map.width() > max_dim || map.height() > max_dim {
-            return Err(GpuError::MapTooLarge { width: light.image().width(), height: light.image().height(), max: max_dim });
+            return Err(GpuError::MapTooLarge {
+                width: light.image().width(),
+                height: light.image().height(),
+                max: max_dim,
+            });
         }
         if map.width() != light.image().width() {
-            notes.push(PlanNote { component: "GPU environment texture".into(), used: true, reason: format!("{}x{}, halved from {}x{} to fit the device's {max_dim} texture limit", map.width(), map.height(), light.image().width(), light.image().height()) });
+            notes.push(PlanNote {
+                component: "GPU environment texture".into(),
+                used: true,
+                reason: format!(
+                    "{}x{}, halved from {}x{} to fit the device's {max_dim} texture limit",
+                    map.width(),
+                    map.height(),
+                    light.image().width(),
+                    light.image().height()
+                ),
+            });
         }
         let table = match wanted {
             None => GpuLightTable::trivial(LightKind::None, "the strategy or scene samples no light".into()),
-            Some(_) if light.black => GpuLightTable::trivial(LightKind::None, "the map is black: there is no light to sample".into()),
+            Some(_) if light.black => {
+                GpuLightTable::trivial(LightKind::None, "the map is black: there is no light to sample".into())
+            }
             Some(strategy) => {
                 let weights = match options.env_filter {
                     EnvFilter::Bilinear => bilinear_support_weights(&map),
@@ -132,7 +177,11 @@ impl GpuTracer {
                 GpuLightTable::build(&weights, strategy)
             }
         };
-        notes.push(PlanNote { component: "GPU light table".into(), used: table.kind != LightKind::None, reason: format!("{} ({} bytes)", table.note, table.bytes()) });
+        notes.push(PlanNote {
+            component: "GPU light table".into(),
+            used: table.kind != LightKind::None,
+            reason: format!("{} ({} bytes)", table.note, table.bytes()),
+        });
         let camera = Camera::from_scene(scene);
         let (sin_r, cos_r) = scene.env.rotation_y_deg.to_radians().sin_cos();
         let disk = geometry.disk();
@@ -142,13 +191,30 @@ impl GpuTracer {
             right_width: [camera.right.x, camera.right.y, camera.right.z, camera.width],
             up_height: [camera.up.x, camera.up.y, camera.up.z, camera.height],
             env: [cos_r, sin_r, scene.env.scale, if scene.env.hide { 1.0 } else { 0.0 }],
-            counts: [geometry.spheres().len() as u32, disk.is_some() as u32, scene.max_depth, codes::strategy(options.strategy)],
+            counts: [
+                geometry.spheres().len() as u32,
+                disk.is_some() as u32,
+                scene.max_depth,
+                codes::strategy(options.strategy),
+            ],
             dims: [map.width() as u32, map.height() as u32, table.width, table.height],
             frame: [0, 0, 0, codes::light_kind(table.kind)],
             disk: disk.map_or([0.0; 4], |d| [d.center.x, d.center.y, d.center.z, d.radius2]),
-            flags: [disk.map_or(0, |d| d.material as u32), codes::env_filter(options.env_filter), codes::masking(options.masking), 0],
+            flags: [
+                disk.map_or(0, |d| d.material as u32),
+                codes::env_filter(options.env_filter),
+                codes::masking(options.masking),
+                0,
+            ],
         };
-        let mut spheres: Vec<GpuSphere> = geometry.spheres().iter().map(|s| GpuSphere { center_radius: [s.center.x, s.center.y, s.center.z, s.radius], material: [s.material as u32, 0, 0, 0] }).collect();
+        let mut spheres: Vec<GpuSphere> = geometry
+            .spheres()
+            .iter()
+            .map(|s| GpuSphere {
+                center_radius: [s.center.x, s.center.y, s.center.z, s.radius],
+                material: [s.material as u32, 0, 0, 0],
+            })
+            .collect();
         if spheres.is_empty() {
             spheres.push(GpuSphere::default());
         }
@@ -157,8 +223,12 @@ impl GpuTracer {
             .map(|b| {
                 let kind = [codes::material_kind(b), 0, 0, 0];
                 match *b {
-                    Bsdf::Diffuse { albedo } => GpuMaterial { color: [albedo.x, albedo.y, albedo.z, 0.0], params: [0.0; 4], kind },
-                    Bsdf::Glossy { alpha, f0, .. } => GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [alpha, 0.0, 0.0, 0.0], kind },
+                    Bsdf::Diffuse { albedo } => {
+                        GpuMaterial { color: [albedo.x, albedo.y, albedo.z, 0.0], params: [0.0; 4], kind }
+                    }
+                    Bsdf::Glossy { alpha, f0, .. } => {
+                        GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [alpha, 0.0, 0.0, 0.0], kind }
+                    }
                     Bsdf::Mirror { f0 } => GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [0.0; 4], kind },
                 }
             })
@@ -167,7 +237,11 @@ impl GpuTracer {
             materials.push(GpuMaterial::default());
         }
         let device = &ctx.device;
-        let params_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("params"), contents: bytemuck::bytes_of(&params), usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST });
+        let params_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("params"),
+            contents: bytemuck::bytes_of(&params),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        });
         let spheres_buffer = storage(&ctx, "spheres", &spheres);
         let materials_buffer = storage(&ctx, "materials", &materials);
         let rows_alias = storage(&ctx, "light rows alias", &table.rows_alias);
@@ -209,12 +283,17 @@ impl GpuTracer {
                 sample_count: 1,
                 dimension: wgpu::TextureDimension::D2,
                 format: wgpu::TextureFormat::Rgba32Float,
-                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING
+                    | wgpu::TextureUsages::STORAGE_BINDING
+                    | wgpu::TextureUsages::COPY_SRC,
                 view_formats: &[],
             })
         };
         let accum = [make_accum("accum 0"), make_accum("accum 1")];
-        let accum_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("accum"), entries: &[layout_entry(0, float_texture()), layout_entry(1, storage_texture_write())] });
+        let accum_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("accum"),
+            entries: &[layout_entry(0, float_texture()), layout_entry(1, storage_texture_write())],
+        });
         let views: Vec<wgpu::TextureView> = accum.iter().map(|t| t.create_view(&Default::default())).collect();
         let accum_group = |read: usize| {
             device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -228,9 +307,23 @@ impl GpuTracer {
         };
         let accum_groups = [accum_group(0), accum_group(1)];
         let pipeline = |name: &str, source: String, entry: &str, group1: &wgpu::BindGroupLayout| {
-            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(name), source: wgpu::ShaderSource::Wgsl(source.into()) });
-            let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(name), bind_group_layouts: &[Some(&scene_layout), Some(group1)], immediate_size: 0 });
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor { label: Some(name), layout: Some(&layout), module: &module, entry_point: Some(entry), compilation_options: Default::default(), cache: None })
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(name),
+                source: wgpu::ShaderSource::Wgsl(source.into()),
+            });
+            let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(name),
+                bind_group_layouts: &[Some(&scene_layout), Some(group1)],
+                immediate_size: 0,
+            });
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(name),
+                layout: Some(&layout),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
         };
         let trace_pipeline = pipeline("trace", super::module_source(super::TRACE_WGSL), "trace_main", &accum_layout);
         let split_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -244,7 +337,8 @@ impl GpuTracer {
                 layout_entry(5, float_texture()),
             ],
         });
-        let split_pipeline = pipeline("split-sum", super::module_source(super::SPLIT_SUM_WGSL), "split_sum_main", &split_layout);
+        let split_pipeline =
+            pipeline("split-sum", super::module_source(super::SPLIT_SUM_WGSL), "split_sum_main", &split_layout);
         Ok(GpuTracer {
             ctx,
             width,
@@ -292,7 +386,12 @@ impl GpuTracer {
     /// Move the camera to `scene`'s and start a new accumulation (the image size must stay).
     pub fn set_camera(&mut self, scene: &Scene) -> Result<(), GpuError> {
         if (scene.image.width, scene.image.height) != (self.width, self.height) {
-            return Err(GpuError::SizeChanged { width: scene.image.width, height: scene.image.height, tracer_width: self.width, tracer_height: self.height });
+            return Err(GpuError::SizeChanged {
+                width: scene.image.width,
+                height: scene.image.height,
+                tracer_width: self.width,
+                tracer_height: self.height,
+            });
         }
         let c = Camera::from_scene(scene);
         self.params.origin_half_x = [c.origin.x, c.origin.y, c.origin.z, c.half_x];
@@ -316,7 +415,10 @@ impl GpuTracer {
         self.ctx.queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(if split { "split-sum" } else { "trace" }), timestamp_writes: None });
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(if split { "split-sum" } else { "trace" }),
+                timestamp_writes: None,
+            });
             if split {
                 let s = self.split.as_ref().expect("split-sum products uploaded");
                 pass.set_pipeline(&self.split_pipeline);
@@ -346,18 +448,38 @@ impl GpuTracer {
     /// Read the accumulation back as the per-pixel mean.
     pub fn read_image(&self) -> HdrImage {
         let raw = self.read_accumulation();
-        let pixels = raw.chunks_exact(4).map(|p| if p[3] > 0.0 { [p[0] / p[3], p[1] / p[3], p[2] / p[3]] } else { [0.0; 3] }).collect();
+        let pixels = raw
+            .chunks_exact(4)
+            .map(|p| if p[3] > 0.0 { [p[0] / p[3], p[1] / p[3], p[2] / p[3]] } else { [0.0; 3] })
+            .collect();
         HdrImage::from_pixels(self.width as usize, self.height as usize, pixels).expect("sized")
     }
 
     fn read_accumulation(&self) -> Vec<f32> {
         let row_bytes = self.width * 16;
         let padded = row_bytes.div_ceil(256) * 256;
-        let buffer = self.ctx.device.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: (padded * self.height) as u64, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let buffer = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: (padded * self.height) as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo { texture: &self.accum[self.current], mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            wgpu::TexelCopyBufferInfo { buffer: &buffer, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(self.height) } },
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.accum[self.current],
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(padded),
+                    rows_per_image: Some(self.height),
+                },
+            },
             wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
         );
         self.ctx.queue.submit([encoder.finish()]);
@@ -383,7 +505,13 @@ impl GpuTracer {
         self.ctx.wait();
         let seconds = t0.elapsed().as_secs_f64();
         let image = self.read_image();
-        Render { image, spp, seconds, samples_per_second: (self.width * self.height) as f64 * spp as f64 / seconds.max(1e-9), non_finite_samples: 0 }
+        Render {
+            image,
+            spp,
+            seconds,
+            samples_per_second: (self.width * self.height) as f64 * spp as f64 / seconds.max(1e-9),
+            non_finite_samples: 0,
+        }
     }
 
     /// Path-trace `spp` samples per pixel from scratch. `seconds` covers the dispatches up to
@@ -402,19 +530,33 @@ impl GpuTracer {
         let levels: Vec<HdrImage> = (0..products.specular.len().max(1))
             .map(|m| {
                 let n = (size0 >> m).max(1);
-                products.specular.get(m).and_then(|l| l.clone()).filter(|l| l.height() == n).unwrap_or_else(|| HdrImage::new(6 * n, n))
+                products
+                    .specular
+                    .get(m)
+                    .and_then(|l| l.clone())
+                    .filter(|l| l.height() == n)
+                    .unwrap_or_else(|| HdrImage::new(6 * n, n))
             })
             .collect();
         let level_refs: Vec<&HdrImage> = levels[1..].iter().collect();
         let spec = rgba32_texture(&ctx, "specular", &levels[0], &level_refs);
         let irr_img = products.irradiance.clone().unwrap_or_else(|| HdrImage::new(6, 1));
         let irr = rgba32_texture(&ctx, "irradiance", &irr_img, &[]);
-        let lut_img = products.lut.as_ref().map(|l| l.image.clone()).unwrap_or_else(|| HdrImage::filled(1, 1, [1.0, 0.0, 1.0]));
+        let lut_img =
+            products.lut.as_ref().map(|l| l.image.clone()).unwrap_or_else(|| HdrImage::filled(1, 1, [1.0, 0.0, 1.0]));
         let lut = rgba32_texture(&ctx, "lut", &lut_img, &[]);
         let sizes = [levels.len() as u32, size0 as u32, irr_img.height() as u32, lut_img.width() as u32];
-        let sizes_buffer = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("split sizes"), contents: bytemuck::cast_slice(&sizes), usage: wgpu::BufferUsages::UNIFORM });
+        let sizes_buffer = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("split sizes"),
+            contents: bytemuck::cast_slice(&sizes),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
         let views: Vec<wgpu::TextureView> = self.accum.iter().map(|t| t.create_view(&Default::default())).collect();
-        let (sv, iv, lv) = (spec.create_view(&Default::default()), irr.create_view(&Default::default()), lut.create_view(&Default::default()));
+        let (sv, iv, lv) = (
+            spec.create_view(&Default::default()),
+            irr.create_view(&Default::default()),
+            lut.create_view(&Default::default()),
+        );
         let group = |read: usize| {
             ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("split-sum"),
@@ -449,28 +591,62 @@ impl GpuTracer {
         };
         let device = &self.ctx.device;
         let display = GpuDisplay { params: [exposure_ev.exp2(), 0.0, tm as f32, 0.0] };
-        let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("display"), contents: bytemuck::bytes_of(&display), usage: wgpu::BufferUsages::UNIFORM });
+        let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("display"),
+            contents: bytemuck::bytes_of(&display),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("display"),
             entries: &[
-                wgpu::BindGroupLayoutEntry { binding: 0, visibility: wgpu::ShaderStages::FRAGMENT, ty: uniform(), count: None },
-                wgpu::BindGroupLayoutEntry { binding: 1, visibility: wgpu::ShaderStages::FRAGMENT, ty: float_texture(), count: None },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: uniform(),
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: float_texture(),
+                    count: None,
+                },
             ],
         });
         let view = self.accum[self.current].create_view(&Default::default());
         let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("display"),
             layout: &layout,
-            entries: &[wgpu::BindGroupEntry { binding: 0, resource: ubuf.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&view) }],
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: ubuf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&view) },
+            ],
         });
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("tonemap"), source: wgpu::ShaderSource::Wgsl(super::standalone_source(super::TONEMAP_WGSL).into()) });
-        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("display"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("tonemap"),
+            source: wgpu::ShaderSource::Wgsl(super::standalone_source(super::TONEMAP_WGSL).into()),
+        });
+        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("display"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
         let format = wgpu::TextureFormat::Rgba8Unorm;
         let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("display"),
             layout: Some(&pl),
-            vertex: wgpu::VertexState { module: &module, entry_point: Some("vs_main"), compilation_options: Default::default(), buffers: &[] },
-            fragment: Some(wgpu::FragmentState { module: &module, entry_point: Some("fs_main"), compilation_options: Default::default(), targets: &[Some(format.into())] }),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(format.into())],
+            }),
             primitive: Default::default(),
             depth_stencil: None,
             multisample: Default::default(),
@@ -490,12 +666,25 @@ impl GpuTracer {
         let tview = target.create_view(&Default::default());
         let row_bytes = self.width * 4;
         let padded = row_bytes.div_ceil(256) * 256;
-        let buffer = device.create_buffer(&wgpu::BufferDescriptor { label: Some("display readback"), size: (padded * self.height) as u64, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("display readback"),
+            size: (padded * self.height) as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let mut encoder = device.create_command_encoder(&Default::default());
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("display"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment { view: &tview, depth_slice: None, resolve_target: None, ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store } })],
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &tview,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
                 depth_stencil_attachment: None,
                 timestamp_writes: None,
                 occlusion_query_set: None,
@@ -506,8 +695,20 @@ impl GpuTracer {
             pass.draw(0..3, 0..1);
         }
         encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo { texture: &target, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            wgpu::TexelCopyBufferInfo { buffer: &buffer, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(self.height) } },
+            wgpu::TexelCopyTextureInfo {
+                texture: &target,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(padded),
+                    rows_per_image: Some(self.height),
+                },
+            },
             wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
         );
         self.ctx.queue.submit([encoder.finish()]);

@@ -10,7 +10,10 @@ use crate::image::HdrImage;
 
 /// Encode a cube map: `levels[m][face]`, level 0 first, square faces halving per level.
 pub fn encode_cube_rgba16f(levels: &[Vec<&HdrImage>]) -> Result<Vec<u8>, ErrorKind> {
-    let first = levels.first().and_then(|l| l.first()).ok_or_else(|| ErrorKind::Invalid("DDS needs at least one level".into()))?;
+    let first = levels
+        .first()
+        .and_then(|l| l.first())
+        .ok_or_else(|| ErrorKind::Invalid("DDS needs at least one level".into()))?;
     let n = first.width();
     for (m, l) in levels.iter().enumerate() {
         let s = (n >> m).max(1);

@@ -11,8 +11,8 @@ use super::Limits;
 use crate::error::ErrorKind;
 use crate::image::{HdrImage, Rgb};
 use exr::prelude::*;
-use std::result::Result;
 use std::io::{Read, Seek, SeekFrom};
+use std::result::Result;
 
 pub const MAGIC: [u8; 4] = [0x76, 0x2f, 0x31, 0x01];
 
@@ -56,9 +56,14 @@ enum Pick {
 /// Decode an OpenEXR stream.
 pub fn decode<R: Read + Seek>(mut reader: R, limits: &Limits) -> Result<(HdrImage, ExrInfo), ErrorKind> {
     let mut magic = [0u8; 4];
-    reader.read_exact(&mut magic).map_err(|_| ErrorKind::Truncated("shorter than the 4-byte OpenEXR magic number".into()))?;
+    reader
+        .read_exact(&mut magic)
+        .map_err(|_| ErrorKind::Truncated("shorter than the 4-byte OpenEXR magic number".into()))?;
     if magic != MAGIC {
-        return Err(ErrorKind::BadMagic { format: "OpenEXR", detail: format!("magic number is {magic:02x?}, expected 76 2f 31 01") });
+        return Err(ErrorKind::BadMagic {
+            format: "OpenEXR",
+            detail: format!("magic number is {magic:02x?}, expected 76 2f 31 01"),
+        });
     }
     reader.seek(SeekFrom::Start(0))?;
     // The exr crate can panic on some malformed input; a broken file must never take the
@@ -90,11 +95,8 @@ fn decode_inner<R: Read + Seek>(reader: &mut R, limits: &Limits) -> Result<(HdrI
         .map(|part| Pick::Rgb { part, alpha: has(&meta.headers[part], "A") })
         .or_else(|| meta.headers.iter().position(|h| !h.deep && has(h, "Y")).map(|part| Pick::Y { part }));
     let Some(pick) = pick else {
-        let names: Vec<String> = meta
-            .headers
-            .iter()
-            .flat_map(|h| h.channels.list.iter().map(|c| c.name.to_string()))
-            .collect();
+        let names: Vec<String> =
+            meta.headers.iter().flat_map(|h| h.channels.list.iter().map(|c| c.name.to_string())).collect();
         return Err(ErrorKind::Unsupported(format!(
             "no part with R, G, B or Y channels (channels found: {})",
             if names.is_empty() { "none".to_string() } else { names.join(", ") }
@@ -190,7 +192,8 @@ pub fn encode<W: std::io::Write + Seek>(
         };
         attrs.other.insert(k, exr::meta::attribute::AttributeValue::Text(v));
     }
-    let encoding = Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
+    let encoding =
+        Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
     let size = (img.width(), img.height());
     let get = |pos: Vec2<usize>| -> Rgb { img.get(pos.x(), pos.y()) };
     let result = match precision {

@@ -63,11 +63,7 @@ fn parse_resolution(line: &str) -> Result<(HdrHeader, Orientation), ErrorKind> {
     }
     let rows_major = a0 == 'Y';
     // Radiance's +Y is up: a "-Y" major axis starts at the top row; "+X" runs left to right.
-    let (width, height, major_forward, minor_forward) = if rows_major {
-        (n1, n0, !s0, s1)
-    } else {
-        (n0, n1, s0, !s1)
-    };
+    let (width, height, major_forward, minor_forward) = if rows_major { (n1, n0, !s0, s1) } else { (n0, n1, s0, !s1) };
     Ok((
         HdrHeader { width, height, orientation: line.trim().to_string() },
         Orientation { rows_major, major_forward, minor_forward, major_len: n0, minor_len: n1 },
@@ -134,14 +130,16 @@ fn rgbe_to_rgb(p: [u8; 4]) -> Rgb {
 }
 
 /// Decode one scanline of `len` pixels starting at `data[*pos]` into `out`.
-fn decode_scanline(data: &[u8], pos: &mut usize, len: usize, out: &mut [[u8; 4]], prev_last: [u8; 4]) -> Result<(), ErrorKind> {
+fn decode_scanline(
+    data: &[u8],
+    pos: &mut usize,
+    len: usize,
+    out: &mut [[u8; 4]],
+    prev_last: [u8; 4],
+) -> Result<(), ErrorKind> {
     let truncated = || ErrorKind::Truncated("pixel data ends early".into());
     let rest = &data[*pos..];
-    let new_rle = (8..=0x7fff).contains(&len)
-        && rest.len() >= 4
-        && rest[0] == 2
-        && rest[1] == 2
-        && rest[2] & 0x80 == 0;
+    let new_rle = (8..=0x7fff).contains(&len) && rest.len() >= 4 && rest[0] == 2 && rest[1] == 2 && rest[2] & 0x80 == 0;
     if new_rle {
         let encoded_len = ((rest[2] as usize) << 8) | rest[3] as usize;
         if encoded_len != len {

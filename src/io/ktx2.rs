@@ -8,7 +8,10 @@
 
 use crate::error::ErrorKind;
 use crate::image::HdrImage;
-use ktx2::{ChannelTypeQualifiers, DataFormatFlags, DfdBlockHeaderBasic, DfdHeader, Format, Header, Index, LevelIndex, SampleInformation};
+use ktx2::{
+    ChannelTypeQualifiers, DataFormatFlags, DfdBlockHeaderBasic, DfdHeader, Format, Header, Index, LevelIndex,
+    SampleInformation,
+};
 use std::num::NonZeroU8;
 
 /// Texel format of a written KTX2 file.
@@ -67,8 +70,8 @@ fn dfd(format: KtxFormat) -> Vec<u8> {
     let bits = (format.channel_bytes() * 8) as u16;
     let mut block = Vec::new();
     let header = DfdBlockHeaderBasic {
-        color_model: ktx2::ColorModel::new(1),        // RGBSDA
-        color_primaries: ktx2::ColorPrimaries::new(1), // BT.709
+        color_model: ktx2::ColorModel::new(1),             // RGBSDA
+        color_primaries: ktx2::ColorPrimaries::new(1),     // BT.709
         transfer_function: ktx2::TransferFunction::new(1), // linear
         flags: DataFormatFlags::STRAIGHT_ALPHA,
         texel_block_dimensions: [NonZeroU8::new(1).unwrap(); 4],
@@ -117,7 +120,10 @@ fn kvd(pairs: &[(String, String)]) -> Vec<u8> {
 
 /// Encode levels (level 0 first) as a KTX2 file.
 pub fn encode(levels: &[KtxLevel], format: KtxFormat, metadata: &[(String, String)]) -> Result<Vec<u8>, ErrorKind> {
-    let first = levels.first().and_then(|l| l.faces.first()).ok_or_else(|| ErrorKind::Invalid("KTX2 needs at least one level".into()))?;
+    let first = levels
+        .first()
+        .and_then(|l| l.faces.first())
+        .ok_or_else(|| ErrorKind::Invalid("KTX2 needs at least one level".into()))?;
     let faces = levels[0].faces.len();
     if faces != 1 && faces != 6 {
         return Err(ErrorKind::Invalid(format!("KTX2 needs 1 or 6 faces, got {faces}")));
@@ -182,7 +188,11 @@ pub fn encode(levels: &[KtxLevel], format: KtxFormat, metadata: &[(String, Strin
     let mut out = Vec::with_capacity(kvd_offset + kvd.len() + body.len());
     out.extend_from_slice(&header.as_bytes());
     for (m, bytes) in encoded.iter().enumerate() {
-        let li = LevelIndex { byte_offset: offsets[m], byte_length: bytes.len() as u64, uncompressed_byte_length: bytes.len() as u64 };
+        let li = LevelIndex {
+            byte_offset: offsets[m],
+            byte_length: bytes.len() as u64,
+            uncompressed_byte_length: bytes.len() as u64,
+        };
         out.extend_from_slice(&li.as_bytes());
     }
     out.extend_from_slice(&dfd);
@@ -231,7 +241,10 @@ pub fn decode(bytes: &[u8], limits: &super::Limits) -> Result<KtxImage, ErrorKin
         let (lw, lh) = ((w >> m).max(1), (h >> m).max(1));
         let need = faces * lw * lh * texel;
         if level.data.len() < need {
-            return Err(bad(format!("level {m} holds {} bytes, {faces} faces of {lw}x{lh} need {need}", level.data.len())));
+            return Err(bad(format!(
+                "level {m} holds {} bytes, {faces} faces of {lw}x{lh} need {need}",
+                level.data.len()
+            )));
         }
         let mut images = Vec::with_capacity(faces);
         for f in 0..faces {

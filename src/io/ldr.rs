@@ -39,14 +39,16 @@ pub fn decode(bytes: &[u8], limits: &Limits) -> Result<(HdrImage, String), Error
     let colour = format!("{:?}", decoded.color());
     let rgb = decoded.into_rgb32f();
     let (w, h) = (rgb.width() as usize, rgb.height() as usize);
-    let pixels = rgb.into_raw().chunks_exact(3).map(|c| [srgb_decode(c[0]), srgb_decode(c[1]), srgb_decode(c[2])]).collect();
+    let pixels =
+        rgb.into_raw().chunks_exact(3).map(|c| [srgb_decode(c[0]), srgb_decode(c[1]), srgb_decode(c[2])]).collect();
     Ok((HdrImage::from_pixels(w, h, pixels).expect("decoder size"), colour))
 }
 
 /// Encode a tone-mapped 8-bit sRGB PNG preview.
 pub fn encode_png(img: &HdrImage, tonemap: ToneMap, exposure_ev: f32, out: &mut Vec<u8>) -> Result<(), ErrorKind> {
     use rayon::prelude::*;
-    let bytes: Vec<u8> = img.pixels().par_iter().flat_map_iter(|&p| to_u8(tonemap.apply(p, exposure_ev, 0.0))).collect();
+    let bytes: Vec<u8> =
+        img.pixels().par_iter().flat_map_iter(|&p| to_u8(tonemap.apply(p, exposure_ev, 0.0))).collect();
     let buf = image::RgbImage::from_raw(img.width() as u32, img.height() as u32, bytes).expect("buffer size");
     buf.write_to(&mut Cursor::new(out), image::ImageFormat::Png).map_err(image_err)
 }

@@ -71,7 +71,9 @@ impl FileFormat {
             "exr" => Ok(FileFormat::Exr),
             "png" => Ok(FileFormat::Png),
             "jpg" | "jpeg" => Ok(FileFormat::Jpeg),
-            _ => Err(ErrorKind::UnknownFormat(if ext.is_empty() { "(no extension)".into() } else { format!(".{ext}") })),
+            _ => {
+                Err(ErrorKind::UnknownFormat(if ext.is_empty() { "(no extension)".into() } else { format!(".{ext}") }))
+            }
         }
     }
 

@@ -270,12 +270,9 @@ impl fmt::Display for Layout {
 impl FromStr for Layout {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Layout::ALL
-            .into_iter()
-            .find(|l| l.name() == s)
-            .ok_or_else(|| {
-                let names: Vec<_> = Layout::ALL.iter().map(|l| l.name()).collect();
-                format!("unknown layout {s:?}; expected one of {}", names.join(", "))
-            })
+        Layout::ALL.into_iter().find(|l| l.name() == s).ok_or_else(|| {
+            let names: Vec<_> = Layout::ALL.iter().map(|l| l.name()).collect();
+            format!("unknown layout {s:?}; expected one of {}", names.join(", "))
+        })
     }
 }

@@ -187,7 +187,9 @@ pub fn resample(
     } else {
         src
     };
-    Ok(HdrImage::from_fn(dst_w, dst_h, |x, y| average_over_texel(src, src_layout, dst_layout, dst_w, dst_h, x, y, supersample)))
+    Ok(HdrImage::from_fn(dst_w, dst_h, |x, y| {
+        average_over_texel(src, src_layout, dst_layout, dst_w, dst_h, x, y, supersample)
+    }))
 }
 
 /// The value [`resample`] gives output texel `(x, y)`: the source averaged over the texel's
@@ -227,11 +229,8 @@ pub fn average_over_texel(
                 (y as f32 + (sy as f32 + 0.5) * inv_k) / dst_h as f32,
             );
             let Some(dir) = dst_layout.uv_to_dir(uv) else { continue };
-            let c = if downsampling {
-                sample_nearest(src, src_layout, dir)
-            } else {
-                sample_bilinear(src, src_layout, dir)
-            };
+            let c =
+                if downsampling { sample_nearest(src, src_layout, dir) } else { sample_bilinear(src, src_layout, dir) };
             acc.add(c, dst_layout.jacobian(uv) as f64);
         }
     }
@@ -254,9 +253,7 @@ pub fn split_faces(atlas_img: &HdrImage, layout: Layout) -> Result<[HdrImage; 6]
 
 /// Pack six upright faces (KTX2 order, all `n x n`) into a cube atlas.
 pub fn join_faces(faces: &[HdrImage; 6], layout: Layout) -> Result<HdrImage, ErrorKind> {
-    let atlas = layout
-        .atlas()
-        .ok_or_else(|| ErrorKind::Layout(format!("{} is not a cube layout", layout.name())))?;
+    let atlas = layout.atlas().ok_or_else(|| ErrorKind::Layout(format!("{} is not a cube layout", layout.name())))?;
     let n = faces[0].width();
     if faces.iter().any(|f| f.width() != n || f.height() != n) || n == 0 {
         return Err(ErrorKind::Layout("cube faces must all be square and of one size".into()));

@@ -114,12 +114,18 @@ impl MipLayout {
 }
 
 /// Bake the map for `scene` (`(name, needs)`; None: everything).
-pub fn run_bake(map: &MapData, options: BakeOptions, scene: Option<(String, SceneNeeds)>, progress: &JobProgress) -> Result<BakeResult, JobError> {
+pub fn run_bake(
+    map: &MapData,
+    options: BakeOptions,
+    scene: Option<(String, SceneNeeds)>,
+    progress: &JobProgress,
+) -> Result<BakeResult, JobError> {
     let planned_for = scene.as_ref().map_or_else(|| "everything (no scene)".to_string(), |(n, _)| format!("scene {n}"));
-    let baked = bake(&map.image, map.layout, scene.as_ref().map(|(_, s)| s), &options, progress).map_err(|e| match e {
-        crate::error::ErrorKind::Cancelled(_) => JobError::Cancelled,
-        other => JobError::failed(format!("{}: {other}", map.name)),
-    })?;
+    let baked =
+        bake(&map.image, map.layout, scene.as_ref().map(|(_, s)| s), &options, progress).map_err(|e| match e {
+            crate::error::ErrorKind::Cancelled(_) => JobError::Cancelled,
+            other => JobError::failed(format!("{}: {other}", map.name)),
+        })?;
     Ok(BakeResult { map_id: map.id, baked: Arc::new(baked), options, planned_for })
 }
 
@@ -145,7 +151,9 @@ pub fn product_image(baked: &Baked, product: MipProduct, layout: MipLayout) -> O
     };
     match layout {
         MipLayout::Faces => Some(strip.clone()),
-        MipLayout::Cross => resample::split_faces(strip, Layout::CubeStrip).ok().and_then(|f| resample::join_faces(&f, Layout::CubeCross).ok()),
+        MipLayout::Cross => resample::split_faces(strip, Layout::CubeStrip)
+            .ok()
+            .and_then(|f| resample::join_faces(&f, Layout::CubeCross).ok()),
         MipLayout::Equirect => {
             let n = strip.height().max(1);
             let w = (4 * n).clamp(8, 1024);

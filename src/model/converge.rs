@@ -50,15 +50,35 @@ impl Progress for Scaled<'_> {
 }
 
 /// Render the reference and run the study.
-pub fn run_converge(scene: &Scene, scene_name: String, map_id: u64, env: &Arc<HdrImage>, settings: &ConvergeSettings, progress: &JobProgress) -> Result<ConvergeResult, JobError> {
+pub fn run_converge(
+    scene: &Scene,
+    scene_name: String,
+    map_id: u64,
+    env: &Arc<HdrImage>,
+    settings: &ConvergeSettings,
+    progress: &JobProgress,
+) -> Result<ConvergeResult, JobError> {
     if settings.strategies.is_empty() {
         return Err(JobError::failed("pick at least one strategy"));
     }
     progress.update(0.0, "reference");
     // The reference takes the first fifth of the bar.
     let trace = TraceOptions::default();
-    let (reference, info) = render_reference(scene, env, TraceOptions { strategy: LightStrategy::Mis, ..trace }, settings.reference_spp.max(2), settings.seed ^ 0x2EF, &Scaled(progress, 0.0, 0.2))?;
-    let opts = ConvergeOptions { strategies: settings.strategies.clone(), max_seconds: settings.budget_seconds.max(0.01), seed: settings.seed, trace, max_spp: 1 << 16 };
+    let (reference, info) = render_reference(
+        scene,
+        env,
+        TraceOptions { strategy: LightStrategy::Mis, ..trace },
+        settings.reference_spp.max(2),
+        settings.seed ^ 0x2EF,
+        &Scaled(progress, 0.0, 0.2),
+    )?;
+    let opts = ConvergeOptions {
+        strategies: settings.strategies.clone(),
+        max_seconds: settings.budget_seconds.max(0.01),
+        seed: settings.seed,
+        trace,
+        max_spp: 1 << 16,
+    };
     let report = converge(scene, env, &reference, info, &opts, &Scaled(progress, 0.2, 0.8))?;
     progress.update(1.0, "done");
     Ok(ConvergeResult { map_id, scene_name, report })

@@ -27,7 +27,8 @@ pub enum Projection {
 }
 
 impl Projection {
-    pub const ALL: [Projection; 4] = [Projection::Equirect, Projection::CubeCross, Projection::Octahedral, Projection::Perspective];
+    pub const ALL: [Projection; 4] =
+        [Projection::Equirect, Projection::CubeCross, Projection::Octahedral, Projection::Perspective];
     pub fn name(self) -> &'static str {
         match self {
             Projection::Equirect => "equirect",
@@ -146,7 +147,8 @@ pub fn display_map(img: &HdrImage, layout: Layout) -> DisplayMap {
         if layout == Layout::Equirect && (pw, ph) == (w, h) {
             sanitized
         } else {
-            resample::resample(&sanitized, layout, Layout::Equirect, pw, ph, None).unwrap_or_else(|_| HdrImage::new(pw, ph))
+            resample::resample(&sanitized, layout, Layout::Equirect, pw, ph, None)
+                .unwrap_or_else(|_| HdrImage::new(pw, ph))
         }
     };
     // Special values: which display texel each full texel falls in (rows scanned in
@@ -240,7 +242,9 @@ struct FastToneMap {
 impl FastToneMap {
     const N: usize = 4096;
     fn new(look: &Look) -> Self {
-        let srgb = (0..Self::N).map(|i| (crate::tonemap::srgb_encode(i as f32 / (Self::N - 1) as f32) * 255.0 + 0.5) as u8).collect();
+        let srgb = (0..Self::N)
+            .map(|i| (crate::tonemap::srgb_encode(i as f32 / (Self::N - 1) as f32) * 255.0 + 0.5) as u8)
+            .collect();
         FastToneMap { look: *look, gain: look.ev.exp2(), srgb }
     }
 
@@ -390,12 +394,15 @@ pub fn log_histogram(img: &HdrImage, bins: usize, lo: f32, hi: f32) -> LogHistog
             }
             (c, z, b)
         })
-        .reduce(|| (vec![0; bins], 0, 0), |(mut a, za, ba), (b, zb, bb)| {
-            for (x, y) in a.iter_mut().zip(b) {
-                *x += y;
-            }
-            (a, za + zb, ba + bb)
-        });
+        .reduce(
+            || (vec![0; bins], 0, 0),
+            |(mut a, za, ba), (b, zb, bb)| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x += y;
+                }
+                (a, za + zb, ba + bb)
+            },
+        );
     LogHistogram { lo, hi, counts, zero_or_negative: zero, non_finite: bad }
 }
 

@@ -127,7 +127,9 @@ impl<T> Job<T> {
         match self.rx.try_recv() {
             Ok(r) => Some(r),
             Err(TryRecvError::Empty) => None,
-            Err(TryRecvError::Disconnected) => Some(Err(JobError::Failed(format!("{}: the worker thread ended without a result", self.entry.label)))),
+            Err(TryRecvError::Disconnected) => {
+                Some(Err(JobError::Failed(format!("{}: the worker thread ended without a result", self.entry.label))))
+            }
         }
     }
 }
@@ -167,21 +169,35 @@ impl Jobs {
     }
 
     /// Start `work` on a new thread. A panic inside it becomes [`JobError::Failed`].
-    pub fn spawn<T: Send + 'static>(&mut self, label: impl Into<String>, work: impl FnOnce(&JobProgress) -> Result<T, JobError> + Send + 'static) -> Job<T> {
+    pub fn spawn<T: Send + 'static>(
+        &mut self,
+        label: impl Into<String>,
+        work: impl FnOnce(&JobProgress) -> Result<T, JobError> + Send + 'static,
+    ) -> Job<T> {
         self.start(label.into(), true, work)
     }
 
     /// A job too short to be worth a progress bar (preparing a display image, a file dialog):
     /// it counts as busy but is not listed.
-    pub fn spawn_quiet<T: Send + 'static>(&mut self, label: impl Into<String>, work: impl FnOnce(&JobProgress) -> Result<T, JobError> + Send + 'static) -> Job<T> {
+    pub fn spawn_quiet<T: Send + 'static>(
+        &mut self,
+        label: impl Into<String>,
+        work: impl FnOnce(&JobProgress) -> Result<T, JobError> + Send + 'static,
+    ) -> Job<T> {
         self.start(label.into(), false, work)
     }
 
-    fn start<T: Send + 'static>(&mut self, label: String, listed: bool, work: impl FnOnce(&JobProgress) -> Result<T, JobError> + Send + 'static) -> Job<T> {
+    fn start<T: Send + 'static>(
+        &mut self,
+        label: String,
+        listed: bool,
+        work: impl FnOnce(&JobProgress) -> Result<T, JobError> + Send + 'static,
+    ) -> Job<T> {
         self.entries.retain(|e| e.strong_count() > 0);
         let (tx, rx) = channel();
         let progress = Arc::new(JobProgress::default());
-        let entry = Arc::new(Entry { id: self.next_id, label, progress: progress.clone(), started: Instant::now(), listed });
+        let entry =
+            Arc::new(Entry { id: self.next_id, label, progress: progress.clone(), started: Instant::now(), listed });
         self.next_id += 1;
         self.entries.push(Arc::downgrade(&entry));
         let name = entry.label.clone();
@@ -189,10 +205,15 @@ impl Jobs {
         std::thread::Builder::new()
             .name(format!("envscope job: {name}"))
             .spawn(move || {
-                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| work(&progress))).unwrap_or_else(|e| {
-                    let why = e.downcast_ref::<String>().cloned().or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
-                    Err(JobError::Failed(format!("{name} failed: {why}")))
-                });
+                let result =
+                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| work(&progress))).unwrap_or_else(|e| {
+                        let why = e
+                            .downcast_ref::<String>()
+                            .cloned()
+                            .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+                            .unwrap_or_default();
+                        Err(JobError::Failed(format!("{name} failed: {why}")))
+                    });
                 let _ = tx.send(result);
                 repaint();
             })
@@ -351,7 +372,10 @@ mod tests {
     fn errors_convert_and_cancellation_stays_cancellation() {
         use crate::error::ErrorKind;
         assert_eq!(JobError::from(ErrorKind::Cancelled("bake")), JobError::Cancelled);
-        assert_eq!(JobError::from(crate::error::Error::new("x.exr", ErrorKind::Truncated("at byte 9".into()))), JobError::Failed("x.exr: truncated: at byte 9".into()));
+        assert_eq!(
+            JobError::from(crate::error::Error::new("x.exr", ErrorKind::Truncated("at byte 9".into()))),
+            JobError::Failed("x.exr: truncated: at byte 9".into())
+        );
     }
 
     #[test]

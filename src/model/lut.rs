@@ -50,7 +50,14 @@ pub struct LutSettings {
 
 impl Default for LutSettings {
     fn default() -> Self {
-        LutSettings { masking: Masking::Separable, size: 128, samples: 1024, channel: LutChannel::ScaleBias, slice_roughness: 0.5, slice_n_dot_v: 0.5 }
+        LutSettings {
+            masking: Masking::Separable,
+            size: 128,
+            samples: 1024,
+            channel: LutChannel::ScaleBias,
+            slice_roughness: 0.5,
+            slice_n_dot_v: 0.5,
+        }
     }
 }
 
@@ -93,7 +100,15 @@ pub struct LutReadout {
 pub fn readout(lut: &BrdfLut, n_dot_v: f32, roughness: f32) -> LutReadout {
     let [scale, bias, _] = lut.lookup(n_dot_v, roughness);
     let albedo = scale + bias;
-    LutReadout { n_dot_v, roughness, scale, bias, albedo, multiple_scattering: 1.0 - albedo, compensation: if albedo > 0.0 { 1.0 / albedo } else { 1.0 } }
+    LutReadout {
+        n_dot_v,
+        roughness,
+        scale,
+        bias,
+        albedo,
+        multiple_scattering: 1.0 - albedo,
+        compensation: if albedo > 0.0 { 1.0 / albedo } else { 1.0 },
+    }
 }
 
 /// The table as RGBA8 rows in `channel`, roughness 0 at the bottom (so the plot's y axis goes
@@ -105,7 +120,9 @@ pub fn lut_rgba8(lut: &BrdfLut, channel: LutChannel) -> Vec<u8> {
         for x in 0..n {
             let [s, b, e] = lut.texel(x, y);
             let c = match channel {
-                LutChannel::ScaleBias => [(s.clamp(0.0, 1.0) * 255.0).round() as u8, (b.clamp(0.0, 1.0) * 255.0).round() as u8, 0],
+                LutChannel::ScaleBias => {
+                    [(s.clamp(0.0, 1.0) * 255.0).round() as u8, (b.clamp(0.0, 1.0) * 255.0).round() as u8, 0]
+                }
                 LutChannel::Scale => crate::tonemap::to_u8(crate::tonemap::inferno(s)),
                 LutChannel::Bias => crate::tonemap::to_u8(crate::tonemap::inferno(b)),
                 LutChannel::Albedo => crate::tonemap::to_u8(crate::tonemap::inferno(e)),

@@ -43,13 +43,22 @@ pub fn build_pdf(map: &MapData, strategy: Strategy, progress: &JobProgress) -> R
     let mut log_pdf = HdrImage::new(pw, ph);
     log_pdf.pixels_mut().par_chunks_mut(pw).enumerate().for_each(|(y, row)| {
         for (x, p) in row.iter_mut().enumerate() {
-            let d = crate::mapping::equirect::uv_to_dir(glam::Vec2::new((x as f32 + 0.5) / pw as f32, (y as f32 + 0.5) / ph as f32));
+            let d = crate::mapping::equirect::uv_to_dir(glam::Vec2::new(
+                (x as f32 + 0.5) / pw as f32,
+                (y as f32 + 0.5) / ph as f32,
+            ));
             let pdf = sampler.pdf(d);
             let l = if pdf > 0.0 { pdf.log10() } else { f32::NAN };
             *p = [l, l, l];
         }
     });
-    let (lo, hi) = log_pdf.pixels().par_iter().map(|p| p[0]).filter(|v| v.is_finite()).fold(|| (f32::INFINITY, f32::NEG_INFINITY), |a, v| (a.0.min(v), a.1.max(v))).reduce(|| (f32::INFINITY, f32::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1)));
+    let (lo, hi) = log_pdf
+        .pixels()
+        .par_iter()
+        .map(|p| p[0])
+        .filter(|v| v.is_finite())
+        .fold(|| (f32::INFINITY, f32::NEG_INFINITY), |a, v| (a.0.min(v), a.1.max(v)))
+        .reduce(|| (f32::INFINITY, f32::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1)));
     let log_range = if lo.is_finite() && hi > lo {
         (lo, hi)
     } else if lo.is_finite() {
@@ -65,11 +74,24 @@ pub fn build_pdf(map: &MapData, strategy: Strategy, progress: &JobProgress) -> R
     let (lo, hi) = log_range;
     let mut heatmap = vec![0u8; log_pdf.pixels().len() * 4];
     heatmap.par_chunks_mut(4).zip(log_pdf.pixels().par_iter()).for_each(|(out, p)| {
-        let c = if p[0].is_finite() { crate::tonemap::to_u8(crate::tonemap::inferno((p[0] - lo) / (hi - lo))) } else { [0, 0, 0] };
+        let c = if p[0].is_finite() {
+            crate::tonemap::to_u8(crate::tonemap::inferno((p[0] - lo) / (hi - lo)))
+        } else {
+            [0, 0, 0]
+        };
         out.copy_from_slice(&[c[0], c[1], c[2], 255]);
     });
     progress.update(1.0, "done");
-    Ok(PdfResult { map_id: map.id, strategy, sampler, log_pdf, log_range, heatmap, top, seconds: t0.elapsed().as_secs_f64() })
+    Ok(PdfResult {
+        map_id: map.id,
+        strategy,
+        sampler,
+        log_pdf,
+        log_range,
+        heatmap,
+        top,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
 }
 
 /// The full-resolution texels with the most probability: pdf at the centre x solid angle

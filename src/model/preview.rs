@@ -20,10 +20,10 @@ use crate::gpu::Context;
 use crate::image::HdrImage;
 use crate::mapping::Layout;
 use crate::progress::{Progress, Silent};
+use crate::scene::Scene;
 use crate::trace::compare;
 use crate::trace::converge::{mix_seed, ReferenceInfo};
 use crate::trace::render::{LightStrategy, PlanNote, TraceOptions, Tracer};
-use crate::scene::Scene;
 use crate::trace::split_sum::SplitSum;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -149,7 +149,11 @@ impl Preview {
                 w.gpu = gpu_disabled.map(Err);
                 let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| w.run(rx)));
                 if let Err(e) = r {
-                    let why = e.downcast_ref::<String>().cloned().or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+                    let why = e
+                        .downcast_ref::<String>()
+                        .cloned()
+                        .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+                        .unwrap_or_default();
                     if let Ok(mut st) = s.lock() {
                         st.error = Some(format!("the preview worker stopped: {why}"));
                     }
@@ -213,7 +217,8 @@ impl Preview {
 
     /// Whether the worker is accumulating or doing long work.
     pub fn busy(&self) -> bool {
-        !self.paused.load(Ordering::Relaxed) && self.status.lock().map(|s| !s.done || s.activity.is_some()).unwrap_or(false)
+        !self.paused.load(Ordering::Relaxed)
+            && self.status.lock().map(|s| !s.done || s.activity.is_some()).unwrap_or(false)
     }
 }
 
@@ -230,7 +235,11 @@ impl Drop for Preview {
 enum Backend {
     #[cfg(feature = "gpu")]
     Gpu(Box<GpuTracer>),
-    Cpu { tracer: Box<Tracer>, sum: Vec<[f64; 3]>, spp: u32 },
+    Cpu {
+        tracer: Box<Tracer>,
+        sum: Vec<[f64; 3]>,
+        spp: u32,
+    },
 }
 
 /// The reference and what it belongs to.
@@ -277,7 +286,7 @@ const MAX_STEP_SPP: u32 = 8;
 #[cfg(feature = "gpu")]
 const _: () = assert!(MAX_STEP_SPP == crate::gpu::tracer::SAMPLES_PER_PASS);
 
-/// The widest map the preview traces (see [`Worker::reduce`]).
+/// The widest map the preview traces (larger maps are halved; see `Worker::reduce`).
 pub const PREVIEW_MAX_WIDTH: usize = 4096;
 
 fn scene_key(scene: &Scene) -> String {
@@ -289,7 +298,12 @@ fn rgba_from_rgb(rgb: &[u8]) -> Vec<u8> {
 }
 
 impl Worker {
-    fn new(status: Arc<Mutex<PreviewStatus>>, cancel: Arc<AtomicBool>, paused: Arc<AtomicBool>, repaint: Box<dyn Fn() + Send>) -> Worker {
+    fn new(
+        status: Arc<Mutex<PreviewStatus>>,
+        cancel: Arc<AtomicBool>,
+        paused: Arc<AtomicBool>,
+        repaint: Box<dyn Fn() + Send>,
+    ) -> Worker {
         Worker {
             status,
             cancel,
@@ -331,7 +345,9 @@ impl Worker {
 
     fn run(&mut self, rx: Receiver<Msg>) {
         loop {
-            let idle = self.paused.load(Ordering::Relaxed) || self.backend.is_none() || self.request.as_ref().is_none_or(|r| self.spp() >= r.target_spp);
+            let idle = self.paused.load(Ordering::Relaxed)
+                || self.backend.is_none()
+                || self.request.as_ref().is_none_or(|r| self.spp() >= r.target_spp);
             let msg = if idle {
                 match rx.recv_timeout(Duration::from_millis(200)) {
                     Ok(m) => Some(m),
@@ -403,7 +419,13 @@ impl Worker {
         }
         let built = self.built.clone();
         match &built {
-            Some(b) if same_map && b.strategy == req.strategy && b.device == req.device && scene_without_camera(&b.scene) == scene_without_camera(&req.scene) && b.seed == req.seed => {
+            Some(b)
+                if same_map
+                    && b.strategy == req.strategy
+                    && b.device == req.device
+                    && scene_without_camera(&b.scene) == scene_without_camera(&req.scene)
+                    && b.seed == req.seed =>
+            {
                 if b.scene.camera != req.scene.camera {
                     let ok = match &mut self.backend {
                         #[cfg(feature = "gpu")]
@@ -463,7 +485,15 @@ impl Worker {
         while img.width() > PREVIEW_MAX_WIDTH && img.width() % 2 == 0 && img.height() % 2 == 0 {
             img = crate::mapping::resample::halve(&img, Layout::Equirect);
         }
-        self.map_note = Some(PlanNote { component: "preview map".into(), used: true, reason: format!("{}x{}, halved from {}x{} (power-preserving) to bound the preview's memory; Convergence traces the full map", img.width(), img.height(), env.width(), env.height()) });
+        let reason = format!(
+            "{}x{}, halved from {}x{} (power-preserving) to bound the preview's memory; Convergence traces the \
+             full map",
+            img.width(),
+            img.height(),
+            env.width(),
+            env.height()
+        );
+        self.map_note = Some(PlanNote { component: "preview map".into(), used: true, reason });
         Arc::new(img)
     }
 
@@ -476,11 +506,23 @@ impl Worker {
         self.backend = None;
         if self.products.as_ref().is_none_or(|(id, _)| *id != map_id) {
             self.set_status(|s| s.activity = Some(("baking split-sum products".into(), 0.0)));
-            let opts = BakeOptions { size: 128, samples: 64, lut_size: 64, lut_samples: 512, measure_errors: false, ..Default::default() };
+            let opts = BakeOptions {
+                size: 128,
+                samples: 64,
+                lut_size: 64,
+                lut_samples: 512,
+                measure_errors: false,
+                ..Default::default()
+            };
             let t0 = Instant::now();
             match bake(env, Layout::Equirect, None, &opts, &Silent::default()) {
                 Ok(b) => {
-                    let note = format!("split-sum products: every product baked in memory ({}-texel faces, {} mips); materials are edited live, so nothing is left out", opts.size, opts.mip_count());
+                    let note = format!(
+                        "split-sum products: every product baked in memory ({}-texel faces, {} mips); materials \
+                         are edited live, so nothing is left out",
+                        opts.size,
+                        opts.mip_count()
+                    );
                     let seconds = t0.elapsed().as_secs_f64();
                     self.products = Some((map_id, Arc::new(SplitSum::from_baked(&b))));
                     self.set_status(|s| {
@@ -505,7 +547,8 @@ impl Worker {
         if req.device == Device::Gpu {
             notice = Some(match &self.gpu {
                 Some(Err(why)) => format!("{why}; the CPU tracer runs instead"),
-                _ => "this build has no GPU tracer (built without the `gpu` feature); the CPU tracer runs instead".to_string(),
+                _ => "this build has no GPU tracer (built without the `gpu` feature); the CPU tracer runs instead"
+                    .to_string(),
             });
         }
         #[cfg(feature = "gpu")]
@@ -514,7 +557,8 @@ impl Worker {
                 Ok(ctx) => match GpuTracer::new(ctx.clone(), &req.scene, env, options) {
                     Ok(t) => {
                         let device = format!("wgpu: {}", ctx.describe());
-                        let notes: Vec<PlanNote> = self.map_note.iter().cloned().chain(t.notes().iter().cloned()).collect();
+                        let notes: Vec<PlanNote> =
+                            self.map_note.iter().cloned().chain(t.notes().iter().cloned()).collect();
                         self.backend = Some(Backend::Gpu(Box::new(t)));
                         self.set_status(|s| {
                             s.device = device;
@@ -523,7 +567,10 @@ impl Worker {
                             s.error = None;
                         });
                     }
-                    Err(e) => notice = Some(format!("the GPU tracer could not take this scene ({e}); the CPU tracer runs instead")),
+                    Err(e) => {
+                        notice =
+                            Some(format!("the GPU tracer could not take this scene ({e}); the CPU tracer runs instead"))
+                    }
                 },
                 Err(e) => notice = Some(format!("no GPU adapter works ({e}); the CPU tracer runs instead")),
             }
@@ -559,10 +606,12 @@ impl Worker {
                     Err(_) => return,
                 }
             }
-            Some(Backend::Cpu { tracer, .. }) => match tracer.render_split_sum(&products, 4, req.seed ^ 0x5_0117, &Silent::default()) {
-                Ok(r) => r.image,
-                Err(_) => return,
-            },
+            Some(Backend::Cpu { tracer, .. }) => {
+                match tracer.render_split_sum(&products, 4, req.seed ^ 0x5_0117, &Silent::default()) {
+                    Ok(r) => r.image,
+                    Err(_) => return,
+                }
+            }
             None => return,
         };
         let rgba = to_rgba8(&img, None, &req.look);
@@ -601,7 +650,13 @@ impl Worker {
         let dt = t0.elapsed().as_secs_f64();
         self.compute_seconds += dt;
         let cap = MAX_STEP_SPP;
-        self.step_spp = if dt < 0.06 { (k * 2).min(cap) } else if dt > 0.25 { (k / 2).max(1) } else { k };
+        self.step_spp = if dt < 0.06 {
+            (k * 2).min(cap)
+        } else if dt > 0.25 {
+            (k / 2).max(1)
+        } else {
+            k
+        };
     }
 
     fn image(&self) -> Option<HdrImage> {
@@ -611,7 +666,11 @@ impl Worker {
             Some(Backend::Cpu { tracer, sum, spp }) => {
                 let (w, h) = tracer.size();
                 let n = (*spp).max(1) as f64;
-                HdrImage::from_pixels(w, h, sum.iter().map(|s| [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32]).collect())
+                HdrImage::from_pixels(
+                    w,
+                    h,
+                    sum.iter().map(|s| [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32]).collect(),
+                )
             }
             None => None,
         }
@@ -637,12 +696,15 @@ impl Worker {
         };
         let (split, diff, split_relmse) = match &self.split {
             Some((simg, rgba)) => {
-                let diff = compare::heatmap(simg, truth).map(|(_, _, rgb)| rgba_from_rgb(&rgb)).unwrap_or_else(|_| vec![0; w * h * 4]);
+                let diff = compare::heatmap(simg, truth)
+                    .map(|(_, _, rgb)| rgba_from_rgb(&rgb))
+                    .unwrap_or_else(|_| vec![0; w * h * 4]);
                 (rgba.clone(), diff, compare::compare(simg, truth).ok().map(|e| e.relmse))
             }
             None => (vec![0; w * h * 4], vec![0; w * h * 4], None),
         };
-        let reference_relmse = self.reference_for(&req).and_then(|r| compare::compare(&img, &r.image).ok()).map(|e| e.relmse);
+        let reference_relmse =
+            self.reference_for(&req).and_then(|r| compare::compare(&img, &r.image).ok()).map(|e| e.relmse);
         if let (Some(e), None) = (reference_relmse, look_change) {
             if spp > 0 && self.live.last().is_none_or(|p| p.0 < self.compute_seconds) {
                 self.live.push((self.compute_seconds, e));
@@ -677,7 +739,9 @@ impl Worker {
     }
 
     fn render_reference_inner(&mut self, spp: u32) -> Result<(), String> {
-        let (Some(req), Some((map_id, env))) = (self.request.clone(), self.map.clone()) else { return Err("no scene or map yet".into()) };
+        let (Some(req), Some((map_id, env))) = (self.request.clone(), self.map.clone()) else {
+            return Err("no scene or map yet".into());
+        };
         let spp = spp.max(2);
         let options = TraceOptions { strategy: LightStrategy::Mis, ..Default::default() };
         let t0 = Instant::now();
@@ -713,7 +777,14 @@ impl Worker {
                         self.1.load(Ordering::Relaxed)
                     }
                 }
-                match crate::trace::converge::render_reference(&req.scene, &env, options, spp, seed, &P(&self.status, &self.cancel, label.clone())) {
+                match crate::trace::converge::render_reference(
+                    &req.scene,
+                    &env,
+                    options,
+                    spp,
+                    seed,
+                    &P(&self.status, &self.cancel, label.clone()),
+                ) {
                     Ok((img, _)) => img,
                     Err(_) if self.cancel.load(Ordering::Relaxed) => return Ok(()),
                     Err(e) => return Err(e.to_string()),
@@ -721,7 +792,13 @@ impl Worker {
             }
             None => return Err("the tracer is not ready".into()),
         };
-        let info = ReferenceInfo { source: format!("rendered here ({})", self.status.lock().map(|s| s.device.clone()).unwrap_or_default()), spp: Some(spp), seconds: Some(t0.elapsed().as_secs_f64()), strategy: Some(LightStrategy::Mis), noise_relmse: None };
+        let info = ReferenceInfo {
+            source: format!("rendered here ({})", self.status.lock().map(|s| s.device.clone()).unwrap_or_default()),
+            spp: Some(spp),
+            seconds: Some(t0.elapsed().as_secs_f64()),
+            strategy: Some(LightStrategy::Mis),
+            noise_relmse: None,
+        };
         self.reference = Some(Reference { scene_key: scene_key(&req.scene), map_id, image });
         self.restart();
         self.set_status(|s| s.reference = Some(info));
@@ -732,7 +809,11 @@ impl Worker {
         let (Some(req), Some((map_id, _))) = (self.request.clone(), self.map.clone()) else { return };
         let (w, h) = (req.scene.image.width as usize, req.scene.image.height as usize);
         if (image.width(), image.height()) != (w, h) {
-            let msg = format!("{source}: the reference is {}x{} but the preview renders {w}x{h}", image.width(), image.height());
+            let msg = format!(
+                "{source}: the reference is {}x{} but the preview renders {w}x{h}",
+                image.width(),
+                image.height()
+            );
             self.set_status(|s| s.error = Some(msg));
             return;
         }
@@ -819,7 +900,11 @@ impl Orbit {
         let c = &scene.camera;
         let d = glam::Vec3::from(c.position) - glam::Vec3::from(c.target);
         let distance = d.length().max(1e-3);
-        Orbit { yaw_deg: d.z.atan2(d.x).to_degrees(), pitch_deg: (d.y / distance).clamp(-1.0, 1.0).asin().to_degrees(), distance }
+        Orbit {
+            yaw_deg: d.z.atan2(d.x).to_degrees(),
+            pitch_deg: (d.y / distance).clamp(-1.0, 1.0).asin().to_degrees(),
+            distance,
+        }
     }
 
     /// `scene` with its camera placed on this orbit: the target is kept and up is +Y (the

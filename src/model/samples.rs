@@ -57,7 +57,12 @@ pub struct SampleResult {
 
 /// Draw samples, histogram them against the strategy's expectation and estimate the map's
 /// power with every strategy at the same count.
-pub fn draw_samples(map: &MapData, settings: SampleSettings, look: Look, progress: &JobProgress) -> Result<SampleResult, JobError> {
+pub fn draw_samples(
+    map: &MapData,
+    settings: SampleSettings,
+    look: Look,
+    progress: &JobProgress,
+) -> Result<SampleResult, JobError> {
     let t0 = Instant::now();
     let (strategy, n, seed) = (settings.strategy, settings.n(), settings.seed);
     progress.update(0.0, "building sampler");
@@ -79,9 +84,28 @@ pub fn draw_samples(map: &MapData, settings: SampleSettings, look: Look, progres
         }
         progress.update(0.5 + 0.5 * i as f64 / Strategy::ALL.len() as f64, &format!("estimating power: {s}"));
         let other = (*s != strategy).then(|| EnvSampler::build(&map.image, map.layout, *s, Default::default()));
-        estimates.push(sampling::estimate_power(other.as_ref().unwrap_or(&sampler), &lookup, n, seed ^ 0x5eed, Some(map.stats.total_power)));
+        estimates.push(sampling::estimate_power(
+            other.as_ref().unwrap_or(&sampler),
+            &lookup,
+            n,
+            seed ^ 0x5eed,
+            Some(map.stats.total_power),
+        ));
     }
-    let mut samples = SampleResult { map_id: map.id, strategy, n, seed, dirs, grid, observed, expected, chi2: result, estimates, seconds: t0.elapsed().as_secs_f64(), images: None };
+    let mut samples = SampleResult {
+        map_id: map.id,
+        strategy,
+        n,
+        seed,
+        dirs,
+        grid,
+        observed,
+        expected,
+        chi2: result,
+        estimates,
+        seconds: t0.elapsed().as_secs_f64(),
+        images: None,
+    };
     progress.update(0.95, "images");
     samples.images = Some((look, sample_images(map, &samples, &look)));
     progress.update(1.0, "done");
@@ -146,5 +170,10 @@ pub fn sample_images(map: &MapData, s: &SampleResult, look: &Look) -> [Rgba8; 4]
             })
             .collect()
     };
-    [(pw, ph, base), (2 * n, n, sphere), (g.phi_bins, g.cos_theta_bins, cells(&s.observed)), (g.phi_bins, g.cos_theta_bins, cells(&s.expected))]
+    [
+        (pw, ph, base),
+        (2 * n, n, sphere),
+        (g.phi_bins, g.cos_theta_bins, cells(&s.observed)),
+        (g.phi_bins, g.cos_theta_bins, cells(&s.expected)),
+    ]
 }

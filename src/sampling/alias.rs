@@ -148,21 +148,25 @@ impl AliasTable2D {
         let clean = |w: f32| if w.is_finite() && w > 0.0 { w } else { 0.0 };
         let mut bins = crate::alloc::filled_vec(width * height, PackedBin::default());
         let mut row_sums = vec![0.0f64; height];
-        bins.par_chunks_mut(width)
-            .zip(weights.par_chunks(width))
-            .zip(row_sums.par_iter_mut())
-            .for_each_init(
-                || (Vec::with_capacity(width), Vec::with_capacity(width), Vec::with_capacity(width)),
-                |(scaled, small, large), ((row, w), sum)| {
-                    *sum = w.iter().map(|&x| clean(x) as f64).sum();
-                    build_row(row, w, *sum, scaled, small, large, clean);
-                },
-            );
+        bins.par_chunks_mut(width).zip(weights.par_chunks(width)).zip(row_sums.par_iter_mut()).for_each_init(
+            || (Vec::with_capacity(width), Vec::with_capacity(width), Vec::with_capacity(width)),
+            |(scaled, small, large), ((row, w), sum)| {
+                *sum = w.iter().map(|&x| clean(x) as f64).sum();
+                build_row(row, w, *sum, scaled, small, large, clean);
+            },
+        );
         let row_scale: Vec<f64> = (0..height).map(|y| row_scale(y).max(0.0)).collect();
         let row_weights: Vec<f64> = row_sums.iter().zip(&row_scale).map(|(s, k)| s * k).collect();
         let total: f64 = row_weights.iter().sum();
         let marginal = AliasTable::from_f64(&row_weights);
-        Self { width, height, bins, row_scale, marginal, total: if total > 0.0 && total.is_finite() { total } else { 0.0 } }
+        Self {
+            width,
+            height,
+            bins,
+            row_scale,
+            marginal,
+            total: if total > 0.0 && total.is_finite() { total } else { 0.0 },
+        }
     }
 
     pub fn sum(&self) -> f64 {

@@ -113,7 +113,13 @@ pub enum WithinTexel {
 /// `w x h` grid with probability `prob(x, y)` and spreads it inside the texel as `within`
 /// says: each texel's probability is split over the cells it overlaps in proportion to the
 /// overlap's measure.
-pub fn expected_equirect_texels(grid: &Grid, w: usize, h: usize, within: WithinTexel, prob: impl Fn(usize, usize) -> f64 + Sync) -> Vec<f64> {
+pub fn expected_equirect_texels(
+    grid: &Grid,
+    w: usize,
+    h: usize,
+    within: WithinTexel,
+    prob: impl Fn(usize, usize) -> f64 + Sync,
+) -> Vec<f64> {
     let theta_bins = grid.cos_theta_bins;
     let phi_bins = grid.phi_bins;
     // Row overlaps are the same for every column: fractions of each texel row per cell row.

@@ -12,8 +12,6 @@ use rayon::prelude::*;
 /// A piecewise-constant density over `[0, 1)` with `n` equal bins.
 #[derive(Clone, Debug)]
 pub struct Distribution1D {
-    /// Bin weights (sanitized).
-    func: Vec<f32>,
     /// `n + 1` entries, `cdf[0] = 0`, `cdf[n] = 1`.
     cdf: Vec<f64>,
     guide: Vec<u32>,
@@ -51,10 +49,10 @@ impl Distribution1D {
         let sum = fill_cdf(&func, &mut cdf);
         let mut guide = vec![0u32; guide_len(func.len())];
         fill_guide(&cdf, &mut guide);
-        Self { func, cdf, guide, sum }
+        Self { cdf, guide, sum }
     }
 
-    /// Build from f64 weights (the sum and CDF stay in f64; `func` is stored as f32).
+    /// Build from f64 weights (the sum and CDF stay in f64).
     pub fn from_f64(weights: &[f64]) -> Self {
         assert!(!weights.is_empty(), "a distribution needs at least one bin");
         let clean: Vec<f64> = weights.iter().map(|&w| if w.is_finite() && w > 0.0 { w } else { 0.0 }).collect();
@@ -70,18 +68,18 @@ impl Distribution1D {
             *c = if sum > 0.0 { *c / sum } else { i as f64 / n as f64 };
         }
         cdf[n] = 1.0;
-        let func = clean.iter().map(|&w| w as f32).collect();
         let mut guide = vec![0u32; guide_len(n)];
         fill_guide(&cdf, &mut guide);
-        Self { func, cdf, guide, sum }
+        Self { cdf, guide, sum }
     }
 
+    /// Number of bins.
     pub fn len(&self) -> usize {
-        self.func.len()
+        self.cdf.len() - 1
     }
 
     pub fn is_empty(&self) -> bool {
-        self.func.is_empty()
+        self.len() == 0
     }
 
     /// True when the weights sum to zero and the distribution fell back to uniform.
@@ -92,10 +90,6 @@ impl Distribution1D {
     /// Sum of the weights.
     pub fn sum(&self) -> f64 {
         self.sum
-    }
-
-    pub fn func(&self) -> &[f32] {
-        &self.func
     }
 
     pub fn cdf(&self) -> &[f64] {
@@ -129,7 +123,7 @@ impl Distribution1D {
     #[inline]
     pub fn sample_continuous(&self, u: f64) -> (f64, f32, DiscreteSample) {
         let d = self.sample_discrete(u);
-        let n = self.func.len() as f64;
+        let n = self.len() as f64;
         let x = ((d.index as f64 + d.remapped) / n).min(ONE_MINUS_EPSILON);
         (x, d.pmf * n as f32, d)
     }
@@ -137,7 +131,7 @@ impl Distribution1D {
     /// Density at `x in [0, 1)`.
     #[inline]
     pub fn pdf(&self, x: f64) -> f32 {
-        let n = self.func.len();
+        let n = self.len();
         let i = ((x.max(0.0) * n as f64) as usize).min(n - 1);
         self.pmf(i) * n as f32
     }
@@ -152,7 +146,7 @@ impl Distribution1D {
     /// The `u` that [`Self::sample_continuous`] maps to `x`.
     #[inline]
     pub fn invert(&self, x: f64) -> f64 {
-        let n = self.func.len();
+        let n = self.len();
         let xn = x.clamp(0.0, 1.0) * n as f64;
         let i = (xn as usize).min(n - 1);
         self.invert_discrete(i, xn - i as f64)
@@ -229,8 +223,7 @@ pub struct Distribution2D {
     cdf: Vec<f64>,
     /// Guide tables, `guide_len(width)` per row.
     guide: Vec<u32>,
-    /// Per-row weight sums (before the row factor).
-    row_sums: Vec<f64>,
+    /// Over rows: each row's weight sum times its row factor.
     marginal: Distribution1D,
 }
 
@@ -298,7 +291,7 @@ impl Distribution2D {
         drop(func);
         let scaled: Vec<f64> = row_sums.iter().enumerate().map(|(y, s)| s * row_scale(y).max(0.0)).collect();
         let marginal = Distribution1D::from_f64(&scaled);
-        Self { width, height, cdf, guide, row_sums, marginal }
+        Self { width, height, cdf, guide, marginal }
     }
 
     pub fn width(&self) -> usize {
@@ -314,10 +307,6 @@ impl Distribution2D {
     pub fn is_degenerate(&self) -> bool {
         self.marginal.sum <= 0.0
     }
-    pub fn marginal(&self) -> &Distribution1D {
-        &self.marginal
-    }
-
     #[inline]
     fn row_cdf(&self, y: usize) -> &[f64] {
         &self.cdf[y * (self.width + 1)..(y + 1) * (self.width + 1)]
@@ -383,10 +372,5 @@ impl Distribution2D {
         let x = (fx as usize).min(self.width - 1);
         let y = (fy as usize).min(self.height - 1);
         self.invert_texel(x, y, [fx - x as f64, fy - y as f64])
-    }
-
-    /// Row weight sums (f64).
-    pub fn row_sums(&self) -> &[f64] {
-        &self.row_sums
     }
 }

@@ -158,8 +158,10 @@ impl EnvSampler {
         let t0 = Instant::now();
         let (w, h) = (img.width(), img.height());
         let equirect = layout == Layout::Equirect;
-        let row_omega: Vec<f64> = if equirect { (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect() } else { Vec::new() };
-        let row_cos: Vec<f64> = if equirect { (0..=h).map(|y| (PI * y as f64 / h as f64).cos()).collect() } else { Vec::new() };
+        let row_omega: Vec<f64> =
+            if equirect { (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect() } else { Vec::new() };
+        let row_cos: Vec<f64> =
+            if equirect { (0..=h).map(|y| (PI * y as f64 / h as f64).cos()).collect() } else { Vec::new() };
         let col_cos_sin: Vec<(f64, f64)> = if equirect {
             (0..w).map(|x| (2.0 * PI * (x as f64 / w as f64 - 0.5)).sin_cos()).map(|(s, c)| (c, s)).collect()
         } else {
@@ -172,9 +174,14 @@ impl EnvSampler {
         let rule = match constant {
             Some(l) => {
                 sanitized_texels = img.count_changed_by_sanitizing();
-                weight_rule(strategy, MapWeights { power: 4.0 * PI * l as f64, min_luminance: l as f64, constant: true })
+                weight_rule(
+                    strategy,
+                    MapWeights { power: 4.0 * PI * l as f64, min_luminance: l as f64, constant: true },
+                )
             }
-            None if strategy == Strategy::Uniform => weight_rule(strategy, MapWeights { power: 0.0, min_luminance: 0.0, constant: false }),
+            None if strategy == Strategy::Uniform => {
+                weight_rule(strategy, MapWeights { power: 0.0, min_luminance: 0.0, constant: false })
+            }
             None => {
                 let rows = luminance_rows(img);
                 sanitized_texels = rows.changed;
@@ -288,13 +295,19 @@ impl EnvSampler {
             }
             Kind::EquirectClassic => {
                 let (x, y, pmf, frac) = self.draw_texel(u);
-                let d = equirect::uv_to_dir_f64((x as f64 + frac[0]) / self.width as f64, (y as f64 + frac[1]) / self.height as f64)
-                    .as_vec3();
+                let d = equirect::uv_to_dir_f64(
+                    (x as f64 + frac[0]) / self.width as f64,
+                    (y as f64 + frac[1]) / self.height as f64,
+                )
+                .as_vec3();
                 EnvSample { direction: d, pdf: self.classic_pdf(pmf, d) }
             }
             Kind::TexelUv => {
                 let (x, y, pmf, frac) = self.draw_texel(u);
-                let uv = glam::DVec2::new((x as f64 + frac[0]) / self.width as f64, (y as f64 + frac[1]) / self.height as f64);
+                let uv = glam::DVec2::new(
+                    (x as f64 + frac[0]) / self.width as f64,
+                    (y as f64 + frac[1]) / self.height as f64,
+                );
                 let d = self.layout.uv_to_dir_f64(uv).map(|d| d.as_vec3()).unwrap_or(Vec3::Y);
                 EnvSample { direction: d, pdf: self.texel_uv_pdf(pmf, uv.as_vec2()) }
             }
@@ -416,8 +429,14 @@ impl EnvSampler {
         use super::chi2::{expected_equirect_texels, expected_numeric, WithinTexel};
         match self.kind {
             Kind::Uniform => vec![1.0 / grid.cells() as f64; grid.cells()],
-            Kind::EquirectSolidAngle => expected_equirect_texels(grid, self.width, self.height, WithinTexel::SolidAngle, |x, y| self.pmf(x, y) as f64),
-            Kind::EquirectClassic => expected_equirect_texels(grid, self.width, self.height, WithinTexel::Uv, |x, y| self.pmf(x, y) as f64),
+            Kind::EquirectSolidAngle => {
+                expected_equirect_texels(grid, self.width, self.height, WithinTexel::SolidAngle, |x, y| {
+                    self.pmf(x, y) as f64
+                })
+            }
+            Kind::EquirectClassic => {
+                expected_equirect_texels(grid, self.width, self.height, WithinTexel::Uv, |x, y| self.pmf(x, y) as f64)
+            }
             Kind::TexelUv => expected_numeric(grid, (sub, sub), |d| self.pdf(d) as f64),
         }
     }
@@ -481,16 +500,28 @@ pub fn weight_rule(strategy: Strategy, map: MapWeights) -> WeightRule {
         return rule(Strategy::Uniform, Weighting::Uniform, None);
     }
     if !(map.power > 0.0 && map.power.is_finite()) {
-        return rule(Strategy::Uniform, Weighting::Nothing, Some("all-black map (total weight 0): nothing to importance-sample, no tables built".into()));
+        return rule(
+            Strategy::Uniform,
+            Weighting::Nothing,
+            Some("all-black map (total weight 0): nothing to importance-sample, no tables built".into()),
+        );
     }
     if map.constant {
         let l = map.power / (4.0 * PI);
-        return rule(Strategy::Uniform, Weighting::Uniform, Some(format!("constant map (luminance {l:.6e}): env sampling is exactly uniform, no tables built")));
+        return rule(
+            Strategy::Uniform,
+            Weighting::Uniform,
+            Some(format!("constant map (luminance {l:.6e}): env sampling is exactly uniform, no tables built")),
+        );
     }
     if strategy == Strategy::EnvCompensated {
         let mean = map.power / (4.0 * PI);
         if mean - map.min_luminance <= 0.01 * mean {
-            let why = format!("nearly constant map ((mean - min) = {:.3e} <= 1% of mean {mean:.3e}): compensation removes nothing, using env", mean - map.min_luminance);
+            let why = format!(
+                "nearly constant map ((mean - min) = {:.3e} <= 1% of mean {mean:.3e}): compensation removes \
+                 nothing, using env",
+                mean - map.min_luminance
+            );
             return rule(Strategy::Env, Weighting::Luminance, Some(why));
         }
         return rule(Strategy::EnvCompensated, Weighting::Compensated { mean }, None);
@@ -562,7 +593,8 @@ fn constant_luminance(img: &HdrImage, layout: Layout) -> Option<f32> {
     let differs = img.pixels().par_iter().enumerate().any(|(i, p)| {
         covers(i % w, i / w)
             && (p.contains(&f32::INFINITY)
-                || (luminance(p.map(|c| sanitize_channel(c, 0.0))) - value).abs() > 1e-6 * value.abs().max(f32::MIN_POSITIVE))
+                || (luminance(p.map(|c| sanitize_channel(c, 0.0))) - value).abs()
+                    > 1e-6 * value.abs().max(f32::MIN_POSITIVE))
     });
     (!differs).then_some(value)
 }

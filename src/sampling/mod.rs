@@ -96,7 +96,13 @@ pub struct Estimate {
 /// mean), so it is combined with uniform sphere sampling as a one-sample MIS mixture (each
 /// sample picks one of the two with probability 1/2, balance heuristic), which is how
 /// compensation is meant to be used.
-pub fn estimate_power(sampler: &EnvSampler, lookup: &LuminanceLookup, n: usize, seed: u64, reference: Option<f64>) -> Estimate {
+pub fn estimate_power(
+    sampler: &EnvSampler,
+    lookup: &LuminanceLookup,
+    n: usize,
+    seed: u64,
+    reference: Option<f64>,
+) -> Estimate {
     let t0 = Instant::now();
     let compensated = sampler.report().used == Strategy::EnvCompensated;
     let chunks = n.div_ceil(CHUNK);
@@ -139,5 +145,15 @@ pub fn estimate_power(sampler: &EnvSampler, lookup: &LuminanceLookup, n: usize, 
         let rel_var = variance / nf / (r * r);
         (rel_var > 0.0 && seconds > 0.0).then(|| 1.0 / (rel_var * seconds))
     });
-    Estimate { strategy: sampler.report().used, n, mean, variance, std_error, reference, relative_error, seconds, efficiency }
+    Estimate {
+        strategy: sampler.report().used,
+        n,
+        mean,
+        variance,
+        std_error,
+        reference,
+        relative_error,
+        seconds,
+        efficiency,
+    }
 }

@@ -27,7 +27,12 @@ fn same_size(test: &HdrImage, reference: &HdrImage) -> Result<(), SizeMismatch> 
     if (test.width(), test.height()) == (reference.width(), reference.height()) {
         return Ok(());
     }
-    Err(SizeMismatch { test_width: test.width(), test_height: test.height(), reference_width: reference.width(), reference_height: reference.height() })
+    Err(SizeMismatch {
+        test_width: test.width(),
+        test_height: test.height(),
+        reference_width: reference.width(),
+        reference_height: reference.height(),
+    })
 }
 
 /// Compare `test` against `reference` (same size).
@@ -76,11 +81,14 @@ pub fn heatmap(test: &HdrImage, reference: &HdrImage) -> Result<(usize, usize, V
             out.extend_from_slice(&[255, 0, 255]);
             continue;
         }
-        let e: f64 = (0..3).map(|k| {
-            let y = r[k] as f64;
-            let d = a[k] as f64 - y;
-            d * d / (y * y + RELMSE_EPSILON)
-        }).sum::<f64>() / 3.0;
+        let e: f64 = (0..3)
+            .map(|k| {
+                let y = r[k] as f64;
+                let d = a[k] as f64 - y;
+                d * d / (y * y + RELMSE_EPSILON)
+            })
+            .sum::<f64>()
+            / 3.0;
         let t = (((e.max(1e-30).log10() as f32) - lo) / (hi - lo)).clamp(0.0, 1.0);
         out.extend_from_slice(&crate::tonemap::to_u8(crate::tonemap::inferno(t)));
     }

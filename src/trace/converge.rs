@@ -8,10 +8,10 @@
 
 use super::compare::{compare, RELMSE_EPSILON};
 use super::render::{LightStrategy, PlanNote, TraceOptions, Tracer};
-use crate::scene::Scene;
 use crate::error::ErrorKind;
 use crate::image::HdrImage;
 use crate::progress::Progress;
+use crate::scene::Scene;
 use serde::Serialize;
 
 /// Settings of a convergence run.
@@ -83,7 +83,14 @@ pub fn mix_seed(seed: u64, a: u64, b: u64) -> u64 {
 }
 
 /// Render a reference at `spp` (two halves of `spp / 2`) with `options`.
-pub fn render_reference(scene: &Scene, env: &HdrImage, options: TraceOptions, spp: u32, seed: u64, progress: &dyn Progress) -> Result<(HdrImage, ReferenceInfo), ErrorKind> {
+pub fn render_reference(
+    scene: &Scene,
+    env: &HdrImage,
+    options: TraceOptions,
+    spp: u32,
+    seed: u64,
+    progress: &dyn Progress,
+) -> Result<(HdrImage, ReferenceInfo), ErrorKind> {
     let tracer = Tracer::new(scene, env, options);
     let half = (spp / 2).max(1);
     let a = tracer.render(half, mix_seed(seed, 0xA11CE, 1), progress)?;
@@ -111,7 +118,14 @@ pub fn render_reference(scene: &Scene, env: &HdrImage, options: TraceOptions, sp
 }
 
 /// Run the convergence study against `reference`.
-pub fn converge(scene: &Scene, env: &HdrImage, reference: &HdrImage, reference_info: ReferenceInfo, opts: &ConvergeOptions, progress: &dyn Progress) -> Result<ConvergeReport, ErrorKind> {
+pub fn converge(
+    scene: &Scene,
+    env: &HdrImage,
+    reference: &HdrImage,
+    reference_info: ReferenceInfo,
+    opts: &ConvergeOptions,
+    progress: &dyn Progress,
+) -> Result<ConvergeReport, ErrorKind> {
     let mut rows = Vec::new();
     let mut summaries = Vec::new();
     let n = opts.strategies.len().max(1) as f64;
@@ -130,13 +144,24 @@ pub fn converge(scene: &Scene, env: &HdrImage, reference: &HdrImage, reference_i
         let mut k = 0u64;
         let score = |render: &super::render::Render, at_budget: bool| -> Result<Row, ErrorKind> {
             let e = compare(&render.image, reference)?;
-            Ok(Row { strategy, spp: render.spp, seconds: render.seconds, rmse: e.rmse, relmse: e.relmse, efficiency: 1.0 / (e.relmse * render.seconds).max(1e-300), at_budget })
+            Ok(Row {
+                strategy,
+                spp: render.spp,
+                seconds: render.seconds,
+                rmse: e.rmse,
+                relmse: e.relmse,
+                efficiency: 1.0 / (e.relmse * render.seconds).max(1e-300),
+                at_budget,
+            })
         };
         let (last_spp, last_seconds) = loop {
             let r = tracer.render(spp, mix_seed(opts.seed, si as u64 + 1, k), progress)?;
             k += 1;
             rows.push(score(&r, false)?);
-            progress.update((si as f64 + (r.seconds / (2.0 * opts.max_seconds)).min(0.5)) / n, &format!("{strategy}: {spp} spp"));
+            progress.update(
+                (si as f64 + (r.seconds / (2.0 * opts.max_seconds)).min(0.5)) / n,
+                &format!("{strategy}: {spp} spp"),
+            );
             if spp >= opts.max_spp || r.seconds * 2.0 > opts.max_seconds {
                 break (spp, r.seconds);
             }
@@ -167,7 +192,13 @@ pub fn converge(scene: &Scene, env: &HdrImage, reference: &HdrImage, reference_i
             notes: tracer.notes().to_vec(),
         });
     }
-    Ok(ConvergeReport { max_seconds: opts.max_seconds, relmse_epsilon: RELMSE_EPSILON, reference: reference_info, rows, strategies: summaries })
+    Ok(ConvergeReport {
+        max_seconds: opts.max_seconds,
+        relmse_epsilon: RELMSE_EPSILON,
+        reference: reference_info,
+        rows,
+        strategies: summaries,
+    })
 }
 
 impl ConvergeReport {
@@ -175,7 +206,10 @@ impl ConvergeReport {
     pub fn csv(&self) -> String {
         let mut s = String::from("strategy,spp,seconds,rmse,relmse,efficiency,at_budget\n");
         for r in &self.rows {
-            s.push_str(&format!("{},{},{:.6},{:.6e},{:.6e},{:.6e},{}\n", r.strategy, r.spp, r.seconds, r.rmse, r.relmse, r.efficiency, r.at_budget));
+            s.push_str(&format!(
+                "{},{},{:.6},{:.6e},{:.6e},{:.6e},{}\n",
+                r.strategy, r.spp, r.seconds, r.rmse, r.relmse, r.efficiency, r.at_budget
+            ));
         }
         s
     }

@@ -51,7 +51,11 @@ impl FromStr for EnvFilter {
         match s {
             "bilinear" => Ok(EnvFilter::Bilinear),
             "nearest" => Ok(EnvFilter::Nearest),
-            _ => Err(crate::error::UnknownName { what: "env filter", given: s.into(), expected: "bilinear or nearest".into() }),
+            _ => Err(crate::error::UnknownName {
+                what: "env filter",
+                given: s.into(),
+                expected: "bilinear or nearest".into(),
+            }),
         }
     }
 }
@@ -81,7 +85,13 @@ pub struct EnvLight {
 impl EnvLight {
     /// `img` must be equirect. `sample_with`: the strategy of the light sampler to build, or
     /// `None` when the integrator does not sample the light.
-    pub fn new(img: &HdrImage, scale: f32, rotation_y_deg: f32, filter: EnvFilter, sample_with: Option<Strategy>) -> EnvLight {
+    pub fn new(
+        img: &HdrImage,
+        scale: f32,
+        rotation_y_deg: f32,
+        filter: EnvFilter,
+        sample_with: Option<Strategy>,
+    ) -> EnvLight {
         let (mut image, report) = img.sanitized();
         let scale = if scale.is_finite() { scale.max(0.0) } else { 0.0 };
         if scale != 1.0 {
@@ -94,7 +104,9 @@ impl EnvLight {
         let sampler = match sample_with {
             Some(strategy) if !black => Some(match filter {
                 EnvFilter::Nearest => EnvSampler::build(&image, Layout::Equirect, strategy, Backend::Alias),
-                EnvFilter::Bilinear => EnvSampler::build(&bilinear_support_weights(&image), Layout::Equirect, strategy, Backend::Alias),
+                EnvFilter::Bilinear => {
+                    EnvSampler::build(&bilinear_support_weights(&image), Layout::Equirect, strategy, Backend::Alias)
+                }
             }),
             _ => None,
         };

@@ -103,7 +103,12 @@ impl Geometry {
         let point = ray.origin + best_t * ray.dir;
         if is_disk {
             let d = self.disk.as_ref().expect("disk");
-            Some(Hit { t: best_t, point: Vec3::new(point.x, d.center.y, point.z), normal: Vec3::Y, material: d.material })
+            Some(Hit {
+                t: best_t,
+                point: Vec3::new(point.x, d.center.y, point.z),
+                normal: Vec3::Y,
+                material: d.material,
+            })
         } else {
             let s = &self.spheres[i];
             // Re-project onto the sphere so the offset origin of the next ray is exact.

@@ -6,9 +6,9 @@
 //! [`Bsdf::pdf`] the solid-angle density of [`Bsdf::sample`]. A conductor with `alpha` below
 //! [`warp::MIN_ALPHA`] is a delta lobe (its pdf is not a density; light sampling skips it).
 
-use crate::scene::Material;
 use crate::brdf::ggx::{self, Masking};
 use crate::sampling::warp;
+use crate::scene::Material;
 use glam::Vec3;
 use std::f32::consts::FRAC_1_PI;
 

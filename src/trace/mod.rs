@@ -1,5 +1,5 @@
-//! The CPU reference path tracer (issue "CPU tracer"): scenes ([`scene`]), ray intersection
-//! ([`geometry`]), BSDFs ([`material`]), the environment light ([`env`]), the integrator and
+//! The CPU reference path tracer of a scene ([`crate::scene`]): ray intersection
+//! ([`geometry`]), BSDFs ([`material`]), the environment light ([`env`](mod@env)), the integrator and
 //! split-sum shading ([`render`], [`split_sum`]), image metrics ([`compare`]) and error
 //! against time ([`converge`]).
 //!

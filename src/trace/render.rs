@@ -16,14 +16,14 @@
 use super::env::{EnvFilter, EnvLight};
 use super::geometry::{offset_origin, Geometry, Ray};
 use super::material::{power_heuristic, Bsdf};
-use crate::scene::{FovAxis, Scene};
 use super::split_sum::SplitSum;
-use crate::sampling::warp::frame;
 use crate::brdf::ggx::Masking;
 use crate::error::ErrorKind;
 use crate::image::HdrImage;
 use crate::progress::Progress;
+use crate::sampling::warp::frame;
 use crate::sampling::{next_2d, Strategy};
+use crate::scene::{FovAxis, Scene};
 use glam::{DVec3, Vec3};
 use rand::Rng;
 use rand_pcg::Pcg32;
@@ -52,7 +52,13 @@ pub enum LightStrategy {
 }
 
 impl LightStrategy {
-    pub const ALL: [LightStrategy; 5] = [LightStrategy::Bsdf, LightStrategy::Env, LightStrategy::Uniform, LightStrategy::Mis, LightStrategy::MisCompensated];
+    pub const ALL: [LightStrategy; 5] = [
+        LightStrategy::Bsdf,
+        LightStrategy::Env,
+        LightStrategy::Uniform,
+        LightStrategy::Mis,
+        LightStrategy::MisCompensated,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -249,13 +255,18 @@ impl Tracer {
         let note = |c: &str, used: bool, r: String| PlanNote { component: c.into(), used, reason: r };
         notes.push(match (wants_light, light.sampler_report()) {
             (Err(why), _) => note("light sampler", false, why.into()),
-            (Ok(_), _) if light.black => note("light sampler", false, "the map is black: there is no light to sample".into()),
+            (Ok(_), _) if light.black => {
+                note("light sampler", false, "the map is black: there is no light to sample".into())
+            }
             (Ok(s), Some(r)) => note(
                 "light sampler",
                 true,
                 match &r.fallback {
                     Some(why) => format!("{s} requested, {} used: {why}", r.used),
-                    None => format!("{} over {}x{} texels ({}, {} table bytes, {:.3} s)", r.used, r.width, r.height, options.env_filter, r.table_bytes, r.seconds),
+                    None => format!(
+                        "{} over {}x{} texels ({}, {} table bytes, {:.3} s)",
+                        r.used, r.width, r.height, options.env_filter, r.table_bytes, r.seconds
+                    ),
                 },
             ),
             (Ok(_), None) => note("light sampler", false, "not built".into()),
@@ -264,18 +275,34 @@ impl Tracer {
         notes.push(note(
             "GGX visible-normal sampling",
             glossy,
-            if glossy { format!("glossy conductors, masking {:?}", options.masking) } else { "no glossy conductor in the scene".into() },
+            if glossy {
+                format!("glossy conductors, masking {:?}", options.masking)
+            } else {
+                "no glossy conductor in the scene".into()
+            },
         ));
         let diffuse = bsdfs.iter().any(|b| matches!(b, Bsdf::Diffuse { .. }));
-        notes.push(note("cosine-weighted Lambert sampling", diffuse, if diffuse { "diffuse materials".into() } else { "no diffuse material in the scene".into() }));
+        notes.push(note(
+            "cosine-weighted Lambert sampling",
+            diffuse,
+            if diffuse { "diffuse materials".into() } else { "no diffuse material in the scene".into() },
+        ));
         let mirror = bsdfs.iter().any(Bsdf::is_delta);
         notes.push(note(
             "delta (mirror) lobes",
             mirror,
-            if mirror { "mirrors reflect by their delta lobe; light sampling is skipped there".into() } else { "no mirror in the scene".into() },
+            if mirror {
+                "mirrors reflect by their delta lobe; light sampling is skipped there".into()
+            } else {
+                "no mirror in the scene".into()
+            },
         ));
         if light.sanitized_texels > 0 {
-            notes.push(note("map sanitizing", true, format!("{} NaN/Inf/negative texels replaced before lookup and sampling", light.sanitized_texels)));
+            notes.push(note(
+                "map sanitizing",
+                true,
+                format!("{} NaN/Inf/negative texels replaced before lookup and sampling", light.sanitized_texels),
+            ));
         }
         Tracer {
             camera: Camera::from_scene(scene),
@@ -334,7 +361,9 @@ impl Tracer {
             // Light sampling covers these paths; counting them again would double them.
             LightStrategy::Env | LightStrategy::Uniform if self.light.can_sample() => 0.0,
             LightStrategy::Env | LightStrategy::Uniform => 1.0,
-            LightStrategy::Mis | LightStrategy::MisCompensated if self.light.can_sample() => power_heuristic(pdf_bsdf, self.light.pdf(dir)),
+            LightStrategy::Mis | LightStrategy::MisCompensated if self.light.can_sample() => {
+                power_heuristic(pdf_bsdf, self.light.pdf(dir))
+            }
             LightStrategy::Mis | LightStrategy::MisCompensated => 1.0,
         }
     }
@@ -376,8 +405,16 @@ impl Tracer {
                     if ls.dir.dot(n) > 0.0 && ls.radiance != Vec3::ZERO {
                         let wi = to_local(ls.dir);
                         let f = bsdf.eval(wo, wi);
-                        if f != Vec3::ZERO && !self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n, ls.dir), dir: ls.dir }) {
-                            let w = if self.options.strategy.is_mis() { power_heuristic(ls.pdf, bsdf.pdf(wo, wi)) } else { 1.0 };
+                        if f != Vec3::ZERO
+                            && !self
+                                .geometry
+                                .occluded(&Ray { origin: offset_origin(hit.point, n, ls.dir), dir: ls.dir })
+                        {
+                            let w = if self.options.strategy.is_mis() {
+                                power_heuristic(ls.pdf, bsdf.pdf(wo, wi))
+                            } else {
+                                1.0
+                            };
                             sum += throughput * f * ls.radiance * (w / ls.pdf);
                         }
                     }
@@ -434,12 +471,24 @@ impl Tracer {
     }
 
     /// Render the split-sum approximation with the same camera, jitter and seed handling.
-    pub fn render_split_sum(&self, products: &SplitSum, spp: u32, seed: u64, progress: &dyn Progress) -> Result<Render, ErrorKind> {
+    pub fn render_split_sum(
+        &self,
+        products: &SplitSum,
+        spp: u32,
+        seed: u64,
+        progress: &dyn Progress,
+    ) -> Result<Render, ErrorKind> {
         products.covers(&self.bsdfs, &self.geometry.owners)?;
         self.render_with(spp, seed, progress, |ray, _| self.split_sum_radiance(products, ray))
     }
 
-    fn render_with(&self, spp: u32, seed: u64, progress: &dyn Progress, shade: impl Fn(Ray, &mut Pcg32) -> Vec3 + Sync) -> Result<Render, ErrorKind> {
+    fn render_with(
+        &self,
+        spp: u32,
+        seed: u64,
+        progress: &dyn Progress,
+        shade: impl Fn(Ray, &mut Pcg32) -> Vec3 + Sync,
+    ) -> Result<Render, ErrorKind> {
         let spp = spp.max(1);
         let t0 = Instant::now();
         let (w, h) = (self.width, self.height);

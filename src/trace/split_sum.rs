@@ -43,7 +43,10 @@ impl SplitSum {
     /// scene needs them); a file that exists but does not decode is an error naming it.
     pub fn load_dir(dir: &Path) -> Result<SplitSum, Error> {
         if !dir.is_dir() {
-            return Err(ErrorKind::Invalid("not a bake folder (expected specular.ktx2, brdf_lut.ktx2, irradiance.ktx2)".into())).with_path(dir);
+            return Err(ErrorKind::Invalid(
+                "not a bake folder (expected specular.ktx2, brdf_lut.ktx2, irradiance.ktx2)".into(),
+            ))
+            .with_path(dir);
         }
         let limits = Limits::default();
         let read = |name: &str| -> Result<Option<ktx2::KtxImage>, Error> {
@@ -57,16 +60,36 @@ impl SplitSum {
         let mut specular = Vec::new();
         if let Some(k) = read("specular.ktx2")? {
             let path = dir.join("specular.ktx2");
-            let skipped: Vec<usize> = k.value("envscope:skipped-levels").unwrap_or("").split(',').filter_map(|s| s.trim().parse().ok()).collect();
+            let skipped: Vec<usize> = k
+                .value("envscope:skipped-levels")
+                .unwrap_or("")
+                .split(',')
+                .filter_map(|s| s.trim().parse().ok())
+                .collect();
             for (m, faces) in k.levels.into_iter().enumerate() {
-                let faces: [HdrImage; 6] = faces.try_into().map_err(|_| ErrorKind::Invalid("specular.ktx2 is not a cube map".into())).with_path(&path)?;
-                specular.push((!skipped.contains(&m)).then(|| resample::join_faces(&faces, Layout::CubeStrip)).transpose().with_path(&path)?);
+                let faces: [HdrImage; 6] = faces
+                    .try_into()
+                    .map_err(|_| ErrorKind::Invalid("specular.ktx2 is not a cube map".into()))
+                    .with_path(&path)?;
+                specular.push(
+                    (!skipped.contains(&m))
+                        .then(|| resample::join_faces(&faces, Layout::CubeStrip))
+                        .transpose()
+                        .with_path(&path)?,
+                );
             }
         }
         let irradiance = match read("irradiance.ktx2")? {
             Some(k) => {
                 let path = dir.join("irradiance.ktx2");
-                let faces: [HdrImage; 6] = k.levels.into_iter().next().unwrap_or_default().try_into().map_err(|_| ErrorKind::Invalid("irradiance.ktx2 is not a cube map".into())).with_path(&path)?;
+                let faces: [HdrImage; 6] = k
+                    .levels
+                    .into_iter()
+                    .next()
+                    .unwrap_or_default()
+                    .try_into()
+                    .map_err(|_| ErrorKind::Invalid("irradiance.ktx2 is not a cube map".into()))
+                    .with_path(&path)?;
                 Some(resample::join_faces(&faces, Layout::CubeStrip).with_path(&path)?)
             }
             None => None,
@@ -80,9 +103,20 @@ impl SplitSum {
                     _ => Masking::Separable,
                 };
                 let samples = k.value("envscope:samples").and_then(|s| s.parse().ok()).unwrap_or(0);
-                let mut image = k.levels.into_iter().next().and_then(|l| l.into_iter().next()).ok_or_else(|| ErrorKind::Invalid("empty LUT".into())).with_path(&path)?;
+                let mut image = k
+                    .levels
+                    .into_iter()
+                    .next()
+                    .and_then(|l| l.into_iter().next())
+                    .ok_or_else(|| ErrorKind::Invalid("empty LUT".into()))
+                    .with_path(&path)?;
                 if image.width() != image.height() {
-                    return Err(ErrorKind::Invalid(format!("LUT is {}x{}, expected square", image.width(), image.height()))).with_path(&path);
+                    return Err(ErrorKind::Invalid(format!(
+                        "LUT is {}x{}, expected square",
+                        image.width(),
+                        image.height()
+                    )))
+                    .with_path(&path);
                 }
                 for p in image.pixels_mut() {
                     p[2] = p[0] + p[1];
@@ -138,7 +172,12 @@ impl SplitSum {
     /// Mirror: `fn prefiltered` in shaders/split_sum.wgsl.
     pub fn specular(&self, r: Vec3, roughness: f32) -> Vec3 {
         let (lo, hi, t) = self.levels_for(roughness);
-        let read = |m: usize| self.specular.get(m).and_then(Option::as_ref).map_or(Vec3::ZERO, |s| Vec3::from(resample::sample_bilinear(s, Layout::CubeStrip, r)));
+        let read = |m: usize| {
+            self.specular
+                .get(m)
+                .and_then(Option::as_ref)
+                .map_or(Vec3::ZERO, |s| Vec3::from(resample::sample_bilinear(s, Layout::CubeStrip, r)))
+        };
         if t == 0.0 || lo == hi {
             read(lo)
         } else {

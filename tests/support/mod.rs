@@ -86,7 +86,12 @@ pub fn intended_texel_probs(img: &HdrImage, strategy: envscope::sampling::Strate
 }
 
 /// Chi-square of `dirs` against the intended equirect texel distribution of `strategy`.
-pub fn chi2_equirect(img: &HdrImage, strategy: envscope::sampling::Strategy, dirs: &[glam::Vec3], tests: usize) -> envscope::sampling::chi2::Chi2Result {
+pub fn chi2_equirect(
+    img: &HdrImage,
+    strategy: envscope::sampling::Strategy,
+    dirs: &[glam::Vec3],
+    tests: usize,
+) -> envscope::sampling::chi2::Chi2Result {
     use envscope::sampling::chi2::{self, Grid, WithinTexel};
     use envscope::sampling::Strategy;
     let grid = Grid::default();

@@ -40,7 +40,11 @@ impl ConvergencePanel {
         let Some(env) = shared.trace_env() else { return };
         let (id, scene, name) = (shared.map_id(), shared.scene.current(), shared.scene.name.clone());
         let settings = self.settings.clone();
-        self.job = Some(shared.jobs.spawn(format!("converge: {name}"), move |pr| run_converge(&scene, name, id, &env, &settings, pr)));
+        self.job = Some(
+            shared
+                .jobs
+                .spawn(format!("converge: {name}"), move |pr| run_converge(&scene, name, id, &env, &settings, pr)),
+        );
     }
 
     /// Write the rows as CSV to `path` (None: ask with a dialog).
@@ -49,7 +53,11 @@ impl ConvergencePanel {
         self.csv_job = Some(shared.jobs.spawn("csv", move |_| {
             let path = match path {
                 Some(p) => p,
-                None => match rfd::FileDialog::new().add_filter("CSV", &["csv"]).set_file_name("convergence.csv").save_file() {
+                None => match rfd::FileDialog::new()
+                    .add_filter("CSV", &["csv"])
+                    .set_file_name("convergence.csv")
+                    .save_file()
+                {
                     Some(p) => p,
                     None => return Ok(None),
                 },
@@ -154,7 +162,13 @@ impl Panel for ConvergencePanel {
 
     fn view(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
         let Some(c) = &self.result else {
-            ui.centered_and_justified(|ui| ui.label(if self.job.is_some() { "running…" } else { "press Run to measure relMSE against time for each strategy" }));
+            ui.centered_and_justified(|ui| {
+                ui.label(if self.job.is_some() {
+                    "running…"
+                } else {
+                    "press Run to measure relMSE against time for each strategy"
+                })
+            });
             return;
         };
         let r = &c.report;
@@ -170,7 +184,12 @@ impl Panel for ConvergencePanel {
             .y_axis_formatter(|m, _| format!("1e{:.1}", m.value))
             .show(ui, |plot| {
                 for s in &r.strategies {
-                    let pts: Vec<[f64; 2]> = r.rows.iter().filter(|row| row.strategy == s.strategy && row.relmse > 0.0 && row.seconds > 0.0).map(|row| [row.seconds.log10(), row.relmse.log10()]).collect();
+                    let pts: Vec<[f64; 2]> = r
+                        .rows
+                        .iter()
+                        .filter(|row| row.strategy == s.strategy && row.relmse > 0.0 && row.seconds > 0.0)
+                        .map(|row| [row.seconds.log10(), row.relmse.log10()])
+                        .collect();
                     let colour = strategy_colour(s.strategy);
                     plot.line(egui_plot::Line::new(s.strategy.name(), pts.clone()).color(colour));
                     plot.points(egui_plot::Points::new(s.strategy.name(), pts).radius(3.0).color(colour));

@@ -28,10 +28,12 @@ impl LutPanel {
 
     /// New options; the table is baked again only when masking, size or samples change.
     pub fn set(&mut self, shared: &mut Shared, settings: LutSettings) {
-        let rebake = self.result.as_ref().is_none_or(|r| (r.lut.masking, r.lut.size, r.lut.samples) != settings.bake_params());
+        let rebake =
+            self.result.as_ref().is_none_or(|r| (r.lut.masking, r.lut.size, r.lut.samples) != settings.bake_params());
         self.settings = settings.clone();
         if rebake {
-            self.job = Some(shared.jobs.spawn(format!("LUT: {:?}", settings.masking), move |pr| run_lut(&settings, pr)));
+            self.job =
+                Some(shared.jobs.spawn(format!("LUT: {:?}", settings.masking), move |pr| run_lut(&settings, pr)));
         }
     }
 
@@ -40,7 +42,14 @@ impl LutPanel {
         match &self.texture {
             Some((k, t)) if *k == key => t.clone(),
             _ => {
-                let t = ctx.load_texture("lut", egui::ColorImage::from_rgba_unmultiplied([lut.size, lut.size], &lut_rgba8(lut, self.settings.channel)), egui::TextureOptions::NEAREST);
+                let t = ctx.load_texture(
+                    "lut",
+                    egui::ColorImage::from_rgba_unmultiplied(
+                        [lut.size, lut.size],
+                        &lut_rgba8(lut, self.settings.channel),
+                    ),
+                    egui::TextureOptions::NEAREST,
+                );
                 self.texture = Some((key, t.clone()));
                 t
             }
@@ -137,7 +146,10 @@ impl Panel for LutPanel {
         if shared.stable_for_snapshots {
             ui.label(format!("{0}x{0}, {1} samples per texel, {2:?}", lut.size, lut.samples, lut.masking));
         } else {
-            ui.label(format!("{0}x{0}, {1} samples per texel, {2:?}, baked in {3:.3} s", lut.size, lut.samples, lut.masking, lut.seconds));
+            ui.label(format!(
+                "{0}x{0}, {1} samples per texel, {2:?}, baked in {3:.3} s",
+                lut.size, lut.samples, lut.masking, lut.seconds
+            ));
         }
     }
 
@@ -168,7 +180,12 @@ impl Panel for LutPanel {
                 .x_axis_label("NdotV")
                 .y_axis_label("roughness")
                 .show(ui, |plot| {
-                    plot.image(egui_plot::PlotImage::new("lut", tex.id(), egui_plot::PlotPoint::new(0.5, 0.5), [1.0, 1.0]));
+                    plot.image(egui_plot::PlotImage::new(
+                        "lut",
+                        tex.id(),
+                        egui_plot::PlotPoint::new(0.5, 0.5),
+                        [1.0, 1.0],
+                    ));
                     plot.vline(egui_plot::VLine::new("slice NdotV", snv).color(Color32::WHITE));
                     plot.hline(egui_plot::HLine::new("slice roughness", sr).color(Color32::WHITE));
                     plot.pointer_coordinate()
@@ -197,13 +214,24 @@ impl Panel for LutPanel {
                     out
                 };
                 let names = ["scale", "bias", "albedo E", "1 - E"];
-                let colours = [Color32::from_rgb(230, 90, 80), Color32::from_rgb(90, 200, 100), Color32::from_rgb(220, 220, 220), Color32::from_rgb(120, 160, 240)];
+                let colours = [
+                    Color32::from_rgb(230, 90, 80),
+                    Color32::from_rgb(90, 200, 100),
+                    Color32::from_rgb(220, 220, 220),
+                    Color32::from_rgb(120, 160, 240),
+                ];
                 let slice_plot = |ui: &mut egui::Ui, id: &str, x_label: &str, pts: [Vec<[f64; 2]>; 4]| {
-                    egui_plot::Plot::new(id).height(h).include_y(0.0).include_y(1.45).x_axis_label(x_label).legend(egui_plot::Legend::default().position(egui_plot::Corner::RightTop)).show(ui, |plot| {
-                        for (k, pts) in pts.into_iter().enumerate() {
-                            plot.line(egui_plot::Line::new(names[k], pts).color(colours[k]));
-                        }
-                    });
+                    egui_plot::Plot::new(id)
+                        .height(h)
+                        .include_y(0.0)
+                        .include_y(1.45)
+                        .x_axis_label(x_label)
+                        .legend(egui_plot::Legend::default().position(egui_plot::Corner::RightTop))
+                        .show(ui, |plot| {
+                            for (k, pts) in pts.into_iter().enumerate() {
+                                plot.line(egui_plot::Line::new(names[k], pts).color(colours[k]));
+                            }
+                        });
                 };
                 ui.label(format!("along NdotV at roughness {sr:.3}"));
                 slice_plot(ui, "slice nv", "NdotV", series(&|t| lut.lookup(t, sr as f32)));

@@ -10,7 +10,10 @@ use crate::bake::plan::{Product, SceneNeeds};
 use crate::bake::prefilter::mip_roughness;
 use crate::brdf::ggx::Masking;
 use crate::image::HdrImage;
-use crate::model::bake::{error_summary, first_product, product_image, run_bake, run_export, BakeResult, BakeSettings, MipLayout, MipProduct, PlanFor};
+use crate::model::bake::{
+    error_summary, first_product, product_image, run_bake, run_export, BakeResult, BakeSettings, MipLayout, MipProduct,
+    PlanFor,
+};
 use crate::model::display;
 use crate::model::jobs::{take_finished, Job};
 use eframe::egui::{self, Color32, Pos2, Sense, TextureHandle, Vec2};
@@ -36,7 +39,16 @@ pub struct MipsPanel {
 
 impl MipsPanel {
     pub fn new(settings: BakeSettings, layout: MipLayout) -> MipsPanel {
-        MipsPanel { settings, layout, result: None, product: MipProduct::Specular(0), exported: None, job: None, export_job: None, texture: None }
+        MipsPanel {
+            settings,
+            layout,
+            result: None,
+            product: MipProduct::Specular(0),
+            exported: None,
+            job: None,
+            export_job: None,
+            texture: None,
+        }
     }
 
     /// Bake the loaded map with the panel's options, planned as the settings say.
@@ -73,7 +85,14 @@ impl MipsPanel {
     /// The shown product as a texture and the HDR image it shows.
     fn texture(&mut self, ctx: &egui::Context, look: &display::Look) -> Option<(TextureHandle, Arc<HdrImage>)> {
         let result = self.result.as_ref()?;
-        let key = format!("{}-{:p}-{:?}-{:?}-{:?}", result.map_id, Arc::as_ptr(&result.baked), self.product, self.layout, look);
+        let key = format!(
+            "{}-{:p}-{:?}-{:?}-{:?}",
+            result.map_id,
+            Arc::as_ptr(&result.baked),
+            self.product,
+            self.layout,
+            look
+        );
         if let Some((k, t, img)) = &self.texture {
             if *k == key {
                 return Some((t.clone(), img.clone()));
@@ -119,7 +138,11 @@ fn reports(ui: &mut egui::Ui, result: &BakeResult, stable: bool) {
         ui.strong("Plan");
         egui::Grid::new("plan").num_columns(2).striped(true).show(ui, |ui| {
             for e in &baked.plan.entries {
-                let (mark, colour) = if e.needed { ("baked", Color32::from_rgb(90, 190, 110)) } else { ("skipped", Color32::from_rgb(220, 170, 70)) };
+                let (mark, colour) = if e.needed {
+                    ("baked", Color32::from_rgb(90, 190, 110))
+                } else {
+                    ("skipped", Color32::from_rgb(220, 170, 70))
+                };
                 ui.colored_label(colour, format!("{mark}: {}", e.product));
                 ui.add(egui::Label::new(&e.reason).wrap());
                 ui.end_row();
@@ -191,7 +214,11 @@ impl Panel for MipsPanel {
                 })
                 .show_ui(ui, |ui| {
                     ui.selectable_value(&mut s.plan_for, PlanFor::Everything, "everything");
-                    ui.selectable_value(&mut s.plan_for, PlanFor::CurrentScene, format!("scene {scene_name} (Preview panel)"));
+                    ui.selectable_value(
+                        &mut s.plan_for,
+                        PlanFor::CurrentScene,
+                        format!("scene {scene_name} (Preview panel)"),
+                    );
                 })
                 .response
                 .labelled_by(plan_label.id);
@@ -270,7 +297,9 @@ impl Panel for MipsPanel {
 
     fn view(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
         let Some(result) = self.result.clone() else {
-            ui.centered_and_justified(|ui| ui.label(if self.job.is_some() { "baking…" } else { "press Bake to prefilter the map" }));
+            ui.centered_and_justified(|ui| {
+                ui.label(if self.job.is_some() { "baking…" } else { "press Bake to prefilter the map" })
+            });
             return;
         };
         let (product, layout) = (self.product, self.layout);
@@ -278,19 +307,29 @@ impl Panel for MipsPanel {
         let title = match product {
             MipProduct::Specular(m) => {
                 let r = mip_roughness(m, baked.mips.len());
-                format!("specular mip {m} of {}: roughness {r:.3} (alpha {:.4}), {} px faces", baked.mips.len(), r * r, (result.options.size >> m).max(1))
+                format!(
+                    "specular mip {m} of {}: roughness {r:.3} (alpha {:.4}), {} px faces",
+                    baked.mips.len(),
+                    r * r,
+                    (result.options.size >> m).max(1)
+                )
             }
             MipProduct::Irradiance => "irradiance (cosine convolution)".to_string(),
         };
         ui.label(title);
         let report_h = 24.0 * (baked.reports.len().max(baked.plan.entries.len()) as f32) + 60.0;
         let stable = shared.stable_for_snapshots;
-        egui::Panel::bottom("bake reports").resizable(true).default_size(report_h.min(ui.available_height() * 0.5)).show(ui, |ui| {
-            egui::ScrollArea::vertical().show(ui, |ui| reports(ui, &result, stable));
-        });
+        egui::Panel::bottom("bake reports")
+            .resizable(true)
+            .default_size(report_h.min(ui.available_height() * 0.5))
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, |ui| reports(ui, &result, stable));
+            });
         let Some((tex, img)) = self.texture(ui.ctx(), &shared.look) else {
             let why = match product {
-                MipProduct::Specular(m) => baked.plan.entry(Product::SpecularMip(m)).map(|e| e.reason.clone()).unwrap_or_default(),
+                MipProduct::Specular(m) => {
+                    baked.plan.entry(Product::SpecularMip(m)).map(|e| e.reason.clone()).unwrap_or_default()
+                }
                 MipProduct::Irradiance => "not baked".into(),
             };
             ui.centered_and_justified(|ui| ui.label(format!("this level was skipped by the plan: {why}")));
@@ -304,7 +343,13 @@ impl Panel for MipsPanel {
         if layout == MipLayout::Faces {
             for (i, name) in ["+X", "-X", "+Y", "-Y", "+Z", "-Z"].iter().enumerate() {
                 let x = img_rect.left() + img_rect.width() * (i as f32 + 0.5) / 6.0;
-                painter.text(Pos2::new(x, img_rect.top() - 2.0), egui::Align2::CENTER_BOTTOM, *name, egui::FontId::monospace(12.0), Color32::LIGHT_GRAY);
+                painter.text(
+                    Pos2::new(x, img_rect.top() - 2.0),
+                    egui::Align2::CENTER_BOTTOM,
+                    *name,
+                    egui::FontId::monospace(12.0),
+                    Color32::LIGHT_GRAY,
+                );
             }
         }
         let readout = response.hover_pos().filter(|p| img_rect.contains(*p)).map(|p| {

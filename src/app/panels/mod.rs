@@ -63,7 +63,15 @@ impl Panels {
 
     /// Every panel, in tab order.
     pub fn all_mut(&mut self) -> [&mut dyn Panel; 7] {
-        [&mut self.viewer, &mut self.pdf, &mut self.samples, &mut self.mips, &mut self.lut, &mut self.preview, &mut self.convergence]
+        [
+            &mut self.viewer,
+            &mut self.pdf,
+            &mut self.samples,
+            &mut self.mips,
+            &mut self.lut,
+            &mut self.preview,
+            &mut self.convergence,
+        ]
     }
 
     pub fn get(&self, id: PanelId) -> &dyn Panel {

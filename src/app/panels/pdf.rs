@@ -114,15 +114,31 @@ impl Panel for PdfPanel {
         if s != self.settings.strategy {
             shared.push(Command::BuildPdf(s));
         }
-        if self.job.is_none() && !self.current(shared) && ui.add_enabled(shared.map.is_some(), egui::Button::new("Build")).clicked() {
+        if self.job.is_none()
+            && !self.current(shared)
+            && ui.add_enabled(shared.map.is_some(), egui::Button::new("Build")).clicked()
+        {
             shared.push(Command::BuildPdf(s));
         }
         let Some(pdf) = &self.result else { return };
         let r = pdf.sampler.report();
         if shared.stable_for_snapshots {
-            ui.label(format!("{} over {}x{} ({:.1} MB of tables)", r.used, r.width, r.height, r.table_bytes as f64 / 1e6));
+            ui.label(format!(
+                "{} over {}x{} ({:.1} MB of tables)",
+                r.used,
+                r.width,
+                r.height,
+                r.table_bytes as f64 / 1e6
+            ));
         } else {
-            ui.label(format!("{} over {}x{} ({:.3} s to build, {:.1} MB of tables)", r.used, r.width, r.height, r.seconds, r.table_bytes as f64 / 1e6));
+            ui.label(format!(
+                "{} over {}x{} ({:.3} s to build, {:.1} MB of tables)",
+                r.used,
+                r.width,
+                r.height,
+                r.seconds,
+                r.table_bytes as f64 / 1e6
+            ));
         }
         if let Some(f) = &r.fallback {
             ui.label(format!("note: {f}"));
@@ -161,16 +177,31 @@ impl Panel for PdfPanel {
         painter.rect_filled(full, 0.0, Color32::from_gray(24));
         let img_rect = widgets::image_rect(rect, tex.size_vec2(), 1.0, Vec2::ZERO);
         painter.image(tex.id(), img_rect, FULL_UV, Color32::WHITE);
-        widgets::colour_bar(&painter, Rect::from_min_max(Pos2::new(rect.right() + 8.0, img_rect.top() + 16.0), Pos2::new(full.right(), img_rect.bottom())), pdf.log_range, "pdf / sr");
+        widgets::colour_bar(
+            &painter,
+            Rect::from_min_max(
+                Pos2::new(rect.right() + 8.0, img_rect.top() + 16.0),
+                Pos2::new(full.right(), img_rect.bottom()),
+            ),
+            pdf.log_range,
+            "pdf / sr",
+        );
         if let Some(p) = response.hover_pos().filter(|p| img_rect.contains(*p)) {
-            let uv = glam::Vec2::new((p.x - img_rect.left()) / img_rect.width(), (p.y - img_rect.top()) / img_rect.height());
+            let uv =
+                glam::Vec2::new((p.x - img_rect.left()) / img_rect.width(), (p.y - img_rect.top()) / img_rect.height());
             let d = equirect::uv_to_dir(uv);
             let pd = pdf.sampler.pdf(d);
             let (w, h) = (map.image.width(), map.image.height());
             let (x, y) = map.layout.texel_of_dir(w, h, d);
             let share = pd as f64 * map.layout.texel_solid_angle(w, h, x, y);
             let text = format!("pdf {pd:.4e} / sr\ntexel ({x}, {y}): {share:.4e} of all samples");
-            painter.text(p + Vec2::new(14.0, 14.0), egui::Align2::LEFT_TOP, text, egui::FontId::monospace(12.0), Color32::WHITE);
+            painter.text(
+                p + Vec2::new(14.0, 14.0),
+                egui::Align2::LEFT_TOP,
+                text,
+                egui::FontId::monospace(12.0),
+                Color32::WHITE,
+            );
             shared.set_probe(Some(display::probe(&map.image, map.layout, d)));
         }
         self.result = Some(pdf);

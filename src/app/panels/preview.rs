@@ -29,7 +29,13 @@ pub struct PreviewSettings {
 
 impl Default for PreviewSettings {
     fn default() -> Self {
-        PreviewSettings { strategy: LightStrategy::Mis, device: Device::Gpu, target_spp: 4096, reference_spp: 1024, sweep_seconds: 3.0 }
+        PreviewSettings {
+            strategy: LightStrategy::Mis,
+            device: Device::Gpu,
+            target_spp: 4096,
+            reference_spp: 1024,
+            sweep_seconds: 3.0,
+        }
     }
 }
 
@@ -50,7 +56,14 @@ impl PreviewPanel {
     /// What the worker should show, from the state.
     pub fn request(&self, shared: &Shared) -> PreviewRequest {
         let p = &self.settings;
-        PreviewRequest { scene: shared.scene.current(), strategy: p.strategy, device: p.device, target_spp: p.target_spp.max(1), seed: 1, look: shared.look }
+        PreviewRequest {
+            scene: shared.scene.current(),
+            strategy: p.strategy,
+            device: p.device,
+            target_spp: p.target_spp.max(1),
+            seed: 1,
+            look: shared.look,
+        }
     }
 
     /// Start the worker when first needed and hand it the current request while shown; hold
@@ -123,7 +136,13 @@ impl PreviewPanel {
     /// Screenshot mode's report of the preview's throughput.
     pub fn report_for_screenshot(&self) {
         if let Some(s) = self.worker.as_ref().and_then(|w| w.status.lock().ok()) {
-            eprintln!("envscope: preview {} spp, {:.2} M samples/s over {:.2} s of compute on {}", s.spp, s.samples_per_second / 1e6, s.compute_seconds, s.device);
+            eprintln!(
+                "envscope: preview {} spp, {:.2} M samples/s over {:.2} s of compute on {}",
+                s.spp,
+                s.samples_per_second / 1e6,
+                s.compute_seconds,
+                s.device
+            );
         }
     }
 
@@ -140,7 +159,13 @@ impl PreviewPanel {
             }
         }
         let img = images?;
-        let load = |name: &str, rgba: &[u8]| ctx.load_texture(name, egui::ColorImage::from_rgba_unmultiplied([img.width, img.height], rgba), egui::TextureOptions::LINEAR);
+        let load = |name: &str, rgba: &[u8]| {
+            ctx.load_texture(
+                name,
+                egui::ColorImage::from_rgba_unmultiplied([img.width, img.height], rgba),
+                egui::TextureOptions::LINEAR,
+            )
+        };
         let t = [load("preview trace", &img.trace), load("preview split", &img.split), load("preview diff", &img.diff)];
         self.textures = Some((version, t.clone()));
         Some(t)
@@ -158,7 +183,11 @@ fn material_editor(ui: &mut egui::Ui, label: &str, m: &mut MaterialDesc) {
             MaterialDesc::Conductor { alpha, roughness, f0 } => {
                 let mut a = alpha.or(roughness.map(|r| r * r)).unwrap_or(0.0);
                 let l = ui.label("conductor alpha");
-                if ui.add(egui::Slider::new(&mut a, 0.0..=1.0).logarithmic(true).smallest_positive(1e-4)).labelled_by(l.id).changed() {
+                if ui
+                    .add(egui::Slider::new(&mut a, 0.0..=1.0).logarithmic(true).smallest_positive(1e-4))
+                    .labelled_by(l.id)
+                    .changed()
+                {
                     *alpha = Some(a);
                     *roughness = None;
                 }
@@ -244,7 +273,9 @@ impl Panel for PreviewPanel {
     }
 
     fn has_content(&self) -> bool {
-        self.worker.as_ref().is_some_and(|w| w.status.lock().is_ok_and(|s| s.done && s.activity.is_none() && s.reference.is_some()))
+        self.worker
+            .as_ref()
+            .is_some_and(|w| w.status.lock().is_ok_and(|s| s.done && s.activity.is_none() && s.reference.is_some()))
     }
 
     fn controls(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
@@ -405,7 +436,9 @@ impl Panel for PreviewPanel {
             });
         }
         let Some([trace, split, diff]) = self.textures(ui.ctx()) else {
-            ui.centered_and_justified(|ui| ui.label("preparing the scene (baking split-sum products, uploading the map)…"));
+            ui.centered_and_justified(|ui| {
+                ui.label("preparing the scene (baking split-sum products, uploading the map)…")
+            });
             return;
         };
         let aspect = trace.size_vec2().y / trace.size_vec2().x.max(1.0);
@@ -416,7 +449,11 @@ impl Panel for PreviewPanel {
         ui.horizontal(|ui| {
             ui.vertical(|ui| {
                 ui.label("path traced");
-                let r = ui.add(egui::Image::new((trace.id(), Vec2::new(w, h))).alt_text("path-traced preview").sense(Sense::click_and_drag()));
+                let r = ui.add(
+                    egui::Image::new((trace.id(), Vec2::new(w, h)))
+                        .alt_text("path-traced preview")
+                        .sense(Sense::click_and_drag()),
+                );
                 if r.dragged() {
                     let d = r.drag_delta();
                     orbit.yaw_deg += d.x * 0.4;
@@ -435,7 +472,9 @@ impl Panel for PreviewPanel {
             });
             ui.vertical(|ui| {
                 let against = if st.split_against.is_empty() { "path traced" } else { st.split_against };
-                ui.label("split-sum error").on_hover_text(format!("per-pixel relMSE of split-sum against the {against} image, inferno on log10 from 1e-6 to 1"));
+                ui.label("split-sum error").on_hover_text(format!(
+                    "per-pixel relMSE of split-sum against the {against} image, inferno on log10 from 1e-6 to 1"
+                ));
                 ui.add(egui::Image::new((diff.id(), Vec2::new(w, h))).alt_text("split-sum error image"));
             });
         });
@@ -459,12 +498,18 @@ impl Panel for PreviewPanel {
             .x_axis_formatter(|m, _| format!("1e{:.1}", m.value))
             .y_axis_formatter(|m, _| format!("1e{:.1}", m.value))
             .show(ui, |plot| {
-                let log = |pts: &[(f64, f64)]| -> Vec<[f64; 2]> { pts.iter().filter(|p| p.0 > 0.0 && p.1 > 0.0).map(|p| [p.0.log10(), p.1.log10()]).collect() };
+                let log = |pts: &[(f64, f64)]| -> Vec<[f64; 2]> {
+                    pts.iter().filter(|p| p.0 > 0.0 && p.1 > 0.0).map(|p| [p.0.log10(), p.1.log10()]).collect()
+                };
                 for c in &curves {
                     plot.line(egui_plot::Line::new(c.label.clone(), log(&c.points)).color(strategy_colour(c.strategy)));
                 }
                 if !live.is_empty() {
-                    plot.line(egui_plot::Line::new(format!("running: {strategy}"), log(&live)).color(Color32::WHITE).width(2.0));
+                    plot.line(
+                        egui_plot::Line::new(format!("running: {strategy}"), log(&live))
+                            .color(Color32::WHITE)
+                            .width(2.0),
+                    );
                 }
             });
     }

@@ -25,10 +25,17 @@ impl SamplesPanel {
 
     /// Draw a sample set for the loaded map.
     pub fn draw(&mut self, shared: &mut Shared, settings: SampleSettings) {
-        self.settings = SampleSettings { log2_n: settings.log2_n.clamp(*SampleSettings::LOG2_RANGE.start(), *SampleSettings::LOG2_RANGE.end()), ..settings };
+        self.settings = SampleSettings {
+            log2_n: settings.log2_n.clamp(*SampleSettings::LOG2_RANGE.start(), *SampleSettings::LOG2_RANGE.end()),
+            ..settings
+        };
         let Some(map) = shared.map.clone() else { return };
         let (settings, look) = (self.settings, shared.look);
-        self.job = Some(shared.jobs.spawn(format!("samples: {}", settings.strategy), move |pr| draw_samples(&map, settings, look, pr)));
+        self.job = Some(
+            shared
+                .jobs
+                .spawn(format!("samples: {}", settings.strategy), move |pr| draw_samples(&map, settings, look, pr)),
+        );
     }
 
     fn textures(&mut self, ctx: &egui::Context, shared: &Shared) -> Option<[TextureHandle; 4]> {
@@ -50,7 +57,8 @@ impl SamplesPanel {
             }
         };
         let names = ["scatter", "sphere", "histogram", "expected"];
-        let out: [TextureHandle; 4] = std::array::from_fn(|i| widgets::texture(ctx, names[i], images[i].0, images[i].1, &images[i].2));
+        let out: [TextureHandle; 4] =
+            std::array::from_fn(|i| widgets::texture(ctx, names[i], images[i].0, images[i].1, &images[i].2));
         self.textures = Some((key, out.clone()));
         Some(out)
     }
@@ -105,7 +113,8 @@ impl Panel for SamplesPanel {
         let Some(s) = &self.result else { return };
         ui.separator();
         let r = &s.chi2;
-        let (text, colour) = if r.pass { ("PASS", Color32::from_rgb(60, 170, 80)) } else { ("FAIL", Color32::from_rgb(200, 60, 60)) };
+        let (text, colour) =
+            if r.pass { ("PASS", Color32::from_rgb(60, 170, 80)) } else { ("FAIL", Color32::from_rgb(200, 60, 60)) };
         egui::Frame::new().fill(colour).inner_margin(6.0).show(ui, |ui| {
             ui.colored_label(Color32::WHITE, format!("chi-square {text}: {} samples of {}", s.n, s.strategy));
         });

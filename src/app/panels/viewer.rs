@@ -65,7 +65,14 @@ pub struct ViewerPanel {
 
 impl ViewerPanel {
     pub fn new(settings: ViewerSettings) -> ViewerPanel {
-        ViewerPanel { settings, pan_zoom: PanZoom::default(), display: None, display_job: None, display_job_key: String::new(), projected: None }
+        ViewerPanel {
+            settings,
+            pan_zoom: PanZoom::default(),
+            display: None,
+            display_job: None,
+            display_job_key: String::new(),
+            projected: None,
+        }
     }
 
     pub fn set_projection(&mut self, p: Projection) {
@@ -81,7 +88,13 @@ impl ViewerPanel {
     /// The flat image (or perspective render) of the current projection, as a texture. Tone
     /// mapping and projecting run as a job so no frame waits for them: until the new image is
     /// ready the previous one stays on screen (`None` before the first).
-    fn display_texture(&mut self, shared: &mut Shared, ctx: &egui::Context, map: &Arc<MapData>, persp_size: (usize, usize)) -> Option<(TextureHandle, Vec2)> {
+    fn display_texture(
+        &mut self,
+        shared: &mut Shared,
+        ctx: &egui::Context,
+        map: &Arc<MapData>,
+        persp_size: (usize, usize),
+    ) -> Option<(TextureHandle, Vec2)> {
         let proj = self.settings.projection;
         let look = shared.look;
         let look_around = self.settings.look_around;
@@ -94,7 +107,10 @@ impl ViewerPanel {
                 if let Some(p) = img.projected {
                     self.projected = Some(p);
                 }
-                self.display = Some((std::mem::take(&mut self.display_job_key), widgets::texture(ctx, "display", img.width, img.height, &img.rgba)));
+                self.display = Some((
+                    std::mem::take(&mut self.display_job_key),
+                    widgets::texture(ctx, "display", img.width, img.height, &img.rgba),
+                ));
             }
             Some(Err(e)) => shared.job_ended("display image not made", e),
             None => {}
@@ -106,7 +122,9 @@ impl ViewerPanel {
                 Some((id, p, data)) if *id == map.id && *p == proj => Some(data.clone()),
                 _ => None,
             };
-            self.display_job = Some(shared.jobs.spawn_quiet("display", move |_| Ok(make_display_image(&map, proj, look, look_around, persp_size, cached))));
+            self.display_job = Some(shared.jobs.spawn_quiet("display", move |_| {
+                Ok(make_display_image(&map, proj, look, look_around, persp_size, cached))
+            }));
             self.display_job_key = key;
         }
         current.map(|(_, t)| {
@@ -117,7 +135,14 @@ impl ViewerPanel {
 }
 
 /// Tone-map (and project) the display copy for the current projection.
-fn make_display_image(map: &MapData, proj: Projection, look: Look, look_around: LookAround, persp_size: (usize, usize), cached: Option<Projected>) -> DisplayImage {
+fn make_display_image(
+    map: &MapData,
+    proj: Projection,
+    look: Look,
+    look_around: LookAround,
+    persp_size: (usize, usize),
+    cached: Option<Projected>,
+) -> DisplayImage {
     let display: &DisplayMap = &map.display;
     match proj {
         // Equirect reads the display copy itself (no copy).
@@ -127,7 +152,12 @@ fn make_display_image(map: &MapData, proj: Projection, look: Look, look_around: 
         }
         Projection::Perspective => {
             let img = display::perspective(&display.image, &look_around, persp_size.0, persp_size.1);
-            DisplayImage { width: img.width(), height: img.height(), rgba: display::to_rgba8(&img, None, &look), projected: None }
+            DisplayImage {
+                width: img.width(),
+                height: img.height(),
+                rgba: display::to_rgba8(&img, None, &look),
+                projected: None,
+            }
         }
         _ => {
             let (data, fresh) = match cached {
@@ -135,7 +165,12 @@ fn make_display_image(map: &MapData, proj: Projection, look: Look, look_around: 
                 None => (Arc::new(display::project_flat(display, proj)), true),
             };
             let rgba = display::to_rgba8(&data.0, Some(&data.1), &look);
-            DisplayImage { width: data.0.width(), height: data.0.height(), rgba, projected: fresh.then(|| (map.id, proj, data.clone())) }
+            DisplayImage {
+                width: data.0.width(),
+                height: data.0.height(),
+                rgba,
+                projected: fresh.then(|| (map.id, proj, data.clone())),
+            }
         }
     }
 }
@@ -143,7 +178,12 @@ fn make_display_image(map: &MapData, proj: Projection, look: Look, look_around: 
 fn histogram(ui: &mut egui::Ui, map: &MapData, ev: f32) {
     let h = &map.histogram;
     let step = (h.hi - h.lo) as f64 / h.counts.len() as f64;
-    let bars: Vec<egui_plot::Bar> = h.counts.iter().enumerate().map(|(i, &c)| egui_plot::Bar::new(h.lo as f64 + (i as f64 + 0.5) * step, (c as f64 + 1.0).log10()).width(step)).collect();
+    let bars: Vec<egui_plot::Bar> = h
+        .counts
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| egui_plot::Bar::new(h.lo as f64 + (i as f64 + 0.5) * step, (c as f64 + 1.0).log10()).width(step))
+        .collect();
     egui_plot::Plot::new("histogram")
         .height(140.0)
         .allow_drag(false)
@@ -246,7 +286,8 @@ impl Panel for ViewerPanel {
         painter.rect_filled(rect, 0.0, Color32::from_gray(24));
         let proj = self.settings.projection;
         if proj == Projection::Perspective {
-            let (w, h) = (((rect.width() / 2.0) as usize).clamp(16, 960), ((rect.height() / 2.0) as usize).clamp(16, 540));
+            let (w, h) =
+                (((rect.width() / 2.0) as usize).clamp(16, 960), ((rect.height() / 2.0) as usize).clamp(16, 540));
             let mut la = self.settings.look_around;
             if response.dragged() {
                 let d = response.drag_delta();
@@ -269,7 +310,11 @@ impl Panel for ViewerPanel {
             let probe = response.hover_pos().map(|p| {
                 let sx = 2.0 * (p.x - rect.left()) / rect.width() - 1.0;
                 let sy = 1.0 - 2.0 * (p.y - rect.top()) / rect.height();
-                display::probe(&map.image, map.layout, self.settings.look_around.dir(sx, sy, rect.width() / rect.height()))
+                display::probe(
+                    &map.image,
+                    map.layout,
+                    self.settings.look_around.dir(sx, sy, rect.width() / rect.height()),
+                )
             });
             shared.set_probe(probe);
             return;
@@ -279,13 +324,20 @@ impl Panel for ViewerPanel {
             shared.push(Command::SetPanZoom(pz));
         }
         let Some((tex, size)) = self.display_texture(shared, ui.ctx(), &map, (0, 0)) else {
-            painter.text(rect.center(), egui::Align2::CENTER_CENTER, "preparing the display…", egui::FontId::proportional(16.0), Color32::LIGHT_GRAY);
+            painter.text(
+                rect.center(),
+                egui::Align2::CENTER_CENTER,
+                "preparing the display…",
+                egui::FontId::proportional(16.0),
+                Color32::LIGHT_GRAY,
+            );
             return;
         };
         let img_rect = widgets::image_rect(rect, size, self.pan_zoom.zoom, self.pan_zoom.pan);
         painter.with_clip_rect(rect).image(tex.id(), img_rect, FULL_UV, Color32::WHITE);
         let probe = response.hover_pos().filter(|p| img_rect.contains(*p)).and_then(|p| {
-            let uv = glam::Vec2::new((p.x - img_rect.left()) / img_rect.width(), (p.y - img_rect.top()) / img_rect.height());
+            let uv =
+                glam::Vec2::new((p.x - img_rect.left()) / img_rect.width(), (p.y - img_rect.top()) / img_rect.height());
             proj.layout().and_then(|l| l.uv_to_dir(uv)).map(|d| display::probe(&map.image, map.layout, d))
         });
         shared.set_probe(probe);
