@@ -15,12 +15,14 @@ use super::sh::{ShIrradiance, Windowing};
 use crate::brdf::ggx::Masking;
 use crate::error::{Error, ErrorKind, WithPath};
 use crate::image::HdrImage;
+use crate::io::exr::ExrPrecision;
 use crate::io::ktx2::{KtxFormat, KtxLevel};
+use crate::io::SaveOptions;
 use crate::mapping::{resample, Layout};
 use crate::progress::Progress;
 use serde::Serialize;
 use serde_json::json;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Bake settings (the CLI's defaults).
@@ -154,79 +156,94 @@ pub fn bake(
     progress: &dyn Progress,
 ) -> Result<Baked, ErrorKind> {
     let t0 = Instant::now();
-    let mip_count = opts.mip_count();
-    let plan = plan(scene, mip_count);
+    let plan = plan(scene, opts.mip_count());
     let mut reports = Vec::new();
-    progress.update(0.0, "preparing source");
-    let src = PrefilterSource::new(img, layout);
-    let mut mips: Vec<Option<Mip>> = vec![None; mip_count];
-    let mut mip_errors = Vec::new();
+    // One step per specular mip, then the LUT, then SH9 and irradiance.
     let steps = (plan.mips_needed.len() + 3) as f64;
+    progress.update(0.0, "preparing source");
+    let (mips, mip_errors) = bake_specular(img, layout, &plan, opts, &mut reports, &|i, stage| {
+        progress.update(i / steps, stage);
+        !progress.cancelled()
+    })?;
+    let done = plan.mips_needed.len() as f64;
+    let lut = plan.lut.then(|| {
+        progress.update(done / steps, "BRDF LUT");
+        bake_lut(opts, &mut reports)
+    });
+    let (sh, irradiance) = if plan.sh {
+        progress.update((done + 1.0) / steps, "SH9 and irradiance");
+        let (sh, cube) = bake_irradiance(img, layout, opts, &mut reports);
+        (Some(sh), Some(cube))
+    } else {
+        (None, None)
+    };
+    progress.update(1.0, "done");
+    Ok(Baked { plan, mips, mip_errors, lut, sh, irradiance, reports, seconds: t0.elapsed().as_secs_f64() })
+}
+
+/// The specular mips the plan asks for, each with its report (and error when measured).
+/// `step(i, stage)` reports progress before mip `i` and answers whether to go on.
+fn bake_specular(
+    img: &HdrImage,
+    layout: Layout,
+    plan: &Plan,
+    opts: &BakeOptions,
+    reports: &mut Vec<ProductReport>,
+    step: &dyn Fn(f64, &str) -> bool,
+) -> Result<(Vec<Option<Mip>>, Vec<MipError>), ErrorKind> {
+    let src = PrefilterSource::new(img, layout);
+    let mut mips: Vec<Option<Mip>> = vec![None; plan.mip_count];
+    let mut errors = Vec::new();
     for (i, &m) in plan.mips_needed.iter().enumerate() {
-        if progress.cancelled() {
+        if !step(i as f64, &format!("specular mip {m}")) {
             return Err(ErrorKind::Cancelled("bake"));
         }
-        progress.update(i as f64 / steps, &format!("specular mip {m}"));
-        let mip = bake_mip(&src, opts.size, m, mip_count, opts.samples);
+        let mip = bake_mip(&src, opts.size, m, plan.mip_count, opts.samples);
         let err = opts.measure_errors.then(|| mip_error(&src, &mip, opts.samples));
         reports.push(ProductReport {
             product: Product::SpecularMip(m),
             seconds: mip.seconds,
             error: err.clone().map(ProductError::Specular),
         });
-        mip_errors.extend(err);
+        errors.extend(err);
         mips[m] = Some(mip);
     }
-    let base = plan.mips_needed.len() as f64;
-    let lut = plan.lut.then(|| {
-        progress.update(base / steps, "BRDF LUT");
-        let lut = BrdfLut::bake(opts.lut_size, opts.masking, opts.lut_samples);
-        if !opts.measure_errors {
-            reports.push(ProductReport { product: Product::BrdfLut, seconds: lut.seconds, error: None });
-            return lut;
-        }
-        // Error: a sparse grid of texels against 16x the samples.
+    Ok((mips, errors))
+}
+
+/// The BRDF LUT with its report; its error is the worst of a sparse grid of texels against 16x
+/// the samples.
+fn bake_lut(opts: &BakeOptions, reports: &mut Vec<ProductReport>) -> BrdfLut {
+    let lut = BrdfLut::bake(opts.lut_size, opts.masking, opts.lut_samples);
+    let error = opts.measure_errors.then(|| {
+        let n = opts.lut_size;
+        let step = (n / 8).max(1);
         let mut worst = 0.0f64;
-        let step = (opts.lut_size / 8).max(1);
-        for j in (0..opts.lut_size).step_by(step) {
-            for i in (0..opts.lut_size).step_by(step) {
-                let (s, b) = super::brdf_lut::integrate(
-                    (i as f32 + 0.5) / opts.lut_size as f32,
-                    (j as f32 + 0.5) / opts.lut_size as f32,
-                    opts.masking,
-                    opts.lut_samples * 16,
-                );
+        for j in (0..n).step_by(step) {
+            for i in (0..n).step_by(step) {
+                let at = |k: usize| (k as f32 + 0.5) / n as f32;
+                let (s, b) = super::brdf_lut::integrate(at(i), at(j), opts.masking, opts.lut_samples * 16);
                 let t = lut.texel(i, j);
                 worst = worst.max(((t[0] - s).abs()).max((t[1] - b).abs()) as f64);
             }
         }
-        reports.push(ProductReport {
-            product: Product::BrdfLut,
-            seconds: lut.seconds,
-            error: Some(ProductError::Lut { max_abs_error_vs_16x_samples: worst }),
-        });
-        lut
+        ProductError::Lut { max_abs_error_vs_16x_samples: worst }
     });
-    let (sh, irradiance) = if plan.sh {
-        progress.update((base + 1.0) / steps, "SH9 and irradiance");
-        let sh = ShIrradiance::project(img, layout, opts.sh_window);
-        let cube = IrradianceCube::bake(img, layout, opts.irradiance_size);
-        if !opts.measure_errors {
-            reports.push(ProductReport { product: Product::Sh9, seconds: sh.seconds, error: None });
-            reports.push(ProductReport { product: Product::IrradianceCube, seconds: cube.seconds, error: None });
-            progress.update(1.0, "done");
-            return Ok(Baked {
-                plan,
-                mips,
-                mip_errors,
-                lut,
-                sh: Some(sh),
-                irradiance: Some(cube),
-                reports,
-                seconds: t0.elapsed().as_secs_f64(),
-            });
-        }
-        // Errors against exact convolution at the fixed directions.
+    reports.push(ProductReport { product: Product::BrdfLut, seconds: lut.seconds, error });
+    lut
+}
+
+/// SH9 and the irradiance cube with their reports; their errors are relative luminance at 64
+/// fixed directions against exact convolution.
+fn bake_irradiance(
+    img: &HdrImage,
+    layout: Layout,
+    opts: &BakeOptions,
+    reports: &mut Vec<ProductReport>,
+) -> (ShIrradiance, IrradianceCube) {
+    let sh = ShIrradiance::project(img, layout, opts.sh_window);
+    let cube = IrradianceCube::bake(img, layout, opts.irradiance_size);
+    let (sh_error, cube_error) = if opts.measure_errors {
         let exact = super::irradiance::ConvolutionSource::new(img, layout);
         let dirs = super::sh::fibonacci_sphere(64);
         let rel = |a: f32, b: f32| ((a - b) as f64).abs() / (b as f64).abs().max(1e-12);
@@ -240,32 +257,26 @@ pub fn bake(
             sh_max = sh_max.max(e1);
             cube_max = cube_max.max(e2);
         }
-        reports.push(ProductReport {
-            product: Product::Sh9,
-            seconds: sh.seconds,
-            error: Some(ProductError::Irradiance {
+        (
+            Some(ProductError::Irradiance {
                 mean_relative_luminance_error: sh_mean,
                 max_relative_luminance_error: sh_max,
                 window_t: Some(sh.window_t),
                 note: None,
             }),
-        });
-        reports.push(ProductReport {
-            product: Product::IrradianceCube,
-            seconds: cube.seconds,
-            error: Some(ProductError::Irradiance {
+            Some(ProductError::Irradiance {
                 mean_relative_luminance_error: cube_mean,
                 max_relative_luminance_error: cube_max,
                 window_t: None,
                 note: Some("nearest texel of the cube vs exact convolution at the direction"),
             }),
-        });
-        (Some(sh), Some(cube))
+        )
     } else {
         (None, None)
     };
-    progress.update(1.0, "done");
-    Ok(Baked { plan, mips, mip_errors, lut, sh, irradiance, reports, seconds: t0.elapsed().as_secs_f64() })
+    reports.push(ProductReport { product: Product::Sh9, seconds: sh.seconds, error: sh_error });
+    reports.push(ProductReport { product: Product::IrradianceCube, seconds: cube.seconds, error: cube_error });
+    (sh, cube)
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), Error> {
@@ -276,163 +287,21 @@ fn write(path: &Path, bytes: &[u8]) -> Result<(), Error> {
 }
 
 /// Write a bake's files into `dir` (created if needed). Returns the paths written.
-pub fn export(baked: &Baked, dir: &Path, opts: &BakeOptions) -> Result<Vec<std::path::PathBuf>, Error> {
+pub fn export(baked: &Baked, dir: &Path, opts: &BakeOptions) -> Result<Vec<PathBuf>, Error> {
     std::fs::create_dir_all(dir).with_path(dir)?;
     let mut written = Vec::new();
     let format = if opts.float32 { KtxFormat::Rgba32F } else { KtxFormat::Rgba16F };
-    // Specular chain: skipped levels are zero and listed.
     if baked.mips.iter().any(Option::is_some) {
-        let size = opts.size;
-        let faces: Vec<[HdrImage; 6]> = baked
-            .mips
-            .iter()
-            .enumerate()
-            .map(|(m, mip)| {
-                let s = (size >> m).max(1);
-                match mip {
-                    Some(mip) => resample::split_faces(&mip.strip, Layout::CubeStrip).expect("strip"),
-                    None => std::array::from_fn(|_| HdrImage::new(s, s)),
-                }
-            })
-            .collect();
-        let skipped: Vec<String> =
-            baked.mips.iter().enumerate().filter(|(_, m)| m.is_none()).map(|(i, _)| i.to_string()).collect();
-        let roughness: Vec<String> = (0..baked.mips.len())
-            .map(|m| format!("{:.4}", super::prefilter::mip_roughness(m, baked.mips.len())))
-            .collect();
-        let meta = vec![
-            ("envscope:product".to_string(), "specular (GGX prefiltered radiance, n = v = r)".to_string()),
-            ("envscope:roughness-per-level".to_string(), roughness.join(",")),
-            ("envscope:skipped-levels".to_string(), skipped.join(",")),
-        ];
-        let levels: Vec<KtxLevel> = faces.iter().map(|f| KtxLevel { faces: f.iter().collect() }).collect();
-        let path = dir.join("specular.ktx2");
-        write(&path, &crate::io::ktx2::encode(&levels, format, &meta).with_path(&path)?)?;
-        written.push(path);
-        if opts.exr {
-            for (m, f) in faces.iter().enumerate() {
-                if baked.mips[m].is_none() {
-                    continue;
-                }
-                let cross = resample::join_faces(f, Layout::CubeCross).with_path(dir)?;
-                let path = dir.join(format!("specular_mip{m}.exr"));
-                crate::io::save(
-                    &path,
-                    &cross,
-                    &crate::io::SaveOptions {
-                        exr_precision: crate::io::exr::ExrPrecision::Float,
-                        ..Default::default()
-                    },
-                )?;
-                written.push(path);
-            }
-        }
-        if opts.dds {
-            let path = dir.join("specular.dds");
-            let levels: Vec<Vec<&HdrImage>> = faces.iter().map(|f| f.iter().collect()).collect();
-            write(&path, &crate::io::dds::encode_cube_rgba16f(&levels).with_path(&path)?)?;
-            written.push(path);
-        }
+        export_specular(baked, dir, opts, format, &mut written)?;
     }
     if let Some(cube) = &baked.irradiance {
-        let faces = resample::split_faces(&cube.strip, Layout::CubeStrip).expect("strip");
-        let path = dir.join("irradiance.ktx2");
-        let meta = vec![("envscope:product".to_string(), "irradiance (exact cosine convolution)".to_string())];
-        write(
-            &path,
-            &crate::io::ktx2::encode(&[KtxLevel { faces: faces.iter().collect() }], format, &meta).with_path(&path)?,
-        )?;
-        written.push(path);
-        if opts.exr {
-            let path = dir.join("irradiance.exr");
-            crate::io::save(
-                &path,
-                &resample::join_faces(&faces, Layout::CubeCross).with_path(dir)?,
-                &Default::default(),
-            )?;
-            written.push(path);
-        }
-        if opts.dds {
-            let path = dir.join("irradiance.dds");
-            write(&path, &crate::io::dds::encode_cube_rgba16f(&[faces.iter().collect()]).with_path(&path)?)?;
-            written.push(path);
-        }
+        export_irradiance(cube, dir, opts, format, &mut written)?;
     }
     if let Some(lut) = &baked.lut {
-        let path = dir.join("brdf_lut.ktx2");
-        let lut_format = if opts.float32 { KtxFormat::Rg32F } else { KtxFormat::Rg16F };
-        write(
-            &path,
-            &crate::io::ktx2::encode(&[KtxLevel { faces: vec![&lut.image] }], lut_format, &lut.metadata())
-                .with_path(&path)?,
-        )?;
-        written.push(path);
-        if opts.exr {
-            let path = dir.join("brdf_lut.exr");
-            crate::io::save(
-                &path,
-                &lut.image,
-                &crate::io::SaveOptions {
-                    exr_precision: crate::io::exr::ExrPrecision::Float,
-                    exr_attributes: lut.metadata(),
-                    ..Default::default()
-                },
-            )?;
-            written.push(path);
-        }
+        export_lut(lut, dir, opts, &mut written)?;
     }
     if let Some(sh) = &baked.sh {
-        let path = dir.join("sh9.json");
-        let v = json!({
-            "basis": "real SH, order [L00, L1-1, L10, L11, L2-2, L2-1, L20, L21, L22], standard polynomials \
-                 in world (x, y, z), +Y up",
-            "radiance_coefficients": sh.radiance,
-            "irradiance_coefficients": sh.irradiance_coefficients(),
-            "irradiance": "E(n) = sum irradiance_coefficients[i] * Y_i(n)",
-            "window": "heat kernel exp(-t l (l + 1)) per band l",
-            "window_t": sh.window_t,
-        });
-        write(&path, serde_json::to_string_pretty(&v).expect("json").as_bytes())?;
-        written.push(path);
-        // glTF EXT_lights_image_based fragment: irradiance coefficients plus the specular images
-        // as one glTF image per face and level (the per-face files come with --format exr).
-        let levels = baked.mips.len();
-        let names = ["px", "nx", "py", "ny", "pz", "nz"];
-        let images: Vec<serde_json::Value> = (0..levels)
-            .flat_map(|m| {
-                names
-                    .iter()
-                    .map(move |f| json!({"uri": format!("specular_m{m}_{f}.hdr"), "mimeType": "image/vnd.radiance"}))
-            })
-            .collect();
-        let specular: Vec<Vec<usize>> = (0..levels).map(|m| (0..6).map(|f| m * 6 + f).collect()).collect();
-        let frag = json!({
-            "extensionsUsed": ["EXT_lights_image_based"],
-            "extensions": {"EXT_lights_image_based": {"lights": [{
-                "name": "envscope",
-                "rotation": [0.0, 0.0, 0.0, 1.0],
-                "intensity": 1.0,
-                "irradianceCoefficients": sh.irradiance_coefficients(),
-                "specularImageSize": opts.size,
-                "specularImages": specular,
-            }]}},
-            "images": images,
-        });
-        let path = dir.join("gltf_ibl.json");
-        write(&path, serde_json::to_string_pretty(&frag).expect("json").as_bytes())?;
-        written.push(path);
-        // The per-face specular images the fragment names.
-        if baked.mips.iter().any(Option::is_some) {
-            for (m, mip) in baked.mips.iter().enumerate() {
-                let Some(mip) = mip else { continue };
-                let faces = resample::split_faces(&mip.strip, Layout::CubeStrip).expect("strip");
-                for (f, img) in faces.iter().enumerate() {
-                    let path = dir.join(format!("specular_m{m}_{}.hdr", names[f]));
-                    crate::io::save(&path, img, &Default::default())?;
-                    written.push(path);
-                }
-            }
-        }
+        export_sh(sh, baked, dir, opts, &mut written)?;
     }
     let plan_path = dir.join("plan.json");
     let v = json!({"plan": baked.plan, "products": baked.reports, "total_seconds": baked.seconds, "options": {
@@ -441,4 +310,158 @@ pub fn export(baked: &Baked, dir: &Path, opts: &BakeOptions) -> Result<Vec<std::
     write(&plan_path, serde_json::to_string_pretty(&v).expect("json").as_bytes())?;
     written.push(plan_path);
     Ok(written)
+}
+
+/// The six faces of every level of the chain (levels the plan skipped are zero).
+fn specular_faces(baked: &Baked, size: usize) -> Vec<[HdrImage; 6]> {
+    baked
+        .mips
+        .iter()
+        .enumerate()
+        .map(|(m, mip)| match mip {
+            Some(mip) => resample::split_faces(&mip.strip, Layout::CubeStrip).expect("strip"),
+            None => std::array::from_fn(|_| HdrImage::new((size >> m).max(1), (size >> m).max(1))),
+        })
+        .collect()
+}
+
+/// `specular.ktx2` (skipped levels are zero and listed), and the EXR crosses and DDS asked for.
+fn export_specular(
+    baked: &Baked,
+    dir: &Path,
+    opts: &BakeOptions,
+    format: KtxFormat,
+    written: &mut Vec<PathBuf>,
+) -> Result<(), Error> {
+    let faces = specular_faces(baked, opts.size);
+    let skipped: Vec<String> =
+        baked.mips.iter().enumerate().filter(|(_, m)| m.is_none()).map(|(i, _)| i.to_string()).collect();
+    let roughness: Vec<String> =
+        (0..baked.mips.len()).map(|m| format!("{:.4}", super::prefilter::mip_roughness(m, baked.mips.len()))).collect();
+    let meta = vec![
+        ("envscope:product".to_string(), "specular (GGX prefiltered radiance, n = v = r)".to_string()),
+        ("envscope:roughness-per-level".to_string(), roughness.join(",")),
+        ("envscope:skipped-levels".to_string(), skipped.join(",")),
+    ];
+    let levels: Vec<KtxLevel> = faces.iter().map(|f| KtxLevel { faces: f.iter().collect() }).collect();
+    let path = dir.join("specular.ktx2");
+    write(&path, &crate::io::ktx2::encode(&levels, format, &meta).with_path(&path)?)?;
+    written.push(path);
+    if opts.exr {
+        for (m, f) in faces.iter().enumerate().filter(|(m, _)| baked.mips[*m].is_some()) {
+            let cross = resample::join_faces(f, Layout::CubeCross).with_path(dir)?;
+            let path = dir.join(format!("specular_mip{m}.exr"));
+            crate::io::save(&path, &cross, &SaveOptions { exr_precision: ExrPrecision::Float, ..Default::default() })?;
+            written.push(path);
+        }
+    }
+    if opts.dds {
+        let path = dir.join("specular.dds");
+        let levels: Vec<Vec<&HdrImage>> = faces.iter().map(|f| f.iter().collect()).collect();
+        write(&path, &crate::io::dds::encode_cube_rgba16f(&levels).with_path(&path)?)?;
+        written.push(path);
+    }
+    Ok(())
+}
+
+/// `irradiance.ktx2`, and the EXR cross and DDS asked for.
+fn export_irradiance(
+    cube: &IrradianceCube,
+    dir: &Path,
+    opts: &BakeOptions,
+    format: KtxFormat,
+    written: &mut Vec<PathBuf>,
+) -> Result<(), Error> {
+    let faces = resample::split_faces(&cube.strip, Layout::CubeStrip).expect("strip");
+    let path = dir.join("irradiance.ktx2");
+    let meta = vec![("envscope:product".to_string(), "irradiance (exact cosine convolution)".to_string())];
+    let level = KtxLevel { faces: faces.iter().collect() };
+    write(&path, &crate::io::ktx2::encode(&[level], format, &meta).with_path(&path)?)?;
+    written.push(path);
+    if opts.exr {
+        let path = dir.join("irradiance.exr");
+        crate::io::save(&path, &resample::join_faces(&faces, Layout::CubeCross).with_path(dir)?, &Default::default())?;
+        written.push(path);
+    }
+    if opts.dds {
+        let path = dir.join("irradiance.dds");
+        write(&path, &crate::io::dds::encode_cube_rgba16f(&[faces.iter().collect()]).with_path(&path)?)?;
+        written.push(path);
+    }
+    Ok(())
+}
+
+/// `brdf_lut.ktx2` (RG), and the EXR (RGB: scale, bias, albedo) asked for.
+fn export_lut(lut: &BrdfLut, dir: &Path, opts: &BakeOptions, written: &mut Vec<PathBuf>) -> Result<(), Error> {
+    let path = dir.join("brdf_lut.ktx2");
+    let lut_format = if opts.float32 { KtxFormat::Rg32F } else { KtxFormat::Rg16F };
+    let level = KtxLevel { faces: vec![&lut.image] };
+    write(&path, &crate::io::ktx2::encode(&[level], lut_format, &lut.metadata()).with_path(&path)?)?;
+    written.push(path);
+    if opts.exr {
+        let path = dir.join("brdf_lut.exr");
+        let save =
+            SaveOptions { exr_precision: ExrPrecision::Float, exr_attributes: lut.metadata(), ..Default::default() };
+        crate::io::save(&path, &lut.image, &save)?;
+        written.push(path);
+    }
+    Ok(())
+}
+
+/// `sh9.json`, the glTF `EXT_lights_image_based` fragment `gltf_ibl.json` and the per-face
+/// specular `.hdr` images it names.
+fn export_sh(
+    sh: &ShIrradiance,
+    baked: &Baked,
+    dir: &Path,
+    opts: &BakeOptions,
+    written: &mut Vec<PathBuf>,
+) -> Result<(), Error> {
+    let path = dir.join("sh9.json");
+    let v = json!({
+        "basis": "real SH, order [L00, L1-1, L10, L11, L2-2, L2-1, L20, L21, L22], standard polynomials \
+             in world (x, y, z), +Y up",
+        "radiance_coefficients": sh.radiance,
+        "irradiance_coefficients": sh.irradiance_coefficients(),
+        "irradiance": "E(n) = sum irradiance_coefficients[i] * Y_i(n)",
+        "window": "heat kernel exp(-t l (l + 1)) per band l",
+        "window_t": sh.window_t,
+    });
+    write(&path, serde_json::to_string_pretty(&v).expect("json").as_bytes())?;
+    written.push(path);
+    let levels = baked.mips.len();
+    let names = ["px", "nx", "py", "ny", "pz", "nz"];
+    let images: Vec<serde_json::Value> = (0..levels)
+        .flat_map(|m| {
+            names
+                .iter()
+                .map(move |f| json!({"uri": format!("specular_m{m}_{f}.hdr"), "mimeType": "image/vnd.radiance"}))
+        })
+        .collect();
+    let specular: Vec<Vec<usize>> = (0..levels).map(|m| (0..6).map(|f| m * 6 + f).collect()).collect();
+    let frag = json!({
+        "extensionsUsed": ["EXT_lights_image_based"],
+        "extensions": {"EXT_lights_image_based": {"lights": [{
+            "name": "envscope",
+            "rotation": [0.0, 0.0, 0.0, 1.0],
+            "intensity": 1.0,
+            "irradianceCoefficients": sh.irradiance_coefficients(),
+            "specularImageSize": opts.size,
+            "specularImages": specular,
+        }]}},
+        "images": images,
+    });
+    let path = dir.join("gltf_ibl.json");
+    write(&path, serde_json::to_string_pretty(&frag).expect("json").as_bytes())?;
+    written.push(path);
+    for (m, mip) in baked.mips.iter().enumerate() {
+        let Some(mip) = mip else { continue };
+        let faces = resample::split_faces(&mip.strip, Layout::CubeStrip).expect("strip");
+        for (f, img) in faces.iter().enumerate() {
+            let path = dir.join(format!("specular_m{m}_{}.hdr", names[f]));
+            crate::io::save(&path, img, &Default::default())?;
+            written.push(path);
+        }
+    }
+    Ok(())
 }

@@ -123,3 +123,26 @@ pub fn wgsl_constants() -> String {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_value_has_one_code_and_every_name_one_value() {
+        for (i, (s, _)) in STRATEGIES.iter().enumerate() {
+            assert_eq!(strategy(*s), i as u32);
+        }
+        for s in LightStrategy::ALL {
+            assert!(code_in(&STRATEGIES, s).is_some(), "{s} has a code");
+        }
+        let names: Vec<&str> = all().into_iter().map(|(n, _)| n).collect();
+        let mut unique = names.clone();
+        unique.sort();
+        unique.dedup();
+        assert_eq!(unique.len(), names.len(), "names are unique");
+        let text = wgsl_constants();
+        assert!(text.contains("const STRATEGY_MIS: u32 = 3u;") && text.contains("const LIGHT_TABLE: u32 = 2u;"));
+        assert_eq!(tonemap(ToneMap::FalseColour), None, "false colour is drawn on the CPU");
+    }
+}

@@ -135,6 +135,45 @@ impl Context {
         let _ = self.device.poll(wgpu::PollType::Wait { submission_index: None, timeout: None });
     }
 
+    /// Read mip 0 of a 2D texture back as tightly packed rows (`bytes_per_texel` per texel).
+    pub fn read_texture(&self, texture: &wgpu::Texture, bytes_per_texel: u32) -> Vec<u8> {
+        let (width, height) = (texture.width(), texture.height());
+        let row_bytes = width * bytes_per_texel;
+        // Copies to buffers need rows padded to 256 bytes.
+        let padded = row_bytes.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: (padded * height) as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(padded),
+                    rows_per_image: Some(height),
+                },
+            },
+            wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+        );
+        self.queue.submit([encoder.finish()]);
+        let bytes = self.read_buffer(&buffer);
+        let mut out = Vec::with_capacity((row_bytes * height) as usize);
+        for row in bytes.chunks_exact(padded as usize).take(height as usize) {
+            out.extend_from_slice(&row[..row_bytes as usize]);
+        }
+        out
+    }
+
     /// Read a buffer created with `MAP_READ`.
     pub fn read_buffer(&self, buffer: &wgpu::Buffer) -> Vec<u8> {
         let slice = buffer.slice(..);

@@ -7,6 +7,7 @@ use super::{Context, GpuError};
 use crate::gpu::light::{GpuLightTable, LightKind};
 use crate::image::HdrImage;
 use crate::mapping::{resample, Layout};
+use crate::sampling::Strategy;
 use crate::scene::Scene;
 use crate::tonemap::ToneMap;
 use crate::trace::env::{bilinear_support_weights, EnvFilter, EnvLight};
@@ -127,129 +128,155 @@ pub struct GpuTracer {
     owners: Vec<String>,
 }
 
-impl GpuTracer {
-    /// Upload `scene` lit by the equirect `env` for `options`.
-    pub fn new(ctx: Arc<Context>, scene: &Scene, env: &HdrImage, options: TraceOptions) -> Result<GpuTracer, GpuError> {
-        let geometry = Geometry::from_scene(scene);
-        let bsdfs: Vec<Bsdf> = geometry.materials.iter().map(|m| Bsdf::new(m, options.masking)).collect();
-        let wanted = light_plan(scene, &bsdfs, options.strategy).ok();
-        let light = EnvLight::new(env, scene.env.scale, scene.env.rotation_y_deg, options.env_filter, None);
-        let mut notes = Vec::new();
-        // The map itself: halved (power-preserving) until it fits the device's texture limit.
-        let max_dim = ctx.limits.max_texture_dimension_2d as usize;
-        let mut map = light.image().clone();
-        while (map.width() > max_dim || map.height() > max_dim) && map.width() % 2 == 0 && map.height() % 2 == 0 {
-            map = resample::halve(&map, Layout::Equirect);
+/// The map as the device can hold it: halved (power-preserving) until it fits the device's
+/// texture limit, with a note when it was.
+fn device_map(ctx: &Context, light: &EnvLight) -> Result<(HdrImage, Option<PlanNote>), GpuError> {
+    let max_dim = ctx.limits.max_texture_dimension_2d as usize;
+    let full = light.image();
+    let mut map = full.clone();
+    while (map.width() > max_dim || map.height() > max_dim) && map.width() % 2 == 0 && map.height() % 2 == 0 {
+        map = resample::halve(&map, Layout::Equirect);
+    }
+    if map.width() > max_dim || map.height() > max_dim {
+        return Err(GpuError::MapTooLarge { width: full.width(), height: full.height(), max: max_dim });
+    }
+    let note = (map.width() != full.width()).then(|| PlanNote {
+        component: "GPU environment texture".into(),
+        used: true,
+        reason: format!(
+            "{}x{}, halved from {}x{} to fit the device's {max_dim} texture limit",
+            map.width(),
+            map.height(),
+            full.width(),
+            full.height()
+        ),
+    });
+    Ok((map, note))
+}
+
+/// The light table for the strategy's sampler (`wanted`; None: the scene samples no light).
+fn light_table(wanted: Option<Strategy>, light: &EnvLight, map: &HdrImage, filter: EnvFilter) -> GpuLightTable {
+    match wanted {
+        None => GpuLightTable::trivial(LightKind::None, "the strategy or scene samples no light".into()),
+        Some(_) if light.black => {
+            GpuLightTable::trivial(LightKind::None, "the map is black: there is no light to sample".into())
         }
-        if map.width() > max_dim || map.height() > max_dim {
-            return Err(GpuError::MapTooLarge {
-                width: light.image().width(),
-                height: light.image().height(),
-                max: max_dim,
-            });
+        Some(strategy) => {
+            let weights = match filter {
+                EnvFilter::Bilinear => bilinear_support_weights(map),
+                EnvFilter::Nearest => HdrImage::from_fn(map.width(), map.height(), |x, y| {
+                    let l = crate::luminance(map.get(x, y));
+                    [l, l, l]
+                }),
+            };
+            GpuLightTable::build(&weights, strategy)
         }
-        if map.width() != light.image().width() {
-            notes.push(PlanNote {
-                component: "GPU environment texture".into(),
-                used: true,
-                reason: format!(
-                    "{}x{}, halved from {}x{} to fit the device's {max_dim} texture limit",
-                    map.width(),
-                    map.height(),
-                    light.image().width(),
-                    light.image().height()
-                ),
-            });
-        }
-        let table = match wanted {
-            None => GpuLightTable::trivial(LightKind::None, "the strategy or scene samples no light".into()),
-            Some(_) if light.black => {
-                GpuLightTable::trivial(LightKind::None, "the map is black: there is no light to sample".into())
-            }
-            Some(strategy) => {
-                let weights = match options.env_filter {
-                    EnvFilter::Bilinear => bilinear_support_weights(&map),
-                    EnvFilter::Nearest => HdrImage::from_fn(map.width(), map.height(), |x, y| {
-                        let l = crate::luminance(map.get(x, y));
-                        [l, l, l]
-                    }),
-                };
-                GpuLightTable::build(&weights, strategy)
-            }
-        };
-        notes.push(PlanNote {
-            component: "GPU light table".into(),
-            used: table.kind != LightKind::None,
-            reason: format!("{} ({} bytes)", table.note, table.bytes()),
-        });
-        let camera = Camera::from_scene(scene);
-        let (sin_r, cos_r) = scene.env.rotation_y_deg.to_radians().sin_cos();
-        let disk = geometry.disk();
-        let params = GpuParams {
-            origin_half_x: [camera.origin.x, camera.origin.y, camera.origin.z, camera.half_x],
-            forward_half_y: [camera.forward.x, camera.forward.y, camera.forward.z, camera.half_y],
-            right_width: [camera.right.x, camera.right.y, camera.right.z, camera.width],
-            up_height: [camera.up.x, camera.up.y, camera.up.z, camera.height],
-            env: [cos_r, sin_r, scene.env.scale, if scene.env.hide { 1.0 } else { 0.0 }],
-            counts: [
-                geometry.spheres().len() as u32,
-                disk.is_some() as u32,
-                scene.max_depth,
-                codes::strategy(options.strategy),
-            ],
-            dims: [map.width() as u32, map.height() as u32, table.width, table.height],
-            frame: [0, 0, 0, codes::light_kind(table.kind)],
-            disk: disk.map_or([0.0; 4], |d| [d.center.x, d.center.y, d.center.z, d.radius2]),
-            flags: [
-                disk.map_or(0, |d| d.material as u32),
-                codes::env_filter(options.env_filter),
-                codes::masking(options.masking),
-                0,
-            ],
-        };
-        let mut spheres: Vec<GpuSphere> = geometry
-            .spheres()
-            .iter()
-            .map(|s| GpuSphere {
-                center_radius: [s.center.x, s.center.y, s.center.z, s.radius],
-                material: [s.material as u32, 0, 0, 0],
-            })
-            .collect();
-        if spheres.is_empty() {
-            spheres.push(GpuSphere::default());
-        }
-        let mut materials: Vec<GpuMaterial> = bsdfs
-            .iter()
-            .map(|b| {
-                let kind = [codes::material_kind(b), 0, 0, 0];
-                match *b {
-                    Bsdf::Diffuse { albedo } => {
-                        GpuMaterial { color: [albedo.x, albedo.y, albedo.z, 0.0], params: [0.0; 4], kind }
-                    }
-                    Bsdf::Glossy { alpha, f0, .. } => {
-                        GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [alpha, 0.0, 0.0, 0.0], kind }
-                    }
-                    Bsdf::Mirror { f0 } => GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [0.0; 4], kind },
+    }
+}
+
+/// The camera's part of [`GpuParams`].
+fn set_camera_params(params: &mut GpuParams, c: &Camera) {
+    params.origin_half_x = [c.origin.x, c.origin.y, c.origin.z, c.half_x];
+    params.forward_half_y = [c.forward.x, c.forward.y, c.forward.z, c.half_y];
+    params.right_width = [c.right.x, c.right.y, c.right.z, c.width];
+    params.up_height = [c.up.x, c.up.y, c.up.z, c.height];
+}
+
+fn scene_params(
+    scene: &Scene,
+    geometry: &Geometry,
+    options: TraceOptions,
+    map: &HdrImage,
+    table: &GpuLightTable,
+) -> GpuParams {
+    let (sin_r, cos_r) = scene.env.rotation_y_deg.to_radians().sin_cos();
+    let disk = geometry.disk();
+    let mut params = GpuParams {
+        env: [cos_r, sin_r, scene.env.scale, if scene.env.hide { 1.0 } else { 0.0 }],
+        counts: [
+            geometry.spheres().len() as u32,
+            disk.is_some() as u32,
+            scene.max_depth,
+            codes::strategy(options.strategy),
+        ],
+        dims: [map.width() as u32, map.height() as u32, table.width, table.height],
+        frame: [0, 0, 0, codes::light_kind(table.kind)],
+        disk: disk.map_or([0.0; 4], |d| [d.center.x, d.center.y, d.center.z, d.radius2]),
+        flags: [
+            disk.map_or(0, |d| d.material as u32),
+            codes::env_filter(options.env_filter),
+            codes::masking(options.masking),
+            0,
+        ],
+        ..Default::default()
+    };
+    set_camera_params(&mut params, &Camera::from_scene(scene));
+    params
+}
+
+/// Spheres and materials as the WGSL reads them (one default entry when there are none, so
+/// every binding has data).
+fn scene_records(geometry: &Geometry, bsdfs: &[Bsdf]) -> (Vec<GpuSphere>, Vec<GpuMaterial>) {
+    let mut spheres: Vec<GpuSphere> = geometry
+        .spheres()
+        .iter()
+        .map(|s| GpuSphere {
+            center_radius: [s.center.x, s.center.y, s.center.z, s.radius],
+            material: [s.material as u32, 0, 0, 0],
+        })
+        .collect();
+    if spheres.is_empty() {
+        spheres.push(GpuSphere::default());
+    }
+    let mut materials: Vec<GpuMaterial> = bsdfs
+        .iter()
+        .map(|b| {
+            let kind = [codes::material_kind(b), 0, 0, 0];
+            match *b {
+                Bsdf::Diffuse { albedo } => {
+                    GpuMaterial { color: [albedo.x, albedo.y, albedo.z, 0.0], params: [0.0; 4], kind }
                 }
-            })
-            .collect();
-        if materials.is_empty() {
-            materials.push(GpuMaterial::default());
-        }
+                Bsdf::Glossy { alpha, f0, .. } => {
+                    GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [alpha, 0.0, 0.0, 0.0], kind }
+                }
+                Bsdf::Mirror { f0 } => GpuMaterial { color: [f0.x, f0.y, f0.z, 0.0], params: [0.0; 4], kind },
+            }
+        })
+        .collect();
+    if materials.is_empty() {
+        materials.push(GpuMaterial::default());
+    }
+    (spheres, materials)
+}
+
+/// Group 0 of every pass: the parameters, the scene, the map and the light table.
+struct SceneBindings {
+    params_buffer: wgpu::Buffer,
+    layout: wgpu::BindGroupLayout,
+    group: wgpu::BindGroup,
+}
+
+impl SceneBindings {
+    fn new(
+        ctx: &Context,
+        params: &GpuParams,
+        records: (Vec<GpuSphere>, Vec<GpuMaterial>),
+        map: &HdrImage,
+        table: &GpuLightTable,
+    ) -> SceneBindings {
         let device = &ctx.device;
         let params_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("params"),
-            contents: bytemuck::bytes_of(&params),
+            contents: bytemuck::bytes_of(params),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
-        let spheres_buffer = storage(&ctx, "spheres", &spheres);
-        let materials_buffer = storage(&ctx, "materials", &materials);
-        let rows_alias = storage(&ctx, "light rows alias", &table.rows_alias);
-        let bins = storage(&ctx, "light bins", &table.bins);
-        let rows = storage(&ctx, "light rows", &table.rows);
-        let env_tex = rgba32_texture(&ctx, "env", &map, &[]);
-        let env_view = env_tex.create_view(&Default::default());
-        let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        let spheres = storage(ctx, "spheres", &records.0);
+        let materials = storage(ctx, "materials", &records.1);
+        let rows_alias = storage(ctx, "light rows alias", &table.rows_alias);
+        let bins = storage(ctx, "light bins", &table.bins);
+        let rows = storage(ctx, "light rows", &table.rows);
+        let env_view = rgba32_texture(ctx, "env", map, &[]).create_view(&Default::default());
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("scene"),
             entries: &[
                 layout_entry(0, uniform()),
@@ -261,21 +288,33 @@ impl GpuTracer {
                 layout_entry(6, storage_ro()),
             ],
         });
-        let scene_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("scene"),
-            layout: &scene_layout,
+            layout: &layout,
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: params_buffer.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: spheres_buffer.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: materials_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: spheres.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: materials.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&env_view) },
                 wgpu::BindGroupEntry { binding: 4, resource: rows_alias.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 5, resource: bins.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 6, resource: rows.as_entire_binding() },
             ],
         });
-        let (width, height) = (scene.image.width, scene.image.height);
-        let make_accum = |label: &str| {
+        SceneBindings { params_buffer, layout, group }
+    }
+}
+
+/// The ping-pong accumulation textures and the bind groups that read one and write the other.
+struct Accumulation {
+    textures: [wgpu::Texture; 2],
+    layout: wgpu::BindGroupLayout,
+    groups: [wgpu::BindGroup; 2],
+}
+
+impl Accumulation {
+    fn new(device: &wgpu::Device, width: u32, height: u32) -> Accumulation {
+        let make = |label: &str| {
             device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
                 size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
@@ -289,66 +328,113 @@ impl GpuTracer {
                 view_formats: &[],
             })
         };
-        let accum = [make_accum("accum 0"), make_accum("accum 1")];
-        let accum_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        let textures = [make("accum 0"), make("accum 1")];
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("accum"),
             entries: &[layout_entry(0, float_texture()), layout_entry(1, storage_texture_write())],
         });
-        let views: Vec<wgpu::TextureView> = accum.iter().map(|t| t.create_view(&Default::default())).collect();
-        let accum_group = |read: usize| {
+        let views: Vec<wgpu::TextureView> = textures.iter().map(|t| t.create_view(&Default::default())).collect();
+        let group = |read: usize| {
             device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("accum"),
-                layout: &accum_layout,
+                layout: &layout,
                 entries: &[
                     wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&views[read]) },
                     wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&views[1 - read]) },
                 ],
             })
         };
-        let accum_groups = [accum_group(0), accum_group(1)];
-        let pipeline = |name: &str, source: String, entry: &str, group1: &wgpu::BindGroupLayout| {
-            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(name),
-                source: wgpu::ShaderSource::Wgsl(source.into()),
-            });
-            let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some(name),
-                bind_group_layouts: &[Some(&scene_layout), Some(group1)],
-                immediate_size: 0,
-            });
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(name),
-                layout: Some(&layout),
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: Default::default(),
-                cache: None,
-            })
-        };
-        let trace_pipeline = pipeline("trace", super::module_source(super::TRACE_WGSL), "trace_main", &accum_layout);
-        let split_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("split-sum"),
-            entries: &[
-                layout_entry(0, float_texture()),
-                layout_entry(1, storage_texture_write()),
-                layout_entry(2, uniform()),
-                layout_entry(3, float_texture()),
-                layout_entry(4, float_texture()),
-                layout_entry(5, float_texture()),
-            ],
+        let groups = [group(0), group(1)];
+        Accumulation { textures, layout, groups }
+    }
+}
+
+/// Group 1 of the split-sum pass: the accumulation pair, the sizes, and the three products.
+fn split_sum_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
+    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("split-sum"),
+        entries: &[
+            layout_entry(0, float_texture()),
+            layout_entry(1, storage_texture_write()),
+            layout_entry(2, uniform()),
+            layout_entry(3, float_texture()),
+            layout_entry(4, float_texture()),
+            layout_entry(5, float_texture()),
+        ],
+    })
+}
+
+fn compute_pipeline(
+    device: &wgpu::Device,
+    name: &str,
+    source: String,
+    entry: &str,
+    groups: [&wgpu::BindGroupLayout; 2],
+) -> wgpu::ComputePipeline {
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(name),
+        source: wgpu::ShaderSource::Wgsl(source.into()),
+    });
+    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(name),
+        bind_group_layouts: &[Some(groups[0]), Some(groups[1])],
+        immediate_size: 0,
+    });
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(name),
+        layout: Some(&layout),
+        module: &module,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
+    })
+}
+
+impl GpuTracer {
+    /// Upload `scene` lit by the equirect `env` for `options`.
+    pub fn new(ctx: Arc<Context>, scene: &Scene, env: &HdrImage, options: TraceOptions) -> Result<GpuTracer, GpuError> {
+        let geometry = Geometry::from_scene(scene);
+        let bsdfs: Vec<Bsdf> = geometry.materials.iter().map(|m| Bsdf::new(m, options.masking)).collect();
+        let wanted = light_plan(scene, &bsdfs, options.strategy).ok();
+        let light = EnvLight::new(env, scene.env.scale, scene.env.rotation_y_deg, options.env_filter, None);
+        let (map, map_note) = device_map(&ctx, &light)?;
+        let table = light_table(wanted, &light, &map, options.env_filter);
+        let mut notes: Vec<PlanNote> = map_note.into_iter().collect();
+        notes.push(PlanNote {
+            component: "GPU light table".into(),
+            used: table.kind != LightKind::None,
+            reason: format!("{} ({} bytes)", table.note, table.bytes()),
         });
-        let split_pipeline =
-            pipeline("split-sum", super::module_source(super::SPLIT_SUM_WGSL), "split_sum_main", &split_layout);
+        let params = scene_params(scene, &geometry, options, &map, &table);
+        let bindings = SceneBindings::new(&ctx, &params, scene_records(&geometry, &bsdfs), &map, &table);
+        let (width, height) = (scene.image.width, scene.image.height);
+        let device = &ctx.device;
+        let accum = Accumulation::new(device, width, height);
+        let trace_pipeline = compute_pipeline(
+            device,
+            "trace",
+            super::module_source(super::TRACE_WGSL),
+            "trace_main",
+            [&bindings.layout, &accum.layout],
+        );
+        let split_layout = split_sum_layout(device);
+        let split_pipeline = compute_pipeline(
+            device,
+            "split-sum",
+            super::module_source(super::SPLIT_SUM_WGSL),
+            "split_sum_main",
+            [&bindings.layout, &split_layout],
+        );
         Ok(GpuTracer {
             ctx,
             width,
             height,
             params,
-            params_buffer,
-            scene_group,
-            scene_layout,
-            accum,
-            accum_groups,
+            params_buffer: bindings.params_buffer,
+            scene_group: bindings.group,
+            scene_layout: bindings.layout,
+            accum: accum.textures,
+            accum_groups: accum.groups,
             trace_pipeline,
             split_layout,
             split_pipeline,
@@ -393,11 +479,7 @@ impl GpuTracer {
                 tracer_height: self.height,
             });
         }
-        let c = Camera::from_scene(scene);
-        self.params.origin_half_x = [c.origin.x, c.origin.y, c.origin.z, c.half_x];
-        self.params.forward_half_y = [c.forward.x, c.forward.y, c.forward.z, c.half_y];
-        self.params.right_width = [c.right.x, c.right.y, c.right.z, c.width];
-        self.params.up_height = [c.up.x, c.up.y, c.up.z, c.height];
+        set_camera_params(&mut self.params, &Camera::from_scene(scene));
         self.samples = 0;
         Ok(())
     }
@@ -456,40 +538,8 @@ impl GpuTracer {
     }
 
     fn read_accumulation(&self) -> Vec<f32> {
-        let row_bytes = self.width * 16;
-        let padded = row_bytes.div_ceil(256) * 256;
-        let buffer = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: (padded * self.height) as u64,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &self.accum[self.current],
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &buffer,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(padded),
-                    rows_per_image: Some(self.height),
-                },
-            },
-            wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
-        );
-        self.ctx.queue.submit([encoder.finish()]);
-        let bytes = self.ctx.read_buffer(&buffer);
-        let mut out = Vec::with_capacity((self.width * self.height * 4) as usize);
-        for y in 0..self.height as usize {
-            let row = &bytes[y * padded as usize..y * padded as usize + row_bytes as usize];
-            out.extend_from_slice(bytemuck::cast_slice::<u8, f32>(row));
-        }
-        out
+        let bytes = self.ctx.read_texture(&self.accum[self.current], 16);
+        bytemuck::pod_collect_to_vec::<u8, f32>(&bytes)
     }
 
     fn render_mode(&mut self, spp: u32, seed: u64, split: bool) -> Render {
@@ -584,7 +634,7 @@ impl GpuTracer {
     }
 
     /// The display pass: the latest accumulation through exposure and a tone map, as 8-bit
-    /// RGBA rows (the app draws the same pass into its panel).
+    /// RGBA rows (the same formulas as the CPU's tone maps; see shaders/tonemap.wgsl).
     pub fn display_rgba8(&self, exposure_ev: f32, tonemap: ToneMap) -> Result<Vec<u8>, GpuError> {
         let Some(tm) = codes::tonemap(tonemap) else {
             return Err(GpuError::CpuToneMap(tonemap.name()));
@@ -596,23 +646,7 @@ impl GpuTracer {
             contents: bytemuck::bytes_of(&display),
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("display"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: uniform(),
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: float_texture(),
-                    count: None,
-                },
-            ],
-        });
+        let (layout, pipeline) = display_pipeline(device, DISPLAY_FORMAT);
         let view = self.accum[self.current].create_view(&Default::default());
         let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("display"),
@@ -622,62 +656,23 @@ impl GpuTracer {
                 wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&view) },
             ],
         });
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("tonemap"),
-            source: wgpu::ShaderSource::Wgsl(super::standalone_source(super::TONEMAP_WGSL).into()),
-        });
-        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("display"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let format = wgpu::TextureFormat::Rgba8Unorm;
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("display"),
-            layout: Some(&pl),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(format.into())],
-            }),
-            primitive: Default::default(),
-            depth_stencil: None,
-            multisample: Default::default(),
-            multiview_mask: None,
-            cache: None,
-        });
         let target = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("display target"),
             size: wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
-            format,
+            format: DISPLAY_FORMAT,
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
             view_formats: &[],
         });
-        let tview = target.create_view(&Default::default());
-        let row_bytes = self.width * 4;
-        let padded = row_bytes.div_ceil(256) * 256;
-        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("display readback"),
-            size: (padded * self.height) as u64,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let target_view = target.create_view(&Default::default());
         let mut encoder = device.create_command_encoder(&Default::default());
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("display"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &tview,
+                    view: &target_view,
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations {
@@ -694,29 +689,55 @@ impl GpuTracer {
             pass.set_bind_group(0, &group, &[]);
             pass.draw(0..3, 0..1);
         }
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &target,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &buffer,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(padded),
-                    rows_per_image: Some(self.height),
-                },
-            },
-            wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
-        );
         self.ctx.queue.submit([encoder.finish()]);
-        let bytes = self.ctx.read_buffer(&buffer);
-        let mut out = Vec::with_capacity((row_bytes * self.height) as usize);
-        for y in 0..self.height as usize {
-            out.extend_from_slice(&bytes[y * padded as usize..y * padded as usize + row_bytes as usize]);
-        }
-        Ok(out)
+        Ok(self.ctx.read_texture(&target, 4))
     }
+}
+
+/// The display pass's target format.
+const DISPLAY_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+
+/// The display pass (one full-screen triangle through shaders/tonemap.wgsl) and its bind group
+/// layout (the display uniform and the accumulation).
+fn display_pipeline(
+    device: &wgpu::Device,
+    format: wgpu::TextureFormat,
+) -> (wgpu::BindGroupLayout, wgpu::RenderPipeline) {
+    let fragment_entry =
+        |binding, ty| wgpu::BindGroupLayoutEntry { binding, visibility: wgpu::ShaderStages::FRAGMENT, ty, count: None };
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("display"),
+        entries: &[fragment_entry(0, uniform()), fragment_entry(1, float_texture())],
+    });
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("tonemap"),
+        source: wgpu::ShaderSource::Wgsl(super::standalone_source(super::TONEMAP_WGSL).into()),
+    });
+    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("display"),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("display"),
+        layout: Some(&pipeline_layout),
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs_main"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs_main"),
+            compilation_options: Default::default(),
+            targets: &[Some(format.into())],
+        }),
+        primitive: Default::default(),
+        depth_stencil: None,
+        multisample: Default::default(),
+        multiview_mask: None,
+        cache: None,
+    });
+    (layout, pipeline)
 }

@@ -408,3 +408,23 @@ pub fn log_histogram(img: &HdrImage, bins: usize, lo: f32, hi: f32) -> LogHistog
 
 /// An RGBA8 image: width, height, row-major bytes.
 pub type Rgba8 = (usize, usize, Vec<u8>);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn block_averages_keep_the_power_and_sanitize() {
+        let mut img = HdrImage::from_fn(64, 32, |x, y| [(x + 1) as f32, (y + 1) as f32, 0.5]);
+        img.set(3, 2, [f32::NAN, -4.0, f32::INFINITY]);
+        let (clean, _) = img.sanitized();
+        let power = |i: &HdrImage| crate::stats::Statistics::of(i, Layout::Equirect).total_power;
+        for k in [2, 4, 8] {
+            let avg = equirect_block_average(&img, k);
+            assert_eq!((avg.width(), avg.height()), (64 / k, 32 / k));
+            assert!(avg.pixels().iter().all(|p| p.iter().all(|c| c.is_finite() && *c >= 0.0)));
+            let (a, b) = (power(&clean), power(&avg));
+            assert!((a - b).abs() < 1e-5 * a, "k {k}: power {a} -> {b}");
+        }
+    }
+}

@@ -619,3 +619,87 @@ fn power_and_min(lum: &[f32], w: usize, h: usize, layout: Layout) -> (f64, f64) 
         })
         .reduce(|| (0.0, f64::INFINITY), |a, b| (a.0 + b.0, a.1.min(b.1)))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn map(w: usize, h: usize, f: impl Fn(usize, usize) -> [f32; 3] + Sync) -> HdrImage {
+        HdrImage::from_fn(w, h, f)
+    }
+
+    #[test]
+    fn the_column_table_gives_phi_to_f64_accuracy() {
+        // Maps at least 256 wide take cos/sin of phi from the column table plus a Taylor series
+        // of the offset; narrower ones call libm.
+        for w in [256usize, 1000, 4096] {
+            let s = EnvSampler::build(
+                &map(w, w / 2, |x, _| [1.0 + x as f32, 1.0, 1.0]),
+                Layout::Equirect,
+                Strategy::Env,
+                Backend::Cdf,
+            );
+            for x in [0, 1, w / 3, w - 1] {
+                for frac in [0.0, 0.25, 0.5, 0.999_999] {
+                    let phi = (x as f64 + frac) * 2.0 * PI / w as f64 - PI;
+                    let (c, sn) = s.column_cos_sin(x, frac);
+                    assert!((c - phi.cos()).abs() < 1e-13 && (sn - phi.sin()).abs() < 1e-13, "w {w} x {x} frac {frac}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn constant_maps_are_recognised_and_nothing_else_is() {
+        assert_eq!(constant_luminance(&map(8, 4, |_, _| [0.5, 0.5, 0.5]), Layout::Equirect), Some(0.5));
+        assert_eq!(constant_luminance(&map(8, 4, |_, _| [0.0; 3]), Layout::Equirect), Some(0.0));
+        // Negative and NaN texels sanitize to 0: an otherwise black map stays constant.
+        assert_eq!(
+            constant_luminance(
+                &map(8, 4, |x, _| if x == 3 { [f32::NAN, -1.0, 0.0] } else { [0.0; 3] }),
+                Layout::Equirect
+            ),
+            Some(0.0)
+        );
+        assert_eq!(
+            constant_luminance(
+                &map(8, 4, |x, y| if (x, y) == (7, 3) { [0.6, 0.5, 0.5] } else { [0.5; 3] }),
+                Layout::Equirect
+            ),
+            None
+        );
+        // +Inf depends on the whole map once sanitized: never treated as constant.
+        assert_eq!(
+            constant_luminance(&map(8, 4, |x, _| if x == 0 { [f32::INFINITY; 3] } else { [1.0; 3] }), Layout::Equirect),
+            None
+        );
+        // The unused cells of a cross do not count.
+        let cross =
+            map(8, 6, |x, y| if Layout::CubeCross.texel_solid_angle(8, 6, x, y) > 0.0 { [2.0; 3] } else { [9.0; 3] });
+        assert_eq!(constant_luminance(&cross, Layout::CubeCross), Some(2.0));
+    }
+
+    #[test]
+    fn the_weight_rule_falls_back_alike_for_every_backend() {
+        let w = |power, min, constant| MapWeights { power, min_luminance: min, constant };
+        let black = weight_rule(Strategy::Env, w(0.0, 0.0, true));
+        assert_eq!((black.used, black.weighting), (Strategy::Uniform, Weighting::Nothing));
+        assert!(black.fallback.unwrap().contains("all-black"));
+        let nan = weight_rule(Strategy::EnvCompensated, w(f64::NAN, 0.0, false));
+        assert_eq!(nan.weighting, Weighting::Nothing);
+        let constant = weight_rule(Strategy::EnvClassic, w(4.0 * PI * 0.5, 0.5, true));
+        assert_eq!((constant.used, constant.weighting), (Strategy::Uniform, Weighting::Uniform));
+        assert!(constant.fallback.unwrap().contains("constant map"));
+        // Compensation that would remove under 1% of the mean is plain env.
+        let flat = weight_rule(Strategy::EnvCompensated, w(4.0 * PI, 0.995, false));
+        assert_eq!((flat.used, flat.weighting), (Strategy::Env, Weighting::Luminance));
+        let skewed = weight_rule(Strategy::EnvCompensated, w(4.0 * PI, 0.1, false));
+        assert_eq!(skewed.used, Strategy::EnvCompensated);
+        assert!(matches!(skewed.weighting, Weighting::Compensated { mean } if (mean - 1.0).abs() < 1e-12));
+        assert_eq!(weight_rule(Strategy::Uniform, w(0.0, 0.0, false)).weighting, Weighting::Uniform);
+        assert_eq!(weight_rule(Strategy::Env, w(1.0, 0.0, false)).weighting, Weighting::Luminance);
+        let mut lum = vec![0.5f32, 1.0, 3.0];
+        Weighting::Compensated { mean: 1.0 }.apply(&mut lum);
+        assert_eq!(lum, [0.0, 0.0, 2.0]);
+    }
+}

@@ -226,3 +226,30 @@ pub fn bilinear_support_weights(img: &HdrImage) -> HdrImage {
         [v, v, v]
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn floor_without_libm_matches_floor() {
+        for x in [-0.5f32, -0.25, -0.0, 0.0, 0.3, 1.0, 1.999, 2.0, 1023.5, -1e-7, 4095.999] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+    }
+
+    #[test]
+    fn bilinear_weights_cover_the_lookups_support_and_keep_the_power_of_a_row() {
+        // One hot texel: its weight spreads to the 8 neighbours the bilinear lookup reaches
+        // (wrapping in u), and each row's weight sum is the luminance filtered in v only.
+        let mut img = HdrImage::new(8, 4);
+        img.set(0, 1, [1.0, 1.0, 1.0]);
+        let w = bilinear_support_weights(&img);
+        for (x, y) in [(7, 0), (0, 0), (1, 0), (7, 1), (1, 1), (7, 2), (0, 2), (1, 2)] {
+            assert!(w.get(x, y)[0] > 0.0, "({x}, {y}) is reached by the lookup");
+        }
+        assert_eq!(w.get(4, 1)[0], 0.0);
+        let row = |y: usize| (0..8).map(|x| w.get(x, y)[0]).sum::<f32>();
+        assert!((row(1) - 0.75).abs() < 1e-6 && (row(0) - 0.125).abs() < 1e-6 && (row(2) - 0.125).abs() < 1e-6);
+    }
+}

@@ -242,6 +242,116 @@ impl StatusView {
     }
 }
 
+/// The scene's materials and environment scale, edited in place.
+fn material_controls(ui: &mut egui::Ui, shared: &mut Shared) {
+    ui.separator();
+    ui.heading("Materials");
+    let mut scene = shared.scene.edited.clone();
+    for (i, s) in scene.spheres.iter_mut().enumerate() {
+        material_editor(ui, &format!("sphere {}", i + 1), &mut s.material);
+    }
+    if let Some(g) = &mut scene.ground {
+        material_editor(ui, "ground", &mut g.material);
+    }
+    let l = ui.label("environment scale");
+    ui.add(egui::Slider::new(&mut scene.env.scale, 0.0..=8.0)).labelled_by(l.id);
+    if scene != shared.scene.edited && scene.materials().len() == shared.scene.edited.materials().len() {
+        shared.push(Command::SetPreviewScene(Box::new(scene)));
+    }
+}
+
+/// The reference and the strategy sweep: settings into `p`, actions as commands.
+fn error_controls(ui: &mut egui::Ui, shared: &mut Shared, st: &StatusView, p: &mut PreviewSettings) {
+    ui.separator();
+    ui.heading("Error against time");
+    ui.horizontal(|ui| {
+        let l = ui.label("reference spp");
+        ui.add(egui::DragValue::new(&mut p.reference_spp).range(16..=1 << 20)).labelled_by(l.id);
+    });
+    ui.horizontal(|ui| {
+        let l = ui.label("seconds per strategy");
+        ui.add(egui::DragValue::new(&mut p.sweep_seconds).range(0.1..=120.0).speed(0.1)).labelled_by(l.id);
+    });
+    ui.horizontal_wrapped(|ui| {
+        if ui.button("Render reference").clicked() {
+            shared.push(Command::RenderReference);
+        }
+        if ui.button("Load reference…").clicked() {
+            shared.push(Command::LoadReference(None));
+        }
+        if ui.add_enabled(st.reference.is_some(), egui::Button::new("Clear")).clicked() {
+            shared.push(Command::ClearReference);
+        }
+    });
+    if ui.button(format!("Run every strategy ({} s each)", p.sweep_seconds)).clicked() {
+        shared.push(Command::RunAllStrategies);
+    }
+    if let Some((label, f)) = &st.activity {
+        ui.horizontal(|ui| {
+            ui.add(egui::ProgressBar::new(*f as f32).desired_width(160.0).text(label.as_str()));
+            if ui.button("Cancel").clicked() {
+                shared.push(Command::CancelPreviewWork);
+            }
+        });
+    }
+    match &st.reference {
+        Some(r) => ui.label(format!("reference: {r}")),
+        None => ui.label("no reference yet: render one (MIS) or load an EXR of the same size"),
+    };
+}
+
+/// What traces and how fast, and the errors so far.
+fn status_line(ui: &mut egui::Ui, st: &StatusView, stable: bool) {
+    ui.horizontal_wrapped(|ui| {
+        ui.label(format!("{} spp", st.spp));
+        if !stable {
+            ui.separator();
+            ui.label(format!("{:.2} M samples/s", st.samples_per_second / 1e6));
+            ui.separator();
+            ui.label(format!("{:.2} s of compute", st.compute_seconds));
+            ui.separator();
+            ui.label(&st.device);
+        }
+        if let Some(e) = st.split_relmse {
+            ui.separator();
+            ui.label(format!("split-sum vs {}: relMSE {e:.3e}", st.split_against));
+        }
+        if let Some(e) = st.reference_relmse {
+            ui.separator();
+            ui.label(format!("path traced vs reference: relMSE {e:.3e}"));
+        }
+    });
+}
+
+/// relMSE against compute seconds: the running accumulation and every finished sweep curve.
+fn error_plot(
+    ui: &mut egui::Ui,
+    live: &[(f64, f64)],
+    curves: &[crate::model::preview::Curve],
+    strategy: LightStrategy,
+) {
+    egui_plot::Plot::new("live error")
+        .height(ui.available_height().max(120.0))
+        .legend(egui_plot::Legend::default())
+        .x_axis_label("compute seconds (log10)")
+        .y_axis_label("relMSE vs reference (log10)")
+        .x_axis_formatter(|m, _| format!("1e{:.1}", m.value))
+        .y_axis_formatter(|m, _| format!("1e{:.1}", m.value))
+        .show(ui, |plot| {
+            let log = |pts: &[(f64, f64)]| -> Vec<[f64; 2]> {
+                pts.iter().filter(|p| p.0 > 0.0 && p.1 > 0.0).map(|p| [p.0.log10(), p.1.log10()]).collect()
+            };
+            for c in curves {
+                plot.line(egui_plot::Line::new(c.label.clone(), log(&c.points)).color(strategy_colour(c.strategy)));
+            }
+            if !live.is_empty() {
+                plot.line(
+                    egui_plot::Line::new(format!("running: {strategy}"), log(live)).color(Color32::WHITE).width(2.0),
+                );
+            }
+        });
+}
+
 impl Panel for PreviewPanel {
     fn id(&self) -> PanelId {
         PanelId::Preview
@@ -322,20 +432,7 @@ impl Panel for PreviewPanel {
         if ui.button("Reset camera").clicked() {
             shared.push(Command::SetOrbit(Orbit::from_scene(&shared.scene.edited)));
         }
-        ui.separator();
-        ui.heading("Materials");
-        let mut scene = shared.scene.edited.clone();
-        for (i, s) in scene.spheres.iter_mut().enumerate() {
-            material_editor(ui, &format!("sphere {}", i + 1), &mut s.material);
-        }
-        if let Some(g) = &mut scene.ground {
-            material_editor(ui, "ground", &mut g.material);
-        }
-        let l = ui.label("environment scale");
-        ui.add(egui::Slider::new(&mut scene.env.scale, 0.0..=8.0)).labelled_by(l.id);
-        if scene != shared.scene.edited && scene.materials().len() == shared.scene.edited.materials().len() {
-            shared.push(Command::SetPreviewScene(Box::new(scene)));
-        }
+        material_controls(ui, shared);
         let st = match self.worker.as_ref().map(|w| w.status.clone()) {
             Some(status) => status.lock().map(|s| StatusView::of(&s)).unwrap_or_default(),
             None => {
@@ -345,45 +442,10 @@ impl Panel for PreviewPanel {
                 return;
             }
         };
-        ui.separator();
-        ui.heading("Error against time");
-        ui.horizontal(|ui| {
-            let l = ui.label("reference spp");
-            ui.add(egui::DragValue::new(&mut p.reference_spp).range(16..=1 << 20)).labelled_by(l.id);
-        });
-        ui.horizontal(|ui| {
-            let l = ui.label("seconds per strategy");
-            ui.add(egui::DragValue::new(&mut p.sweep_seconds).range(0.1..=120.0).speed(0.1)).labelled_by(l.id);
-        });
+        error_controls(ui, shared, &st, &mut p);
         if p != self.settings {
             shared.push(Command::SetPreviewSettings(p));
         }
-        ui.horizontal_wrapped(|ui| {
-            if ui.button("Render reference").clicked() {
-                shared.push(Command::RenderReference);
-            }
-            if ui.button("Load reference…").clicked() {
-                shared.push(Command::LoadReference(None));
-            }
-            if ui.add_enabled(st.reference.is_some(), egui::Button::new("Clear")).clicked() {
-                shared.push(Command::ClearReference);
-            }
-        });
-        if ui.button(format!("Run every strategy ({} s each)", self.settings.sweep_seconds)).clicked() {
-            shared.push(Command::RunAllStrategies);
-        }
-        if let Some((label, f)) = &st.activity {
-            ui.horizontal(|ui| {
-                ui.add(egui::ProgressBar::new(*f as f32).desired_width(160.0).text(label.as_str()));
-                if ui.button("Cancel").clicked() {
-                    shared.push(Command::CancelPreviewWork);
-                }
-            });
-        }
-        match &st.reference {
-            Some(r) => ui.label(format!("reference: {r}")),
-            None => ui.label("no reference yet: render one (MIS) or load an EXR of the same size"),
-        };
         ui.separator();
         ui.heading("Plan");
         for n in &st.notes {
@@ -405,26 +467,7 @@ impl Panel for PreviewPanel {
         };
         let st = status.lock().map(|s| StatusView::of(&s)).unwrap_or_default();
         let stable = shared.stable_for_snapshots;
-        // Status line: what traces and how fast.
-        ui.horizontal_wrapped(|ui| {
-            ui.label(format!("{} spp", st.spp));
-            if !stable {
-                ui.separator();
-                ui.label(format!("{:.2} M samples/s", st.samples_per_second / 1e6));
-                ui.separator();
-                ui.label(format!("{:.2} s of compute", st.compute_seconds));
-                ui.separator();
-                ui.label(&st.device);
-            }
-            if let Some(e) = st.split_relmse {
-                ui.separator();
-                ui.label(format!("split-sum vs {}: relMSE {e:.3e}", st.split_against));
-            }
-            if let Some(e) = st.reference_relmse {
-                ui.separator();
-                ui.label(format!("path traced vs reference: relMSE {e:.3e}"));
-            }
-        });
+        status_line(ui, &st, stable);
         if let Some(n) = &st.notice {
             egui::Frame::new().fill(Color32::from_rgb(110, 80, 20)).inner_margin(6.0).show(ui, |ui| {
                 ui.colored_label(Color32::WHITE, n);
@@ -486,31 +529,8 @@ impl Panel for PreviewPanel {
             ui.label("relMSE against time appears here once a reference exists");
             return;
         }
-        if stable {
-            return;
+        if !stable {
+            error_plot(ui, &live, &curves, self.settings.strategy);
         }
-        let strategy = self.settings.strategy;
-        egui_plot::Plot::new("live error")
-            .height(ui.available_height().max(120.0))
-            .legend(egui_plot::Legend::default())
-            .x_axis_label("compute seconds (log10)")
-            .y_axis_label("relMSE vs reference (log10)")
-            .x_axis_formatter(|m, _| format!("1e{:.1}", m.value))
-            .y_axis_formatter(|m, _| format!("1e{:.1}", m.value))
-            .show(ui, |plot| {
-                let log = |pts: &[(f64, f64)]| -> Vec<[f64; 2]> {
-                    pts.iter().filter(|p| p.0 > 0.0 && p.1 > 0.0).map(|p| [p.0.log10(), p.1.log10()]).collect()
-                };
-                for c in &curves {
-                    plot.line(egui_plot::Line::new(c.label.clone(), log(&c.points)).color(strategy_colour(c.strategy)));
-                }
-                if !live.is_empty() {
-                    plot.line(
-                        egui_plot::Line::new(format!("running: {strategy}"), log(&live))
-                            .color(Color32::WHITE)
-                            .width(2.0),
-                    );
-                }
-            });
     }
 }
