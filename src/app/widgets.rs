@@ -1,9 +1,11 @@
 //! Widgets more than one panel uses: textures from RGBA8, the look controls, power-of-two
-//! sliders, a colour bar, and fitting an image into a rect under pan and zoom.
+//! sliders, a colour bar, fitting an image into a rect under pan and zoom, and the strategies'
+//! curve colours.
 
 use super::{Command, Shared};
 use crate::model::display::{Channel, Look};
 use crate::tonemap::{self, ToneMap};
+use crate::trace::render::LightStrategy;
 use eframe::egui::{self, Color32, Pos2, Rect, TextureHandle, TextureOptions, Vec2};
 
 /// Upload RGBA8 rows as a texture (nearest filtering: texels stay visible when zoomed).
@@ -81,3 +83,14 @@ pub fn image_rect(rect: Rect, size: Vec2, zoom: f32, pan: Vec2) -> Rect {
 
 /// The unit uv rect (a whole texture).
 pub const FULL_UV: Rect = Rect { min: Pos2::ZERO, max: Pos2 { x: 1.0, y: 1.0 } };
+
+/// The colour of a strategy's curve (the Preview's and the Convergence plots).
+pub fn strategy_colour(s: LightStrategy) -> Color32 {
+    match s {
+        LightStrategy::Bsdf => Color32::from_rgb(230, 120, 70),
+        LightStrategy::Env => Color32::from_rgb(90, 170, 240),
+        LightStrategy::Uniform => Color32::from_rgb(170, 170, 170),
+        LightStrategy::Mis => Color32::from_rgb(100, 210, 110),
+        LightStrategy::MisCompensated => Color32::from_rgb(220, 200, 80),
+    }
+}

@@ -242,6 +242,18 @@ enum Backend {
     },
 }
 
+/// Why a reference was not rendered.
+#[derive(Debug, thiserror::Error)]
+enum ReferenceError {
+    #[error("the scene, the map or the tracer is not ready yet")]
+    NotReady,
+    #[error(transparent)]
+    Trace(#[from] crate::error::ErrorKind),
+    #[cfg(feature = "gpu")]
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
+}
+
 /// The reference and what it belongs to.
 struct Reference {
     scene_key: String,
@@ -738,9 +750,9 @@ impl Worker {
         self.set_status(|s| s.activity = None);
     }
 
-    fn render_reference_inner(&mut self, spp: u32) -> Result<(), String> {
+    fn render_reference_inner(&mut self, spp: u32) -> Result<(), ReferenceError> {
         let (Some(req), Some((map_id, env))) = (self.request.clone(), self.map.clone()) else {
-            return Err("no scene or map yet".into());
+            return Err(ReferenceError::NotReady);
         };
         let spp = spp.max(2);
         let options = TraceOptions { strategy: LightStrategy::Mis, ..Default::default() };
@@ -751,7 +763,7 @@ impl Worker {
             #[cfg(feature = "gpu")]
             Some(Backend::Gpu(t)) => {
                 let ctx = t.context().clone();
-                let mut rt = GpuTracer::new(ctx.clone(), &req.scene, &env, options).map_err(|e| e.to_string())?;
+                let mut rt = GpuTracer::new(ctx.clone(), &req.scene, &env, options)?;
                 rt.reset(seed);
                 while rt.samples() < spp {
                     if self.cancel.load(Ordering::Relaxed) {
@@ -787,10 +799,10 @@ impl Worker {
                 ) {
                     Ok((img, _)) => img,
                     Err(_) if self.cancel.load(Ordering::Relaxed) => return Ok(()),
-                    Err(e) => return Err(e.to_string()),
+                    Err(e) => return Err(e.into()),
                 }
             }
-            None => return Err("the tracer is not ready".into()),
+            None => return Err(ReferenceError::NotReady),
         };
         let info = ReferenceInfo {
             source: format!("rendered here ({})", self.status.lock().map(|s| s.device.clone()).unwrap_or_default()),

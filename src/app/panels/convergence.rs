@@ -2,11 +2,12 @@
 //! map ([`crate::model::converge`]): relMSE against seconds on log-log axes, a table of
 //! efficiency `1 / (relMSE x seconds)` at the budget, and the rows as CSV.
 
+use crate::app::widgets::strategy_colour;
 use crate::app::{Command, Panel, PanelId, Shared};
 use crate::model::converge::{run_converge, write_csv, ConvergeResult, ConvergeSettings};
 use crate::model::jobs::{take_finished, Job};
 use crate::trace::render::LightStrategy;
-use eframe::egui::{self, Color32};
+use eframe::egui;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -17,17 +18,6 @@ pub struct ConvergencePanel {
     pub csv_written: Option<PathBuf>,
     job: Option<Job<ConvergeResult>>,
     csv_job: Option<Job<Option<PathBuf>>>,
-}
-
-/// The colour of a strategy's curve (also on the Preview's plot).
-pub fn strategy_colour(s: LightStrategy) -> Color32 {
-    match s {
-        LightStrategy::Bsdf => Color32::from_rgb(230, 120, 70),
-        LightStrategy::Env => Color32::from_rgb(90, 170, 240),
-        LightStrategy::Uniform => Color32::from_rgb(170, 170, 170),
-        LightStrategy::Mis => Color32::from_rgb(100, 210, 110),
-        LightStrategy::MisCompensated => Color32::from_rgb(220, 200, 80),
-    }
 }
 
 impl ConvergencePanel {

@@ -5,7 +5,7 @@
 //! (rendered here or loaded from an EXR of the same size), for the running accumulation and
 //! for every strategy in turn.
 
-use super::convergence::strategy_colour;
+use crate::app::widgets::strategy_colour;
 use crate::app::{Command, Panel, PanelId, Shared};
 use crate::image::HdrImage;
 use crate::model::jobs::{take_finished, Job, JobError};

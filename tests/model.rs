@@ -1,0 +1,144 @@
+//! The app's model without a UI (`envscope::model`), as the core builds it: loading a map, a
+//! strategy's pdf, drawn samples, a bake, the convergence study and the preview worker on the
+//! CPU tracer. Runs under `--no-default-features` too.
+
+mod support;
+
+use envscope::io::Limits;
+use envscope::mapping::Layout;
+use envscope::model::jobs::{JobError, JobProgress};
+use envscope::model::map::load_map;
+use envscope::model::pdf::build_pdf;
+use envscope::model::preview::{Device, Preview, PreviewRequest, ScenePick};
+use envscope::model::samples::{draw_samples, SampleSettings};
+use envscope::progress::Progress;
+use envscope::sampling::Strategy;
+use envscope::stats::Statistics;
+use std::time::{Duration, Instant};
+
+fn saved(img: &envscope::HdrImage, name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+    let dir = support::temp_dir();
+    let path = dir.path().join(name);
+    envscope::io::save(&path, img, &Default::default()).unwrap();
+    (dir, path)
+}
+
+#[test]
+fn a_loaded_map_carries_its_statistics_and_a_power_preserving_display_copy() {
+    let img = support::gradient(256, 128);
+    let (_dir, path) = saved(&img, "sky.exr");
+    let map = load_map(Some(&path), 7, &Limits::default(), &JobProgress::default()).unwrap();
+    assert_eq!((map.id, map.layout, map.image.width()), (7, Layout::Equirect, 256));
+    assert_eq!(map.stats, Statistics::of(&map.image, Layout::Equirect));
+    let shown = Statistics::of(&map.display.image, Layout::Equirect).total_power;
+    assert!(support::rel_err(shown, map.stats.total_power) < 1e-4, "{shown} vs {}", map.stats.total_power);
+    assert_eq!(map.histogram.counts.iter().sum::<u64>(), 256 * 128);
+    let default = load_map(None, 1, &Limits::default(), &JobProgress::default()).unwrap();
+    assert!(default.name.contains("embedded") && default.path.is_none());
+}
+
+#[test]
+fn a_bad_file_fails_naming_it_and_a_cancel_is_not_a_failure() {
+    let dir = support::temp_dir();
+    let bad = dir.path().join("bad.hdr");
+    std::fs::write(&bad, b"not a radiance file").unwrap();
+    match load_map(Some(&bad), 1, &Limits::default(), &JobProgress::default()) {
+        Err(JobError::Failed(why)) => assert!(why.contains("bad.hdr"), "{why}"),
+        other => panic!("expected a failure, got {:?}", other.err()),
+    }
+    let (_dir, path) = saved(&support::constant(8, 4, 1.0), "ok.exr");
+    let cancelled = JobProgress::default();
+    cancelled.cancel();
+    assert!(cancelled.cancelled());
+    assert_eq!(load_map(Some(&path), 1, &Limits::default(), &cancelled).err(), Some(JobError::Cancelled));
+}
+
+#[test]
+fn the_pdf_grid_is_uniform_on_a_constant_map_and_the_top_texels_hold_the_sun() {
+    let (_d, path) = saved(&support::constant(64, 32, 0.5), "flat.exr");
+    let map = load_map(Some(&path), 1, &Limits::default(), &JobProgress::default()).unwrap();
+    let pdf = build_pdf(&map, Strategy::Env, &JobProgress::default()).unwrap();
+    let uniform = (1.0 / (4.0 * std::f32::consts::PI)).log10();
+    assert!(pdf.log_pdf.pixels().iter().all(|p| (p[0] - uniform).abs() < 1e-5), "a constant map samples uniformly");
+    // One texel 1e4 brighter than the sky: it tops the list with most of the probability, the
+    // list is sorted and no texel has more probability than there is.
+    let (_d2, sun) = saved(&support::hot_texel(64, 32, 40, 12, 0.01, 100.0), "sun.exr");
+    let map = load_map(Some(&sun), 2, &Limits::default(), &JobProgress::default()).unwrap();
+    let pdf = build_pdf(&map, Strategy::Env, &JobProgress::default()).unwrap();
+    assert_eq!((pdf.top[0].0, pdf.top[0].1), (40, 12));
+    assert!(pdf.top[0].2 > 0.5, "{:?}", pdf.top[0]);
+    assert!(pdf.top.windows(2).all(|w| w[0].2 >= w[1].2));
+    assert!(pdf.top.iter().map(|t| t.2).sum::<f64>() <= 1.0 + 1e-9);
+    assert_eq!(pdf.heatmap.len(), pdf.log_pdf.pixels().len() * 4);
+    assert!(pdf.log_range.0 < pdf.log_range.1 && pdf.log_range.0.is_finite());
+}
+
+#[test]
+fn drawn_samples_pass_their_chi_square_and_every_strategy_estimates_the_power() {
+    let (_d, path) = saved(&support::gradient(128, 64), "sky.exr");
+    let map = load_map(Some(&path), 3, &Limits::default(), &JobProgress::default()).unwrap();
+    let settings = SampleSettings { strategy: Strategy::Env, log2_n: 16, seed: 5 };
+    let s = draw_samples(&map, settings, Default::default(), &JobProgress::default()).unwrap();
+    assert_eq!((s.map_id, s.n, s.dirs.len()), (3, 1 << 16, 1 << 16));
+    assert!(s.chi2.pass, "p = {}", s.chi2.p_value);
+    assert_eq!(s.estimates.len(), Strategy::ALL.len());
+    for e in &s.estimates {
+        // Within 5 standard errors of the exact power (fixed seed).
+        let z = (e.mean - map.stats.total_power).abs() / e.std_error.max(1e-12);
+        assert!(z < 5.0, "{}: {} vs {} (z {z:.1})", e.strategy, e.mean, map.stats.total_power);
+    }
+    let images = &s.images.as_ref().expect("images made on the job").1;
+    assert_eq!((images[2].0, images[2].1), (s.grid.phi_bins, s.grid.cos_theta_bins));
+    // log2 N is kept to the panel's range.
+    assert_eq!(SampleSettings { log2_n: 40, ..settings }.n(), 1 << 20);
+}
+
+#[test]
+fn the_preview_worker_accumulates_on_the_cpu_tracer() {
+    let env = std::sync::Arc::new(support::gradient(64, 32));
+    let mut worker = Preview::start(|| {}, Some("the test keeps the GPU out".into()));
+    let mut scene = ScenePick::builtin("balls").current();
+    scene.image.width = 32;
+    scene.image.height = 24;
+    let request = PreviewRequest {
+        scene,
+        strategy: Default::default(),
+        device: Device::Cpu,
+        target_spp: 4,
+        seed: 1,
+        look: Default::default(),
+    };
+    worker.request(&request, 1, &env);
+    let t0 = Instant::now();
+    loop {
+        {
+            let s = worker.status.lock().unwrap();
+            assert!(s.error.is_none(), "{:?}", s.error);
+            if s.done && s.spp == 4 {
+                assert!(s.device.starts_with("CPU"), "{}", s.device);
+                let images = s.images.as_ref().expect("published");
+                assert_eq!((images.width, images.height), (32, 24));
+                assert!(images.trace.chunks_exact(4).any(|p| p[0] > 0), "the picture is not black");
+                assert!(s.split_relmse.is_some_and(f64::is_finite));
+                break;
+            }
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "the preview did not reach 4 spp");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // Asking for what is shown already changes nothing.
+    worker.request(&request, 1, &env);
+    assert!(worker.status.lock().unwrap().done);
+}
+
+#[test]
+fn a_scene_pick_falls_back_to_balls_and_keeps_the_camera_on_its_orbit() {
+    let pick = ScenePick::builtin("no such scene");
+    assert_eq!(pick.name, "balls");
+    let shipped = envscope::scene::Scene::builtin("balls").unwrap();
+    let placed = pick.current();
+    for k in 0..3 {
+        assert!((placed.camera.position[k] - shipped.camera.position[k]).abs() < 1e-3, "{:?}", placed.camera);
+    }
+    assert_eq!(placed.camera.target, shipped.camera.target);
+}
