@@ -45,3 +45,37 @@ fn advise_huge(start: usize, bytes: usize) {
 
 #[cfg(not(target_os = "linux"))]
 fn advise_huge(_start: usize, _bytes: usize) {}
+
+/// The machine's memory, in bytes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Memory {
+    pub total: u64,
+    /// What the kernel estimates can be allocated without swapping.
+    pub available: u64,
+}
+
+/// The machine's memory (Linux: `/proc/meminfo`; None elsewhere or when it cannot be read).
+pub fn memory() -> Option<Memory> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let field = |name: &str| -> Option<u64> {
+        let line = text.lines().find(|l| l.starts_with(name))?;
+        let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+        Some(kib * 1024)
+    };
+    Some(Memory { total: field("MemTotal:")?, available: field("MemAvailable:")? })
+}
+
+/// Refuse work that needs more memory than the machine has available, before allocating
+/// any of it. `what` says what the memory is for ("--n 10^12 samples").
+pub fn check_budget(what: impl Into<String>, bytes: u64) -> Result<(), crate::error::ErrorKind> {
+    let Some(m) = memory() else { return Ok(()) };
+    if bytes > m.available {
+        return Err(crate::error::ErrorKind::OutOfMemory {
+            what: what.into(),
+            needed: bytes,
+            total: m.total,
+            available: m.available,
+        });
+    }
+    Ok(())
+}

@@ -27,6 +27,18 @@ pub enum ErrorKind {
     Unsupported(String),
     #[error("unknown image format {0:?} (expected .hdr, .exr, .png, .jpg or .jpeg)")]
     UnknownFormat(String),
+    #[error("not a regular file ({0}); envscope reads files, not streams or devices")]
+    NotRegularFile(&'static str),
+    #[error("the file is {bytes} bytes, more than the {max} bytes an image within the size limits can take")]
+    FileTooLarge { bytes: u64, max: u64 },
+    #[error("the extension says {extension} but the content is {content}: rename the file to .{suggested}")]
+    ExtensionMismatch { extension: String, content: &'static str, suggested: &'static str },
+    #[error("{what} needs {} of memory; this machine has {} ({} available)", gb(*needed), gb(*total), gb(*available))]
+    OutOfMemory { what: String, needed: u64, total: u64, available: u64 },
+    #[error("refusing to overwrite the input {input}: write the output to another file")]
+    OverwritesInput { input: PathBuf },
+    #[error("{count} non-finite pixels (NaN or Inf) of {pixels}{why}")]
+    NonFinite { count: u64, pixels: u64, why: &'static str },
     #[error("OpenEXR: {0}")]
     Exr(String),
     #[error("{0}")]
@@ -53,6 +65,15 @@ pub struct SizeMismatch {
     pub test_height: usize,
     pub reference_width: usize,
     pub reference_height: usize,
+}
+
+/// Bytes as the memory messages print them (GB with one decimal, MB below 1 GB).
+fn gb(bytes: u64) -> String {
+    if bytes >= 1 << 30 {
+        format!("{:.1} GB", bytes as f64 / (1u64 << 30) as f64)
+    } else {
+        format!("{:.0} MB", bytes as f64 / (1u64 << 20) as f64)
+    }
 }
 
 /// A name that is none of the accepted values (a strategy, a tone map, a filter).
@@ -92,15 +113,15 @@ impl SceneError {
 /// A baked product that shading needs and a set of products lacks.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum MissingProduct {
-    #[error("{from}: no irradiance cube, which the diffuse material of {owner} needs")]
-    Irradiance { from: String, owner: String },
-    #[error("{from}: no BRDF LUT, which the conductor of {owner} needs")]
-    BrdfLut { from: String, owner: String },
+    #[error("no irradiance cube, which the diffuse material of {owner} needs")]
+    Irradiance { owner: String },
+    #[error("no BRDF LUT, which the conductor of {owner} needs")]
+    BrdfLut { owner: String },
     #[error(
-        "{from}: specular mip {mip} is missing or was skipped by the bake plan, and the conductor of {owner} \
+        "specular mip {mip} is missing or was skipped by the bake plan, and the conductor of {owner} \
          (roughness {roughness:.3}) reads it; bake with this scene (--scene) or without one"
     )]
-    SpecularMip { from: String, owner: String, mip: usize, roughness: f32 },
+    SpecularMip { owner: String, mip: usize, roughness: f32 },
 }
 
 /// An [`ErrorKind`] about a named file. `Display` is `"<file>: <reason>"`.

@@ -25,3 +25,17 @@ impl Progress for Silent {
         self.cancel.load(Ordering::Relaxed)
     }
 }
+
+/// Set once the user interrupts the process (the CLI's Ctrl-C handler): long work stops at its
+/// next check and no output is written after it ([`crate::io::write_atomic`] refuses).
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// Ask every long job of the process to stop and every pending write to be dropped.
+pub fn interrupt() {
+    INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
+/// Whether [`interrupt`] was called.
+pub fn interrupted() -> bool {
+    INTERRUPTED.load(Ordering::Relaxed)
+}

@@ -144,3 +144,50 @@ impl Default for RowStats {
         }
     }
 }
+
+/// The largest finite half float; half outputs clamp to it ([`crate::io::half_clamped`]).
+pub const HALF_MAX: f32 = 65504.0;
+
+/// What writing a map as half floats clamps: the texels with a channel above [`HALF_MAX`] and
+/// the share of the map's power (luminance x solid angle) they lose.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct HalfOverflow {
+    pub texels: u64,
+    pub power_share: f64,
+}
+
+impl HalfOverflow {
+    /// Of `img` read in `layout`.
+    pub fn of(img: &HdrImage, layout: Layout) -> HalfOverflow {
+        let (w, h) = (img.width(), img.height());
+        let (texels, lost, total) = (0..h)
+            .into_par_iter()
+            .map(|y| {
+                let mut acc = (0u64, 0.0f64, 0.0f64);
+                for (x, &p) in img.row(y).iter().enumerate() {
+                    let s = p.map(|c| sanitize_channel(c, 0.0));
+                    let omega = layout.texel_solid_angle(w, h, x, y);
+                    let l = luminance(s) as f64 * omega;
+                    acc.2 += l;
+                    if s.iter().any(|&c| c > HALF_MAX) {
+                        acc.0 += 1;
+                        acc.1 += l - luminance(s.map(|c| c.min(HALF_MAX))) as f64 * omega;
+                    }
+                }
+                acc
+            })
+            .reduce(|| (0, 0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+        HalfOverflow { texels, power_share: if total > 0.0 { lost / total } else { 0.0 } }
+    }
+}
+
+impl std::fmt::Display for HalfOverflow {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} texels above the half-float maximum {HALF_MAX} were clamped to it ({:.4}% of the power)",
+            self.texels,
+            100.0 * self.power_share
+        )
+    }
+}

@@ -267,7 +267,8 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
     let dir = support::temp_dir();
     h.state_mut().push(Command::ExportBake(Some(dir.path().to_path_buf())));
     settle(&mut h);
-    let (_, files) = h.state().panels.mips.exported.clone().expect("exported");
+    let (_, out) = h.state().panels.mips.exported.clone().expect("exported");
+    let files = out.files;
     for name in [
         "specular.ktx2",
         "irradiance.ktx2",

@@ -38,7 +38,7 @@ fn diffuse_only_scene_skips_specular_and_lut_files() {
     assert!(baked.mips.iter().all(Option::is_none), "no specular mips for an all-diffuse scene");
     assert!(baked.lut.is_none() && baked.sh.is_some() && baked.irradiance.is_some());
     let dir = support::temp_dir();
-    export(&baked, dir.path(), &opts).unwrap();
+    export(&baked, &envscope::bake::run::BakeSource::of(&img), dir.path(), &opts).unwrap();
     for absent in ["specular.ktx2", "brdf_lut.ktx2", "specular.dds", "specular_mip0.exr", "brdf_lut.exr"] {
         assert!(!dir.path().join(absent).exists(), "{absent} must not be written");
     }
@@ -126,7 +126,7 @@ fn ktx2_and_dds_files_read_back() {
     let opts = small_opts();
     let baked = bake(&img, Layout::Equirect, None, &opts, &Silent::default()).unwrap();
     let dir = support::temp_dir();
-    export(&baked, dir.path(), &opts).unwrap();
+    export(&baked, &envscope::bake::run::BakeSource::of(&img), dir.path(), &opts).unwrap();
     let bytes = std::fs::read(dir.path().join("specular.ktx2")).unwrap();
     let reader = ktx2::Reader::new(&bytes[..]).expect("valid KTX2");
     let header = reader.header();

@@ -357,6 +357,12 @@ impl EnvscopeApp {
             Err(JobError::Cancelled) => {
                 self.shared.toast("loading cancelled; the current map stays loaded", None, false)
             }
+            Err(e) if self.screenshot.is_some() => {
+                // A screenshot of the file asked for: without it there is nothing to show.
+                if let Some(shot) = &mut self.screenshot {
+                    shot.failed = Some(format!("could not open the file: {e}"));
+                }
+            }
             Err(e) if self.shared.map.is_none() => {
                 // Nothing loaded yet (a bad file on the command line): show the default map.
                 self.shared.toast("could not open the file; showing the default map", Some(e.to_string()), true);

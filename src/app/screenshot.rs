@@ -23,6 +23,8 @@ pub(super) struct Screenshot {
     requested: bool,
     image: Arc<Mutex<Option<Arc<egui::ColorImage>>>>,
     started: Instant,
+    /// Why there will be no screenshot (the map did not load).
+    pub(super) failed: Option<String>,
 }
 
 impl Screenshot {
@@ -36,6 +38,7 @@ impl Screenshot {
             requested: false,
             image: Default::default(),
             started: Instant::now(),
+            failed: None,
         }
     }
 }
@@ -54,6 +57,13 @@ pub(super) fn step(app: &mut EnvscopeApp, ctx: &egui::Context) {
         app.shared.map.is_some() && !app.busy() && !app.has_pending() && app.panels.get(app.shown).has_content();
     let (last_ms, last_cpu_ms, map_loaded) = (app.last_frame_ms, app.last_frame_cpu_ms, app.shared.map.is_some());
     let Some(shot) = &mut app.screenshot else { return };
+    if let Some(why) = shot.failed.take() {
+        if let Ok(mut r) = app.screenshot_result.lock() {
+            *r = Some(Err(AppError::Screenshot(why)));
+        }
+        ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        return;
+    }
     let timed_out = shot.started.elapsed().as_secs() > TIMEOUT_SECONDS;
     if (ready || timed_out) && !shot.requested {
         shot.settled_frames += 1;
@@ -108,7 +118,9 @@ fn save_color_image(path: &Path, img: &egui::ColorImage) -> Result<PathBuf, AppE
     let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_array()).collect();
     let out = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
         .ok_or_else(|| AppError::Screenshot(format!("{}: the window image has the wrong size", path.display())))?;
-    out.save_with_format(path, image::ImageFormat::Png)
+    let mut png = Vec::new();
+    out.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .map_err(|e| AppError::Screenshot(format!("{}: {e}", path.display())))?;
+    crate::io::write_atomic(path, &png).map_err(|e| AppError::Screenshot(e.to_string()))?;
     Ok(path.to_path_buf())
 }

@@ -98,6 +98,16 @@ fn status_bar(app: &EnvscopeApp, ui: &mut egui::Ui) {
             )),
             None => ui.label("no map"),
         };
+        if let Some(m) = s
+            .map
+            .as_ref()
+            .filter(|m| m.display.image.width() < m.image.width() || m.display.image.height() < m.image.height())
+        {
+            ui.separator();
+            ui.label(format!("shown at {}x{}", m.display.image.width(), m.display.image.height())).on_hover_text(
+                "the display is a solid-angle-weighted reduction of the map; every number comes from the full map",
+            );
+        }
         if !s.stable_for_snapshots {
             ui.separator();
             ui.label(format!("frame {:.1} ms", app.last_frame_ms));

@@ -8,9 +8,30 @@ use crate::tonemap::{self, ToneMap};
 use crate::trace::render::LightStrategy;
 use eframe::egui::{self, Color32, Pos2, Rect, TextureHandle, TextureOptions, Vec2};
 
-/// Upload RGBA8 rows as a texture (nearest filtering: texels stay visible when zoomed).
+/// Upload RGBA8 rows as a texture (nearest filtering: texels stay visible when zoomed). An image
+/// over the adapter's largest texture side is reduced (nearest) to fit: the GPU refuses larger
+/// textures, and a refusal is a panic inside the renderer.
 pub fn texture(ctx: &egui::Context, name: &str, w: usize, h: usize, rgba: &[u8]) -> TextureHandle {
-    ctx.load_texture(name, egui::ColorImage::from_rgba_unmultiplied([w, h], rgba), TextureOptions::NEAREST)
+    ctx.load_texture(name, fitted_image(w, h, rgba, ctx.input(|i| i.max_texture_side)), TextureOptions::NEAREST)
+}
+
+/// `rgba` as an egui image whose sides are at most `max_side` (nearest reduction).
+pub fn fitted_image(w: usize, h: usize, rgba: &[u8], max_side: usize) -> egui::ColorImage {
+    let max_side = max_side.max(1);
+    if w <= max_side && h <= max_side {
+        return egui::ColorImage::from_rgba_unmultiplied([w, h], rgba);
+    }
+    let scale = max_side as f64 / w.max(h) as f64;
+    let (fw, fh) = (((w as f64 * scale) as usize).clamp(1, max_side), ((h as f64 * scale) as usize).clamp(1, max_side));
+    let mut out = Vec::with_capacity(fw * fh * 4);
+    for y in 0..fh {
+        let sy = (y * h / fh).min(h - 1);
+        for x in 0..fw {
+            let sx = (x * w / fw).min(w - 1);
+            out.extend_from_slice(&rgba[(sy * w + sx) * 4..(sy * w + sx) * 4 + 4]);
+        }
+    }
+    egui::ColorImage::from_rgba_unmultiplied([fw, fh], &out)
 }
 
 /// A grid row: `label` and a slider over the powers of two `2^exponents` for `value`.

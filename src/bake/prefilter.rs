@@ -39,6 +39,11 @@ pub fn mip_roughness(m: usize, mips: usize) -> f32 {
     }
 }
 
+/// Levels of a full chain from a `size` face down to 1x1: `floor(log2(size)) + 1`.
+pub fn full_chain_length(size: usize) -> usize {
+    (usize::BITS - size.max(1).leading_zeros()) as usize
+}
+
 /// `W(alpha) = integral (n.l)+ D(h) / 4 dl`, the expected `(n.l)+` of a lobe sample.
 pub fn lobe_normalization(alpha: f32) -> f64 {
     let n = 4096u32;

@@ -20,6 +20,7 @@ use crate::io::ktx2::{KtxFormat, KtxLevel};
 use crate::io::SaveOptions;
 use crate::mapping::{resample, Layout};
 use crate::progress::Progress;
+use crate::stats::HalfOverflow;
 use serde::Serialize;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -70,7 +71,7 @@ impl Default for BakeOptions {
 
 impl BakeOptions {
     pub fn mip_count(&self) -> usize {
-        self.mips.unwrap_or_else(|| (usize::BITS - self.size.max(1).leading_zeros()) as usize).max(1)
+        self.mips.unwrap_or_else(|| super::prefilter::full_chain_length(self.size)).max(1)
     }
 }
 
@@ -280,36 +281,217 @@ fn bake_irradiance(
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), Error> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial");
-    std::fs::write(&tmp, bytes).with_path(path)?;
-    std::fs::rename(&tmp, path).with_path(path)
+    crate::io::write_atomic(path, bytes)
 }
 
-/// Write a bake's files into `dir` (created if needed). Returns the paths written.
-pub fn export(baked: &Baked, dir: &Path, opts: &BakeOptions) -> Result<Vec<PathBuf>, Error> {
+/// Where a bake came from. Written into plan.json and into every product's metadata, so that a
+/// folder of products can be checked against the map it is read for and against each other.
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+pub struct BakeSource {
+    /// The file as given (empty for a map that was never a file).
+    pub path: String,
+    /// The file's size in bytes (0 without a file).
+    pub bytes: u64,
+    pub width: usize,
+    pub height: usize,
+    /// BLAKE3 of the decoded linear RGB f32 texels (hex): the same map matches whatever file
+    /// format or name it comes in.
+    pub content_hash: String,
+}
+
+impl BakeSource {
+    /// The source record of `img` (without a file; see [`BakeSource::with_file`]).
+    pub fn of(img: &HdrImage) -> BakeSource {
+        BakeSource {
+            path: String::new(),
+            bytes: 0,
+            width: img.width(),
+            height: img.height(),
+            content_hash: content_hash(img),
+        }
+    }
+
+    /// The same record naming the file it was read from.
+    pub fn with_file(mut self, path: &Path) -> BakeSource {
+        self.path = path.display().to_string();
+        self.bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+        self
+    }
+}
+
+/// BLAKE3 of an image's texels as little-endian f32 (hex).
+pub fn content_hash(img: &HdrImage) -> String {
+    let mut h = blake3::Hasher::new();
+    h.update(&(img.width() as u64).to_le_bytes());
+    h.update(&(img.height() as u64).to_le_bytes());
+    h.update_rayon(bytemuck::cast_slice(img.pixels()));
+    h.finalize().to_hex().to_string()
+}
+
+/// The id that ties the products of one bake together: the source's content and the options.
+pub fn bake_id(source: &BakeSource, opts: &BakeOptions) -> String {
+    let mut h = blake3::Hasher::new();
+    h.update(source.content_hash.as_bytes());
+    h.update(format!("{opts:?}").as_bytes());
+    h.finalize().to_hex()[..16].to_string()
+}
+
+/// What an export wrote, removed and clamped.
+#[derive(Clone, Debug, Default)]
+pub struct Exported {
+    pub files: Vec<PathBuf>,
+    /// Files of an earlier bake into the same folder that this one does not write again.
+    pub removed: Vec<PathBuf>,
+    /// Half-float products that clamped texels above 65504 (none with `float32`).
+    pub clamped: Vec<(String, HalfOverflow)>,
+}
+
+/// The names a bake can write (with `mip_count` specular levels and every format), to tell its
+/// products from other files in the folder.
+pub fn product_names(mip_count: usize) -> Vec<String> {
+    let mut names: Vec<String> = [
+        "specular.ktx2",
+        "irradiance.ktx2",
+        "brdf_lut.ktx2",
+        "sh9.json",
+        "gltf_ibl.json",
+        "plan.json",
+        "irradiance.exr",
+        "brdf_lut.exr",
+        "specular.dds",
+        "irradiance.dds",
+        "report.csv",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    for m in 0..mip_count.max(MAX_MIP_COUNT) {
+        names.push(format!("specular_mip{m}.exr"));
+        for f in FACE_NAMES {
+            names.push(format!("specular_m{m}_{f}.hdr"));
+        }
+    }
+    names
+}
+
+/// The most levels a chain can have (a 8192 face to 1x1).
+pub const MAX_MIP_COUNT: usize = 14;
+
+const FACE_NAMES: [&str; 6] = ["px", "nx", "py", "ny", "pz", "nz"];
+
+/// Files listed in the plan.json of an earlier bake in `dir`, or failing that the files there
+/// whose names a bake writes.
+fn earlier_products(dir: &Path) -> Vec<String> {
+    let listed = std::fs::read_to_string(dir.join("plan.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| {
+            v.get("files")
+                .and_then(|f| f.as_array())
+                .map(|a| a.iter().filter_map(|x| x.as_str().map(str::to_string)).collect::<Vec<_>>())
+        });
+    let known = product_names(MAX_MIP_COUNT);
+    match listed {
+        Some(files) => files.into_iter().filter(|f| known.contains(f)).collect(),
+        None => known.into_iter().filter(|n| dir.join(n).is_file()).collect(),
+    }
+}
+
+/// Write a bake's files into `dir` (created if needed), recording `source` in plan.json and in
+/// every product's metadata, and remove the products of an earlier bake into the same folder
+/// that this one does not write again.
+pub fn export(baked: &Baked, source: &BakeSource, dir: &Path, opts: &BakeOptions) -> Result<Exported, Error> {
     std::fs::create_dir_all(dir).with_path(dir)?;
-    let mut written = Vec::new();
+    let earlier = earlier_products(dir);
+    let id = bake_id(source, opts);
+    let stamp = vec![
+        ("envscope:bake-id".to_string(), id.clone()),
+        ("envscope:source".to_string(), source.path.chars().filter(|c| (*c as u32) < 256).collect()),
+        ("envscope:source-hash".to_string(), source.content_hash.clone()),
+    ];
+    let mut out = Exported::default();
     let format = if opts.float32 { KtxFormat::Rgba32F } else { KtxFormat::Rgba16F };
+    let cx = ExportCx { dir, opts, format, stamp: &stamp };
     if baked.mips.iter().any(Option::is_some) {
-        export_specular(baked, dir, opts, format, &mut written)?;
+        export_specular(baked, &cx, &mut out)?;
     }
     if let Some(cube) = &baked.irradiance {
-        export_irradiance(cube, dir, opts, format, &mut written)?;
+        export_irradiance(cube, &cx, &mut out)?;
     }
     if let Some(lut) = &baked.lut {
-        export_lut(lut, dir, opts, &mut written)?;
+        export_lut(lut, &cx, &mut out)?;
     }
     if let Some(sh) = &baked.sh {
-        export_sh(sh, baked, dir, opts, &mut written)?;
+        export_sh(sh, baked, &cx, &mut out)?;
     }
     let plan_path = dir.join("plan.json");
-    let v = json!({"plan": baked.plan, "products": baked.reports, "total_seconds": baked.seconds, "options": {
-        "size": opts.size, "mips": opts.mip_count(), "samples": opts.samples, "lut_size": opts.lut_size,
-        "lut_samples": opts.lut_samples, "masking": opts.masking, "irradiance_size": opts.irradiance_size}});
+    let mut files: Vec<String> =
+        out.files.iter().filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())).collect();
+    files.push("plan.json".into());
+    let clamped: Vec<serde_json::Value> = out
+        .clamped
+        .iter()
+        .map(|(p, o)| json!({"product": p, "texels": o.texels, "power_share": o.power_share}))
+        .collect();
+    let v = json!({
+        "bake_id": id,
+        "source": source,
+        "plan": baked.plan,
+        "products": baked.reports,
+        "total_seconds": baked.seconds,
+        "options": {
+            "size": opts.size, "mips": opts.mip_count(), "samples": opts.samples, "lut_size": opts.lut_size,
+            "lut_samples": opts.lut_samples, "masking": opts.masking, "irradiance_size": opts.irradiance_size,
+            "float32": opts.float32, "exr": opts.exr, "dds": opts.dds,
+        },
+        "half_float": {
+            "rule": "values above 65504 (the largest half) are written as 65504; --float32 keeps them",
+            "clamped": clamped,
+        },
+        "files": files,
+    });
     write(&plan_path, serde_json::to_string_pretty(&v).expect("json").as_bytes())?;
-    written.push(plan_path);
-    Ok(written)
+    out.files.push(plan_path);
+    for name in earlier.iter().filter(|n| !files.contains(n)) {
+        let path = dir.join(name);
+        if std::fs::remove_file(&path).is_ok() {
+            out.removed.push(path);
+        }
+    }
+    Ok(out)
+}
+
+/// What every product's writer needs.
+struct ExportCx<'a> {
+    dir: &'a Path,
+    opts: &'a BakeOptions,
+    format: KtxFormat,
+    /// Key-value metadata every product carries (bake id, source).
+    stamp: &'a [(String, String)],
+}
+
+impl ExportCx<'_> {
+    fn meta(&self, product: &str) -> Vec<(String, String)> {
+        let mut m = vec![("envscope:product".to_string(), product.to_string())];
+        m.extend(self.stamp.iter().cloned());
+        m
+    }
+
+    fn exr_options(&self, attributes: Vec<(String, String)>) -> SaveOptions {
+        let precision = if self.opts.float32 { ExrPrecision::Float } else { ExrPrecision::Half };
+        SaveOptions { exr_precision: precision, exr_attributes: attributes, ..Default::default() }
+    }
+}
+
+/// Count what a half-float write of `img` (a cube strip or cross) clamps, under `name`.
+fn note_half(out: &mut Exported, cx: &ExportCx, name: &str, img: &HdrImage, layout: Layout) {
+    if cx.opts.float32 {
+        return;
+    }
+    let over = HalfOverflow::of(img, layout);
+    if over.texels > 0 {
+        out.clamped.push((name.to_string(), over));
+    }
 }
 
 /// The six faces of every level of the chain (levels the plan skipped are zero).
@@ -326,98 +508,87 @@ fn specular_faces(baked: &Baked, size: usize) -> Vec<[HdrImage; 6]> {
 }
 
 /// `specular.ktx2` (skipped levels are zero and listed), and the EXR crosses and DDS asked for.
-fn export_specular(
-    baked: &Baked,
-    dir: &Path,
-    opts: &BakeOptions,
-    format: KtxFormat,
-    written: &mut Vec<PathBuf>,
-) -> Result<(), Error> {
-    let faces = specular_faces(baked, opts.size);
+fn export_specular(baked: &Baked, cx: &ExportCx, out: &mut Exported) -> Result<(), Error> {
+    let faces = specular_faces(baked, cx.opts.size);
     let skipped: Vec<String> =
         baked.mips.iter().enumerate().filter(|(_, m)| m.is_none()).map(|(i, _)| i.to_string()).collect();
     let roughness: Vec<String> =
         (0..baked.mips.len()).map(|m| format!("{:.4}", super::prefilter::mip_roughness(m, baked.mips.len()))).collect();
-    let meta = vec![
-        ("envscope:product".to_string(), "specular (GGX prefiltered radiance, n = v = r)".to_string()),
-        ("envscope:roughness-per-level".to_string(), roughness.join(",")),
-        ("envscope:skipped-levels".to_string(), skipped.join(",")),
-    ];
-    let levels: Vec<KtxLevel> = faces.iter().map(|f| KtxLevel { faces: f.iter().collect() }).collect();
-    let path = dir.join("specular.ktx2");
-    write(&path, &crate::io::ktx2::encode(&levels, format, &meta).with_path(&path)?)?;
-    written.push(path);
-    if opts.exr {
-        for (m, f) in faces.iter().enumerate().filter(|(m, _)| baked.mips[*m].is_some()) {
-            let cross = resample::join_faces(f, Layout::CubeCross).with_path(dir)?;
-            let path = dir.join(format!("specular_mip{m}.exr"));
-            crate::io::save(&path, &cross, &SaveOptions { exr_precision: ExrPrecision::Float, ..Default::default() })?;
-            written.push(path);
+    let mut meta = cx.meta("specular (GGX prefiltered radiance, n = v = r)");
+    meta.push(("envscope:roughness-per-level".to_string(), roughness.join(",")));
+    meta.push(("envscope:skipped-levels".to_string(), skipped.join(",")));
+    for (m, mip) in baked.mips.iter().enumerate() {
+        if let Some(mip) = mip {
+            note_half(out, cx, &format!("specular mip {m}"), &mip.strip, Layout::CubeStrip);
         }
     }
-    if opts.dds {
-        let path = dir.join("specular.dds");
+    let levels: Vec<KtxLevel> = faces.iter().map(|f| KtxLevel { faces: f.iter().collect() }).collect();
+    let path = cx.dir.join("specular.ktx2");
+    write(&path, &crate::io::ktx2::encode(&levels, cx.format, &meta).with_path(&path)?)?;
+    out.files.push(path);
+    if cx.opts.exr {
+        for (m, f) in faces.iter().enumerate().filter(|(m, _)| baked.mips[*m].is_some()) {
+            let cross = resample::join_faces(f, Layout::CubeCross).with_path(cx.dir)?;
+            let path = cx.dir.join(format!("specular_mip{m}.exr"));
+            crate::io::save(&path, &cross, &cx.exr_options(cx.meta(&format!("specular mip {m} (horizontal cross)"))))?;
+            out.files.push(path);
+        }
+    }
+    if cx.opts.dds {
+        let path = cx.dir.join("specular.dds");
         let levels: Vec<Vec<&HdrImage>> = faces.iter().map(|f| f.iter().collect()).collect();
         write(&path, &crate::io::dds::encode_cube_rgba16f(&levels).with_path(&path)?)?;
-        written.push(path);
+        out.files.push(path);
     }
     Ok(())
 }
 
 /// `irradiance.ktx2`, and the EXR cross and DDS asked for.
-fn export_irradiance(
-    cube: &IrradianceCube,
-    dir: &Path,
-    opts: &BakeOptions,
-    format: KtxFormat,
-    written: &mut Vec<PathBuf>,
-) -> Result<(), Error> {
+fn export_irradiance(cube: &IrradianceCube, cx: &ExportCx, out: &mut Exported) -> Result<(), Error> {
+    note_half(out, cx, "irradiance cube", &cube.strip, Layout::CubeStrip);
     let faces = resample::split_faces(&cube.strip, Layout::CubeStrip).expect("strip");
-    let path = dir.join("irradiance.ktx2");
-    let meta = vec![("envscope:product".to_string(), "irradiance (exact cosine convolution)".to_string())];
+    let path = cx.dir.join("irradiance.ktx2");
+    let meta = cx.meta("irradiance (exact cosine convolution)");
     let level = KtxLevel { faces: faces.iter().collect() };
-    write(&path, &crate::io::ktx2::encode(&[level], format, &meta).with_path(&path)?)?;
-    written.push(path);
-    if opts.exr {
-        let path = dir.join("irradiance.exr");
-        crate::io::save(&path, &resample::join_faces(&faces, Layout::CubeCross).with_path(dir)?, &Default::default())?;
-        written.push(path);
+    write(&path, &crate::io::ktx2::encode(&[level], cx.format, &meta).with_path(&path)?)?;
+    out.files.push(path);
+    if cx.opts.exr {
+        let path = cx.dir.join("irradiance.exr");
+        let cross = resample::join_faces(&faces, Layout::CubeCross).with_path(cx.dir)?;
+        crate::io::save(&path, &cross, &cx.exr_options(meta.clone()))?;
+        out.files.push(path);
     }
-    if opts.dds {
-        let path = dir.join("irradiance.dds");
+    if cx.opts.dds {
+        let path = cx.dir.join("irradiance.dds");
         write(&path, &crate::io::dds::encode_cube_rgba16f(&[faces.iter().collect()]).with_path(&path)?)?;
-        written.push(path);
+        out.files.push(path);
     }
     Ok(())
 }
 
 /// `brdf_lut.ktx2` (RG), and the EXR (RGB: scale, bias, albedo) asked for.
-fn export_lut(lut: &BrdfLut, dir: &Path, opts: &BakeOptions, written: &mut Vec<PathBuf>) -> Result<(), Error> {
-    let path = dir.join("brdf_lut.ktx2");
-    let lut_format = if opts.float32 { KtxFormat::Rg32F } else { KtxFormat::Rg16F };
+fn export_lut(lut: &BrdfLut, cx: &ExportCx, out: &mut Exported) -> Result<(), Error> {
+    let path = cx.dir.join("brdf_lut.ktx2");
+    let lut_format = if cx.opts.float32 { KtxFormat::Rg32F } else { KtxFormat::Rg16F };
+    let mut meta = lut.metadata();
+    meta.extend(cx.stamp.iter().cloned());
     let level = KtxLevel { faces: vec![&lut.image] };
-    write(&path, &crate::io::ktx2::encode(&[level], lut_format, &lut.metadata()).with_path(&path)?)?;
-    written.push(path);
-    if opts.exr {
-        let path = dir.join("brdf_lut.exr");
-        let save =
-            SaveOptions { exr_precision: ExrPrecision::Float, exr_attributes: lut.metadata(), ..Default::default() };
-        crate::io::save(&path, &lut.image, &save)?;
-        written.push(path);
+    write(&path, &crate::io::ktx2::encode(&[level], lut_format, &meta).with_path(&path)?)?;
+    out.files.push(path);
+    if cx.opts.exr {
+        let path = cx.dir.join("brdf_lut.exr");
+        crate::io::save(&path, &lut.image, &cx.exr_options(meta))?;
+        out.files.push(path);
     }
     Ok(())
 }
 
-/// `sh9.json`, the glTF `EXT_lights_image_based` fragment `gltf_ibl.json` and the per-face
-/// specular `.hdr` images it names.
-fn export_sh(
-    sh: &ShIrradiance,
-    baked: &Baked,
-    dir: &Path,
-    opts: &BakeOptions,
-    written: &mut Vec<PathBuf>,
-) -> Result<(), Error> {
-    let path = dir.join("sh9.json");
+/// `sh9.json`, and the glTF `EXT_lights_image_based` fragment `gltf_ibl.json` with the per-face
+/// specular `.hdr` images it names. Only files that exist are named: the fragment's
+/// `specularImages` list the baked levels from mip 0 up to the first skipped one (glTF reads a
+/// chain from its top), and a bake without specular levels names none.
+fn export_sh(sh: &ShIrradiance, baked: &Baked, cx: &ExportCx, out: &mut Exported) -> Result<(), Error> {
+    let path = cx.dir.join("sh9.json");
     let v = json!({
         "basis": "real SH, order [L00, L1-1, L10, L11, L2-2, L2-1, L20, L21, L22], standard polynomials \
              in world (x, y, z), +Y up",
@@ -426,41 +597,45 @@ fn export_sh(
         "irradiance": "E(n) = sum irradiance_coefficients[i] * Y_i(n)",
         "window": "heat kernel exp(-t l (l + 1)) per band l",
         "window_t": sh.window_t,
+        "bake_id": cx.stamp[0].1,
+        "source_hash": cx.stamp[2].1,
     });
     write(&path, serde_json::to_string_pretty(&v).expect("json").as_bytes())?;
-    written.push(path);
-    let levels = baked.mips.len();
-    let names = ["px", "nx", "py", "ny", "pz", "nz"];
-    let images: Vec<serde_json::Value> = (0..levels)
+    out.files.push(path);
+    let chain = baked.mips.iter().take_while(|m| m.is_some()).count();
+    let images: Vec<serde_json::Value> = (0..chain)
         .flat_map(|m| {
-            names
+            FACE_NAMES
                 .iter()
                 .map(move |f| json!({"uri": format!("specular_m{m}_{f}.hdr"), "mimeType": "image/vnd.radiance"}))
         })
         .collect();
-    let specular: Vec<Vec<usize>> = (0..levels).map(|m| (0..6).map(|f| m * 6 + f).collect()).collect();
+    let mut light = json!({
+        "name": "envscope",
+        "rotation": [0.0, 0.0, 0.0, 1.0],
+        "intensity": 1.0,
+        "irradianceCoefficients": sh.irradiance_coefficients(),
+    });
+    if chain > 0 {
+        let specular: Vec<Vec<usize>> = (0..chain).map(|m| (0..6).map(|f| m * 6 + f).collect()).collect();
+        light["specularImageSize"] = json!(cx.opts.size);
+        light["specularImages"] = json!(specular);
+    }
     let frag = json!({
         "extensionsUsed": ["EXT_lights_image_based"],
-        "extensions": {"EXT_lights_image_based": {"lights": [{
-            "name": "envscope",
-            "rotation": [0.0, 0.0, 0.0, 1.0],
-            "intensity": 1.0,
-            "irradianceCoefficients": sh.irradiance_coefficients(),
-            "specularImageSize": opts.size,
-            "specularImages": specular,
-        }]}},
+        "extensions": {"EXT_lights_image_based": {"lights": [light]}},
         "images": images,
     });
-    let path = dir.join("gltf_ibl.json");
+    let path = cx.dir.join("gltf_ibl.json");
     write(&path, serde_json::to_string_pretty(&frag).expect("json").as_bytes())?;
-    written.push(path);
-    for (m, mip) in baked.mips.iter().enumerate() {
+    out.files.push(path);
+    for (m, mip) in baked.mips.iter().take(chain).enumerate() {
         let Some(mip) = mip else { continue };
         let faces = resample::split_faces(&mip.strip, Layout::CubeStrip).expect("strip");
         for (f, img) in faces.iter().enumerate() {
-            let path = dir.join(format!("specular_m{m}_{}.hdr", names[f]));
+            let path = cx.dir.join(format!("specular_m{m}_{}.hdr", FACE_NAMES[f]));
             crate::io::save(&path, img, &Default::default())?;
-            written.push(path);
+            out.files.push(path);
         }
     }
     Ok(())

@@ -1,9 +1,9 @@
 //! `envscope bake FILE... --out DIR`: split-sum products with a progress bar.
 
-use super::{load_input, Bar, CliError, CliResult, LayoutArg, LimitArgs};
+use super::{check_outputs, load_input, Bar, CliError, CliResult, LayoutArg, LimitArgs};
 use crate::bake::plan::SceneNeeds;
 use crate::bake::prefilter::{bake_mip, mip_error, PrefilterSource};
-use crate::bake::run::{bake, export, BakeOptions};
+use crate::bake::run::{bake, export, BakeOptions, BakeSource, MAX_MIP_COUNT};
 use crate::bake::sh::Windowing;
 use crate::brdf::ggx::Masking;
 use crate::error::{Error, WithPath};
@@ -37,23 +37,25 @@ pub struct BakeArgs {
     /// Scene JSON (or a JSON list of materials): bake only what it needs
     #[arg(long)]
     pub scene: Option<PathBuf>,
-    /// Specular cube face edge
-    #[arg(long, default_value_t = 256)]
+    /// Specular cube face edge, 1 to 8192
+    #[arg(long, default_value_t = 256, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=8192))]
     pub size: usize,
-    /// Specular mip count (default: full chain)
-    #[arg(long)]
+    /// Specular mip count, 1 to log2(size) + 1 (default: the full chain to 1x1)
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_MIP_COUNT as u64))]
     pub mips: Option<usize>,
-    /// Samples per strategy per texel for the sampled (glossy) mips
-    #[arg(long, default_value_t = 64)]
+    /// Samples per strategy per texel for the sampled (glossy) mips, 1 to 65536
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=65536))]
     pub samples: u32,
-    #[arg(long, default_value_t = 128)]
+    /// BRDF LUT edge, 1 to 4096
+    #[arg(long, default_value_t = 128, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=4096))]
     pub lut_size: usize,
     #[arg(long, value_enum, default_value = "separable")]
     pub masking: MaskingArg,
     /// Comma-separated extra formats beside KTX2: exr, dds (ktx2 is always written)
     #[arg(long, default_value = "ktx2", value_delimiter = ',')]
     pub format: Vec<String>,
-    /// Write 32-bit float KTX2 instead of 16-bit
+    /// Write every product (KTX2 and EXR) as 32-bit float instead of 16-bit half (half outputs
+    /// clamp values above 65504 and report it)
     #[arg(long)]
     pub float32: bool,
     /// SH deringing: auto (smallest window that keeps irradiance >= 0) or none
@@ -94,12 +96,46 @@ fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, CliError> {
     Ok(files)
 }
 
+/// Where each input's products go: `OUT` for one input, else `OUT/<stem>`, and `OUT/<stem>_<ext>`
+/// for inputs whose stems collide (`sky.exr` and `sky.hdr`), so no bake overwrites another.
+fn output_dirs(files: &[PathBuf], out: &Path) -> Vec<PathBuf> {
+    if files.len() == 1 {
+        return vec![out.to_path_buf()];
+    }
+    let stem = |f: &PathBuf| f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    files
+        .iter()
+        .map(|f| {
+            let s = stem(f);
+            let collides = files.iter().filter(|g| stem(g) == s).count() > 1;
+            if collides {
+                let ext = f.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+                out.join(format!("{s}_{ext}"))
+            } else {
+                out.join(s)
+            }
+        })
+        .collect()
+}
+
 pub fn run(a: &BakeArgs) -> CliResult {
+    let most = crate::bake::prefilter::full_chain_length(a.size);
+    if let Some(m) = a.mips.filter(|m| *m > most) {
+        return Err(CliError::Usage(format!(
+            "--mips {m}: a {0} px face has at most log2({0}) + 1 = {most} levels",
+            a.size
+        )));
+    }
+    // The specular chain (6 faces, 4/3 for the mips, f32 RGB, about three copies while baking)
+    // and the LUT.
+    let chain = 6 * (a.size as u64).pow(2) * 12 * 4 / 3 * 3;
+    crate::alloc::check_budget(format!("--size {}", a.size), chain + (a.lut_size as u64).pow(2) * 12 * 2)
+        .with_path(&a.out)?;
     let mut opts = BakeOptions {
-        size: a.size.max(1),
+        size: a.size,
         mips: a.mips,
-        samples: a.samples.max(1),
-        lut_size: a.lut_size.max(1),
+        samples: a.samples,
+        lut_size: a.lut_size,
         masking: a.masking.into(),
         float32: a.float32,
         ..Default::default()
@@ -127,10 +163,22 @@ pub fn run(a: &BakeArgs) -> CliResult {
         None => None,
     };
     let files = collect_inputs(&a.inputs)?;
-    let several = files.len() > 1;
-    for file in &files {
+    let dirs = output_dirs(&files, &a.out);
+    // No product may land on an input (a map called irradiance.exr in the output folder).
+    let names = crate::bake::run::product_names(opts.mip_count());
+    let products: Vec<PathBuf> = dirs.iter().flat_map(|d| names.iter().map(move |n| d.join(n))).collect();
+    let inputs: Vec<&Path> = files.iter().map(PathBuf::as_path).chain(a.scene.as_deref()).collect();
+    check_outputs(&inputs, &super::paths(&products))?;
+    for (file, dir) in files.iter().zip(&dirs) {
+        if files.len() > 1 && dir.file_name() != file.file_stem() {
+            eprintln!(
+                "note: {} shares its name with another input: its products go to {}",
+                file.display(),
+                dir.display()
+            );
+        }
         let (loaded, layout) = load_input(file, a.layout, &a.limits.limits())?;
-        let dir = if several { a.out.join(file.file_stem().unwrap_or_default()) } else { a.out.clone() };
+        let dir = dir.clone();
         let bar = indicatif::ProgressBar::new(1000);
         bar.set_style(
             indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {percent:>3}% {msg}")
@@ -141,7 +189,18 @@ pub fn run(a: &BakeArgs) -> CliResult {
         let progress = Bar(bar);
         let baked = bake(&loaded.image, layout, scene.as_ref(), &opts, &progress).with_path(file)?;
         progress.0.finish_and_clear();
-        let written = export(&baked, &dir, &opts)?;
+        let source = BakeSource::of(&loaded.image).with_file(file);
+        let written = export(&baked, &source, &dir, &opts)?;
+        for (product, over) in &written.clamped {
+            eprintln!("note: {}: {product}: {over}; bake with --float32 to keep them", file.display());
+        }
+        if !written.removed.is_empty() {
+            eprintln!(
+                "note: {}: removed {} files of an earlier bake that this one does not write",
+                dir.display(),
+                written.removed.len()
+            );
+        }
         let product_seconds: f64 = baked.reports.iter().map(|r| r.seconds).sum();
         println!(
             "{}: products {:.3} s, with error references {:.3} s -> {} ({} files)",
@@ -149,7 +208,7 @@ pub fn run(a: &BakeArgs) -> CliResult {
             product_seconds,
             baked.seconds,
             dir.display(),
-            written.len()
+            written.files.len()
         );
         for r in &baked.reports {
             let err = r.error.as_ref().map(|e| serde_json::to_string(e).expect("json")).unwrap_or_default();
@@ -197,7 +256,7 @@ fn write_report(
         }
     }
     let path = dir.join("report.csv");
-    std::fs::write(&path, csv.as_bytes()).with_path(&path)?;
+    crate::io::write_atomic(&path, csv.as_bytes())?;
     println!("{}", csv.trim_end());
     println!("wrote {}", path.display());
     Ok(())

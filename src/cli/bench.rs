@@ -338,7 +338,7 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
         Some(p) => Scene::load(p)?,
         None => Scene::from_json_str(BALLS_SCENE).expect("the embedded balls scene is valid"),
     };
-    let (env, env_name) = super::trace::load_env_equirect(a.hdri.as_deref(), None, &a.limits.limits())?;
+    let (env, env_name, _) = super::trace::load_env_equirect(a.hdri.as_deref(), None, &a.limits.limits())?;
     let mut camera_only = scene.clone();
     camera_only.max_depth = 1;
     let repeat = a.repeat.max(1);

@@ -1,9 +1,11 @@
 //! `envscope convert IN OUT --to LAYOUT [--size N]`.
 
-use super::{face_paths, load_input, CliError, CliResult, LayoutArg, LimitArgs};
+use super::{check_extension, check_outputs, face_paths, load_input, Bar, CliError, CliResult, LayoutArg, LimitArgs};
 use crate::error::{Error, WithPath};
 use crate::io::{exr::ExrPrecision, SaveOptions};
 use crate::mapping::{resample, Layout};
+use crate::progress::Progress;
+use crate::stats::HalfOverflow;
 use crate::tonemap::ToneMap;
 use std::path::{Path, PathBuf};
 
@@ -17,21 +19,23 @@ pub struct ConvertArgs {
     /// Output layout
     #[arg(long, value_enum)]
     pub to: LayoutArg,
-    /// Output size: equirect width (height = width/2), cube face edge, or octahedral edge.
-    /// Default: about the input's texel count
-    #[arg(long)]
+    /// Output size: equirect width (height = width/2), cube face edge, or octahedral edge,
+    /// 1 to 32768. Default: about the input's texel count
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=super::MAX_OUTPUT_EDGE as u64))]
     pub size: Option<usize>,
     /// Input layout (default: detected from the aspect ratio)
     #[arg(long, value_enum)]
     pub layout: Option<LayoutArg>,
-    /// Sub-samples per axis per output texel (default: chosen from the resolution ratio)
-    #[arg(long)]
+    /// Sub-samples per axis per output texel, 1 to 64 (default: chosen from the resolution
+    /// ratio)
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub supersample: Option<u32>,
-    /// Write EXR as 16-bit half instead of 32-bit float
+    /// Write EXR as 16-bit half instead of 32-bit float (values above 65504 are clamped to it
+    /// and reported)
     #[arg(long)]
     pub half: bool,
-    /// PNG output: exposure in stops
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    /// PNG output: exposure in stops (finite)
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = super::finite_f32)]
     pub exposure: f32,
     /// PNG output: tone map (clamp, reinhard, aces, false-colour, log-luminance)
     #[arg(long, default_value = "clamp")]
@@ -51,6 +55,16 @@ fn default_size(texels: f64, to: Layout) -> usize {
 }
 
 pub fn run(a: &ConvertArgs) -> CliResult {
+    let inputs: Vec<PathBuf> =
+        if a.layout == Some(LayoutArg::CubeFaces) { face_paths(&a.input)?.to_vec() } else { vec![a.input.clone()] };
+    let outputs: Vec<PathBuf> =
+        if a.to == LayoutArg::CubeFaces { output_face_paths(&a.output)?.to_vec() } else { vec![a.output.clone()] };
+    check_outputs(&super::paths(&inputs), &super::paths(&outputs))?;
+    for out in &outputs {
+        check_extension(out, &["exr", "hdr", "png"], "a converted map")?;
+    }
+    let bar = Bar::new();
+    bar.update(0.0, "loading");
     let (loaded, src_layout) = load_input(&a.input, a.layout, &a.limits.limits())?;
     let (src, report) = loaded.image.sanitized();
     if report.changed_texels > 0 {
@@ -77,7 +91,18 @@ pub fn run(a: &ConvertArgs) -> CliResult {
     }
     let (w, h) = dst_layout.dims_for_size(size);
     crate::io::Limits::default().check(w as u64, h as u64).with_path(&a.output)?;
+    // The output image and its encoded file at most.
+    crate::alloc::check_budget(format!("a {w}x{h} output"), (w as u64 * h as u64).saturating_mul(12 + 16))
+        .with_path(&a.output)?;
+    bar.update(0.2, &format!("resampling to {w}x{h} {dst_layout}"));
     let out = resample::resample(&src, src_layout, dst_layout, w, h, a.supersample).with_path(&a.input)?;
+    bar.update(0.9, "writing");
+    if a.half && outputs.iter().any(|o| o.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr"))) {
+        let over = HalfOverflow::of(&out, dst_layout);
+        if over.texels > 0 {
+            eprintln!("note: {}: {over}; write without --half to keep them", a.output.display());
+        }
+    }
     let opts = SaveOptions {
         exr_precision: if a.half { ExrPrecision::Half } else { ExrPrecision::Float },
         exr_attributes: vec![
@@ -95,6 +120,7 @@ pub fn run(a: &ConvertArgs) -> CliResult {
         }
     } else {
         crate::io::save(&a.output, &out, &opts)?;
+        bar.0.finish_and_clear();
         println!("wrote {} ({}x{} {})", a.output.display(), w, h, dst_layout);
     }
     Ok(())

@@ -13,7 +13,7 @@ use crate::error::Error;
 use crate::io::Limits;
 use crate::mapping::Layout;
 use clap::{Args, Parser, Subcommand};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
@@ -155,6 +155,9 @@ impl crate::progress::Progress for Bar {
         self.0.set_position((fraction * 1000.0) as u64);
         self.0.set_message(stage.to_string());
     }
+    fn cancelled(&self) -> bool {
+        crate::progress::interrupted()
+    }
 }
 
 impl Bar {
@@ -172,6 +175,9 @@ impl Bar {
 
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> ExitCode {
+    if cli.command.is_some() {
+        install_interrupt_handler();
+    }
     let result = match cli.command {
         None => run_app(cli.file, &cli.app),
         Some(Command::View(v)) => run_app(Some(v.file), &v.app),
@@ -187,11 +193,92 @@ pub fn run(cli: Cli) -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(_) if crate::progress::interrupted() => {
+            eprintln!("interrupted: nothing more was written");
+            ExitCode::from(130)
+        }
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE
         }
     }
+}
+
+/// Ctrl-C stops long work at its next check and drops writes under way (exit status 130, no
+/// partial output); a second Ctrl-C removes the temporary files of writes under way and quits.
+fn install_interrupt_handler() {
+    let _ = ctrlc::set_handler(|| {
+        if crate::progress::interrupted() {
+            crate::io::remove_partial_files();
+            std::process::exit(130);
+        }
+        crate::progress::interrupt();
+        eprintln!("\ninterrupted: stopping (Ctrl-C again quits at once)");
+    });
+}
+
+/// Largest samples per pixel of one render (`render --spp`, `converge --max-spp`).
+pub const MAX_SPP: u32 = 1 << 20;
+/// Most worker threads (`--threads`).
+pub const MAX_THREADS: usize = 1024;
+/// Largest image edge the commands write (`convert --size`, `pdf --width`).
+pub const MAX_OUTPUT_EDGE: usize = 32768;
+
+/// A finite number (`NaN` and `inf` are refused: they would silently turn into black images or
+/// empty tests).
+pub(crate) fn finite_f64(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|e| format!("{s:?} is not a number: {e}"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("{s} is not a finite number"))
+    }
+}
+
+pub(crate) fn finite_f32(s: &str) -> Result<f32, String> {
+    let v = finite_f64(s)?;
+    if v.abs() > f32::MAX as f64 {
+        return Err(format!("{s} is out of range"));
+    }
+    Ok(v as f32)
+}
+
+/// Refuse outputs that would overwrite an input (the same file under any name: a symlink or a
+/// hard link too) or another output, before any work starts.
+pub(crate) fn check_outputs(inputs: &[&Path], outputs: &[&Path]) -> CliResult {
+    for (i, out) in outputs.iter().enumerate() {
+        if let Some(input) = inputs.iter().find(|i| crate::io::same_file(out, i)) {
+            return Err(Error::new(out, crate::ErrorKind::OverwritesInput { input: input.to_path_buf() }).into());
+        }
+        if let Some(other) = outputs[..i].iter().find(|o| *o == out || crate::io::same_file(out, o)) {
+            return Err(CliError::Usage(format!(
+                "{} is given as two outputs ({} and {})",
+                out.display(),
+                other.display(),
+                out.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The paths as references (for [`check_outputs`]).
+pub(crate) fn paths(v: &[PathBuf]) -> Vec<&Path> {
+    v.iter().map(PathBuf::as_path).collect()
+}
+
+/// Refuse an output whose extension is not one the command writes.
+pub(crate) fn check_extension(path: &Path, allowed: &[&str], what: &str) -> CliResult {
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
+    if allowed.contains(&ext.as_str()) {
+        return Ok(());
+    }
+    let list: Vec<String> = allowed.iter().map(|e| format!(".{e}")).collect();
+    Err(Error::new(
+        path,
+        crate::ErrorKind::Invalid(format!("{what} is written as {}; give the file that extension", list.join(" or "))),
+    )
+    .into())
 }
 
 #[cfg(feature = "gui")]
@@ -205,10 +292,17 @@ fn run_app(file: Option<PathBuf>, a: &AppArgs) -> CliResult {
         })?),
     };
     let (w, h) = bench::parse_size(&a.size)?;
+    if !(64..=16384).contains(&w) || !(64..=16384).contains(&h) {
+        return Err(CliError::Usage(format!("--size {w}x{h}: each side must be 64 to 16384")));
+    }
     if let Some(f) = &file {
         if !f.exists() {
             return Err(CliError::File(Error::new(f, crate::ErrorKind::Invalid("no such file".into()))));
         }
+    }
+    if let Some(shot) = &a.screenshot {
+        check_outputs(&file.iter().map(|f| f.as_path()).collect::<Vec<_>>(), &[shot])?;
+        check_extension(shot, &["png"], "the screenshot")?;
     }
     run(AppOptions { file, screenshot: a.screenshot.clone(), panel, size: (w as u32, h as u32), no_gpu: a.no_gpu })
         .map_err(|e| CliError::Usage(e.to_string()))

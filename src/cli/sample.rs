@@ -1,13 +1,12 @@
 //! `envscope sample` and `envscope pdf`.
 
-use super::{load_input, CliError, CliResult, LayoutArg, LimitArgs};
-use crate::error::{Error, WithPath};
+use super::{check_extension, check_outputs, load_input, CliError, CliResult, LayoutArg, LimitArgs};
+use crate::error::WithPath;
 use crate::io::{exr::ExrPrecision, SaveOptions};
 use crate::mapping::{equirect, Layout};
 use crate::sampling::{self, chi2, Backend, EnvSampler, LuminanceLookup, Strategy};
 use glam::Vec2;
 use serde_json::json;
-use std::io::Write;
 use std::path::PathBuf;
 
 /// Strategy names on the command line.
@@ -51,8 +50,8 @@ pub struct SampleArgs {
     pub file: PathBuf,
     #[arg(long, value_enum, default_value = "env")]
     pub strategy: StrategyArg,
-    /// Number of samples
-    #[arg(long, default_value_t = 1 << 16)]
+    /// Number of samples, 1 to 2^31 (and what fits in memory)
+    #[arg(long, default_value_t = 1 << 16, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_SAMPLES as u64))]
     pub n: usize,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -62,8 +61,8 @@ pub struct SampleArgs {
     /// Run the chi-square goodness-of-fit test (51 x 101 cells in cos(theta) x phi)
     #[arg(long)]
     pub chi2: bool,
-    /// Significance level of the chi-square test
-    #[arg(long, default_value_t = 0.01)]
+    /// Significance level of the chi-square test, in (0, 1)
+    #[arg(long, default_value_t = 0.01, value_parser = significance)]
     pub alpha: f64,
     #[arg(long)]
     pub json: bool,
@@ -76,10 +75,27 @@ pub struct SampleArgs {
     pub limits: LimitArgs,
 }
 
-pub fn run_sample(a: &SampleArgs) -> CliResult {
-    if a.n == 0 {
-        return Err(CliError::Usage("--n must be at least 1".into()));
+/// Most samples one `sample` run draws.
+pub const MAX_SAMPLES: usize = 1 << 31;
+
+/// A significance level: a finite number strictly between 0 and 1.
+fn significance(s: &str) -> Result<f64, String> {
+    let v = super::finite_f64(s)?;
+    if v > 0.0 && v < 1.0 {
+        Ok(v)
+    } else {
+        Err(format!("{s} is not in (0, 1)"))
     }
+}
+
+pub fn run_sample(a: &SampleArgs) -> CliResult {
+    check_outputs(&[&a.file], &a.out.iter().map(|p| p.as_path()).collect::<Vec<_>>())?;
+    if let Some(out) = &a.out {
+        check_extension(out, &["csv"], "the sample list")?;
+    }
+    // 16 bytes a drawn sample, about 80 more a CSV line.
+    let bytes = a.n as u64 * if a.out.is_some() { 96 } else { 16 };
+    crate::alloc::check_budget(format!("--n {}", a.n), bytes).with_path(&a.file)?;
     let (loaded, layout) = load_input(&a.file, a.layout, &a.limits.limits())?;
     let sampler = EnvSampler::build(&loaded.image, layout, a.strategy.into(), a.backend.into());
     let t = std::time::Instant::now();
@@ -98,23 +114,35 @@ pub fn run_sample(a: &SampleArgs) -> CliResult {
         let observed = chi2::histogram(&grid, &dirs);
         let expected = sampler.expected_cells(&grid, 8);
         let r = chi2::test(&observed, &expected, a.alpha, 1);
+        let verdict = match (r.has_verdict, r.pass) {
+            (false, _) => "NO VERDICT",
+            (true, true) => "PASS",
+            (true, false) => "FAIL",
+        };
         if a.json {
             println!(
                 "{}",
                 json!({"strategy": report.requested, "used": report.used, "n": a.n, "chi2": r.statistic, "dof": r.dof,
-                       "p_value": r.p_value, "pass": r.pass, "alpha": a.alpha, "pooled_cells": r.pooled_cells,
-                       "reason": r.reason, "fallback": report.fallback})
+                       "p_value": r.has_verdict.then_some(r.p_value), "pass": r.pass, "verdict": verdict,
+                       "alpha": a.alpha, "pooled_cells": r.pooled_cells, "reason": r.reason,
+                       "fallback": report.fallback})
             );
         } else {
             println!(
-                "chi2 {}: statistic {:.2}, dof {}, p-value {:.4} -> {}{}",
+                "chi2 {}: statistic {:.2}, dof {}, p-value {} -> {verdict}{}",
                 report.used,
                 r.statistic,
                 r.dof,
-                r.p_value,
-                if r.pass { "PASS" } else { "FAIL" },
+                if r.has_verdict { format!("{:.4}", r.p_value) } else { "-".into() },
                 r.reason.as_deref().map(|s| format!(" ({s})")).unwrap_or_default()
             );
+        }
+        if !r.has_verdict {
+            return Err(CliError::Usage(format!(
+                "{}: the chi-square test has no verdict: {}",
+                a.file.display(),
+                r.reason.unwrap_or_default()
+            )));
         }
         if !r.pass {
             return Err(CliError::Usage(format!("{}: chi-square test failed for {}", a.file.display(), report.used)));
@@ -151,16 +179,15 @@ pub fn run_sample(a: &SampleArgs) -> CliResult {
 }
 
 fn write_csv(path: &std::path::Path, samples: &[sampling::EnvSample]) -> CliResult {
-    let file = std::fs::File::create(path).with_path(path)?;
-    let mut w = std::io::BufWriter::new(file);
-    let io = |e: std::io::Error| CliError::File(Error::new(path, e));
-    writeln!(w, "x,y,z,pdf,u,v").map_err(io)?;
+    use std::fmt::Write;
+    let mut text = String::with_capacity(64 * samples.len() + 16);
+    text.push_str("x,y,z,pdf,u,v\n");
     for s in samples {
         let d = s.direction;
         let uv = equirect::dir_to_uv(d);
-        writeln!(w, "{},{},{},{},{},{}", d.x, d.y, d.z, s.pdf, uv.x, uv.y).map_err(io)?;
+        let _ = writeln!(text, "{},{},{},{},{},{}", d.x, d.y, d.z, s.pdf, uv.x, uv.y);
     }
-    w.flush().map_err(io)
+    Ok(crate::io::write_atomic(path, text.as_bytes())?)
 }
 
 #[derive(Debug, clap::Args)]
@@ -172,9 +199,9 @@ pub struct PdfArgs {
     /// Output EXR: pdf per steradian at each texel centre of an equirect grid (grey RGB)
     #[arg(long)]
     pub out: PathBuf,
-    /// Equirect width of the output grid (default: the input's width for equirect input,
-    /// else twice the input height)
-    #[arg(long)]
+    /// Equirect width of the output grid, 1 to 32768 (default: the input's width for equirect
+    /// input, else twice the input height)
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=super::MAX_OUTPUT_EDGE as u64))]
     pub width: Option<usize>,
     #[arg(long, value_enum)]
     pub layout: Option<LayoutArg>,
@@ -183,6 +210,8 @@ pub struct PdfArgs {
 }
 
 pub fn run_pdf(a: &PdfArgs) -> CliResult {
+    check_outputs(&[&a.file], &[&a.out])?;
+    check_extension(&a.out, &["exr", "hdr", "png"], "the pdf")?;
     let (loaded, layout) = load_input(&a.file, a.layout, &a.limits.limits())?;
     let sampler = EnvSampler::build(&loaded.image, layout, a.strategy.into(), Backend::Cdf);
     if let Some(why) = &sampler.report().fallback {
@@ -194,6 +223,8 @@ pub fn run_pdf(a: &PdfArgs) -> CliResult {
         .max(1);
     let (w, h) =
         if layout == Layout::Equirect && a.width.is_none() { (w, loaded.image.height()) } else { (w, (w / 2).max(1)) };
+    crate::alloc::check_budget(format!("a {w}x{h} pdf"), (w as u64 * h as u64).saturating_mul(12 + 16))
+        .with_path(&a.out)?;
     let img = crate::HdrImage::from_fn(w, h, |x, y| {
         let d = equirect::uv_to_dir(Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32));
         [sampler.pdf(d); 3]

@@ -2,7 +2,7 @@
 //! and image comparison.
 
 use super::bake::MaskingArg;
-use super::{load_input, Bar, CliError, CliResult, LayoutArg, LimitArgs};
+use super::{check_extension, check_outputs, load_input, Bar, CliError, CliResult, LayoutArg, LimitArgs};
 use crate::bake::plan::SceneNeeds;
 use crate::bake::run::{bake, BakeOptions};
 use crate::error::{Error, WithPath};
@@ -35,8 +35,8 @@ pub struct EnvArgs {
     /// Smith masking-shadowing of the conductors
     #[arg(long, value_enum, default_value = "separable")]
     pub masking: MaskingArg,
-    /// Worker threads (default: all cores)
-    #[arg(long)]
+    /// Worker threads, 1 to 1024 (default: all cores)
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=super::MAX_THREADS as u64))]
     pub threads: Option<usize>,
     #[command(flatten)]
     pub limits: LimitArgs,
@@ -71,8 +71,8 @@ pub enum DeviceArg {
 pub struct RenderArgs {
     #[command(flatten)]
     pub env: EnvArgs,
-    /// Samples per pixel
-    #[arg(long, default_value_t = 16)]
+    /// Samples per pixel, 1 to 1048576
+    #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u32).range(1..=super::MAX_SPP as i64))]
     pub spp: u32,
     /// bsdf, env, uniform, mis or mis-compensated
     #[arg(long, default_value = "mis", value_parser = parse_strategy)]
@@ -104,15 +104,19 @@ pub struct ConvergeArgs {
     /// Reference image (EXR/HDR of the same scene and size)
     #[arg(long, conflicts_with = "reference_spp")]
     pub reference: Option<PathBuf>,
-    /// Render the reference at this many spp (MIS, two independent halves)
-    #[arg(long)]
+    /// Render the reference at this many spp (MIS, two independent halves), 2 to 1048576
+    #[arg(long, value_parser = clap::value_parser!(u32).range(2..=super::MAX_SPP as i64))]
     pub reference_spp: Option<u32>,
-    /// Time budget per strategy, seconds
-    #[arg(long, default_value_t = 10.0)]
+    /// Time budget per strategy, seconds (above 0, at most 86400)
+    #[arg(long, default_value_t = 10.0, value_parser = budget_seconds)]
     pub max_seconds: f64,
-    /// Largest spp of one render
-    #[arg(long, default_value_t = 1 << 16)]
+    /// Largest spp of one render, 1 to 1048576
+    #[arg(long, default_value_t = 1 << 16, value_parser = clap::value_parser!(u32).range(1..=super::MAX_SPP as i64))]
     pub max_spp: u32,
+    /// Score against a reference that has NaN or Inf pixels by leaving those pixels out
+    /// (without it such a reference is refused)
+    #[arg(long)]
+    pub skip_non_finite: bool,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// JSON report
@@ -139,29 +143,59 @@ pub struct CompareArgs {
     /// False-colour per-pixel relMSE (log scale, inferno) as PNG
     #[arg(long)]
     pub heatmap: Option<PathBuf>,
+    /// Leave NaN and Inf pixels (of either image) out of the metrics and report them (without
+    /// it they make the comparison fail)
+    #[arg(long)]
+    pub skip_non_finite: bool,
     #[command(flatten)]
     pub limits: LimitArgs,
 }
 
+/// A time budget: finite, above 0, at most a day.
+fn budget_seconds(s: &str) -> Result<f64, String> {
+    let v = super::finite_f64(s)?;
+    if v > 0.0 && v <= 86400.0 {
+        Ok(v)
+    } else {
+        Err(format!("{s} is not in (0, 86400] seconds"))
+    }
+}
+
+/// Refuse an image with NaN or Inf pixels unless they are to be skipped.
+fn check_finite(path: &Path, count: u64, pixels: u64, skip: bool, what: &'static str) -> CliResult {
+    if count == 0 || skip {
+        return Ok(());
+    }
+    Err(Error::new(path, crate::ErrorKind::NonFinite { count, pixels, why: what }).into())
+}
+
 /// The environment as an equirect map (other layouts are resampled to about the same
-/// number of texels) and its display name.
+/// number of texels), its display name, and the content hash of the map as loaded (what a bake
+/// of it records).
 pub fn load_env_equirect(
     hdri: Option<&Path>,
     layout: Option<LayoutArg>,
     limits: &crate::io::Limits,
-) -> Result<(HdrImage, String), CliError> {
+) -> Result<(HdrImage, String, String), CliError> {
     let Some(path) = hdri else {
-        return Ok((crate::io::load_default().image, crate::io::DEFAULT_HDRI_NAME.to_string()));
+        let img = crate::io::load_default().image;
+        let hash = crate::bake::run::content_hash(&img);
+        return Ok((img, crate::io::DEFAULT_HDRI_NAME.to_string(), hash));
     };
     let (loaded, layout) = load_input(path, layout, limits)?;
     let img = loaded.image;
+    let hash = crate::bake::run::content_hash(&img);
     if layout == Layout::Equirect {
-        return Ok((img, path.display().to_string()));
+        return Ok((img, path.display().to_string(), hash));
     }
     let texels = (img.width() * img.height()) as f64;
     let h = (((texels / 2.0).sqrt() as usize).max(1) + 1) & !1;
     let eq = resample::resample(&img, layout, Layout::Equirect, 2 * h.max(2), h.max(2), None).with_path(path)?;
-    Ok((eq, format!("{} (resampled from {:?} to {}x{} equirect)", path.display(), layout, 2 * h.max(2), h.max(2))))
+    Ok((
+        eq,
+        format!("{} (resampled from {:?} to {}x{} equirect)", path.display(), layout, 2 * h.max(2), h.max(2)),
+        hash,
+    ))
 }
 
 fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T, CliError> {
@@ -186,8 +220,18 @@ fn trace_options(e: &EnvArgs, strategy: LightStrategy) -> TraceOptions {
 }
 
 pub fn run_render(a: &RenderArgs) -> CliResult {
+    let mut inputs: Vec<PathBuf> = vec![a.env.scene.clone()];
+    inputs.extend(a.env.hdri.clone());
+    if let Some(dir) = &a.bake {
+        inputs
+            .extend(crate::bake::run::product_names(crate::bake::run::MAX_MIP_COUNT).into_iter().map(|n| dir.join(n)));
+    }
+    if let Some(out) = &a.out {
+        check_outputs(&super::paths(&inputs), &[out])?;
+        check_extension(out, &["exr", "hdr", "png"], "a render")?;
+    }
     let scene = Scene::load(&a.env.scene)?;
-    let (env, env_name) = load_env_equirect(a.env.hdri.as_deref(), a.env.layout, &a.env.limits.limits())?;
+    let (env, env_name, env_hash) = load_env_equirect(a.env.hdri.as_deref(), a.env.layout, &a.env.limits.limits())?;
     let options = trace_options(&a.env, a.strategy);
     let bar = Bar::new();
     if a.json {
@@ -196,14 +240,14 @@ pub fn run_render(a: &RenderArgs) -> CliResult {
     let scene_path = a.env.scene.clone();
     #[cfg(feature = "gpu")]
     if a.device == DeviceArg::Gpu {
-        return run_render_gpu(a, &scene, &env, &env_name, options);
+        return run_render_gpu(a, &scene, &env, &env_name, &env_hash, options);
     }
     let outcome = with_threads(a.env.threads, || -> Result<_, CliError> {
         let tracer = Tracer::new(&scene, &env, options);
         let (render, products_source) = match a.shading {
             ShadingArg::Path => (tracer.render(a.spp, a.seed, &bar).with_path(&scene_path)?, None),
             ShadingArg::SplitSum => {
-                let products = split_sum_products(a, &scene, &env)?;
+                let products = split_sum_products(a, &scene, &env, &env_hash)?;
                 let r = tracer
                     .render_split_sum(&products, a.spp, a.seed, &bar)
                     .map_err(|k| Error::new(a.bake.as_deref().unwrap_or(&scene_path), k))?;
@@ -288,9 +332,9 @@ fn report_render(
     Ok(())
 }
 
-fn split_sum_products(a: &RenderArgs, scene: &Scene, env: &HdrImage) -> Result<SplitSum, CliError> {
+fn split_sum_products(a: &RenderArgs, scene: &Scene, env: &HdrImage, env_hash: &str) -> Result<SplitSum, CliError> {
     Ok(match &a.bake {
-        Some(dir) => SplitSum::load_dir(dir)?,
+        Some(dir) => SplitSum::load_dir(dir, Some(env_hash))?,
         None => {
             let needs = SceneNeeds::from_scene(scene);
             SplitSum::from_baked(
@@ -302,7 +346,14 @@ fn split_sum_products(a: &RenderArgs, scene: &Scene, env: &HdrImage) -> Result<S
 }
 
 #[cfg(feature = "gpu")]
-fn run_render_gpu(a: &RenderArgs, scene: &Scene, env: &HdrImage, env_name: &str, options: TraceOptions) -> CliResult {
+fn run_render_gpu(
+    a: &RenderArgs,
+    scene: &Scene,
+    env: &HdrImage,
+    env_name: &str,
+    env_hash: &str,
+    options: TraceOptions,
+) -> CliResult {
     use crate::gpu::{tracer::GpuTracer, Context};
     let ctx = std::sync::Arc::new(Context::new().map_err(|e| CliError::Usage(e.to_string()))?);
     let device = ctx.describe();
@@ -313,7 +364,7 @@ fn run_render_gpu(a: &RenderArgs, scene: &Scene, env: &HdrImage, env_name: &str,
     let render = match a.shading {
         ShadingArg::Path => tracer.render(a.spp, a.seed),
         ShadingArg::SplitSum => {
-            let products = split_sum_products(a, scene, env)?;
+            let products = split_sum_products(a, scene, env, env_hash)?;
             tracer.set_split_sum(&products).map_err(|e| {
                 Error::new(a.bake.as_deref().unwrap_or(&a.env.scene), crate::ErrorKind::Invalid(e.to_string()))
             })?;
@@ -327,17 +378,39 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
     if a.strategies.is_empty() {
         return Err(CliError::Usage("--strategies: give at least one".into()));
     }
-    if !(a.max_seconds > 0.0 && a.max_seconds.is_finite()) {
-        return Err(CliError::Usage(format!("--max-seconds {} must be positive", a.max_seconds)));
+    let inputs: Vec<&Path> =
+        [Some(a.env.scene.as_path()), a.env.hdri.as_deref(), a.reference.as_deref()].into_iter().flatten().collect();
+    let outputs: Vec<&Path> = [Some(a.out.as_path()), a.csv.as_deref(), a.plot.as_deref(), a.save_reference.as_deref()]
+        .into_iter()
+        .flatten()
+        .collect();
+    check_outputs(&inputs, &outputs)?;
+    check_extension(&a.out, &["json"], "the report")?;
+    if let Some(p) = &a.csv {
+        check_extension(p, &["csv"], "the rows")?;
+    }
+    if let Some(p) = &a.plot {
+        check_extension(p, &["png"], "the plot")?;
+    }
+    if let Some(p) = &a.save_reference {
+        check_extension(p, &["exr", "hdr"], "the reference")?;
     }
     let scene = Scene::load(&a.env.scene)?;
-    let (env, _) = load_env_equirect(a.env.hdri.as_deref(), a.env.layout, &a.env.limits.limits())?;
+    let (env, _, _) = load_env_equirect(a.env.hdri.as_deref(), a.env.layout, &a.env.limits.limits())?;
     let bar = Bar::new();
     let scene_path = a.env.scene.clone();
     let report = with_threads(a.env.threads, || -> Result<_, CliError> {
         let (reference, info) = match (&a.reference, a.reference_spp) {
             (Some(path), _) => {
                 let loaded = crate::io::load(path, &a.env.limits.limits())?;
+                let bad = loaded.image.pixels().iter().filter(|p| !p.iter().all(|c| c.is_finite())).count() as u64;
+                check_finite(
+                    path,
+                    bad,
+                    loaded.image.pixels().len() as u64,
+                    a.skip_non_finite,
+                    " in the reference: no relMSE can be scored against them (--skip-non-finite leaves them out)",
+                )?;
                 (
                     loaded.image,
                     ReferenceInfo {
@@ -378,9 +451,9 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
     })??;
     bar.0.finish_and_clear();
     let text = serde_json::to_string_pretty(&report).expect("json");
-    std::fs::write(&a.out, text).with_path(&a.out)?;
+    crate::io::write_atomic(&a.out, text.as_bytes())?;
     if let Some(csv) = &a.csv {
-        std::fs::write(csv, report.csv()).with_path(csv)?;
+        crate::io::write_atomic(csv, report.csv().as_bytes())?;
     }
     if let Some(plot) = &a.plot {
         let png = crate::plot::loglog_png(
@@ -395,7 +468,7 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
             600,
         )
         .map_err(|e| Error::new(plot, crate::ErrorKind::Invalid(e.to_string())))?;
-        std::fs::write(plot, png).with_path(plot)?;
+        crate::io::write_atomic(plot, &png)?;
     }
     if let Some(n) = report.reference.noise_relmse {
         println!("reference: {} spp, own noise relMSE {:.3e}", report.reference.spp.unwrap_or(0), n);
@@ -415,11 +488,28 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
 }
 
 pub fn run_compare(a: &CompareArgs) -> CliResult {
+    if let Some(h) = &a.heatmap {
+        check_outputs(&[&a.a, &a.b], &[h])?;
+        check_extension(h, &["png"], "the heatmap")?;
+    }
     let limits = a.limits.limits();
     let test = crate::io::load(&a.a, &limits)?.image;
     let reference = crate::io::load(&a.b, &limits)?.image;
     let e = compare(&test, &reference)
         .map_err(|m| Error::new(&a.a, crate::ErrorKind::Invalid(format!("against {}: {m}", a.b.display()))))?;
+    let skip_hint = " (--skip-non-finite leaves them out of the metrics)";
+    check_finite(&a.a, e.non_finite_pixels, e.pixels, a.skip_non_finite, skip_hint)?;
+    check_finite(&a.b, e.non_finite_reference_pixels, e.pixels, a.skip_non_finite, skip_hint)?;
+    if e.compared_pixels == 0 {
+        return Err(Error::new(
+            &a.a,
+            crate::ErrorKind::Invalid(format!(
+                "no pixel is finite in both this and {}: nothing to compare",
+                a.b.display()
+            )),
+        )
+        .into());
+    }
     if let Some(path) = &a.heatmap {
         let (w, h, rgb) = heatmap(&test, &reference).map_err(|m| Error::new(&a.a, m))?;
         let img = image::RgbImage::from_raw(w as u32, h as u32, rgb).expect("sized");
@@ -429,7 +519,8 @@ pub fn run_compare(a: &CompareArgs) -> CliResult {
     if a.json {
         let v = json!({
             "rmse": e.rmse, "relmse": e.relmse, "mean_abs_error": e.mean_abs_error, "max_abs_error": e.max_abs_error,
-            "non_finite_pixels": e.non_finite_pixels, "pixels": e.pixels,
+            "non_finite_pixels": e.non_finite_pixels, "non_finite_reference_pixels": e.non_finite_reference_pixels,
+            "compared_pixels": e.compared_pixels, "pixels": e.pixels,
             "heatmap": a.heatmap.as_ref().map(|p| p.display().to_string()),
             "heatmap_scale": format!(
                 "log10 per-pixel relMSE from {} to {}, inferno; magenta = non-finite",

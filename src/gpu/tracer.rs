@@ -399,7 +399,7 @@ impl GpuTracer {
         let light = EnvLight::new(env, scene.env.scale, scene.env.rotation_y_deg, options.env_filter, None);
         let (map, map_note) = device_map(&ctx, &light)?;
         let table = light_table(wanted, &light, &map, options.env_filter);
-        let mut notes: Vec<PlanNote> = map_note.into_iter().collect();
+        let mut notes: Vec<PlanNote> = map_note.into_iter().chain(light.sanitize_note()).collect();
         notes.push(PlanNote {
             component: "GPU light table".into(),
             used: table.kind != LightKind::None,

@@ -58,7 +58,7 @@ pub fn encode_cube_rgba16f(levels: &[Vec<&HdrImage>]) -> Result<Vec<u8>, ErrorKi
         for level in levels {
             for p in level[face].pixels() {
                 for v in [p[0], p[1], p[2], 1.0] {
-                    out.extend_from_slice(&half::f16::from_f32(v).to_le_bytes());
+                    out.extend_from_slice(&super::half_clamped(v).to_le_bytes());
                 }
             }
         }

@@ -40,6 +40,141 @@ fn exr_err(e: exr::error::Error) -> ErrorKind {
     }
 }
 
+/// Bytes read from the start of a file to find its headers (header sizes are bounded by the
+/// attribute sizes real files use; a longer header is left to the decoder).
+const HEADER_SCAN_BYTES: u64 = 1 << 20;
+
+/// What the headers say about where the data lies.
+struct ScannedParts {
+    /// Where the offset tables start.
+    headers_end: u64,
+    /// Chunks per part, where the header gives it (`chunkCount`) or it follows from a
+    /// scanline part's data window and compression.
+    chunks: Vec<Option<u64>>,
+}
+
+fn is_truncation(e: &ErrorKind) -> bool {
+    match e {
+        ErrorKind::Truncated(_) => true,
+        ErrorKind::Exr(m) => m.contains("missing bytes") || m.contains("end of file") || m.contains("unexpected end"),
+        _ => false,
+    }
+}
+
+/// Scanline rows per chunk of a compression (OpenEXR file layout, "Compression").
+fn lines_per_chunk(compression: u8) -> Option<u64> {
+    match compression {
+        0..=2 => Some(1),          // none, RLE, ZIPS
+        3 | 5 => Some(16),         // ZIP, PXR24
+        4 | 6 | 7 | 8 => Some(32), // PIZ, B44, B44A, DWAA
+        9 => Some(256),            // DWAB
+        _ => None,
+    }
+}
+
+/// Walk the header attributes (`name\0 type\0 size value`) of every part; check each data
+/// window. `Err(Truncated)` when the headers run past the bytes scanned, `Err(Malformed)` for a
+/// data window whose max is below its min.
+fn scan_headers(bytes: &[u8], file_len: u64) -> Result<ScannedParts, ErrorKind> {
+    let short = || ErrorKind::Truncated(format!("the file ends inside its header ({file_len} bytes)"));
+    if bytes.len() < 8 {
+        return Err(short());
+    }
+    let version = u32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]);
+    let (tiled, multipart) = (version & 0x200 != 0, version & 0x1000 != 0);
+    let mut at = 8usize;
+    let mut chunks = Vec::new();
+    loop {
+        let cstr = |at: &mut usize| -> Result<String, ErrorKind> {
+            let end = bytes[*at..].iter().position(|&b| b == 0).ok_or_else(short)?;
+            let s = String::from_utf8_lossy(&bytes[*at..*at + end]).into_owned();
+            *at += end + 1;
+            Ok(s)
+        };
+        if *bytes.get(at).ok_or_else(short)? == 0 {
+            break; // the end of the header list (multi-part) or of the only header
+        }
+        let (mut window, mut compression, mut count, mut part_tiled) = (None, 0u8, None, tiled);
+        loop {
+            let name = cstr(&mut at)?;
+            if name.is_empty() {
+                break;
+            }
+            let kind = cstr(&mut at)?;
+            let size = bytes.get(at..at + 4).ok_or_else(short)?;
+            let size = i32::from_le_bytes([size[0], size[1], size[2], size[3]]).max(0) as usize;
+            at += 4;
+            let value = bytes.get(at..at + size).ok_or_else(short)?;
+            at += size;
+            let i32_at = |k: usize| value.get(4 * k..4 * k + 4).map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+            match (name.as_str(), kind.as_str()) {
+                ("dataWindow", "box2i") => {
+                    if let (Some(x0), Some(y0), Some(x1), Some(y1)) = (i32_at(0), i32_at(1), i32_at(2), i32_at(3)) {
+                        if x1 < x0 || y1 < y0 {
+                            return Err(ErrorKind::Malformed(format!(
+                                "the data window ({x0}, {y0}) - ({x1}, {y1}) has its max below its min"
+                            )));
+                        }
+                        window = Some((y1 as i64 - y0 as i64 + 1) as u64);
+                    }
+                }
+                ("compression", _) => compression = value.first().copied().unwrap_or(0),
+                ("chunkCount", _) => count = i32_at(0).map(|c| c.max(0) as u64),
+                ("type", _) => part_tiled = String::from_utf8_lossy(value).contains("tile"),
+                _ => {}
+            }
+        }
+        let from_window =
+            (!part_tiled).then(|| window.zip(lines_per_chunk(compression)).map(|(h, l)| h.div_ceil(l))).flatten();
+        chunks.push(count.or(from_window));
+        if !multipart {
+            break;
+        }
+    }
+    let headers_end = at as u64 + multipart as u64;
+    Ok(ScannedParts { headers_end, chunks })
+}
+
+/// Where a file the decoder found short is cut: in the header, in the offset tables, or in the
+/// pixel data of a chunk (read from the offset table).
+fn truncation_site<R: Read + Seek>(reader: &mut R, len: u64, scan: Option<ScannedParts>) -> String {
+    let Some(scan) = scan else {
+        return format!("the file ends inside its header ({len} bytes)");
+    };
+    let total: Option<u64> = scan.chunks.iter().copied().sum();
+    let Some(total) = total else {
+        return format!("the file ends inside its pixel data ({len} bytes; the header describes more)");
+    };
+    let table_end = scan.headers_end + 8 * total;
+    if table_end > len {
+        return format!(
+            "the file ends inside its offset table ({len} bytes; the table of {total} chunks ends at byte {table_end})"
+        );
+    }
+    let mut table = vec![0u8; (8 * total) as usize];
+    if reader.seek(SeekFrom::Start(scan.headers_end)).is_err() || reader.read_exact(&mut table).is_err() {
+        return format!("the file ends inside its offset table ({len} bytes)");
+    }
+    for (i, o) in table.chunks_exact(8).enumerate() {
+        let offset = u64::from_le_bytes(o.try_into().expect("8 bytes"));
+        if offset + 8 > len {
+            return format!("chunk {} of {total} starts at byte {offset}, past the end of the {len}-byte file", i + 1);
+        }
+        // A scanline chunk: y (4 bytes), data size (4 bytes), data.
+        let mut sz = [0u8; 4];
+        if reader.seek(SeekFrom::Start(offset + 4)).is_ok() && reader.read_exact(&mut sz).is_ok() {
+            let end = offset + 8 + u32::from_le_bytes(sz) as u64;
+            if end > len {
+                return format!(
+                    "chunk {} of {total} (at byte {offset}) needs bytes up to {end}, but the file ends at byte {len}",
+                    i + 1
+                );
+            }
+        }
+    }
+    format!("the pixel data is cut short ({len} bytes)")
+}
+
 fn sample_type_name(t: exr::meta::attribute::SampleType) -> &'static str {
     match t {
         exr::meta::attribute::SampleType::F16 => "half",
@@ -65,11 +200,22 @@ pub fn decode<R: Read + Seek>(mut reader: R, limits: &Limits) -> Result<(HdrImag
             detail: format!("magic number is {magic:02x?}, expected 76 2f 31 01"),
         });
     }
+    let len = reader.seek(SeekFrom::End(0))?;
+    // The header says what the file should hold: check it before the decoder reads pixels, and
+    // say where a file is cut short in its own terms.
+    let mut head = vec![0u8; len.min(HEADER_SCAN_BYTES) as usize];
+    reader.seek(SeekFrom::Start(0))?;
+    reader.read_exact(&mut head)?;
+    let scan = scan_headers(&head, len);
+    if let Err(ErrorKind::Malformed(m)) = &scan {
+        return Err(ErrorKind::Malformed(m.clone()));
+    }
     reader.seek(SeekFrom::Start(0))?;
     // The exr crate can panic on some malformed input; a broken file must never take the
     // program down, so a panic becomes an error naming the decoder.
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| decode_inner(&mut reader, limits)));
     match result {
+        Ok(Err(e)) if is_truncation(&e) => Err(ErrorKind::Truncated(truncation_site(&mut reader, len, scan.ok()))),
         Ok(r) => r,
         Err(panic) => {
             let msg = panic
@@ -200,7 +346,7 @@ pub fn encode<W: std::io::Write + Seek>(
         ExrPrecision::Half => {
             let channels = SpecificChannels::rgb(|pos: Vec2<usize>| {
                 let p = get(pos);
-                (f16::from_f32(p[0]), f16::from_f32(p[1]), f16::from_f32(p[2]))
+                (super::half_clamped(p[0]), super::half_clamped(p[1]), super::half_clamped(p[2]))
             });
             Image::from_layer(Layer::new(size, attrs, encoding, channels)).write().to_buffered(writer)
         }

@@ -59,7 +59,7 @@ fn encode_texels(img: &HdrImage, format: KtxFormat, out: &mut Vec<u8>) {
         let vals = [p[0], p[1], p[2], 1.0];
         for &v in &vals[..format.channels()] {
             match format.channel_bytes() {
-                2 => out.extend_from_slice(&half::f16::from_f32(v).to_le_bytes()),
+                2 => out.extend_from_slice(&super::half_clamped(v).to_le_bytes()),
                 _ => out.extend_from_slice(&v.to_le_bytes()),
             }
         }
@@ -215,11 +215,27 @@ impl KtxImage {
     }
 }
 
+/// What the `ktx2` crate's parse errors mean for a user.
+fn parse_error(e: ktx2::ParseError, len: usize) -> ErrorKind {
+    match e {
+        ktx2::ParseError::BadMagic => ErrorKind::BadMagic {
+            format: "KTX2",
+            detail: "the file does not start with the KTX 2.0 identifier («KTX 20»)".into(),
+        },
+        ktx2::ParseError::UnexpectedEnd => ErrorKind::Truncated(format!(
+            "the KTX2 file ends ({len} bytes) before the data its header and level index describe"
+        )),
+        ktx2::ParseError::ZeroWidth => ErrorKind::Malformed("KTX2: pixelWidth is 0".into()),
+        ktx2::ParseError::ZeroFaceCount => ErrorKind::Malformed("KTX2: faceCount is 0".into()),
+        other => ErrorKind::Malformed(format!("KTX2: {other}")),
+    }
+}
+
 /// Decode a KTX2 file in one of the formats [`encode`] writes (uncompressed RGBA/RG 16F/32F,
 /// 2D or cube, any level count). RG formats decode with the third channel 0.
 pub fn decode(bytes: &[u8], limits: &super::Limits) -> Result<KtxImage, ErrorKind> {
     let bad = |why: String| ErrorKind::Invalid(format!("KTX2: {why}"));
-    let reader = ktx2::Reader::new(bytes).map_err(|e| bad(format!("{e:?}")))?;
+    let reader = ktx2::Reader::new(bytes).map_err(|e| parse_error(e, bytes.len()))?;
     let header = reader.header();
     if header.supercompression_scheme.is_some() {
         return Err(bad("supercompressed files are not supported".into()));

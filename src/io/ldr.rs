@@ -23,6 +23,9 @@ pub fn decode(bytes: &[u8], limits: &Limits) -> Result<(HdrImage, String), Error
     if reader.format().is_none() {
         return Err(ErrorKind::BadMagic { format: "PNG or JPEG", detail: "unrecognised signature".into() });
     }
+    if reader.format() == Some(image::ImageFormat::Jpeg) {
+        check_jpeg_complete(bytes)?;
+    }
     let (w, h) = image::ImageReader::new(Cursor::new(bytes))
         .with_guessed_format()
         .map_err(ErrorKind::Io)?
@@ -42,6 +45,20 @@ pub fn decode(bytes: &[u8], limits: &Limits) -> Result<(HdrImage, String), Error
     let pixels =
         rgb.into_raw().chunks_exact(3).map(|c| [srgb_decode(c[0]), srgb_decode(c[1]), srgb_decode(c[2])]).collect();
     Ok((HdrImage::from_pixels(w, h, pixels).expect("decoder size"), colour))
+}
+
+/// A JPEG decoder fills a cut-short scan with grey and reports nothing, so a JPEG must reach
+/// its end-of-image marker (FF D9) after its last start-of-scan (FF DA).
+fn check_jpeg_complete(bytes: &[u8]) -> Result<(), ErrorKind> {
+    let marker = |m: u8| bytes.windows(2).rposition(|w| w == [0xFF, m]);
+    match (marker(0xDA), marker(0xD9)) {
+        (None, _) => Err(ErrorKind::Truncated(format!("the JPEG ends before its scan data ({} bytes)", bytes.len()))),
+        (Some(sos), eoi) if eoi.is_none_or(|e| e < sos) => Err(ErrorKind::Truncated(format!(
+            "the JPEG ends inside its scan data at byte {} (no end-of-image marker)",
+            bytes.len()
+        ))),
+        _ => Ok(()),
+    }
 }
 
 /// Encode a tone-mapped 8-bit sRGB PNG preview.

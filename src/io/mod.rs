@@ -2,8 +2,15 @@
 //!
 //! Formats: Radiance `.hdr`/`.pic` ([`hdr`]), OpenEXR `.exr` ([`exr`]), and LDR `.png`,
 //! `.jpg`/`.jpeg` ([`ldr`], decoded from sRGB to linear and flagged). The extension picks the
-//! format and the file's magic number must agree with it. Every header size is checked against
-//! [`Limits`] before pixels are allocated.
+//! format and the file's content must agree with it (a file whose content is another known
+//! format is refused with the name to give it). Only regular files are read (a FIFO or a device
+//! would never end), their size is checked before they are read, and every header size is
+//! checked against [`Limits`] before pixels are allocated.
+//!
+//! Every file is written atomically ([`write_atomic`]): to a hidden temporary file beside the
+//! target, then renamed, so an interrupted run never leaves a half-written file under the final
+//! name. Half-float outputs clamp to the largest finite half, 65504 ([`half_clamped`]), never
+//! Inf; callers report how much was clamped ([`crate::stats::HalfOverflow`]).
 
 pub mod dds;
 pub mod exr;
@@ -33,6 +40,12 @@ impl Default for Limits {
 }
 
 impl Limits {
+    /// The largest file that is read into memory whole (every format but EXR, which streams):
+    /// 8 bytes a texel (16-bit RGBA PNG, uncompressed) plus room for headers.
+    pub fn max_file_bytes(&self) -> u64 {
+        self.max_texels.saturating_mul(8).saturating_add(64 << 20)
+    }
+
     /// Refuse zero sizes and sizes over the limits.
     pub fn check(&self, width: u64, height: u64) -> Result<(), ErrorKind> {
         if width == 0 || height == 0 {
@@ -79,6 +92,99 @@ impl FileFormat {
 
     pub fn is_ldr(self) -> bool {
         matches!(self, FileFormat::Png | FileFormat::Jpeg)
+    }
+
+    /// The format the first bytes of a file say it is (None: none of the known formats).
+    pub fn sniff(head: &[u8]) -> Option<FileFormat> {
+        if head.starts_with(&exr::MAGIC) {
+            Some(FileFormat::Exr)
+        } else if head.starts_with(b"#?RADIANCE") || head.starts_with(b"#?RGBE") {
+            Some(FileFormat::Hdr)
+        } else if head.starts_with(&[0x89, b'P', b'N', b'G']) {
+            Some(FileFormat::Png)
+        } else if head.starts_with(&[0xFF, 0xD8, 0xFF]) {
+            Some(FileFormat::Jpeg)
+        } else {
+            None
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            FileFormat::Hdr => "Radiance HDR",
+            FileFormat::Exr => "OpenEXR",
+            FileFormat::Png => "PNG",
+            FileFormat::Jpeg => "JPEG",
+        }
+    }
+
+    /// The usual extension.
+    pub fn extension(self) -> &'static str {
+        match self {
+            FileFormat::Hdr => "hdr",
+            FileFormat::Exr => "exr",
+            FileFormat::Png => "png",
+            FileFormat::Jpeg => "jpg",
+        }
+    }
+}
+
+/// What kind of file system object `meta` describes, for errors about files that are not
+/// regular files.
+fn describe_non_regular(meta: &std::fs::Metadata) -> &'static str {
+    let t = meta.file_type();
+    if t.is_dir() {
+        return "a directory";
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_fifo() {
+            return "a FIFO";
+        }
+        if t.is_char_device() {
+            return "a character device";
+        }
+        if t.is_block_device() {
+            return "a block device";
+        }
+        if t.is_socket() {
+            return "a socket";
+        }
+    }
+    "not a file"
+}
+
+/// Check that `path` is a regular file (following symlinks) whose content is the format its
+/// extension says, and that a format read whole is within the size limits.
+fn check_input(path: &Path, format: FileFormat, limits: &Limits) -> Result<(), ErrorKind> {
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(ErrorKind::NotRegularFile(describe_non_regular(&meta)));
+    }
+    if format != FileFormat::Exr && meta.len() > limits.max_file_bytes() {
+        return Err(ErrorKind::FileTooLarge { bytes: meta.len(), max: limits.max_file_bytes() });
+    }
+    let mut head = [0u8; 16];
+    let n = {
+        use std::io::Read;
+        let mut f = std::fs::File::open(path)?;
+        let mut n = 0;
+        while n < head.len() {
+            match f.read(&mut head[n..])? {
+                0 => break,
+                k => n += k,
+            }
+        }
+        n
+    };
+    match FileFormat::sniff(&head[..n]) {
+        Some(content) if content != format => Err(ErrorKind::ExtensionMismatch {
+            extension: path.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default(),
+            content: content.name(),
+            suggested: content.extension(),
+        }),
+        _ => Ok(()),
     }
 }
 
@@ -130,6 +236,7 @@ fn exr_loaded(image: HdrImage, info: exr::ExrInfo) -> Loaded {
 pub fn load(path: impl AsRef<Path>, limits: &Limits) -> Result<Loaded, Error> {
     let path = path.as_ref();
     let format = FileFormat::from_path(path).with_path(path)?;
+    check_input(path, format, limits).with_path(path)?;
     if format == FileFormat::Exr {
         // Stream EXR from the file: its chunks are decoded in parallel as they are read.
         let file = std::fs::File::open(path).with_path(path)?;
@@ -177,14 +284,76 @@ pub fn save_bytes(img: &HdrImage, format: FileFormat, opts: &SaveOptions) -> Res
     Ok(out)
 }
 
-/// Write an image; the extension picks the encoder. The file is written to a temporary name
-/// beside the target and renamed, so a failed write never leaves a half file.
+/// Write an image; the extension picks the encoder ([`write_atomic`]).
 pub fn save(path: impl AsRef<Path>, img: &HdrImage, opts: &SaveOptions) -> Result<(), Error> {
     let path = path.as_ref();
     let format = FileFormat::from_path(path).with_path(path)?;
     let bytes = save_bytes(img, format, opts).with_path(path)?;
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial");
-    std::fs::write(&tmp, &bytes).with_path(path)?;
-    std::fs::rename(&tmp, path).with_path(path)
+    write_atomic(path, &bytes)
+}
+
+/// Temporary files being written, removed by [`remove_partial_files`] when the process is
+/// interrupted.
+static PARTIAL: std::sync::Mutex<Vec<std::path::PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+/// Write `bytes` to `path` atomically: into a hidden temporary file in the same folder
+/// (`.NAME.XXXXXX.partial`), then renamed over the target. A failure, or an interrupt that
+/// [`remove_partial_files`] handles, leaves the target as it was.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    use std::io::Write;
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let mut tmp =
+        tempfile::Builder::new().prefix(&format!(".{name}.")).suffix(".partial").tempfile_in(dir).with_path(path)?;
+    let tmp_path = tmp.path().to_path_buf();
+    if let Ok(mut p) = PARTIAL.lock() {
+        p.push(tmp_path.clone());
+    }
+    let result = tmp
+        .write_all(bytes)
+        .and_then(|_| tmp.flush())
+        .with_path(path)
+        .and_then(|_| tmp.persist(path).map(|_| ()).map_err(|e| Error::new(path, e.error)));
+    if let Ok(mut p) = PARTIAL.lock() {
+        p.retain(|t| *t != tmp_path);
+    }
+    result
+}
+
+/// Whether `a` and `b` name the same file: the same path after resolving links, or another
+/// name of it (a hard link). A path that does not exist is no other file.
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    let (Ok(ma), Ok(mb)) = (std::fs::metadata(a), std::fs::metadata(b)) else { return false };
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        ma.dev() == mb.dev() && ma.ino() == mb.ino()
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (ma, mb);
+        matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
+    }
+}
+
+/// Remove the temporary files of writes under way (the CLI calls this when interrupted).
+pub fn remove_partial_files() {
+    if let Ok(p) = PARTIAL.lock() {
+        for t in p.iter() {
+            let _ = std::fs::remove_file(t);
+        }
+    }
+}
+
+/// `v` as a half float, clamped to the finite half range (NaN becomes 0): a texel above 65504
+/// is stored as 65504, never as Inf.
+#[inline]
+pub fn half_clamped(v: f32) -> half::f16 {
+    if v.is_nan() {
+        return half::f16::ZERO;
+    }
+    half::f16::from_f32(v.clamp(-half::f16::MAX.to_f32(), half::f16::MAX.to_f32()))
 }

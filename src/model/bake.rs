@@ -6,12 +6,12 @@
 use super::jobs::{JobError, JobProgress};
 use super::map::MapData;
 use crate::bake::plan::SceneNeeds;
-use crate::bake::run::{bake, export, BakeOptions, Baked};
+use crate::bake::run::{bake, export, BakeOptions, BakeSource, Baked, Exported};
 use crate::brdf::ggx::Masking;
 use crate::image::HdrImage;
 use crate::mapping::{resample, Layout};
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 /// What the bake is planned for.
@@ -85,6 +85,8 @@ pub struct BakeResult {
     pub options: BakeOptions,
     /// What the plan was made for ("everything" or the scene's name).
     pub planned_for: String,
+    /// The map it was baked from (written into the exported files).
+    pub source: BakeSource,
 }
 
 /// Which product the panel shows.
@@ -126,12 +128,17 @@ pub fn run_bake(
             crate::error::ErrorKind::Cancelled(_) => JobError::Cancelled,
             other => JobError::failed(format!("{}: {other}", map.name)),
         })?;
-    Ok(BakeResult { map_id: map.id, baked: Arc::new(baked), options, planned_for })
+    let source = BakeSource::of(&map.image);
+    let source = match &map.path {
+        Some(p) => source.with_file(p),
+        None => BakeSource { path: map.name.clone(), ..source },
+    };
+    Ok(BakeResult { map_id: map.id, baked: Arc::new(baked), options, planned_for, source })
 }
 
 /// Write the bake's files into `dir`.
-pub fn run_export(result: &BakeResult, dir: &Path) -> Result<Vec<PathBuf>, JobError> {
-    Ok(export(&result.baked, dir, &result.options)?)
+pub fn run_export(result: &BakeResult, dir: &Path) -> Result<Exported, JobError> {
+    Ok(export(&result.baked, &result.source, dir, &result.options)?)
 }
 
 /// The first product a bake made (what the panel shows first).

@@ -86,6 +86,6 @@ pub fn run_converge(
 
 /// Write the rows as CSV.
 pub fn write_csv(report: &ConvergeReport, path: &Path) -> Result<PathBuf, JobError> {
-    std::fs::write(path, report.csv()).map_err(|e| JobError::failed(format!("{}: {e}", path.display())))?;
+    crate::io::write_atomic(path, report.csv().as_bytes())?;
     Ok(path.to_path_buf())
 }

@@ -14,7 +14,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// Widest display copy.
+/// Longest edge of the display copy (and so of every texture the panels make of it).
 pub const DISPLAY_MAX_WIDTH: usize = 2048;
 
 /// How the map is projected in the viewer.
@@ -131,8 +131,10 @@ pub fn display_map(img: &HdrImage, layout: Layout) -> DisplayMap {
     let (w, h) = (img.width(), img.height());
     let (pw, ph) = match layout {
         Layout::Equirect => {
-            let pw = w.min(DISPLAY_MAX_WIDTH);
-            (pw, ((h * pw) / w).max(1))
+            // Both edges at most DISPLAY_MAX_WIDTH (a 1x16384 map is not a 1x16384 texture).
+            let scale = (DISPLAY_MAX_WIDTH as f64 / w.max(h) as f64).min(1.0);
+            let fit = |n: usize| ((n as f64 * scale).round() as usize).clamp(1, DISPLAY_MAX_WIDTH);
+            (fit(w), fit(h))
         }
         _ => {
             let texels = (w * h).min(DISPLAY_MAX_WIDTH * DISPLAY_MAX_WIDTH / 2);

@@ -206,10 +206,15 @@ pub struct Chi2Result {
     pub p_value: f64,
     /// Significance level the p-value was compared with (after the Sidak correction).
     pub significance: f64,
+    /// The test ran (at least one degree of freedom) and its p-value clears the significance.
     pub pass: bool,
+    /// Whether the test could decide at all: without a degree of freedom (too few samples, or
+    /// every cell pooled) there is no verdict, and `pass` is false.
+    pub has_verdict: bool,
     /// Cells that expected fewer than 5 samples and were pooled.
     pub pooled_cells: usize,
-    /// Why the test failed without a p-value (samples where none were expected).
+    /// Why the test failed without a p-value (samples where none were expected), or why it has
+    /// no verdict.
     pub reason: Option<String>,
 }
 
@@ -239,6 +244,7 @@ pub fn test(observed: &[f64], expected_prob: &[f64], alpha: f64, tests: usize) -
                     p_value: 0.0,
                     significance,
                     pass: false,
+                    has_verdict: true,
                     pooled_cells: 0,
                     reason: Some(format!("{o} samples in a cell with zero expected probability")),
                 };
@@ -261,8 +267,37 @@ pub fn test(observed: &[f64], expected_prob: &[f64], alpha: f64, tests: usize) -
         bins += 1;
     }
     let dof = bins.saturating_sub(1);
-    let p_value = if dof == 0 { 1.0 } else { gamma_q(dof as f64 / 2.0, stat / 2.0) };
-    Chi2Result { statistic: stat, dof, p_value, significance, pass: p_value > significance, pooled_cells, reason: None }
+    if dof == 0 {
+        // One bin: nothing to compare. Once the likeliest cell expects 5 samples it is a bin of
+        // its own beside the pooled rest.
+        let p_max = expected_prob.iter().copied().fold(0.0, f64::max) / total_prob;
+        let reason = if p_max >= 1.0 || p_max.is_nan() || p_max <= 0.0 {
+            "no verdict: the expected distribution puts everything in one cell".to_string()
+        } else {
+            format!("too few samples for a verdict ({n} given): need about {}", (5.0 / p_max).ceil())
+        };
+        return Chi2Result {
+            statistic: stat,
+            dof,
+            p_value: f64::NAN,
+            significance,
+            pass: false,
+            has_verdict: false,
+            pooled_cells,
+            reason: Some(reason),
+        };
+    }
+    let p_value = gamma_q(dof as f64 / 2.0, stat / 2.0);
+    Chi2Result {
+        statistic: stat,
+        dof,
+        p_value,
+        significance,
+        pass: p_value > significance,
+        has_verdict: true,
+        pooled_cells,
+        reason: None,
+    }
 }
 
 /// `ln Gamma(x)` (Lanczos, g = 7, n = 9), accurate to ~1e-15 for x > 0.

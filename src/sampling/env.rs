@@ -499,12 +499,13 @@ pub fn weight_rule(strategy: Strategy, map: MapWeights) -> WeightRule {
     if strategy == Strategy::Uniform {
         return rule(Strategy::Uniform, Weighting::Uniform, None);
     }
-    if !(map.power > 0.0 && map.power.is_finite()) {
-        return rule(
-            Strategy::Uniform,
-            Weighting::Nothing,
-            Some("all-black map (total weight 0): nothing to importance-sample, no tables built".into()),
-        );
+    if !map.power.is_finite() {
+        let why = "the map's total power overflows (texels near the largest float): nothing to importance-sample, no tables built";
+        return rule(Strategy::Uniform, Weighting::Nothing, Some(why.into()));
+    }
+    if map.power <= 0.0 {
+        let why = "all-black map (total weight 0): nothing to importance-sample, no tables built";
+        return rule(Strategy::Uniform, Weighting::Nothing, Some(why.into()));
     }
     if map.constant {
         let l = map.power / (4.0 * PI);

@@ -2,7 +2,10 @@
 //!
 //! `relMSE = mean over pixels and channels of (x - ref)^2 / (ref^2 + 1e-2)`: the squared error
 //! relative to the reference, with `1e-2` keeping black reference pixels from dominating.
-//! Non-finite test pixels count as errors and are reported, never propagated into the means.
+//! A pixel that is NaN or infinite in either image is left out of the sums and counted: the
+//! metrics are over the pixels both images hold finite values for (NaN when there are none),
+//! and callers decide whether non-finite pixels make the comparison fail (the CLI's `compare`
+//! and `converge` do unless told to skip them).
 
 use crate::error::SizeMismatch;
 use crate::image::HdrImage;
@@ -20,6 +23,10 @@ pub struct ImageError {
     pub max_abs_error: f64,
     /// Pixels of the test image that were NaN or infinite (skipped in the sums).
     pub non_finite_pixels: u64,
+    /// Pixels of the reference that were NaN or infinite (skipped in the sums).
+    pub non_finite_reference_pixels: u64,
+    /// Pixels the metrics are over (finite in both images).
+    pub compared_pixels: u64,
     pub pixels: u64,
 }
 
@@ -39,15 +46,17 @@ fn same_size(test: &HdrImage, reference: &HdrImage) -> Result<(), SizeMismatch> 
 pub fn compare(test: &HdrImage, reference: &HdrImage) -> Result<ImageError, SizeMismatch> {
     same_size(test, reference)?;
     let (mut se, mut rel, mut abs, mut max) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    let mut bad = 0u64;
+    let (mut bad, mut bad_reference) = (0u64, 0u64);
     let mut n = 0u64;
     for (a, r) in test.pixels().iter().zip(reference.pixels()) {
-        if !a.iter().all(|c| c.is_finite()) {
-            bad += 1;
+        let (a_ok, r_ok) = (a.iter().all(|c| c.is_finite()), r.iter().all(|c| c.is_finite()));
+        bad += !a_ok as u64;
+        bad_reference += !r_ok as u64;
+        if !(a_ok && r_ok) {
             continue;
         }
         for k in 0..3 {
-            let (x, y) = (a[k] as f64, if r[k].is_finite() { r[k] as f64 } else { 0.0 });
+            let (x, y) = (a[k] as f64, r[k] as f64);
             let d = x - y;
             se += d * d;
             rel += d * d / (y * y + RELMSE_EPSILON);
@@ -56,13 +65,16 @@ pub fn compare(test: &HdrImage, reference: &HdrImage) -> Result<ImageError, Size
         }
         n += 3;
     }
-    let n_f = n.max(1) as f64;
+    // Nothing finite to compare: no figure, not a perfect score.
+    let n_f = if n > 0 { n as f64 } else { f64::NAN };
     Ok(ImageError {
         rmse: (se / n_f).sqrt(),
         relmse: rel / n_f,
         mean_abs_error: abs / n_f,
-        max_abs_error: max,
+        max_abs_error: if n > 0 { max } else { f64::NAN },
         non_finite_pixels: bad,
+        non_finite_reference_pixels: bad_reference,
+        compared_pixels: n / 3,
         pixels: test.pixels().len() as u64,
     })
 }
@@ -77,7 +89,7 @@ pub fn heatmap(test: &HdrImage, reference: &HdrImage) -> Result<(usize, usize, V
     let (lo, hi) = HEATMAP_LOG10_RANGE;
     let mut out = Vec::with_capacity(test.pixels().len() * 3);
     for (a, r) in test.pixels().iter().zip(reference.pixels()) {
-        if !a.iter().all(|c| c.is_finite()) {
+        if !(a.iter().all(|c| c.is_finite()) && r.iter().all(|c| c.is_finite())) {
             out.extend_from_slice(&[255, 0, 255]);
             continue;
         }

@@ -6,6 +6,11 @@
 //! positive angle. World direction `d` reads the map at `R^-1 d`. Bilinear lookup is periodic
 //! in u and clamped at the poles (texel centres of the first and last rows).
 //!
+//! The map is sanitized (NaN, negative and -Inf texels become 0, +Inf the largest finite value),
+//! scaled, and clamped to [`MAX_RADIANCE`] per channel, the same on the CPU and the GPU: a
+//! path sample then stays far enough below `f32::MAX` that the GPU's f32 accumulation of 2^20
+//! samples cannot overflow (a map of 3e38 texels, or a scale of 3e38, would).
+//!
 //! Unbiasedness of light sampling needs a density that is positive wherever the lookup is.
 //! The bilinear lookup spreads each texel half a texel into its neighbours, so with it the
 //! sampler's weights are the texel averages of the bilinear reconstruction (a separable
@@ -60,6 +65,9 @@ impl FromStr for EnvFilter {
     }
 }
 
+/// Largest radiance per channel a render uses (after the scene's `env.scale`).
+pub const MAX_RADIANCE: f32 = 1e30;
+
 /// A sampled light direction.
 #[derive(Clone, Copy, Debug)]
 pub struct LightSample {
@@ -80,6 +88,8 @@ pub struct EnvLight {
     pub black: bool,
     /// Texels that were NaN, Inf or negative and were replaced.
     pub sanitized_texels: u64,
+    /// Texels with a channel above [`MAX_RADIANCE`] after scaling, clamped to it.
+    pub clamped_texels: u64,
 }
 
 impl EnvLight {
@@ -94,11 +104,18 @@ impl EnvLight {
     ) -> EnvLight {
         let (mut image, report) = img.sanitized();
         let scale = if scale.is_finite() { scale.max(0.0) } else { 0.0 };
-        if scale != 1.0 {
-            for p in image.pixels_mut() {
-                *p = p.map(|c| c * scale);
-            }
-        }
+        let clamped_texels = {
+            use rayon::prelude::*;
+            image
+                .pixels_mut()
+                .par_iter_mut()
+                .map(|p| {
+                    let scaled = p.map(|c| c * scale);
+                    *p = scaled.map(|c| c.min(MAX_RADIANCE));
+                    scaled.iter().any(|&c| c > MAX_RADIANCE) as u64
+                })
+                .sum()
+        };
         let black = image.pixels().iter().all(|p| p[0] == 0.0 && p[1] == 0.0 && p[2] == 0.0);
         let (sin_rot, cos_rot) = rotation_y_deg.to_radians().sin_cos();
         let sampler = match sample_with {
@@ -110,7 +127,32 @@ impl EnvLight {
             }),
             _ => None,
         };
-        EnvLight { image, filter, cos_rot, sin_rot, sampler, black, sanitized_texels: report.changed_texels }
+        EnvLight {
+            image,
+            filter,
+            cos_rot,
+            sin_rot,
+            sampler,
+            black,
+            sanitized_texels: report.changed_texels,
+            clamped_texels,
+        }
+    }
+
+    /// What was done to the map before use, as a line of a render's plan (CPU and GPU alike).
+    pub fn sanitize_note(&self) -> Option<super::render::PlanNote> {
+        let mut said = Vec::new();
+        if self.sanitized_texels > 0 {
+            said.push(format!("{} NaN/Inf/negative texels replaced before lookup and sampling", self.sanitized_texels));
+        }
+        if self.clamped_texels > 0 {
+            said.push(format!("{} texels above {MAX_RADIANCE:e} after scaling clamped to it", self.clamped_texels));
+        }
+        (!said.is_empty()).then(|| super::render::PlanNote {
+            component: "map sanitizing".into(),
+            used: true,
+            reason: said.join("; "),
+        })
     }
 
     pub fn image(&self) -> &HdrImage {

@@ -297,13 +297,7 @@ impl Tracer {
                 "no mirror in the scene".into()
             },
         ));
-        if light.sanitized_texels > 0 {
-            notes.push(note(
-                "map sanitizing",
-                true,
-                format!("{} NaN/Inf/negative texels replaced before lookup and sampling", light.sanitized_texels),
-            ));
-        }
+        notes.extend(light.sanitize_note());
         Tracer {
             camera: Camera::from_scene(scene),
             geometry,

@@ -40,13 +40,34 @@ impl SplitSum {
     }
 
     /// Read a bake folder. Missing files are missing products ([`Self::covers`] says whether the
-    /// scene needs them); a file that exists but does not decode is an error naming it.
-    pub fn load_dir(dir: &Path) -> Result<SplitSum, Error> {
+    /// scene needs them); a file that exists but does not decode is an error naming it. Every
+    /// product must belong to the bake its `plan.json` records, and with `source_hash` (the
+    /// [`crate::bake::run::content_hash`] of the map being rendered) the bake must be of that
+    /// map: products of another bake or another map are refused, naming both.
+    pub fn load_dir(dir: &Path, source_hash: Option<&str>) -> Result<SplitSum, Error> {
         if !dir.is_dir() {
             return Err(ErrorKind::Invalid(
                 "not a bake folder (expected specular.ktx2, brdf_lut.ktx2, irradiance.ktx2)".into(),
             ))
             .with_path(dir);
+        }
+        let plan_path = dir.join("plan.json");
+        let plan: serde_json::Value = std::fs::read_to_string(&plan_path)
+            .map_err(|_| ErrorKind::Invalid("no plan.json: not a folder envscope baked (bake it again)".into()))
+            .and_then(|t| serde_json::from_str(&t).map_err(|e| ErrorKind::Malformed(format!("plan.json: {e}"))))
+            .with_path(dir)?;
+        let bake_id = plan.get("bake_id").and_then(|v| v.as_str()).unwrap_or("").to_string();
+        let baked_from = plan.get("source").and_then(|s| s.get("content_hash")).and_then(|v| v.as_str()).unwrap_or("");
+        if let Some(want) = source_hash {
+            if baked_from != want {
+                let path = plan.get("source").and_then(|s| s.get("path")).and_then(|v| v.as_str()).unwrap_or("?");
+                return Err(ErrorKind::Invalid(format!(
+                    "baked from another map ({path}, content {}), not the one being rendered (content {}): bake this map into the folder first",
+                    &baked_from[..baked_from.len().min(12)],
+                    &want[..want.len().min(12)]
+                )))
+                .with_path(dir);
+            }
         }
         let limits = Limits::default();
         let read = |name: &str| -> Result<Option<ktx2::KtxImage>, Error> {
@@ -55,7 +76,16 @@ impl SplitSum {
                 return Ok(None);
             }
             let bytes = std::fs::read(&path).with_path(&path)?;
-            ktx2::decode(&bytes, &limits).with_path(&path).map(Some)
+            let k = ktx2::decode(&bytes, &limits).with_path(&path)?;
+            let id = k.value("envscope:bake-id").unwrap_or("");
+            if id != bake_id {
+                return Err(ErrorKind::Invalid(format!(
+                    "belongs to another bake (bake id {:?}; plan.json's is {bake_id:?}): bake the folder again",
+                    id
+                )))
+                .with_path(&path);
+            }
+            Ok(Some(k))
         };
         let mut specular = Vec::new();
         if let Some(k) = read("specular.ktx2")? {
@@ -142,15 +172,14 @@ impl SplitSum {
 
     /// Whether these products hold everything `bsdfs` need; the error names what is missing.
     pub fn covers(&self, bsdfs: &[Bsdf], owners: &[String]) -> Result<(), MissingProduct> {
-        let from = || self.source.clone();
         for (b, owner) in bsdfs.iter().zip(owners) {
             let owner = owner.clone();
             match *b {
                 Bsdf::Diffuse { .. } if self.irradiance.is_none() => {
-                    return Err(MissingProduct::Irradiance { from: from(), owner });
+                    return Err(MissingProduct::Irradiance { owner });
                 }
                 Bsdf::Glossy { .. } | Bsdf::Mirror { .. } if self.lut.is_none() => {
-                    return Err(MissingProduct::BrdfLut { from: from(), owner });
+                    return Err(MissingProduct::BrdfLut { owner });
                 }
                 Bsdf::Glossy { .. } | Bsdf::Mirror { .. } => {
                     let roughness = alpha_or_zero(b).sqrt();
@@ -158,7 +187,7 @@ impl SplitSum {
                     for m in [lo, hi] {
                         let needed = m == lo || t > 0.0;
                         if needed && self.specular.get(m).is_none_or(Option::is_none) {
-                            return Err(MissingProduct::SpecularMip { from: from(), owner, mip: m, roughness });
+                            return Err(MissingProduct::SpecularMip { owner, mip: m, roughness });
                         }
                     }
                 }

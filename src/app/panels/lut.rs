@@ -42,14 +42,7 @@ impl LutPanel {
         match &self.texture {
             Some((k, t)) if *k == key => t.clone(),
             _ => {
-                let t = ctx.load_texture(
-                    "lut",
-                    egui::ColorImage::from_rgba_unmultiplied(
-                        [lut.size, lut.size],
-                        &lut_rgba8(lut, self.settings.channel),
-                    ),
-                    egui::TextureOptions::NEAREST,
-                );
+                let t = widgets::texture(ctx, "lut", lut.size, lut.size, &lut_rgba8(lut, self.settings.channel));
                 self.texture = Some((key, t.clone()));
                 t
             }

@@ -20,8 +20,8 @@ use eframe::egui::{self, Color32, Pos2, Sense, TextureHandle, Vec2};
 use std::path::PathBuf;
 use std::sync::Arc;
 
-/// An export: the folder and the files written into it.
-pub type Exported = (PathBuf, Vec<PathBuf>);
+/// An export: the folder and what was written into it.
+pub type Exported = (PathBuf, crate::bake::run::Exported);
 
 pub struct MipsPanel {
     pub settings: BakeSettings,
@@ -173,9 +173,12 @@ impl Panel for MipsPanel {
             None => {}
         }
         match take_finished(&mut self.export_job) {
-            Some(Ok(Some((dir, files)))) => {
-                shared.toast(format!("exported {} files to {}", files.len(), dir.display()), None, false);
-                self.exported = Some((dir, files));
+            Some(Ok(Some((dir, out)))) => {
+                let clamped: Vec<String> = out.clamped.iter().map(|(p, o)| format!("{p}: {o}")).collect();
+                let detail = (!clamped.is_empty())
+                    .then(|| format!("{}; export as 32-bit float to keep them", clamped.join("; ")));
+                shared.toast(format!("exported {} files to {}", out.files.len(), dir.display()), detail, false);
+                self.exported = Some((dir, out));
             }
             Some(Ok(None)) => {}
             Some(Err(e)) => shared.job_ended("export failed", e),
@@ -266,8 +269,11 @@ impl Panel for MipsPanel {
         if ui.add_enabled(self.result.is_some(), egui::Button::new("Export…")).clicked() {
             shared.push(Command::ExportBake(None));
         }
-        if let Some((dir, files)) = &self.exported {
-            ui.label(format!("{} files written to {}", files.len(), dir.display()));
+        if let Some((dir, out)) = &self.exported {
+            ui.label(format!("{} files written to {}", out.files.len(), dir.display()));
+            for (product, over) in &out.clamped {
+                ui.colored_label(Color32::from_rgb(220, 170, 70), format!("{product}: {over}"));
+            }
         }
         let Some(result) = self.result.clone() else { return };
         let baked = &result.baked;

@@ -160,9 +160,10 @@ impl PreviewPanel {
         }
         let img = images?;
         let load = |name: &str, rgba: &[u8]| {
+            let max_side = ctx.input(|i| i.max_texture_side);
             ctx.load_texture(
                 name,
-                egui::ColorImage::from_rgba_unmultiplied([img.width, img.height], rgba),
+                crate::app::widgets::fitted_image(img.width, img.height, rgba, max_side),
                 egui::TextureOptions::LINEAR,
             )
         };
