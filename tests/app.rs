@@ -614,3 +614,50 @@ fn a_cancelled_pdf_build_stays_cancelled_until_asked_again() {
     settle(&mut h);
     assert!(h.state().panels.pdf.result.is_some(), "Build makes the pdf");
 }
+
+#[test]
+fn a_map_longer_than_a_texture_is_shown_reduced_and_says_so() {
+    if !gpu_available() {
+        return;
+    }
+    // 1 x 16384: the adapter's largest texture side is 8192 (lavapipe) or less.
+    let dir = support::temp_dir();
+    let path = dir.path().join("strip.exr");
+    envscope::io::save(&path, &support::gradient(1, 16384), &Default::default()).unwrap();
+    let mut h = harness(AppOptions { file: Some(path), ..Default::default() });
+    settle(&mut h);
+    let map = h.state().shared.map.clone().expect("the map loads");
+    assert_eq!((map.image.width(), map.image.height()), (1, 16384));
+    let (dw, dh) = (map.display.image.width(), map.display.image.height());
+    assert!(dw <= 2048 && dh <= 2048, "display copy {dw}x{dh}");
+    h.get_by_label_contains("shown at");
+    for panel in [PanelId::Pdf, PanelId::Samples, PanelId::Viewer] {
+        h.state_mut().push(Command::ShowPanel(panel));
+        settle(&mut h);
+    }
+    h.render().unwrap();
+}
+
+#[test]
+fn screenshot_mode_fails_when_its_file_does_not_load() {
+    let dir = support::temp_dir();
+    let bad = dir.path().join("broken.exr");
+    std::fs::write(&bad, b"v/1\x01 not an EXR").unwrap();
+    let shot = dir.path().join("shot.png");
+    if !gpu_available() {
+        return;
+    }
+    let mut h = harness(AppOptions { file: Some(bad), screenshot: Some(shot.clone()), ..Default::default() });
+    let t0 = Instant::now();
+    let result = loop {
+        h.step();
+        if let Some(r) = h.state().screenshot_result.lock().unwrap().take() {
+            break r;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(30), "no screenshot result");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let e = result.expect_err("a screenshot of a file that did not load");
+    assert!(e.to_string().contains("broken.exr"), "{e}");
+    assert!(!shot.exists());
+}

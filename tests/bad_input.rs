@@ -36,9 +36,13 @@ fn good_hdr() -> Vec<u8> {
 #[test]
 fn wrong_magic() {
     let dir = support::temp_dir();
+    // Content of another known format: the error says which, and the name to give the file.
     let e = load_err(&write(dir.path(), "x.exr", b"#?RADIANCE\n\n-Y 1 +X 1\n\0\0\0\0"));
-    assert!(matches!(e.kind, ErrorKind::BadMagic { .. }), "{e}");
+    assert!(matches!(e.kind, ErrorKind::ExtensionMismatch { suggested: "hdr", .. }), "{e}");
     let e = load_err(&write(dir.path(), "x.hdr", &good_exr()));
+    assert!(matches!(e.kind, ErrorKind::ExtensionMismatch { suggested: "exr", .. }), "{e}");
+    // Content of no known format: bad magic.
+    let e = load_err(&write(dir.path(), "y.exr", b"\x01\x02\x03\x04 not an image at all"));
     assert!(matches!(e.kind, ErrorKind::BadMagic { .. }), "{e}");
     let e = load_err(&write(dir.path(), "x.png", b"definitely not a png"));
     assert!(matches!(e.kind, ErrorKind::BadMagic { .. } | ErrorKind::Image(_)), "{e}");

@@ -21,7 +21,10 @@ fn check_sampler(name: &str, img: &HdrImage, strategy: Strategy, backend: Backen
     if used != Strategy::Uniform {
         let dirs: Vec<_> = samples.iter().map(|x| x.direction).collect();
         let r = support::chi2_equirect(img, used, &dirs, TESTS);
-        assert!(r.pass, "{name} {strategy} {backend:?}: {r:?}");
+        // A distribution inside one grid cell leaves the test nothing to compare; a sample
+        // outside that cell would still fail it (it lands where nothing is expected).
+        let one_cell = !r.has_verdict && r.reason.as_deref().is_some_and(|w| w.contains("one cell"));
+        assert!(r.pass || one_cell, "{name} {strategy} {backend:?}: {r:?}");
     }
     s
 }

@@ -394,8 +394,14 @@ fn split_sum_reads_an_exported_bake_and_names_what_is_missing() {
     export(&baked, &source, dir.path(), &opts_bake).unwrap();
     let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
     let from_memory = tracer.render_split_sum(&SplitSum::from_baked(&baked), 2, 4, &Silent::default()).unwrap();
-    let from_disk =
-        tracer.render_split_sum(&SplitSum::load_dir(dir.path(), Some(&source.content_hash)).unwrap(), 2, 4, &Silent::default()).unwrap();
+    let from_disk = tracer
+        .render_split_sum(
+            &SplitSum::load_dir(dir.path(), Some(&source.content_hash)).unwrap(),
+            2,
+            4,
+            &Silent::default(),
+        )
+        .unwrap();
     let e = envscope::trace::compare::compare(&from_disk.image, &from_memory.image).unwrap();
     assert!(e.max_abs_error < 1e-5, "disk vs memory: {e:?}");
     // A diffuse-only bake lacks what the conductors need.

@@ -536,6 +536,16 @@ fn export_specular(baked: &Baked, cx: &ExportCx, out: &mut Exported) -> Result<(
     }
     if cx.opts.dds {
         let path = cx.dir.join("specular.dds");
+        if cx.opts.float32 {
+            // DDS is written as RGBA16F whatever the KTX2 precision: its clamping is its own.
+            let over = baked.mips.iter().flatten().map(|m| HalfOverflow::of(&m.strip, Layout::CubeStrip)).fold(
+                HalfOverflow::default(),
+                |a, b| HalfOverflow { texels: a.texels + b.texels, power_share: a.power_share.max(b.power_share) },
+            );
+            if over.texels > 0 {
+                out.clamped.push(("specular.dds (RGBA16F)".to_string(), over));
+            }
+        }
         let levels: Vec<Vec<&HdrImage>> = faces.iter().map(|f| f.iter().collect()).collect();
         write(&path, &crate::io::dds::encode_cube_rgba16f(&levels).with_path(&path)?)?;
         out.files.push(path);
@@ -560,6 +570,12 @@ fn export_irradiance(cube: &IrradianceCube, cx: &ExportCx, out: &mut Exported) -
     }
     if cx.opts.dds {
         let path = cx.dir.join("irradiance.dds");
+        if cx.opts.float32 {
+            let over = HalfOverflow::of(&cube.strip, Layout::CubeStrip);
+            if over.texels > 0 {
+                out.clamped.push(("irradiance.dds (RGBA16F)".to_string(), over));
+            }
+        }
         write(&path, &crate::io::dds::encode_cube_rgba16f(&[faces.iter().collect()]).with_path(&path)?)?;
         out.files.push(path);
     }
@@ -625,6 +641,7 @@ fn export_sh(sh: &ShIrradiance, baked: &Baked, cx: &ExportCx, out: &mut Exported
         "extensionsUsed": ["EXT_lights_image_based"],
         "extensions": {"EXT_lights_image_based": {"lights": [light]}},
         "images": images,
+        "extras": {"envscope": {"bake_id": cx.stamp[0].1, "source_hash": cx.stamp[2].1}},
     });
     let path = cx.dir.join("gltf_ibl.json");
     write(&path, serde_json::to_string_pretty(&frag).expect("json").as_bytes())?;

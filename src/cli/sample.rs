@@ -4,6 +4,7 @@ use super::{check_extension, check_outputs, load_input, CliError, CliResult, Lay
 use crate::error::WithPath;
 use crate::io::{exr::ExrPrecision, SaveOptions};
 use crate::mapping::{equirect, Layout};
+use crate::progress::Progress;
 use crate::sampling::{self, chi2, Backend, EnvSampler, LuminanceLookup, Strategy};
 use glam::Vec2;
 use serde_json::json;
@@ -62,7 +63,7 @@ pub struct SampleArgs {
     #[arg(long)]
     pub chi2: bool,
     /// Significance level of the chi-square test, in (0, 1)
-    #[arg(long, default_value_t = 0.01, value_parser = significance)]
+    #[arg(long, default_value_t = 0.01, value_parser = significance, allow_hyphen_values = true)]
     pub alpha: f64,
     #[arg(long)]
     pub json: bool,
@@ -96,14 +97,23 @@ pub fn run_sample(a: &SampleArgs) -> CliResult {
     // 16 bytes a drawn sample, about 80 more a CSV line.
     let bytes = a.n as u64 * if a.out.is_some() { 96 } else { 16 };
     crate::alloc::check_budget(format!("--n {}", a.n), bytes).with_path(&a.file)?;
+    let bar = super::Bar::new();
+    if a.json {
+        bar.0.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    bar.update(0.0, "loading");
     let (loaded, layout) = load_input(&a.file, a.layout, &a.limits.limits())?;
+    bar.update(0.1, "building the sampler");
     let sampler = EnvSampler::build(&loaded.image, layout, a.strategy.into(), a.backend.into());
+    bar.update(0.3, &format!("drawing {} samples", a.n));
     let t = std::time::Instant::now();
     let samples = sampling::draw(&sampler, a.n, a.seed);
     let sample_seconds = t.elapsed().as_secs_f64();
     if let Some(out) = &a.out {
+        bar.update(0.6, "writing the CSV");
         write_csv(out, &samples)?;
     }
+    bar.update(0.8, if a.chi2 { "chi-square" } else { "estimating the power" });
     let report = sampler.report();
     if let Some(why) = &report.fallback {
         eprintln!("note: {}: {why}", a.file.display());
@@ -114,6 +124,7 @@ pub fn run_sample(a: &SampleArgs) -> CliResult {
         let observed = chi2::histogram(&grid, &dirs);
         let expected = sampler.expected_cells(&grid, 8);
         let r = chi2::test(&observed, &expected, a.alpha, 1);
+        bar.0.finish_and_clear();
         let verdict = match (r.has_verdict, r.pass) {
             (false, _) => "NO VERDICT",
             (true, true) => "PASS",
@@ -152,6 +163,8 @@ pub fn run_sample(a: &SampleArgs) -> CliResult {
     let reference = crate::stats::Statistics::of(&loaded.image, layout).total_power;
     let est =
         sampling::estimate_power(&sampler, &LuminanceLookup::new(&loaded.image, layout), a.n, a.seed, Some(reference));
+    bar.0.finish_and_clear();
+
     if a.json {
         println!(
             "{}",
@@ -212,7 +225,10 @@ pub struct PdfArgs {
 pub fn run_pdf(a: &PdfArgs) -> CliResult {
     check_outputs(&[&a.file], &[&a.out])?;
     check_extension(&a.out, &["exr", "hdr", "png"], "the pdf")?;
+    let bar = super::Bar::new();
+    bar.update(0.0, "loading");
     let (loaded, layout) = load_input(&a.file, a.layout, &a.limits.limits())?;
+    bar.update(0.2, "building the sampler");
     let sampler = EnvSampler::build(&loaded.image, layout, a.strategy.into(), Backend::Cdf);
     if let Some(why) = &sampler.report().fallback {
         eprintln!("note: {}: {why}", a.file.display());
@@ -225,6 +241,7 @@ pub fn run_pdf(a: &PdfArgs) -> CliResult {
         if layout == Layout::Equirect && a.width.is_none() { (w, loaded.image.height()) } else { (w, (w / 2).max(1)) };
     crate::alloc::check_budget(format!("a {w}x{h} pdf"), (w as u64 * h as u64).saturating_mul(12 + 16))
         .with_path(&a.out)?;
+    bar.update(0.5, &format!("evaluating the pdf on {w}x{h}"));
     let img = crate::HdrImage::from_fn(w, h, |x, y| {
         let d = equirect::uv_to_dir(Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32));
         [sampler.pdf(d); 3]
@@ -237,7 +254,9 @@ pub fn run_pdf(a: &PdfArgs) -> CliResult {
         ],
         ..Default::default()
     };
+    bar.update(0.9, "writing");
     crate::io::save(&a.out, &img, &opts)?;
+    bar.0.finish_and_clear();
     println!("wrote {} ({}x{}, strategy {})", a.out.display(), w, h, sampler.report().used);
     Ok(())
 }

@@ -547,10 +547,14 @@ impl GpuTracer {
         self.reset(seed);
         let t0 = Instant::now();
         let mut left = spp;
-        while left > 0 {
+        while left > 0 && !crate::progress::interrupted() {
             let k = left.min(SAMPLES_PER_PASS);
             self.dispatch(k, split);
             left -= k;
+            if self.samples % (16 * SAMPLES_PER_PASS) == 0 {
+                // Bound the work queued ahead, so an interrupt is answered within a few passes.
+                self.ctx.wait();
+            }
         }
         self.ctx.wait();
         let seconds = t0.elapsed().as_secs_f64();

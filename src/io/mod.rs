@@ -348,12 +348,13 @@ pub fn remove_partial_files() {
     }
 }
 
-/// `v` as a half float, clamped to the finite half range (NaN becomes 0): a texel above 65504
-/// is stored as 65504, never as Inf.
+/// `v` as a half float, clamped to the finite half range: a value above 65504 is stored as
+/// 65504, never as Inf. NaN stays NaN (an image that holds one is written as it is; products
+/// are sanitized before they are written).
 #[inline]
 pub fn half_clamped(v: f32) -> half::f16 {
     if v.is_nan() {
-        return half::f16::ZERO;
+        return half::f16::NAN;
     }
     half::f16::from_f32(v.clamp(-half::f16::MAX.to_f32(), half::f16::MAX.to_f32()))
 }

@@ -502,7 +502,12 @@ impl Tracer {
                 let (x, y) = ((index % w) as f32, (index / w) as f32);
                 let mut rng = pixel_rng(seed, index as u64);
                 let mut acc = DVec3::ZERO;
-                for _ in 0..spp {
+                for s in 0..spp {
+                    // A pixel can take minutes at a huge spp: check for a stop now and then.
+                    if s % 256 == 255 && (cancelled.load(Ordering::Relaxed) || progress.cancelled()) {
+                        cancelled.store(true, Ordering::Relaxed);
+                        break;
+                    }
                     let ray = self.camera.ray(x + rng.random::<f32>(), y + rng.random::<f32>());
                     let l = shade(ray, &mut rng);
                     if l.is_finite() {

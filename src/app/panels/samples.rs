@@ -113,8 +113,11 @@ impl Panel for SamplesPanel {
         let Some(s) = &self.result else { return };
         ui.separator();
         let r = &s.chi2;
-        let (text, colour) =
-            if r.pass { ("PASS", Color32::from_rgb(60, 170, 80)) } else { ("FAIL", Color32::from_rgb(200, 60, 60)) };
+        let (text, colour) = match (r.has_verdict, r.pass) {
+            (false, _) => ("NO VERDICT", Color32::from_rgb(110, 110, 110)),
+            (true, true) => ("PASS", Color32::from_rgb(60, 170, 80)),
+            (true, false) => ("FAIL", Color32::from_rgb(200, 60, 60)),
+        };
         egui::Frame::new().fill(colour).inner_margin(6.0).show(ui, |ui| {
             ui.colored_label(Color32::WHITE, format!("chi-square {text}: {} samples of {}", s.n, s.strategy));
         });
@@ -126,7 +129,7 @@ impl Panel for SamplesPanel {
             };
             row("statistic", format!("{:.2}", r.statistic));
             row("degrees of freedom", r.dof.to_string());
-            row("p-value", format!("{:.4}", r.p_value));
+            row("p-value", if r.has_verdict { format!("{:.4}", r.p_value) } else { "-".into() });
             row("significance", format!("{:.4}", r.significance));
             row("pooled cells", r.pooled_cells.to_string());
         });
