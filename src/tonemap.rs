@@ -154,6 +154,17 @@ pub fn inferno(t: f32) -> Rgb {
     poly6(&C, t.clamp(0.0, 1.0))
 }
 
+/// A diverging colour map for signed values, `t in [-1, 1]`: blue (-1) through light grey (0)
+/// to red (+1), after Moreland's cool-warm; display-encoded output.
+pub fn diverging(t: f32) -> Rgb {
+    const COOL: Rgb = [0.230, 0.299, 0.754];
+    const MID: Rgb = [0.865, 0.865, 0.865];
+    const WARM: Rgb = [0.706, 0.016, 0.150];
+    let t = if t.is_nan() { 0.0 } else { t.clamp(-1.0, 1.0) };
+    let (a, b, f) = if t < 0.0 { (MID, COOL, -t) } else { (MID, WARM, t) };
+    [a[0] + (b[0] - a[0]) * f, a[1] + (b[1] - a[1]) * f, a[2] + (b[2] - a[2]) * f]
+}
+
 /// Display-encoded `[0,1]` RGB to 8-bit.
 #[inline]
 pub fn to_u8(c: Rgb) -> [u8; 3] {

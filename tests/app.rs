@@ -639,7 +639,7 @@ fn a_map_longer_than_a_texture_is_shown_reduced_and_says_so() {
 }
 
 #[test]
-fn screenshot_mode_fails_when_its_file_does_not_load() {
+fn screenshot_mode_fails_when_its_files_do_not_load() {
     let dir = support::temp_dir();
     let bad = dir.path().join("broken.exr");
     std::fs::write(&bad, b"v/1\x01 not an EXR").unwrap();
@@ -647,17 +647,95 @@ fn screenshot_mode_fails_when_its_file_does_not_load() {
     if !gpu_available() {
         return;
     }
-    let mut h = harness(AppOptions { file: Some(bad), screenshot: Some(shot.clone()), ..Default::default() });
-    let t0 = Instant::now();
-    let result = loop {
-        h.step();
-        if let Some(r) = h.state().screenshot_result.lock().unwrap().take() {
-            break r;
+    let outcome = |opts: AppOptions| {
+        let mut h = harness(opts);
+        let t0 = Instant::now();
+        loop {
+            h.step();
+            if let Some(r) = h.state().screenshot_result.lock().unwrap().take() {
+                break r;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(30), "no screenshot result");
+            std::thread::sleep(Duration::from_millis(10));
         }
-        assert!(t0.elapsed() < Duration::from_secs(30), "no screenshot result");
-        std::thread::sleep(Duration::from_millis(10));
     };
-    let e = result.expect_err("a screenshot of a file that did not load");
+    let e = outcome(AppOptions { file: Some(bad), screenshot: Some(shot.clone()), ..Default::default() })
+        .expect_err("a screenshot of a file that did not load");
     assert!(e.to_string().contains("broken.exr"), "{e}");
     assert!(!shot.exists());
+    // Samples to check that do not load: no shot of an empty panel either.
+    let csv = dir.path().join("broken.csv");
+    std::fs::write(&csv, "x,y,z\n0,1\n").unwrap();
+    let e = outcome(AppOptions { samples: Some(csv), screenshot: Some(shot.clone()), ..Default::default() })
+        .expect_err("a screenshot of samples that did not load");
+    assert!(e.to_string().contains("broken.csv") && e.to_string().contains("line 2"), "{e}");
+    assert!(!shot.exists());
+}
+
+/// A file dropped on the window, as the windowing layer hands it over.
+#[derive(Debug)]
+struct Dropped(std::path::PathBuf);
+
+impl eframe::egui::DroppedFile for Dropped {
+    fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+#[test]
+fn samples_from_a_dropped_csv_are_checked_with_their_bug_named() {
+    if !gpu_available() {
+        return;
+    }
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    let map = h.state().shared.map.clone().unwrap();
+    // Another renderer's samples with the handedness bug, written here: z negated (u -> 1 - u).
+    let sampler = envscope::sampling::EnvSampler::build(
+        &map.image,
+        map.layout,
+        envscope::sampling::Strategy::Env,
+        Default::default(),
+    );
+    let drawn = envscope::sampling::draw(&sampler, 50_000, 21);
+    let dir = support::temp_dir();
+    let csv = dir.path().join("their_sampler.csv");
+    let mut text = String::from("x,y,z,pdf\n");
+    for s in &drawn {
+        text += &format!("{},{},{},{}\n", s.direction.x, s.direction.y, -s.direction.z, s.pdf);
+    }
+    std::fs::write(&csv, text).unwrap();
+    let drop = |h: &mut Harness<'static, EnvscopeApp>, path: &std::path::Path| {
+        h.input_mut().dropped_files.push(std::sync::Arc::new(Dropped(path.to_path_buf())));
+        settle(h);
+    };
+    drop(&mut h, &csv);
+    assert_eq!(h.state().shown, PanelId::Samples, "a dropped CSV shows the Samples panel");
+    let s = h.state().panels.samples.result.as_ref().expect("the dropped samples are checked");
+    assert_eq!(s.file(), Some(csv.as_path()));
+    assert_eq!(s.dirs.len(), 50_000, "the loaded directions replace the drawn ones");
+    assert_eq!(s.check.as_ref().unwrap().best_match, "mirror-u");
+    h.get_by_label("best match: mirror-u");
+    let named = h.get_all_by_label_contains("their_sampler.csv: 50000 samples").count();
+    assert_eq!(named, 2, "whose samples: named in the controls and over the images");
+    h.get_by_label("chi-square FAIL against env");
+    h.get_by_label("mirror-u");
+    h.snapshot("samples_check");
+    // A broken CSV: a visible error, and the checked samples stay.
+    let broken = dir.path().join("broken.csv");
+    std::fs::write(&broken, "x,y,z\n1,2\n").unwrap();
+    drop(&mut h, &broken);
+    let toast = h.state().shared.toasts.iter().find(|t| t.error).expect("an error toast");
+    assert!(toast.detail.as_deref().unwrap_or("").contains("broken.csv"), "{toast:?}");
+    assert_eq!(h.state().panels.samples.result.as_ref().unwrap().file(), Some(csv.as_path()));
+    // A new map: the file's samples are checked again against it.
+    let sky = dir.path().join("sky.exr");
+    envscope::io::save(&sky, &support::gradient(128, 64), &Default::default()).unwrap();
+    h.state_mut().push(Command::Open(sky));
+    settle(&mut h);
+    let s = h.state().panels.samples.result.as_ref().expect("checked again against the new map");
+    assert_eq!((s.map_id, s.file()), (h.state().shared.map_id(), Some(csv.as_path())));
 }

@@ -77,7 +77,7 @@ fn the_pdf_grid_is_uniform_on_a_constant_map_and_the_top_texels_hold_the_sun() {
 fn drawn_samples_pass_their_chi_square_and_every_strategy_estimates_the_power() {
     let (_d, path) = saved(&support::gradient(128, 64), "sky.exr");
     let map = load_map(Some(&path), 3, &Limits::default(), &JobProgress::default()).unwrap();
-    let settings = SampleSettings { strategy: Strategy::Env, log2_n: 16, seed: 5 };
+    let settings = SampleSettings { strategy: Strategy::Env, log2_n: 16, seed: 5, ..Default::default() };
     let s = draw_samples(&map, settings, Default::default(), &JobProgress::default()).unwrap();
     assert_eq!((s.map_id, s.n, s.dirs.len()), (3, 1 << 16, 1 << 16));
     assert!(s.chi2.pass, "p = {}", s.chi2.p_value);
@@ -88,9 +88,65 @@ fn drawn_samples_pass_their_chi_square_and_every_strategy_estimates_the_power() 
         assert!(z < 5.0, "{}: {} vs {} (z {z:.1})", e.strategy, e.mean, map.stats.total_power);
     }
     let images = &s.images.as_ref().expect("images made on the job").1;
-    assert_eq!((images[2].0, images[2].1), (s.grid.phi_bins, s.grid.cos_theta_bins));
+    assert_eq!((images.histogram.0, images.histogram.1), (s.grid.phi_bins, s.grid.cos_theta_bins));
+    assert_eq!((images.residual.0, images.residual.1), (map.display.image.width(), map.display.image.height()));
+    assert!(s.describe().contains("drawn from env, seed 5"), "{}", s.describe());
+    // Samples that pass leave a residual of noise: no cell beyond 6 sigma.
+    assert!(s.residual.iter().all(|r| r.abs() < 6.0), "{:?}", s.residual.iter().copied().fold(0.0, f64::max));
     // log2 N is kept to the panel's range.
     assert_eq!(SampleSettings { log2_n: 40, ..settings }.n(), 1 << 20);
+}
+
+/// A sample CSV of `dirs` (and pdfs) as another renderer would write it.
+fn write_samples(path: &std::path::Path, dirs: &[glam::Vec3], pdfs: &[f32]) {
+    let mut csv = String::from("x,y,z,pdf\n");
+    for (d, p) in dirs.iter().zip(pdfs) {
+        csv += &format!("{},{},{},{}\n", d.x, d.y, d.z, p);
+    }
+    std::fs::write(path, csv).unwrap();
+}
+
+#[test]
+fn a_sample_file_is_checked_and_its_bug_named_and_a_broken_one_is_refused() {
+    let (dir, path) = saved(&support::gradient(128, 64), "sky.exr");
+    let map = load_map(Some(&path), 4, &Limits::default(), &JobProgress::default()).unwrap();
+    let sampler = envscope::sampling::EnvSampler::build(&map.image, map.layout, Strategy::Env, Default::default());
+    let drawn = envscope::sampling::draw(&sampler, 100_000, 9);
+    // The bug, written here: v flipped (y negated), with the pdf of the unflipped direction.
+    let flipped: Vec<glam::Vec3> = drawn.iter().map(|s| s.direction * glam::Vec3::new(1.0, -1.0, 1.0)).collect();
+    let pdfs: Vec<f32> = drawn.iter().map(|s| s.pdf).collect();
+    let csv = dir.path().join("mine.csv");
+    write_samples(&csv, &flipped, &pdfs);
+    let settings = SampleSettings::default();
+    let s = envscope::model::samples::check_file(&map, &csv, settings, Default::default(), &JobProgress::default())
+        .unwrap();
+    let c = s.check.as_ref().expect("a file's result carries its check");
+    assert_eq!((s.n, c.best_match.as_str()), (100_000, "flip-v"));
+    assert!(!s.chi2.pass && s.estimates.is_empty());
+    assert!(s.describe().starts_with("mine.csv: 100000 samples") && s.describe().contains("against env"));
+    assert_eq!(s.file(), Some(csv.as_path()));
+    // Under-sampled where the flipped samples left the bright top.
+    assert!(s.residual[..s.grid.phi_bins].iter().sum::<f64>() < 0.0);
+    // The unflipped samples with their pdfs are as expected.
+    let dirs: Vec<glam::Vec3> = drawn.iter().map(|s| s.direction).collect();
+    write_samples(&csv, &dirs, &pdfs);
+    let s = envscope::model::samples::check_file(&map, &csv, settings, Default::default(), &JobProgress::default())
+        .unwrap();
+    assert_eq!(s.check.as_ref().unwrap().best_match, "as-expected");
+    assert!(s.check.as_ref().unwrap().pdf.as_ref().unwrap().median_rel_error < 1e-5);
+    // A broken file names itself and its line.
+    std::fs::write(&csv, "x,y,z\n0,1,0\n0,one,0\n").unwrap();
+    let e = envscope::model::samples::check_file(&map, &csv, settings, Default::default(), &JobProgress::default())
+        .err()
+        .expect("text in a number");
+    let text = e.to_string();
+    assert!(text.contains("mine.csv") && text.contains("line 3"), "{text}");
+    // Cancelled before the check.
+    let cancelled = JobProgress::default();
+    cancelled.cancel();
+    write_samples(&csv, &dirs, &pdfs);
+    let e = envscope::model::samples::check_file(&map, &csv, settings, Default::default(), &cancelled).err();
+    assert_eq!(e, Some(JobError::Cancelled));
 }
 
 #[test]

@@ -30,6 +30,8 @@ pub enum Command {
     BuildPdf(Strategy),
     SetSampleSettings(SampleSettings),
     DrawSamples(SampleSettings),
+    /// Check another renderer's samples from a CSV (None: ask with a dialog).
+    LoadSamples(Option<PathBuf>),
     /// Stop every job (and the preview's reference render or sweep).
     CancelJobs,
     /// Stop one job (its registry id).
@@ -67,6 +69,7 @@ impl Command {
             self,
             Command::BuildPdf(_)
                 | Command::DrawSamples(_)
+                | Command::LoadSamples(_)
                 | Command::Bake
                 | Command::RenderReference
                 | Command::RunAllStrategies
@@ -100,6 +103,7 @@ pub fn apply(app: &mut EnvscopeApp, c: Command) {
         Command::BuildPdf(s) => panels.pdf.build(shared, s),
         Command::SetSampleSettings(s) => panels.samples.settings = s,
         Command::DrawSamples(s) => panels.samples.draw(shared, s),
+        Command::LoadSamples(p) => panels.samples.load(shared, p),
         Command::CancelJobs => {
             shared.jobs.cancel_all();
             panels.preview.cancel();

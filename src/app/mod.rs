@@ -17,6 +17,7 @@
 //!   holds the widgets several panels use.
 
 pub mod command;
+mod dialog;
 pub mod panel;
 pub mod panels;
 mod screenshot;
@@ -52,11 +53,13 @@ pub struct AppOptions {
     pub size: (u32, u32),
     /// Keep the live preview off the GPU (it runs the CPU tracer and says so).
     pub no_gpu: bool,
+    /// A CSV of another renderer's samples to check in the Samples panel.
+    pub samples: Option<PathBuf>,
 }
 
 impl Default for AppOptions {
     fn default() -> Self {
-        AppOptions { file: None, screenshot: None, panel: None, size: (1280, 800), no_gpu: false }
+        AppOptions { file: None, screenshot: None, panel: None, size: (1280, 800), no_gpu: false, samples: None }
     }
 }
 
@@ -232,7 +235,7 @@ impl EnvscopeApp {
         let mut app = EnvscopeApp {
             shared,
             panels: Panels::new(&settings),
-            shown: opts.panel.unwrap_or(settings.panel),
+            shown: opts.panel.unwrap_or(if opts.samples.is_some() { PanelId::Samples } else { settings.panel }),
             last_frame_ms: 0.0,
             last_frame_cpu_ms: None,
             screenshot_result: Default::default(),
@@ -245,7 +248,10 @@ impl EnvscopeApp {
             Some(f) => Command::Open(f.clone()),
             None => Command::OpenDefault,
         });
-        if app.screenshot.is_some() {
+        if let Some(csv) = &opts.samples {
+            app.shared.push(Command::LoadSamples(Some(csv.clone())));
+        }
+        if app.screenshot.is_some() && !(opts.samples.is_some() && app.shown == PanelId::Samples) {
             // The screenshot shows the panel's content, not an empty panel.
             let shown = app.shown;
             app.panels.get_mut(shown).screenshot_setup(&mut app.shared);
@@ -304,7 +310,9 @@ impl EnvscopeApp {
     fn open_dialog(&mut self) {
         if self.dialog_job.is_none() {
             self.dialog_job = Some(self.shared.jobs.spawn_quiet("file dialog", |_| {
-                Ok(rfd::FileDialog::new().add_filter("HDR images", &["exr", "hdr", "png", "jpg", "jpeg"]).pick_file())
+                dialog::ask("drop the map on the window, or give it on the command line", || {
+                    rfd::FileDialog::new().add_filter("HDR images", &["exr", "hdr", "png", "jpg", "jpeg"]).pick_file()
+                })
             }));
         }
     }
@@ -321,11 +329,7 @@ impl EnvscopeApp {
             match r {
                 Ok(Some(p)) => self.shared.push(Command::Open(p)),
                 Ok(None) => {}
-                Err(e) => self.shared.toast(
-                    "file dialog unavailable (drop a file on the window instead)",
-                    Some(e.to_string()),
-                    true,
-                ),
+                Err(e) => self.shared.toast("file dialog unavailable", Some(e.to_string()), true),
             }
         }
         let shown = self.shown;
@@ -380,12 +384,17 @@ impl EnvscopeApp {
         if self.shared.repaint.is_none() {
             self.shared.repaint = Some(ui.ctx().clone());
         }
-        // Files dropped on the window.
+        // Files dropped on the window: a CSV is samples to check, anything else a map.
         let dropped: Vec<PathBuf> = ui.ctx().input(|i| {
             i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect()
         });
         if let Some(p) = dropped.into_iter().next() {
-            self.shared.push(Command::Open(p));
+            if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv")) {
+                self.shared.push(Command::ShowPanel(PanelId::Samples));
+                self.shared.push(Command::LoadSamples(Some(p)));
+            } else {
+                self.shared.push(Command::Open(p));
+            }
         }
         self.process();
         shell::draw(self, ui);
@@ -414,6 +423,12 @@ impl eframe::App for EnvscopeApp {
 
 /// Open the app window and run until it closes.
 pub fn run(opts: AppOptions) -> Result<(), AppError> {
+    // eframe restores the last window size from its storage even without `persist_window`; a
+    // screenshot reads no storage, so that it has the size asked for.
+    let screenshot_storage = match &opts.screenshot {
+        Some(_) => Some(tempfile::tempdir().map_err(|e| AppError::Window(format!("a temporary folder: {e}")))?),
+        None => None,
+    };
     let native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_inner_size([opts.size.0 as f32, opts.size.1 as f32])
@@ -421,6 +436,7 @@ pub fn run(opts: AppOptions) -> Result<(), AppError> {
             .with_drag_and_drop(true),
         renderer: eframe::Renderer::Wgpu,
         persist_window: opts.screenshot.is_none(),
+        persistence_path: screenshot_storage.as_ref().map(|d| d.path().join("app.ron")),
         ..Default::default()
     };
     let result: Arc<Mutex<Option<Result<PathBuf, AppError>>>> = Default::default();

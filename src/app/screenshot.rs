@@ -56,7 +56,16 @@ pub(super) fn step(app: &mut EnvscopeApp, ctx: &egui::Context) {
     let ready =
         app.shared.map.is_some() && !app.busy() && !app.has_pending() && app.panels.get(app.shown).has_content();
     let (last_ms, last_cpu_ms, map_loaded) = (app.last_frame_ms, app.last_frame_cpu_ms, app.shared.map.is_some());
+    // An error on the way (a file given with the shot that did not load, a job that failed)
+    // means the shot would not show what was asked for.
+    let error = app.shared.toasts.iter().find(|t| t.error).map(|t| match &t.detail {
+        Some(d) => format!("{}: {d}", t.text),
+        None => t.text.clone(),
+    });
     let Some(shot) = &mut app.screenshot else { return };
+    if shot.failed.is_none() && !shot.requested {
+        shot.failed = error;
+    }
     if let Some(why) = shot.failed.take() {
         if let Ok(mut r) = app.screenshot_result.lock() {
             *r = Some(Err(AppError::Screenshot(why)));

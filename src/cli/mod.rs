@@ -4,6 +4,7 @@
 
 mod bake;
 mod bench;
+mod check;
 mod convert;
 mod info;
 mod sample;
@@ -43,6 +44,9 @@ pub struct AppArgs {
     /// Run the live preview on the CPU tracer instead of the GPU
     #[arg(long)]
     pub no_gpu: bool,
+    /// Check another renderer's samples (CSV, as for check-samples) in the Samples panel
+    #[arg(long, value_name = "CSV")]
+    pub samples: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -65,6 +69,9 @@ pub enum Command {
     Sample(sample::SampleArgs),
     /// Write the pdf (per steradian) of a strategy on an equirect grid as EXR
     Pdf(sample::PdfArgs),
+    /// Check another renderer's samples (CSV of directions and pdfs) against a map: chi-square,
+    /// pdf ratios, residuals, and which classic bug explains a mismatch
+    CheckSamples(check::CheckArgs),
     /// Bake split-sum IBL products (prefiltered specular cube, BRDF LUT, SH9, irradiance)
     Bake(bake::BakeArgs),
     /// Path-trace a scene under an environment (or shade it with split-sum products)
@@ -185,6 +192,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Some(Command::Convert(a)) => convert::run(&a),
         Some(Command::Sample(a)) => sample::run_sample(&a),
         Some(Command::Pdf(a)) => sample::run_pdf(&a),
+        Some(Command::CheckSamples(a)) => check::run(&a),
         Some(Command::Bake(a)) => bake::run(&a),
         Some(Command::Render(a)) => trace::run_render(&a),
         Some(Command::Converge(a)) => trace::run_converge(&a),
@@ -304,8 +312,15 @@ fn run_app(file: Option<PathBuf>, a: &AppArgs) -> CliResult {
         check_outputs(&file.iter().map(|f| f.as_path()).collect::<Vec<_>>(), &[shot])?;
         check_extension(shot, &["png"], "the screenshot")?;
     }
-    run(AppOptions { file, screenshot: a.screenshot.clone(), panel, size: (w as u32, h as u32), no_gpu: a.no_gpu })
-        .map_err(|e| CliError::Usage(e.to_string()))
+    run(AppOptions {
+        file,
+        screenshot: a.screenshot.clone(),
+        panel,
+        size: (w as u32, h as u32),
+        no_gpu: a.no_gpu,
+        samples: a.samples.clone(),
+    })
+    .map_err(|e| CliError::Usage(e.to_string()))
 }
 
 #[cfg(not(feature = "gui"))]

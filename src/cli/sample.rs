@@ -80,7 +80,7 @@ pub struct SampleArgs {
 pub const MAX_SAMPLES: usize = 1 << 31;
 
 /// A significance level: a finite number strictly between 0 and 1.
-fn significance(s: &str) -> Result<f64, String> {
+pub(crate) fn significance(s: &str) -> Result<f64, String> {
     let v = super::finite_f64(s)?;
     if v > 0.0 && v < 1.0 {
         Ok(v)

@@ -3,7 +3,7 @@
 //! spp per strategy while the next doubling fits the budget and one render sized to the
 //! budget; the rows as CSV.
 
-use super::jobs::{JobError, JobProgress};
+use super::jobs::{JobError, JobProgress, Scaled};
 use crate::image::HdrImage;
 use crate::progress::Progress;
 use crate::scene::Scene;
@@ -37,18 +37,6 @@ pub struct ConvergeResult {
     pub report: ConvergeReport,
 }
 
-/// Progress of a part of a job: `offset + span x fraction` of the whole bar.
-struct Scaled<'a>(&'a JobProgress, f64, f64);
-
-impl Progress for Scaled<'_> {
-    fn update(&self, f: f64, stage: &str) {
-        self.0.update(self.1 + self.2 * f, stage);
-    }
-    fn cancelled(&self) -> bool {
-        self.0.cancelled()
-    }
-}
-
 /// Render the reference and run the study.
 pub fn run_converge(
     scene: &Scene,
@@ -70,7 +58,7 @@ pub fn run_converge(
         TraceOptions { strategy: LightStrategy::Mis, ..trace },
         settings.reference_spp.max(2),
         settings.seed ^ 0x2EF,
-        &Scaled(progress, 0.0, 0.2),
+        &Scaled { inner: progress, start: 0.0, span: 0.2 },
     )?;
     let opts = ConvergeOptions {
         strategies: settings.strategies.clone(),
@@ -79,7 +67,7 @@ pub fn run_converge(
         trace,
         max_spp: 1 << 16,
     };
-    let report = converge(scene, env, &reference, info, &opts, &Scaled(progress, 0.2, 0.8))?;
+    let report = converge(scene, env, &reference, info, &opts, &Scaled { inner: progress, start: 0.2, span: 0.8 })?;
     progress.update(1.0, "done");
     Ok(ConvergeResult { map_id, scene_name, report })
 }

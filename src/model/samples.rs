@@ -1,23 +1,30 @@
-//! A drawn sample set of one strategy with its checks: the histogram on the chi-square grid
-//! beside the integrated pdf, the test's verdict, and the map's total power estimated by every
-//! strategy at the same count; and the images the Samples panel shows of it.
+//! A sample set with its checks: drawn by one of envscope's strategies, or read from a CSV
+//! another renderer wrote ([`crate::sampling::check`]); the histogram on the chi-square grid
+//! beside the integrated pdf of the expected strategy, the test's verdict, the residual, for a
+//! drawn set the map's total power estimated by every strategy at the same count, for a file the
+//! diagnosis of its bugs; and the images the Samples panel shows of it.
 
 use super::display::{self, Look, Rgba8};
-use super::jobs::{JobError, JobProgress};
+use super::jobs::{JobError, JobProgress, Scaled};
 use super::map::MapData;
 use crate::mapping::equirect;
 use crate::progress::Progress;
+use crate::sampling::check::{self, CheckOptions, CheckReport, Frame};
 use crate::sampling::chi2::{self, Chi2Result};
 use crate::sampling::{self, EnvSampler, Estimate, LuminanceLookup, Strategy};
 use crate::tonemap;
 use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// What to draw (persisted).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SampleSettings {
+    /// The strategy drawn from, and the one a loaded file is checked against.
     pub strategy: Strategy,
+    /// How the directions of a loaded file are oriented.
+    pub frame: Frame,
     /// `N = 2^log2_n`, in [`SampleSettings::LOG2_RANGE`].
     pub log2_n: u32,
     pub seed: u64,
@@ -33,26 +40,92 @@ impl SampleSettings {
 
 impl Default for SampleSettings {
     fn default() -> Self {
-        SampleSettings { strategy: Strategy::Env, log2_n: 14, seed: 1 }
+        SampleSettings { strategy: Strategy::Env, frame: Frame::YUp, log2_n: 14, seed: 1 }
     }
 }
 
-/// One drawn sample set with its checks.
+/// Whose samples a [`SampleResult`] holds.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SampleSource {
+    /// Drawn by envscope from the result's strategy.
+    Drawn { seed: u64 },
+    /// Read from a CSV and checked against the result's strategy.
+    File {
+        path: PathBuf,
+        frame: Frame,
+        /// Data rows in the file, and those without a usable direction.
+        rows: u64,
+        rejected_rows: u64,
+        /// The header's columns, as written.
+        columns: String,
+    },
+}
+
+/// One sample set with its checks.
 pub struct SampleResult {
     pub map_id: u64,
+    /// Drawn from, or expected of a file.
     pub strategy: Strategy,
+    pub source: SampleSource,
     pub n: usize,
-    pub seed: u64,
     pub dirs: Vec<glam::Vec3>,
     pub grid: chi2::Grid,
     pub observed: Vec<f64>,
     /// Expected counts (probability x n) per cell.
     pub expected: Vec<f64>,
     pub chi2: Chi2Result,
+    /// `(observed - expected) / sqrt(max(expected, 0.5))` per grid cell.
+    pub residual: Vec<f64>,
+    /// Drawn sets: the map's power by every strategy at the same count (empty for a file).
     pub estimates: Vec<Estimate>,
+    /// Files: the diagnosis and the pdf column's check.
+    pub check: Option<CheckReport>,
     pub seconds: f64,
     /// The panel's images for the look they were made with (see [`sample_images`]).
-    pub images: Option<(Look, [Rgba8; 4])>,
+    pub images: Option<(Look, SampleImages)>,
+}
+
+/// What the Samples panel shows of a sample set, as RGBA8 images.
+#[derive(Clone)]
+pub struct SampleImages {
+    /// The samples over the dimmed map (equirect).
+    pub scatter: Rgba8,
+    /// Both hemispheres, seen from +Z and -Z.
+    pub sphere: Rgba8,
+    /// Observed and expected counts on the grid, on one log scale.
+    pub histogram: Rgba8,
+    pub expected: Rgba8,
+    /// The residual ([`check::displayed_residual`]) in a diverging colour map over the dimmed
+    /// map (equirect), full colour at `residual_range` standard deviations.
+    pub residual: Rgba8,
+    pub residual_range: f64,
+}
+
+impl SampleResult {
+    /// Whose samples these are, in a line.
+    pub fn describe(&self) -> String {
+        match &self.source {
+            SampleSource::Drawn { seed } => format!("{} samples drawn from {}, seed {seed}", self.n, self.strategy),
+            SampleSource::File { path, rejected_rows, frame, .. } => format!(
+                "{}: {} samples{}{}, checked against {}",
+                path.file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| path.display().to_string()),
+                self.n,
+                if *rejected_rows > 0 { format!(" ({rejected_rows} rows rejected)") } else { String::new() },
+                if *frame == Frame::ZUp { ", read z-up" } else { "" },
+                self.strategy
+            ),
+        }
+    }
+
+    /// The file the samples came from.
+    pub fn file(&self) -> Option<&Path> {
+        match &self.source {
+            SampleSource::File { path, .. } => Some(path),
+            SampleSource::Drawn { .. } => None,
+        }
+    }
 }
 
 /// Draw samples, histogram them against the strategy's expectation and estimate the map's
@@ -71,11 +144,11 @@ pub fn draw_samples(
     let drawn = sampling::draw(&sampler, n, seed);
     let dirs: Vec<glam::Vec3> = drawn.iter().map(|s| s.direction).collect();
     progress.update(0.4, "chi-square");
-    let grid = chi2::Grid::default();
+    let grid = check::grid_for(n);
     let observed = chi2::histogram(&grid, &dirs);
     let prob = sampler.expected_cells(&grid, 8);
     let result = chi2::test(&observed, &prob, 0.01, 1);
-    let expected = prob.iter().map(|p| p * n as f64).collect();
+    let expected: Vec<f64> = prob.iter().map(|p| p * n as f64).collect();
     let lookup = LuminanceLookup::new(&map.image, map.layout);
     let mut estimates = Vec::new();
     for (i, s) in Strategy::ALL.iter().enumerate() {
@@ -95,14 +168,16 @@ pub fn draw_samples(
     let mut samples = SampleResult {
         map_id: map.id,
         strategy,
+        source: SampleSource::Drawn { seed },
         n,
-        seed,
         dirs,
         grid,
+        residual: check::residual(&observed, &expected),
         observed,
         expected,
         chi2: result,
         estimates,
+        check: None,
         seconds: t0.elapsed().as_secs_f64(),
         images: None,
     };
@@ -112,9 +187,63 @@ pub fn draw_samples(
     Ok(samples)
 }
 
-/// Scatter over the map, both hemispheres, the histogram and the expected counts, as RGBA8
-/// images (made on the samples job for the look of the time; again if the look changes).
-pub fn sample_images(map: &MapData, s: &SampleResult, look: &Look) -> [Rgba8; 4] {
+/// Read the sample CSV at `path` (directions as `settings.frame` says) and check it against
+/// `settings.strategy` on the map, as `envscope check-samples` does.
+pub fn check_file(
+    map: &MapData,
+    path: &Path,
+    settings: SampleSettings,
+    look: Look,
+    progress: &JobProgress,
+) -> Result<SampleResult, JobError> {
+    let t0 = Instant::now();
+    progress.update(0.0, "reading the samples");
+    let user = check::read_csv(path, settings.frame)?;
+    if user.dirs.is_empty() {
+        return Err(crate::error::Error::new(
+            path,
+            crate::ErrorKind::Invalid(format!("none of its {} rows holds a usable direction", user.rows)),
+        )
+        .into());
+    }
+    if progress.cancelled() {
+        return Err(JobError::Cancelled);
+    }
+    let opts = CheckOptions { expect: settings.strategy, ..Default::default() };
+    let scaled = Scaled { inner: progress, start: 0.2, span: 0.75 };
+    let report = check::check(&map.image, map.layout, &user, &opts, &scaled)?;
+    let mut samples = SampleResult {
+        map_id: map.id,
+        strategy: settings.strategy,
+        source: SampleSource::File {
+            path: path.to_path_buf(),
+            frame: settings.frame,
+            rows: user.rows,
+            rejected_rows: user.rejected_rows,
+            columns: user.columns,
+        },
+        n: user.dirs.len(),
+        dirs: user.dirs,
+        grid: report.grid,
+        observed: report.observed.clone(),
+        expected: report.expected.clone(),
+        chi2: report.chi2.clone(),
+        residual: report.residual.clone(),
+        estimates: Vec::new(),
+        check: Some(report),
+        seconds: 0.0,
+        images: None,
+    };
+    progress.update(0.95, "images");
+    samples.images = Some((look, sample_images(map, &samples, &look)));
+    samples.seconds = t0.elapsed().as_secs_f64();
+    progress.update(1.0, "done");
+    Ok(samples)
+}
+
+/// Scatter over the map, both hemispheres, the histogram, the expected counts and the residual
+/// over the map (made on the samples job for the look of the time; again if the look changes).
+pub fn sample_images(map: &MapData, s: &SampleResult, look: &Look) -> SampleImages {
     let grid = &map.display.image;
     let (pw, ph) = (grid.width(), grid.height());
     let mut base = display::to_rgba8(grid, None, look);
@@ -170,10 +299,30 @@ pub fn sample_images(map: &MapData, s: &SampleResult, look: &Look) -> [Rgba8; 4]
             })
             .collect()
     };
-    [
-        (pw, ph, base),
-        (2 * n, n, sphere),
-        (g.phi_bins, g.cos_theta_bins, cells(&s.observed)),
-        (g.phi_bins, g.cos_theta_bins, cells(&s.expected)),
-    ]
+    // The residual over the map: each display pixel takes the colour of its grid cell.
+    let shown = check::displayed_residual(&s.observed, &s.expected);
+    let residual_range = check::residual_range(&shown);
+    // Cells that fit show the map through; the further off, the more opaque the colour.
+    let mut over = display::to_rgba8(grid, None, look);
+    for y in 0..ph {
+        for x in 0..pw {
+            let d = equirect::uv_to_dir(glam::Vec2::new((x as f32 + 0.5) / pw as f32, (y as f32 + 0.5) / ph as f32));
+            let t = (shown.get(g.cell(d)).copied().unwrap_or(0.0) / residual_range) as f32;
+            let c = tonemap::diverging(t);
+            let alpha = 0.15 + 0.85 * t.abs().min(1.0);
+            let i = (y * pw + x) * 4;
+            for k in 0..3 {
+                let under = over[i + k] as f32 / 255.0 * 0.5;
+                over[i + k] = tonemap::to_u8([under * (1.0 - alpha) + c[k] * alpha; 3])[0];
+            }
+        }
+    }
+    SampleImages {
+        scatter: (pw, ph, base),
+        sphere: (2 * n, n, sphere),
+        histogram: (g.phi_bins, g.cos_theta_bins, cells(&s.observed)),
+        expected: (g.phi_bins, g.cos_theta_bins, cells(&s.expected)),
+        residual: (pw, ph, over),
+        residual_range,
+    }
 }

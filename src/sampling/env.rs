@@ -422,6 +422,20 @@ impl EnvSampler {
 }
 
 impl EnvSampler {
+    /// The map's size in texels.
+    pub fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    /// Probability that a draw lands in texel `(x, y)` of the map (exact: the texel's table
+    /// probability, or its share of the sphere when sampling is uniform).
+    pub fn texel_probability(&self, x: usize, y: usize) -> f64 {
+        match self.kind {
+            Kind::Uniform => self.layout.texel_solid_angle(self.width, self.height, x, y) / (4.0 * PI),
+            _ => self.pmf(x, y) as f64,
+        }
+    }
+
     /// Probability of each cell of a chi-square grid under this sampler's tables: exact for
     /// the equirect kinds and uniform sampling, quadrature (`sub x sub` points a cell) of the
     /// pdf for other layouts.

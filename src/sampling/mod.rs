@@ -1,11 +1,13 @@
 //! Sampling: piecewise-constant distributions ([`distribution`]), alias tables ([`alias`]),
 //! warps ([`warp`]), environment-map samplers ([`env`](mod@env)), the chi-square harness ([`chi2`]),
-//! and estimators that report their error with the time they took.
+//! checking another renderer's samples with a diagnosis of the classic bugs ([`check`]), QMC
+//! points ([`qmc`]), and estimators that report their error with the time they took.
 //!
 //! Randomness: every routine takes a seed; streams are split per chunk of samples (PCG32
 //! with the chunk index as the stream), so results do not depend on the thread count.
 
 pub mod alias;
+pub mod check;
 pub mod chi2;
 pub mod distribution;
 pub mod env;

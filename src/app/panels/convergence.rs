@@ -3,7 +3,7 @@
 //! efficiency `1 / (relMSE x seconds)` at the budget, and the rows as CSV.
 
 use crate::app::widgets::strategy_colour;
-use crate::app::{Command, Panel, PanelId, Shared};
+use crate::app::{dialog, Command, Panel, PanelId, Shared};
 use crate::model::converge::{run_converge, write_csv, ConvergeResult, ConvergeSettings};
 use crate::model::jobs::{take_finished, Job};
 use crate::trace::render::LightStrategy;
@@ -43,11 +43,9 @@ impl ConvergencePanel {
         self.csv_job = Some(shared.jobs.spawn("csv", move |_| {
             let path = match path {
                 Some(p) => p,
-                None => match rfd::FileDialog::new()
-                    .add_filter("CSV", &["csv"])
-                    .set_file_name("convergence.csv")
-                    .save_file()
-                {
+                None => match dialog::ask("write it with `envscope converge --csv FILE` instead", || {
+                    rfd::FileDialog::new().add_filter("CSV", &["csv"]).set_file_name("convergence.csv").save_file()
+                })? {
                     Some(p) => p,
                     None => return Ok(None),
                 },

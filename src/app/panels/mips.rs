@@ -5,7 +5,7 @@
 //! current scene (what was skipped and why) and export the files.
 
 use crate::app::widgets::{self, FULL_UV};
-use crate::app::{Command, Panel, PanelId, Shared};
+use crate::app::{dialog, Command, Panel, PanelId, Shared};
 use crate::bake::plan::{Product, SceneNeeds};
 use crate::bake::prefilter::mip_roughness;
 use crate::brdf::ggx::Masking;
@@ -68,7 +68,9 @@ impl MipsPanel {
         self.export_job = Some(shared.jobs.spawn("export", move |_| {
             let dir = match dir {
                 Some(d) => d,
-                None => match rfd::FileDialog::new().set_title("Export the bake into a folder").pick_folder() {
+                None => match dialog::ask("export with `envscope bake MAP --out DIR` instead", || {
+                    rfd::FileDialog::new().set_title("Export the bake into a folder").pick_folder()
+                })? {
                     Some(d) => d,
                     None => return Ok(None),
                 },

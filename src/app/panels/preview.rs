@@ -6,7 +6,7 @@
 //! for every strategy in turn.
 
 use crate::app::widgets::strategy_colour;
-use crate::app::{Command, Panel, PanelId, Shared};
+use crate::app::{dialog, Command, Panel, PanelId, Shared};
 use crate::image::HdrImage;
 use crate::model::jobs::{take_finished, Job, JobError};
 use crate::model::preview::{Device, Orbit, Preview, PreviewRequest, PreviewStatus};
@@ -103,7 +103,9 @@ impl PreviewPanel {
         self.reference_job = Some(shared.jobs.spawn("reference", move |_| {
             let path = match path {
                 Some(p) => p,
-                None => match rfd::FileDialog::new().add_filter("HDR images", &["exr", "hdr"]).pick_file() {
+                None => match dialog::ask("render the reference here instead", || {
+                    rfd::FileDialog::new().add_filter("HDR images", &["exr", "hdr"]).pick_file()
+                })? {
                     Some(p) => p,
                     None => return Ok(None),
                 },
