@@ -493,6 +493,180 @@ fn ratios_fit(ratios: &[f64], target: impl Fn(usize) -> f64) -> (bool, f64) {
     (off <= 0.01, median(errs))
 }
 
+/// The work of one check: the samples, the expectation and the hypotheses tested so far.
+struct Diagnosis<'a> {
+    img: &'a HdrImage,
+    layout: Layout,
+    dirs: &'a [Vec3],
+    grid: Grid,
+    alpha: f64,
+    sampler: EnvSampler,
+    expected: Expected,
+    hypotheses: Vec<Hypothesis>,
+    /// How each direction hypothesis undid its bug.
+    undos: Vec<(&'static str, Undo)>,
+    progress: &'a dyn Progress,
+    step: f64,
+}
+
+impl Diagnosis<'_> {
+    /// Steps, for progress: the expectation, as-expected, 6 direction and distribution tests, the
+    /// other strategies, the pdf column.
+    const STEPS: f64 = 9.0 + Strategy::ALL.len() as f64;
+
+    fn next(&mut self, stage: &str) -> Result<(), ErrorKind> {
+        if self.progress.cancelled() {
+            return Err(ErrorKind::Cancelled("check-samples"));
+        }
+        self.progress.update(self.step / Self::STEPS, stage);
+        self.step += 1.0;
+        Ok(())
+    }
+
+    fn size(&self) -> (usize, usize) {
+        (self.img.width(), self.img.height())
+    }
+
+    /// p-value (and the two tests) of `dirs` against `expected` (None: the expected strategy).
+    fn test(&self, dirs: &[Vec3], expected: Option<&Expected>) -> (f64, Chi2Result, Chi2Result) {
+        both_grids(dirs, expected.unwrap_or(&self.expected), &self.grid, self.layout, self.size(), self.alpha)
+    }
+
+    fn push(&mut self, name: &'static str, p: f64, detail: String) {
+        self.hypotheses.push(Hypothesis { hypothesis: name, p_value: Some(p), pass: p > self.alpha, detail });
+    }
+
+    fn undone(&self, undo: Undo) -> f64 {
+        self.test(&undo.apply(self.dirs, self.layout), None).0
+    }
+
+    /// `as-expected`, then each direction bug undone on the samples and tested again.
+    fn direction_bugs(&mut self) -> Result<(), ErrorKind> {
+        self.next("as-expected")?;
+        let (p, on_grid, on_texels) = self.test(self.dirs, None);
+        let detail = format!(
+            "grid chi2 {:.1} ({} dof), texel chi2 {:.1} ({} dof)",
+            on_grid.statistic, on_grid.dof, on_texels.statistic, on_texels.dof
+        );
+        self.push("as-expected", p, detail);
+        let flip: fn(Vec3) -> Vec3 = |d| Vec3::new(d.x, -d.y, d.z);
+        let mirror: fn(Vec3) -> Vec3 = |d| Vec3::new(d.x, d.y, -d.z);
+        let half_turn: fn(Vec3) -> Vec3 = |d| Vec3::new(-d.x, d.y, -d.z);
+        let rotate_z_up: fn(Vec3) -> Vec3 = |d| Vec3::new(d.x, d.z, -d.y);
+        let swap_z_up: fn(Vec3) -> Vec3 = |d| Vec3::new(d.x, d.z, d.y);
+        for (name, f, detail) in [
+            ("flip-v", flip, "v -> 1 - v (y negated) undone"),
+            ("mirror-u", mirror, "u -> 1 - u (z negated: the other handedness) undone"),
+            ("shift-u-half", half_turn, "u -> u + 0.5 (phi off by pi) undone"),
+        ] {
+            self.next(name)?;
+            let p = self.undone(Undo::Map(f));
+            self.push(name, p, detail.into());
+            self.undos.push((name, Undo::Map(f)));
+        }
+        let (du, dv) = (0.5 / self.size().0 as f32, 0.5 / self.size().1 as f32);
+        self.next("half-texel-shift")?;
+        let (plus, minus) = (Undo::ShiftUv(-du, -dv), Undo::ShiftUv(du, dv));
+        let (p_plus, p_minus) = (self.undone(plus), self.undone(minus));
+        let (p, sign, undo) = if p_plus >= p_minus { (p_plus, "+", plus) } else { (p_minus, "-", minus) };
+        let detail = format!("u and v off by {sign}half a texel ({sign}{du:.2e}, {sign}{dv:.2e}) undone");
+        self.push("half-texel-shift", p, detail);
+        self.undos.push(("half-texel-shift", undo));
+        self.next("swap-y-z")?;
+        let (p_rot, p_swap) = (self.undone(Undo::Map(rotate_z_up)), self.undone(Undo::Map(swap_z_up)));
+        let (p, how, undo) = if p_rot >= p_swap {
+            (p_rot, "(x, y, z) -> (x, z, -y)", rotate_z_up)
+        } else {
+            (p_swap, "(x, y, z) -> (x, z, y)", swap_z_up)
+        };
+        self.push("swap-y-z", p, format!("z-up directions converted to y-up: {how}"));
+        self.undos.push(("swap-y-z", Undo::Map(undo)));
+        Ok(())
+    }
+
+    /// The samples as they are against other distributions: luminance without sin(theta), and
+    /// each other strategy (the best one kept).
+    fn distribution_bugs(&mut self, expect: Strategy) -> Result<(), ErrorKind> {
+        self.next("missing-sin-theta")?;
+        let without_sin = expected_without_sin_theta(self.img, self.layout, &self.grid);
+        let (p, _, _) = self.test(self.dirs, Some(&without_sin));
+        self.push("missing-sin-theta", p, "texels weighted by luminance alone, uniform in uv".into());
+        let mut best_other: Option<(f64, Strategy)> = None;
+        for s in Strategy::ALL.into_iter().filter(|s| *s != expect) {
+            self.next(&format!("other-strategy: {s}"))?;
+            let other = EnvSampler::build(self.img, self.layout, s, Default::default());
+            // A strategy that falls back to the expected one is no other strategy.
+            if other.report().used == self.sampler.report().used {
+                continue;
+            }
+            let (p, _, _) = self.test(self.dirs, Some(&expected_of(&other, &self.grid)));
+            if best_other.is_none_or(|(bp, _)| p > bp) {
+                best_other = Some((p, s));
+            }
+        }
+        if let Some((p, s)) = best_other {
+            self.push("other-strategy", p, format!("the samples follow {s}"));
+        }
+        Ok(())
+    }
+
+    /// The best match among the direction hypotheses.
+    fn best_direction_match(&self) -> String {
+        if self.hypotheses[0].pass {
+            return "as-expected".into();
+        }
+        self.hypotheses
+            .iter()
+            .filter(|h| h.pass)
+            .max_by(|a, b| a.p_value.partial_cmp(&b.p_value).unwrap_or(std::cmp::Ordering::Equal))
+            .map_or("unknown".to_string(), |h| h.hypothesis.to_string())
+    }
+
+    /// The pdf hypotheses for a column read against the expected pdf; returns the pdf
+    /// hypothesis that explains a column that disagrees (None: it agrees).
+    fn pdf_bugs(&mut self, check: &PdfCheck, ratios: &[f64], sin_theta: &[f64]) -> Option<&'static str> {
+        let pdf_fits = check.off_fraction <= 0.01 && check.where_none_expected == 0;
+        let (uv_fits, uv_err) = ratios_fit(ratios, |i| 2.0 * std::f64::consts::PI.powi(2) * sin_theta[i]);
+        let c = median(ratios.to_vec());
+        let (scale_fits, scale_err) = ratios_fit(ratios, |_| c);
+        let scale_fits = scale_fits && (c - 1.0).abs() > 1e-3;
+        let pdf_h = |name: &'static str, pass: bool, detail: String| Hypothesis {
+            hypothesis: name,
+            p_value: None,
+            pass,
+            detail,
+        };
+        self.hypotheses.push(pdf_h(
+            "pdf-uv-measure",
+            uv_fits,
+            format!("after dividing by 2 pi^2 sin(theta): median relative error {uv_err:.2e}"),
+        ));
+        self.hypotheses.push(pdf_h(
+            "pdf-scale",
+            scale_fits,
+            format!("ratio {c:.6e} (median): median relative error about it {scale_err:.2e}"),
+        ));
+        match (pdf_fits, uv_fits, scale_fits) {
+            (true, _, _) => None,
+            (false, true, _) => Some("pdf-uv-measure"),
+            (false, false, true) => Some("pdf-scale"),
+            (false, false, false) => Some("pdf-unknown"),
+        }
+    }
+
+    /// With a direction bug named, the pdf column read where the bug is undone: whether fixing
+    /// that bug alone fixes the pdfs too.
+    fn pdf_after_undo(&self, best: &str, user: &[f32]) -> Option<PdfAfterUndo> {
+        let (name, undo) = self.undos.iter().find(|(name, _)| *name == best)?;
+        let (check, _, _) = pdf_column(&self.sampler, &undo.apply(self.dirs, self.layout), user);
+        Some(PdfAfterUndo {
+            hypothesis: name.to_string(),
+            median_rel_error: check.median_rel_error,
+            off_fraction: check.off_fraction,
+        })
+    }
+}
+
 /// Check `samples` against what `img` (read in `layout`) and `opts.expect` imply, reporting
 /// each hypothesis to `progress` and stopping between them when it is cancelled.
 pub fn check(
@@ -503,154 +677,44 @@ pub fn check(
     progress: &dyn Progress,
 ) -> Result<CheckReport, ErrorKind> {
     let t0 = std::time::Instant::now();
-    // Steps of the diagnosis, for progress: as-expected, 7 direction tests, other strategies.
-    let steps = 9.0 + Strategy::ALL.len() as f64;
-    let step = std::cell::Cell::new(0.0);
-    let next = |stage: &str| -> Result<(), ErrorKind> {
-        if progress.cancelled() {
-            return Err(ErrorKind::Cancelled("check-samples"));
-        }
-        progress.update(step.get() / steps, stage);
-        step.set(step.get() + 1.0);
-        Ok(())
-    };
-    next("expected distribution")?;
+    if progress.cancelled() {
+        return Err(ErrorKind::Cancelled("check-samples"));
+    }
+    progress.update(0.0, "expected distribution");
     let dirs = &samples.dirs;
     let n = dirs.len();
     let grid = opts.grid.unwrap_or_else(|| grid_for(n));
-    let size = (img.width(), img.height());
     let sampler = EnvSampler::build(img, layout, opts.expect, Default::default());
     let expected = expected_of(&sampler, &grid);
-    let alpha = opts.alpha;
-    let test = |d: &[Vec3], e: &Expected| both_grids(d, e, &grid, layout, size, alpha);
-    let mut diagnosis = Vec::new();
-    let mut push = |name: &'static str, p: f64, detail: String| {
-        diagnosis.push(Hypothesis { hypothesis: name, p_value: Some(p), pass: p > alpha, detail })
+    let mut d = Diagnosis {
+        img,
+        layout,
+        dirs,
+        grid,
+        alpha: opts.alpha,
+        sampler,
+        expected,
+        hypotheses: Vec::new(),
+        undos: Vec::new(),
+        progress,
+        step: 1.0,
     };
-    next("as-expected")?;
-    let (p, on_grid, on_texels) = test(dirs, &expected);
-    push(
-        "as-expected",
-        p,
-        format!(
-            "grid chi2 {:.1} ({} dof), texel chi2 {:.1} ({} dof)",
-            on_grid.statistic, on_grid.dof, on_texels.statistic, on_texels.dof
-        ),
-    );
-    // Each direction bug undone on the samples, tested again; the undo kept for the pdf column.
-    let mut undos: Vec<(&'static str, Undo)> = Vec::new();
-    let undone = |undo: Undo| test(&undo.apply(dirs, layout), &expected).0;
-    let flip: fn(Vec3) -> Vec3 = |d| Vec3::new(d.x, -d.y, d.z);
-    let mirror: fn(Vec3) -> Vec3 = |d| Vec3::new(d.x, d.y, -d.z);
-    let half_turn: fn(Vec3) -> Vec3 = |d| Vec3::new(-d.x, d.y, -d.z);
-    let rotate_z_up: fn(Vec3) -> Vec3 = |d| Vec3::new(d.x, d.z, -d.y);
-    let swap_z_up: fn(Vec3) -> Vec3 = |d| Vec3::new(d.x, d.z, d.y);
-    for (name, f, detail) in [
-        ("flip-v", flip, "v -> 1 - v (y negated) undone"),
-        ("mirror-u", mirror, "u -> 1 - u (z negated: the other handedness) undone"),
-        ("shift-u-half", half_turn, "u -> u + 0.5 (phi off by pi) undone"),
-    ] {
-        next(name)?;
-        push(name, undone(Undo::Map(f)), detail.into());
-        undos.push((name, Undo::Map(f)));
-    }
-    let (du, dv) = (0.5 / size.0 as f32, 0.5 / size.1 as f32);
-    next("half-texel-shift")?;
-    let (p_plus, p_minus) = (undone(Undo::ShiftUv(-du, -dv)), undone(Undo::ShiftUv(du, dv)));
-    let (p, sign, undo) =
-        if p_plus >= p_minus { (p_plus, "+", Undo::ShiftUv(-du, -dv)) } else { (p_minus, "-", Undo::ShiftUv(du, dv)) };
-    push("half-texel-shift", p, format!("u and v off by {sign}half a texel ({sign}{du:.2e}, {sign}{dv:.2e}) undone"));
-    undos.push(("half-texel-shift", undo));
-    next("swap-y-z")?;
-    let (p_rot, p_swap) = (undone(Undo::Map(rotate_z_up)), undone(Undo::Map(swap_z_up)));
-    let (p, how, undo) = if p_rot >= p_swap {
-        (p_rot, "(x, y, z) -> (x, z, -y)", rotate_z_up)
-    } else {
-        (p_swap, "(x, y, z) -> (x, z, y)", swap_z_up)
-    };
-    push("swap-y-z", p, format!("z-up directions converted to y-up: {how}"));
-    undos.push(("swap-y-z", Undo::Map(undo)));
-    next("missing-sin-theta")?;
-    let (p, _, _) = test(dirs, &expected_without_sin_theta(img, layout, &grid));
-    push("missing-sin-theta", p, "texels weighted by luminance alone, uniform in uv".into());
-    let mut best_other: Option<(f64, Strategy)> = None;
-    for s in Strategy::ALL.into_iter().filter(|s| *s != opts.expect) {
-        next(&format!("other-strategy: {s}"))?;
-        let other = EnvSampler::build(img, layout, s, Default::default());
-        // A strategy that falls back to the expected one is no other strategy.
-        if other.report().used == sampler.report().used {
-            continue;
-        }
-        let (p, _, _) = test(dirs, &expected_of(&other, &grid));
-        if best_other.is_none_or(|(bp, _)| p > bp) {
-            best_other = Some((p, s));
-        }
-    }
-    if let Some((p, s)) = best_other {
-        push("other-strategy", p, format!("the samples follow {s}"));
-    }
-    // The pdf column.
-    next("pdf column")?;
-    let pdf = samples.pdf.as_ref().map(|user| pdf_column(&sampler, dirs, user));
-    let directions_fit = diagnosis[0].pass;
-    let mut best = if directions_fit {
-        "as-expected".to_string()
-    } else {
-        diagnosis
-            .iter()
-            .filter(|h| h.pass)
-            .max_by(|a, b| a.p_value.partial_cmp(&b.p_value).unwrap_or(std::cmp::Ordering::Equal))
-            .map_or("unknown".to_string(), |h| h.hypothesis.to_string())
-    };
+    d.direction_bugs()?;
+    d.distribution_bugs(opts.expect)?;
+    d.next("pdf column")?;
+    let mut best = d.best_direction_match();
+    let pdf = samples.pdf.as_ref().map(|user| pdf_column(&d.sampler, dirs, user));
     if let Some((check, ratios, sin_theta)) = &pdf {
-        let pdf_fits = check.off_fraction <= 0.01 && check.where_none_expected == 0;
-        let (uv_fits, uv_err) = ratios_fit(ratios, |i| 2.0 * std::f64::consts::PI.powi(2) * sin_theta[i]);
-        let c = median(ratios.clone());
-        let (scale_fits, scale_err) = ratios_fit(ratios, |_| c);
-        let scale_fits = scale_fits && (c - 1.0).abs() > 1e-3;
-        let pdf_h = |name: &'static str, pass: bool, detail: String| Hypothesis {
-            hypothesis: name,
-            p_value: None,
-            pass,
-            detail,
-        };
-        diagnosis.push(pdf_h(
-            "pdf-uv-measure",
-            uv_fits,
-            format!("after dividing by 2 pi^2 sin(theta): median relative error {uv_err:.2e}"),
-        ));
-        diagnosis.push(pdf_h(
-            "pdf-scale",
-            scale_fits,
-            format!("ratio {c:.6e} (median): median relative error about it {scale_err:.2e}"),
-        ));
-        if directions_fit && !pdf_fits {
-            best = if uv_fits {
-                "pdf-uv-measure".into()
-            } else if scale_fits {
-                "pdf-scale".into()
-            } else {
-                "pdf-unknown".into()
-            };
+        let pdf_bug = d.pdf_bugs(check, ratios, sin_theta);
+        if let (Some(bug), "as-expected") = (pdf_bug, best.as_str()) {
+            best = bug.to_string();
         }
     }
-    // With a direction bug named, the pdf column read where the bug is undone: whether fixing
-    // that bug alone fixes the pdfs too.
-    let pdf_after_undo = match (&samples.pdf, undos.iter().find(|(name, _)| *name == best)) {
-        (Some(user), Some((name, undo))) => {
-            let (check, _, _) = pdf_column(&sampler, &undo.apply(dirs, layout), user);
-            Some(PdfAfterUndo {
-                hypothesis: name.to_string(),
-                median_rel_error: check.median_rel_error,
-                off_fraction: check.off_fraction,
-            })
-        }
-        _ => None,
-    };
+    let pdf_after_undo = samples.pdf.as_ref().and_then(|user| d.pdf_after_undo(&best, user));
     let observed = chi2::histogram(&grid, dirs);
-    let expected_counts: Vec<f64> = expected.grid.iter().map(|p| p * n as f64).collect();
+    let expected_counts: Vec<f64> = d.expected.grid.iter().map(|p| p * n as f64).collect();
     let residual = residual(&observed, &expected_counts);
-    let chi2_result = chi2::test(&observed, &expected.grid, alpha, 1);
+    let chi2_result = chi2::test(&observed, &d.expected.grid, opts.alpha, 1);
     progress.update(1.0, "done");
     Ok(CheckReport {
         n,
@@ -663,7 +727,7 @@ pub fn check(
         residual,
         pdf: pdf.map(|p| p.0),
         pdf_after_undo,
-        diagnosis,
+        diagnosis: d.hypotheses,
         best_match: best,
         seconds: t0.elapsed().as_secs_f64(),
     })
