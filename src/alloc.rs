@@ -24,6 +24,15 @@ pub fn filled_vec<T: Copy + Send + Sync>(n: usize, value: T) -> Vec<T> {
     v
 }
 
+/// A `Vec<T>` of `n` zeros (a type whose all-zero bytes are its zero), its memory advised for
+/// huge pages. The zeros come from the allocator's fresh pages (`calloc`), so nothing writes
+/// them: for a buffer that is about to be filled, this saves a whole pass over memory.
+pub fn zeroed_vec<T: bytemuck::Zeroable + Clone>(n: usize) -> Vec<T> {
+    let v = vec![T::zeroed(); n];
+    advise_huge(v.as_ptr() as usize, n * std::mem::size_of::<T>());
+    v
+}
+
 #[cfg(target_os = "linux")]
 fn advise_huge(start: usize, bytes: usize) {
     if bytes < HUGE_THRESHOLD_BYTES {
@@ -52,6 +61,15 @@ pub struct Memory {
     pub total: u64,
     /// What the kernel estimates can be allocated without swapping.
     pub available: u64,
+}
+
+/// This process's peak resident memory in bytes (Linux: `VmHWM` of `/proc/self/status`; None
+/// elsewhere).
+pub fn peak_resident_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = text.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
 }
 
 /// The machine's memory (Linux: `/proc/meminfo`; None elsewhere or when it cannot be read).

@@ -185,13 +185,13 @@ pub struct SpecialCounts {
 }
 
 impl SpecialCounts {
-    fn add(&mut self, p: &Rgb) {
+    pub(crate) fn add(&mut self, p: &Rgb) {
         self.nan_texels += p.iter().any(|c| c.is_nan()) as u64;
         self.inf_texels += p.iter().any(|c| c.is_infinite()) as u64;
         self.pos_inf_texels += p.contains(&f32::INFINITY) as u64;
         self.negative_texels += p.iter().any(|&c| c.is_finite() && c < 0.0) as u64;
     }
-    fn merge(a: Self, b: Self) -> Self {
+    pub(crate) fn merge(a: Self, b: Self) -> Self {
         Self {
             nan_texels: a.nan_texels + b.nan_texels,
             inf_texels: a.inf_texels + b.inf_texels,

@@ -68,4 +68,11 @@ pub mod tonemap;
 pub mod trace;
 
 pub use error::{Error, ErrorKind};
+
+/// When the process started (the first call; `main` makes it first thing): what the app's
+/// "on screen after start" times count from.
+pub fn process_start() -> std::time::Instant {
+    static START: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+    *START.get_or_init(std::time::Instant::now)
+}
 pub use image::{luminance, HdrImage, Rgb};

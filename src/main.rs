@@ -3,5 +3,6 @@
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
+    envscope::process_start();
     envscope::cli::run(envscope::cli::Cli::parse())
 }

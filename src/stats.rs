@@ -51,39 +51,21 @@ impl Statistics {
         let (w, h) = (img.width(), img.height());
         let counts = img.count_special();
         let inf_replacement = if counts.pos_inf_texels > 0 { img.max_finite_channel() } else { 0.0 };
-        let per_row: Vec<RowStats> = (0..h)
-            .into_par_iter()
-            .map(|y| {
-                let mut acc = RowStats::default();
-                let equirect_omega = (layout == Layout::Equirect).then(|| equirect::texel_solid_angle(w, h, y));
-                for (x, &p) in img.row(y).iter().enumerate() {
-                    let omega = match equirect_omega {
-                        Some(o) => o,
-                        None => layout.texel_solid_angle(w, h, x, y),
-                    };
-                    if omega == 0.0 {
-                        continue; // unused cell of a cube cross
-                    }
-                    if p.iter().all(|c| c.is_finite()) {
-                        let y_raw = luminance(p) as f64;
-                        acc.min = acc.min.min(y_raw);
-                        acc.max = acc.max.max(y_raw);
-                        acc.sum += y_raw;
-                        acc.finite += 1;
-                    }
-                    let s = p.map(|c| sanitize_channel(c, inf_replacement));
-                    let y_s = luminance(s) as f64;
-                    acc.power += y_s * omega;
-                    if y_s > acc.brightest_lum || acc.brightest.is_none() {
-                        acc.brightest_lum = y_s;
-                        acc.brightest = Some((x, y, s));
-                    }
-                }
-                acc
-            })
-            .collect();
+        let per_row: Vec<RowStats> =
+            (0..h).into_par_iter().map(|y| RowStats::of(img.row(y), y, w, h, layout, inf_replacement)).collect();
+        Statistics::from_rows(w, h, layout, &per_row, counts)
+    }
+
+    /// The statistics from every row's [`RowStats`] (in row order) and the special counts.
+    pub(crate) fn from_rows(
+        w: usize,
+        h: usize,
+        layout: Layout,
+        per_row: &[RowStats],
+        counts: crate::image::SpecialCounts,
+    ) -> Statistics {
         let mut total = RowStats::default();
-        for r in &per_row {
+        for r in per_row {
             total.min = total.min.min(r.min);
             total.max = total.max.max(r.max);
             total.sum += r.sum;
@@ -120,8 +102,99 @@ impl Statistics {
     }
 }
 
+impl RowStats {
+    /// Row `y` of a `w x h` map in `layout`, +Inf channels read as `inf_replacement`.
+    pub(crate) fn of(row: &[Rgb], y: usize, w: usize, h: usize, layout: Layout, inf_replacement: f32) -> RowStats {
+        if layout == Layout::Equirect {
+            let normal = row
+                .iter()
+                .fold(true, |all, c| all & c.iter().fold(true, |a, &v| a & (0.0..f32::INFINITY).contains(&v)));
+            if normal {
+                return RowStats::of_plain_equirect_row(row, y, equirect::texel_solid_angle(w, h, y));
+            }
+        }
+        let mut acc = RowStats::default();
+        let equirect_omega = (layout == Layout::Equirect).then(|| equirect::texel_solid_angle(w, h, y));
+        let mut lum_sum = 0.0f64;
+        for (x, &p) in row.iter().enumerate() {
+            let omega = match equirect_omega {
+                Some(o) => o,
+                None => layout.texel_solid_angle(w, h, x, y),
+            };
+            if omega == 0.0 {
+                continue; // unused cell of a cube cross
+            }
+            if p.iter().all(|c| c.is_finite()) {
+                let y_raw = luminance(p) as f64;
+                acc.min = acc.min.min(y_raw);
+                acc.max = acc.max.max(y_raw);
+                acc.sum += y_raw;
+                acc.finite += 1;
+            }
+            let s = p.map(|c| sanitize_channel(c, inf_replacement));
+            let y_s = luminance(s) as f64;
+            match equirect_omega {
+                Some(_) => lum_sum += y_s,
+                None => acc.power += y_s * omega,
+            }
+            if y_s > acc.brightest_lum || acc.brightest.is_none() {
+                acc.brightest_lum = y_s;
+                acc.brightest = Some((x, y, s));
+            }
+        }
+        if let Some(omega) = equirect_omega {
+            acc.power = lum_sum * omega;
+        }
+        acc
+    }
+
+    /// An equirect row whose texels are all finite and non-negative (nearly every row of a
+    /// real map): sanitizing changes nothing, every texel has the row's solid angle, and the
+    /// sums run in four lanes.
+    fn of_plain_equirect_row(row: &[Rgb], y: usize, omega: f64) -> RowStats {
+        const LANES: usize = 4;
+        let mut sum = [0.0f64; LANES];
+        let mut min = [f64::INFINITY; LANES];
+        let mut max = [f64::NEG_INFINITY; LANES];
+        let chunks = row.chunks_exact(LANES);
+        let tail = chunks.remainder();
+        for c in chunks {
+            for i in 0..LANES {
+                let l = luminance(c[i]) as f64;
+                sum[i] += l;
+                min[i] = min[i].min(l);
+                max[i] = max[i].max(l);
+            }
+        }
+        let mut total: f64 = sum.iter().sum();
+        let (mut lo, mut hi) =
+            (min.iter().copied().fold(f64::INFINITY, f64::min), max.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+        for &p in tail {
+            let l = luminance(p) as f64;
+            total += l;
+            lo = lo.min(l);
+            hi = hi.max(l);
+        }
+        let mut acc = RowStats {
+            min: lo,
+            max: hi,
+            sum: total,
+            finite: row.len() as u64,
+            power: total * omega,
+            ..Default::default()
+        };
+        // The first texel holding the maximum (what the general loop keeps).
+        if let Some(x) = row.iter().position(|&p| luminance(p) as f64 == hi) {
+            acc.brightest_lum = hi;
+            acc.brightest = Some((x, y, row[x]));
+        }
+        acc
+    }
+}
+
+/// One row's share of the [`Statistics`].
 #[derive(Clone, Copy)]
-struct RowStats {
+pub(crate) struct RowStats {
     min: f64,
     max: f64,
     sum: f64,

@@ -206,7 +206,15 @@ pub struct EnvscopeApp {
     load_job: Option<Job<MapData>>,
     dialog_job: Option<Job<Option<PathBuf>>>,
     screenshot: Option<screenshot::Screenshot>,
+    /// How often frames are drawn while work runs in the background (progress bars move).
+    busy_repaint: std::time::Duration,
 }
+
+/// Frame interval while background work runs: 20 frames a second on a GPU. A software
+/// renderer (lavapipe) spends tens of milliseconds of CPU on each frame of a big window, on the
+/// cores the work runs on, so there progress is drawn 4 times a second.
+const BUSY_REPAINT_GPU: std::time::Duration = std::time::Duration::from_millis(50);
+const BUSY_REPAINT_SOFTWARE: std::time::Duration = std::time::Duration::from_millis(250);
 
 impl EnvscopeApp {
     /// A new app; starts loading `opts.file` (or the embedded default map).
@@ -217,6 +225,30 @@ impl EnvscopeApp {
                 c.request_repaint();
             }
         });
+        EnvscopeApp::with_jobs(settings, opts, ctx, jobs, None)
+    }
+
+    /// Start loading `path` (None: the embedded default map) as map `id`.
+    fn spawn_load(jobs: &mut Jobs, path: Option<PathBuf>, id: u64) -> Job<MapData> {
+        let label = match &path {
+            Some(p) => {
+                format!("loading {}", p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
+            }
+            None => "loading the default map".to_string(),
+        };
+        let limits = crate::io::Limits::default();
+        jobs.spawn(label, move |pr| load_map(path.as_deref(), id, &limits, pr))
+    }
+
+    /// A new app over a job registry that may already be loading the first map (`first_load`,
+    /// map id 1, started before the window opened); without it, starts loading `opts.file`.
+    fn with_jobs(
+        settings: Settings,
+        opts: &AppOptions,
+        ctx: Option<egui::Context>,
+        jobs: Jobs,
+        first_load: Option<Job<MapData>>,
+    ) -> EnvscopeApp {
         let shared = Shared {
             map: None,
             look: settings.look,
@@ -243,11 +275,18 @@ impl EnvscopeApp {
             load_job: None,
             dialog_job: None,
             screenshot: opts.screenshot.clone().map(screenshot::Screenshot::new),
+            busy_repaint: BUSY_REPAINT_GPU,
         };
-        app.shared.push(match &opts.file {
-            Some(f) => Command::Open(f.clone()),
-            None => Command::OpenDefault,
-        });
+        match first_load {
+            Some(job) => {
+                app.load_job = Some(job);
+                app.next_map_id = 2;
+            }
+            None => app.shared.push(match &opts.file {
+                Some(f) => Command::Open(f.clone()),
+                None => Command::OpenDefault,
+            }),
+        }
         if let Some(csv) = &opts.samples {
             app.shared.push(Command::LoadSamples(Some(csv.clone())));
         }
@@ -296,14 +335,7 @@ impl EnvscopeApp {
     fn open(&mut self, path: Option<PathBuf>) {
         let id = self.next_map_id;
         self.next_map_id += 1;
-        let label = match &path {
-            Some(p) => {
-                format!("loading {}", p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
-            }
-            None => "loading the default map".to_string(),
-        };
-        let limits = crate::io::Limits::default();
-        self.load_job = Some(self.shared.jobs.spawn(label, move |pr| load_map(path.as_deref(), id, &limits, pr)));
+        self.load_job = Some(EnvscopeApp::spawn_load(&mut self.shared.jobs, path, id));
     }
 
     /// Ask for a file in the desktop's dialog (xdg portal).
@@ -399,7 +431,7 @@ impl EnvscopeApp {
         self.process();
         shell::draw(self, ui);
         if self.busy() {
-            ui.ctx().request_repaint_after(std::time::Duration::from_millis(50));
+            ui.ctx().request_repaint_after(self.busy_repaint);
         }
         screenshot::step(self, ui.ctx());
         self.last_frame_ms = t0.elapsed().as_secs_f32() * 1000.0;
@@ -442,6 +474,19 @@ pub fn run(opts: AppOptions) -> Result<(), AppError> {
     let result: Arc<Mutex<Option<Result<PathBuf, AppError>>>> = Default::default();
     let result_for_app = result.clone();
     let screenshot = opts.screenshot.is_some();
+    // The first map decodes while the window and the GPU device are created (each takes a
+    // good part of a second on a big map); its job wakes the UI through the context once
+    // there is one.
+    let context: Arc<std::sync::OnceLock<egui::Context>> = Default::default();
+    let mut jobs = Jobs::new({
+        let context = context.clone();
+        move || {
+            if let Some(c) = context.get() {
+                c.request_repaint();
+            }
+        }
+    });
+    let first_load = EnvscopeApp::spawn_load(&mut jobs, opts.file.clone(), 1);
     eframe::run_native(
         "envscope",
         native,
@@ -451,8 +496,16 @@ pub fn run(opts: AppOptions) -> Result<(), AppError> {
             } else {
                 cc.storage.and_then(|s| eframe::get_value(s, SETTINGS_KEY)).unwrap_or_default()
             };
-            let mut app = EnvscopeApp::new(settings, &opts, Some(cc.egui_ctx.clone()));
+            let _ = context.set(cc.egui_ctx.clone());
+            let mut app = EnvscopeApp::with_jobs(settings, &opts, Some(cc.egui_ctx.clone()), jobs, Some(first_load));
             app.screenshot_result = result_for_app;
+            let software = cc
+                .wgpu_render_state
+                .as_ref()
+                .is_some_and(|r| r.adapter.get_info().device_type == eframe::wgpu::DeviceType::Cpu);
+            if software {
+                app.busy_repaint = BUSY_REPAINT_SOFTWARE;
+            }
             Ok(Box::new(app))
         }),
     )

@@ -13,8 +13,10 @@ const TIMEOUT_SECONDS: u64 = 300;
 
 pub(super) struct Screenshot {
     path: PathBuf,
-    /// When the map was first drawn, from the app's start.
+    /// When the map was first drawn, from the process's start.
     first_frame: Option<f64>,
+    /// When the shown panel first had its content (nothing running, nothing queued).
+    content_ready: Option<f64>,
     /// UI time of the frames drawn with the map loaded.
     frame_ms: Vec<f32>,
     /// eframe's CPU time of those frames.
@@ -32,12 +34,13 @@ impl Screenshot {
         Screenshot {
             path,
             first_frame: None,
+            content_ready: None,
             frame_ms: Vec::new(),
             frame_cpu_ms: Vec::new(),
             settled_frames: 0,
             requested: false,
             image: Default::default(),
-            started: Instant::now(),
+            started: crate::process_start(),
             failed: None,
         }
     }
@@ -74,6 +77,9 @@ pub(super) fn step(app: &mut EnvscopeApp, ctx: &egui::Context) {
         return;
     }
     let timed_out = shot.started.elapsed().as_secs() > TIMEOUT_SECONDS;
+    if ready {
+        shot.content_ready.get_or_insert(shot.started.elapsed().as_secs_f64());
+    }
     if (ready || timed_out) && !shot.requested {
         shot.settled_frames += 1;
         if shot.settled_frames >= 3 {
@@ -108,6 +114,18 @@ pub(super) fn step(app: &mut EnvscopeApp, ctx: &egui::Context) {
             "envscope: whole-frame CPU time (eframe: UI, tessellation, paint submission): median {median:.2} ms, \
              max {max:.2} ms"
         );
+    }
+    if let Some(at) = shot.content_ready {
+        let peak = crate::alloc::peak_resident_bytes().map(|b| format!("{:.0} MB", b as f64 / 1e6));
+        eprintln!(
+            "envscope: the {} panel's first result {at:.3} s after start; peak resident memory {}",
+            app.shown.title(),
+            peak.unwrap_or_else(|| "unknown".into())
+        );
+    }
+    if let Some(map) = &app.shared.map {
+        let stages: Vec<String> = map.stages.iter().map(|(name, s)| format!("{name} {s:.3} s")).collect();
+        eprintln!("envscope: map loaded in {:.3} s on its job ({})", map.load_seconds, stages.join(", "));
     }
     let path = shot.path.clone();
     app.panels.preview.report_for_screenshot();

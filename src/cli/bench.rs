@@ -288,10 +288,15 @@ fn run_sampling(a: &SamplingBenchArgs) -> CliResult {
             .sum()
     });
     let threads = rayon::current_num_threads();
+    let b = batch_rates(&img, &cdf, &alias, &uniform, n);
     if a.json {
         println!(
             "{}",
             json!({"width": w, "height": h, "threads": threads,
+                   "batch_samples_per_second": b.samples, "batch_alias_samples_per_second": b.alias_samples,
+                   "batch_uniform_samples_per_second": b.uniform_samples,
+                   "batch_pdf_per_second": b.pdf_at_samples, "batch_pdf_uniform_directions_per_second": b.pdf_uniform,
+                   "batch_eval_per_second": b.eval, "batch_copy_per_second": b.copy,
                    "copy_bandwidth_gb_s": bandwidth / 1e9, "bandwidth_bound_seconds": bound,
                    "cdf_build_seconds": cdf_build, "alias_build_seconds": alias_build,
                    "cdf_build_over_bound": cdf_build / bound, "alias_build_over_bound": alias_build / bound,
@@ -323,8 +328,89 @@ fn run_sampling(a: &SamplingBenchArgs) -> CliResult {
             alias_rate / uniform_rate
         );
         println!("pdf             {:.2} M/s", pdf_rate / 1e6);
+        println!(
+            "batch sampling  CDF {:.2} M/s, alias {:.2} M/s (baseline uniform sphere {:.2} M/s: CDF {:.2}x of it; \
+             {:.2}x the scalar CDF rate above)",
+            b.samples / 1e6,
+            b.alias_samples / 1e6,
+            b.uniform_samples / 1e6,
+            b.samples / b.uniform_samples,
+            b.samples / cdf_rate
+        );
+        println!(
+            "batch pdf       {:.2} M/s at drawn samples, {:.2} M/s at uniform directions ({:.2}x the scalar pdf \
+             rate above); eval (bilinear) {:.2} M/s; baseline reading x,y,z and writing one float {:.2} M/s",
+            b.pdf_at_samples / 1e6,
+            b.pdf_uniform / 1e6,
+            b.pdf_uniform / pdf_rate,
+            b.eval / 1e6,
+            b.copy / 1e6
+        );
     }
     Ok(())
+}
+
+/// Throughput of the batch calls (lanes per second), with uniform numbers made beforehand (as
+/// Mitsuba's harness does): median of three runs after a warm-up.
+struct BatchRates {
+    samples: f64,
+    alias_samples: f64,
+    uniform_samples: f64,
+    /// pdf at the directions the CDF sampler drew.
+    pdf_at_samples: f64,
+    pdf_uniform: f64,
+    eval: f64,
+    /// Reading three floats and writing one per lane: the memory floor under pdf and eval.
+    copy: f64,
+}
+
+fn batch_rates(
+    img: &crate::HdrImage,
+    cdf: &crate::sampling::EnvSampler,
+    alias: &crate::sampling::EnvSampler,
+    uniform: &crate::sampling::EnvSampler,
+    n: usize,
+) -> BatchRates {
+    use crate::sampling::{self, batch::DirectionBatch};
+    use rayon::prelude::*;
+    let mut u0 = vec![0.0f64; n];
+    let mut u1 = vec![0.0f64; n];
+    u0.par_chunks_mut(sampling::CHUNK).zip(u1.par_chunks_mut(sampling::CHUNK)).enumerate().for_each(|(c, (a, b))| {
+        let mut rng = sampling::rng_for(7, c as u64);
+        for (x, y) in a.iter_mut().zip(b.iter_mut()) {
+            [*x, *y] = sampling::next_2d(&mut rng);
+        }
+    });
+    let rate = |f: &mut dyn FnMut()| {
+        f();
+        let mut times: Vec<f64> = (0..3)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64()
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        n as f64 / times[1]
+    };
+    let mut drawn = DirectionBatch::zeroed(n);
+    let mut scratch = DirectionBatch::zeroed(n);
+    let alias_samples = rate(&mut || alias.sample_batch(&u0, &u1, &mut scratch));
+    let uniform_samples = rate(&mut || uniform.sample_batch(&u0, &u1, &mut scratch));
+    let samples = rate(&mut || cdf.sample_batch(&u0, &u1, &mut drawn));
+    let mut pdf = vec![0.0f32; n];
+    let pdf_at_samples = rate(&mut || cdf.pdf_batch(&drawn.x, &drawn.y, &drawn.z, &mut pdf));
+    let pdf_uniform = rate(&mut || cdf.pdf_batch(&scratch.x, &scratch.y, &scratch.z, &mut pdf));
+    let light = crate::trace::env::EnvLight::new(img, 1.0, 0.0, crate::trace::env::EnvFilter::Bilinear, None);
+    let mut rgb = vec![[0.0f32; 3]; n];
+    let eval = rate(&mut || light.eval_batch(&drawn.x, &drawn.y, &drawn.z, &mut rgb));
+    let copy = rate(&mut || {
+        pdf.par_iter_mut()
+            .zip(drawn.x.par_iter().zip(drawn.y.par_iter().zip(drawn.z.par_iter())))
+            .for_each(|(p, (x, (y, z)))| *p = x + y + z)
+    });
+    std::hint::black_box((&pdf, &rgb, &scratch));
+    BatchRates { samples, alias_samples, uniform_samples, pdf_at_samples, pdf_uniform, eval, copy }
 }
 
 /// The balls scene, embedded so `bench trace` runs from any folder.
@@ -479,6 +565,9 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
     let map = load_map(Some(&path), 1, &a.limits.limits(), &JobProgress::default())
         .map_err(|e| CliError::Usage(e.to_string()))?;
     let load_s = t0.elapsed().as_secs_f64();
+    for (name, s) in &map.stages {
+        println!("  load stage {name:<14} {s:.3} s");
+    }
     let look = view::Look::default();
     let t0 = Instant::now();
     let rgba = view::to_rgba8(&map.display.image, Some(&map.display.special), &look);
@@ -511,6 +600,19 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
     );
     for (name, w, h, ms) in rows {
         println!("  projection {name:<12} {w}x{h} built in {ms:.1} ms (once per map; perspective on every turn)");
+    }
+    let t0 = Instant::now();
+    let pdf = crate::model::pdf::build_pdf(&map, crate::sampling::Strategy::Env, &JobProgress::default())
+        .map_err(|e| CliError::Usage(e.to_string()))?;
+    println!(
+        "  PDF panel's result (sampler, pdf over the {}x{} display grid, top texels) {:.3} s",
+        pdf.log_pdf.width(),
+        pdf.log_pdf.height(),
+        t0.elapsed().as_secs_f64()
+    );
+    drop(pdf);
+    if let Some(peak) = crate::alloc::peak_resident_bytes() {
+        println!("  peak resident memory {:.0} MB", peak as f64 / 1e6);
     }
     Ok(())
 }

@@ -6,7 +6,6 @@ use crate::io::{exr::ExrPrecision, SaveOptions};
 use crate::mapping::{equirect, Layout};
 use crate::progress::Progress;
 use crate::sampling::{self, chi2, Backend, EnvSampler, LuminanceLookup, Strategy};
-use glam::Vec2;
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -242,10 +241,8 @@ pub fn run_pdf(a: &PdfArgs) -> CliResult {
     crate::alloc::check_budget(format!("a {w}x{h} pdf"), (w as u64 * h as u64).saturating_mul(12 + 16))
         .with_path(&a.out)?;
     bar.update(0.5, &format!("evaluating the pdf on {w}x{h}"));
-    let img = crate::HdrImage::from_fn(w, h, |x, y| {
-        let d = equirect::uv_to_dir(Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32));
-        [sampler.pdf(d); 3]
-    });
+    let pdf = sampler.pdf_equirect_grid(w, h);
+    let img = crate::HdrImage::from_fn(w, h, |x, y| [pdf[y * w + x]; 3]);
     let opts = SaveOptions {
         exr_precision: ExrPrecision::Float,
         exr_attributes: vec![

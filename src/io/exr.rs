@@ -189,7 +189,18 @@ enum Pick {
 }
 
 /// Decode an OpenEXR stream.
-pub fn decode<R: Read + Seek>(mut reader: R, limits: &Limits) -> Result<(HdrImage, ExrInfo), ErrorKind> {
+pub fn decode<R: Read + Seek>(reader: R, limits: &Limits) -> Result<(HdrImage, ExrInfo), ErrorKind> {
+    decode_with(reader, limits, |_, _| None::<super::NoSink>).map(|(img, info, _)| (img, info))
+}
+
+/// [`decode`], handing the rows to the sink `make_sink` returns for the image's size (if any)
+/// as they are decoded: on worker threads, while they are in cache, for scanline files with
+/// float or half RGB; after the decode for the others.
+pub fn decode_with<R: Read + Seek, S: super::RowSink>(
+    mut reader: R,
+    limits: &Limits,
+    make_sink: impl FnOnce(usize, usize) -> Option<S>,
+) -> Result<(HdrImage, ExrInfo, Option<S>), ErrorKind> {
     let mut magic = [0u8; 4];
     reader
         .read_exact(&mut magic)
@@ -213,7 +224,8 @@ pub fn decode<R: Read + Seek>(mut reader: R, limits: &Limits) -> Result<(HdrImag
     reader.seek(SeekFrom::Start(0))?;
     // The exr crate can panic on some malformed input; a broken file must never take the
     // program down, so a panic becomes an error naming the decoder.
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| decode_inner(&mut reader, limits)));
+    let result =
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| decode_inner(&mut reader, limits, make_sink)));
     match result {
         Ok(Err(e)) if is_truncation(&e) => Err(ErrorKind::Truncated(truncation_site(&mut reader, len, scan.ok()))),
         Ok(r) => r,
@@ -228,7 +240,11 @@ pub fn decode<R: Read + Seek>(mut reader: R, limits: &Limits) -> Result<(HdrImag
     }
 }
 
-fn decode_inner<R: Read + Seek>(reader: &mut R, limits: &Limits) -> Result<(HdrImage, ExrInfo), ErrorKind> {
+fn decode_inner<R: Read + Seek, S: super::RowSink>(
+    reader: &mut R,
+    limits: &Limits,
+    make_sink: impl FnOnce(usize, usize) -> Option<S>,
+) -> Result<(HdrImage, ExrInfo, Option<S>), ErrorKind> {
     let meta = exr::meta::MetaData::read_from_buffered(&mut *reader, false).map_err(exr_err)?;
     for h in &meta.headers {
         limits.check(h.layer_size.width() as u64, h.layer_size.height() as u64)?;
@@ -267,7 +283,15 @@ fn decode_inner<R: Read + Seek>(reader: &mut R, limits: &Limits) -> Result<(HdrI
         compression: format!("{:?}", header.compression),
         tiled: matches!(header.blocks, exr::meta::BlockDescription::Tiles(_)),
     };
+    let (w, h) = (header.layer_size.width(), header.layer_size.height());
+    let sink = make_sink(w, h);
     reader.seek(SeekFrom::Start(0))?;
+    if let Pick::Rgb { .. } = pick {
+        if let Some(image) = decode_scanlines_parallel(&mut *reader, &meta, part, sink.as_ref())? {
+            return Ok((image, info, sink));
+        }
+        reader.seek(SeekFrom::Start(0))?;
+    }
     let create = |size: Vec2<usize>| HdrImage::new(size.width(), size.height());
     let image = match pick {
         Pick::Rgb { .. } => {
@@ -309,7 +333,163 @@ fn decode_inner<R: Read + Seek>(reader: &mut R, limits: &Limits) -> Result<(HdrI
                 .pixels
         }
     };
-    Ok((image, info))
+    if let Some(sink) = &sink {
+        super::feed_bands(&image, sink);
+    }
+    Ok((image, info, sink))
+}
+
+/// The common case at full speed: a scanline part with float or half R, G and B. Chunks are
+/// read in file order on this thread; each group of consecutive blocks that fills whole sink
+/// bands is decompressed, converted into its rows and given to the sink on a rayon worker as
+/// soon as its last chunk is read. `Ok(None)`: the part is not of this kind (the generic
+/// reader takes it).
+fn decode_scanlines_parallel<R: Read + Seek, S: super::RowSink>(
+    reader: &mut R,
+    meta: &exr::meta::MetaData,
+    part: usize,
+    sink: Option<&S>,
+) -> Result<Option<HdrImage>, ErrorKind> {
+    use exr::block::chunk::CompressedBlock;
+    use exr::block::reader::ChunksReader;
+    use exr::meta::attribute::SampleType;
+    let header = &meta.headers[part];
+    if header.deep || !matches!(header.blocks, exr::meta::BlockDescription::ScanLines) {
+        return Ok(None);
+    }
+    // Channel index and type of R, G and B; subsampled or integer channels go the generic way.
+    let mut rgb = [(usize::MAX, SampleType::F32); 3];
+    for (i, c) in header.channels.list.iter().enumerate() {
+        let slot = ["R", "G", "B"].iter().position(|n| c.name.eq(n));
+        if let Some(slot) = slot {
+            if c.sampling != Vec2(1, 1) || c.sample_type == SampleType::U32 {
+                return Ok(None);
+            }
+            rgb[slot] = (i, c.sample_type);
+        }
+    }
+    if rgb.iter().any(|c| c.0 == usize::MAX) {
+        return Ok(None);
+    }
+    let (w, h) = (header.layer_size.width(), header.layer_size.height());
+    let lines = header.compression.scan_lines_per_block();
+    let band = sink.map_or(1, |s| s.band_rows()).max(1);
+    // Blocks per task: whole bands, and at least ~1 MB of pixels so tasks are worth spawning.
+    let lcm = lines / gcd(lines, band) * band;
+    let rows_per_task = lcm * (((1 << 20) / (12 * w.max(1))).max(1)).div_ceil(lcm);
+    let blocks_per_task = rows_per_task / lines;
+    let blocks = h.div_ceil(lines);
+    let tasks = blocks.div_ceil(blocks_per_task);
+    let mut image = HdrImage::new(w, h);
+    let mut slices: Vec<Option<&mut [Rgb]>> = image.pixels_mut().chunks_mut(rows_per_task * w).map(Some).collect();
+    let mut pending: Vec<Vec<Option<exr::block::chunk::Chunk>>> =
+        (0..tasks).map(|t| (0..blocks_per_task.min(blocks - t * blocks_per_task)).map(|_| None).collect()).collect();
+    let mut missing: Vec<usize> = pending.iter().map(Vec::len).collect();
+    let failure: std::sync::Mutex<Option<ErrorKind>> = std::sync::Mutex::new(None);
+    let y_origin = header.own_attributes.layer_position.y() as i64;
+    let mut chunks = exr::block::read(&mut *reader, false)
+        .map_err(exr_err)?
+        .filter_chunks(false, |_, _, block| block.layer == part)
+        .map_err(exr_err)?;
+    let read_result = rayon::in_place_scope(|scope| -> Result<(), ErrorKind> {
+        while let Some(chunk) = chunks.read_next_chunk() {
+            let chunk = chunk.map_err(exr_err)?;
+            let CompressedBlock::ScanLine(block) = &chunk.compressed_block else {
+                return Err(ErrorKind::Malformed("a scanline part holds a non-scanline chunk".into()));
+            };
+            let y = block.y_coordinate as i64 - y_origin;
+            if y < 0 || y >= h as i64 || y as usize % lines != 0 {
+                return Err(ErrorKind::Malformed(format!("a chunk starts at row {y}, outside the data window")));
+            }
+            let index = y as usize / lines;
+            let (task, slot) = (index / blocks_per_task, index % blocks_per_task);
+            if pending[task][slot].is_some() || slices[task].is_none() {
+                return Err(ErrorKind::Malformed(format!("the chunk of row {y} appears twice")));
+            }
+            pending[task][slot] = Some(chunk);
+            missing[task] -= 1;
+            if missing[task] == 0 {
+                let group: Vec<exr::block::chunk::Chunk> = pending[task].drain(..).flatten().collect();
+                let rows = slices[task].take().expect("checked above");
+                let failure = &failure;
+                scope.spawn(move |_| {
+                    let y0 = task * rows_per_task;
+                    let done = group.into_iter().try_for_each(|chunk| {
+                        let block =
+                            exr::block::UncompressedBlock::decompress_chunk(chunk, meta, false).map_err(exr_err)?;
+                        convert_block(&block, &header.channels, rgb, w, y0, rows)
+                    });
+                    match done {
+                        Ok(()) => {
+                            if let Some(sink) = sink {
+                                for (i, band_rows) in rows.chunks(band * w).enumerate() {
+                                    sink.band(y0 + i * band, w, band_rows);
+                                }
+                            }
+                        }
+                        Err(e) => {
+                            if let Ok(mut f) = failure.lock() {
+                                f.get_or_insert(e);
+                            }
+                        }
+                    }
+                });
+            }
+        }
+        Ok(())
+    });
+    read_result?;
+    if let Some(e) = failure.into_inner().ok().flatten() {
+        return Err(e);
+    }
+    if let Some(task) = missing.iter().position(|&m| m > 0) {
+        return Err(ErrorKind::Truncated(format!("the chunks of rows from {} on are missing", task * rows_per_task)));
+    }
+    Ok(Some(image))
+}
+
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 {
+        a
+    } else {
+        gcd(b, a % b)
+    }
+}
+
+/// Copy R, G and B of an uncompressed block (native-endian, one line per channel per row)
+/// into `rows`, the image rows from `y0` on.
+fn convert_block(
+    block: &exr::block::UncompressedBlock,
+    channels: &exr::meta::attribute::ChannelList,
+    rgb: [(usize, exr::meta::attribute::SampleType); 3],
+    width: usize,
+    y0: usize,
+    rows: &mut [Rgb],
+) -> Result<(), ErrorKind> {
+    use exr::meta::attribute::SampleType;
+    for line in block.lines(channels) {
+        let Some(slot) = rgb.iter().position(|c| c.0 == line.location.channel) else { continue };
+        let (x, y) = (line.location.position.x(), line.location.position.y());
+        let n = line.location.sample_count;
+        if y < y0 || x + n > width || (y - y0 + 1) * width > rows.len() {
+            return Err(ErrorKind::Malformed(format!("a block's line at row {y} lies outside its rows")));
+        }
+        let row = &mut rows[(y - y0) * width + x..][..n];
+        match rgb[slot].1 {
+            SampleType::F32 => {
+                for (p, b) in row.iter_mut().zip(line.value.chunks_exact(4)) {
+                    p[slot] = f32::from_ne_bytes([b[0], b[1], b[2], b[3]]);
+                }
+            }
+            SampleType::F16 => {
+                for (p, b) in row.iter_mut().zip(line.value.chunks_exact(2)) {
+                    p[slot] = half::f16::from_bits(u16::from_ne_bytes([b[0], b[1]])).to_f32();
+                }
+            }
+            SampleType::U32 => unreachable!("integer channels take the generic reader"),
+        }
+    }
+    Ok(())
 }
 
 /// Sample precision of a written EXR.

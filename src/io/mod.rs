@@ -234,17 +234,62 @@ fn exr_loaded(image: HdrImage, info: exr::ExrInfo) -> Loaded {
 
 /// Load an image file; the extension picks the decoder.
 pub fn load(path: impl AsRef<Path>, limits: &Limits) -> Result<Loaded, Error> {
+    load_with(path, limits, |_, _| None::<NoSink>).map(|(loaded, _)| loaded)
+}
+
+/// Receives an image's rows once they are decoded: in bands of [`Self::band_rows`] rows (the
+/// last band may be shorter), each band once, possibly on several threads at a time. What
+/// derives from every texel (statistics, histograms, a reduced copy) is computed there while
+/// the rows are still in cache, instead of in passes over memory afterwards.
+pub trait RowSink: Sync {
+    fn band_rows(&self) -> usize;
+    /// Rows `y0..` of an image `width` wide (row-major).
+    fn band(&self, y0: usize, width: usize, rows: &[crate::image::Rgb]);
+}
+
+/// The sink of callers that want none.
+pub struct NoSink;
+
+impl RowSink for NoSink {
+    fn band_rows(&self) -> usize {
+        1
+    }
+    fn band(&self, _: usize, _: usize, _: &[crate::image::Rgb]) {}
+}
+
+/// Give every band of `img` to `sink`, in parallel (for decoders that do not stream rows).
+pub fn feed_bands<S: RowSink>(img: &HdrImage, sink: &S) {
+    use rayon::prelude::*;
+    let (w, band) = (img.width(), sink.band_rows().max(1));
+    if w == 0 {
+        return;
+    }
+    img.pixels().par_chunks(band * w).enumerate().for_each(|(i, rows)| sink.band(i * band, w, rows));
+}
+
+/// [`load`], handing the rows to the sink `make_sink` returns for the image's size (see
+/// [`RowSink`]); EXR scanline files feed it from the decoding threads.
+pub fn load_with<S: RowSink>(
+    path: impl AsRef<Path>,
+    limits: &Limits,
+    make_sink: impl FnOnce(usize, usize) -> Option<S>,
+) -> Result<(Loaded, Option<S>), Error> {
     let path = path.as_ref();
     let format = FileFormat::from_path(path).with_path(path)?;
     check_input(path, format, limits).with_path(path)?;
     if format == FileFormat::Exr {
         // Stream EXR from the file: its chunks are decoded in parallel as they are read.
         let file = std::fs::File::open(path).with_path(path)?;
-        let (image, info) = exr::decode(std::io::BufReader::new(file), limits).with_path(path)?;
-        return Ok(exr_loaded(image, info));
+        let (image, info, sink) = exr::decode_with(std::io::BufReader::new(file), limits, make_sink).with_path(path)?;
+        return Ok((exr_loaded(image, info), sink));
     }
     let bytes = std::fs::read(path).with_path(path)?;
-    load_bytes(&bytes, format, limits).with_path(path)
+    let loaded = load_bytes(&bytes, format, limits).with_path(path)?;
+    let sink = make_sink(loaded.image.width(), loaded.image.height());
+    if let Some(sink) = &sink {
+        feed_bands(&loaded.image, sink);
+    }
+    Ok((loaded, sink))
 }
 
 /// The default environment shipped in `assets/` and embedded in the binary: Greg Zaal's

@@ -44,12 +44,19 @@ pub fn atan_unit(x: f32) -> f32 {
 #[inline]
 pub fn fast_atan2(y: f32, x: f32) -> f32 {
     use std::f32::consts::{FRAC_PI_2, PI};
+    // Written with selects, not branches, so that loops over many directions vectorise; the
+    // batch kernels in `sampling::batch` rely on it giving the same bits as a scalar call.
     let (ax, ay) = (x.abs(), y.abs());
-    if ax == 0.0 && ay == 0.0 {
-        return if x.is_sign_negative() { PI.copysign(y) } else { 0.0f32.copysign(y) };
-    }
-    let a = if ay <= ax { atan_unit(ay / ax) } else { FRAC_PI_2 - atan_unit(ax / ay) };
+    // Negated so that a NaN takes the swapped branch (and stays NaN), as before.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    let swap = !(ay <= ax);
+    let (num, den) = if swap { (ax, ay) } else { (ay, ax) };
+    let p = atan_unit(num / den);
+    let a = if swap { FRAC_PI_2 - p } else { p };
     let a = if x < 0.0 { PI - a } else { a };
+    // Both zero (0 / 0 above): the branch cuts of f32::atan2.
+    let zero = if x.is_sign_negative() { PI } else { 0.0 };
+    let a = if ax == 0.0 && ay == 0.0 { zero } else { a };
     a.copysign(y)
 }
 
@@ -86,15 +93,41 @@ pub fn dir_to_uv_f64(d: DVec3) -> glam::DVec2 {
 /// classified again in f64, so the result is the f64 answer at close to f32 cost.
 #[inline]
 pub fn dir_to_texel(d: Vec3, width: usize, height: usize) -> (usize, usize) {
+    let (x, y, clear) = texel_f32(d, width as u32, height as u32);
+    if clear {
+        return (x as usize, y as usize);
+    }
+    dir_to_texel_f64(d, width, height)
+}
+
+/// The f32 half of [`dir_to_texel`]: the texel of `d` and whether `d` lies clearly inside it
+/// (when not, the texel must come from [`dir_to_texel_f64`]). Branch-free, so that loops over
+/// many directions vectorise.
+#[inline(always)]
+pub fn texel_f32(d: Vec3, width: u32, height: u32) -> (u32, u32, bool) {
     // fast_atan2's error (< 4e-7 rad, so < 1.3e-7 in uv) is inside the 4e-7 band below.
     let uv = dir_to_uv_fast(d);
     let fx = uv.x * width as f32;
     let fy = uv.y * height as f32;
     let (ex, ey) = ((4e-7 * width as f32).min(0.5), (4e-7 * height as f32).min(0.5));
     let (rx, ry) = (fx - fx.floor(), fy - fy.floor());
-    if rx > ex && rx < 1.0 - ex && ry > ey && ry < 1.0 - ey {
-        return ((fx as usize).min(width - 1), (fy as usize).min(height - 1));
-    }
+    let clear = rx > ex && rx < 1.0 - ex && ry > ey && ry < 1.0 - ey;
+    (texel_index(fx, width), texel_index(fy, height), clear)
+}
+
+/// `(f as u32).min(n - 1)` for `f >= 0` or NaN (NaN and negatives give 0), in a form that
+/// vectorises (Rust's saturating `as` does not).
+#[inline(always)]
+fn texel_index(f: f32, n: u32) -> u32 {
+    let f = if f >= 0.0 { f } else { 0.0 };
+    let f = f.min((n - 1) as f32);
+    // SAFETY: `f` is in [0, n - 1] (n <= 2^24, so exactly representable), which i32 holds.
+    unsafe { f.to_int_unchecked::<i32>() as u32 }
+}
+
+/// The texel of `d` classified in f64 (the answer [`dir_to_texel`] gives near edges).
+#[inline]
+pub fn dir_to_texel_f64(d: Vec3, width: usize, height: usize) -> (usize, usize) {
     let uv = dir_to_uv_f64(d.as_dvec3());
     let x = ((uv.x * width as f64) as usize).min(width - 1);
     let y = ((uv.y * height as f64) as usize).min(height - 1);

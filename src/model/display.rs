@@ -127,9 +127,9 @@ pub struct DisplayMap {
 }
 
 /// Build the display copy of `img` (read in `layout`).
-pub fn display_map(img: &HdrImage, layout: Layout) -> DisplayMap {
-    let (w, h) = (img.width(), img.height());
-    let (pw, ph) = match layout {
+/// The display copy's size for a `w x h` map in `layout`.
+fn display_size(w: usize, h: usize, layout: Layout) -> (usize, usize) {
+    match layout {
         Layout::Equirect => {
             // Both edges at most DISPLAY_MAX_WIDTH (a 1x16384 map is not a 1x16384 texture).
             let scale = (DISPLAY_MAX_WIDTH as f64 / w.max(h) as f64).min(1.0);
@@ -141,7 +141,12 @@ pub fn display_map(img: &HdrImage, layout: Layout) -> DisplayMap {
             let ph = ((texels as f64 / 2.0).sqrt() as usize).max(1);
             (2 * ph, ph)
         }
-    };
+    }
+}
+
+pub fn display_map(img: &HdrImage, layout: Layout) -> DisplayMap {
+    let (w, h) = (img.width(), img.height());
+    let (pw, ph) = display_size(w, h, layout);
     let image = if layout == Layout::Equirect && w % pw == 0 && h % ph == 0 && w / pw == h / ph {
         equirect_block_average(img, w / pw)
     } else {
@@ -170,18 +175,213 @@ pub fn display_map(img: &HdrImage, layout: Layout) -> DisplayMap {
         })
         .collect();
     let mut special = vec![Special::None; pw * ph];
-    let rank = |s: Special| match s {
-        Special::None => 0,
-        Special::Negative => 1,
-        Special::Inf => 2,
-        Special::Nan => 3,
-    };
     for (i, s) in found {
-        if rank(s) > rank(special[i]) {
+        if special_rank(s) > special_rank(special[i]) {
             special[i] = s;
         }
     }
     DisplayMap { image, special }
+}
+
+/// Luminance histogram range and bins of the Viewer's histogram (log2 luminance).
+pub const HISTOGRAM_BINS: usize = 96;
+pub const HISTOGRAM_LOG2_RANGE: (f32, f32) = (-16.0, 16.0);
+
+/// The statistics, display copy and histogram of a map: for an equirect map whose display copy
+/// is an integer reduction (every map up to 2048 wide, and 4K/8K/16K 2:1 maps), in one
+/// parallel pass over the map (each band of rows is read from memory once and then from cache
+/// by each consumer); otherwise by [`Statistics::of`], [`display_map`] and [`log_histogram`].
+/// The results are the same either way, bit for bit.
+pub fn derive(img: &HdrImage, layout: Layout) -> Derived {
+    match DeriveSink::new(img.width(), img.height(), layout) {
+        Some(sink) => {
+            crate::io::feed_bands(img, &sink);
+            sink.finish(img)
+        }
+        None => derive_in_passes(img, layout),
+    }
+}
+
+fn derive_in_passes(img: &HdrImage, layout: Layout) -> Derived {
+    let (lo, hi) = HISTOGRAM_LOG2_RANGE;
+    (crate::stats::Statistics::of(img, layout), display_map(img, layout), log_histogram(img, HISTOGRAM_BINS, lo, hi))
+}
+
+/// What a map's load derives from it: statistics, display copy, histogram.
+pub type Derived = (crate::stats::Statistics, DisplayMap, LogHistogram);
+
+/// [`derive`] as a [`crate::io::RowSink`]: fed each band of `k` rows (one display row) as
+/// the decoder produces it, so the map is read once, from cache. Only for equirect maps whose
+/// display copy is an integer reduction ([`DeriveSink::new`] says `None` otherwise).
+pub struct DeriveSink {
+    w: usize,
+    h: usize,
+    k: usize,
+    /// What +Inf channels read as (0 on the first pass; see [`DeriveSink::finish`]).
+    inf: f32,
+    row_weight: Vec<f64>,
+    log_bins: LogBins,
+    bands: Vec<std::sync::Mutex<Option<Band>>>,
+}
+
+/// One display row's share of everything [`DeriveSink`] gathers.
+struct Band {
+    rows: Vec<crate::stats::RowStats>,
+    counts: crate::image::SpecialCounts,
+    histogram: Vec<u64>,
+    zero: u64,
+    bad: u64,
+    found: Vec<(usize, Special)>,
+    display_row: Vec<Rgb>,
+}
+
+impl DeriveSink {
+    pub fn new(w: usize, h: usize, layout: Layout) -> Option<DeriveSink> {
+        DeriveSink::with_inf(w, h, layout, 0.0)
+    }
+
+    fn with_inf(w: usize, h: usize, layout: Layout, inf: f32) -> Option<DeriveSink> {
+        if layout != Layout::Equirect || w == 0 || h == 0 {
+            return None;
+        }
+        let (pw, ph) = display_size(w, h, layout);
+        if w % pw != 0 || h % ph != 0 || w / pw != h / ph {
+            return None;
+        }
+        let (lo, hi) = HISTOGRAM_LOG2_RANGE;
+        Some(DeriveSink {
+            w,
+            h,
+            k: w / pw,
+            inf,
+            row_weight: (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect(),
+            log_bins: LogBins::new(HISTOGRAM_BINS, lo, hi),
+            bands: (0..ph).map(|_| std::sync::Mutex::new(None)).collect(),
+        })
+    }
+
+    fn band_of(&self, py: usize, rows: &[Rgb]) -> Band {
+        let (w, h, k) = (self.w, self.h, self.k);
+        let (pw, ph) = (w / k, h / k);
+        let mut band = Band {
+            rows: Vec::with_capacity(k),
+            counts: crate::image::SpecialCounts::default(),
+            histogram: vec![0; HISTOGRAM_BINS],
+            zero: 0,
+            bad: 0,
+            found: Vec::new(),
+            display_row: vec![[0.0; 3]; pw],
+        };
+        let mut acc = vec![[0.0f64; 3]; pw];
+        let mut wsum = 0.0;
+        for (i, row) in rows.chunks_exact(w).enumerate() {
+            let y = py * k + i;
+            band.rows.push(crate::stats::RowStats::of(row, y, w, h, Layout::Equirect, self.inf));
+            let (z, b) = self.log_bins.add(row, &mut band.histogram);
+            (band.zero, band.bad) = (band.zero + z, band.bad + b);
+            let wy = self.row_weight[y];
+            wsum += wy * k as f64;
+            for (a, texels) in acc.iter_mut().zip(row.chunks_exact(k)) {
+                for c in texels {
+                    for ch in 0..3 {
+                        a[ch] += crate::image::sanitize_channel(c[ch], self.inf) as f64 * wy;
+                    }
+                }
+            }
+            for (x, &c) in row.iter().enumerate() {
+                // Most texels are finite and non-negative: one test, then on.
+                if c.iter().all(|v| v.is_finite() && *v >= 0.0) {
+                    continue;
+                }
+                band.counts.add(&c);
+                let s = classify(c);
+                if s != Special::None {
+                    if let Some(d) = Layout::Equirect.texel_dir(w, h, x, y) {
+                        let (px, qy) = equirect::dir_to_texel(d, pw, ph);
+                        band.found.push((qy * pw + px, s));
+                    }
+                }
+            }
+        }
+        for (p, a) in band.display_row.iter_mut().zip(&acc) {
+            *p = if wsum > 0.0 { a.map(|v| (v / wsum) as f32) } else { [0.0; 3] };
+        }
+        band
+    }
+
+    /// The statistics, display copy and histogram, once every band has been given. `img` is
+    /// the decoded map: read again only when it has +Inf channels (they read as its largest
+    /// finite channel, known only at the end) or when a band is missing.
+    pub fn finish(self, img: &HdrImage) -> Derived {
+        let (w, h, k) = (self.w, self.h, self.k);
+        let (pw, ph) = (w / k, h / k);
+        let bands: Option<Vec<Band>> = self.bands.into_iter().map(|b| b.into_inner().ok().flatten()).collect();
+        let Some(bands) = bands else {
+            return derive(img, Layout::Equirect);
+        };
+        let mut counts = crate::image::SpecialCounts::default();
+        for b in &bands {
+            counts = crate::image::SpecialCounts::merge(counts, b.counts);
+        }
+        if counts.pos_inf_texels > 0 && self.inf == 0.0 {
+            let inf = img.max_finite_channel();
+            if inf > 0.0 {
+                let again = DeriveSink::with_inf(w, h, Layout::Equirect, inf).expect("same size");
+                crate::io::feed_bands(img, &again);
+                return again.finish(img);
+            }
+        }
+        let (lo, hi) = HISTOGRAM_LOG2_RANGE;
+        let mut histogram = vec![0u64; HISTOGRAM_BINS];
+        let (mut zero, mut bad) = (0u64, 0u64);
+        let mut rows = Vec::with_capacity(h);
+        let mut special = vec![Special::None; pw * ph];
+        let mut image = HdrImage::new(pw, ph);
+        for (band, out) in bands.into_iter().zip(image.pixels_mut().chunks_mut(pw)) {
+            for (a, b) in histogram.iter_mut().zip(&band.histogram) {
+                *a += b;
+            }
+            (zero, bad) = (zero + band.zero, bad + band.bad);
+            rows.extend(band.rows);
+            for (i, s) in band.found {
+                if special_rank(s) > special_rank(special[i]) {
+                    special[i] = s;
+                }
+            }
+            out.copy_from_slice(&band.display_row);
+        }
+        let stats = crate::stats::Statistics::from_rows(w, h, Layout::Equirect, &rows, counts);
+        let histogram = LogHistogram { lo, hi, counts: histogram, zero_or_negative: zero, non_finite: bad };
+        (stats, DisplayMap { image, special }, histogram)
+    }
+}
+
+impl crate::io::RowSink for DeriveSink {
+    fn band_rows(&self) -> usize {
+        self.k
+    }
+
+    fn band(&self, y0: usize, width: usize, rows: &[Rgb]) {
+        if width != self.w || y0 % self.k != 0 || rows.len() != self.k * self.w {
+            return; // not a band of this map: finish() sees it missing and derives in passes
+        }
+        let py = y0 / self.k;
+        let band = self.band_of(py, rows);
+        if let Some(slot) = self.bands.get(py) {
+            if let Ok(mut slot) = slot.lock() {
+                *slot = Some(band);
+            }
+        }
+    }
+}
+
+fn special_rank(s: Special) -> u8 {
+    match s {
+        Special::None => 0,
+        Special::Negative => 1,
+        Special::Inf => 2,
+        Special::Nan => 3,
+    }
 }
 
 /// Equirect `k x k` block averages weighted by each fine row's solid angle (power-preserving),
@@ -376,24 +576,108 @@ pub struct LogHistogram {
     pub non_finite: u64,
 }
 
+/// The bins of a [`LogHistogram`] found without a logarithm: the smallest f32 at which each
+/// bin starts (found by bisection on the bit patterns through the formula itself, so the bins
+/// are the formula's, bit for bit), indexed by the f32 exponent.
+pub(crate) struct LogBins {
+    bins: usize,
+    /// Per exponent: the bin of the exponent's smallest value and the starts of the next bins
+    /// among the exponent's values (padded with +Inf, which no finite value reaches).
+    by_exponent: Vec<(u32, [f32; LogBins::STARTS_PER_EXPONENT])>,
+    lo: f32,
+    hi: f32,
+}
+
+impl LogBins {
+    /// Bin starts one exponent (octave) can hold: enough for 3 bins an octave (the Viewer's
+    /// 96 over 32 octaves has 3 an octave); finer histograms get a table for each 3.
+    const STARTS_PER_EXPONENT: usize = 4;
+
+    pub(crate) fn new(bins: usize, lo: f32, hi: f32) -> LogBins {
+        let bins = bins.max(1);
+        let formula = |l: f32| -> usize {
+            let t = ((l.log2() - lo) / (hi - lo) * bins as f32).floor();
+            (t.max(0.0) as usize).min(bins - 1)
+        };
+        // The smallest positive finite bit pattern with formula >= b, for b in 1..bins.
+        let first_with = |b: usize| -> u32 {
+            let (mut lo_bits, mut hi_bits) = (1u32, 0x7f7f_ffffu32);
+            if formula(f32::from_bits(hi_bits)) < b {
+                return u32::MAX;
+            }
+            while lo_bits < hi_bits {
+                let mid = lo_bits + (hi_bits - lo_bits) / 2;
+                if formula(f32::from_bits(mid)) >= b {
+                    hi_bits = mid;
+                } else {
+                    lo_bits = mid + 1;
+                }
+            }
+            lo_bits
+        };
+        let start_bits: Vec<u32> = (1..bins).map(first_with).filter(|&b| b != u32::MAX).collect();
+        let by_exponent = (0u32..256)
+            .map(|e| {
+                let first = (e << 23).max(1);
+                if e == 255 {
+                    return (bins as u32 - 1, [f32::INFINITY; Self::STARTS_PER_EXPONENT]);
+                }
+                let last = ((e + 1) << 23) - 1;
+                let base = formula(f32::from_bits(first)) as u32;
+                let from = start_bits.partition_point(|&b| b <= first);
+                let to = start_bits.partition_point(|&b| b <= last);
+                let mut starts = [f32::INFINITY; Self::STARTS_PER_EXPONENT];
+                for (slot, &b) in starts.iter_mut().zip(&start_bits[from..to]) {
+                    *slot = f32::from_bits(b);
+                }
+                // More starts in one octave than the table holds: [`Self::bin`] would miss
+                // bins, so such histograms count through the formula instead.
+                if to - from > Self::STARTS_PER_EXPONENT {
+                    return (u32::MAX, starts);
+                }
+                (base, starts)
+            })
+            .collect();
+        LogBins { bins, by_exponent, lo, hi }
+    }
+
+    /// Count `texels` into `counts`; returns (zero or negative, non-finite) texels.
+    pub(crate) fn add(&self, texels: &[Rgb], counts: &mut [u64]) -> (u64, u64) {
+        let (mut zero, mut bad) = (0u64, 0u64);
+        for p in texels {
+            let l = crate::luminance(*p);
+            if !l.is_finite() {
+                bad += 1;
+            } else if l <= 0.0 {
+                zero += 1;
+            } else {
+                counts[self.bin(l)] += 1;
+            }
+        }
+        (zero, bad)
+    }
+
+    /// The bin of a positive finite luminance.
+    #[inline]
+    pub(crate) fn bin(&self, l: f32) -> usize {
+        let (base, starts) = &self.by_exponent[(l.to_bits() >> 23) as usize & 0xff];
+        if *base == u32::MAX {
+            let t = ((l.log2() - self.lo) / (self.hi - self.lo) * self.bins as f32).floor();
+            return (t.max(0.0) as usize).min(self.bins - 1);
+        }
+        let above = starts.iter().map(|&s| (l >= s) as usize).sum::<usize>();
+        (*base as usize + above).min(self.bins - 1)
+    }
+}
+
 pub fn log_histogram(img: &HdrImage, bins: usize, lo: f32, hi: f32) -> LogHistogram {
+    let log_bins = LogBins::new(bins, lo, hi);
     let (counts, zero, bad) = img
         .pixels()
         .par_chunks(1 << 16)
         .map(|chunk| {
             let mut c = vec![0u64; bins];
-            let (mut z, mut b) = (0u64, 0u64);
-            for p in chunk {
-                let l = crate::luminance(*p);
-                if !l.is_finite() {
-                    b += 1;
-                } else if l <= 0.0 {
-                    z += 1;
-                } else {
-                    let t = ((l.log2() - lo) / (hi - lo) * bins as f32).floor();
-                    c[(t.max(0.0) as usize).min(bins - 1)] += 1;
-                }
-            }
+            let (z, b) = log_bins.add(chunk, &mut c);
             (c, z, b)
         })
         .reduce(

@@ -24,6 +24,8 @@ pub struct MapData {
     pub display: Arc<DisplayMap>,
     pub histogram: LogHistogram,
     pub load_seconds: f64,
+    /// Seconds of each load stage, in order (decode, statistics, display copy, histogram).
+    pub stages: Vec<(&'static str, f64)>,
 }
 
 impl MapData {
@@ -41,10 +43,22 @@ impl MapData {
 /// Load `path` (None: the embedded default map) and derive what the panels need.
 pub fn load_map(path: Option<&Path>, id: u64, limits: &Limits, progress: &JobProgress) -> Result<MapData, JobError> {
     let t0 = Instant::now();
+    let mut stages = Vec::new();
+    let mut stage_start = Instant::now();
+    let mut stage = |name: &'static str| {
+        stages.push((name, stage_start.elapsed().as_secs_f64()));
+        stage_start = Instant::now();
+    };
     progress.update(0.05, "decoding");
-    let (loaded, name) = match path {
-        Some(p) => (crate::io::load(p, limits)?, p.display().to_string()),
-        None => (crate::io::load_default(), crate::io::DEFAULT_HDRI_NAME.to_string()),
+    // The statistics, display copy and histogram are gathered from the rows as they are
+    // decoded (equirect maps with an integer display reduction), else in passes afterwards.
+    let (loaded, name, sink) = match path {
+        Some(p) => {
+            let (loaded, sink) =
+                crate::io::load_with(p, limits, |w, h| display::DeriveSink::new(w, h, Layout::detect(w, h)))?;
+            (loaded, p.display().to_string(), sink)
+        }
+        None => (crate::io::load_default(), crate::io::DEFAULT_HDRI_NAME.to_string(), None),
     };
     if progress.cancelled() {
         return Err(JobError::Cancelled);
@@ -52,11 +66,14 @@ pub fn load_map(path: Option<&Path>, id: u64, limits: &Limits, progress: &JobPro
     let img = loaded.image;
     let layout = Layout::detect(img.width(), img.height());
     layout.validate(img.width(), img.height()).map_err(|e| JobError::failed(format!("{name}: {e}")))?;
-    progress.update(0.5, "statistics");
-    let stats = Statistics::of(&img, layout);
-    progress.update(0.7, "display copy");
-    let display = display::display_map(&img, layout);
-    let histogram = display::log_histogram(&img, 96, -16.0, 16.0);
+    let streamed = sink.is_some();
+    stage(if streamed { "decode, gathering statistics, display copy and histogram" } else { "decode" });
+    progress.update(0.8, "statistics, display copy and histogram");
+    let (stats, display, histogram) = match sink {
+        Some(sink) => sink.finish(&img),
+        None => display::derive(&img, layout),
+    };
+    stage(if streamed { "assembling them" } else { "statistics, display copy, histogram" });
     progress.update(1.0, "done");
     Ok(MapData {
         id,
@@ -68,5 +85,6 @@ pub fn load_map(path: Option<&Path>, id: u64, limits: &Limits, progress: &JobPro
         display: Arc::new(display),
         histogram,
         load_seconds: t0.elapsed().as_secs_f64(),
+        stages,
     })
 }

@@ -40,17 +40,11 @@ pub fn build_pdf(map: &MapData, strategy: Strategy, progress: &JobProgress) -> R
     progress.update(0.4, "pdf over the display grid");
     let grid = &map.display.image;
     let (pw, ph) = (grid.width(), grid.height());
+    let pdf = sampler.pdf_equirect_grid(pw, ph);
     let mut log_pdf = HdrImage::new(pw, ph);
-    log_pdf.pixels_mut().par_chunks_mut(pw).enumerate().for_each(|(y, row)| {
-        for (x, p) in row.iter_mut().enumerate() {
-            let d = crate::mapping::equirect::uv_to_dir(glam::Vec2::new(
-                (x as f32 + 0.5) / pw as f32,
-                (y as f32 + 0.5) / ph as f32,
-            ));
-            let pdf = sampler.pdf(d);
-            let l = if pdf > 0.0 { pdf.log10() } else { f32::NAN };
-            *p = [l, l, l];
-        }
+    log_pdf.pixels_mut().par_iter_mut().zip(pdf.par_iter()).for_each(|(p, &pdf)| {
+        let l = if pdf > 0.0 { pdf.log10() } else { f32::NAN };
+        *p = [l, l, l];
     });
     let (lo, hi) = log_pdf
         .pixels()
@@ -70,7 +64,7 @@ pub fn build_pdf(map: &MapData, strategy: Strategy, progress: &JobProgress) -> R
         return Err(JobError::Cancelled);
     }
     progress.update(0.6, "top texels");
-    let top = top_texels(map, &sampler);
+    let top = top_texels(&sampler);
     let (lo, hi) = log_range;
     let mut heatmap = vec![0u8; log_pdf.pixels().len() * 4];
     heatmap.par_chunks_mut(4).zip(log_pdf.pixels().par_iter()).for_each(|(out, p)| {
@@ -94,17 +88,15 @@ pub fn build_pdf(map: &MapData, strategy: Strategy, progress: &JobProgress) -> R
     })
 }
 
-/// The full-resolution texels with the most probability: pdf at the centre x solid angle
-/// (exact for `env`, whose pdf is constant inside a texel).
-fn top_texels(map: &MapData, sampler: &EnvSampler) -> Vec<(usize, usize, f64)> {
-    let (w, h) = (map.image.width(), map.image.height());
-    let layout = map.layout;
+/// The full-resolution texels with the most probability, read from the sampler's tables (one
+/// subtraction a texel: no directions, no trigonometry).
+fn top_texels(sampler: &EnvSampler) -> Vec<(usize, usize, f64)> {
+    let (w, h) = sampler.size();
     let mut top: Vec<(usize, usize, f64)> = (0..h)
         .into_par_iter()
         .fold(Vec::new, |mut best: Vec<(usize, usize, f64)>, y| {
             for x in 0..w {
-                let Some(d) = layout.texel_dir(w, h, x, y) else { continue };
-                let p = sampler.pdf(d) as f64 * layout.texel_solid_angle(w, h, x, y);
+                let p = sampler.texel_probability(x, y);
                 if best.len() < TOP_TEXELS || p > best[TOP_TEXELS - 1].2 {
                     best.push((x, y, p));
                     best.sort_by(|a, b| b.2.total_cmp(&a.2));

@@ -186,6 +186,52 @@ impl AliasTable2D {
         (self.bins[y * self.width + x].weight as f64 * self.row_scale[y] / self.total) as f32
     }
 
+    /// Weight of texel `(x, y)` as the table holds it (sanitized).
+    #[inline]
+    pub fn weight(&self, x: usize, y: usize) -> f32 {
+        self.bins[y * self.width + x].weight
+    }
+
+    /// Probability of row `y` per unit of weight: a texel's probability is
+    /// `weight * row_probability_per_weight(y)` (0 for a table without weight).
+    #[inline]
+    pub fn row_probability_per_weight(&self, y: usize) -> f64 {
+        if self.total > 0.0 {
+            self.row_scale[y] / self.total
+        } else {
+            0.0
+        }
+    }
+
+    /// The packed bins, row-major (for batch draws that prefetch them).
+    #[inline]
+    pub(crate) fn bins(&self) -> &[PackedBin] {
+        &self.bins
+    }
+
+    /// Draw a row: `(y, fresh uniform)`.
+    #[inline]
+    pub(crate) fn sample_row(&self, u: f64) -> (usize, f64) {
+        self.marginal.sample(u)
+    }
+
+    /// Draw a texel in row `y` with `u`: `(x, weight, fresh uniform)`.
+    #[inline]
+    pub(crate) fn sample_in_row(&self, y: usize, u: f64) -> (usize, f32, f64) {
+        let scaled = u.clamp(0.0, ONE_MINUS_EPSILON) * self.width as f64;
+        let i = (scaled as usize).min(self.width - 1);
+        let frac = scaled - i as f64;
+        let bin = self.bins[y * self.width + i];
+        let keep = bin.keep as f64;
+        let (x, weight, fx) = if frac < keep {
+            (i, bin.weight, frac / keep)
+        } else {
+            let rest = 1.0 - keep;
+            (bin.alias as usize, bin.alias_weight, if rest > 0.0 { (frac - keep) / rest } else { 0.5 })
+        };
+        (x, weight, fx.clamp(0.0, ONE_MINUS_EPSILON))
+    }
+
     /// Draw a texel; returns `(x, y, pmf, fresh uniforms for inside the texel)`.
     #[inline]
     pub fn sample(&self, u: [f64; 2]) -> (usize, usize, f32, [f64; 2]) {

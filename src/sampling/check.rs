@@ -424,7 +424,9 @@ pub fn residual_range(residual: &[f64]) -> f64 {
 /// The pdf column against the expected pdf at each direction, with the ratios and the
 /// directions' sin(theta) for the pdf hypotheses.
 fn pdf_column(sampler: &EnvSampler, dirs: &[Vec3], user: &[f32]) -> (PdfCheck, Vec<f64>, Vec<f64>) {
-    let expected_pdf: Vec<f64> = dirs.par_iter().map(|&d| sampler.pdf(d) as f64).collect();
+    let mut expected_f32 = vec![0.0f32; dirs.len()];
+    sampler.pdf_directions(dirs, &mut expected_f32);
+    let expected_pdf: Vec<f64> = expected_f32.into_iter().map(f64::from).collect();
     let mut ratios = Vec::with_capacity(dirs.len());
     let mut none = 0u64;
     let mut sin_theta = Vec::with_capacity(dirs.len());

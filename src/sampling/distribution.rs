@@ -47,7 +47,7 @@ impl Distribution1D {
         let func: Vec<f32> = weights.iter().map(|&w| clean_weight(w)).collect();
         let mut cdf = vec![0.0f64; func.len() + 1];
         let sum = fill_cdf(&func, &mut cdf);
-        let mut guide = vec![0u32; guide_len(func.len())];
+        let mut guide = vec![0u32; guide_len_1d(func.len())];
         fill_guide(&cdf, &mut guide);
         Self { cdf, guide, sum }
     }
@@ -68,7 +68,7 @@ impl Distribution1D {
             *c = if sum > 0.0 { *c / sum } else { i as f64 / n as f64 };
         }
         cdf[n] = 1.0;
-        let mut guide = vec![0u32; guide_len(n)];
+        let mut guide = vec![0u32; guide_len_1d(n)];
         fill_guide(&cdf, &mut guide);
         Self { cdf, guide, sum }
     }
@@ -109,7 +109,7 @@ impl Distribution1D {
     }
 
     /// Pick a bin.
-    #[inline]
+    #[inline(always)]
     pub fn sample_discrete(&self, u: f64) -> DiscreteSample {
         let u = u.clamp(0.0, ONE_MINUS_EPSILON);
         let index = guided_search(&self.cdf, &self.guide, u);
@@ -162,6 +162,12 @@ fn guide_len(n: usize) -> usize {
     (n / GUIDE_BINS_PER_ENTRY).max(1) + 1
 }
 
+/// A 1D distribution (an image's marginal over rows: a few thousand bins) is small enough for
+/// a guide entry every half bin, which leaves a draw next to no search at all.
+fn guide_len_1d(n: usize) -> usize {
+    2 * n + 1
+}
+
 /// `guide[k]` = the bin holding `u = k / G` (largest `i < n` with `cdf[i] <= k / G`), and
 /// `guide[G] = n - 1`.
 fn fill_guide(cdf: &[f64], guide: &mut [u32]) {
@@ -188,15 +194,30 @@ fn guided_search(cdf: &[f64], guide: &[u32], u: f64) -> usize {
     lo + cdf[lo + 1..=hi].partition_point(|&c| c <= u)
 }
 
+/// `weight` if it is a usable weight, else 0 (the distributions' sanitizing rule).
+#[inline]
+pub(crate) fn clean(weight: f32) -> f32 {
+    clean_weight(weight)
+}
+
 /// Fill `cdf` (len `func.len() + 1`) from sanitized weights; returns their f64 sum. A zero sum
 /// gives the uniform CDF.
 fn fill_cdf(func: &[f32], cdf: &mut [f64]) -> f64 {
-    let n = func.len();
+    for (slot, &f) in cdf[1..].iter_mut().zip(func) {
+        *slot = f as f64;
+    }
+    prefix_to_cdf(cdf)
+}
+
+/// Turn `cdf[1..]`, holding sanitized weights, into the normalized CDF in place (`cdf[0] = 0`);
+/// returns the weights' f64 sum. A zero sum gives the uniform CDF.
+fn prefix_to_cdf(cdf: &mut [f64]) -> f64 {
+    let n = cdf.len() - 1;
     let mut acc = 0.0f64;
     cdf[0] = 0.0;
-    for i in 0..n {
-        acc += func[i] as f64;
-        cdf[i + 1] = acc;
+    for c in cdf[1..].iter_mut() {
+        acc += *c;
+        *c = acc;
     }
     let sum = acc;
     if !(sum > 0.0 && sum.is_finite()) {
@@ -234,6 +255,8 @@ pub struct TexelSample {
     pub y: usize,
     /// Probability of the texel.
     pub pmf: f32,
+    /// The texel's step in its row's conditional CDF (`pmf = row pmf x conditional`).
+    pub conditional: f64,
     /// Fresh uniform numbers inside the texel (u then v direction).
     pub frac: [f64; 2],
 }
@@ -267,31 +290,55 @@ impl Distribution2D {
         Self::from_func(func, width, height, row_scale)
     }
 
-    /// Build from an owned weight buffer (row-major, sanitized in place) and a per-row factor
-    /// (e.g. an equirect row's texel solid angle, so the conditionals need not include it).
-    pub fn from_func(mut func: Vec<f32>, width: usize, height: usize, row_scale: impl Fn(usize) -> f64) -> Self {
+    /// Build from an owned weight buffer (row-major, sanitized) and a per-row factor (e.g. an
+    /// equirect row's texel solid angle, so the conditionals need not include it).
+    pub fn from_func(func: Vec<f32>, width: usize, height: usize, row_scale: impl Fn(usize) -> f64) -> Self {
         assert!(width > 0 && height > 0 && func.len() == width * height, "weights must fill the grid");
-        let mut cdf: Vec<f64> = crate::alloc::filled_vec((width + 1) * height, 0.0);
+        let (d, _) = Self::from_rows(
+            width,
+            height,
+            |y, weights| {
+                for (slot, &f) in weights.iter_mut().zip(&func[y * width..(y + 1) * width]) {
+                    *slot = clean_weight(f) as f64;
+                }
+            },
+            row_scale,
+        );
+        d
+    }
+
+    /// Build row by row: `fill(y, weights)` writes row `y`'s weights (f64 values of sanitized
+    /// f32 weights, `width` of them) straight into the CDF's storage and may return what it
+    /// learned of the row; the CDF and guide of the row are made right after, while it is in
+    /// cache, so the whole build is one pass over memory. Rows run in parallel.
+    pub fn from_rows<R: Send>(
+        width: usize,
+        height: usize,
+        fill: impl Fn(usize, &mut [f64]) -> R + Sync,
+        row_scale: impl Fn(usize) -> f64,
+    ) -> (Self, Vec<R>) {
+        assert!(width > 0 && height > 0, "a distribution needs at least one texel");
+        // Fresh zero pages: writing zeros first would be a second pass over hundreds of MB for
+        // an 8K map.
+        let mut cdf: Vec<f64> = crate::alloc::zeroed_vec((width + 1) * height);
         let gl = guide_len(width);
-        let mut guide: Vec<u32> = crate::alloc::filled_vec(gl * height, 0);
+        let mut guide: Vec<u32> = crate::alloc::zeroed_vec(gl * height);
         let mut row_sums = vec![0.0f64; height];
-        func.par_chunks_mut(width)
-            .zip(cdf.par_chunks_mut(width + 1))
+        let learned: Vec<R> = cdf
+            .par_chunks_mut(width + 1)
             .zip(guide.par_chunks_mut(gl))
             .zip(row_sums.par_iter_mut())
-            .for_each(|(((f, c), g), s)| {
-                for v in f.iter_mut() {
-                    *v = clean_weight(*v);
-                }
-                *s = fill_cdf(f, c);
+            .enumerate()
+            .map(|(y, ((c, g), s))| {
+                let r = fill(y, &mut c[1..]);
+                *s = prefix_to_cdf(c);
                 fill_guide(c, g);
-            });
-        // The weights live on only as CDF steps (which is also what pmf reads), so the buffer
-        // is dropped here.
-        drop(func);
+                r
+            })
+            .collect();
         let scaled: Vec<f64> = row_sums.iter().enumerate().map(|(y, s)| s * row_scale(y).max(0.0)).collect();
         let marginal = Distribution1D::from_f64(&scaled);
-        Self { width, height, cdf, guide, marginal }
+        (Self { width, height, cdf, guide, marginal }, learned)
     }
 
     pub fn width(&self) -> usize {
@@ -307,6 +354,25 @@ impl Distribution2D {
     pub fn is_degenerate(&self) -> bool {
         self.marginal.sum <= 0.0
     }
+    /// All conditional CDFs, `width + 1` entries a row.
+    #[inline]
+    pub(crate) fn cdf_rows(&self) -> &[f64] {
+        &self.cdf
+    }
+
+    /// Probability of row `y` (the marginal's step).
+    #[inline]
+    pub(crate) fn row_pmf(&self, y: usize) -> f64 {
+        self.marginal.pmf_f64(y)
+    }
+
+    /// Width of texel `x`'s step in row `y`'s conditional CDF.
+    #[inline]
+    pub(crate) fn conditional(&self, x: usize, y: usize) -> f64 {
+        let c = self.row_cdf(y);
+        c[x + 1] - c[x]
+    }
+
     #[inline]
     fn row_cdf(&self, y: usize) -> &[f64] {
         &self.cdf[y * (self.width + 1)..(y + 1) * (self.width + 1)]
@@ -335,7 +401,44 @@ impl Distribution2D {
         let width = cdf[x + 1] - lo;
         let fx = if width > 0.0 { ((uc - lo) / width).clamp(0.0, ONE_MINUS_EPSILON) } else { 0.5 };
         let pmf = (self.marginal.pmf_f64(y) * width) as f32;
-        TexelSample { x, y, pmf, frac: [fx, row.remapped] }
+        TexelSample { x, y, pmf, conditional: width, frac: [fx, row.remapped] }
+    }
+
+    /// [`Self::sample_texel`] for a block of `u = (u0[i], u1[i])`, lane for lane the same; the
+    /// three dependent reads of a draw (marginal, guide, conditional CDF) go stage by stage over
+    /// the block, each stage prefetching what the next one reads.
+    pub(crate) fn sample_texels(&self, u0: &[f64], u1: &[f64], out: &mut [TexelSample]) {
+        const B: usize = super::batch::BLOCK;
+        let n = out.len();
+        assert!(n <= B && u0.len() == n && u1.len() == n);
+        let gl = guide_len(self.width);
+        let g = gl - 1;
+        let mut rows = [(0usize, 0.0f64, 0.0f64); B];
+        let mut at = [0usize; B];
+        for i in 0..n {
+            let row = self.marginal.sample_discrete(u1[i]);
+            let uc = u0[i].clamp(0.0, ONE_MINUS_EPSILON);
+            let k = ((uc * g as f64) as usize).min(g - 1);
+            rows[i] = (row.index, row.remapped, uc);
+            at[i] = row.index * gl + k;
+            super::batch::prefetch_line(&self.guide[at[i]]);
+        }
+        let mut range = [(0usize, 0usize); B];
+        for i in 0..n {
+            range[i] = (self.guide[at[i]] as usize, self.guide[at[i] + 1] as usize);
+            super::batch::prefetch_line(&self.cdf[rows[i].0 * (self.width + 1) + range[i].0]);
+        }
+        for i in 0..n {
+            let (y, remapped, uc) = rows[i];
+            let (lo, hi) = range[i];
+            let cdf = self.row_cdf(y);
+            let x = lo + cdf[lo + 1..=hi].partition_point(|&c| c <= uc);
+            let c_lo = cdf[x];
+            let width = cdf[x + 1] - c_lo;
+            let fx = if width > 0.0 { ((uc - c_lo) / width).clamp(0.0, ONE_MINUS_EPSILON) } else { 0.5 };
+            let pmf = (self.marginal.pmf_f64(y) * width) as f32;
+            out[i] = TexelSample { x, y, pmf, conditional: width, frac: [fx, remapped] };
+        }
     }
 
     /// Continuous sample in `[0,1)^2` and its density.

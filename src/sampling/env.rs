@@ -114,14 +114,14 @@ pub struct BuildReport {
     pub table_bytes: usize,
 }
 
-enum Table {
+pub(crate) enum Table {
     None,
     Cdf(Distribution2D),
     Alias(AliasTable2D),
 }
 
 #[derive(Clone, Copy, PartialEq, Eq)]
-enum Kind {
+pub(crate) enum Kind {
     Uniform,
     /// Equirect, uniform in solid angle inside the texel.
     EquirectSolidAngle,
@@ -134,16 +134,21 @@ enum Kind {
 /// An importance sampler for one map and strategy.
 pub struct EnvSampler {
     layout: Layout,
-    width: usize,
-    height: usize,
-    kind: Kind,
-    table: Table,
-    /// Texel solid angles of equirect rows (empty for other kinds).
-    row_omega: Vec<f64>,
+    pub(crate) width: usize,
+    pub(crate) height: usize,
+    pub(crate) kind: Kind,
+    pub(crate) table: Table,
     /// `cos(theta)` at each equirect row boundary (`height + 1` entries).
     row_cos: Vec<f64>,
     /// `(cos, sin)` of phi at each equirect column's left edge.
     col_cos_sin: Vec<(f64, f64)>,
+    /// Per row, what turns a texel's table value (its conditional CDF step, or its alias
+    /// weight) into its density: solid-angle pdf for the equirect solid-angle kind; times
+    /// `1 / sin(theta)` (classic) or `1 / jacobian` (texel-uv) of the direction for the others.
+    pub(crate) row_factor: Vec<f64>,
+    /// The solid-angle density of every texel as f32 (the value [`Self::pdf`] returns there),
+    /// built on the first large [`Self::pdf_batch`]: one read per lane instead of two.
+    pub(crate) density_texels: std::sync::OnceLock<Vec<f32>>,
     report: BuildReport,
 }
 
@@ -169,20 +174,58 @@ impl EnvSampler {
         };
 
         let constant = if strategy == Strategy::Uniform { None } else { constant_luminance(img, layout) };
+        let kind_of = |used: Strategy| match used {
+            Strategy::Uniform => Kind::Uniform,
+            Strategy::EnvClassic if equirect => Kind::EquirectClassic,
+            _ if equirect => Kind::EquirectSolidAngle,
+            _ => Kind::TexelUv,
+        };
+        let classic_row = |y: usize| (PI * (y as f64 + 0.5) / h as f64).sin();
+        let row_scale_of = |kind: Kind| {
+            let row_omega = &row_omega;
+            move |y: usize| match kind {
+                Kind::EquirectSolidAngle => row_omega[y],
+                Kind::EquirectClassic => classic_row(y),
+                _ => 1.0,
+            }
+        };
+        // env and env-classic weight texels by their luminance as it is: the CDF is filled
+        // straight from the image in one pass, before the rule is known (it can only refuse a
+        // black or overflowing map, which then drops the tables).
+        let one_pass =
+            constant.is_none() && backend == Backend::Cdf && matches!(strategy, Strategy::Env | Strategy::EnvClassic);
+        let one_pass = if one_pass {
+            let kind = kind_of(strategy);
+            luminance_cdf(img, layout, kind, &row_omega, row_scale_of(kind)).map(|built| (kind, built))
+        } else {
+            None
+        };
         let mut lum = Vec::new();
         let mut sanitized_texels = 0;
-        let rule = match constant {
-            Some(l) => {
+        let mut prebuilt = None;
+        let rule = match (constant, one_pass) {
+            (Some(l), _) => {
                 sanitized_texels = img.count_changed_by_sanitizing();
                 weight_rule(
                     strategy,
                     MapWeights { power: 4.0 * PI * l as f64, min_luminance: l as f64, constant: true },
                 )
             }
-            None if strategy == Strategy::Uniform => {
+            (None, _) if strategy == Strategy::Uniform => {
                 weight_rule(strategy, MapWeights { power: 0.0, min_luminance: 0.0, constant: false })
             }
-            None => {
+            (None, Some((kind, built))) => {
+                sanitized_texels = built.changed;
+                let rule = weight_rule(
+                    strategy,
+                    MapWeights { power: built.power, min_luminance: built.min as f64, constant: false },
+                );
+                if rule.weighting == Weighting::Luminance && kind_of(rule.used) == kind {
+                    prebuilt = Some(built.distribution);
+                }
+                rule
+            }
+            (None, None) => {
                 let rows = luminance_rows(img);
                 sanitized_texels = rows.changed;
                 lum = rows.lum;
@@ -199,13 +242,8 @@ impl EnvSampler {
         let fallback = rule.fallback;
         // A sampler must draw something: a map with nothing to sample draws uniformly.
         let used = if rule.weighting == Weighting::Nothing { Strategy::Uniform } else { rule.used };
-        let kind = match used {
-            Strategy::Uniform => Kind::Uniform,
-            Strategy::EnvClassic if equirect => Kind::EquirectClassic,
-            _ if equirect => Kind::EquirectSolidAngle,
-            _ => Kind::TexelUv,
-        };
-        if kind == Kind::TexelUv {
+        let kind = kind_of(used);
+        if kind == Kind::TexelUv && prebuilt.is_none() {
             use rayon::prelude::*;
             lum.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
                 for (x, v) in row.iter_mut().enumerate() {
@@ -213,16 +251,24 @@ impl EnvSampler {
                 }
             });
         }
-        let classic_row = |y: usize| (PI * (y as f64 + 0.5) / h as f64).sin();
-        let row_scale = |y: usize| match kind {
-            Kind::EquirectSolidAngle => row_omega[y],
-            Kind::EquirectClassic => classic_row(y),
-            _ => 1.0,
+        let row_scale = row_scale_of(kind);
+        let table = match (kind, backend, prebuilt) {
+            (Kind::Uniform, _, _) => Table::None,
+            (_, _, Some(d)) => Table::Cdf(d),
+            (_, Backend::Cdf, None) => Table::Cdf(Distribution2D::from_func(lum, w, h, row_scale)),
+            (_, Backend::Alias, None) => Table::Alias(AliasTable2D::new(&lum, w, h, row_scale)),
         };
-        let table = match (kind, backend) {
-            (Kind::Uniform, _) => Table::None,
-            (_, Backend::Cdf) => Table::Cdf(Distribution2D::from_func(lum, w, h, row_scale)),
-            (_, Backend::Alias) => Table::Alias(AliasTable2D::new(&lum, w, h, row_scale)),
+        let row_probability = |y: usize| match &table {
+            Table::Cdf(d) => d.row_pmf(y),
+            Table::Alias(a) => a.row_probability_per_weight(y),
+            Table::None => 0.0,
+        };
+        let texels = (w * h) as f64;
+        let row_factor: Vec<f64> = match kind {
+            Kind::Uniform => Vec::new(),
+            Kind::EquirectSolidAngle => (0..h).map(|y| row_probability(y) / row_omega[y]).collect(),
+            Kind::EquirectClassic => (0..h).map(|y| row_probability(y) * texels / (2.0 * PI * PI)).collect(),
+            Kind::TexelUv => (0..h).map(|y| row_probability(y) * texels).collect(),
         };
         let (total_weight, table_bytes) = match &table {
             Table::None => (total_power, 0),
@@ -242,7 +288,18 @@ impl EnvSampler {
             seconds: t0.elapsed().as_secs_f64(),
             table_bytes,
         };
-        EnvSampler { layout, width: w, height: h, kind, table, row_omega, row_cos, col_cos_sin, report }
+        EnvSampler {
+            layout,
+            width: w,
+            height: h,
+            kind,
+            table,
+            row_cos,
+            col_cos_sin,
+            row_factor,
+            density_texels: std::sync::OnceLock::new(),
+            report,
+        }
     }
 
     pub fn report(&self) -> &BuildReport {
@@ -263,53 +320,70 @@ impl EnvSampler {
         }
     }
 
-    /// Draw a texel and two fresh uniform numbers inside it.
+    /// Draw a texel: `(x, y, its table value, two fresh uniform numbers inside it)`; the value
+    /// times the row's factor is the texel's density (see [`Self::texel_value`]).
     #[inline]
-    fn draw_texel(&self, u: [f64; 2]) -> (usize, usize, f32, [f64; 2]) {
+    fn draw_texel(&self, u: [f64; 2]) -> (usize, usize, f64, [f64; 2]) {
         match &self.table {
             Table::Cdf(d) => {
                 let t = d.sample_texel(u);
-                (t.x, t.y, t.pmf, t.frac)
+                (t.x, t.y, t.conditional, t.frac)
             }
-            Table::Alias(a) => a.sample(u),
+            Table::Alias(a) => {
+                let (y, rem_y) = a.sample_row(u[1]);
+                let (x, weight, fx) = a.sample_in_row(y, u[0]);
+                (x, y, weight as f64, [fx, rem_y])
+            }
             Table::None => unreachable!("uniform samplers draw no texels"),
+        }
+    }
+
+    /// The table value of texel `(x, y)`: its conditional CDF step or its alias weight.
+    #[inline]
+    pub(crate) fn texel_value(&self, x: usize, y: usize) -> f64 {
+        match &self.table {
+            Table::Cdf(d) => d.conditional(x, y),
+            Table::Alias(a) => a.weight(x, y) as f64,
+            Table::None => 0.0,
         }
     }
 
     /// Draw a direction from `u in [0,1)^2`.
     #[inline]
     pub fn sample(&self, u: [f64; 2]) -> EnvSample {
+        if self.kind == Kind::Uniform {
+            let d = warp::sample_uniform_sphere([u[0] as f32, u[1] as f32]);
+            return EnvSample { direction: d, pdf: warp::UNIFORM_SPHERE_PDF };
+        }
+        let (x, y, value, frac) = self.draw_texel(u);
+        self.sample_from_texel(x, y, value, frac)
+    }
+
+    /// The direction (and density) at `frac` inside drawn texel `(x, y)` of table value
+    /// `value`; the second half of [`Self::sample`] (not for uniform samplers).
+    #[inline]
+    pub(crate) fn sample_from_texel(&self, x: usize, y: usize, value: f64, frac: [f64; 2]) -> EnvSample {
         match self.kind {
-            Kind::Uniform => {
-                let d = warp::sample_uniform_sphere([u[0] as f32, u[1] as f32]);
-                EnvSample { direction: d, pdf: warp::UNIFORM_SPHERE_PDF }
-            }
-            Kind::EquirectSolidAngle => {
-                let (x, y, pmf, frac) = self.draw_texel(u);
-                let (cos_p, sin_p) = self.column_cos_sin(x, frac[0]);
-                let (c0, c1) = (self.row_cos[y], self.row_cos[y + 1]);
-                let cos_t = (c0 - frac[1] * (c0 - c1)).clamp(-1.0, 1.0);
-                let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
-                let d = Vec3::new((sin_t * cos_p) as f32, cos_t as f32, (sin_t * sin_p) as f32);
-                EnvSample { direction: d, pdf: (pmf as f64 / self.row_omega[y]) as f32 }
-            }
+            Kind::Uniform => unreachable!("uniform samplers draw no texels"),
+            Kind::EquirectSolidAngle => EnvSample {
+                direction: self.solid_angle_direction(x, y, frac),
+                pdf: (value * self.row_factor[y]) as f32,
+            },
             Kind::EquirectClassic => {
-                let (x, y, pmf, frac) = self.draw_texel(u);
                 let d = equirect::uv_to_dir_f64(
                     (x as f64 + frac[0]) / self.width as f64,
                     (y as f64 + frac[1]) / self.height as f64,
                 )
                 .as_vec3();
-                EnvSample { direction: d, pdf: self.classic_pdf(pmf, d) }
+                EnvSample { direction: d, pdf: self.classic_pdf(value * self.row_factor[y], d) }
             }
             Kind::TexelUv => {
-                let (x, y, pmf, frac) = self.draw_texel(u);
                 let uv = glam::DVec2::new(
                     (x as f64 + frac[0]) / self.width as f64,
                     (y as f64 + frac[1]) / self.height as f64,
                 );
                 let d = self.layout.uv_to_dir_f64(uv).map(|d| d.as_vec3()).unwrap_or(Vec3::Y);
-                EnvSample { direction: d, pdf: self.texel_uv_pdf(pmf, uv.as_vec2()) }
+                EnvSample { direction: d, pdf: self.texel_uv_pdf(value * self.row_factor[y], uv.as_vec2()) }
             }
         }
     }
@@ -326,29 +400,45 @@ impl EnvSampler {
             return (phi.cos(), phi.sin());
         }
         let (c0, s0) = self.col_cos_sin[x];
-        let d = frac * step;
-        let d2 = d * d;
-        let sin_d = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0));
-        let cos_d = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0));
-        (c0 * cos_d - s0 * sin_d, s0 * cos_d + c0 * sin_d)
+        rotate_by_offset(c0, s0, frac * step)
     }
 
+    /// `(cos, sin)` of each equirect column's left edge (empty for other layouts).
     #[inline]
-    fn classic_pdf(&self, pmf: f32, d: Vec3) -> f32 {
+    pub(crate) fn column_table(&self) -> &[(f64, f64)] {
+        &self.col_cos_sin
+    }
+
+    /// `cos(theta)` at each equirect row boundary.
+    #[inline]
+    pub(crate) fn row_cos(&self) -> &[f64] {
+        &self.row_cos
+    }
+
+    /// The direction at `frac` inside equirect texel `(x, y)`, uniform in solid angle.
+    #[inline]
+    pub(crate) fn solid_angle_direction(&self, x: usize, y: usize, frac: [f64; 2]) -> Vec3 {
+        let (cos_p, sin_p) = self.column_cos_sin(x, frac[0]);
+        solid_angle_direction_from(cos_p, sin_p, self.row_cos[y], self.row_cos[y + 1], frac[1])
+    }
+
+    /// Classic density: `scaled` (the texel value times its row factor) over `sin(theta)`.
+    #[inline]
+    pub(crate) fn classic_pdf(&self, scaled: f64, d: Vec3) -> f32 {
         let sin_t = (d.x * d.x + d.z * d.z).sqrt() as f64;
         if sin_t <= 0.0 {
             return 0.0;
         }
-        (pmf as f64 * (self.width * self.height) as f64 / (2.0 * PI * PI * sin_t)) as f32
+        (scaled / sin_t) as f32
     }
 
     #[inline]
-    fn texel_uv_pdf(&self, pmf: f32, uv: Vec2) -> f32 {
+    fn texel_uv_pdf(&self, scaled: f64, uv: Vec2) -> f32 {
         let j = self.layout.jacobian(uv) as f64;
         if j <= 0.0 {
             return 0.0;
         }
-        (pmf as f64 * (self.width * self.height) as f64 / j) as f32
+        (scaled / j) as f32
     }
 
     #[inline]
@@ -365,16 +455,16 @@ impl EnvSampler {
             Kind::Uniform => warp::UNIFORM_SPHERE_PDF,
             Kind::EquirectSolidAngle => {
                 let (x, y) = self.equirect_texel(d);
-                (self.pmf(x, y) as f64 / self.row_omega[y]) as f32
+                (self.texel_value(x, y) * self.row_factor[y]) as f32
             }
             Kind::EquirectClassic => {
                 let (x, y) = self.equirect_texel(d);
-                self.classic_pdf(self.pmf(x, y), d)
+                self.classic_pdf(self.texel_value(x, y) * self.row_factor[y], d)
             }
             Kind::TexelUv => {
                 let uv = self.layout.dir_to_uv_f64(d.as_dvec3());
                 let (x, y) = self.texel_of_uv(uv);
-                self.texel_uv_pdf(self.pmf(x, y), uv.as_vec2())
+                self.texel_uv_pdf(self.texel_value(x, y) * self.row_factor[y], uv.as_vec2())
             }
         }
     }
@@ -542,6 +632,138 @@ pub fn weight_rule(strategy: Strategy, map: MapWeights) -> WeightRule {
         return rule(Strategy::EnvCompensated, Weighting::Compensated { mean }, None);
     }
     rule(strategy, Weighting::Luminance, None)
+}
+
+/// `(cos, sin)` of `phi0 + delta` from `(cos, sin)` of `phi0` and a short Taylor series of
+/// `delta` (|delta| <= 2 pi / W, W >= 256: full f64 accuracy).
+#[inline(always)]
+pub(crate) fn rotate_by_offset(c0: f64, s0: f64, delta: f64) -> (f64, f64) {
+    let d2 = delta * delta;
+    let sin_d = delta * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0));
+    let cos_d = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0));
+    (c0 * cos_d - s0 * sin_d, s0 * cos_d + c0 * sin_d)
+}
+
+/// The unit direction of `(cos, sin)` of phi, at fraction `frac_v` between the row's
+/// boundary cosines `c0` (top) and `c1`, linear in `cos(theta)` (uniform in solid angle).
+#[inline(always)]
+pub(crate) fn solid_angle_direction_from(cos_p: f64, sin_p: f64, c0: f64, c1: f64, frac_v: f64) -> Vec3 {
+    let cos_t = (c0 - frac_v * (c0 - c1)).clamp(-1.0, 1.0);
+    let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+    Vec3::new((sin_t * cos_p) as f32, cos_t as f32, (sin_t * sin_p) as f32)
+}
+
+/// A CDF filled straight from the image, with what the pass learned of the map.
+struct LuminanceCdf {
+    distribution: Distribution2D,
+    /// `sum L Omega` over the texels that cover the sphere.
+    power: f64,
+    /// Smallest luminance over the covering texels.
+    min: f32,
+    changed: u64,
+}
+
+/// What filling one row learned.
+struct RowLearned {
+    lum_sum: f64,
+    power: f64,
+    min: f32,
+    changed: u64,
+    pos_inf: bool,
+}
+
+/// The CDF of luminance weights (times the texel solid angle for the texel-uv kind) in one
+/// pass over the image, sanitized as [`luminance_rows`] does; None when a texel is +Inf (its
+/// value is the image's largest finite channel, known only after a pass: the two-pass build
+/// handles it).
+fn luminance_cdf(
+    img: &HdrImage,
+    layout: Layout,
+    kind: Kind,
+    row_omega: &[f64],
+    row_scale: impl Fn(usize) -> f64,
+) -> Option<LuminanceCdf> {
+    use super::distribution::clean;
+    use crate::image::{luminance, sanitize_channel};
+    let (w, h) = (img.width(), img.height());
+    let (distribution, rows) = Distribution2D::from_rows(
+        w,
+        h,
+        |y, weights| {
+            let mut r = RowLearned { lum_sum: 0.0, power: 0.0, min: f32::INFINITY, changed: 0, pos_inf: false };
+            let row = img.row(y);
+            if kind != Kind::TexelUv {
+                let (sum, min, changed, pos_inf) = equirect_row_weights(row, weights);
+                (r.lum_sum, r.min) = (sum, min as f32);
+                (r.changed, r.pos_inf) = (changed, pos_inf);
+                return r;
+            }
+            for (x, (slot, p)) in weights.iter_mut().zip(row).enumerate() {
+                let bad = p.iter().any(|c| !c.is_finite() || *c < 0.0);
+                let l = if bad {
+                    r.changed += 1;
+                    r.pos_inf |= p.contains(&f32::INFINITY);
+                    luminance(p.map(|c| sanitize_channel(c, 0.0)))
+                } else {
+                    luminance(*p)
+                };
+                let o = layout.texel_solid_angle(w, h, x, y);
+                if o > 0.0 {
+                    r.power += l as f64 * o;
+                    r.min = r.min.min(l);
+                }
+                *slot = clean((l as f64 * o) as f32) as f64;
+            }
+            r
+        },
+        row_scale,
+    );
+    if rows.iter().any(|r| r.pos_inf) {
+        return None;
+    }
+    let power = if kind == Kind::TexelUv {
+        rows.iter().map(|r| r.power).sum()
+    } else {
+        rows.iter().zip(row_omega).map(|(r, o)| r.lum_sum * o).sum()
+    };
+    Some(LuminanceCdf {
+        distribution,
+        power,
+        min: rows.iter().map(|r| r.min).fold(f32::INFINITY, f32::min),
+        changed: rows.iter().map(|r| r.changed).sum(),
+    })
+}
+
+/// One row's sampling weights (sanitized luminance; +Inf reads as 0 here, see
+/// [`luminance_cdf`]) into `weights`, with their sum and minimum and the number of texels
+/// sanitizing changed and whether any holds +Inf. Three branch-free passes that vectorise
+/// (compiled for AVX-512 and AVX2 and picked at run time); the row stays in cache between them.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx512bw", "x86_64+avx2+fma"))]
+fn equirect_row_weights(row: &[crate::image::Rgb], weights: &mut [f64]) -> (f64, f64, u64, bool) {
+    use super::distribution::clean;
+    use crate::image::luminance;
+    for (slot, p) in weights.iter_mut().zip(row) {
+        let s = p.map(|c| if (0.0..f32::INFINITY).contains(&c) { c } else { 0.0 });
+        *slot = clean(luminance(s)) as f64;
+    }
+    let (mut sum, mut min) = ([0.0f64; 4], [f64::INFINITY; 4]);
+    let lanes = weights.chunks_exact(4);
+    let tail = lanes.remainder();
+    for c in lanes {
+        for i in 0..4 {
+            sum[i] += c[i];
+            min[i] = min[i].min(c[i]);
+        }
+    }
+    for (i, &v) in tail.iter().enumerate() {
+        sum[i] += v;
+        min[i] = min[i].min(v);
+    }
+    let (changed, pos_inf) = row.iter().fold((0u64, false), |(n, inf), p| {
+        let bad = !p.iter().fold(true, |ok, &c| ok & (0.0..f32::INFINITY).contains(&c));
+        (n + bad as u64, inf | p.contains(&f32::INFINITY))
+    });
+    ((sum[0] + sum[1]) + (sum[2] + sum[3]), min.iter().copied().fold(f64::INFINITY, f64::min), changed, pos_inf)
 }
 
 /// Sanitized luminance of every texel with per-row sums, in one parallel pass.

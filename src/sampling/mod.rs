@@ -7,6 +7,7 @@
 //! with the chunk index as the stream), so results do not depend on the thread count.
 
 pub mod alias;
+pub mod batch;
 pub mod check;
 pub mod chi2;
 pub mod distribution;
@@ -44,9 +45,8 @@ pub fn draw(sampler: &EnvSampler, n: usize, seed: u64) -> Vec<EnvSample> {
     let mut out = vec![EnvSample { direction: Vec3::Y, pdf: 0.0 }; n];
     out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, chunk)| {
         let mut rng = rng_for(seed, c as u64);
-        for s in chunk {
-            *s = sampler.sample(next_2d(&mut rng));
-        }
+        let u: Vec<[f64; 2]> = (0..chunk.len()).map(|_| next_2d(&mut rng)).collect();
+        sampler.sample_into(&u, chunk);
     });
     out
 }

@@ -200,17 +200,7 @@ impl EnvLight {
             }
             EnvFilter::Bilinear => {
                 let uv = equirect::dir_to_uv_fast(local);
-                let px = uv.x * w as f32 - 0.5;
-                let py = uv.y * h as f32 - 0.5;
-                // px, py >= -0.5, so floor is truncation shifted by one below zero (libm's
-                // floorf is a call on baseline x86-64).
-                let (xi, yi) = (floor_i64(px), floor_i64(py));
-                let (fx, fy) = (px - xi as f32, py - yi as f32);
-                // px is in [-0.5, w - 0.5): one wrap at most, without an integer division.
-                let x0 = if xi < 0 { w - 1 } else { (xi as usize).min(w - 1) };
-                let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
-                let y0 = yi.clamp(0, h as i64 - 1) as usize;
-                let y1 = (yi + 1).clamp(0, h as i64 - 1) as usize;
+                let (x0, x1, y0, y1, fx, fy) = bilinear_taps(uv.x, uv.y, w, h);
                 let px = |x: usize, y: usize| Vec3::from(self.image.get(x, y));
                 let top = px(x0, y0).lerp(px(x1, y0), fx);
                 let bottom = px(x0, y1).lerp(px(x1, y1), fx);
@@ -235,6 +225,94 @@ impl EnvLight {
     pub fn pdf(&self, d: Vec3) -> f32 {
         self.sampler.as_ref().map_or(0.0, |s| s.pdf(self.to_local(d)))
     }
+}
+
+/// Lanes of an [`EnvLight::eval_batch`] block.
+const EVAL_BLOCK: usize = 64;
+
+/// uv (f32, as [`equirect::dir_to_uv_fast`]) of a block of local directions, vectorised.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx512bw", "x86_64+avx2+fma"))]
+fn uv_block(x: &[f32], y: &[f32], z: &[f32], u: &mut [f32], v: &mut [f32]) {
+    let n = x.len();
+    let (y, z, u, v) = (&y[..n], &z[..n], &mut u[..n], &mut v[..n]);
+    for i in 0..n {
+        let uv = equirect::dir_to_uv_fast(Vec3::new(x[i], y[i], z[i]));
+        u[i] = uv.x;
+        v[i] = uv.y;
+    }
+}
+
+impl EnvLight {
+    /// [`Self::eval`] of every lane (`out[i]` for world direction `(x[i], y[i], z[i])`), the
+    /// same values, in parallel: a block's uv are computed at once (vectorised) and the texel
+    /// rows it reads are prefetched before any is read.
+    pub fn eval_batch(&self, x: &[f32], y: &[f32], z: &[f32], out: &mut [[f32; 3]]) {
+        use rayon::prelude::*;
+        let n = out.len();
+        assert!(x.len() == n && y.len() == n && z.len() == n, "eval_batch: slices of different lengths");
+        out.par_chunks_mut(crate::sampling::batch::PARALLEL_CHUNK).enumerate().for_each(|(c, chunk)| {
+            let o = c * crate::sampling::batch::PARALLEL_CHUNK;
+            for (b, block) in chunk.chunks_mut(EVAL_BLOCK).enumerate() {
+                let s = o + b * EVAL_BLOCK;
+                self.eval_block(&x[s..s + block.len()], &y[s..s + block.len()], &z[s..s + block.len()], block);
+            }
+        });
+    }
+
+    fn eval_block(&self, x: &[f32], y: &[f32], z: &[f32], out: &mut [[f32; 3]]) {
+        let n = out.len();
+        if self.black {
+            out.fill([0.0; 3]);
+            return;
+        }
+        if self.filter == EnvFilter::Nearest {
+            for i in 0..n {
+                out[i] = self.eval(Vec3::new(x[i], y[i], z[i])).to_array();
+            }
+            return;
+        }
+        let (mut lx, mut ly, mut lz) = ([0.0f32; EVAL_BLOCK], [0.0f32; EVAL_BLOCK], [0.0f32; EVAL_BLOCK]);
+        for i in 0..n {
+            let l = self.to_local(Vec3::new(x[i], y[i], z[i]));
+            (lx[i], ly[i], lz[i]) = (l.x, l.y, l.z);
+        }
+        let (mut u, mut v) = ([0.0f32; EVAL_BLOCK], [0.0f32; EVAL_BLOCK]);
+        uv_block(&lx[..n], &ly[..n], &lz[..n], &mut u[..n], &mut v[..n]);
+        let (w, h) = (self.image.width(), self.image.height());
+        let pixels = self.image.pixels();
+        let mut at = [(0usize, 0usize, 0usize, 0usize, 0.0f32, 0.0f32); EVAL_BLOCK];
+        for i in 0..n {
+            at[i] = bilinear_taps(u[i], v[i], w, h);
+            let (x0, _, y0, y1, _, _) = at[i];
+            crate::sampling::batch::prefetch_line(&pixels[y0 * w + x0]);
+            crate::sampling::batch::prefetch_line(&pixels[y1 * w + x0]);
+        }
+        for i in 0..n {
+            let (x0, x1, y0, y1, fx, fy) = at[i];
+            let px = |x: usize, y: usize| Vec3::from(pixels[y * w + x]);
+            let top = px(x0, y0).lerp(px(x1, y0), fx);
+            let bottom = px(x0, y1).lerp(px(x1, y1), fx);
+            out[i] = top.lerp(bottom, fy).to_array();
+        }
+    }
+}
+
+/// The four texels (`x0, x1, y0, y1`) and weights (`fx, fy`) of a bilinear lookup at `uv`:
+/// u wraps, v clamps at the poles.
+#[inline]
+fn bilinear_taps(u: f32, v: f32, w: usize, h: usize) -> (usize, usize, usize, usize, f32, f32) {
+    let px = u * w as f32 - 0.5;
+    let py = v * h as f32 - 0.5;
+    // px, py >= -0.5, so floor is truncation shifted by one below zero (libm's floorf is a
+    // call on baseline x86-64).
+    let (xi, yi) = (floor_i64(px), floor_i64(py));
+    let (fx, fy) = (px - xi as f32, py - yi as f32);
+    // px is in [-0.5, w - 0.5): one wrap at most, without an integer division.
+    let x0 = if xi < 0 { w - 1 } else { (xi as usize).min(w - 1) };
+    let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
+    let y0 = yi.clamp(0, h as i64 - 1) as usize;
+    let y1 = (yi + 1).clamp(0, h as i64 - 1) as usize;
+    (x0, x1, y0, y1, fx, fy)
 }
 
 #[inline]
