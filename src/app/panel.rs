@@ -100,4 +100,10 @@ pub trait Panel {
     fn has_content(&self) -> bool {
         true
     }
+
+    /// Whether the panel shows its first result (screenshot mode times it): by default its
+    /// content; panels that refine a first image (the Preview) say so earlier.
+    fn has_first_result(&self) -> bool {
+        self.has_content()
+    }
 }

@@ -58,6 +58,7 @@ pub(super) fn step(app: &mut EnvscopeApp, ctx: &egui::Context) {
     }
     let ready =
         app.shared.map.is_some() && !app.busy() && !app.has_pending() && app.panels.get(app.shown).has_content();
+    let first_result = app.shared.map.is_some() && app.panels.get(app.shown).has_first_result();
     let (last_ms, last_cpu_ms, map_loaded) = (app.last_frame_ms, app.last_frame_cpu_ms, app.shared.map.is_some());
     // An error on the way (a file given with the shot that did not load, a job that failed)
     // means the shot would not show what was asked for.
@@ -77,7 +78,7 @@ pub(super) fn step(app: &mut EnvscopeApp, ctx: &egui::Context) {
         return;
     }
     let timed_out = shot.started.elapsed().as_secs() > TIMEOUT_SECONDS;
-    if ready {
+    if first_result {
         shot.content_ready.get_or_insert(shot.started.elapsed().as_secs_f64());
     }
     if (ready || timed_out) && !shot.requested {

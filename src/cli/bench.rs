@@ -611,6 +611,15 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
         t0.elapsed().as_secs_f64()
     );
     drop(pdf);
+    let t0 = Instant::now();
+    let samples = crate::model::samples::draw_samples(&map, Default::default(), look, &JobProgress::default())
+        .map_err(|e| CliError::Usage(e.to_string()))?;
+    println!(
+        "  Samples panel's result ({} draws, chi-square, power by every strategy, images) {:.3} s",
+        samples.n,
+        t0.elapsed().as_secs_f64()
+    );
+    drop(samples);
     if let Some(peak) = crate::alloc::peak_resident_bytes() {
         println!("  peak resident memory {:.0} MB", peak as f64 / 1e6);
     }

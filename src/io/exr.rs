@@ -386,6 +386,8 @@ fn decode_scanlines_parallel<R: Read + Seek, S: super::RowSink>(
         (0..tasks).map(|t| (0..blocks_per_task.min(blocks - t * blocks_per_task)).map(|_| None).collect()).collect();
     let mut missing: Vec<usize> = pending.iter().map(Vec::len).collect();
     let failure: std::sync::Mutex<Option<ErrorKind>> = std::sync::Mutex::new(None);
+    let in_flight = std::sync::atomic::AtomicUsize::new(0);
+    let max_in_flight = 2 * rayon::current_num_threads() + 2;
     let y_origin = header.own_attributes.layer_position.y() as i64;
     let mut chunks = exr::block::read(&mut *reader, false)
         .map_err(exr_err)?
@@ -409,6 +411,16 @@ fn decode_scanlines_parallel<R: Read + Seek, S: super::RowSink>(
             pending[task][slot] = Some(chunk);
             missing[task] -= 1;
             if missing[task] == 0 {
+                // Back-pressure: reading outruns decompressing, and without a bound the whole
+                // compressed file (a GB at 16K) would wait in memory. This thread helps with the
+                // queued work instead.
+                while in_flight.load(std::sync::atomic::Ordering::Acquire) >= max_in_flight {
+                    if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                        std::thread::sleep(std::time::Duration::from_micros(100));
+                    }
+                }
+                in_flight.fetch_add(1, std::sync::atomic::Ordering::AcqRel);
+                let in_flight = &in_flight;
                 let group: Vec<exr::block::chunk::Chunk> = pending[task].drain(..).flatten().collect();
                 let rows = slices[task].take().expect("checked above");
                 let failure = &failure;
@@ -433,6 +445,7 @@ fn decode_scanlines_parallel<R: Read + Seek, S: super::RowSink>(
                             }
                         }
                     }
+                    in_flight.fetch_sub(1, std::sync::atomic::Ordering::AcqRel);
                 });
             }
         }

@@ -53,22 +53,25 @@ pub fn draw(sampler: &EnvSampler, n: usize, seed: u64) -> Vec<EnvSample> {
 
 /// Nearest-texel sanitized luminance of a map in any layout: the integrand of the power
 /// estimators, piecewise constant exactly like the sampling distributions.
-pub struct LuminanceLookup {
+///
+/// It reads the map itself (sanitizing each texel it reads) rather than a luminance copy: a
+/// 16K map's copy would be another 512 MB.
+pub struct LuminanceLookup<'a> {
     layout: Layout,
-    width: usize,
-    height: usize,
-    lum: Vec<f32>,
+    img: &'a HdrImage,
+    inf_replacement: f32,
 }
 
-impl LuminanceLookup {
-    pub fn new(img: &HdrImage, layout: Layout) -> Self {
-        Self { layout, width: img.width(), height: img.height(), lum: img.sanitized_luminance() }
+impl<'a> LuminanceLookup<'a> {
+    pub fn new(img: &'a HdrImage, layout: Layout) -> Self {
+        Self { layout, img, inf_replacement: img.inf_replacement() }
     }
 
     #[inline]
     pub fn at(&self, d: Vec3) -> f32 {
-        let (x, y) = self.layout.texel_of_dir(self.width, self.height, d);
-        self.lum[y * self.width + x]
+        let (x, y) = self.layout.texel_of_dir(self.img.width(), self.img.height(), d);
+        let p = self.img.get(x, y);
+        crate::image::luminance(p.map(|c| crate::image::sanitize_channel(c, self.inf_replacement)))
     }
 }
 

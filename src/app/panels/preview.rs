@@ -385,6 +385,10 @@ impl Panel for PreviewPanel {
         shared.push(Command::RenderReference);
     }
 
+    fn has_first_result(&self) -> bool {
+        self.worker.as_ref().is_some_and(|w| w.status.lock().is_ok_and(|s| s.images.is_some() && s.spp > 0))
+    }
+
     fn has_content(&self) -> bool {
         self.worker
             .as_ref()
