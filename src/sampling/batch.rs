@@ -28,13 +28,17 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 /// Lanes a kernel block holds (the prefetch distance).
-pub const BLOCK: usize = 256;
+pub const BLOCK: usize = 1024;
 
 /// Largest map (in texels) that gets an f32 density table for batch pdfs: 8192 x 4096, 128 MB.
 pub const MAX_DENSITY_TEXELS: usize = 1 << 25;
 
 /// Density tables larger than this (beyond the caches) get their lines prefetched.
 const PREFETCH_TABLE_BYTES: usize = 8 << 20;
+
+/// Lanes the density-table pdf kernel takes at a time: its per-block costs (the f64 pass over
+/// unclear lanes, the prefetch loop, the kernels' entry) are paid once per this many lanes.
+const DENSITY_BLOCK: usize = 4096;
 
 /// Lanes a rayon task takes.
 pub const PARALLEL_CHUNK: usize = 1 << 14;
@@ -232,11 +236,10 @@ impl EnvSampler {
         let n = out.len();
         let (w, h) = (self.width, self.height);
         let prefetch = std::mem::size_of_val(density) > PREFETCH_TABLE_BYTES;
-        let range = |b: usize| b * BLOCK..((b + 1) * BLOCK).min(n);
-        let indices = |r: std::ops::Range<usize>, idx: &mut [u32; BLOCK]| {
+        let range = |b: usize| b * DENSITY_BLOCK..((b + 1) * DENSITY_BLOCK).min(n);
+        let indices = |r: std::ops::Range<usize>, idx: &mut [u32], clear: &mut [bool]| {
             let m = r.len();
             let (xs, ys, zs) = (&x[r.clone()], &y[r.clone()], &z[r]);
-            let mut clear = [false; BLOCK];
             let unclear = texel_indices(xs, ys, zs, w as u32, h as u32, &mut idx[..m], &mut clear[..m]);
             if unclear > 0 {
                 for i in 0..m {
@@ -252,11 +255,12 @@ impl EnvSampler {
                 }
             }
         };
-        let (mut cur, mut next) = ([0u32; BLOCK], [0u32; BLOCK]);
-        indices(range(0), &mut cur);
-        for b in 0..n.div_ceil(BLOCK) {
-            if (b + 1) * BLOCK < n {
-                indices(range(b + 1), &mut next);
+        let (mut cur, mut next) = (vec![0u32; DENSITY_BLOCK], vec![0u32; DENSITY_BLOCK]);
+        let mut clear = vec![false; DENSITY_BLOCK];
+        indices(range(0), &mut cur, &mut clear);
+        for b in 0..n.div_ceil(DENSITY_BLOCK) {
+            if (b + 1) * DENSITY_BLOCK < n {
+                indices(range(b + 1), &mut next, &mut clear);
             }
             let r = range(b);
             let m = r.len();
