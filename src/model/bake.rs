@@ -122,12 +122,21 @@ pub fn run_bake(
     scene: Option<(String, SceneNeeds)>,
     progress: &JobProgress,
 ) -> Result<BakeResult, JobError> {
-    let planned_for = scene.as_ref().map_or_else(|| "everything (no scene)".to_string(), |(n, _)| format!("scene {n}"));
-    let baked =
-        bake(&map.image, map.layout, scene.as_ref().map(|(_, s)| s), &options, progress).map_err(|e| match e {
-            crate::error::ErrorKind::Cancelled(_) => JobError::Cancelled,
-            other => JobError::failed(format!("{}: {other}", map.name)),
-        })?;
+    let mut planned_for =
+        scene.as_ref().map_or_else(|| "everything (no scene)".to_string(), |(n, _)| format!("scene {n}"));
+    let (image, note) = if map.layout == crate::mapping::Layout::Equirect {
+        crate::progress::Progress::update(progress, 0.0, "reducing the map");
+        super::map::equirect_at_most(&map.image, super::map::WORK_MAX_WIDTH)
+    } else {
+        (map.image.clone(), None)
+    };
+    if let Some(note) = note {
+        planned_for = format!("{planned_for}; the map {note} (envscope bake reads it whole)");
+    }
+    let baked = bake(&image, map.layout, scene.as_ref().map(|(_, s)| s), &options, progress).map_err(|e| match e {
+        crate::error::ErrorKind::Cancelled(_) => JobError::Cancelled,
+        other => JobError::failed(format!("{}: {other}", map.name)),
+    })?;
     let source = BakeSource::of(&map.image);
     let source = match &map.path {
         Some(p) => source.with_file(p),

@@ -28,6 +28,31 @@ pub struct MapData {
     pub stages: Vec<(&'static str, f64)>,
 }
 
+/// The widest equirect map the app's bakes (Mips) and convergence studies read: wider maps
+/// are halved (power-preserving) to this width. At 16384 x 8192 either needed over 6 GB at full
+/// resolution (the map, its sanitized copy, light or sampling tables, a pyramid); at 8192 they
+/// stay under 2 GB. The CLI's `bake` and `converge` always read the full map.
+pub const WORK_MAX_WIDTH: usize = 8192;
+
+/// `img` (equirect) halved until at most `max_width` wide, and a note saying so when it was.
+pub fn equirect_at_most(img: &Arc<HdrImage>, max_width: usize) -> (Arc<HdrImage>, Option<String>) {
+    if img.width() <= max_width {
+        return (img.clone(), None);
+    }
+    let mut out = crate::mapping::resample::halve(img, Layout::Equirect);
+    while out.width() > max_width && out.width() % 2 == 0 && out.height() % 2 == 0 {
+        out = crate::mapping::resample::halve(&out, Layout::Equirect);
+    }
+    let note = format!(
+        "read at {}x{}, halved from {}x{} (power-preserving) to bound memory",
+        out.width(),
+        out.height(),
+        img.width(),
+        img.height()
+    );
+    (Arc::new(out), Some(note))
+}
+
 impl MapData {
     /// The map as an equirect image for the tracers: the map itself when it is one, else its
     /// equirect display copy.

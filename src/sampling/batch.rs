@@ -40,6 +40,10 @@ const PREFETCH_TABLE_BYTES: usize = 8 << 20;
 /// unclear lanes, the prefetch loop, the kernels' entry) are paid once per this many lanes.
 const DENSITY_BLOCK: usize = 4096;
 
+/// Lanes between a block's prefetches and its gathers when the density table is beyond the
+/// caches (64 to 4096 measured alike on an 8K map; 512 was as good as any).
+const PREFETCH_BLOCK: usize = 512;
+
 /// Lanes a rayon task takes.
 pub const PARALLEL_CHUNK: usize = 1 << 14;
 
@@ -236,7 +240,10 @@ impl EnvSampler {
         let n = out.len();
         let (w, h) = (self.width, self.height);
         let prefetch = std::mem::size_of_val(density) > PREFETCH_TABLE_BYTES;
-        let range = |b: usize| b * DENSITY_BLOCK..((b + 1) * DENSITY_BLOCK).min(n);
+        // A table beyond the caches: blocks as long as the prefetches the core can keep in
+        // flight usefully; else long blocks.
+        let block = if prefetch { PREFETCH_BLOCK } else { DENSITY_BLOCK };
+        let range = |b: usize| b * block..((b + 1) * block).min(n);
         let indices = |r: std::ops::Range<usize>, idx: &mut [u32], clear: &mut [bool]| {
             let m = r.len();
             let (xs, ys, zs) = (&x[r.clone()], &y[r.clone()], &z[r]);
@@ -258,8 +265,8 @@ impl EnvSampler {
         let (mut cur, mut next) = (vec![0u32; DENSITY_BLOCK], vec![0u32; DENSITY_BLOCK]);
         let mut clear = vec![false; DENSITY_BLOCK];
         indices(range(0), &mut cur, &mut clear);
-        for b in 0..n.div_ceil(DENSITY_BLOCK) {
-            if (b + 1) * DENSITY_BLOCK < n {
+        for b in 0..n.div_ceil(block) {
+            if (b + 1) * block < n {
                 indices(range(b + 1), &mut next, &mut clear);
             }
             let r = range(b);
