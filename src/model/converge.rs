@@ -49,7 +49,7 @@ pub fn run_converge(
     if settings.strategies.is_empty() {
         return Err(JobError::failed("pick at least one strategy"));
     }
-    let (env, note) = super::map::equirect_at_most(env, super::map::WORK_MAX_WIDTH);
+    let (env, note) = super::map::equirect_at_most(env, super::map::CONVERGE_MAX_WIDTH);
     let scene_name = match note {
         Some(note) => format!("{scene_name} (the map {note}; envscope converge reads it whole)"),
         None => scene_name,

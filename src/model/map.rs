@@ -28,11 +28,16 @@ pub struct MapData {
     pub stages: Vec<(&'static str, f64)>,
 }
 
-/// The widest equirect map the app's bakes (Mips) and convergence studies read: wider maps
-/// are halved (power-preserving) to this width. At 16384 x 8192 either needed over 6 GB at full
-/// resolution (the map, its sanitized copy, light or sampling tables, a pyramid); at 8192 they
-/// stay under 2 GB. The CLI's `bake` and `converge` always read the full map.
+/// The widest equirect map the app's bakes (Mips) read: wider maps are halved
+/// (power-preserving) to this width. At 16384 x 8192 a bake needed over 7 GB at full resolution
+/// (the map, its sanitized copy, a pyramid, sampling tables); at 8192 it stays under 2 GB. The
+/// CLI's `bake` always reads the full map.
 pub const WORK_MAX_WIDTH: usize = 8192;
+
+/// The widest equirect map the Convergence panel traces (as the Preview): each tracer holds the
+/// map's sanitized copy and light tables, 2 GB at 8192 x 4096 and 7.7 GB at 16384 x 8192.
+/// `envscope converge` always traces the full map.
+pub const CONVERGE_MAX_WIDTH: usize = 4096;
 
 /// `img` (equirect) halved until at most `max_width` wide, and a note saying so when it was.
 pub fn equirect_at_most(img: &Arc<HdrImage>, max_width: usize) -> (Arc<HdrImage>, Option<String>) {

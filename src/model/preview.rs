@@ -498,8 +498,8 @@ impl Worker {
             img = crate::mapping::resample::halve(&img, Layout::Equirect);
         }
         let reason = format!(
-            "{}x{}, halved from {}x{} (power-preserving) to bound the preview's memory; Convergence traces maps up to 8192 wide \
-             in full",
+            "{}x{}, halved from {}x{} (power-preserving) to bound the preview's memory; Convergence does the same; \
+             envscope converge traces the full map",
             img.width(),
             img.height(),
             env.width(),
