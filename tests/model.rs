@@ -198,3 +198,18 @@ fn a_scene_pick_falls_back_to_balls_and_keeps_the_camera_on_its_orbit() {
     }
     assert_eq!(placed.camera.target, shipped.camera.target);
 }
+
+#[test]
+fn maps_too_wide_for_the_apps_work_are_halved_power_preserving_and_say_so() {
+    use envscope::model::map::equirect_at_most;
+    let img = std::sync::Arc::new(support::hot_texel(1024, 512, 700, 200, 0.5, 1e5));
+    let (same, note) = equirect_at_most(&img, 1024);
+    assert!(std::sync::Arc::ptr_eq(&same, &img) && note.is_none(), "a map that fits is used as it is");
+    let (half, note) = equirect_at_most(&img, 300);
+    assert_eq!((half.width(), half.height()), (256, 128), "halved until at most 300 wide");
+    let note = note.expect("a reduced map says so");
+    assert!(note.contains("256x128") && note.contains("1024x512"), "{note}");
+    let power = |i: &envscope::HdrImage| Statistics::of(i, Layout::Equirect).total_power;
+    let (before, after) = (power(&img), power(&half));
+    assert!((after / before - 1.0).abs() < 1e-4, "power {before} -> {after}");
+}
