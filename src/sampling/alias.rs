@@ -235,24 +235,14 @@ impl AliasTable2D {
     /// Draw a texel; returns `(x, y, pmf, fresh uniforms for inside the texel)`.
     #[inline]
     pub fn sample(&self, u: [f64; 2]) -> (usize, usize, f32, [f64; 2]) {
-        let (y, rem_y) = self.marginal.sample(u[1]);
-        let scaled = u[0].clamp(0.0, ONE_MINUS_EPSILON) * self.width as f64;
-        let i = (scaled as usize).min(self.width - 1);
-        let frac = scaled - i as f64;
-        let bin = self.bins[y * self.width + i];
-        let keep = bin.keep as f64;
-        let (x, weight, fx) = if frac < keep {
-            (i, bin.weight, frac / keep)
-        } else {
-            let rest = 1.0 - keep;
-            (bin.alias as usize, bin.alias_weight, if rest > 0.0 { (frac - keep) / rest } else { 0.5 })
-        };
+        let (y, rem_y) = self.sample_row(u[1]);
+        let (x, weight, fx) = self.sample_in_row(y, u[0]);
         let pmf = if self.total > 0.0 {
             (weight as f64 * self.row_scale[y] / self.total) as f32
         } else {
             1.0 / (self.width * self.height) as f32
         };
-        (x, y, pmf, [fx.clamp(0.0, ONE_MINUS_EPSILON), rem_y])
+        (x, y, pmf, [fx, rem_y])
     }
 }
 

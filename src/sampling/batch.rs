@@ -128,7 +128,9 @@ fn classify_f32(
 
 /// `idx[i] = y * width + x` of lane i's equirect texel by the f32 classification, `clear[i]`
 /// whether that is certain (the lane is not within the f32 error band of an edge); returns the
-/// number of lanes that are not clear.
+/// number of lanes that are not clear. [`classify_f32`]'s twin for the density-table pdf, which
+/// wants flat indices: writing `x` and `y` and combining them in a second pass measured 25%
+/// slower there.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx512bw", "x86_64+avx2+fma"))]
 fn texel_indices(x: &[f32], y: &[f32], z: &[f32], width: u32, height: u32, idx: &mut [u32], clear: &mut [bool]) -> u32 {
     let n = x.len();
@@ -279,12 +281,6 @@ impl EnvSampler {
     fn classify_and_prefetch(&self, x: &[f32], y: &[f32], z: &[f32], r: std::ops::Range<usize>, t: &mut Texels) {
         let n = r.len();
         classify(&x[r.clone()], &y[r.clone()], &z[r], self.width, self.height, &mut t.x[..n], &mut t.y[..n]);
-        if let Some(density) = self.density_texels.get() {
-            for i in 0..n {
-                prefetch_line(&density[t.y[i] as usize * self.width + t.x[i] as usize]);
-            }
-            return;
-        }
         match &self.table {
             Table::Cdf(d) => {
                 let cdf = d.cdf_rows();
@@ -304,12 +300,6 @@ impl EnvSampler {
 
     fn pdf_from_texels(&self, t: &Texels, x: &[f32], y: &[f32], z: &[f32], out: &mut [f32]) {
         let n = out.len();
-        if let Some(density) = self.density_texels.get() {
-            for i in 0..n {
-                out[i] = density[t.y[i] as usize * self.width + t.x[i] as usize];
-            }
-            return;
-        }
         let mut value = [0.0f64; BLOCK];
         match &self.table {
             Table::Cdf(d) => {
