@@ -1,8 +1,9 @@
 //! The parallel scanline EXR reader and the row sinks: the image it decodes equals the `exr`
 //! crate's own reader bit for bit (every compression, float and half, RGBA, heights that do not
 //! fill the last block, a data window away from the origin); a sink sees every row once, after
-//! it is final; the load-time statistics, display copy and histogram gathered from the rows
-//! equal the ones computed in passes over the finished image, special values included.
+//! it is final; the load-time statistics, display copy and histogram gathered from the rows as
+//! they are decoded equal the ones computed over the finished image (statistics and histogram
+//! in their own passes), special values included.
 
 mod support;
 

@@ -145,19 +145,17 @@ fn display_size(w: usize, h: usize, layout: Layout) -> (usize, usize) {
 }
 
 pub fn display_map(img: &HdrImage, layout: Layout) -> DisplayMap {
+    // An equirect map whose display copy is an integer reduction: k x k block averages, made
+    // by the same code as the load's (see [`DeriveSink`]).
+    if let Some(sink) = DeriveSink::new(img.width(), img.height(), layout) {
+        crate::io::feed_bands(img, &sink);
+        return sink.finish(img).1;
+    }
     let (w, h) = (img.width(), img.height());
     let (pw, ph) = display_size(w, h, layout);
-    let image = if layout == Layout::Equirect && w % pw == 0 && h % ph == 0 && w / pw == h / ph {
-        equirect_block_average(img, w / pw)
-    } else {
-        let (sanitized, _) = img.sanitized();
-        if layout == Layout::Equirect && (pw, ph) == (w, h) {
-            sanitized
-        } else {
-            resample::resample(&sanitized, layout, Layout::Equirect, pw, ph, None)
-                .unwrap_or_else(|_| HdrImage::new(pw, ph))
-        }
-    };
+    let (sanitized, _) = img.sanitized();
+    let image = resample::resample(&sanitized, layout, Layout::Equirect, pw, ph, None)
+        .unwrap_or_else(|_| HdrImage::new(pw, ph));
     // Special values: which display texel each full texel falls in (rows scanned in
     // parallel; only the rare special texels are located).
     let found: Vec<(usize, Special)> = (0..h)
@@ -248,16 +246,22 @@ impl DeriveSink {
         if w % pw != 0 || h % ph != 0 || w / pw != h / ph {
             return None;
         }
+        Some(DeriveSink::reducing(w, h, w / pw, inf))
+    }
+
+    /// A sink for a `w x h` equirect map whose display copy is its `k x k` block averages
+    /// (`k` divides both sides).
+    fn reducing(w: usize, h: usize, k: usize, inf: f32) -> DeriveSink {
         let (lo, hi) = HISTOGRAM_LOG2_RANGE;
-        Some(DeriveSink {
+        DeriveSink {
             w,
             h,
-            k: w / pw,
+            k,
             inf,
             row_weight: (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect(),
             log_bins: LogBins::new(HISTOGRAM_BINS, lo, hi),
-            bands: (0..ph).map(|_| std::sync::Mutex::new(None)).collect(),
-        })
+            bands: (0..h / k).map(|_| std::sync::Mutex::new(None)).collect(),
+        }
     }
 
     fn band_of(&self, py: usize, rows: &[Rgb]) -> Band {
@@ -317,7 +321,9 @@ impl DeriveSink {
         let (pw, ph) = (w / k, h / k);
         let bands: Option<Vec<Band>> = self.bands.into_iter().map(|b| b.into_inner().ok().flatten()).collect();
         let Some(bands) = bands else {
-            return derive(img, Layout::Equirect);
+            let again = DeriveSink::reducing(w, h, k, self.inf);
+            crate::io::feed_bands(img, &again);
+            return again.finish(img);
         };
         let mut counts = crate::image::SpecialCounts::default();
         for b in &bands {
@@ -326,7 +332,7 @@ impl DeriveSink {
         if counts.pos_inf_texels > 0 && self.inf == 0.0 {
             let inf = img.max_finite_channel();
             if inf > 0.0 {
-                let again = DeriveSink::with_inf(w, h, Layout::Equirect, inf).expect("same size");
+                let again = DeriveSink::reducing(w, h, k, inf);
                 crate::io::feed_bands(img, &again);
                 return again.finish(img);
             }
@@ -382,33 +388,6 @@ fn special_rank(s: Special) -> u8 {
         Special::Inf => 2,
         Special::Nan => 3,
     }
-}
-
-/// Equirect `k x k` block averages weighted by each fine row's solid angle (power-preserving),
-/// sanitizing on the fly: the display copy of an equirect map at an integer reduction.
-fn equirect_block_average(img: &HdrImage, k: usize) -> HdrImage {
-    let (w, h) = (img.width(), img.height());
-    let (pw, ph) = (w / k, h / k);
-    let inf = img.inf_replacement();
-    let row_weight: Vec<f64> = (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect();
-    let mut out = HdrImage::new(pw, ph);
-    out.pixels_mut().par_chunks_mut(pw).enumerate().for_each(|(py, row)| {
-        let mut acc = vec![[0.0f64; 3]; pw];
-        let mut wsum = 0.0;
-        for (y, &wy) in row_weight.iter().enumerate().take((py + 1) * k).skip(py * k) {
-            wsum += wy * k as f64;
-            for (x, c) in img.row(y).iter().enumerate() {
-                let a = &mut acc[x / k];
-                for ch in 0..3 {
-                    a[ch] += crate::image::sanitize_channel(c[ch], inf) as f64 * wy;
-                }
-            }
-        }
-        for (p, a) in row.iter_mut().zip(&acc) {
-            *p = if wsum > 0.0 { a.map(|v| (v / wsum) as f32) } else { [0.0; 3] };
-        }
-    });
-    out
 }
 
 /// Tone-map `img` into RGBA8 rows with `look`; `special` (same size, optional) paints the
@@ -706,7 +685,9 @@ mod tests {
         let (clean, _) = img.sanitized();
         let power = |i: &HdrImage| crate::stats::Statistics::of(i, Layout::Equirect).total_power;
         for k in [2, 4, 8] {
-            let avg = equirect_block_average(&img, k);
+            let sink = DeriveSink::reducing(64, 32, k, 0.0);
+            crate::io::feed_bands(&img, &sink);
+            let avg = sink.finish(&img).1.image;
             assert_eq!((avg.width(), avg.height()), (64 / k, 32 / k));
             assert!(avg.pixels().iter().all(|p| p.iter().all(|c| c.is_finite() && *c >= 0.0)));
             let (a, b) = (power(&clean), power(&avg));
