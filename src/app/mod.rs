@@ -219,13 +219,11 @@ const BUSY_REPAINT_SOFTWARE: std::time::Duration = std::time::Duration::from_mil
 impl EnvscopeApp {
     /// A new app; starts loading `opts.file` (or the embedded default map).
     pub fn new(settings: Settings, opts: &AppOptions, ctx: Option<egui::Context>) -> EnvscopeApp {
-        let repaint = ctx.clone();
-        let jobs = Jobs::new(move || {
-            if let Some(c) = &repaint {
-                c.request_repaint();
-            }
-        });
-        EnvscopeApp::with_jobs(settings, opts, ctx, jobs, None)
+        let context: Arc<std::sync::OnceLock<egui::Context>> = Default::default();
+        if let Some(c) = &ctx {
+            let _ = context.set(c.clone());
+        }
+        EnvscopeApp::with_jobs(settings, opts, ctx, jobs_waking(context), None)
     }
 
     /// Start loading `path` (None: the embedded default map) as map `id`.
@@ -453,6 +451,15 @@ impl eframe::App for EnvscopeApp {
     }
 }
 
+/// A job registry whose finished jobs wake the UI through `context` once it holds one.
+fn jobs_waking(context: Arc<std::sync::OnceLock<egui::Context>>) -> Jobs {
+    Jobs::new(move || {
+        if let Some(c) = context.get() {
+            c.request_repaint();
+        }
+    })
+}
+
 /// Open the app window and run until it closes.
 pub fn run(opts: AppOptions) -> Result<(), AppError> {
     // eframe restores the last window size from its storage even without `persist_window`; a
@@ -478,14 +485,7 @@ pub fn run(opts: AppOptions) -> Result<(), AppError> {
     // good part of a second on a big map); its job wakes the UI through the context once
     // there is one.
     let context: Arc<std::sync::OnceLock<egui::Context>> = Default::default();
-    let mut jobs = Jobs::new({
-        let context = context.clone();
-        move || {
-            if let Some(c) = context.get() {
-                c.request_repaint();
-            }
-        }
-    });
+    let mut jobs = jobs_waking(context.clone());
     let first_load = EnvscopeApp::spawn_load(&mut jobs, opts.file.clone(), 1);
     eframe::run_native(
         "envscope",

@@ -489,24 +489,20 @@ impl Worker {
     /// running one, a reference one) holds the map, its light tables and, on a software
     /// adapter, its texture in host memory: at 8192x4096 that was 3.1 GB resident.
     fn reduce(&mut self, env: Arc<HdrImage>) -> Arc<HdrImage> {
-        if env.width() <= PREVIEW_MAX_WIDTH {
-            self.map_note = None;
-            return env;
-        }
-        let mut img = crate::mapping::resample::halve(&env, Layout::Equirect);
-        while img.width() > PREVIEW_MAX_WIDTH && img.width() % 2 == 0 && img.height() % 2 == 0 {
-            img = crate::mapping::resample::halve(&img, Layout::Equirect);
-        }
-        let reason = format!(
-            "{}x{}, halved from {}x{} (power-preserving) to bound the preview's memory; Convergence does the same; \
-             envscope converge traces the full map",
-            img.width(),
-            img.height(),
-            env.width(),
-            env.height()
-        );
-        self.map_note = Some(PlanNote { component: "preview map".into(), used: true, reason });
-        Arc::new(img)
+        let (img, note) = super::map::equirect_at_most(&env, PREVIEW_MAX_WIDTH);
+        self.map_note = note.map(|_| PlanNote {
+            component: "preview map".into(),
+            used: true,
+            reason: format!(
+                "{}x{}, halved from {}x{} (power-preserving) to bound the preview's memory; Convergence does the \
+                 same; envscope converge traces the full map",
+                img.width(),
+                img.height(),
+                env.width(),
+                env.height()
+            ),
+        });
+        img
     }
 
     #[cfg(feature = "gpu")]
