@@ -25,7 +25,7 @@ pub enum ErrorKind {
     Malformed(String),
     #[error("unsupported: {0}")]
     Unsupported(String),
-    #[error("unknown image format {0:?} (expected .hdr, .exr, .png, .jpg or .jpeg)")]
+    #[error("unknown image format {0:?} (expected .hdr, .exr, .png, .jpg, .jpeg, .ktx2 or .dds)")]
     UnknownFormat(String),
     #[error("not a regular file ({0}); envscope reads files, not streams or devices")]
     NotRegularFile(&'static str),

@@ -285,6 +285,59 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
         envscope::io::ktx2::decode(&std::fs::read(dir.path().join("specular.ktx2")).unwrap(), &Default::default())
             .unwrap();
     assert_eq!(ktx.levels.len(), 5);
+    // Open a cube from "another baker" (envscope's own export, 2x brighter): both bakes are
+    // graded at the same directions, its levels are shown beside envscope's, and its grade
+    // reads the 2x.
+    let levels: Vec<Vec<envscope::image::HdrImage>> = ktx
+        .levels
+        .iter()
+        .map(|faces| {
+            faces
+                .iter()
+                .map(|f| envscope::image::HdrImage::from_fn(f.width(), f.height(), |x, y| f.get(x, y).map(|v| 2.0 * v)))
+                .collect()
+        })
+        .collect();
+    let other = dir.path().join("other.ktx2");
+    let kl: Vec<envscope::io::ktx2::KtxLevel> =
+        levels.iter().map(|l| envscope::io::ktx2::KtxLevel { faces: l.iter().collect() }).collect();
+    std::fs::write(&other, envscope::io::ktx2::encode(&kl, envscope::io::ktx2::KtxFormat::Rgba32F, &[]).unwrap())
+        .unwrap();
+    h.get_by_label("mip 1").click();
+    // Dropped on the Mips panel, a cube is another baker's bake to grade (not a new map).
+    let map_id = h.state().shared.map_id();
+    h.input_mut().dropped_files.push(std::sync::Arc::new(Dropped(other.clone())));
+    settle(&mut h);
+    assert_eq!(h.state().shared.map_id(), map_id, "the map stays");
+    let opened = h.state().panels.mips.opened.clone().expect("the cube opened");
+    assert_eq!(opened.grade.levels.len(), 5);
+    assert_eq!(opened.own.len(), 4, "envscope's four baked levels are graded too");
+    assert_eq!(opened.grade.roughness_from, "linear m/(levels-1)");
+    for (own, theirs) in opened.own.iter().zip(&opened.grade.levels) {
+        assert_eq!(own.level, theirs.level);
+        // The same roughness mapping (m / 4) on both: reading 2x the values, the other's median
+        // error is about 100%, give or take twice envscope's own.
+        assert!((theirs.median_rel_error - 1.0).abs() <= 2.5 * own.median_rel_error + 0.02, "{own:?} vs {theirs:?}");
+        assert!(theirs.worst_ratio > 1.5, "{theirs:?}");
+    }
+    h.get_by_label_contains("Grade: seamless bilinear reads");
+    assert_eq!(h.state().panels.mips.shown_products(), vec![MipProduct::Specular(1), MipProduct::Opened(1)]);
+    h.get_by_label("side by side with envscope's mip");
+    h.get_by_label("level 4").click();
+    settle(&mut h);
+    assert_eq!(h.state().panels.mips.product, MipProduct::Opened(4));
+    // A broken cube is an error naming the file, and the opened one stays.
+    let broken = dir.path().join("broken.ktx2");
+    std::fs::write(&broken, b"not a texture at all").unwrap();
+    h.state_mut().push(Command::OpenBake(Some(broken)));
+    settle(&mut h);
+    let app = h.state();
+    assert!(
+        app.shared.toasts.iter().any(|t| t.error && t.detail.as_deref().unwrap_or("").contains("broken.ktx2")),
+        "{:?}",
+        app.shared.toasts
+    );
+    assert!(app.panels.mips.opened.as_ref().is_some_and(|o| o.path == other));
 }
 
 #[test]

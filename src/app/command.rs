@@ -42,6 +42,9 @@ pub enum Command {
     /// Export the bake into a folder (None: ask with a dialog).
     ExportBake(Option<PathBuf>),
     ShowMip(MipProduct, MipLayout),
+    /// Open another baker's cube (.ktx2/.dds) beside the bake and grade both (None: ask with a
+    /// dialog).
+    OpenBake(Option<PathBuf>),
     /// New LUT options; the LUT is baked again when masking, size or samples changed.
     SetLutSettings(LutSettings),
     SetPreviewSettings(PreviewSettings),
@@ -71,6 +74,7 @@ impl Command {
                 | Command::DrawSamples(_)
                 | Command::LoadSamples(_)
                 | Command::Bake
+                | Command::OpenBake(_)
                 | Command::RenderReference
                 | Command::RunAllStrategies
                 | Command::RunConvergence
@@ -118,6 +122,7 @@ pub fn apply(app: &mut EnvscopeApp, c: Command) {
         Command::Bake => panels.mips.bake(shared),
         Command::ExportBake(dir) => panels.mips.export(shared, dir),
         Command::ShowMip(p, l) => panels.mips.show(p, l),
+        Command::OpenBake(path) => panels.mips.open_bake(shared, path),
         Command::SetLutSettings(l) => panels.lut.set(shared, l),
         Command::SetPreviewSettings(p) => panels.preview.settings = p,
         Command::PickScene(name) => {

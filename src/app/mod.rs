@@ -55,11 +55,21 @@ pub struct AppOptions {
     pub no_gpu: bool,
     /// A CSV of another renderer's samples to check in the Samples panel.
     pub samples: Option<PathBuf>,
+    /// Another baker's cube to grade beside the bake in the Mips panel.
+    pub bake: Option<PathBuf>,
 }
 
 impl Default for AppOptions {
     fn default() -> Self {
-        AppOptions { file: None, screenshot: None, panel: None, size: (1280, 800), no_gpu: false, samples: None }
+        AppOptions {
+            file: None,
+            screenshot: None,
+            panel: None,
+            size: (1280, 800),
+            no_gpu: false,
+            samples: None,
+            bake: None,
+        }
     }
 }
 
@@ -265,7 +275,13 @@ impl EnvscopeApp {
         let mut app = EnvscopeApp {
             shared,
             panels: Panels::new(&settings),
-            shown: opts.panel.unwrap_or(if opts.samples.is_some() { PanelId::Samples } else { settings.panel }),
+            shown: opts.panel.unwrap_or(if opts.samples.is_some() {
+                PanelId::Samples
+            } else if opts.bake.is_some() {
+                PanelId::Mips
+            } else {
+                settings.panel
+            }),
             last_frame_ms: 0.0,
             last_frame_cpu_ms: None,
             screenshot_result: Default::default(),
@@ -287,6 +303,9 @@ impl EnvscopeApp {
         }
         if let Some(csv) = &opts.samples {
             app.shared.push(Command::LoadSamples(Some(csv.clone())));
+        }
+        if let Some(cube) = &opts.bake {
+            app.shared.push(Command::OpenBake(Some(cube.clone())));
         }
         if app.screenshot.is_some() && !(opts.samples.is_some() && app.shown == PanelId::Samples) {
             // The screenshot shows the panel's content, not an empty panel.
@@ -341,7 +360,12 @@ impl EnvscopeApp {
         if self.dialog_job.is_none() {
             self.dialog_job = Some(self.shared.jobs.spawn_quiet("file dialog", |_| {
                 dialog::ask("drop the map on the window, or give it on the command line", || {
-                    rfd::FileDialog::new().add_filter("HDR images", &["exr", "hdr", "png", "jpg", "jpeg"]).pick_file()
+                    rfd::FileDialog::new()
+                        .add_filter(
+                            "HDR images and cube textures",
+                            &["exr", "hdr", "png", "jpg", "jpeg", "ktx2", "dds"],
+                        )
+                        .pick_file()
                 })
             }));
         }
@@ -414,14 +438,18 @@ impl EnvscopeApp {
         if self.shared.repaint.is_none() {
             self.shared.repaint = Some(ui.ctx().clone());
         }
-        // Files dropped on the window: a CSV is samples to check, anything else a map.
+        // Files dropped on the window: a CSV is samples to check, a cube texture dropped on the
+        // Mips panel another baker's bake to grade, anything else a map.
         let dropped: Vec<PathBuf> = ui.ctx().input(|i| {
             i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect()
         });
         if let Some(p) = dropped.into_iter().next() {
-            if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv")) {
+            let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+            if ext == "csv" {
                 self.shared.push(Command::ShowPanel(PanelId::Samples));
                 self.shared.push(Command::LoadSamples(Some(p)));
+            } else if (ext == "ktx2" || ext == "dds") && self.shown == PanelId::Mips {
+                self.shared.push(Command::OpenBake(Some(p)));
             } else {
                 self.shared.push(Command::Open(p));
             }

@@ -158,9 +158,32 @@ impl PrefilterSource {
     /// finer than what the exact mips use, so that the report checks the reduction too while
     /// staying affordable on 4K maps.
     pub fn reference(&self, n: Vec3, alpha: f32) -> Rgb {
+        reference(self.reference_image(alpha), self.layout, n, alpha)
+    }
+
+    fn reference_image(&self, alpha: f32) -> &HdrImage {
         let bake_level = self.level_index(alpha, 1.0 / 8.0);
         let level = self.level_index(alpha, 1.0 / 32.0).min(bake_level.saturating_sub(1));
-        reference(&self.pyramid[level], self.layout, n, alpha)
+        &self.pyramid[level]
+    }
+
+    /// The texels [`Self::reference`] sums over for `alpha` (the chosen pyramid level split
+    /// into its `k x k` sub-texels), gathered once so that many directions can be evaluated
+    /// with [`TexelSet::prefiltered`] without recomputing each texel's direction and solid
+    /// angle: `set.prefiltered(n, alpha)` equals `self.reference(n, alpha)` up to rounding.
+    pub fn reference_texels(&self, alpha: f32) -> TexelSet {
+        let img = self.reference_image(alpha);
+        let k = subtexels(img, alpha);
+        if k == 1 {
+            return TexelSet::new(img, self.layout);
+        }
+        let fine = HdrImage::from_fn(img.width() * k, img.height() * k, |x, y| img.get(x / k, y / k));
+        TexelSet::new(&fine, self.layout)
+    }
+
+    /// The sanitized source and its layout.
+    pub fn source(&self) -> (&HdrImage, Layout) {
+        (&self.image, self.layout)
     }
 }
 
@@ -171,9 +194,7 @@ impl PrefilterSource {
 pub fn reference(img: &HdrImage, layout: Layout, n: Vec3, alpha: f32) -> Rgb {
     let (w, h) = (img.width(), img.height());
     let alpha = alpha.max(warp::MIN_ALPHA);
-    let texel_angle = (4.0 * std::f64::consts::PI / (w * h) as f64).sqrt();
-    let lobe_angle = 2.0 * (alpha as f64).atan();
-    let k = ((8.0 * texel_angle / lobe_angle).ceil() as usize).clamp(1, 16);
+    let k = subtexels(img, alpha);
     let (fw, fh) = (w * k, h * k);
     let (num, den) = (0..fh)
         .into_par_iter()
@@ -202,6 +223,14 @@ pub fn reference(img: &HdrImage, layout: Layout, n: Vec3, alpha: f32) -> Rgb {
     } else {
         [0.0; 3]
     }
+}
+
+/// Sub-texels per axis [`reference()`] splits each texel of `img` into for `alpha`.
+fn subtexels(img: &HdrImage, alpha: f32) -> usize {
+    let alpha = alpha.max(warp::MIN_ALPHA);
+    let texel_angle = (4.0 * std::f64::consts::PI / (img.width() * img.height()) as f64).sqrt();
+    let lobe_angle = 2.0 * (alpha as f64).atan();
+    ((8.0 * texel_angle / lobe_angle).ceil() as usize).clamp(1, 16)
 }
 
 /// Mips with faces at most this big and roughness at least [`EXACT_MIN_ROUGHNESS`] are baked

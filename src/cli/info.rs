@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
 pub struct InfoArgs {
-    /// Image file (.exr, .hdr, .png, .jpg)
+    /// Image file (.exr, .hdr, .png, .jpg) or texture (.ktx2, .dds)
     pub file: PathBuf,
     /// Print one JSON object instead of text
     #[arg(long)]
@@ -54,7 +54,9 @@ pub fn info_json(
         "format": loaded.format,
         "width": s.width,
         "height": s.height,
-        "layout": s.layout,
+        "layout": layout_name(loaded, s),
+        "map_layout": s.layout,
+        "texture": loaded.texture,
         "channels": loaded.channels,
         "layer": loaded.layer,
         "detail": loaded.detail,
@@ -72,11 +74,38 @@ pub fn info_json(
     })
 }
 
+/// `cube` for a cube texture (opened as its level 0's `cube-strip`), else the map's layout.
+fn layout_name(l: &Loaded, s: &Statistics) -> String {
+    match &l.texture {
+        Some(t) if t.kind == "cube" => "cube".into(),
+        _ => s.layout.to_string(),
+    }
+}
+
 fn print_text(file: &std::path::Path, l: &Loaded, s: &Statistics, load_seconds: f64) {
     println!("file            {}", file.display());
-    println!("format          {:?}{}{}", l.format, if l.detail.is_empty() { "" } else { ", " }, l.detail);
+    let detail = if l.texture.is_some() { "" } else { &l.detail };
+    println!("format          {}{}{}", l.format.name(), if detail.is_empty() { "" } else { ", " }, detail);
     println!("size            {} x {} ({} texels)", s.width, s.height, s.width * s.height);
-    println!("layout          {}", s.layout);
+    println!("layout          {}", layout_name(l, s));
+    if let Some(t) = &l.texture {
+        println!(
+            "texture         {} {}, {}, {} level{}, {}",
+            t.container,
+            t.kind,
+            t.format,
+            t.levels,
+            if t.levels == 1 { "" } else { "s" },
+            if t.kind == "cube" {
+                format!("{} px faces (opened as a cube-strip of level 0)", t.width)
+            } else {
+                format!("{}x{}", t.width, t.height)
+            }
+        );
+        for w in &t.warnings {
+            println!("warning         read leniently: {w}");
+        }
+    }
     println!(
         "channels        {}{}",
         l.channels,

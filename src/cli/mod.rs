@@ -6,6 +6,7 @@ mod bake;
 mod bench;
 mod check;
 mod convert;
+mod grade;
 mod info;
 mod sample;
 mod trace;
@@ -47,6 +48,9 @@ pub struct AppArgs {
     /// Check another renderer's samples (CSV, as for check-samples) in the Samples panel
     #[arg(long, value_name = "CSV")]
     pub samples: Option<PathBuf>,
+    /// Grade another baker's prefiltered cube (.ktx2, .dds) beside the bake in the Mips panel
+    #[arg(long, value_name = "CUBE")]
+    pub bake: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -74,6 +78,9 @@ pub enum Command {
     CheckSamples(check::CheckArgs),
     /// Bake split-sum IBL products (prefiltered specular cube, BRDF LUT, SH9, irradiance)
     Bake(bake::BakeArgs),
+    /// Grade a baked prefiltered cube (.ktx2/.dds, any baker) against the brute-force truth of
+    /// its source, read with seamless bilinear lookups at random directions
+    GradeBake(grade::GradeArgs),
     /// Path-trace a scene under an environment (or shade it with split-sum products)
     Render(trace::RenderArgs),
     /// Error against run time of tracer strategies against a reference
@@ -194,6 +201,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Some(Command::Pdf(a)) => sample::run_pdf(&a),
         Some(Command::CheckSamples(a)) => check::run(&a),
         Some(Command::Bake(a)) => bake::run(&a),
+        Some(Command::GradeBake(a)) => grade::run(&a),
         Some(Command::Render(a)) => trace::run_render(&a),
         Some(Command::Converge(a)) => trace::run_converge(&a),
         Some(Command::Compare(a)) => trace::run_compare(&a),
@@ -319,6 +327,7 @@ fn run_app(file: Option<PathBuf>, a: &AppArgs) -> CliResult {
         size: (w as u32, h as u32),
         no_gpu: a.no_gpu,
         samples: a.samples.clone(),
+        bake: a.bake.clone(),
     })
     .map_err(|e| CliError::Usage(e.to_string()))
 }

@@ -1,11 +1,13 @@
 //! KTX2 writing (uncompressed float formats), built on the `ktx2` crate's header, level-index
-//! and data-format-descriptor types (the crate itself only reads).
+//! and data-format-descriptor types (the crate itself only reads), and reading ([`decode`]:
+//! the formats of [`TexelFormat`], Zstandard supercompression) into a [`Texture`].
 //!
 //! Formats: RGBA16F / RGBA32F (cube maps with mips, 2D images) and RG16F / RG32F (the BRDF
 //! LUT). Level data is stored smallest level first, as the spec recommends, each level aligned
 //! to the texel size; cube faces are in KTX2 order `+X, -X, +Y, -Y, +Z, -Z` with
 //! `KTXorientation = rd` (rows top to bottom).
 
+use super::texture::{Shape, TexelFormat, Texture};
 use crate::error::ErrorKind;
 use crate::image::HdrImage;
 use ktx2::{
@@ -201,18 +203,22 @@ pub fn encode(levels: &[KtxLevel], format: KtxFormat, metadata: &[(String, Strin
     Ok(out)
 }
 
-/// A decoded KTX2 file: `levels[m][face]` (level 0 first) plus its key-value pairs.
-pub struct KtxImage {
-    pub format: KtxFormat,
-    pub levels: Vec<Vec<HdrImage>>,
-    pub metadata: Vec<(String, String)>,
-}
-
-impl KtxImage {
-    /// The value of metadata `key`, if present.
-    pub fn value(&self, key: &str) -> Option<&str> {
-        self.metadata.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str())
-    }
+/// The texel format of a KTX2 `vkFormat`, for the formats the reader decodes.
+fn texel_format(vk: u32) -> Option<TexelFormat> {
+    Some(match vk {
+        143 => TexelFormat::Bc6hUfloat,
+        144 => TexelFormat::Bc6hSfloat,
+        97 => TexelFormat::Rgba16F,
+        109 => TexelFormat::Rgba32F,
+        106 => TexelFormat::Rgb32F,
+        83 => TexelFormat::Rg16F,
+        103 => TexelFormat::Rg32F,
+        76 => TexelFormat::R16F,
+        100 => TexelFormat::R32F,
+        122 => TexelFormat::R11G11B10F,
+        123 => TexelFormat::Rgb9E5,
+        _ => return None,
+    })
 }
 
 /// What the `ktx2` crate's parse errors mean for a user.
@@ -231,66 +237,164 @@ fn parse_error(e: ktx2::ParseError, len: usize) -> ErrorKind {
     }
 }
 
-/// Decode a KTX2 file in one of the formats [`encode`] writes (uncompressed RGBA/RG 16F/32F,
-/// 2D or cube, any level count). RG formats decode with the third channel 0.
-pub fn decode(bytes: &[u8], limits: &super::Limits) -> Result<KtxImage, ErrorKind> {
-    let bad = |why: String| ErrorKind::Invalid(format!("KTX2: {why}"));
-    let reader = ktx2::Reader::new(bytes).map_err(|e| parse_error(e, bytes.len()))?;
-    let header = reader.header();
-    if header.supercompression_scheme.is_some() {
-        return Err(bad("supercompressed files are not supported".into()));
+/// Name the level whose index entry, or whose data, lies past the end of the file (the `ktx2`
+/// crate only says that the file ended).
+fn check_level_index(bytes: &[u8]) -> Result<(), ErrorKind> {
+    if bytes.len() < Header::LENGTH || !bytes.starts_with(&[0xAB, b'K', b'T', b'X', b' ', b'2', b'0', 0xBB]) {
+        return Ok(());
     }
-    let vk = header.format.map(|f| f.value()).unwrap_or(0);
-    let format = [KtxFormat::Rgba16F, KtxFormat::Rgba32F, KtxFormat::Rg16F, KtxFormat::Rg32F]
-        .into_iter()
-        .find(|f| f.vk_format() == vk)
-        .ok_or_else(|| bad(format!("VkFormat {vk} is not one of RGBA16F/RGBA32F/RG16F/RG32F")))?;
-    let faces = header.face_count.max(1) as usize;
-    if header.pixel_depth > 1 || header.layer_count > 1 {
-        return Err(bad("3D textures and arrays are not supported".into()));
-    }
-    let (w, h) = (header.pixel_width as usize, (header.pixel_height.max(1)) as usize);
-    limits.check(w as u64, (h * faces) as u64)?;
-    let texel = format.texel_bytes();
-    let mut levels = Vec::new();
-    for (m, level) in reader.levels().enumerate() {
-        let (lw, lh) = ((w >> m).max(1), (h >> m).max(1));
-        let need = faces * lw * lh * texel;
-        if level.data.len() < need {
-            return Err(bad(format!(
-                "level {m} holds {} bytes, {faces} faces of {lw}x{lh} need {need}",
-                level.data.len()
+    let u32_at = |k: usize| u32::from_le_bytes([bytes[k], bytes[k + 1], bytes[k + 2], bytes[k + 3]]);
+    let u64_at = |k: usize| u64::from_le_bytes(bytes[k..k + 8].try_into().expect("8 bytes"));
+    // A level count beyond 32 cannot be a real chain (2^32 texels a side); Shape::check says so.
+    let levels = (u32_at(40).max(1) as usize).min(32);
+    for m in 0..levels {
+        let entry = Header::LENGTH + m * LevelIndex::LENGTH;
+        if entry + LevelIndex::LENGTH > bytes.len() {
+            return Err(ErrorKind::Truncated(format!(
+                "the KTX2 file ends ({} bytes) inside the level index, at level {m}'s entry",
+                bytes.len()
             )));
         }
-        let mut images = Vec::with_capacity(faces);
-        for f in 0..faces {
-            let face_bytes = &level.data[f * lw * lh * texel..(f + 1) * lw * lh * texel];
-            let pixels = face_bytes
-                .chunks_exact(texel)
-                .map(|t| {
-                    let ch = |k: usize| -> f32 {
-                        match format.channel_bytes() {
-                            2 => half::f16::from_le_bytes([t[2 * k], t[2 * k + 1]]).to_f32(),
-                            _ => f32::from_le_bytes([t[4 * k], t[4 * k + 1], t[4 * k + 2], t[4 * k + 3]]),
-                        }
-                    };
-                    if format.channels() == 4 {
-                        [ch(0), ch(1), ch(2)]
-                    } else {
-                        [ch(0), ch(1), 0.0]
-                    }
-                })
-                .collect();
-            images.push(HdrImage::from_pixels(lw, lh, pixels).expect("sized"));
+        let (offset, length) = (u64_at(entry), u64_at(entry + 8));
+        if offset.checked_add(length).is_none_or(|end| end > bytes.len() as u64) {
+            return Err(ErrorKind::Truncated(format!(
+                "KTX2 level {m}'s data (bytes {offset}..{}) lies past the end of the file ({} bytes)",
+                offset.saturating_add(length),
+                bytes.len()
+            )));
         }
-        levels.push(images);
     }
-    if levels.is_empty() {
-        return Err(bad("no levels".into()));
+    Ok(())
+}
+
+/// Check the data format descriptor against the spec's framing (the pixels are read by
+/// `vkFormat`, which the DFD only restates): what is wrong, in words, or None.
+fn dfd_problem(bytes: &[u8], offset: usize, length: usize) -> Option<String> {
+    let dfd = bytes.get(offset..offset.checked_add(length)?)?;
+    let u32_at = |k: usize| dfd.get(k..k + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+    let total = u32_at(0)? as usize;
+    if total != length {
+        let block_size = u32_at(8).map(|v| (v >> 16) as usize);
+        let detail = match block_size {
+            Some(b) if b >= 24 && length >= 28 && (length - 28) % 12 == 0 && (b - 24) % 16 == 0 => format!(
+                "; its {} samples are 12 bytes each instead of 16 (the 4-byte samplePosition word is missing), \
+                 while descriptorBlockSize says {b}",
+                (length - 28) / 12
+            ),
+            Some(b) => format!("; descriptorBlockSize says {b}"),
+            None => String::new(),
+        };
+        return Some(format!(
+            "the data format descriptor's dfdTotalSize is {total} bytes but the index's dfdByteLength is {length}{detail}"
+        ));
+    }
+    None
+}
+
+/// Decode a KTX2 file: 2D or cube, any level count, the formats of [`TexelFormat`], no
+/// supercompression or Zstandard. A data format descriptor that contradicts its own framing
+/// (forge-ibl-bake 0.1.0 writes 12-byte samples) is read leniently by `vkFormat` and said in
+/// [`Texture::warnings`]; everything the pixels depend on is checked, and sizes are checked
+/// against `limits` before any level is allocated or decompressed.
+pub fn decode(bytes: &[u8], limits: &super::Limits) -> Result<Texture, ErrorKind> {
+    let bad = |why: String| ErrorKind::Malformed(format!("KTX2: {why}"));
+    check_level_index(bytes)?;
+    let reader = ktx2::Reader::new(bytes).map_err(|e| parse_error(e, bytes.len()))?;
+    let header = reader.header();
+    let supercompression = match header.supercompression_scheme {
+        None => None,
+        Some(s) if s == ktx2::SupercompressionScheme::Zstandard => Some("zstd"),
+        Some(s) => {
+            return Err(ErrorKind::Unsupported(format!(
+                "KTX2 supercompression {s:?}: envscope reads uncompressed and Zstandard levels"
+            )))
+        }
+    };
+    let vk = header.format.map(|f| f.value()).unwrap_or(0);
+    let format = texel_format(vk).ok_or_else(|| {
+        ErrorKind::Unsupported(format!(
+            "KTX2 vkFormat {vk}{}: envscope reads BC6H, RGBA/RGB/RG/R 16F and 32F, B10G11R11 and E5B9G9R9",
+            if vk == 0 { " (undefined, a Basis Universal file)" } else { "" }
+        ))
+    })?;
+    if header.pixel_depth > 1 || header.layer_count > 1 {
+        return Err(ErrorKind::Unsupported(format!(
+            "KTX2 with pixelDepth {} and layerCount {}: 3D textures and arrays are not environment maps",
+            header.pixel_depth, header.layer_count
+        )));
+    }
+    let shape = Shape {
+        width: header.pixel_width as usize,
+        height: header.pixel_height.max(1) as usize,
+        faces: header.face_count as usize,
+        levels: (header.level_count.max(1)) as usize,
+    };
+    shape.check("KTX2", limits)?;
+    let mut warnings = Vec::new();
+    if let Some(p) = dfd_problem(bytes, header.index.dfd_byte_offset as usize, header.index.dfd_byte_length as usize) {
+        warnings.push(format!("{p} (read by vkFormat {vk}, {})", format.name()));
+    }
+    let orientation = reader
+        .key_value_data()
+        .find(|(k, _)| *k == "KTXorientation")
+        .map(|(_, v)| String::from_utf8_lossy(v).trim_end_matches('\0').to_string());
+    let flip_rows = shape.faces == 1 && orientation.as_deref().is_some_and(|o| o.starts_with("ru"));
+    let mut levels = Vec::with_capacity(shape.levels);
+    for (m, level) in reader.levels().enumerate() {
+        let (lw, lh) = shape.level_size(m);
+        let face_bytes = format.image_bytes(lw, lh);
+        let need = face_bytes * shape.faces as u64;
+        let decompressed;
+        let data = match supercompression {
+            None => {
+                if (level.data.len() as u64) < need {
+                    return Err(ErrorKind::Truncated(format!(
+                        "KTX2 level {m} holds {} bytes; {} face(s) of {lw}x{lh} {} need {need}",
+                        level.data.len(),
+                        shape.faces,
+                        format.name()
+                    )));
+                }
+                level.data
+            }
+            Some(_) => {
+                if level.uncompressed_byte_length != need {
+                    return Err(bad(format!(
+                        "level {m}'s uncompressedByteLength is {}; {} face(s) of {lw}x{lh} {} are {need} bytes",
+                        level.uncompressed_byte_length,
+                        shape.faces,
+                        format.name()
+                    )));
+                }
+                let mut out = vec![0u8; need as usize];
+                let n = ruzstd::decoding::FrameDecoder::new()
+                    .decode_all(level.data, &mut out)
+                    .map_err(|e| bad(format!("level {m}'s Zstandard data does not decode: {e}")))?;
+                if n as u64 != need {
+                    return Err(ErrorKind::Truncated(format!(
+                        "KTX2 level {m} decompresses to {n} bytes of the {need} its size needs"
+                    )));
+                }
+                decompressed = out;
+                &decompressed[..]
+            }
+        };
+        let faces = (0..shape.faces)
+            .map(|f| {
+                let start = f * face_bytes as usize;
+                let img = format.decode_image(&data[start..start + face_bytes as usize], lw, lh);
+                if flip_rows {
+                    HdrImage::from_fn(lw, lh, |x, y| img.get(x, lh - 1 - y))
+                } else {
+                    img
+                }
+            })
+            .collect();
+        levels.push(faces);
     }
     let metadata = reader
         .key_value_data()
         .map(|(k, v)| (k.to_string(), String::from_utf8_lossy(v).trim_end_matches('\0').to_string()))
         .collect();
-    Ok(KtxImage { format, levels, metadata })
+    Ok(Texture { container: "KTX2", format, levels, metadata, supercompression, warnings })
 }

@@ -1,7 +1,10 @@
 //! Loading and saving images by file extension, with typed errors and size limits.
 //!
-//! Formats: Radiance `.hdr`/`.pic` ([`hdr`]), OpenEXR `.exr` ([`exr`]), and LDR `.png`,
-//! `.jpg`/`.jpeg` ([`ldr`], decoded from sRGB to linear and flagged). The extension picks the
+//! Formats: Radiance `.hdr`/`.pic` ([`hdr`]), OpenEXR `.exr` ([`exr`]), LDR `.png`,
+//! `.jpg`/`.jpeg` ([`ldr`], decoded from sRGB to linear and flagged), and GPU textures `.ktx2`
+//! ([`ktx2`]) and `.dds` ([`dds`]), decoded by [`texture`]. A cube texture opens as a map in
+//! the `cube-strip` layout (its level 0's six faces side by side, KTX2 face order); its whole
+//! chain is read with [`load_texture`]. The extension picks the
 //! format and the file's content must agree with it (a file whose content is another known
 //! format is refused with the name to give it). Only regular files are read (a FIFO or a device
 //! would never end), their size is checked before they are read, and every header size is
@@ -17,6 +20,7 @@ pub mod exr;
 pub mod hdr;
 pub mod ktx2;
 pub mod ldr;
+pub mod texture;
 
 use crate::error::{Error, ErrorKind, WithPath};
 use crate::image::HdrImage;
@@ -74,6 +78,8 @@ pub enum FileFormat {
     Exr,
     Png,
     Jpeg,
+    Ktx2,
+    Dds,
 }
 
 impl FileFormat {
@@ -84,6 +90,8 @@ impl FileFormat {
             "exr" => Ok(FileFormat::Exr),
             "png" => Ok(FileFormat::Png),
             "jpg" | "jpeg" => Ok(FileFormat::Jpeg),
+            "ktx2" => Ok(FileFormat::Ktx2),
+            "dds" => Ok(FileFormat::Dds),
             _ => {
                 Err(ErrorKind::UnknownFormat(if ext.is_empty() { "(no extension)".into() } else { format!(".{ext}") }))
             }
@@ -104,6 +112,10 @@ impl FileFormat {
             Some(FileFormat::Png)
         } else if head.starts_with(&[0xFF, 0xD8, 0xFF]) {
             Some(FileFormat::Jpeg)
+        } else if head.starts_with(&[0xAB, b'K', b'T', b'X', b' ', b'2', b'0', 0xBB]) {
+            Some(FileFormat::Ktx2)
+        } else if head.starts_with(b"DDS ") {
+            Some(FileFormat::Dds)
         } else {
             None
         }
@@ -115,6 +127,8 @@ impl FileFormat {
             FileFormat::Exr => "OpenEXR",
             FileFormat::Png => "PNG",
             FileFormat::Jpeg => "JPEG",
+            FileFormat::Ktx2 => "KTX2",
+            FileFormat::Dds => "DDS",
         }
     }
 
@@ -125,6 +139,8 @@ impl FileFormat {
             FileFormat::Exr => "exr",
             FileFormat::Png => "png",
             FileFormat::Jpeg => "jpg",
+            FileFormat::Ktx2 => "ktx2",
+            FileFormat::Dds => "dds",
         }
     }
 }
@@ -201,6 +217,9 @@ pub struct Loaded {
     pub detail: String,
     /// Decoded from an 8-bit (or 16-bit) sRGB file rather than HDR data.
     pub ldr: bool,
+    /// A KTX2 / DDS texture's container, format, shape and level count (the image is its
+    /// level 0).
+    pub texture: Option<texture::TextureSummary>,
 }
 
 /// Decode an image held in memory.
@@ -208,7 +227,15 @@ pub fn load_bytes(bytes: &[u8], format: FileFormat, limits: &Limits) -> Result<L
     match format {
         FileFormat::Hdr => {
             let (image, header) = hdr::decode(bytes, limits)?;
-            Ok(Loaded { image, format, channels: "RGBE".into(), layer: None, detail: header.orientation, ldr: false })
+            Ok(Loaded {
+                image,
+                format,
+                channels: "RGBE".into(),
+                layer: None,
+                detail: header.orientation,
+                ldr: false,
+                texture: None,
+            })
         }
         FileFormat::Exr => {
             let (image, info) = exr::decode(std::io::Cursor::new(bytes), limits)?;
@@ -216,9 +243,46 @@ pub fn load_bytes(bytes: &[u8], format: FileFormat, limits: &Limits) -> Result<L
         }
         FileFormat::Png | FileFormat::Jpeg => {
             let (image, colour) = ldr::decode(bytes, limits)?;
-            Ok(Loaded { image, format, channels: colour, layer: None, detail: String::new(), ldr: true })
+            Ok(Loaded { image, format, channels: colour, layer: None, detail: String::new(), ldr: true, texture: None })
+        }
+        FileFormat::Ktx2 | FileFormat::Dds => {
+            let t = decode_texture(bytes, format, limits)?;
+            let mut detail = t.describe();
+            for w in &t.warnings {
+                detail.push_str(&format!("; read leniently: {w}"));
+            }
+            Ok(Loaded {
+                image: t.level_image(0),
+                format,
+                channels: t.format.name().to_string(),
+                layer: None,
+                detail,
+                ldr: false,
+                texture: Some(t.summary()),
+            })
         }
     }
+}
+
+fn decode_texture(bytes: &[u8], format: FileFormat, limits: &Limits) -> Result<texture::Texture, ErrorKind> {
+    match format {
+        FileFormat::Ktx2 => ktx2::decode(bytes, limits),
+        FileFormat::Dds => dds::decode(bytes, limits),
+        other => Err(ErrorKind::Invalid(format!("{} is an image, not a texture (.ktx2 or .dds)", other.name()))),
+    }
+}
+
+/// Load a `.ktx2` or `.dds` texture with its whole mip chain.
+pub fn load_texture(path: impl AsRef<Path>, limits: &Limits) -> Result<texture::Texture, Error> {
+    let path = path.as_ref();
+    let format = FileFormat::from_path(path).with_path(path)?;
+    if !matches!(format, FileFormat::Ktx2 | FileFormat::Dds) {
+        return Err(ErrorKind::Invalid(format!("a baked cube is read from .ktx2 or .dds, not {}", format.name())))
+            .with_path(path);
+    }
+    check_input(path, format, limits).with_path(path)?;
+    let bytes = std::fs::read(path).with_path(path)?;
+    decode_texture(&bytes, format, limits).with_path(path)
 }
 
 fn exr_loaded(image: HdrImage, info: exr::ExrInfo) -> Loaded {
@@ -229,7 +293,15 @@ fn exr_loaded(image: HdrImage, info: exr::ExrInfo) -> Loaded {
         info.part + 1,
         info.parts
     );
-    Loaded { image, format: FileFormat::Exr, channels: info.channels, layer: info.layer, detail, ldr: false }
+    Loaded {
+        image,
+        format: FileFormat::Exr,
+        channels: info.channels,
+        layer: info.layer,
+        detail,
+        ldr: false,
+        texture: None,
+    }
 }
 
 /// Load an image file; the extension picks the decoder.
@@ -325,6 +397,13 @@ pub fn save_bytes(img: &HdrImage, format: FileFormat, opts: &SaveOptions) -> Res
         FileFormat::Hdr => hdr::encode(img, &mut out)?,
         FileFormat::Png => ldr::encode_png(img, opts.tonemap, opts.exposure_ev, &mut out)?,
         FileFormat::Jpeg => return Err(ErrorKind::Unsupported("writing JPEG (use .png for previews)".into())),
+        // One 2D level in 32-bit float: what a texture tool reads back losslessly.
+        FileFormat::Ktx2 => out = ktx2::encode(&[ktx2::KtxLevel { faces: vec![img] }], ktx2::KtxFormat::Rgba32F, &[])?,
+        FileFormat::Dds => {
+            return Err(ErrorKind::Unsupported(
+                "writing a DDS image (`envscope bake --format dds` writes the baked cubes as DDS)".into(),
+            ))
+        }
     }
     Ok(out)
 }

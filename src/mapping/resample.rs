@@ -128,6 +128,60 @@ pub fn sample_bilinear(img: &HdrImage, layout: Layout, d: Vec3) -> Rgb {
     }
 }
 
+/// Seamless bilinear read of a cube atlas `img` (any cube layout) in direction `d`, as a GPU
+/// filters a cube map with seamless filtering on (D3D10 and later, Vulkan,
+/// `GL_TEXTURE_CUBE_MAP_SEAMLESS`), which is how an engine reads a baked cube: a tap that falls
+/// off its face reads the texel of the neighbouring face that the face plane, extended over
+/// the edge, reaches; a tap off two edges at once (a cube corner, where only three texels
+/// meet) is the mean of the other three taps. [`sample_bilinear`] instead clamps each face.
+/// CPU only: the error measures of `bake::grade` use it.
+pub fn sample_seamless_bilinear(img: &HdrImage, layout: Layout, d: Vec3) -> Rgb {
+    let atlas = layout.atlas().expect("a cube layout");
+    let n = img.width() / atlas.cols;
+    let (face, fuv) = cube::dir_to_face_uv(d);
+    let x = fuv.x as f64 * n as f64 - 0.5;
+    let y = fuv.y as f64 * n as f64 - 0.5;
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
+    let texel = |i: i64, j: i64| -> Option<Rgb> {
+        let inside = |k: i64| (0..n as i64).contains(&k);
+        let (fi, fj) = match (inside(i), inside(j)) {
+            (true, true) => (face, (i as usize, j as usize)),
+            (false, false) => return None,
+            _ => {
+                // The texel centre on the extended face plane, and the texel holding it on
+                // the neighbouring face.
+                let s = 2.0 * (i as f64 + 0.5) / n as f64 - 1.0;
+                let t = 2.0 * (j as f64 + 0.5) / n as f64 - 1.0;
+                let (f2, uv2) = cube::dir_to_face_uv_f64(cube::face_st_to_cube_point(face, s, t));
+                let k = |u: f64| ((u * n as f64).floor() as i64).clamp(0, n as i64 - 1) as usize;
+                (f2, (k(uv2.x), k(uv2.y)))
+            }
+        };
+        let (ax, ay) = atlas.face_texel_to_atlas_texel(n, fi, fj.0, fj.1);
+        Some(img.get(ax, ay))
+    };
+    let (xi, yi) = (x0 as i64, y0 as i64);
+    let mut taps = [texel(xi, yi), texel(xi + 1, yi), texel(xi, yi + 1), texel(xi + 1, yi + 1)];
+    if let Some(missing) = taps.iter().position(Option::is_none) {
+        let mut sum = [0.0f32; 3];
+        for c in taps.iter().flatten() {
+            for k in 0..3 {
+                sum[k] += c[k] / 3.0;
+            }
+        }
+        taps[missing] = Some(sum);
+    }
+    let [a, b, c, e] = taps.map(|t| t.expect("filled"));
+    let mut out = [0.0f32; 3];
+    for k in 0..3 {
+        let top = a[k] + (b[k] - a[k]) * fx;
+        let bottom = c[k] + (e[k] - c[k]) * fx;
+        out[k] = top + (bottom - top) * fy;
+    }
+    out
+}
+
 /// Nearest-texel read of `img` (in `layout`) in direction `d`.
 pub fn sample_nearest(img: &HdrImage, layout: Layout, d: Vec3) -> Rgb {
     let (x, y) = layout.texel_of_dir(img.width(), img.height(), d);

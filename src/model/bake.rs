@@ -94,6 +94,8 @@ pub struct BakeResult {
 pub enum MipProduct {
     Specular(usize),
     Irradiance,
+    /// Level `m` of another baker's cube opened beside the bake ([`OpenedBake`]).
+    Opened(usize),
 }
 
 /// How a cube is laid out on screen.
@@ -164,7 +166,13 @@ pub fn product_image(baked: &Baked, product: MipProduct, layout: MipLayout) -> O
     let strip = match product {
         MipProduct::Specular(m) => &baked.mips.get(m)?.as_ref()?.strip,
         MipProduct::Irradiance => &baked.irradiance.as_ref()?.strip,
+        MipProduct::Opened(_) => return None,
     };
+    strip_image(strip, layout)
+}
+
+/// A cube held as a 6:1 strip laid out as `layout`.
+pub fn strip_image(strip: &HdrImage, layout: MipLayout) -> Option<HdrImage> {
     match layout {
         MipLayout::Faces => Some(strip.clone()),
         MipLayout::Cross => resample::split_faces(strip, Layout::CubeStrip)
@@ -186,4 +194,88 @@ pub fn error_summary(r: &crate::bake::run::ProductReport) -> (String, String) {
         (_, _, Some(abs)) => ("-".into(), format!("{abs:.1e} abs")),
         _ => ("-".into(), "-".into()),
     }
+}
+
+/// Another baker's cube opened beside envscope's bake, graded with it (see `bake::grade`).
+pub struct OpenedBake {
+    pub map_id: u64,
+    pub path: std::path::PathBuf,
+    pub texture: crate::io::texture::Texture,
+    pub grade: crate::bake::grade::BakeGrade,
+    /// envscope's own bake of the same map graded at the same directions (its baked levels).
+    pub own: Vec<crate::bake::grade::LevelGrade>,
+    pub directions: usize,
+}
+
+impl OpenedBake {
+    /// Level `m` of the opened cube as a 6:1 strip.
+    pub fn level(&self, m: usize) -> Option<HdrImage> {
+        (m < self.texture.levels.len()).then(|| self.texture.level_image(m))
+    }
+}
+
+/// Directions the app grades at (fewer than the CLI's default, so that grading stays a few
+/// seconds on big maps).
+pub const APP_GRADE_DIRECTIONS: usize = 128;
+
+/// Load the cube at `path`, grade it against the map, and grade `own` (envscope's bake of the
+/// same map, if there is one) at the same directions.
+pub fn run_open_bake(
+    map: &MapData,
+    path: std::path::PathBuf,
+    own: Option<Arc<Baked>>,
+    progress: &JobProgress,
+) -> Result<OpenedBake, JobError> {
+    use crate::bake::grade;
+    use crate::progress::Progress;
+    progress.update(0.0, "reading the cube");
+    let texture = crate::io::load_texture(&path, &crate::io::Limits::default())?;
+    let roughness = grade::roughness_for(&texture, None, false)
+        .map_err(|e| JobError::failed(format!("{}: {e}", path.display())))?;
+    let image = if map.layout == Layout::Equirect {
+        super::map::equirect_at_most(&map.image, super::map::WORK_MAX_WIDTH).0
+    } else {
+        map.image.clone()
+    };
+    progress.update(0.05, "preparing the truth");
+    let src = grade::GradeSource::new(&image, map.layout);
+    let dirs = grade::grade_directions(APP_GRADE_DIRECTIONS);
+    let total = texture.levels.len() + own.as_ref().map_or(0, |b| b.mips.iter().flatten().count());
+    let mut done = 0;
+    let mut step = |what: String| -> Result<(), JobError> {
+        if progress.cancelled() {
+            return Err(JobError::Cancelled);
+        }
+        progress.update(0.05 + 0.95 * done as f64 / total.max(1) as f64, &what);
+        done += 1;
+        Ok(())
+    };
+    if !texture.is_cube() {
+        return Err(JobError::failed(format!(
+            "{}: a baked cube is a cube; this is a {}",
+            path.display(),
+            texture.describe()
+        )));
+    }
+    let t0 = std::time::Instant::now();
+    let mut levels = Vec::new();
+    for m in 0..texture.levels.len() {
+        step(format!("grading level {m} of {}", path.file_name().unwrap_or_default().to_string_lossy()))?;
+        let r = roughness.roughness(m, texture.levels.len());
+        levels.push(grade::grade_level(&src, &texture.level_image(m), m, r, &dirs));
+    }
+    let grade = grade::BakeGrade {
+        texture: texture.describe(),
+        roughness_from: roughness.name(),
+        levels,
+        seconds: t0.elapsed().as_secs_f64(),
+    };
+    let mut own_grades = Vec::new();
+    if let Some(b) = &own {
+        for mip in b.mips.iter().flatten() {
+            step(format!("grading envscope's mip {}", mip.level))?;
+            own_grades.push(grade::grade_level(&src, &mip.strip, mip.level, mip.roughness, &dirs));
+        }
+    }
+    Ok(OpenedBake { map_id: map.id, path, texture, grade, own: own_grades, directions: APP_GRADE_DIRECTIONS })
 }

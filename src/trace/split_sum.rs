@@ -70,7 +70,7 @@ impl SplitSum {
             }
         }
         let limits = Limits::default();
-        let read = |name: &str| -> Result<Option<ktx2::KtxImage>, Error> {
+        let read = |name: &str| -> Result<Option<crate::io::texture::Texture>, Error> {
             let path = dir.join(name);
             if !path.exists() {
                 return Ok(None);

@@ -2,7 +2,9 @@
 //! `envscope bake`), browse each specular mip with its roughness (and the irradiance cube) as a
 //! cross, the six faces or equirect under the viewer's exposure and tone map, read each
 //! product's time and error against its brute-force reference, see the bake plan for the
-//! current scene (what was skipped and why) and export the files.
+//! current scene (what was skipped and why) and export the files. "Open bake…" loads another
+//! baker's cube (KTX2 or DDS) beside it: its levels can be shown like envscope's own, and both
+//! are graded as an engine reads them (`bake::grade`), level by level, in one table.
 
 use crate::app::widgets::{self, FULL_UV};
 use crate::app::{dialog, Command, Panel, PanelId, Shared};
@@ -11,14 +13,17 @@ use crate::bake::prefilter::mip_roughness;
 use crate::brdf::ggx::Masking;
 use crate::image::HdrImage;
 use crate::model::bake::{
-    error_summary, first_product, product_image, run_bake, run_export, BakeResult, BakeSettings, MipLayout, MipProduct,
-    PlanFor,
+    error_summary, first_product, product_image, run_bake, run_export, run_open_bake, strip_image, BakeResult,
+    BakeSettings, MipLayout, MipProduct, OpenedBake, PlanFor,
 };
 use crate::model::display;
 use crate::model::jobs::{take_finished, Job};
 use eframe::egui::{self, Color32, Pos2, Sense, TextureHandle, Vec2};
 use std::path::PathBuf;
 use std::sync::Arc;
+
+/// A texture on screen and the HDR image it shows.
+type ShownTexture = (TextureHandle, Arc<HdrImage>);
 
 /// An export: the folder and what was written into it.
 pub type Exported = (PathBuf, crate::bake::run::Exported);
@@ -31,10 +36,16 @@ pub struct MipsPanel {
     pub product: MipProduct,
     /// The last export.
     pub exported: Option<Exported>,
+    /// Another baker's cube and the grades of both bakes.
+    pub opened: Option<Arc<OpenedBake>>,
     job: Option<Job<BakeResult>>,
     export_job: Option<Job<Option<Exported>>>,
-    /// The texture on screen, its key and the HDR image it shows (for the readout).
-    texture: Option<(String, TextureHandle, Arc<HdrImage>)>,
+    open_job: Option<Job<Option<OpenedBake>>>,
+    /// Show envscope's level and the opened cube's level of the same index side by side.
+    pub side_by_side: bool,
+    /// The textures on screen (at most two: side by side), their keys and the HDR images they
+    /// show (for the readout).
+    textures: Vec<(String, TextureHandle, Arc<HdrImage>)>,
 }
 
 impl MipsPanel {
@@ -45,9 +56,12 @@ impl MipsPanel {
             result: None,
             product: MipProduct::Specular(0),
             exported: None,
+            opened: None,
             job: None,
             export_job: None,
-            texture: None,
+            open_job: None,
+            side_by_side: true,
+            textures: Vec::new(),
         }
     }
 
@@ -79,33 +93,121 @@ impl MipsPanel {
         }));
     }
 
+    /// Open another baker's cube at `path` (None: ask in a dialog) and grade it with the bake.
+    pub fn open_bake(&mut self, shared: &mut Shared, path: Option<PathBuf>) {
+        let Some(map) = shared.map.clone() else { return };
+        let own = self.result.as_ref().map(|r| r.baked.clone());
+        self.open_job = Some(shared.jobs.spawn("grade bake", move |pr| {
+            let path = match path {
+                Some(p) => p,
+                None => match dialog::ask(
+                    "drop the .ktx2 or .dds on the Mips panel, or grade it with `envscope grade-bake MAP FILE`",
+                    || {
+                        rfd::FileDialog::new()
+                            .set_title("Open another baker's cube")
+                            .add_filter("Cube textures", &["ktx2", "dds"])
+                            .pick_file()
+                    },
+                )? {
+                    Some(p) => p,
+                    None => return Ok(None),
+                },
+            };
+            run_open_bake(&map, path, own, pr).map(Some)
+        }));
+    }
+
     pub fn show(&mut self, product: MipProduct, layout: MipLayout) {
         self.product = product;
         self.layout = layout;
     }
 
-    /// The shown product as a texture and the HDR image it shows.
-    fn texture(&mut self, ctx: &egui::Context, look: &display::Look) -> Option<(TextureHandle, Arc<HdrImage>)> {
+    /// `product` as a texture and the HDR image it shows.
+    fn texture(
+        &mut self,
+        ctx: &egui::Context,
+        look: &display::Look,
+        product: MipProduct,
+    ) -> Option<(TextureHandle, Arc<HdrImage>)> {
         let result = self.result.as_ref()?;
         let key = format!(
-            "{}-{:p}-{:?}-{:?}-{:?}",
+            "{}-{:p}-{:?}-{:?}-{:?}-{:?}",
             result.map_id,
             Arc::as_ptr(&result.baked),
-            self.product,
+            self.opened.as_ref().map(Arc::as_ptr),
+            product,
             self.layout,
             look
         );
-        if let Some((k, t, img)) = &self.texture {
-            if *k == key {
-                return Some((t.clone(), img.clone()));
-            }
+        if let Some((_, t, img)) = self.textures.iter().find(|(k, _, _)| *k == key) {
+            return Some((t.clone(), img.clone()));
         }
-        let img = Arc::new(product_image(&result.baked, self.product, self.layout)?);
+        let img = match (product, &self.opened) {
+            (MipProduct::Opened(m), Some(o)) => strip_image(&o.level(m)?, self.layout)?,
+            _ => product_image(&result.baked, product, self.layout)?,
+        };
+        let img = Arc::new(img);
         let rgba = display::to_rgba8(&img, None, look);
-        let t = widgets::texture(ctx, "mip", img.width(), img.height(), &rgba);
-        self.texture = Some((key, t.clone(), img.clone()));
+        let t = widgets::texture(ctx, &format!("mip {}", self.textures.len()), img.width(), img.height(), &rgba);
+        if self.textures.len() >= 2 {
+            drop(self.textures.remove(0));
+        }
+        self.textures.push((key, t.clone(), img.clone()));
         Some((t, img))
     }
+
+    /// What is drawn: the shown product, and beside it the other bake's level of the same
+    /// index when a cube is opened and side by side is on.
+    pub fn shown_products(&self) -> Vec<MipProduct> {
+        let pair = match (self.product, &self.opened) {
+            (MipProduct::Specular(m) | MipProduct::Opened(m), Some(_)) if self.side_by_side => {
+                Some([MipProduct::Specular(m), MipProduct::Opened(m)])
+            }
+            _ => None,
+        };
+        pair.map_or_else(|| vec![self.product], |p| p.to_vec())
+    }
+}
+
+/// The grade of envscope's bake and the opened one, level by level: median error and worst
+/// ratio as an engine reads them.
+fn grade_table(ui: &mut egui::Ui, o: &OpenedBake, stable: bool) {
+    let name = o.path.file_name().unwrap_or_default().to_string_lossy().to_string();
+    ui.strong(format!("Grade: seamless bilinear reads at {} random directions vs brute force", o.directions));
+    ui.label(format!("other: {name}, {}; roughness from {}", o.grade.texture, o.grade.roughness_from));
+    for w in &o.texture.warnings {
+        ui.colored_label(Color32::from_rgb(220, 170, 70), format!("read leniently: {w}"));
+    }
+    egui::Grid::new("grade").num_columns(8).striped(true).show(ui, |ui| {
+        for h in ["level", "envscope r", "median", "worst", "other r", "median", "worst", "at sun (envscope / other)"] {
+            ui.label(h);
+        }
+        ui.end_row();
+        let levels = o.grade.levels.len().max(o.own.iter().map(|g| g.level + 1).max().unwrap_or(0));
+        let pct = |v: f64| format!("{:.2}%", 100.0 * v);
+        let sun = |g: Option<&crate::bake::grade::LevelGrade>| {
+            g.and_then(|g| g.sun).map_or("-".to_string(), |s| format!("{:.3}", s.ratio))
+        };
+        for m in 0..levels {
+            let own = o.own.iter().find(|g| g.level == m);
+            let other = o.grade.levels.get(m);
+            let r =
+                |g: Option<&crate::bake::grade::LevelGrade>| g.map_or("-".into(), |g| format!("{:.3}", g.roughness));
+            ui.monospace(m.to_string());
+            ui.monospace(r(own));
+            ui.monospace(own.map_or("-".into(), |g| pct(g.median_rel_error)));
+            ui.monospace(own.map_or("-".into(), |g| format!("{:.3}", g.worst_ratio)));
+            ui.monospace(r(other));
+            ui.monospace(other.map_or("-".into(), |g| pct(g.median_rel_error)));
+            ui.monospace(other.map_or("-".into(), |g| format!("{:.3}", g.worst_ratio)));
+            ui.monospace(format!("{} / {}", sun(own), sun(other)));
+            ui.end_row();
+        }
+    });
+    if !stable {
+        ui.label(format!("graded in {:.2} s", o.grade.seconds));
+    }
+    ui.label("worst ratio: baked / true luminance at the direction farthest from 1 (0.5 reads 2x too dark)");
 }
 
 /// Each product's time and error, and the plan.
@@ -169,9 +271,32 @@ impl Panel for MipsPanel {
             Some(Ok(b)) if b.map_id == shared.map_id() => {
                 self.product = first_product(&b.baked);
                 self.result = Some(Arc::new(b));
+                // A cube opened before this bake was graded against the previous one (or none):
+                // grade it again beside the new bake.
+                if let Some(o) = &self.opened {
+                    shared.push(Command::OpenBake(Some(o.path.clone())));
+                }
             }
             Some(Ok(_)) => {}
             Some(Err(e)) => shared.job_ended("bake failed", e),
+            None => {}
+        }
+        match take_finished(&mut self.open_job) {
+            Some(Ok(Some(o))) if o.map_id == shared.map_id() => {
+                let worst = o.grade.levels.iter().map(|g| g.median_rel_error).fold(0.0, f64::max);
+                // A regrade of the same file (after a new bake) updates the table quietly.
+                let again = self.opened.as_ref().is_some_and(|p| p.path == o.path);
+                if !again {
+                    shared.toast(
+                        format!("graded {}: {}", o.path.display(), o.grade.texture),
+                        Some(format!("worst level median error {:.1}%; its levels are under Show", 100.0 * worst)),
+                        false,
+                    );
+                }
+                self.opened = Some(Arc::new(o));
+            }
+            Some(Ok(_)) => {}
+            Some(Err(e)) => shared.job_ended("opening the bake failed", e),
             None => {}
         }
         match take_finished(&mut self.export_job) {
@@ -191,6 +316,8 @@ impl Panel for MipsPanel {
     fn map_loaded(&mut self, _shared: &mut Shared) {
         self.result = None;
         self.job = None;
+        self.opened = None;
+        self.open_job = None;
     }
 
     fn screenshot_setup(&mut self, _shared: &mut Shared) {
@@ -277,6 +404,16 @@ impl Panel for MipsPanel {
                 ui.colored_label(Color32::from_rgb(220, 170, 70), format!("{product}: {over}"));
             }
         }
+        ui.separator();
+        ui.heading("Another baker");
+        ui.label("a prefiltered cube from any baker (KTX2, DDS; or drop one here), graded beside this bake");
+        if ui.add_enabled(shared.map.is_some() && self.open_job.is_none(), egui::Button::new("Open bake…")).clicked()
+        {
+            shared.push(Command::OpenBake(None));
+        }
+        if let Some(o) = &self.opened {
+            ui.label(format!("{}: {}", o.path.file_name().unwrap_or_default().to_string_lossy(), o.grade.texture));
+        }
         let Some(result) = self.result.clone() else { return };
         let baked = &result.baked;
         ui.separator();
@@ -291,6 +428,15 @@ impl Panel for MipsPanel {
                 ui.selectable_value(&mut product, MipProduct::Irradiance, "irradiance");
             }
         });
+        if let Some(o) = &self.opened {
+            ui.horizontal_wrapped(|ui| {
+                ui.label("opened:");
+                for m in 0..o.texture.levels.len() {
+                    ui.selectable_value(&mut product, MipProduct::Opened(m), format!("level {m}"));
+                }
+            });
+            ui.checkbox(&mut self.side_by_side, "side by side with envscope's mip");
+        }
         let mut layout = self.layout;
         ui.horizontal(|ui| {
             for l in MipLayout::ALL {
@@ -323,6 +469,21 @@ impl Panel for MipsPanel {
                 )
             }
             MipProduct::Irradiance => "irradiance (cosine convolution)".to_string(),
+            MipProduct::Opened(m) => match &self.opened {
+                Some(o) => {
+                    let g = o.grade.levels.get(m);
+                    format!(
+                        "{} level {m} of {}: roughness {:.3} ({}), {} px faces, median error {:.2}%",
+                        o.path.file_name().unwrap_or_default().to_string_lossy(),
+                        o.texture.levels.len(),
+                        g.map_or(0.0, |g| g.roughness),
+                        o.grade.roughness_from,
+                        g.map_or(0, |g| g.face_size),
+                        g.map_or(0.0, |g| 100.0 * g.median_rel_error)
+                    )
+                }
+                None => "no bake opened".to_string(),
+            },
         };
         ui.label(title);
         let report_h = 24.0 * (baked.reports.len().max(baked.plan.entries.len()) as f32) + 60.0;
@@ -331,41 +492,97 @@ impl Panel for MipsPanel {
             .resizable(true)
             .default_size(report_h.min(ui.available_height() * 0.5))
             .show(ui, |ui| {
-                egui::ScrollArea::vertical().show(ui, |ui| reports(ui, &result, stable));
+                egui::ScrollArea::vertical().show(ui, |ui| {
+                    if let Some(o) = &self.opened {
+                        grade_table(ui, o, stable);
+                        ui.separator();
+                    }
+                    reports(ui, &result, stable)
+                });
             });
-        let Some((tex, img)) = self.texture(ui.ctx(), &shared.look) else {
+        let products = self.shown_products();
+        let shown: Vec<(MipProduct, Option<ShownTexture>)> =
+            products.iter().map(|&p| (p, self.texture(ui.ctx(), &shared.look, p))).collect();
+        if shown.iter().all(|(_, t)| t.is_none()) {
             let why = match product {
                 MipProduct::Specular(m) => {
                     baked.plan.entry(Product::SpecularMip(m)).map(|e| e.reason.clone()).unwrap_or_default()
                 }
                 MipProduct::Irradiance => "not baked".into(),
+                MipProduct::Opened(_) => "the opened cube has no such level".into(),
             };
             ui.centered_and_justified(|ui| ui.label(format!("this level was skipped by the plan: {why}")));
             return;
-        };
+        }
         let (response, painter) = ui.allocate_painter(ui.available_size() - Vec2::new(0.0, 20.0), Sense::hover());
         let rect = response.rect;
         painter.rect_filled(rect, 0.0, Color32::from_gray(24));
-        let img_rect = widgets::image_rect(rect, tex.size_vec2(), 1.0, Vec2::ZERO);
-        painter.image(tex.id(), img_rect, FULL_UV, Color32::WHITE);
-        if layout == MipLayout::Faces {
-            for (i, name) in ["+X", "-X", "+Y", "-Y", "+Z", "-Z"].iter().enumerate() {
-                let x = img_rect.left() + img_rect.width() * (i as f32 + 0.5) / 6.0;
+        let n = shown.len() as f32;
+        let mut readout = None;
+        let mut size_line = String::new();
+        for (k, (p, tex)) in shown.iter().enumerate() {
+            let cell = egui::Rect::from_min_size(
+                Pos2::new(rect.left() + rect.width() * k as f32 / n, rect.top() + if n > 1.0 { 18.0 } else { 0.0 }),
+                Vec2::new(rect.width() / n, rect.height() - if n > 1.0 { 18.0 } else { 0.0 }),
+            );
+            if n > 1.0 {
+                let name = match (p, &self.opened) {
+                    (MipProduct::Opened(m), Some(o)) => {
+                        format!("{} level {m}", o.path.file_name().unwrap_or_default().to_string_lossy())
+                    }
+                    (MipProduct::Specular(m), _) => format!("envscope mip {m}"),
+                    _ => String::new(),
+                };
                 painter.text(
-                    Pos2::new(x, img_rect.top() - 2.0),
-                    egui::Align2::CENTER_BOTTOM,
-                    *name,
-                    egui::FontId::monospace(12.0),
+                    Pos2::new(cell.center().x, rect.top() + 2.0),
+                    egui::Align2::CENTER_TOP,
+                    name,
+                    egui::FontId::proportional(13.0),
                     Color32::LIGHT_GRAY,
                 );
             }
+            let Some((tex, img)) = tex else {
+                painter.text(
+                    cell.center(),
+                    egui::Align2::CENTER_CENTER,
+                    "no such level (skipped or absent)",
+                    egui::FontId::proportional(13.0),
+                    Color32::GRAY,
+                );
+                continue;
+            };
+            let img_rect = widgets::image_rect(cell.shrink(4.0), tex.size_vec2(), 1.0, Vec2::ZERO);
+            painter.image(tex.id(), img_rect, FULL_UV, Color32::WHITE);
+            if layout == MipLayout::Faces {
+                for (i, name) in ["+X", "-X", "+Y", "-Y", "+Z", "-Z"].iter().enumerate() {
+                    let x = img_rect.left() + img_rect.width() * (i as f32 + 0.5) / 6.0;
+                    painter.text(
+                        Pos2::new(x, img_rect.top() - 2.0),
+                        egui::Align2::CENTER_BOTTOM,
+                        *name,
+                        egui::FontId::monospace(12.0),
+                        Color32::LIGHT_GRAY,
+                    );
+                }
+            }
+            if let Some(pos) = response.hover_pos().filter(|p| img_rect.contains(*p)) {
+                let x =
+                    (((pos.x - img_rect.left()) / img_rect.width() * img.width() as f32) as usize).min(img.width() - 1);
+                let y = (((pos.y - img_rect.top()) / img_rect.height() * img.height() as f32) as usize)
+                    .min(img.height() - 1);
+                let c = img.get(x, y);
+                readout = Some(format!(
+                    "texel ({x}, {y})  RGB {:.4e} {:.4e} {:.4e}  Y {:.4e}",
+                    c[0],
+                    c[1],
+                    c[2],
+                    crate::luminance(c)
+                ));
+            }
+            if size_line.is_empty() {
+                size_line = format!("{}x{} {}", img.width(), img.height(), layout.name());
+            }
         }
-        let readout = response.hover_pos().filter(|p| img_rect.contains(*p)).map(|p| {
-            let x = (((p.x - img_rect.left()) / img_rect.width() * img.width() as f32) as usize).min(img.width() - 1);
-            let y = (((p.y - img_rect.top()) / img_rect.height() * img.height() as f32) as usize).min(img.height() - 1);
-            let c = img.get(x, y);
-            format!("texel ({x}, {y})  RGB {:.4e} {:.4e} {:.4e}  Y {:.4e}", c[0], c[1], c[2], crate::luminance(c))
-        });
-        ui.monospace(readout.unwrap_or_else(|| format!("{}x{} {}", img.width(), img.height(), layout.name())));
+        ui.monospace(readout.unwrap_or(size_line));
     }
 }
