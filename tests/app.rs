@@ -144,6 +144,33 @@ fn opens_a_file_given_on_the_command_line() {
 }
 
 #[test]
+fn a_cube_texture_opens_as_the_map_in_every_panel() {
+    use envscope::mapping::Layout;
+    if !gpu_available() {
+        return;
+    }
+    let dir = support::temp_dir();
+    let path = dir.path().join("baked.ktx2");
+    let faces: Vec<envscope::image::HdrImage> =
+        (0..6).map(|f| envscope::image::HdrImage::filled(16, 16, [0.2 + 0.1 * f as f32, 0.5, 0.3])).collect();
+    let levels = [envscope::io::ktx2::KtxLevel { faces: faces.iter().collect() }];
+    std::fs::write(&path, envscope::io::ktx2::encode(&levels, envscope::io::ktx2::KtxFormat::Rgba16F, &[]).unwrap())
+        .unwrap();
+    let mut h = harness(AppOptions { file: Some(path.clone()), ..Default::default() });
+    settle(&mut h);
+    let map = h.state().shared.map.clone().expect("the cube opened");
+    assert_eq!((map.image.width(), map.image.height(), map.layout), (96, 16, Layout::CubeStrip));
+    assert_eq!(map.texture.as_ref().map(|t| (t.kind, t.levels)), Some(("cube", 1)));
+    h.get_by_label("cube (level 0 as cube-strip)");
+    for panel in [PanelId::Pdf, PanelId::Samples] {
+        h.state_mut().push(Command::ShowPanel(panel));
+        settle(&mut h);
+        assert!(h.state().shared.toasts.iter().all(|t| !t.error), "{panel:?}: {:?}", h.state().shared.toasts);
+    }
+    assert!(h.state().panels.pdf.result.is_some());
+}
+
+#[test]
 fn the_tone_map_table_matches_the_reference_curve() {
     use envscope::model::display::{to_rgba8, Look};
     use envscope::tonemap::ToneMap;

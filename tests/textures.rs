@@ -508,6 +508,25 @@ fn a_cube_of_the_true_values_grades_near_exact_and_a_scaled_one_grades_its_scale
 }
 
 #[test]
+fn a_single_bright_texel_on_black_grades_against_the_truth_computed_here() {
+    let mut img = HdrImage::filled(32, 16, [0.0; 3]);
+    img.set(20, 6, [5000.0, 4000.0, 3000.0]);
+    let src = GradeSource::new(&img, Layout::Equirect);
+    let dirs = grade::grade_directions(64);
+    let (roughness, n) = (0.75f32, 16usize);
+    let alpha = roughness * roughness;
+    let (w, h) = Layout::CubeStrip.dims_for_size(n);
+    let strip = HdrImage::from_fn(w, h, |x, y| truth(&img, Layout::CubeStrip.texel_dir(w, h, x, y).unwrap(), alpha));
+    let g = grade::grade_level(&src, &strip, 1, roughness, &dirs);
+    // Past the texel's terminator the truth is exactly 0 and bilinear reads of the texel
+    // centres leak a little across it, so only the median is tight; at the texel itself the
+    // read is the truth within 3%.
+    assert!(g.median_rel_error < 0.02, "median {}", g.median_rel_error);
+    assert!((g.sun.unwrap().ratio - 1.0).abs() < 0.03, "at the texel {:?}", g.sun);
+    assert!(g.worst_ratio.is_finite() && g.mean_rel_error.is_finite());
+}
+
+#[test]
 fn every_level_of_a_constant_maps_bake_grades_exact() {
     let img = HdrImage::filled(32, 16, [0.5, 0.25, 1.0]);
     let src = GradeSource::new(&img, Layout::Equirect);

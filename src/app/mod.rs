@@ -403,7 +403,10 @@ impl EnvscopeApp {
                     self.shared.recent.truncate(10);
                 }
                 if !self.shared.stable_for_snapshots {
-                    self.shared.toast(format!("loaded {} in {:.2} s", map.name, map.load_seconds), None, false);
+                    // A texture read leniently says what was wrong with it.
+                    let warnings = map.texture.as_ref().map(|t| t.warnings.join("; ")).filter(|w| !w.is_empty());
+                    let detail = warnings.map(|w| format!("read leniently: {w}"));
+                    self.shared.toast(format!("loaded {} in {:.2} s", map.name, map.load_seconds), detail, false);
                 }
                 self.shared.map = Some(Arc::new(map));
                 for p in self.panels.all_mut() {

@@ -26,6 +26,8 @@ pub struct MapData {
     pub load_seconds: f64,
     /// Seconds of each load stage, in order (decode, statistics, display copy, histogram).
     pub stages: Vec<(&'static str, f64)>,
+    /// A KTX2 / DDS texture's container, format and levels (the map is its level 0).
+    pub texture: Option<crate::io::texture::TextureSummary>,
 }
 
 /// The widest equirect map the app's bakes (Mips) read: wider maps are halved
@@ -94,6 +96,7 @@ pub fn load_map(path: Option<&Path>, id: u64, limits: &Limits, progress: &JobPro
         return Err(JobError::Cancelled);
     }
     let img = loaded.image;
+    let texture = loaded.texture;
     let layout = Layout::detect(img.width(), img.height());
     layout.validate(img.width(), img.height()).map_err(|e| JobError::failed(format!("{name}: {e}")))?;
     let streamed = sink.is_some();
@@ -116,5 +119,6 @@ pub fn load_map(path: Option<&Path>, id: u64, limits: &Limits, progress: &JobPro
         histogram,
         load_seconds: t0.elapsed().as_secs_f64(),
         stages,
+        texture,
     })
 }

@@ -262,7 +262,17 @@ impl Panel for ViewerPanel {
                 ui.end_row();
             };
             row("size", format!("{} x {}", s.width, s.height));
-            row("layout", s.layout.name().to_string());
+            match &map.texture {
+                Some(t) if t.kind == "cube" => {
+                    row("layout", format!("cube (level 0 as {})", s.layout.name()));
+                    row("texture", format!("{} {}, {} levels, {} px faces", t.container, t.format, t.levels, t.width));
+                }
+                Some(t) => {
+                    row("layout", s.layout.name().to_string());
+                    row("texture", format!("{} {}, {} levels", t.container, t.format, t.levels));
+                }
+                None => row("layout", s.layout.name().to_string()),
+            }
             row("min luminance", format!("{:.4e}", s.min));
             row("max luminance", format!("{:.4e}", s.max));
             row("mean luminance", format!("{:.4e}", s.mean_luminance));
