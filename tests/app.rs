@@ -251,6 +251,7 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
     // mips 0-1 and 2-3, the visible sky needs mip 0, so mip 4 is skipped.
     h.state_mut().push(Command::SetBakeSettings(envscope::model::bake::BakeSettings {
         plan_for: PlanFor::CurrentScene,
+        bc6h: true,
         ..small_bake()
     }));
     h.state_mut().push(Command::ShowPanel(PanelId::Mips));
@@ -305,9 +306,15 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
         "plan.json",
         "specular.dds",
         "specular_mip0.exr",
+        "specular_bc6h.ktx2",
+        "specular_bc6h.dds",
+        "irradiance_bc6h.ktx2",
     ] {
         assert!(files.iter().any(|f| f.ends_with(name)) && dir.path().join(name).is_file(), "{name} written");
     }
+    // The BC6H encodings' time and error are shown beside the export.
+    h.get_by_label_contains("specular BC6H: encode");
+    h.get_by_label_contains("irradiance BC6H: encode");
     let ktx =
         envscope::io::ktx2::decode(&std::fs::read(dir.path().join("specular.ktx2")).unwrap(), &Default::default())
             .unwrap();
@@ -350,7 +357,9 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
     h.get_by_label_contains("Grade: seamless bilinear reads");
     assert_eq!(h.state().panels.mips.shown_products(), vec![MipProduct::Specular(1), MipProduct::Opened(1)]);
     h.get_by_label("side by side with envscope's mip");
-    h.get_by_label("level 4").click();
+    // (The opened levels' buttons sit below the fold of the side panel here.)
+    let layout = h.state().panels.mips.layout;
+    h.state_mut().push(Command::ShowMip(MipProduct::Opened(4), layout));
     settle(&mut h);
     assert_eq!(h.state().panels.mips.product, MipProduct::Opened(4));
     // A broken cube is an error naming the file, and the opened one stays.

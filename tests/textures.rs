@@ -673,3 +673,91 @@ fn mutated_textures_never_panic() {
         }
     }
 }
+
+/// Bake `img` small with both BC6H outputs into a temporary folder.
+fn bake_bc6h(img: &HdrImage) -> (tempfile::TempDir, envscope::bake::run::Exported) {
+    use envscope::bake::run::{bake, export, BakeOptions, BakeSource};
+    let opts = BakeOptions {
+        size: 16,
+        samples: 16,
+        lut_size: 8,
+        lut_samples: 32,
+        irradiance_size: 4,
+        float32: true,
+        bc6h_ktx2: true,
+        bc6h_dds: true,
+        ..Default::default()
+    };
+    let baked = bake(img, Layout::Equirect, None, &opts, &envscope::progress::Silent::default()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = export(&baked, &BakeSource::of(img), dir.path(), &opts).unwrap();
+    (dir, out)
+}
+
+#[test]
+fn bc6h_exports_decode_with_an_independent_decoder_within_bounds() {
+    let (dir, out) = bake_bc6h(&sun_map(300.0));
+    let exact = ktx2::decode(&std::fs::read(dir.path().join("specular.ktx2")).unwrap(), &limits()).unwrap();
+    assert_eq!(out.bc6h.len(), 2);
+    for name in ["specular_bc6h.ktx2", "specular_bc6h.dds", "irradiance_bc6h.ktx2", "irradiance_bc6h.dds"] {
+        let bytes = std::fs::read(dir.path().join(name)).unwrap();
+        let t = if name.ends_with("ktx2") { ktx2::decode(&bytes, &limits()) } else { dds::decode(&bytes, &limits()) }
+            .unwrap();
+        assert_eq!(t.format, TexelFormat::Bc6hUfloat, "{name}");
+        assert!(t.is_cube());
+        if name.starts_with("specular") {
+            // Every level, down to the 1x1 faces padded to a block.
+            assert_eq!(t.levels.len(), exact.levels.len(), "{name}");
+            for (m, (got, want)) in t.levels.iter().zip(&exact.levels).enumerate() {
+                let (mut rel, mut n) = (0.0f64, 0usize);
+                for (g, w) in got.iter().zip(want) {
+                    assert_eq!((g.width(), g.height()), (w.width(), w.height()));
+                    for (a, b) in g.pixels().iter().zip(w.pixels()) {
+                        assert!(a.iter().all(|v| v.is_finite() && *v >= 0.0), "{name} level {m}: {a:?}");
+                        let (ya, yb) = (envscope::luminance(*a) as f64, envscope::luminance(*b) as f64);
+                        rel += (ya - yb).abs() / yb.max(1e-6);
+                        n += 1;
+                    }
+                }
+                // BC6H keeps about 1% of luminance on a smooth sky with a sun.
+                assert!(rel / (n as f64) < 0.03, "{name} level {m}: mean relative error {}", rel / n as f64);
+            }
+        }
+    }
+    let r = &out.bc6h[0];
+    assert_eq!(r.files, vec!["specular_bc6h.ktx2", "specular_bc6h.dds"]);
+    assert!(r.psnr_log_luminance_db.unwrap() > 30.0 && r.mean_relative_error < 0.03, "{r:?}");
+    let plan: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("plan.json")).unwrap()).unwrap();
+    assert_eq!(plan["bc6h"].as_array().unwrap().len(), 2);
+    assert!(plan["bc6h"][0]["psnr_log_luminance_db"].is_number());
+}
+
+#[test]
+fn bc6h_ktx2_carries_the_spec_data_format_descriptor_and_clamps_above_half() {
+    let (dir, out) = bake_bc6h(&sun_map(1.0e6));
+    let bytes = std::fs::read(dir.path().join("specular_bc6h.ktx2")).unwrap();
+    // Header: vkFormat 143, typeSize 1; level data aligned to 16 (the block size).
+    let u32_at = |k: usize| u32::from_le_bytes(bytes[k..k + 4].try_into().unwrap());
+    assert_eq!((u32_at(12), u32_at(16)), (143, 1));
+    let levels = u32_at(40) as usize;
+    for m in 0..levels {
+        let offset = u64::from_le_bytes(bytes[80 + 24 * m..88 + 24 * m].try_into().unwrap());
+        assert_eq!(offset % 16, 0, "level {m} offset {offset}");
+    }
+    // DFD (KDFS 1.3, basic block): total 44 = 4 + 24 + one 16-byte sample; colour model 131
+    // (BC6H), texel block 4x4x1x1 stored as 3,3,0,0, bytesPlane0 16, the sample 128 bits
+    // (stored 127) of channel 0 (BC6H colour) with the float qualifier and no signed one.
+    let dfd = u32_at(48) as usize;
+    assert_eq!(u32_at(52), 44);
+    let d = &bytes[dfd..dfd + 44];
+    assert_eq!(u32::from_le_bytes(d[0..4].try_into().unwrap()), 44);
+    assert_eq!(u32::from_le_bytes(d[8..12].try_into().unwrap()) >> 16, 40, "descriptorBlockSize");
+    assert_eq!((d[12], d[16], d[17], d[18], d[19], d[20]), (131, 3, 3, 0, 0, 16));
+    assert_eq!((d[28], d[29], d[30], d[31] & 0x0F, d[31] & 0xF0), (0, 0, 127, 0, 0x80));
+    // The 1e6 sun is clamped to the largest half, never Inf, and said so.
+    let t = ktx2::decode(&bytes, &limits()).unwrap();
+    let max = t.levels[0].iter().flat_map(|f| f.pixels().iter().flatten().copied()).fold(0.0f32, f32::max);
+    assert!(max.is_finite() && max <= 65504.0 && max > 30000.0, "max {max}");
+    assert!(out.clamped.iter().any(|(p, o)| p == "specular BC6H" && o.texels > 0), "{:?}", out.clamped);
+}

@@ -5,7 +5,10 @@
 //! `brdf_lut.ktx2` (RG: scale, bias), `sh9.json`, `gltf_ibl.json` (an
 //! `EXT_lights_image_based` fragment), `plan.json`; with `exr`: `specular_mip<m>.exr`
 //! (horizontal crosses), `irradiance.exr`, `brdf_lut.exr` (RGB: scale, bias, albedo); with
-//! `dds`: `specular.dds`, `irradiance.dds` (RGBA16F). Skipped products write no file.
+//! `dds`: `specular.dds`, `irradiance.dds` (RGBA16F); with `bc6h_ktx2` / `bc6h_dds`:
+//! `specular_bc6h.ktx2`, `irradiance_bc6h.ktx2` / `specular_bc6h.dds`, `irradiance_bc6h.dds`
+//! (BC6H unsigned float, 1 byte a texel), each with the error the compression adds
+//! ([`Bc6hReport`], in plan.json). Skipped products write no file.
 
 use super::brdf_lut::BrdfLut;
 use super::irradiance::IrradianceCube;
@@ -44,6 +47,9 @@ pub struct BakeOptions {
     pub float32: bool,
     pub exr: bool,
     pub dds: bool,
+    /// Also write the cubes as BC6H KTX2 / DDS.
+    pub bc6h_ktx2: bool,
+    pub bc6h_dds: bool,
     /// Measure each product against its brute-force reference (the reports' `error`). The live
     /// preview turns this off: it only needs the products, and the references cost more than
     /// the bake.
@@ -64,6 +70,8 @@ impl Default for BakeOptions {
             float32: false,
             exr: false,
             dds: false,
+            bc6h_ktx2: false,
+            bc6h_dds: false,
             measure_errors: true,
         }
     }
@@ -344,6 +352,83 @@ pub struct Exported {
     pub removed: Vec<PathBuf>,
     /// Half-float products that clamped texels above 65504 (none with `float32`).
     pub clamped: Vec<(String, HalfOverflow)>,
+    /// The BC6H encodings written and the error each adds.
+    pub bc6h: Vec<Bc6hReport>,
+}
+
+/// What BC6H compression of one cube chain cost and the error it adds, measured by decoding
+/// the blocks back (with `bcdec_rs`, an independent decoder) against the chain as half float
+/// holds it (values above 65504 are clamped first and reported as half-float clamping).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Bc6hReport {
+    pub product: String,
+    pub files: Vec<String>,
+    /// One encode of the whole chain (every level and face).
+    pub encode_seconds: f64,
+    /// `10 log10(R^2 / MSE)` over every texel of the baked levels, with the error
+    /// `log2(Y_bc6h + e) - log2(Y + e)` and `R` the chain's log2 luminance range
+    /// (`e` = 1e-6 of the mean luminance). None: no error at all.
+    pub psnr_log_luminance_db: Option<f64>,
+    /// Mean over texels of `|Y_bc6h - Y| / Y` (texels with `Y > e`).
+    pub mean_relative_error: f64,
+    /// `|Y_bc6h - Y| / Y` at each level's brightest texel, the largest over the levels (the sun).
+    pub max_relative_error_at_brightest: f64,
+}
+
+/// Encode `levels` (6 faces each, skipped levels absent) as BC6H, decode them back and measure.
+fn bc6h_report(product: &str, levels: &[&HdrImage]) -> Bc6hReport {
+    use crate::io::texture::{encode_bc6h, TexelFormat};
+    let t0 = Instant::now();
+    let faces: Vec<Vec<HdrImage>> =
+        levels.iter().map(|strip| resample::split_faces(strip, Layout::CubeStrip).expect("strip").to_vec()).collect();
+    let blocks: Vec<Vec<Vec<u8>>> = faces.iter().map(|l| l.iter().map(encode_bc6h).collect()).collect();
+    let encode_seconds = t0.elapsed().as_secs_f64();
+    let lum =
+        |p: [f32; 3]| crate::luminance(p.map(|v| if v.is_nan() || v <= 0.0 { 0.0 } else { v.min(65504.0) })) as f64;
+    let (mut sum, mut count, mut max_y, mut min_y) = (0.0f64, 0u64, 0.0f64, f64::INFINITY);
+    for l in &faces {
+        for f in l {
+            for p in f.pixels() {
+                let y = lum(*p);
+                sum += y;
+                count += 1;
+                max_y = max_y.max(y);
+                if y > 0.0 {
+                    min_y = min_y.min(y);
+                }
+            }
+        }
+    }
+    let e = (sum / count.max(1) as f64 * 1e-6).max(1e-30);
+    let range = ((max_y + e).log2() - (min_y.min(max_y) + e).log2()).max(1.0);
+    let (mut sq, mut rel, mut rel_n, mut at_brightest) = (0.0f64, 0.0f64, 0u64, 0.0f64);
+    for (l, lb) in faces.iter().zip(&blocks) {
+        let mut brightest = (0.0f64, 0.0f64);
+        for (f, b) in l.iter().zip(lb) {
+            let dec = TexelFormat::Bc6hUfloat.decode_image(b, f.width(), f.height());
+            for (p, q) in f.pixels().iter().zip(dec.pixels()) {
+                let (y, yd) = (lum(*p), lum(*q));
+                sq += ((yd + e).log2() - (y + e).log2()).powi(2);
+                if y > e {
+                    rel += (yd - y).abs() / y;
+                    rel_n += 1;
+                }
+                if y > brightest.0 {
+                    brightest = (y, (yd - y).abs() / y);
+                }
+            }
+        }
+        at_brightest = at_brightest.max(brightest.1);
+    }
+    let mse = sq / count.max(1) as f64;
+    Bc6hReport {
+        product: product.to_string(),
+        files: Vec::new(),
+        encode_seconds,
+        psnr_log_luminance_db: (mse > 0.0).then(|| 10.0 * (range * range / mse).log10()),
+        mean_relative_error: rel / rel_n.max(1) as f64,
+        max_relative_error_at_brightest: at_brightest,
+    }
 }
 
 /// The names a bake can write (with `mip_count` specular levels and every format), to tell its
@@ -360,6 +445,10 @@ pub fn product_names(mip_count: usize) -> Vec<String> {
         "brdf_lut.exr",
         "specular.dds",
         "irradiance.dds",
+        "specular_bc6h.ktx2",
+        "irradiance_bc6h.ktx2",
+        "specular_bc6h.dds",
+        "irradiance_bc6h.dds",
         "report.csv",
     ]
     .iter()
@@ -443,7 +532,9 @@ pub fn export(baked: &Baked, source: &BakeSource, dir: &Path, opts: &BakeOptions
             "size": opts.size, "mips": opts.mip_count(), "samples": opts.samples, "lut_size": opts.lut_size,
             "lut_samples": opts.lut_samples, "masking": opts.masking, "irradiance_size": opts.irradiance_size,
             "float32": opts.float32, "exr": opts.exr, "dds": opts.dds,
+            "bc6h_ktx2": opts.bc6h_ktx2, "bc6h_dds": opts.bc6h_dds,
         },
+        "bc6h": out.bc6h,
         "half_float": {
             "rule": "values above 65504 (the largest half) are written as 65504; --float32 keeps them",
             "clamped": clamped,
@@ -550,7 +641,38 @@ fn export_specular(baked: &Baked, cx: &ExportCx, out: &mut Exported) -> Result<(
         write(&path, &crate::io::dds::encode_cube_rgba16f(&levels).with_path(&path)?)?;
         out.files.push(path);
     }
+    if cx.opts.bc6h_ktx2 || cx.opts.bc6h_dds {
+        let baked_levels: Vec<&HdrImage> = baked.mips.iter().flatten().map(|m| &m.strip).collect();
+        let mut report = bc6h_report("specular", &baked_levels);
+        let mut meta = meta.clone();
+        meta.push(("envscope:compression".to_string(), "BC6H unsigned float (block_compression, basic)".to_string()));
+        if cx.opts.bc6h_ktx2 {
+            let path = cx.dir.join("specular_bc6h.ktx2");
+            write(&path, &crate::io::ktx2::encode(&levels, KtxFormat::Bc6hUfloat, &meta).with_path(&path)?)?;
+            report.files.push("specular_bc6h.ktx2".into());
+            out.files.push(path);
+        }
+        if cx.opts.bc6h_dds {
+            let path = cx.dir.join("specular_bc6h.dds");
+            let levels: Vec<Vec<&HdrImage>> = faces.iter().map(|f| f.iter().collect()).collect();
+            write(&path, &crate::io::dds::encode_cube_bc6h(&levels).with_path(&path)?)?;
+            report.files.push("specular_bc6h.dds".into());
+            out.files.push(path);
+        }
+        note_bc6h_clamping(out, "specular BC6H", &baked_levels);
+        out.bc6h.push(report);
+    }
     Ok(())
+}
+
+/// BC6H holds half floats: texels above 65504 are clamped like every half-float output.
+fn note_bc6h_clamping(out: &mut Exported, product: &str, levels: &[&HdrImage]) {
+    let over = levels.iter().map(|s| HalfOverflow::of(s, Layout::CubeStrip)).fold(HalfOverflow::default(), |a, b| {
+        HalfOverflow { texels: a.texels + b.texels, power_share: a.power_share.max(b.power_share) }
+    });
+    if over.texels > 0 && !out.clamped.iter().any(|(p, _)| p == product) {
+        out.clamped.push((product.to_string(), over));
+    }
 }
 
 /// `irradiance.ktx2`, and the EXR cross and DDS asked for.
@@ -578,6 +700,26 @@ fn export_irradiance(cube: &IrradianceCube, cx: &ExportCx, out: &mut Exported) -
         }
         write(&path, &crate::io::dds::encode_cube_rgba16f(&[faces.iter().collect()]).with_path(&path)?)?;
         out.files.push(path);
+    }
+    if cx.opts.bc6h_ktx2 || cx.opts.bc6h_dds {
+        let mut report = bc6h_report("irradiance", &[&cube.strip]);
+        let mut meta = meta.clone();
+        meta.push(("envscope:compression".to_string(), "BC6H unsigned float (block_compression, basic)".to_string()));
+        if cx.opts.bc6h_ktx2 {
+            let path = cx.dir.join("irradiance_bc6h.ktx2");
+            let level = KtxLevel { faces: faces.iter().collect() };
+            write(&path, &crate::io::ktx2::encode(&[level], KtxFormat::Bc6hUfloat, &meta).with_path(&path)?)?;
+            report.files.push("irradiance_bc6h.ktx2".into());
+            out.files.push(path);
+        }
+        if cx.opts.bc6h_dds {
+            let path = cx.dir.join("irradiance_bc6h.dds");
+            write(&path, &crate::io::dds::encode_cube_bc6h(&[faces.iter().collect()]).with_path(&path)?)?;
+            report.files.push("irradiance_bc6h.dds".into());
+            out.files.push(path);
+        }
+        note_bc6h_clamping(out, "irradiance BC6H", &[&cube.strip]);
+        out.bc6h.push(report);
     }
     Ok(())
 }

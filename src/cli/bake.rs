@@ -51,7 +51,8 @@ pub struct BakeArgs {
     pub lut_size: usize,
     #[arg(long, value_enum, default_value = "separable")]
     pub masking: MaskingArg,
-    /// Comma-separated extra formats beside KTX2: exr, dds (ktx2 is always written)
+    /// Comma-separated extra formats beside KTX2: exr, dds (RGBA16F), ktx2-bc6h, dds-bc6h (BC6H
+    /// unsigned float cubes); ktx2 is always written
     #[arg(long, default_value = "ktx2", value_delimiter = ',')]
     pub format: Vec<String>,
     /// Write every product (KTX2 and EXR) as 32-bit float instead of 16-bit half (half outputs
@@ -145,7 +146,13 @@ pub fn run(a: &BakeArgs) -> CliResult {
             "ktx2" | "" => {}
             "exr" => opts.exr = true,
             "dds" => opts.dds = true,
-            other => return Err(CliError::Usage(format!("unknown --format {other:?} (expected ktx2, exr, dds)"))),
+            "ktx2-bc6h" => opts.bc6h_ktx2 = true,
+            "dds-bc6h" => opts.bc6h_dds = true,
+            other => {
+                return Err(CliError::Usage(format!(
+                    "unknown --format {other:?} (expected ktx2, exr, dds, ktx2-bc6h, dds-bc6h)"
+                )))
+            }
         }
     }
     opts.sh_window = match a.sh_window.as_str() {

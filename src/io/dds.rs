@@ -2,10 +2,8 @@
 //! and reading ([`decode`]): DX10 and legacy headers, 2D and cube, with mips, in the formats of
 //! [`TexelFormat`].
 //!
-//! BC6H is not written: the compressor crates that exist here need a C++ toolchain at link time
-//! and their output has not been validated in this project yet, so the DDS twin stays lossless
-//! half float. Faces follow D3D order (`+X, -X, +Y, -Y, +Z, -Z`, the same as KTX2), each face
-//! followed by its whole mip chain.
+//! BC6H (`DXGI_FORMAT_BC6H_UF16`) is written by [`encode_cube_bc6h`]. Faces follow D3D order
+//! (`+X, -X, +Y, -Y, +Z, -Z`, the same as KTX2), each face followed by its whole mip chain.
 
 use super::texture::{Shape, TexelFormat, Texture};
 use crate::error::ErrorKind;
@@ -13,6 +11,16 @@ use crate::image::HdrImage;
 
 /// Encode a cube map: `levels[m][face]`, level 0 first, square faces halving per level.
 pub fn encode_cube_rgba16f(levels: &[Vec<&HdrImage>]) -> Result<Vec<u8>, ErrorKind> {
+    encode_cube(levels, false)
+}
+
+/// [`encode_cube_rgba16f`] in BC6H unsigned float (`DXGI_FORMAT_BC6H_UF16`), each face of each
+/// level encoded by [`super::texture::encode_bc6h`] (faces under 4x4 padded to a block).
+pub fn encode_cube_bc6h(levels: &[Vec<&HdrImage>]) -> Result<Vec<u8>, ErrorKind> {
+    encode_cube(levels, true)
+}
+
+fn encode_cube(levels: &[Vec<&HdrImage>], bc6h: bool) -> Result<Vec<u8>, ErrorKind> {
     let first = levels
         .first()
         .and_then(|l| l.first())
@@ -28,11 +36,14 @@ pub fn encode_cube_rgba16f(levels: &[Vec<&HdrImage>]) -> Result<Vec<u8>, ErrorKi
     let u32le = |out: &mut Vec<u8>, v: u32| out.extend_from_slice(&v.to_le_bytes());
     out.extend_from_slice(b"DDS ");
     u32le(&mut out, 124);
-    // CAPS | HEIGHT | WIDTH | PITCH | PIXELFORMAT | MIPMAPCOUNT
-    u32le(&mut out, 0x1 | 0x2 | 0x4 | 0x8 | 0x1000 | 0x20000);
+    // CAPS | HEIGHT | WIDTH | PIXELFORMAT | MIPMAPCOUNT, and PITCH (uncompressed) or
+    // LINEARSIZE (block-compressed: the bytes of level 0).
+    let (size_flag, pitch) =
+        if bc6h { (0x80000, TexelFormat::Bc6hUfloat.image_bytes(n, n) as u32) } else { (0x8, (n * 8) as u32) };
+    u32le(&mut out, 0x1 | 0x2 | 0x4 | 0x1000 | 0x20000 | size_flag);
     u32le(&mut out, n as u32);
     u32le(&mut out, n as u32);
-    u32le(&mut out, (n * 8) as u32);
+    u32le(&mut out, pitch);
     u32le(&mut out, 0);
     u32le(&mut out, levels.len() as u32);
     for _ in 0..11 {
@@ -51,14 +62,18 @@ pub fn encode_cube_rgba16f(levels: &[Vec<&HdrImage>]) -> Result<Vec<u8>, ErrorKi
     u32le(&mut out, 0);
     u32le(&mut out, 0);
     u32le(&mut out, 0);
-    // DDS_HEADER_DXT10: R16G16B16A16_FLOAT, TEXTURE2D, TEXTURECUBE, one cube.
-    u32le(&mut out, 10);
+    // DDS_HEADER_DXT10: the format, TEXTURE2D, TEXTURECUBE, one cube.
+    u32le(&mut out, if bc6h { 95 } else { 10 });
     u32le(&mut out, 3);
     u32le(&mut out, 0x4);
     u32le(&mut out, 1);
     u32le(&mut out, 0);
     for face in 0..6 {
         for level in levels {
+            if bc6h {
+                out.extend_from_slice(&super::texture::encode_bc6h(level[face]));
+                continue;
+            }
             for p in level[face].pixels() {
                 for v in [p[0], p[1], p[2], 1.0] {
                     out.extend_from_slice(&super::half_clamped(v).to_le_bytes());

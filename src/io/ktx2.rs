@@ -2,9 +2,9 @@
 //! and data-format-descriptor types (the crate itself only reads), and reading ([`decode`]:
 //! the formats of [`TexelFormat`], Zstandard supercompression) into a [`Texture`].
 //!
-//! Formats: RGBA16F / RGBA32F (cube maps with mips, 2D images) and RG16F / RG32F (the BRDF
-//! LUT). Level data is stored smallest level first, as the spec recommends, each level aligned
-//! to the texel size; cube faces are in KTX2 order `+X, -X, +Y, -Y, +Z, -Z` with
+//! Formats: RGBA16F / RGBA32F / BC6H unsigned float (cube maps with mips, 2D images) and
+//! RG16F / RG32F (the BRDF LUT). Level data is stored smallest level first, as the spec
+//! recommends, each level aligned to the texel block size; cube faces are in KTX2 order `+X, -X, +Y, -Y, +Z, -Z` with
 //! `KTXorientation = rd` (rows top to bottom).
 
 use super::texture::{Shape, TexelFormat, Texture};
@@ -23,6 +23,8 @@ pub enum KtxFormat {
     Rgba32F,
     Rg16F,
     Rg32F,
+    /// `VK_FORMAT_BC6H_UFLOAT_BLOCK`: 4x4 blocks of 16 bytes ([`super::texture::encode_bc6h`]).
+    Bc6hUfloat,
 }
 
 impl KtxFormat {
@@ -32,22 +34,30 @@ impl KtxFormat {
             KtxFormat::Rgba32F => 109,
             KtxFormat::Rg16F => 83,
             KtxFormat::Rg32F => 103,
+            KtxFormat::Bc6hUfloat => 143,
         }
     }
     fn channels(self) -> usize {
         match self {
             KtxFormat::Rgba16F | KtxFormat::Rgba32F => 4,
             KtxFormat::Rg16F | KtxFormat::Rg32F => 2,
+            KtxFormat::Bc6hUfloat => 3,
         }
     }
+    /// The header's `typeSize`: bytes of a channel, 1 for block-compressed formats.
     fn channel_bytes(self) -> usize {
         match self {
             KtxFormat::Rgba16F | KtxFormat::Rg16F => 2,
             KtxFormat::Rgba32F | KtxFormat::Rg32F => 4,
+            KtxFormat::Bc6hUfloat => 1,
         }
     }
+    /// Bytes of a texel block (a texel, or a 4x4 BC6H block).
     fn texel_bytes(self) -> usize {
-        self.channels() * self.channel_bytes()
+        match self {
+            KtxFormat::Bc6hUfloat => 16,
+            _ => self.channels() * self.channel_bytes(),
+        }
     }
 }
 
@@ -57,6 +67,10 @@ pub struct KtxLevel<'a> {
 }
 
 fn encode_texels(img: &HdrImage, format: KtxFormat, out: &mut Vec<u8>) {
+    if format == KtxFormat::Bc6hUfloat {
+        out.extend_from_slice(&super::texture::encode_bc6h(img));
+        return;
+    }
     for p in img.pixels() {
         let vals = [p[0], p[1], p[2], 1.0];
         for &v in &vals[..format.channels()] {
@@ -68,30 +82,48 @@ fn encode_texels(img: &HdrImage, format: KtxFormat, out: &mut Vec<u8>) {
     }
 }
 
+/// The data format descriptor: one basic block, from the KTX2 / Khronos Data Format specs
+/// (RGBSDA float samples; BC6H: colour model 131, 4x4x1x1 blocks of 16 bytes, one 128-bit
+/// sample, unsigned float from 0.0 to 1.0 as the spec's template for `UFLOAT` writes).
 fn dfd(format: KtxFormat) -> Vec<u8> {
-    let bits = (format.channel_bytes() * 8) as u16;
     let mut block = Vec::new();
+    let bc6h = format == KtxFormat::Bc6hUfloat;
+    let dim = |d: u8| NonZeroU8::new(d).expect("non-zero");
     let header = DfdBlockHeaderBasic {
-        color_model: ktx2::ColorModel::new(1),             // RGBSDA
-        color_primaries: ktx2::ColorPrimaries::new(1),     // BT.709
-        transfer_function: ktx2::TransferFunction::new(1), // linear
+        color_model: ktx2::ColorModel::new(if bc6h { 131 } else { 1 }), // BC6H or RGBSDA
+        color_primaries: ktx2::ColorPrimaries::new(1),                  // BT.709
+        transfer_function: ktx2::TransferFunction::new(1),              // linear
         flags: DataFormatFlags::STRAIGHT_ALPHA,
-        texel_block_dimensions: [NonZeroU8::new(1).unwrap(); 4],
+        texel_block_dimensions: if bc6h { [dim(4), dim(4), dim(1), dim(1)] } else { [dim(1); 4] },
         bytes_planes: [format.texel_bytes() as u8, 0, 0, 0, 0, 0, 0, 0],
     };
     block.extend_from_slice(&header.as_bytes());
-    let channel_ids = [0u8, 1, 2, 15];
-    for (k, &id) in channel_ids[..format.channels()].iter().enumerate() {
+    if bc6h {
         let s = SampleInformation {
-            bit_offset: k as u16 * bits,
-            bit_length: NonZeroU8::new(bits as u8).unwrap(),
-            channel_type: id,
-            channel_type_qualifiers: ChannelTypeQualifiers::FLOAT | ChannelTypeQualifiers::SIGNED,
+            bit_offset: 0,
+            bit_length: dim(128),
+            channel_type: 0, // KHR_DF_CHANNEL_BC6H_COLOR
+            channel_type_qualifiers: ChannelTypeQualifiers::FLOAT,
             sample_positions: [0; 4],
-            lower: (-1.0f32).to_bits(),
+            lower: 0.0f32.to_bits(),
             upper: 1.0f32.to_bits(),
         };
         block.extend_from_slice(&s.as_bytes());
+    } else {
+        let bits = (format.channel_bytes() * 8) as u16;
+        let channel_ids = [0u8, 1, 2, 15];
+        for (k, &id) in channel_ids[..format.channels()].iter().enumerate() {
+            let s = SampleInformation {
+                bit_offset: k as u16 * bits,
+                bit_length: dim(bits as u8),
+                channel_type: id,
+                channel_type_qualifiers: ChannelTypeQualifiers::FLOAT | ChannelTypeQualifiers::SIGNED,
+                sample_positions: [0; 4],
+                lower: (-1.0f32).to_bits(),
+                upper: 1.0f32.to_bits(),
+            };
+            block.extend_from_slice(&s.as_bytes());
+        }
     }
     let block_size = (DfdHeader::LENGTH + block.len()) as u16;
     let mut out = Vec::new();

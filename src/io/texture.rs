@@ -154,6 +154,39 @@ fn decode_bc6h(bytes: &[u8], w: usize, h: usize, signed: bool) -> HdrImage {
     img
 }
 
+/// Encode a `w x h` image as BC6H unsigned-float blocks (`ceil(w/4) x ceil(h/4)`, row-major)
+/// with `block_compression`'s CPU encoder (its `basic` quality). The image is first made what
+/// the format can hold: NaN and negatives become 0 and values above 65504 (the largest half)
+/// become 65504, never Inf; faces smaller than a block, and edges of sizes that are not a
+/// multiple of 4, are padded by repeating the last row and column, as the format requires
+/// whole blocks.
+pub fn encode_bc6h(img: &HdrImage) -> Vec<u8> {
+    let (w, h) = (img.width(), img.height());
+    let (pw, ph) = (w.div_ceil(4) * 4, h.div_ceil(4) * 4);
+    let mut rgba = vec![half::f16::ZERO; pw * ph * 4];
+    for y in 0..ph {
+        for x in 0..pw {
+            let p = img.get(x.min(w - 1), y.min(h - 1));
+            let k = (y * pw + x) * 4;
+            for c in 0..3 {
+                let v = p[c];
+                let v = if v.is_nan() || v <= 0.0 { 0.0 } else { v.min(65504.0) };
+                rgba[k + c] = half::f16::from_f32(v);
+            }
+            rgba[k + 3] = half::f16::ONE;
+        }
+    }
+    let variant = block_compression::CompressionVariant::BC6H(block_compression::BC6HSettings::basic());
+    let mut blocks = vec![0u8; TexelFormat::Bc6hUfloat.image_bytes(w, h) as usize];
+    // One row of blocks at a time, rows in parallel (the encoder itself is serial).
+    let row_bytes = pw / 4 * 16;
+    use rayon::prelude::*;
+    blocks.par_chunks_mut(row_bytes).zip(rgba.par_chunks(pw * 4 * 4)).for_each(|(out, texels)| {
+        block_compression::encode::compress_rgba16(variant, texels, out, pw as u32, 4, (pw * 4) as u32);
+    });
+    blocks
+}
+
 /// A decoded texture file: `levels[m][face]`, level 0 first, 1 face (2D) or 6 (a cube).
 #[derive(Clone, Debug)]
 pub struct Texture {

@@ -38,6 +38,8 @@ pub struct BakeSettings {
     pub plan_for: PlanFor,
     pub exr: bool,
     pub dds: bool,
+    /// Also BC6H cubes: KTX2, and DDS when `dds` is on.
+    pub bc6h: bool,
     pub float32: bool,
 }
 
@@ -55,6 +57,7 @@ impl Default for BakeSettings {
             plan_for: PlanFor::Everything,
             exr: true,
             dds: true,
+            bc6h: false,
             float32: false,
         }
     }
@@ -73,6 +76,8 @@ impl BakeSettings {
             float32: self.float32,
             exr: self.exr,
             dds: self.dds,
+            bc6h_ktx2: self.bc6h,
+            bc6h_dds: self.bc6h && self.dds,
             ..Default::default()
         }
     }

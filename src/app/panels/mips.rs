@@ -390,6 +390,7 @@ impl Panel for MipsPanel {
         ui.horizontal(|ui| {
             ui.checkbox(&mut s.exr, "EXR");
             ui.checkbox(&mut s.dds, "DDS");
+            ui.checkbox(&mut s.bc6h, "BC6H");
             ui.checkbox(&mut s.float32, "32-bit float");
         });
         if s != self.settings {
@@ -402,6 +403,16 @@ impl Panel for MipsPanel {
             ui.label(format!("{} files written to {}", out.files.len(), dir.display()));
             for (product, over) in &out.clamped {
                 ui.colored_label(Color32::from_rgb(220, 170, 70), format!("{product}: {over}"));
+            }
+            for r in &out.bc6h {
+                ui.label(format!(
+                    "{} BC6H: encode {:.2} s, PSNR (log2 Y) {}, mean error {:.2}%, at the brightest texel {:.2}%",
+                    r.product,
+                    r.encode_seconds,
+                    r.psnr_log_luminance_db.map_or("exact".to_string(), |p| format!("{p:.1} dB")),
+                    100.0 * r.mean_relative_error,
+                    100.0 * r.max_relative_error_at_brightest
+                ));
             }
         }
         ui.separator();
