@@ -375,20 +375,32 @@ pub struct Bc6hReport {
     pub max_relative_error_at_brightest: f64,
 }
 
-/// Encode `levels` (6 faces each, skipped levels absent) as BC6H, decode them back and measure.
-fn bc6h_report(product: &str, levels: &[&HdrImage]) -> Bc6hReport {
-    use crate::io::texture::{encode_bc6h, TexelFormat};
-    let t0 = Instant::now();
-    let faces: Vec<Vec<HdrImage>> =
-        levels.iter().map(|strip| resample::split_faces(strip, Layout::CubeStrip).expect("strip").to_vec()).collect();
-    let blocks: Vec<Vec<Vec<u8>>> = faces.iter().map(|l| l.iter().map(encode_bc6h).collect()).collect();
-    let encode_seconds = t0.elapsed().as_secs_f64();
-    let lum =
-        |p: [f32; 3]| crate::luminance(p.map(|v| if v.is_nan() || v <= 0.0 { 0.0 } else { v.min(65504.0) })) as f64;
-    let (mut sum, mut count, mut max_y, mut min_y) = (0.0f64, 0u64, 0.0f64, f64::INFINITY);
-    for l in &faces {
-        for f in l {
-            for p in f.pixels() {
+/// A cube chain's BC6H blocks, `blocks[level][face]`, encoded once for every file and the
+/// report, and the time that took.
+struct Bc6hChain {
+    blocks: Vec<Vec<Vec<u8>>>,
+    seconds: f64,
+}
+
+impl Bc6hChain {
+    fn encode(faces: &[[HdrImage; 6]]) -> Bc6hChain {
+        let t0 = Instant::now();
+        let blocks = faces.iter().map(|l| l.iter().map(crate::io::texture::encode_bc6h).collect()).collect();
+        Bc6hChain { blocks, seconds: t0.elapsed().as_secs_f64() }
+    }
+
+    /// The bytes of face `f` of level `m`, for the writers' `*_with` functions.
+    fn face(&self, m: usize, f: usize, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.blocks[m][f]);
+    }
+
+    /// Decode the blocks of `measured` levels back and measure them against `faces`.
+    fn report(&self, product: &str, faces: &[[HdrImage; 6]], measured: &[usize]) -> Bc6hReport {
+        use crate::io::texture::TexelFormat;
+        let lum = |p: [f32; 3]| crate::luminance(p.map(crate::io::texture::bc6h_representable)) as f64;
+        let (mut sum, mut count, mut max_y, mut min_y) = (0.0f64, 0u64, 0.0f64, f64::INFINITY);
+        for &m in measured {
+            for p in faces[m].iter().flat_map(|f| f.pixels()) {
                 let y = lum(*p);
                 sum += y;
                 count += 1;
@@ -398,36 +410,36 @@ fn bc6h_report(product: &str, levels: &[&HdrImage]) -> Bc6hReport {
                 }
             }
         }
-    }
-    let e = (sum / count.max(1) as f64 * 1e-6).max(1e-30);
-    let range = ((max_y + e).log2() - (min_y.min(max_y) + e).log2()).max(1.0);
-    let (mut sq, mut rel, mut rel_n, mut at_brightest) = (0.0f64, 0.0f64, 0u64, 0.0f64);
-    for (l, lb) in faces.iter().zip(&blocks) {
-        let mut brightest = (0.0f64, 0.0f64);
-        for (f, b) in l.iter().zip(lb) {
-            let dec = TexelFormat::Bc6hUfloat.decode_image(b, f.width(), f.height());
-            for (p, q) in f.pixels().iter().zip(dec.pixels()) {
-                let (y, yd) = (lum(*p), lum(*q));
-                sq += ((yd + e).log2() - (y + e).log2()).powi(2);
-                if y > e {
-                    rel += (yd - y).abs() / y;
-                    rel_n += 1;
-                }
-                if y > brightest.0 {
-                    brightest = (y, (yd - y).abs() / y);
+        let e = (sum / count.max(1) as f64 * 1e-6).max(1e-30);
+        let range = ((max_y + e).log2() - (min_y.min(max_y) + e).log2()).max(1.0);
+        let (mut sq, mut rel, mut rel_n, mut at_brightest) = (0.0f64, 0.0f64, 0u64, 0.0f64);
+        for &m in measured {
+            let mut brightest = (0.0f64, 0.0f64);
+            for (f, b) in faces[m].iter().zip(&self.blocks[m]) {
+                let dec = TexelFormat::Bc6hUfloat.decode_image(b, f.width(), f.height());
+                for (p, q) in f.pixels().iter().zip(dec.pixels()) {
+                    let (y, yd) = (lum(*p), lum(*q));
+                    sq += ((yd + e).log2() - (y + e).log2()).powi(2);
+                    if y > e {
+                        rel += (yd - y).abs() / y;
+                        rel_n += 1;
+                    }
+                    if y > brightest.0 {
+                        brightest = (y, (yd - y).abs() / y);
+                    }
                 }
             }
+            at_brightest = at_brightest.max(brightest.1);
         }
-        at_brightest = at_brightest.max(brightest.1);
-    }
-    let mse = sq / count.max(1) as f64;
-    Bc6hReport {
-        product: product.to_string(),
-        files: Vec::new(),
-        encode_seconds,
-        psnr_log_luminance_db: (mse > 0.0).then(|| 10.0 * (range * range / mse).log10()),
-        mean_relative_error: rel / rel_n.max(1) as f64,
-        max_relative_error_at_brightest: at_brightest,
+        let mse = sq / count.max(1) as f64;
+        Bc6hReport {
+            product: product.to_string(),
+            files: Vec::new(),
+            encode_seconds: self.seconds,
+            psnr_log_luminance_db: (mse > 0.0).then(|| 10.0 * (range * range / mse).log10()),
+            mean_relative_error: rel / rel_n.max(1) as f64,
+            max_relative_error_at_brightest: at_brightest,
+        }
     }
 }
 
@@ -629,10 +641,8 @@ fn export_specular(baked: &Baked, cx: &ExportCx, out: &mut Exported) -> Result<(
         let path = cx.dir.join("specular.dds");
         if cx.opts.float32 {
             // DDS is written as RGBA16F whatever the KTX2 precision: its clamping is its own.
-            let over = baked.mips.iter().flatten().map(|m| HalfOverflow::of(&m.strip, Layout::CubeStrip)).fold(
-                HalfOverflow::default(),
-                |a, b| HalfOverflow { texels: a.texels + b.texels, power_share: a.power_share.max(b.power_share) },
-            );
+            let strips: Vec<&HdrImage> = baked.mips.iter().flatten().map(|m| &m.strip).collect();
+            let over = chain_half_overflow(&strips);
             if over.texels > 0 {
                 out.clamped.push(("specular.dds (RGBA16F)".to_string(), over));
             }
@@ -642,34 +652,47 @@ fn export_specular(baked: &Baked, cx: &ExportCx, out: &mut Exported) -> Result<(
         out.files.push(path);
     }
     if cx.opts.bc6h_ktx2 || cx.opts.bc6h_dds {
-        let baked_levels: Vec<&HdrImage> = baked.mips.iter().flatten().map(|m| &m.strip).collect();
-        let mut report = bc6h_report("specular", &baked_levels);
+        let chain = Bc6hChain::encode(&faces);
+        let baked_levels: Vec<usize> = (0..faces.len()).filter(|&m| baked.mips[m].is_some()).collect();
+        let mut report = chain.report("specular", &faces, &baked_levels);
         let mut meta = meta.clone();
         meta.push(("envscope:compression".to_string(), "BC6H unsigned float (block_compression, basic)".to_string()));
         if cx.opts.bc6h_ktx2 {
             let path = cx.dir.join("specular_bc6h.ktx2");
-            write(&path, &crate::io::ktx2::encode(&levels, KtxFormat::Bc6hUfloat, &meta).with_path(&path)?)?;
+            let bytes = crate::io::ktx2::encode_with(&levels, KtxFormat::Bc6hUfloat, &meta, |m, f, _, out| {
+                chain.face(m, f, out)
+            });
+            write(&path, &bytes.with_path(&path)?)?;
             report.files.push("specular_bc6h.ktx2".into());
             out.files.push(path);
         }
         if cx.opts.bc6h_dds {
             let path = cx.dir.join("specular_bc6h.dds");
             let levels: Vec<Vec<&HdrImage>> = faces.iter().map(|f| f.iter().collect()).collect();
-            write(&path, &crate::io::dds::encode_cube_bc6h(&levels).with_path(&path)?)?;
+            let bytes = crate::io::dds::encode_cube_bc6h_with(&levels, |m, f, _, out| chain.face(m, f, out));
+            write(&path, &bytes.with_path(&path)?)?;
             report.files.push("specular_bc6h.dds".into());
             out.files.push(path);
         }
-        note_bc6h_clamping(out, "specular BC6H", &baked_levels);
+        let strips: Vec<&HdrImage> = baked.mips.iter().flatten().map(|m| &m.strip).collect();
+        note_bc6h_clamping(out, "specular BC6H", &strips);
         out.bc6h.push(report);
     }
     Ok(())
 }
 
+/// The half-float clamping of a cube chain (6:1 strips): texels summed, the largest share of
+/// power lost by one level.
+fn chain_half_overflow(strips: &[&HdrImage]) -> HalfOverflow {
+    strips.iter().map(|s| HalfOverflow::of(s, Layout::CubeStrip)).fold(HalfOverflow::default(), |a, b| HalfOverflow {
+        texels: a.texels + b.texels,
+        power_share: a.power_share.max(b.power_share),
+    })
+}
+
 /// BC6H holds half floats: texels above 65504 are clamped like every half-float output.
 fn note_bc6h_clamping(out: &mut Exported, product: &str, levels: &[&HdrImage]) {
-    let over = levels.iter().map(|s| HalfOverflow::of(s, Layout::CubeStrip)).fold(HalfOverflow::default(), |a, b| {
-        HalfOverflow { texels: a.texels + b.texels, power_share: a.power_share.max(b.power_share) }
-    });
+    let over = chain_half_overflow(levels);
     if over.texels > 0 && !out.clamped.iter().any(|(p, _)| p == product) {
         out.clamped.push((product.to_string(), over));
     }
@@ -702,19 +725,26 @@ fn export_irradiance(cube: &IrradianceCube, cx: &ExportCx, out: &mut Exported) -
         out.files.push(path);
     }
     if cx.opts.bc6h_ktx2 || cx.opts.bc6h_dds {
-        let mut report = bc6h_report("irradiance", &[&cube.strip]);
+        let chain_faces = std::slice::from_ref(&faces);
+        let chain = Bc6hChain::encode(chain_faces);
+        let mut report = chain.report("irradiance", chain_faces, &[0]);
         let mut meta = meta.clone();
         meta.push(("envscope:compression".to_string(), "BC6H unsigned float (block_compression, basic)".to_string()));
         if cx.opts.bc6h_ktx2 {
             let path = cx.dir.join("irradiance_bc6h.ktx2");
             let level = KtxLevel { faces: faces.iter().collect() };
-            write(&path, &crate::io::ktx2::encode(&[level], KtxFormat::Bc6hUfloat, &meta).with_path(&path)?)?;
+            let bytes = crate::io::ktx2::encode_with(&[level], KtxFormat::Bc6hUfloat, &meta, |m, f, _, out| {
+                chain.face(m, f, out)
+            });
+            write(&path, &bytes.with_path(&path)?)?;
             report.files.push("irradiance_bc6h.ktx2".into());
             out.files.push(path);
         }
         if cx.opts.bc6h_dds {
             let path = cx.dir.join("irradiance_bc6h.dds");
-            write(&path, &crate::io::dds::encode_cube_bc6h(&[faces.iter().collect()]).with_path(&path)?)?;
+            let bytes =
+                crate::io::dds::encode_cube_bc6h_with(&[faces.iter().collect()], |m, f, _, out| chain.face(m, f, out));
+            write(&path, &bytes.with_path(&path)?)?;
             report.files.push("irradiance_bc6h.dds".into());
             out.files.push(path);
         }

@@ -11,16 +11,29 @@ use crate::image::HdrImage;
 
 /// Encode a cube map: `levels[m][face]`, level 0 first, square faces halving per level.
 pub fn encode_cube_rgba16f(levels: &[Vec<&HdrImage>]) -> Result<Vec<u8>, ErrorKind> {
-    encode_cube(levels, false)
+    encode_cube(levels, false, |_, _, _, _| {})
 }
 
 /// [`encode_cube_rgba16f`] in BC6H unsigned float (`DXGI_FORMAT_BC6H_UF16`), each face of each
 /// level encoded by [`super::texture::encode_bc6h`] (faces under 4x4 padded to a block).
 pub fn encode_cube_bc6h(levels: &[Vec<&HdrImage>]) -> Result<Vec<u8>, ErrorKind> {
-    encode_cube(levels, true)
+    encode_cube_bc6h_with(levels, |_, _, img, out| out.extend_from_slice(&super::texture::encode_bc6h(img)))
 }
 
-fn encode_cube(levels: &[Vec<&HdrImage>], bc6h: bool) -> Result<Vec<u8>, ErrorKind> {
+/// [`encode_cube_bc6h`] with each face's blocks supplied by `face_blocks(level, face, image,
+/// out)`, for callers that already hold them.
+pub fn encode_cube_bc6h_with(
+    levels: &[Vec<&HdrImage>],
+    face_blocks: impl Fn(usize, usize, &HdrImage, &mut Vec<u8>),
+) -> Result<Vec<u8>, ErrorKind> {
+    encode_cube(levels, true, face_blocks)
+}
+
+fn encode_cube(
+    levels: &[Vec<&HdrImage>],
+    bc6h: bool,
+    bc6h_blocks: impl Fn(usize, usize, &HdrImage, &mut Vec<u8>),
+) -> Result<Vec<u8>, ErrorKind> {
     let first = levels
         .first()
         .and_then(|l| l.first())
@@ -69,9 +82,9 @@ fn encode_cube(levels: &[Vec<&HdrImage>], bc6h: bool) -> Result<Vec<u8>, ErrorKi
     u32le(&mut out, 1);
     u32le(&mut out, 0);
     for face in 0..6 {
-        for level in levels {
+        for (m, level) in levels.iter().enumerate() {
             if bc6h {
-                out.extend_from_slice(&super::texture::encode_bc6h(level[face]));
+                bc6h_blocks(m, face, level[face], &mut out);
                 continue;
             }
             for p in level[face].pixels() {

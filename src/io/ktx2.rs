@@ -154,6 +154,17 @@ fn kvd(pairs: &[(String, String)]) -> Vec<u8> {
 
 /// Encode levels (level 0 first) as a KTX2 file.
 pub fn encode(levels: &[KtxLevel], format: KtxFormat, metadata: &[(String, String)]) -> Result<Vec<u8>, ErrorKind> {
+    encode_with(levels, format, metadata, |_, _, img, out| encode_texels(img, format, out))
+}
+
+/// [`encode`] with each face's bytes supplied by `face_bytes(level, face, image, out)`, for
+/// callers that already hold them (a bake that encoded its BC6H blocks once to measure them).
+pub fn encode_with(
+    levels: &[KtxLevel],
+    format: KtxFormat,
+    metadata: &[(String, String)],
+    face_bytes: impl Fn(usize, usize, &HdrImage, &mut Vec<u8>),
+) -> Result<Vec<u8>, ErrorKind> {
     let first = levels
         .first()
         .and_then(|l| l.faces.first())
@@ -182,10 +193,11 @@ pub fn encode(levels: &[KtxLevel], format: KtxFormat, metadata: &[(String, Strin
     // Encode each level's texels.
     let encoded: Vec<Vec<u8>> = levels
         .iter()
-        .map(|l| {
+        .enumerate()
+        .map(|(m, l)| {
             let mut bytes = Vec::new();
-            for f in &l.faces {
-                encode_texels(f, format, &mut bytes);
+            for (f, img) in l.faces.iter().enumerate() {
+                face_bytes(m, f, img, &mut bytes);
             }
             bytes
         })

@@ -154,6 +154,15 @@ fn decode_bc6h(bytes: &[u8], w: usize, h: usize, signed: bool) -> HdrImage {
     img
 }
 
+/// `v` as BC6H unsigned float can hold it: NaN and negatives 0, at most 65504.
+pub fn bc6h_representable(v: f32) -> f32 {
+    if v.is_nan() || v <= 0.0 {
+        0.0
+    } else {
+        v.min(65504.0)
+    }
+}
+
 /// Encode a `w x h` image as BC6H unsigned-float blocks (`ceil(w/4) x ceil(h/4)`, row-major)
 /// with `block_compression`'s CPU encoder (its `basic` quality). The image is first made what
 /// the format can hold: NaN and negatives become 0 and values above 65504 (the largest half)
@@ -169,9 +178,7 @@ pub fn encode_bc6h(img: &HdrImage) -> Vec<u8> {
             let p = img.get(x.min(w - 1), y.min(h - 1));
             let k = (y * pw + x) * 4;
             for c in 0..3 {
-                let v = p[c];
-                let v = if v.is_nan() || v <= 0.0 { 0.0 } else { v.min(65504.0) };
-                rgba[k + c] = half::f16::from_f32(v);
+                rgba[k + c] = half::f16::from_f32(bc6h_representable(p[c]));
             }
             rgba[k + 3] = half::f16::ONE;
         }
