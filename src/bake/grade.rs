@@ -358,19 +358,27 @@ pub fn roughness_for(
     Ok(tex.roughness_per_level().map_or(RoughnessSource::Linear, RoughnessSource::Metadata))
 }
 
-/// Grade every level of a cube texture.
+/// Grade every level of a cube texture at `dirs`; `before_level(m)` runs before level `m` (to
+/// report progress, or to stop with its error).
 pub fn grade_texture(
     src: &GradeSource,
     tex: &crate::io::texture::Texture,
     roughness: &RoughnessSource,
-    directions: usize,
-) -> Result<BakeGrade, String> {
+    dirs: &[Vec3],
+    before_level: &mut dyn FnMut(usize) -> Result<(), crate::ErrorKind>,
+) -> Result<BakeGrade, crate::ErrorKind> {
     if !tex.is_cube() {
-        return Err(format!("a baked specular chain is a cube; this is a {}", tex.describe()));
+        return Err(crate::ErrorKind::Invalid(format!(
+            "a baked specular chain is a cube; this is a {}",
+            tex.describe()
+        )));
     }
     let t0 = Instant::now();
-    let strips: Vec<HdrImage> = (0..tex.levels.len()).map(|m| tex.level_image(m)).collect();
-    let levels = grade_specular(src, &strips, roughness, directions);
+    let mut levels = Vec::with_capacity(tex.levels.len());
+    for m in 0..tex.levels.len() {
+        before_level(m)?;
+        levels.push(grade_level(src, &tex.level_image(m), m, roughness.roughness(m, tex.levels.len()), dirs));
+    }
     Ok(BakeGrade {
         texture: tex.describe(),
         roughness_from: roughness.name(),

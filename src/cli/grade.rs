@@ -54,8 +54,9 @@ pub fn run(args: &GradeArgs) -> CliResult {
     let roughness = grade::roughness_for(&tex, args.roughness.clone(), args.lod_mapping.is_some())
         .map_err(|e| CliError::Usage(format!("--roughness: {e}")))?;
     let src = GradeSource::new(&loaded.image, layout);
-    let graded = grade::grade_texture(&src, &tex, &roughness, args.directions)
-        .map_err(|e| Error::new(&args.baked, ErrorKind::Invalid(e)))?;
+    let dirs = grade::grade_directions(args.directions);
+    let graded =
+        grade::grade_texture(&src, &tex, &roughness, &dirs, &mut |_| Ok(())).map_err(|e| Error::new(&args.baked, e))?;
     let irradiance = match &args.irradiance {
         None => None,
         Some(path) => Some(grade_irradiance_file(&src, path, &limits, args.directions)?),

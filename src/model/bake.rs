@@ -131,12 +131,10 @@ pub fn run_bake(
 ) -> Result<BakeResult, JobError> {
     let mut planned_for =
         scene.as_ref().map_or_else(|| "everything (no scene)".to_string(), |(n, _)| format!("scene {n}"));
-    let (image, note) = if map.layout == crate::mapping::Layout::Equirect {
+    if map.layout == crate::mapping::Layout::Equirect {
         crate::progress::Progress::update(progress, 0.0, "reducing the map");
-        super::map::equirect_at_most(&map.image, super::map::WORK_MAX_WIDTH)
-    } else {
-        (map.image.clone(), None)
-    };
+    }
+    let (image, note) = map.work_image();
     if let Some(note) = note {
         planned_for = format!("{planned_for}; the map {note} (envscope bake reads it whole)");
     }
@@ -237,44 +235,27 @@ pub fn run_open_bake(
     let texture = crate::io::load_texture(&path, &crate::io::Limits::default())?;
     let roughness = grade::roughness_for(&texture, None, false)
         .map_err(|e| JobError::failed(format!("{}: {e}", path.display())))?;
-    let image = if map.layout == Layout::Equirect {
-        super::map::equirect_at_most(&map.image, super::map::WORK_MAX_WIDTH).0
-    } else {
-        map.image.clone()
-    };
+    let image = map.work_image().0;
     progress.update(0.05, "preparing the truth");
     let src = grade::GradeSource::new(&image, map.layout);
     let dirs = grade::grade_directions(APP_GRADE_DIRECTIONS);
     let total = texture.levels.len() + own.as_ref().map_or(0, |b| b.mips.iter().flatten().count());
+    let name = path.file_name().unwrap_or_default().to_string_lossy().to_string();
     let mut done = 0;
-    let mut step = |what: String| -> Result<(), JobError> {
+    let mut step = |what: String| -> Result<(), crate::ErrorKind> {
         if progress.cancelled() {
-            return Err(JobError::Cancelled);
+            return Err(crate::ErrorKind::Cancelled("grading"));
         }
         progress.update(0.05 + 0.95 * done as f64 / total.max(1) as f64, &what);
         done += 1;
         Ok(())
     };
-    if !texture.is_cube() {
-        return Err(JobError::failed(format!(
-            "{}: a baked cube is a cube; this is a {}",
-            path.display(),
-            texture.describe()
-        )));
-    }
-    let t0 = std::time::Instant::now();
-    let mut levels = Vec::new();
-    for m in 0..texture.levels.len() {
-        step(format!("grading level {m} of {}", path.file_name().unwrap_or_default().to_string_lossy()))?;
-        let r = roughness.roughness(m, texture.levels.len());
-        levels.push(grade::grade_level(&src, &texture.level_image(m), m, r, &dirs));
-    }
-    let grade = grade::BakeGrade {
-        texture: texture.describe(),
-        roughness_from: roughness.name(),
-        levels,
-        seconds: t0.elapsed().as_secs_f64(),
-    };
+    let grade =
+        grade::grade_texture(&src, &texture, &roughness, &dirs, &mut |m| step(format!("grading level {m} of {name}")))
+            .map_err(|e| match e {
+                crate::ErrorKind::Cancelled(_) => JobError::Cancelled,
+                other => JobError::failed(format!("{}: {other}", path.display())),
+            })?;
     let mut own_grades = Vec::new();
     if let Some(b) = &own {
         for mip in b.mips.iter().flatten() {

@@ -61,6 +61,16 @@ pub fn equirect_at_most(img: &Arc<HdrImage>, max_width: usize) -> (Arc<HdrImage>
 }
 
 impl MapData {
+    /// The map as the app's bakes and grades read it: an equirect map wider than
+    /// [`WORK_MAX_WIDTH`] halved to it (with a note saying so), any other map as it is.
+    pub fn work_image(&self) -> (Arc<HdrImage>, Option<String>) {
+        if self.layout == Layout::Equirect {
+            equirect_at_most(&self.image, WORK_MAX_WIDTH)
+        } else {
+            (self.image.clone(), None)
+        }
+    }
+
     /// The map as an equirect image for the tracers: the map itself when it is one, else its
     /// equirect display copy.
     pub fn equirect(&self) -> Arc<HdrImage> {
