@@ -302,7 +302,6 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
         "irradiance.ktx2",
         "brdf_lut.ktx2",
         "sh9.json",
-        "gltf_ibl.json",
         "plan.json",
         "specular.dds",
         "specular_mip0.exr",
@@ -315,6 +314,12 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
     // The BC6H encodings' time and error are shown beside the export.
     h.get_by_label_contains("specular BC6H: encode");
     h.get_by_label_contains("irradiance BC6H: encode");
+    // Planned for the scene, the chain skips mip 4, so the glTF light (whose levels map evenly
+    // to roughness 0..1) is not written, and the panel says why.
+    h.get_by_label_contains(
+        "no glTF: the extension maps its levels evenly to roughness 0..1 and the plan skipped level(s) 4",
+    );
+    assert!(!dir.path().join("ibl.gltf").exists());
     let ktx =
         envscope::io::ktx2::decode(&std::fs::read(dir.path().join("specular.ktx2")).unwrap(), &Default::default())
             .unwrap();
@@ -337,7 +342,9 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
         levels.iter().map(|l| envscope::io::ktx2::KtxLevel { faces: l.iter().collect() }).collect();
     std::fs::write(&other, envscope::io::ktx2::encode(&kl, envscope::io::ktx2::KtxFormat::Rgba32F, &[]).unwrap())
         .unwrap();
-    h.get_by_label("mip 1").click();
+    // (The export's lines push the level buttons below the fold of the side panel.)
+    let layout = h.state().panels.mips.layout;
+    h.state_mut().push(Command::ShowMip(MipProduct::Specular(1), layout));
     // Dropped on the Mips panel, a cube is another baker's bake to grade (not a new map).
     let map_id = h.state().shared.map_id();
     h.input_mut().dropped_files.push(std::sync::Arc::new(Dropped(other.clone())));
@@ -357,8 +364,6 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
     h.get_by_label_contains("Grade: seamless bilinear reads");
     assert_eq!(h.state().panels.mips.shown_products(), vec![MipProduct::Specular(1), MipProduct::Opened(1)]);
     h.get_by_label("side by side with envscope's mip");
-    // (The opened levels' buttons sit below the fold of the side panel here.)
-    let layout = h.state().panels.mips.layout;
     h.state_mut().push(Command::ShowMip(MipProduct::Opened(4), layout));
     settle(&mut h);
     assert_eq!(h.state().panels.mips.product, MipProduct::Opened(4));
@@ -374,6 +379,19 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
         app.shared.toasts
     );
     assert!(app.panels.mips.opened.as_ref().is_some_and(|o| o.path == other));
+    // Planned for everything, the whole chain is baked and exported as a glTF light too, its
+    // encode and read-back error shown beside the export.
+    h.state_mut().push(Command::SetBakeSettings(envscope::model::bake::BakeSettings {
+        plan_for: PlanFor::Everything,
+        ..small_bake()
+    }));
+    h.state_mut().push(Command::Bake);
+    settle(&mut h);
+    let everything = support::temp_dir();
+    h.state_mut().push(Command::ExportBake(Some(everything.path().to_path_buf())));
+    settle(&mut h);
+    h.get_by_label_contains("glTF: 30 RGBD PNGs, 5 levels to 1 px");
+    assert!(everything.path().join("ibl.gltf").is_file() && everything.path().join("ibl_specular_m4_nz.png").is_file());
 }
 
 #[test]

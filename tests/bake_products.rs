@@ -42,11 +42,20 @@ fn diffuse_only_scene_skips_specular_and_lut_files() {
     for absent in ["specular.ktx2", "brdf_lut.ktx2", "specular.dds", "specular_mip0.exr", "brdf_lut.exr"] {
         assert!(!dir.path().join(absent).exists(), "{absent} must not be written");
     }
-    for present in ["irradiance.ktx2", "sh9.json", "plan.json", "irradiance.exr", "irradiance.dds", "gltf_ibl.json"] {
+    for present in ["irradiance.ktx2", "sh9.json", "plan.json", "irradiance.exr", "irradiance.dds"] {
         assert!(dir.path().join(present).exists(), "{present} missing");
     }
     let plan_json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("plan.json")).unwrap()).unwrap();
+    // EXT_lights_image_based requires specular images: no glTF, and the plan says why.
+    assert!(!dir.path().join("ibl.gltf").exists());
+    assert!(std::fs::read_dir(dir.path()).unwrap().all(|e| !e
+        .unwrap()
+        .file_name()
+        .to_string_lossy()
+        .ends_with(".png")));
+    let why = plan_json["gltf"]["skipped"].as_str().unwrap();
+    assert!(why.contains("specular"), "{why}");
     let entries = plan_json["plan"]["entries"].as_array().unwrap();
     let lut = entries.iter().find(|e| e["product"] == "brdf LUT").unwrap();
     assert_eq!(lut["needed"], false);
@@ -157,11 +166,99 @@ fn ktx2_and_dds_files_read_back() {
     let sh: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("sh9.json")).unwrap()).unwrap();
     assert_eq!(sh["irradiance_coefficients"].as_array().unwrap().len(), 9);
+}
+
+/// The glTF image-based light: a complete asset that names only files that exist, one square
+/// power-of-two RGBD PNG per face per level down to roughness 1, read back (RGBD decoded, the
+/// extension's mirror undone) within RGBD's stated bound of the baked faces.
+#[test]
+fn gltf_ibl_is_complete_and_its_rgbd_faces_read_back_within_the_bound() {
+    use envscope::bake::gltf::{read_face, rgbd_error_bound, RGBD_MAX};
+    // A sun well above RGBD's range, and a map with no left-right symmetry (so a missing or
+    // extra mirror is caught).
+    let mut img = support::gradient(64, 32);
+    for (i, p) in img.pixels_mut().iter_mut().enumerate() {
+        p[0] += (i % 7) as f32 * 0.3;
+    }
+    img.pixels_mut()[10 * 64 + 40] = [2.0e4, 1.8e4, 1.5e4];
+    let opts = small_opts();
+    let baked = bake(&img, Layout::Equirect, None, &opts, &Silent::default()).unwrap();
+    let dir = support::temp_dir();
+    let out = export(&baked, &envscope::bake::run::BakeSource::of(&img), dir.path(), &opts).unwrap();
     let gltf: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("gltf_ibl.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("ibl.gltf")).unwrap()).unwrap();
+    assert_eq!(gltf["asset"]["version"], "2.0");
+    assert_eq!(gltf["extensionsUsed"], json!(["EXT_lights_image_based"]));
+    let scene = gltf["scene"].as_u64().unwrap() as usize;
+    assert_eq!(gltf["scenes"][scene]["extensions"]["EXT_lights_image_based"]["light"], 0);
     let light = &gltf["extensions"]["EXT_lights_image_based"]["lights"][0];
-    assert_eq!(light["specularImages"].as_array().unwrap().len(), opts.mip_count());
-    assert_eq!(light["irradianceCoefficients"].as_array().unwrap().len(), 9);
+    assert_eq!(light["specularImageSize"], 16);
+    let sh = baked.sh.as_ref().unwrap().irradiance_coefficients();
+    let coefficients = light["irradianceCoefficients"].as_array().unwrap();
+    assert_eq!(coefficients.len(), 9);
+    for (c, want) in coefficients.iter().zip(sh) {
+        for (v, w) in c.as_array().unwrap().iter().zip(want) {
+            assert!((v.as_f64().unwrap() - w).abs() <= 1e-12 * w.abs().max(1.0), "{c} vs {want:?}");
+        }
+    }
+    let levels = light["specularImages"].as_array().unwrap();
+    assert_eq!(levels.len(), opts.mip_count());
+    // The last level is the chain's roughness 1.
+    assert_eq!(baked.mips.last().unwrap().as_ref().unwrap().roughness, 1.0);
+    let images = gltf["images"].as_array().unwrap();
+    let mut checked = 0;
+    for (m, level) in levels.iter().enumerate() {
+        let faces = resample::split_faces(&baked.mips[m].as_ref().unwrap().strip, Layout::CubeStrip).unwrap();
+        let refs = level.as_array().unwrap();
+        assert_eq!(refs.len(), 6);
+        for (f, r) in refs.iter().enumerate() {
+            let image = &images[r.as_u64().unwrap() as usize];
+            assert_eq!(image["mimeType"], "image/png");
+            let path = dir.path().join(image["uri"].as_str().unwrap());
+            let png = image::open(&path).unwrap();
+            assert_eq!(png.color(), image::ColorType::Rgba8, "RGBD needs 4 channels: {}", path.display());
+            assert_eq!((png.width() as usize, png.height() as usize), (16 >> m, 16 >> m));
+            let back = read_face(&path).unwrap();
+            for (p, q) in faces[f].pixels().iter().zip(back.pixels()) {
+                let top = p[0].max(p[1]).max(p[2]);
+                if top > RGBD_MAX {
+                    assert!(q.iter().all(|v| *v <= RGBD_MAX + 1e-3));
+                    continue;
+                }
+                let bound = rgbd_error_bound(top) * top * 1.01 + 1e-9;
+                for i in 0..3 {
+                    assert!((q[i] - p[i]).abs() <= bound, "level {m} face {f}: {p:?} read back as {q:?}");
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(images.len(), 6 * levels.len());
+    assert!(checked > 1500, "{checked} texels checked");
+    // The report counts the sun it clamped and times the encode.
+    let report = match out.gltf.unwrap() {
+        envscope::bake::run::GltfOutcome::Written(r) => r,
+        other => panic!("{other:?}"),
+    };
+    assert!(report.clamped_texels >= 1 && report.clamped_power_share > 0.0 && report.brightest > RGBD_MAX);
+    assert!(report.mean_relative_error < 0.01 && report.encode_seconds > 0.0, "{report:?}");
+}
+
+/// A chain the plan cut short (only some roughness levels) maps unevenly to roughness, so it
+/// is not written as glTF; the plan says why.
+#[test]
+fn gltf_ibl_is_not_written_for_a_partial_chain() {
+    let scene = SceneNeeds::from_json(&json!([{"type": "conductor", "roughness": 0.3}, {"type": "diffuse"}])).unwrap();
+    let img = support::gradient(64, 32);
+    let opts = small_opts();
+    let baked = bake(&img, Layout::Equirect, Some(&scene), &opts, &Silent::default()).unwrap();
+    assert!(baked.mips.iter().any(Option::is_none));
+    let dir = support::temp_dir();
+    export(&baked, &envscope::bake::run::BakeSource::of(&img), dir.path(), &opts).unwrap();
+    assert!(!dir.path().join("ibl.gltf").exists());
+    let plan_json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("plan.json")).unwrap()).unwrap();
+    assert!(plan_json["gltf"]["skipped"].as_str().unwrap().contains("skipped level"), "{}", plan_json["gltf"]);
 }
 
 #[test]

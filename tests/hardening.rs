@@ -171,12 +171,10 @@ fn a_second_bake_into_a_folder_leaves_nothing_of_the_first() {
     let k = io::ktx2::decode(&std::fs::read(out.join("irradiance.ktx2")).unwrap(), &Limits::default()).unwrap();
     assert_eq!(k.value("envscope:bake-id"), plan["bake_id"].as_str());
     assert_eq!(k.value("envscope:source-hash"), plan["source"]["content_hash"].as_str());
-    // The glTF fragment of this diffuse-only bake names only files that exist (none).
-    let gltf: Value = serde_json::from_str(&std::fs::read_to_string(out.join("gltf_ibl.json")).unwrap()).unwrap();
-    for img in gltf["images"].as_array().unwrap() {
-        assert!(out.join(img["uri"].as_str().unwrap()).is_file(), "{img}");
-    }
-    assert!(gltf["extensions"]["EXT_lights_image_based"]["lights"][0].get("specularImages").is_none());
+    // This diffuse-only bake has no glTF light (the extension requires specular images): the
+    // first bake's glTF and PNGs are gone with it, and the plan says why.
+    assert!(!out.join("ibl.gltf").exists() && !out.join("ibl_specular_m0_px.png").exists());
+    assert!(plan["gltf"]["skipped"].as_str().unwrap().contains("specular images"));
 }
 
 #[test]

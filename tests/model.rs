@@ -163,6 +163,7 @@ fn the_preview_worker_accumulates_on_the_cpu_tracer() {
         target_spp: 4,
         seed: 1,
         look: Default::default(),
+        error_metric: Default::default(),
     };
     worker.request(&request, 1, &env);
     let t0 = Instant::now();
@@ -185,6 +186,24 @@ fn the_preview_worker_accumulates_on_the_cpu_tracer() {
     // Asking for what is shown already changes nothing.
     worker.request(&request, 1, &env);
     assert!(worker.status.lock().unwrap().done);
+    // The split-sum error image as FLIP: the same accumulation redrawn, with the FLIP mean.
+    let relmse_diff = worker.status.lock().unwrap().images.as_ref().unwrap().diff.clone();
+    let flip = PreviewRequest { error_metric: envscope::model::preview::SplitErrorMetric::Flip, ..request.clone() };
+    worker.request(&flip, 1, &env);
+    let t0 = Instant::now();
+    loop {
+        {
+            let s = worker.status.lock().unwrap();
+            if let Some(f) = s.split_flip {
+                assert!((0.0..=1.0).contains(&f) && f > 0.0, "FLIP {f}");
+                assert_eq!(s.spp, 4, "a metric change keeps the accumulation");
+                assert_ne!(s.images.as_ref().unwrap().diff, relmse_diff);
+                break;
+            }
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "no FLIP image");
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }
 
 #[test]

@@ -9,6 +9,7 @@
 //! perceptual roughness and `alpha = roughness^2` the GGX width.
 
 pub mod brdf_lut;
+pub mod gltf;
 pub mod grade;
 pub mod irradiance;
 pub mod plan;

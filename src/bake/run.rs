@@ -2,8 +2,9 @@
 //!
 //! Output files (in the output folder): `specular.ktx2` (cube, full mip chain; levels the plan
 //! skips are zero and listed in the `envscope:skipped-levels` key), `irradiance.ktx2`,
-//! `brdf_lut.ktx2` (RG: scale, bias), `sh9.json`, `gltf_ibl.json` (an
-//! `EXT_lights_image_based` fragment), `plan.json`; with `exr`: `specular_mip<m>.exr`
+//! `brdf_lut.ktx2` (RG: scale, bias), `sh9.json`, `ibl.gltf` (a glTF image-based light with
+//! one RGBD PNG per face per mip, see [`super::gltf`]; not written where the plan leaves out what
+//! the extension requires, and plan.json says why), `plan.json`; with `exr`: `specular_mip<m>.exr`
 //! (horizontal crosses), `irradiance.exr`, `brdf_lut.exr` (RGB: scale, bias, albedo); with
 //! `dds`: `specular.dds`, `irradiance.dds` (RGBA16F); with `bc6h_ktx2` / `bc6h_dds`:
 //! `specular_bc6h.ktx2`, `irradiance_bc6h.ktx2` / `specular_bc6h.dds`, `irradiance_bc6h.dds`
@@ -11,6 +12,7 @@
 //! ([`Bc6hReport`], in plan.json). Skipped products write no file.
 
 use super::brdf_lut::BrdfLut;
+use super::gltf::GltfReport;
 use super::irradiance::IrradianceCube;
 use super::plan::{plan, Plan, Product, SceneNeeds};
 use super::prefilter::{bake_mip, mip_error, Mip, MipError, PrefilterSource};
@@ -354,6 +356,16 @@ pub struct Exported {
     pub clamped: Vec<(String, HalfOverflow)>,
     /// The BC6H encodings written and the error each adds.
     pub bc6h: Vec<Bc6hReport>,
+    /// The glTF image-based light, or why this bake has none.
+    pub gltf: Option<GltfOutcome>,
+}
+
+/// The glTF export's outcome, as plan.json writes it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum GltfOutcome {
+    Written(GltfReport),
+    Skipped { skipped: String },
 }
 
 /// What BC6H compression of one cube chain cost and the error it adds, measured by decoding
@@ -452,6 +464,7 @@ pub fn product_names(mip_count: usize) -> Vec<String> {
         "brdf_lut.ktx2",
         "sh9.json",
         "gltf_ibl.json",
+        super::gltf::GLTF_NAME,
         "plan.json",
         "irradiance.exr",
         "brdf_lut.exr",
@@ -468,8 +481,10 @@ pub fn product_names(mip_count: usize) -> Vec<String> {
     .collect();
     for m in 0..mip_count.max(MAX_MIP_COUNT) {
         names.push(format!("specular_mip{m}.exr"));
-        for f in FACE_NAMES {
+        for (i, f) in FACE_NAMES.iter().enumerate() {
+            // Earlier bakes wrote `gltf_ibl.json` with Radiance faces; they are removed as stale.
             names.push(format!("specular_m{m}_{f}.hdr"));
+            names.push(super::gltf::image_name(m, i));
         }
     }
     names
@@ -523,8 +538,16 @@ pub fn export(baked: &Baked, source: &BakeSource, dir: &Path, opts: &BakeOptions
         export_lut(lut, &cx, &mut out)?;
     }
     if let Some(sh) = &baked.sh {
-        export_sh(sh, baked, &cx, &mut out)?;
+        export_sh(sh, &cx, &mut out)?;
     }
+    out.gltf = Some(match super::gltf::unwritable(&baked.mips, opts.size, baked.sh.as_ref()) {
+        Some(why) => GltfOutcome::Skipped { skipped: why },
+        None => {
+            let sh = baked.sh.as_ref().expect("checked");
+            let extras = json!({"bake_id": id, "source_hash": source.content_hash});
+            GltfOutcome::Written(super::gltf::export(&baked.mips, opts.size, sh, dir, extras, &mut out.files)?)
+        }
+    });
     let plan_path = dir.join("plan.json");
     let mut files: Vec<String> =
         out.files.iter().filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())).collect();
@@ -547,6 +570,7 @@ pub fn export(baked: &Baked, source: &BakeSource, dir: &Path, opts: &BakeOptions
             "bc6h_ktx2": opts.bc6h_ktx2, "bc6h_dds": opts.bc6h_dds,
         },
         "bc6h": out.bc6h,
+        "gltf": out.gltf,
         "half_float": {
             "rule": "values above 65504 (the largest half) are written as 65504; --float32 keeps them",
             "clamped": clamped,
@@ -771,11 +795,8 @@ fn export_lut(lut: &BrdfLut, cx: &ExportCx, out: &mut Exported) -> Result<(), Er
     Ok(())
 }
 
-/// `sh9.json`, and the glTF `EXT_lights_image_based` fragment `gltf_ibl.json` with the per-face
-/// specular `.hdr` images it names. Only files that exist are named: the fragment's
-/// `specularImages` list the baked levels from mip 0 up to the first skipped one (glTF reads a
-/// chain from its top), and a bake without specular levels names none.
-fn export_sh(sh: &ShIrradiance, baked: &Baked, cx: &ExportCx, out: &mut Exported) -> Result<(), Error> {
+/// `sh9.json`.
+fn export_sh(sh: &ShIrradiance, cx: &ExportCx, out: &mut Exported) -> Result<(), Error> {
     let path = cx.dir.join("sh9.json");
     let v = json!({
         "basis": "real SH, order [L00, L1-1, L10, L11, L2-2, L2-1, L20, L21, L22], standard polynomials \
@@ -790,42 +811,5 @@ fn export_sh(sh: &ShIrradiance, baked: &Baked, cx: &ExportCx, out: &mut Exported
     });
     write(&path, serde_json::to_string_pretty(&v).expect("json").as_bytes())?;
     out.files.push(path);
-    let chain = baked.mips.iter().take_while(|m| m.is_some()).count();
-    let images: Vec<serde_json::Value> = (0..chain)
-        .flat_map(|m| {
-            FACE_NAMES
-                .iter()
-                .map(move |f| json!({"uri": format!("specular_m{m}_{f}.hdr"), "mimeType": "image/vnd.radiance"}))
-        })
-        .collect();
-    let mut light = json!({
-        "name": "envscope",
-        "rotation": [0.0, 0.0, 0.0, 1.0],
-        "intensity": 1.0,
-        "irradianceCoefficients": sh.irradiance_coefficients(),
-    });
-    if chain > 0 {
-        let specular: Vec<Vec<usize>> = (0..chain).map(|m| (0..6).map(|f| m * 6 + f).collect()).collect();
-        light["specularImageSize"] = json!(cx.opts.size);
-        light["specularImages"] = json!(specular);
-    }
-    let frag = json!({
-        "extensionsUsed": ["EXT_lights_image_based"],
-        "extensions": {"EXT_lights_image_based": {"lights": [light]}},
-        "images": images,
-        "extras": {"envscope": {"bake_id": cx.stamp[0].1, "source_hash": cx.stamp[2].1}},
-    });
-    let path = cx.dir.join("gltf_ibl.json");
-    write(&path, serde_json::to_string_pretty(&frag).expect("json").as_bytes())?;
-    out.files.push(path);
-    for (m, mip) in baked.mips.iter().take(chain).enumerate() {
-        let Some(mip) = mip else { continue };
-        let faces = resample::split_faces(&mip.strip, Layout::CubeStrip).expect("strip");
-        for (f, img) in faces.iter().enumerate() {
-            let path = cx.dir.join(format!("specular_m{m}_{}.hdr", FACE_NAMES[f]));
-            crate::io::save(&path, img, &Default::default())?;
-            out.files.push(path);
-        }
-    }
     Ok(())
 }

@@ -3,7 +3,7 @@
 use super::{check_outputs, load_input, Bar, CliError, CliResult, LayoutArg, LimitArgs};
 use crate::bake::plan::SceneNeeds;
 use crate::bake::prefilter::{bake_mip, mip_error, PrefilterSource};
-use crate::bake::run::{bake, export, BakeOptions, BakeSource, MAX_MIP_COUNT};
+use crate::bake::run::{bake, export, BakeOptions, BakeSource, GltfOutcome, MAX_MIP_COUNT};
 use crate::bake::sh::Windowing;
 use crate::brdf::ggx::Masking;
 use crate::error::{Error, WithPath};
@@ -220,6 +220,22 @@ pub fn run(a: &BakeArgs) -> CliResult {
         for r in &baked.reports {
             let err = r.error.as_ref().map(|e| serde_json::to_string(e).expect("json")).unwrap_or_default();
             println!("  {:<18} {:>8.4} s  {}", r.product.to_string(), r.seconds, err);
+        }
+        match &written.gltf {
+            Some(GltfOutcome::Written(g)) => println!(
+                "  glTF               {:>8.4} s  {} ({} RGBD PNGs, {} levels to {} px): mean error {:.2}%, {} texels above {} clamped ({:.2}% of the power)",
+                g.encode_seconds,
+                g.file,
+                g.images.len(),
+                g.levels,
+                g.lowest_face,
+                100.0 * g.mean_relative_error,
+                g.clamped_texels,
+                crate::bake::gltf::RGBD_MAX,
+                100.0 * g.clamped_power_share
+            ),
+            Some(GltfOutcome::Skipped { skipped }) => println!("  skipped {:<12} {skipped}", "glTF"),
+            None => {}
         }
         for e in &baked.plan.entries {
             if !e.needed {

@@ -676,6 +676,7 @@ fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
             target_spp: u32::MAX,
             seed: 1,
             look: Default::default(),
+            error_metric: Default::default(),
         };
         let t0 = Instant::now();
         preview.request(&request, 1, &env);

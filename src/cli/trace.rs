@@ -132,6 +132,12 @@ pub struct ConvergeArgs {
     pub save_reference: Option<PathBuf>,
 }
 
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum CompareMetric {
+    Relmse,
+    Flip,
+}
+
 #[derive(Debug, clap::Args)]
 pub struct CompareArgs {
     /// Test image
@@ -140,9 +146,17 @@ pub struct CompareArgs {
     pub b: PathBuf,
     #[arg(long)]
     pub json: bool,
-    /// False-colour per-pixel relMSE (log scale, inferno) as PNG
+    /// False-colour error image as PNG: per-pixel relMSE (log scale, inferno) or, with
+    /// `--metric flip`, the HDR-FLIP error map (magma, 0..1)
     #[arg(long)]
     pub heatmap: Option<PathBuf>,
+    /// The metric the heatmap shows and the summary leads with (the JSON always has both)
+    #[arg(long, value_enum, default_value = "relmse")]
+    pub metric: CompareMetric,
+    /// FLIP's pixels per degree of visual angle (default: the reference tool's 67.02, a 0.7 m
+    /// wide 3840-pixel display seen from 0.7 m)
+    #[arg(long, value_parser = super::finite_f64)]
+    pub ppd: Option<f64>,
     /// Leave NaN and Inf pixels (of either image) out of the metrics and report them (without
     /// it they make the comparison fail)
     #[arg(long)]
@@ -510,35 +524,53 @@ pub fn run_compare(a: &CompareArgs) -> CliResult {
         )
         .into());
     }
+    let ppd = a.ppd.map_or_else(crate::trace::flip::default_pixels_per_degree, |p| p as f32);
+    if !(ppd > 0.0 && ppd <= 1000.0) {
+        return Err(CliError::Usage(format!("--ppd {ppd} is not in (0, 1000]")));
+    }
+    let flip = crate::trace::flip::hdr_flip(&test, &reference, ppd)
+        .map_err(|m| Error::new(&a.a, crate::ErrorKind::Invalid(format!("against {}: {m}", a.b.display()))))?;
     if let Some(path) = &a.heatmap {
-        let (w, h, rgb) = heatmap(&test, &reference).map_err(|m| Error::new(&a.a, m))?;
+        let (w, h, rgb) = match a.metric {
+            CompareMetric::Relmse => heatmap(&test, &reference).map_err(|m| Error::new(&a.a, m))?,
+            CompareMetric::Flip => (flip.width, flip.height, flip.magma_rgb()),
+        };
         let img = image::RgbImage::from_raw(w as u32, h as u32, rgb).expect("sized");
         img.save_with_format(path, image::ImageFormat::Png)
             .map_err(|err| Error::new(path, crate::ErrorKind::Invalid(err.to_string())))?;
     }
     if a.json {
+        let heatmap_scale = match a.metric {
+            CompareMetric::Relmse => format!(
+                "log10 per-pixel relMSE from {} to {}, inferno; magenta = non-finite",
+                HEATMAP_LOG10_RANGE.0, HEATMAP_LOG10_RANGE.1
+            ),
+            CompareMetric::Flip => "HDR-FLIP error from 0 to 1, magma".to_string(),
+        };
         let v = json!({
             "rmse": e.rmse, "relmse": e.relmse, "mean_abs_error": e.mean_abs_error, "max_abs_error": e.max_abs_error,
             "non_finite_pixels": e.non_finite_pixels, "non_finite_reference_pixels": e.non_finite_reference_pixels,
             "compared_pixels": e.compared_pixels, "pixels": e.pixels,
+            "flip": flip,
+            "metric": format!("{:?}", a.metric).to_lowercase(),
             "heatmap": a.heatmap.as_ref().map(|p| p.display().to_string()),
-            "heatmap_scale": format!(
-                "log10 per-pixel relMSE from {} to {}, inferno; magenta = non-finite",
-                HEATMAP_LOG10_RANGE.0, HEATMAP_LOG10_RANGE.1
-            ),
+            "heatmap_scale": heatmap_scale,
         });
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
     } else {
-        println!(
-            "{} vs {}: RMSE {:.6e}, relMSE {:.6e}, mean abs {:.6e}, max abs {:.6e}, non-finite pixels {}",
-            a.a.display(),
-            a.b.display(),
-            e.rmse,
-            e.relmse,
-            e.mean_abs_error,
-            e.max_abs_error,
-            e.non_finite_pixels
+        let flip_text = format!(
+            "HDR-FLIP mean {:.4} (median {:.4}, max {:.4}; {} exposures {:.2} to {:.2}, {:.1} ppd)",
+            flip.mean, flip.median, flip.max, flip.exposures, flip.start_exposure, flip.stop_exposure, ppd
         );
+        let rel_text = format!(
+            "RMSE {:.6e}, relMSE {:.6e}, mean abs {:.6e}, max abs {:.6e}, non-finite pixels {}",
+            e.rmse, e.relmse, e.mean_abs_error, e.max_abs_error, e.non_finite_pixels
+        );
+        let (first, second) = match a.metric {
+            CompareMetric::Relmse => (rel_text, flip_text),
+            CompareMetric::Flip => (flip_text, rel_text),
+        };
+        println!("{} vs {}: {first}; {second}", a.a.display(), a.b.display());
     }
     Ok(())
 }

@@ -47,6 +47,26 @@ impl Device {
     }
 }
 
+/// What the split-sum error image shows.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SplitErrorMetric {
+    /// Per-pixel relMSE, inferno on log10 ([`compare::HEATMAP_LOG10_RANGE`]).
+    #[default]
+    RelMse,
+    /// The HDR-FLIP error map (magma, 0..1; [`crate::trace::flip`]).
+    Flip,
+}
+
+impl SplitErrorMetric {
+    pub fn name(self) -> &'static str {
+        match self {
+            SplitErrorMetric::RelMse => "relMSE",
+            SplitErrorMetric::Flip => "FLIP",
+        }
+    }
+}
+
 /// What the preview should show.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PreviewRequest {
@@ -57,6 +77,7 @@ pub struct PreviewRequest {
     pub target_spp: u32,
     pub seed: u64,
     pub look: Look,
+    pub error_metric: SplitErrorMetric,
 }
 
 /// Tone-mapped RGBA8 images of one published state.
@@ -65,8 +86,8 @@ pub struct PreviewImages {
     pub height: usize,
     pub trace: Vec<u8>,
     pub split: Vec<u8>,
-    /// Per-pixel relMSE of split-sum against the path-traced image (inferno, log scale
-    /// [`compare::HEATMAP_LOG10_RANGE`]).
+    /// Split-sum's error against the path-traced image or the reference, as the request's
+    /// [`SplitErrorMetric`] draws it.
     pub diff: Vec<u8>,
 }
 
@@ -96,6 +117,8 @@ pub struct PreviewStatus {
     /// relMSE of the split-sum image against the reference when one exists, else against the
     /// current path-traced image (`split_against` says which).
     pub split_relmse: Option<f64>,
+    /// HDR-FLIP mean of the same comparison (computed only while the error image shows FLIP).
+    pub split_flip: Option<f64>,
     pub split_against: &'static str,
     pub split_note: String,
     /// Seconds the split-sum bake took.
@@ -453,7 +476,7 @@ impl Worker {
                     if !ok {
                         self.build(&req, map_id, &env);
                     }
-                } else if b.target_spp != req.target_spp || b.look != req.look {
+                } else if b.target_spp != req.target_spp || b.look != req.look || b.error_metric != req.error_metric {
                     self.built = Some(req.clone());
                     if let Some((img, _)) = &self.split {
                         let rgba = to_rgba8(img, None, &req.look);
@@ -702,14 +725,22 @@ impl Worker {
             Some(r) => (&r.image, "reference"),
             None => (&img, "path traced"),
         };
-        let (split, diff, split_relmse) = match &self.split {
+        let (split, diff, split_relmse, split_flip) = match &self.split {
             Some((simg, rgba)) => {
-                let diff = compare::heatmap(simg, truth)
-                    .map(|(_, _, rgb)| rgba_from_rgb(&rgb))
-                    .unwrap_or_else(|_| vec![0; w * h * 4]);
-                (rgba.clone(), diff, compare::compare(simg, truth).ok().map(|e| e.relmse))
+                let (diff, flip) = match req.error_metric {
+                    SplitErrorMetric::RelMse => (compare::heatmap(simg, truth).map(|(_, _, rgb)| rgb).ok(), None),
+                    SplitErrorMetric::Flip => {
+                        match crate::trace::flip::hdr_flip(simg, truth, crate::trace::flip::default_pixels_per_degree())
+                        {
+                            Ok(f) => (Some(f.magma_rgb()), Some(f.mean)),
+                            Err(_) => (None, None),
+                        }
+                    }
+                };
+                let diff = diff.map(|rgb| rgba_from_rgb(&rgb)).unwrap_or_else(|| vec![0; w * h * 4]);
+                (rgba.clone(), diff, compare::compare(simg, truth).ok().map(|e| e.relmse), flip)
             }
-            None => (vec![0; w * h * 4], vec![0; w * h * 4], None),
+            None => (vec![0; w * h * 4], vec![0; w * h * 4], None, None),
         };
         let reference_relmse =
             self.reference_for(&req).and_then(|r| compare::compare(&img, &r.image).ok()).map(|e| e.relmse);
@@ -730,6 +761,7 @@ impl Worker {
             s.compute_seconds = compute_seconds;
             s.samples_per_second = sps;
             s.split_relmse = split_relmse;
+            s.split_flip = split_flip;
             s.split_against = split_against;
             s.reference_relmse = reference_relmse;
             s.live = live;

@@ -9,6 +9,7 @@
 pub mod compare;
 pub mod converge;
 pub mod env;
+pub mod flip;
 pub mod geometry;
 pub mod material;
 pub mod render;

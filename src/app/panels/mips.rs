@@ -10,6 +10,7 @@ use crate::app::widgets::{self, FULL_UV};
 use crate::app::{dialog, Command, Panel, PanelId, Shared};
 use crate::bake::plan::{Product, SceneNeeds};
 use crate::bake::prefilter::mip_roughness;
+use crate::bake::run::GltfOutcome;
 use crate::brdf::ggx::Masking;
 use crate::image::HdrImage;
 use crate::model::bake::{
@@ -385,7 +386,7 @@ impl Panel for MipsPanel {
         ui.separator();
         ui.heading("Export");
         ui.horizontal(|ui| {
-            ui.label("KTX2, SH9 json, glTF fragment, plus");
+            ui.label("KTX2, SH9 json, glTF (RGBD PNG faces), plus");
         });
         ui.horizontal(|ui| {
             ui.checkbox(&mut s.exr, "EXR");
@@ -403,6 +404,34 @@ impl Panel for MipsPanel {
             ui.label(format!("{} files written to {}", out.files.len(), dir.display()));
             for (product, over) in &out.clamped {
                 ui.colored_label(Color32::from_rgb(220, 170, 70), format!("{product}: {over}"));
+            }
+            match &out.gltf {
+                Some(GltfOutcome::Written(g)) => {
+                    ui.label(format!(
+                        "glTF: {} RGBD PNGs, {} levels to {} px, {:.2} s, mean error {:.2}%",
+                        g.images.len(),
+                        g.levels,
+                        g.lowest_face,
+                        g.encode_seconds,
+                        100.0 * g.mean_relative_error
+                    ));
+                    if g.clamped_texels > 0 {
+                        ui.colored_label(
+                            Color32::from_rgb(220, 170, 70),
+                            format!(
+                                "glTF: {} texels above RGBD's {} clamped ({:.2}% of the power; brightest {:.0})",
+                                g.clamped_texels,
+                                crate::bake::gltf::RGBD_MAX,
+                                100.0 * g.clamped_power_share,
+                                g.brightest
+                            ),
+                        );
+                    }
+                }
+                Some(GltfOutcome::Skipped { skipped }) => {
+                    ui.label(format!("no glTF: {skipped}"));
+                }
+                None => {}
             }
             for r in &out.bc6h {
                 ui.label(format!(

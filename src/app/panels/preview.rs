@@ -9,7 +9,7 @@ use crate::app::widgets::strategy_colour;
 use crate::app::{dialog, Command, Panel, PanelId, Shared};
 use crate::image::HdrImage;
 use crate::model::jobs::{take_finished, Job, JobError};
-use crate::model::preview::{Device, Orbit, Preview, PreviewRequest, PreviewStatus};
+use crate::model::preview::{Device, Orbit, Preview, PreviewRequest, PreviewStatus, SplitErrorMetric};
 use crate::scene::{MaterialDesc, BUILTIN};
 use crate::trace::render::LightStrategy;
 use eframe::egui::{self, Color32, Sense, TextureHandle, Vec2};
@@ -25,6 +25,8 @@ pub struct PreviewSettings {
     pub reference_spp: u32,
     /// Compute seconds per strategy for "Run every strategy".
     pub sweep_seconds: f64,
+    /// What the split-sum error image shows.
+    pub error_metric: SplitErrorMetric,
 }
 
 impl Default for PreviewSettings {
@@ -35,6 +37,7 @@ impl Default for PreviewSettings {
             target_spp: 4096,
             reference_spp: 1024,
             sweep_seconds: 3.0,
+            error_metric: SplitErrorMetric::RelMse,
         }
     }
 }
@@ -63,6 +66,7 @@ impl PreviewPanel {
             target_spp: p.target_spp.max(1),
             seed: 1,
             look: shared.look,
+            error_metric: p.error_metric,
         }
     }
 
@@ -211,6 +215,7 @@ struct StatusView {
     notice: Option<String>,
     notes: Vec<(bool, String, String)>,
     split_relmse: Option<f64>,
+    split_flip: Option<f64>,
     split_against: &'static str,
     split_note: String,
     split_seconds: f64,
@@ -230,6 +235,7 @@ impl StatusView {
             notice: s.notice.clone(),
             notes: s.notes.iter().map(|n| (n.used, n.component.clone(), n.reason.clone())).collect(),
             split_relmse: s.split_relmse,
+            split_flip: s.split_flip,
             split_against: s.split_against,
             split_note: s.split_note.clone(),
             split_seconds: s.split_seconds,
@@ -318,6 +324,10 @@ fn status_line(ui: &mut egui::Ui, st: &StatusView, stable: bool) {
         if let Some(e) = st.split_relmse {
             ui.separator();
             ui.label(format!("split-sum vs {}: relMSE {e:.3e}", st.split_against));
+        }
+        if let Some(f) = st.split_flip {
+            ui.separator();
+            ui.label(format!("FLIP {f:.4}"));
         }
         if let Some(e) = st.reference_relmse {
             ui.separator();
@@ -431,6 +441,13 @@ impl Panel for PreviewPanel {
             let l = ui.label("stop at spp");
             ui.add(egui::Slider::new(&mut p.target_spp, 1..=65536).logarithmic(true)).labelled_by(l.id);
             ui.end_row();
+            ui.label("split-sum error");
+            ui.horizontal(|ui| {
+                for m in [SplitErrorMetric::RelMse, SplitErrorMetric::Flip] {
+                    ui.selectable_value(&mut p.error_metric, m, m.name());
+                }
+            });
+            ui.end_row();
         });
         if scene_name != shared.scene.name {
             shared.push(Command::PickScene(scene_name));
@@ -522,9 +539,16 @@ impl Panel for PreviewPanel {
             });
             ui.vertical(|ui| {
                 let against = if st.split_against.is_empty() { "path traced" } else { st.split_against };
-                ui.label("split-sum error").on_hover_text(format!(
-                    "per-pixel relMSE of split-sum against the {against} image, inferno on log10 from 1e-6 to 1"
-                ));
+                let hover = match self.settings.error_metric {
+                    SplitErrorMetric::RelMse => format!(
+                        "per-pixel relMSE of split-sum against the {against} image, inferno on log10 from 1e-6 to 1"
+                    ),
+                    SplitErrorMetric::Flip => format!(
+                        "HDR-FLIP of split-sum against the {against} image (NVIDIA's FLIP, 67 pixels per degree), \
+                         magma from 0 to 1"
+                    ),
+                };
+                ui.label(format!("split-sum error ({})", self.settings.error_metric.name())).on_hover_text(hover);
                 ui.add(egui::Image::new((diff.id(), Vec2::new(w, h))).alt_text("split-sum error image"));
             });
         });
