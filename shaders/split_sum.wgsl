@@ -43,7 +43,9 @@ fn strip_texel(which: u32, level: u32, face: u32, i: i32, j: i32, n: u32) -> vec
     let cj = u32(clamp(j, 0, i32(n) - 1));
     let p = vec2u(face * n + ci, cj);
     if (which == 0u) {
-        return textureLoad(specular, p, level).xyz;
+        // An i32 level: naga's GLSL output passes a u32 level on to textureSize(sampler2D, uint),
+        // which GL drivers reject (seen on Mesa llvmpipe through wgpu's GL backend).
+        return textureLoad(specular, p, i32(level)).xyz;
     }
     return textureLoad(irradiance, p, 0).xyz;
 }

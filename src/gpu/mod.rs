@@ -77,6 +77,8 @@ pub enum GpuError {
     NoSplitSum,
     #[error("tone map {0} is drawn on the CPU")]
     CpuToneMap(&'static str),
+    #[error("the device cannot build the {name} pipeline: {message}")]
+    Pipeline { name: String, message: String },
 }
 
 /// A device and queue with the adapter's description.

@@ -364,13 +364,16 @@ fn split_sum_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
     })
 }
 
+/// A compute pipeline, or the device's own words for why it cannot build one (a driver whose
+/// shader compiler rejects the translated WGSL, say) rather than the uncaptured-error panic.
 fn compute_pipeline(
     device: &wgpu::Device,
     name: &str,
     source: String,
     entry: &str,
     groups: [&wgpu::BindGroupLayout; 2],
-) -> wgpu::ComputePipeline {
+) -> Result<wgpu::ComputePipeline, GpuError> {
+    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(name),
         source: wgpu::ShaderSource::Wgsl(source.into()),
@@ -380,14 +383,28 @@ fn compute_pipeline(
         bind_group_layouts: &[Some(groups[0]), Some(groups[1])],
         immediate_size: 0,
     });
-    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some(name),
         layout: Some(&layout),
         module: &module,
         entry_point: Some(entry),
         compilation_options: Default::default(),
         cache: None,
-    })
+    });
+    match pollster::block_on(scope.pop()) {
+        None => Ok(pipeline),
+        Some(e) => Err(GpuError::Pipeline { name: name.to_string(), message: first_lines(&e.to_string(), 6) }),
+    }
+}
+
+/// The first `n` lines of a driver message (shader compilers list every overload they tried).
+fn first_lines(text: &str, n: usize) -> String {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = lines.iter().take(n).copied().collect::<Vec<_>>().join(" / ");
+    if lines.len() > n {
+        out.push_str(&format!(" / ... ({} more lines)", lines.len() - n));
+    }
+    out
 }
 
 impl GpuTracer {
@@ -416,7 +433,7 @@ impl GpuTracer {
             super::module_source(super::TRACE_WGSL),
             "trace_main",
             [&bindings.layout, &accum.layout],
-        );
+        )?;
         let split_layout = split_sum_layout(device);
         let split_pipeline = compute_pipeline(
             device,
@@ -424,7 +441,7 @@ impl GpuTracer {
             super::module_source(super::SPLIT_SUM_WGSL),
             "split_sum_main",
             [&bindings.layout, &split_layout],
-        );
+        )?;
         Ok(GpuTracer {
             ctx,
             width,
@@ -744,4 +761,33 @@ fn display_pipeline(
         cache: None,
     });
     (layout, pipeline)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A shader the device rejects is an error naming the pipeline, not the uncaptured-error
+    /// panic (which would take the app down on a driver whose compiler refuses our WGSL).
+    #[test]
+    fn a_rejected_shader_is_an_error_not_a_panic() {
+        let ctx = match Context::new() {
+            Ok(c) => c,
+            Err(e) if std::env::var_os("ENVSCOPE_REQUIRE_GPU").is_none() => {
+                eprintln!("skipped: {e}");
+                return;
+            }
+            Err(e) => panic!("ENVSCOPE_REQUIRE_GPU is set: {e}"),
+        };
+        let layout = split_sum_layout(&ctx.device);
+        let broken = "@compute @workgroup_size(1) fn main() { let x: f32 = undefined_thing; }".to_string();
+        match compute_pipeline(&ctx.device, "broken", broken, "main", [&layout, &layout]) {
+            Err(GpuError::Pipeline { name, message }) => {
+                assert_eq!(name, "broken");
+                assert!(message.contains("undefined_thing"), "{message}");
+            }
+            Err(e) => panic!("another error: {e}"),
+            Ok(_) => panic!("a broken shader built"),
+        }
+    }
 }
