@@ -50,8 +50,43 @@ fn strip_texel(which: u32, level: u32, face: u32, i: i32, j: i32, n: u32) -> vec
     return textureLoad(irradiance, p, 0).xyz;
 }
 
-// Per-face bilinear read, clamped at face edges. Mirror: mapping::resample::sample_bilinear (cube layouts)
-fn cube_bilinear(which: u32, level: u32, n: u32, d: vec3f) -> vec3f {
+// A point on face `face`'s plane (extended past its edges) at face coordinates (s, t) in
+// [-1, 1]. Mirror: mapping::cube::face_st_to_cube_point
+fn face_st_to_cube_point(face: u32, s: f32, t: f32) -> vec3f {
+    switch face {
+        case 0u: { return vec3f(1.0, -t, -s); }
+        case 1u: { return vec3f(-1.0, -t, s); }
+        case 2u: { return vec3f(s, 1.0, t); }
+        case 3u: { return vec3f(s, -1.0, -t); }
+        case 4u: { return vec3f(s, -t, 1.0); }
+        default: { return vec3f(-s, -t, -1.0); }
+    }
+}
+
+// Texel (i, j) of face `face`, read across an edge from the neighbouring face as seamless cube
+// filtering does; w = 0 where both coordinates are off the face (a cube corner). GPU only: the
+// CPU's twin is the `texel` closure inside mapping::resample::sample_seamless_bilinear.
+fn seamless_texel(which: u32, level: u32, face: u32, i: i32, j: i32, n: u32) -> vec4f {
+    let ni = i32(n);
+    let inside_i = i >= 0 && i < ni;
+    let inside_j = j >= 0 && j < ni;
+    if (inside_i && inside_j) {
+        return vec4f(strip_texel(which, level, face, i, j, n), 1.0);
+    }
+    if (!inside_i && !inside_j) {
+        return vec4f(0.0);
+    }
+    let s = 2.0 * (f32(i) + 0.5) / f32(n) - 1.0;
+    let t = 2.0 * (f32(j) + 0.5) / f32(n) - 1.0;
+    let g = dir_to_face_uv(face_st_to_cube_point(face, s, t));
+    let k = vec2i(floor(g.yz * f32(n)));
+    return vec4f(strip_texel(which, level, u32(g.x), k.x, k.y, n), 1.0);
+}
+
+// Seamless bilinear read (as GPUs filter cube maps with seamless filtering on, the way an engine
+// reads the bake): taps off the face read the neighbouring face, a tap off two edges at once is
+// the mean of the other three. Mirror: mapping::resample::sample_seamless_bilinear
+fn seamless_cube_bilinear(which: u32, level: u32, n: u32, d: vec3f) -> vec3f {
     let f = dir_to_face_uv(d);
     let face = u32(f.x);
     let px = f.y * f32(n) - 0.5;
@@ -62,26 +97,33 @@ fn cube_bilinear(which: u32, level: u32, n: u32, d: vec3f) -> vec3f {
     let fy = py - y0;
     let i = i32(x0);
     let j = i32(y0);
-    let top = mix(strip_texel(which, level, face, i, j, n), strip_texel(which, level, face, i + 1, j, n), fx);
-    let bottom = mix(strip_texel(which, level, face, i, j + 1, n), strip_texel(which, level, face, i + 1, j + 1, n), fx);
-    return mix(top, bottom, fy);
+    var a = seamless_texel(which, level, face, i, j, n);
+    var b = seamless_texel(which, level, face, i + 1, j, n);
+    var c = seamless_texel(which, level, face, i, j + 1, n);
+    var e = seamless_texel(which, level, face, i + 1, j + 1, n);
+    let corner = (a.xyz + b.xyz + c.xyz + e.xyz) / 3.0;
+    if (a.w == 0.0) { a = vec4f(corner, 1.0); }
+    if (b.w == 0.0) { b = vec4f(corner, 1.0); }
+    if (c.w == 0.0) { c = vec4f(corner, 1.0); }
+    if (e.w == 0.0) { e = vec4f(corner, 1.0); }
+    return mix(mix(a.xyz, b.xyz, fx), mix(c.xyz, e.xyz, fx), fy);
 }
 
 // Mirror: trace::split_sum::SplitSum::specular
 fn prefiltered(r: vec3f, roughness: f32) -> vec3f {
     let m = split.sizes.x;
     if (m <= 1u) {
-        return cube_bilinear(0u, 0u, split.sizes.y, r);
+        return seamless_cube_bilinear(0u, 0u, split.sizes.y, r);
     }
     let pos = clamp(roughness, 0.0, 1.0) * f32(m - 1u);
     let lo = min(u32(floor(pos)), m - 1u);
     let hi = min(lo + 1u, m - 1u);
     let t = pos - f32(lo);
-    let a = cube_bilinear(0u, lo, max(split.sizes.y >> lo, 1u), r);
+    let a = seamless_cube_bilinear(0u, lo, max(split.sizes.y >> lo, 1u), r);
     if (t == 0.0 || lo == hi) {
         return a;
     }
-    return mix(a, cube_bilinear(0u, hi, max(split.sizes.y >> hi, 1u), r), t);
+    return mix(a, seamless_cube_bilinear(0u, hi, max(split.sizes.y >> hi, 1u), r), t);
 }
 
 // (scale, bias) at (n.v, roughness), bilinear between texel centres. Mirror: bake::brdf_lut::BrdfLut::lookup
@@ -118,7 +160,7 @@ fn split_sum_radiance(o: vec3f, d: vec3f) -> vec3f {
     let m = materials[hit.material];
     var value = vec3f(0.0);
     if (m.kind.x == MATERIAL_DIFFUSE) {
-        value = m.color.xyz * cube_bilinear(1u, 0u, split.sizes.z, local_n) * FRAC_1_PI;
+        value = m.color.xyz * seamless_cube_bilinear(1u, 0u, split.sizes.z, local_n) * FRAC_1_PI;
     } else {
         let roughness = select(sqrt(m.params.x), 0.0, m.kind.x == MATERIAL_MIRROR);
         let sb = lut_lookup(n_dot_v, roughness);

@@ -425,3 +425,40 @@ fn plan_notes_say_what_was_left_out() {
     let t = Tracer::new(&diffuse_only, &support::constant(8, 4, 0.0), opts(LightStrategy::Mis));
     assert!(t.notes()[0].reason.contains("black"), "{:?}", t.notes()[0]);
 }
+
+/// The split-sum lookup reads cubes seamlessly: at roughness 1 (1 px faces) the prefiltered
+/// radiance is continuous across all 12 cube edges, where a per-face clamped read jumps by the
+/// difference between the faces (the "spheres look like cubes" facets).
+#[test]
+fn split_sum_lookups_are_continuous_across_cube_edges() {
+    let mut env = support::gradient(64, 32);
+    for (i, p) in env.pixels_mut().iter_mut().enumerate() {
+        p[2] += (i % 64) as f32 / 16.0;
+    }
+    let opts = BakeOptions { size: 32, samples: 32, lut_samples: 256, ..Default::default() };
+    let baked = bake(&env, Layout::Equirect, None, &opts, &Silent::default()).unwrap();
+    let products = SplitSum::from_baked(&baked);
+    let roughest = baked.mips.last().unwrap().as_ref().unwrap();
+    assert_eq!(roughest.size, 1);
+    let (mut worst_seamless, mut worst_clamped) = (0.0f32, 0.0f32);
+    let axes = [Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z];
+    for a in axes {
+        for b in axes.iter().copied().filter(|b| a.dot(*b) == 0.0) {
+            // A point on the edge between the faces of a and b, a third of the way along it,
+            // and directions just inside each face.
+            let along = a.cross(b);
+            let edge = a + b + along * 0.3;
+            let (da, db) = ((edge + a * 1e-3).normalize(), (edge + b * 1e-3).normalize());
+            let (sa, sb) = (products.specular(da, 1.0), products.specular(db, 1.0));
+            let scale = sa.max(sb).max_element();
+            worst_seamless = worst_seamless.max((sa - sb).abs().max_element() / scale);
+            let clamped = |d: Vec3| {
+                Vec3::from(envscope::mapping::resample::sample_bilinear(&roughest.strip, Layout::CubeStrip, d))
+            };
+            let (ca, cb) = (clamped(da), clamped(db));
+            worst_clamped = worst_clamped.max((ca - cb).abs().max_element() / ca.max(cb).max_element());
+        }
+    }
+    assert!(worst_seamless < 0.01, "seamless lookup jumps {worst_seamless} across an edge");
+    assert!(worst_clamped > 0.05, "the map should make per-face reads jump (they jump {worst_clamped})");
+}

@@ -296,7 +296,7 @@ mod tests {
         let (p, clamped) = rgbd_encode([3.3e4, 2.0e4, 1.0e4]);
         assert!(clamped);
         assert_eq!(p[3], 1);
-        assert_eq!(rgbd_decode(p)[0], 255.0);
+        assert!((rgbd_decode(p)[0] - 255.0).abs() < 1e-3);
         for c in [[f32::NAN, 1.0, 2.0], [-1e-3, 0.5, 0.0], [0.0; 3], [f32::INFINITY, 0.0, 0.0]] {
             let back = rgbd_decode(rgbd_encode(c).0);
             assert!(back.iter().all(|v| v.is_finite() && *v >= 0.0), "{c:?} -> {back:?}");

@@ -86,6 +86,7 @@ pub fn dir_to_face_uv_f64(d: DVec3) -> (Face, glam::DVec2) {
 }
 
 /// Face coordinates `(s, t)` in `[-1,1]^2` to the (unnormalized) point on the unit cube.
+/// Mirror: `fn face_st_to_cube_point` in shaders/split_sum.wgsl.
 #[inline]
 pub(crate) fn face_st_to_cube_point(face: Face, s: f64, t: f64) -> DVec3 {
     match face {

@@ -94,8 +94,8 @@ impl WeightedMean {
     }
 }
 
-/// Bilinear read of `img` (in `layout`) in direction `d`.
-/// Mirror: `fn cube_bilinear (cube layouts)` in shaders/split_sum.wgsl.
+/// Bilinear read of `img` (in `layout`) in direction `d` (cube layouts: per face, clamped at
+/// its edges; [`sample_seamless_bilinear`] reads across them).
 pub fn sample_bilinear(img: &HdrImage, layout: Layout, d: Vec3) -> Rgb {
     let (w, h) = (img.width(), img.height());
     match layout {
@@ -134,7 +134,8 @@ pub fn sample_bilinear(img: &HdrImage, layout: Layout, d: Vec3) -> Rgb {
 /// off its face reads the texel of the neighbouring face that the face plane, extended over
 /// the edge, reaches; a tap off two edges at once (a cube corner, where only three texels
 /// meet) is the mean of the other three taps. [`sample_bilinear`] instead clamps each face.
-/// CPU only: the error measures of `bake::grade` use it.
+/// The split-sum shading and `bake::grade` read cubes with it.
+/// Mirror: `fn seamless_cube_bilinear` in shaders/split_sum.wgsl.
 pub fn sample_seamless_bilinear(img: &HdrImage, layout: Layout, d: Vec3) -> Rgb {
     let atlas = layout.atlas().expect("a cube layout");
     let n = img.width() / atlas.cols;

@@ -4,7 +4,9 @@
 //!
 //! Lookups take directions in the map's own frame (the tracer undoes `rotation_y_deg` first).
 //! Roughness `r` sits at mip position `r (M - 1)` (see [`crate::bake::prefilter::mip_roughness`])
-//! and is interpolated linearly between its two neighbouring mips, each read bilinearly.
+//! and is interpolated linearly between its two neighbouring mips, each read with seamless
+//! bilinear cube filtering ([`resample::sample_seamless_bilinear`], as an engine reads the bake:
+//! per-face clamping turns rough mips of 1-4 px faces into visible facets).
 
 use super::material::Bsdf;
 use crate::bake::brdf_lut::BrdfLut;
@@ -205,7 +207,7 @@ impl SplitSum {
             self.specular
                 .get(m)
                 .and_then(Option::as_ref)
-                .map_or(Vec3::ZERO, |s| Vec3::from(resample::sample_bilinear(s, Layout::CubeStrip, r)))
+                .map_or(Vec3::ZERO, |s| Vec3::from(resample::sample_seamless_bilinear(s, Layout::CubeStrip, r)))
         };
         if t == 0.0 || lo == hi {
             read(lo)
@@ -216,7 +218,9 @@ impl SplitSum {
 
     /// Irradiance `E(n)`.
     pub fn irradiance(&self, n: Vec3) -> Vec3 {
-        self.irradiance.as_ref().map_or(Vec3::ZERO, |s| Vec3::from(resample::sample_bilinear(s, Layout::CubeStrip, n)))
+        self.irradiance
+            .as_ref()
+            .map_or(Vec3::ZERO, |s| Vec3::from(resample::sample_seamless_bilinear(s, Layout::CubeStrip, n)))
     }
 
     /// LUT `(scale, bias)` at `(n.v, roughness)`.
