@@ -170,12 +170,13 @@ fn ktx2_and_dds_files_read_back() {
 
 /// The glTF image-based light: a complete asset that names only files that exist, one square
 /// power-of-two RGBD PNG per face per level down to roughness 1, read back (RGBD decoded, the
-/// extension's mirror undone) within RGBD's stated bound of the baked faces.
+/// extension's flip undone) within RGBD's stated bound of the baked faces, and each PNG's top
+/// row the face's bottom row.
 #[test]
 fn gltf_ibl_is_complete_and_its_rgbd_faces_read_back_within_the_bound() {
     use envscope::bake::gltf::{read_face, rgbd_error_bound, RGBD_MAX};
-    // A sun well above RGBD's range, and a map with no left-right symmetry (so a missing or
-    // extra mirror is caught).
+    // A sun well above RGBD's range, and a map with no symmetry (so a missing or wrong flip
+    // is caught).
     let mut img = support::gradient(64, 32);
     for (i, p) in img.pixels_mut().iter_mut().enumerate() {
         p[0] += (i % 7) as f32 * 0.3;
@@ -218,6 +219,16 @@ fn gltf_ibl_is_complete_and_its_rgbd_faces_read_back_within_the_bound() {
             let png = image::open(&path).unwrap();
             assert_eq!(png.color(), image::ColorType::Rgba8, "RGBD needs 4 channels: {}", path.display());
             assert_eq!((png.width() as usize, png.height() as usize), (16 >> m, 16 >> m));
+            let rgba = png.to_rgba8();
+            let n = 16u32 >> m;
+            for x in 0..n {
+                let want = envscope::bake::gltf::rgbd_encode(faces[f].get(x as usize, (n - 1) as usize)).0;
+                assert_eq!(
+                    rgba.get_pixel(x, 0).0,
+                    want,
+                    "level {m} face {f}: the PNG's top row is the face's bottom row"
+                );
+            }
             let back = read_face(&path).unwrap();
             for (p, q) in faces[f].pixels().iter().zip(back.pixels()) {
                 let top = p[0].max(p[1]).max(p[2]);

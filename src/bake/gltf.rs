@@ -4,8 +4,12 @@
 //!
 //! Conventions, from the extension's text and from Babylon.js, the runtime it names:
 //! - **Faces** in the order `+X, -X, +Y, -Y, +Z, -Z`, each in the standard cube orientation of
-//!   [`crate::mapping::cube`] (KTX2 / OpenGL) and then flipped about its vertical axis (column
-//!   `x` is written at `N - 1 - x`), as the extension requires for glTF's texture space.
+//!   [`crate::mapping::cube`] (KTX2 / OpenGL) and then flipped top to bottom (row `y` is written
+//!   at `N - 1 - y`): the extension's "flipped about its vertical axis ... to correspond with
+//!   glTF's texture space", read as Babylon.js reads it (its WebGL upload flips each face
+//!   back). Checked in headless Chromium with Babylon.js 9.35: faces flipped this way load as
+//!   an upright, seamless environment; mirrored left to right (the other reading of the text)
+//!   they load upside down with visible seams between faces.
 //! - **Mips**: level `m` of `N` holds GGX roughness `m / (N - 1)`, so the levels map evenly to
 //!   roughness 0..1 and the last one holds roughness 1, which is how Babylon reads them
 //!   (`lodGenerationScale = (N - 1) / log2(specularImageSize)`). A chain that does not reach
@@ -76,7 +80,7 @@ pub fn rgbd_error_bound(m: f32) -> f32 {
     GAMMA * (0.5 / 255.0) / (m * d).powf(1.0 / GAMMA)
 }
 
-/// Face `img` as an RGBD PNG (mirrored about its vertical axis), and what the encoding did.
+/// Face `img` as an RGBD PNG (flipped top to bottom), and what the encoding did.
 fn encode_face(img: &HdrImage) -> Result<(Vec<u8>, FaceStats), ErrorKind> {
     let (w, h) = (img.width(), img.height());
     let mut bytes = vec![0u8; w * h * 4];
@@ -85,7 +89,7 @@ fn encode_face(img: &HdrImage) -> Result<(Vec<u8>, FaceStats), ErrorKind> {
         for x in 0..w {
             let c = img.get(x, y);
             let (p, clamped) = rgbd_encode(c);
-            let o = (y * w + (w - 1 - x)) * 4;
+            let o = ((h - 1 - y) * w + x) * 4;
             bytes[o..o + 4].copy_from_slice(&p);
             let lum = luminance(c).max(0.0) as f64;
             stats.power += lum;
@@ -261,13 +265,13 @@ pub fn export(
     })
 }
 
-/// Read one of the PNGs back as linear colour in the cube's own orientation (the mirror
+/// Read one of the PNGs back as linear colour in the cube's own orientation (the flip
 /// undone): what an engine that follows the extension gets.
 pub fn read_face(path: &Path) -> Result<HdrImage, Error> {
     let img =
         image::open(path).map_err(|e| Error::new(path, ErrorKind::Invalid(format!("not a PNG: {e}"))))?.to_rgba8();
     let (w, h) = (img.width() as usize, img.height() as usize);
-    Ok(HdrImage::from_fn(w, h, |x, y| rgbd_decode(img.get_pixel((w - 1 - x) as u32, y as u32).0)))
+    Ok(HdrImage::from_fn(w, h, |x, y| rgbd_decode(img.get_pixel(x as u32, (h - 1 - y) as u32).0)))
 }
 
 #[cfg(test)]
