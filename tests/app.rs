@@ -106,6 +106,76 @@ fn exposure_and_tone_map_change_the_picture() {
     }
 }
 
+/// The perspective view follows the hand like the equirect pan (dragging right turns the view
+/// left), a scroll notch changes the field of view by a few percent, double-click resets.
+#[test]
+fn perspective_look_around_follows_the_hand_and_double_click_resets() {
+    use envscope::model::display::{LookAround, Projection};
+    if !gpu_available() {
+        return;
+    }
+    // 60 Hz frames: the default quarter-second step is past egui's double-click window.
+    let mut app = EnvscopeApp::new(Settings::default(), &AppOptions::default(), None);
+    app.shared.stable_for_snapshots = true;
+    let mut h = Harness::builder()
+        .with_size(eframe::egui::Vec2::new(1100.0, 700.0))
+        .with_step_dt(1.0 / 60.0)
+        .wgpu()
+        .build_ui_state(|ui, app: &mut EnvscopeApp| app.ui(ui), app);
+    settle(&mut h);
+    h.state_mut().push(Command::SetProjection(Projection::Perspective));
+    settle(&mut h);
+    h.get_by_label_contains("double-click to reset");
+    // The view fills the central panel; (800, 380) lies inside it at 1100 x 700.
+    let at = eframe::egui::pos2(800.0, 380.0);
+    h.hover_at(at);
+    h.step();
+    h.drag_at(at);
+    h.step();
+    h.hover_at(at + eframe::egui::vec2(60.0, 0.0));
+    h.step();
+    h.drop_at(at + eframe::egui::vec2(60.0, 0.0));
+    settle(&mut h);
+    let la = h.state().panels.viewer.settings.look_around;
+    // 60 points at 75 degrees over the view's height (under 700 points): 6.4 degrees or more,
+    // to the left (yaw decreases, modulo 360).
+    let turned = la.yaw_deg - 360.0;
+    assert!((-15.0..-5.0).contains(&turned), "a 60-point drag right turned the yaw by {turned} degrees");
+    assert_eq!(la.pitch_deg, 0.0);
+    // Five wheel notches (50 points each) widen the view by about a fifth, not double it.
+    h.hover_at(at);
+    h.step();
+    for _ in 0..5 {
+        h.event(eframe::egui::Event::MouseWheel {
+            unit: eframe::egui::MouseWheelUnit::Point,
+            delta: eframe::egui::vec2(0.0, -50.0),
+            phase: eframe::egui::TouchPhase::Move,
+            source: eframe::egui::MouseWheelSource::Unknown,
+            modifiers: Default::default(),
+        });
+        h.step();
+    }
+    // egui spreads a wheel notch over a few frames.
+    for _ in 0..60 {
+        h.step();
+    }
+    settle(&mut h);
+    let fov = h.state().panels.viewer.settings.look_around.fov_deg;
+    assert!(fov > 80.0 && fov < 110.0, "five notches took the field of view from 75 to {fov}");
+    // Double-click resets yaw, pitch and field of view.
+    for pressed in [true, false, true, false] {
+        h.event(eframe::egui::Event::PointerButton {
+            pos: at,
+            button: eframe::egui::PointerButton::Primary,
+            pressed,
+            modifiers: Default::default(),
+        });
+        h.step();
+    }
+    settle(&mut h);
+    assert_eq!(h.state().panels.viewer.settings.look_around, LookAround::default());
+}
+
 #[test]
 fn a_broken_file_shows_a_toast_and_keeps_the_map() {
     if !gpu_available() {

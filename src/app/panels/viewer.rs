@@ -12,6 +12,9 @@ use eframe::egui::{self, Color32, Rect, Sense, TextureHandle, Vec2};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
+/// Log field-of-view change per scrolled point in the perspective view.
+const FOV_PER_SCROLL_POINT: f32 = 0.0008;
+
 /// What persists of the viewer.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -240,11 +243,13 @@ impl Panel for ViewerPanel {
         });
         if self.settings.projection == Projection::Perspective {
             let mut la = self.settings.look_around;
-            ui.add(egui::Slider::new(&mut la.fov_deg, 10.0..=150.0).text("field of view"));
+            ui.add(
+                egui::Slider::new(&mut la.fov_deg, 10.0..=150.0).fixed_decimals(0).suffix("°").text("field of view"),
+            );
             if la != self.settings.look_around {
                 shared.push(Command::SetLookAround(la));
             }
-            ui.label("drag to turn, scroll to change the field of view");
+            ui.label("drag to turn, scroll to change the field of view, double-click to reset");
         } else {
             ui.label("scroll to zoom, drag to pan, double-click to reset");
         }
@@ -300,16 +305,22 @@ impl Panel for ViewerPanel {
                 (((rect.width() / 2.0) as usize).clamp(16, 960), ((rect.height() / 2.0) as usize).clamp(16, 540));
             let mut la = self.settings.look_around;
             if response.dragged() {
+                // The view follows the hand as the equirect pan does: the point under the
+                // cursor moves with it (dragging right turns the view left).
                 let d = response.drag_delta();
                 let per_px = la.fov_deg / rect.height().max(1.0);
-                la.yaw_deg = (la.yaw_deg + d.x * per_px).rem_euclid(360.0);
+                la.yaw_deg = (la.yaw_deg - d.x * per_px).rem_euclid(360.0);
                 la.pitch_deg = (la.pitch_deg + d.y * per_px).clamp(-89.0, 89.0);
             }
             if response.hovered() {
                 let scroll = ui.input(|i| i.smooth_scroll_delta.y);
                 if scroll != 0.0 {
-                    la.fov_deg = (la.fov_deg * (-scroll * 0.002).exp()).clamp(10.0, 150.0);
+                    // About 6% per wheel notch: five notches take 75 degrees to about 100.
+                    la.fov_deg = (la.fov_deg * (-scroll * FOV_PER_SCROLL_POINT).exp()).clamp(10.0, 150.0);
                 }
+            }
+            if response.double_clicked() {
+                la = LookAround::default();
             }
             if la != self.settings.look_around {
                 shared.push(Command::SetLookAround(la));
