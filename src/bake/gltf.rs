@@ -31,7 +31,6 @@ use super::prefilter::Mip;
 use super::sh::ShIrradiance;
 use crate::error::{Error, ErrorKind, WithPath};
 use crate::image::{luminance, HdrImage, Rgb};
-use crate::mapping::{resample, Layout};
 use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
@@ -80,8 +79,9 @@ pub fn rgbd_error_bound(m: f32) -> f32 {
     GAMMA * (0.5 / 255.0) / (m * d).powf(1.0 / GAMMA)
 }
 
-/// Face `img` as an RGBD PNG (flipped top to bottom), and what the encoding did.
-fn encode_face(img: &HdrImage) -> Result<(Vec<u8>, FaceStats), ErrorKind> {
+/// Face `img` as an RGBD PNG (flipped top to bottom), and what the encoding did; the read-back
+/// error counts the texels above `floor` luminance that RGBD's range holds.
+fn encode_face(img: &HdrImage, floor: f64) -> Result<(Vec<u8>, FaceStats), ErrorKind> {
     let (w, h) = (img.width(), img.height());
     let mut bytes = vec![0u8; w * h * 4];
     let mut stats = FaceStats::default();
@@ -92,13 +92,18 @@ fn encode_face(img: &HdrImage) -> Result<(Vec<u8>, FaceStats), ErrorKind> {
             let o = ((h - 1 - y) * w + x) * 4;
             bytes[o..o + 4].copy_from_slice(&p);
             let lum = luminance(c).max(0.0) as f64;
+            let back = luminance(rgbd_decode(p)) as f64;
             stats.power += lum;
             if clamped {
                 stats.clamped_texels += 1;
-                stats.clamped_power += lum - luminance(rgbd_decode(p)) as f64;
+                stats.clamped_power += lum - back;
+            } else if lum > floor {
+                let rel = (back - lum).abs() / lum;
+                stats.rel_sum += rel;
+                stats.rel_n += 1;
+                stats.rel_max = stats.rel_max.max(rel);
             }
             stats.brightest = stats.brightest.max(c[0].max(c[1]).max(c[2]));
-            stats.texels.push((lum, luminance(rgbd_decode(p)) as f64, clamped));
         }
     }
     let mut png = Vec::new();
@@ -119,8 +124,10 @@ struct FaceStats {
     clamped_texels: usize,
     clamped_power: f64,
     brightest: f32,
-    /// (luminance, luminance read back, clamped) per texel.
-    texels: Vec<(f64, f64, bool)>,
+    /// Relative luminance error of the read-back texels counted: sum, count, largest.
+    rel_sum: f64,
+    rel_n: usize,
+    rel_max: f64,
 }
 
 /// What the glTF export wrote, what it cost and the error RGBD adds, read back as Babylon reads it.
@@ -172,10 +179,11 @@ pub fn unwritable(mips: &[Option<Mip>], size: usize, sh: Option<&ShIrradiance>) 
     None
 }
 
-/// Write `ibl.gltf` and its PNGs into `dir` (the caller checked [`unwritable`]). `extras` goes
-/// into the asset's `extras.envscope` (bake id, source hash).
+/// Write `ibl.gltf` and its PNGs into `dir`: `faces` is the whole chain, every level baked
+/// (the caller checked [`unwritable`]), `size` its level-0 face. `extras` goes into the asset's
+/// `extras.envscope` (bake id, source hash).
 pub fn export(
-    mips: &[Option<Mip>],
+    faces: &[[HdrImage; 6]],
     size: usize,
     sh: &ShIrradiance,
     dir: &Path,
@@ -183,57 +191,40 @@ pub fn export(
     files: &mut Vec<PathBuf>,
 ) -> Result<GltfReport, Error> {
     let t0 = Instant::now();
-    let levels: Vec<&Mip> = mips.iter().flatten().collect();
-    let jobs: Vec<(usize, usize, HdrImage)> = levels
+    // The error counts texels above 1e-3 of their level's mean luminance.
+    let floors: Vec<f64> = faces
         .iter()
-        .enumerate()
-        .flat_map(|(m, mip)| {
-            let faces = resample::split_faces(&mip.strip, Layout::CubeStrip).expect("a mip is a cube strip");
-            faces.into_iter().enumerate().map(move |(f, img)| (m, f, img))
+        .map(|level| {
+            let texels = level.iter().map(|f| f.pixels().len()).sum::<usize>().max(1);
+            let sum: f64 = level.iter().flat_map(|f| f.pixels()).map(|c| luminance(*c).max(0.0) as f64).sum();
+            1e-3 * sum / texels as f64
         })
         .collect();
-    let encoded: Vec<(usize, usize, Vec<u8>, FaceStats)> = jobs
-        .par_iter()
-        .map(|(m, f, img)| encode_face(img).map(|(png, stats)| (*m, *f, png, stats)))
-        .collect::<Result<_, _>>()
-        .with_path(dir)?;
+    let jobs: Vec<(usize, usize)> = (0..faces.len()).flat_map(|m| (0..6).map(move |f| (m, f))).collect();
+    let encoded: Vec<(Vec<u8>, FaceStats)> =
+        jobs.par_iter().map(|&(m, f)| encode_face(&faces[m][f], floors[m])).collect::<Result<_, _>>().with_path(dir)?;
     let encode_seconds = t0.elapsed().as_secs_f64();
     let mut images = Vec::new();
-    for (m, f, png, _) in &encoded {
-        let name = image_name(*m, *f);
+    for (&(m, f), (png, _)) in jobs.iter().zip(&encoded) {
+        let name = image_name(m, f);
         let path = dir.join(&name);
         crate::io::write_atomic(&path, png)?;
         files.push(path);
         images.push(name);
     }
-    let (mut rel_sum, mut rel_n, mut rel_max) = (0.0f64, 0usize, 0.0f64);
-    let (mut power, mut clamped_power, mut clamped_texels, mut brightest) = (0.0f64, 0.0f64, 0usize, 0.0f32);
-    for m in 0..levels.len() {
-        let level: Vec<&FaceStats> = encoded.iter().filter(|e| e.0 == m).map(|e| &e.3).collect();
-        let count: usize = level.iter().map(|s| s.texels.len()).sum();
-        let mean = level.iter().map(|s| s.power).sum::<f64>() / count.max(1) as f64;
-        for s in &level {
-            power += s.power;
-            clamped_power += s.clamped_power;
-            clamped_texels += s.clamped_texels;
-            brightest = brightest.max(s.brightest);
-            for &(y, back, clamped) in &s.texels {
-                if !clamped && y > 1e-3 * mean {
-                    let rel = (back - y).abs() / y;
-                    rel_sum += rel;
-                    rel_n += 1;
-                    rel_max = rel_max.max(rel);
-                }
-            }
-        }
-    }
+    let stats = || encoded.iter().map(|e| &e.1);
+    let power: f64 = stats().map(|s| s.power).sum();
+    let clamped_power: f64 = stats().map(|s| s.clamped_power).sum();
+    let rel_n: usize = stats().map(|s| s.rel_n).sum();
+    let rel_sum: f64 = stats().map(|s| s.rel_sum).sum();
+    let levels = faces.len();
     let light = json!({
         "name": "envscope",
         "rotation": [0.0, 0.0, 0.0, 1.0],
         "intensity": 1.0,
         "irradianceCoefficients": sh.irradiance_coefficients(),
         "specularImageSize": size,
-        "specularImages": (0..levels.len()).map(|m| (0..6).map(|f| m * 6 + f).collect::<Vec<_>>()).collect::<Vec<_>>(),
+        "specularImages": (0..levels).map(|m| (0..6).map(|f| m * 6 + f).collect::<Vec<_>>()).collect::<Vec<_>>(),
     });
     let doc = json!({
         "asset": {
@@ -253,15 +244,15 @@ pub fn export(
     Ok(GltfReport {
         file: GLTF_NAME.to_string(),
         images,
-        levels: levels.len(),
+        levels,
         specular_image_size: size,
-        lowest_face: levels.last().map_or(0, |m| m.size),
+        lowest_face: faces.last().map_or(0, |f| f[0].width()),
         encode_seconds,
         mean_relative_error: rel_sum / rel_n.max(1) as f64,
-        max_relative_error: rel_max,
-        clamped_texels,
+        max_relative_error: stats().map(|s| s.rel_max).fold(0.0, f64::max),
+        clamped_texels: stats().map(|s| s.clamped_texels).sum(),
         clamped_power_share: if power > 0.0 { clamped_power / power } else { 0.0 },
-        brightest,
+        brightest: stats().map(|s| s.brightest).fold(0.0, f32::max),
     })
 }
 

@@ -528,8 +528,10 @@ pub fn export(baked: &Baked, source: &BakeSource, dir: &Path, opts: &BakeOptions
     let mut out = Exported::default();
     let format = if opts.float32 { KtxFormat::Rgba32F } else { KtxFormat::Rgba16F };
     let cx = ExportCx { dir, opts, format, stamp: &stamp };
-    if baked.mips.iter().any(Option::is_some) {
-        export_specular(baked, &cx, &mut out)?;
+    // The chain's faces, split once for every writer that takes them.
+    let faces = baked.mips.iter().any(Option::is_some).then(|| specular_faces(baked, opts.size));
+    if let Some(faces) = &faces {
+        export_specular(baked, faces, &cx, &mut out)?;
     }
     if let Some(cube) = &baked.irradiance {
         export_irradiance(cube, &cx, &mut out)?;
@@ -543,9 +545,9 @@ pub fn export(baked: &Baked, source: &BakeSource, dir: &Path, opts: &BakeOptions
     out.gltf = Some(match super::gltf::unwritable(&baked.mips, opts.size, baked.sh.as_ref()) {
         Some(why) => GltfOutcome::Skipped { skipped: why },
         None => {
-            let sh = baked.sh.as_ref().expect("checked");
+            let (sh, faces) = (baked.sh.as_ref().expect("checked"), faces.as_ref().expect("checked"));
             let extras = json!({"bake_id": id, "source_hash": source.content_hash});
-            GltfOutcome::Written(super::gltf::export(&baked.mips, opts.size, sh, dir, extras, &mut out.files)?)
+            GltfOutcome::Written(super::gltf::export(faces, opts.size, sh, dir, extras, &mut out.files)?)
         }
     });
     let plan_path = dir.join("plan.json");
@@ -635,8 +637,7 @@ fn specular_faces(baked: &Baked, size: usize) -> Vec<[HdrImage; 6]> {
 }
 
 /// `specular.ktx2` (skipped levels are zero and listed), and the EXR crosses and DDS asked for.
-fn export_specular(baked: &Baked, cx: &ExportCx, out: &mut Exported) -> Result<(), Error> {
-    let faces = specular_faces(baked, cx.opts.size);
+fn export_specular(baked: &Baked, faces: &[[HdrImage; 6]], cx: &ExportCx, out: &mut Exported) -> Result<(), Error> {
     let skipped: Vec<String> =
         baked.mips.iter().enumerate().filter(|(_, m)| m.is_none()).map(|(i, _)| i.to_string()).collect();
     let roughness: Vec<String> =
@@ -676,9 +677,9 @@ fn export_specular(baked: &Baked, cx: &ExportCx, out: &mut Exported) -> Result<(
         out.files.push(path);
     }
     if cx.opts.bc6h_ktx2 || cx.opts.bc6h_dds {
-        let chain = Bc6hChain::encode(&faces);
+        let chain = Bc6hChain::encode(faces);
         let baked_levels: Vec<usize> = (0..faces.len()).filter(|&m| baked.mips[m].is_some()).collect();
-        let mut report = chain.report("specular", &faces, &baked_levels);
+        let mut report = chain.report("specular", faces, &baked_levels);
         let mut meta = meta.clone();
         meta.push(("envscope:compression".to_string(), "BC6H unsigned float (block_compression, basic)".to_string()));
         if cx.opts.bc6h_ktx2 {

@@ -730,11 +730,10 @@ impl Worker {
                 let (diff, flip) = match req.error_metric {
                     SplitErrorMetric::RelMse => (compare::heatmap(simg, truth).map(|(_, _, rgb)| rgb).ok(), None),
                     SplitErrorMetric::Flip => {
-                        match crate::trace::flip::hdr_flip(simg, truth, crate::trace::flip::default_pixels_per_degree())
-                        {
-                            Ok(f) => (Some(f.magma_rgb()), Some(f.mean)),
-                            Err(_) => (None, None),
-                        }
+                        crate::trace::flip::hdr_flip(simg, truth, crate::trace::flip::default_pixels_per_degree())
+                            .ok()
+                            .map(|f| (f.magma_rgb(), f.mean))
+                            .unzip()
                     }
                 };
                 let diff = diff.map(|rgb| rgba_from_rgb(&rgb)).unwrap_or_else(|| vec![0; w * h * 4]);

@@ -30,7 +30,8 @@ pub struct ImageError {
     pub pixels: u64,
 }
 
-fn same_size(test: &HdrImage, reference: &HdrImage) -> Result<(), SizeMismatch> {
+/// Both images the same size, or the mismatch.
+pub(crate) fn same_size(test: &HdrImage, reference: &HdrImage) -> Result<(), SizeMismatch> {
     if (test.width(), test.height()) == (reference.width(), reference.height()) {
         return Ok(());
     }

@@ -23,7 +23,7 @@
 //! from 0.7 m). Error values lie in `[0, 1]`.
 
 use crate::error::SizeMismatch;
-use crate::image::HdrImage;
+use crate::image::{luminance, HdrImage};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -52,11 +52,6 @@ fn linear_to_srgb(c: f32) -> f32 {
     } else {
         1.055 * c.powf(1.0 / 2.4) - 0.055
     }
-}
-
-#[inline]
-fn luminance(c: [f32; 3]) -> f32 {
-    0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
 }
 
 /// An HDR-FLIP comparison.
@@ -133,14 +128,7 @@ fn exposed_srgb8(img: &[[f32; 3]], c: f32) -> Vec<u8> {
 
 /// HDR-FLIP of `test` against `reference` (linear RGB, same size) at `pixels_per_degree`.
 pub fn hdr_flip(test: &HdrImage, reference: &HdrImage, pixels_per_degree: f32) -> Result<FlipResult, SizeMismatch> {
-    if (test.width(), test.height()) != (reference.width(), reference.height()) {
-        return Err(SizeMismatch {
-            test_width: test.width(),
-            test_height: test.height(),
-            reference_width: reference.width(),
-            reference_height: reference.height(),
-        });
-    }
+    super::compare::same_size(test, reference)?;
     let (w, h) = (test.width(), test.height());
     let dirty =
         |img: &HdrImage| img.pixels().iter().map(|p| p.iter().any(|v| !v.is_finite() || *v < 0.0) as u64).sum::<u64>();
