@@ -207,6 +207,57 @@ fn the_preview_worker_accumulates_on_the_cpu_tracer() {
 }
 
 #[test]
+fn an_orbit_drag_renders_only_the_latest_camera_and_ends_on_the_last() {
+    use envscope::model::preview::Orbit;
+    let env = std::sync::Arc::new(support::gradient(64, 32));
+    let mut worker = Preview::start(|| {}, Some("the test keeps the GPU out".into()));
+    let mut scene = ScenePick::builtin("balls").current();
+    scene.image.width = 48;
+    scene.image.height = 32;
+    let request = PreviewRequest {
+        scene: scene.clone(),
+        strategy: Default::default(),
+        device: Device::Cpu,
+        target_spp: 16,
+        seed: 1,
+        look: Default::default(),
+        error_metric: Default::default(),
+    };
+    let wait_for = |worker: &Preview, what: &str, f: &dyn Fn(&envscope::model::preview::PreviewStatus) -> bool| {
+        let t0 = Instant::now();
+        while !f(&worker.status.lock().unwrap()) {
+            assert!(t0.elapsed() < Duration::from_secs(60), "{what}");
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    };
+    worker.request(&request, 1, &env);
+    wait_for(&worker, "the first view did not finish", &|s| s.done && s.spp == 16);
+    let views_before = worker.status.lock().unwrap().views;
+    // 50 drag events in a burst, quicker than the worker renders a view: the ones queued
+    // behind a newer one are never rendered.
+    let mut orbit = Orbit::from_scene(&scene);
+    let mut last = request.clone();
+    for _ in 0..50 {
+        orbit.yaw_deg += 0.8;
+        last = PreviewRequest { scene: orbit.apply(&scene), ..request.clone() };
+        worker.request(&last, 1, &env);
+    }
+    let final_serial = worker.serial();
+    wait_for(&worker, "the drag's last view was never shown", &|s| s.shown_serial == final_serial && s.done);
+    let s = worker.status.lock().unwrap();
+    let views = s.views - views_before;
+    assert!((1..=3).contains(&views), "{views} views rendered for a 50-event drag (the latest only)");
+    assert_eq!(s.spp, 16, "the last view accumulates to the target");
+    assert_eq!(s.split_spp, 4, "the rested view's split-sum image is the full one, not the one-sample draft");
+    drop(s);
+    // The shown image is the last camera's: the same request again renders nothing new.
+    let v = worker.status.lock().unwrap().views;
+    worker.request(&last, 1, &env);
+    std::thread::sleep(Duration::from_millis(50));
+    assert_eq!(worker.status.lock().unwrap().views, v);
+}
+
+#[test]
 fn a_scene_pick_falls_back_to_balls_and_keeps_the_camera_on_its_orbit() {
     let pick = ScenePick::builtin("no such scene");
     assert_eq!(pick.name, "balls");

@@ -41,8 +41,64 @@ pub struct PreviewBenchArgs {
     /// Compute seconds of accumulation per device
     #[arg(long, default_value_t = 5.0)]
     pub seconds: f64,
+    /// Events of the simulated orbit drag after the accumulation (60 a second, 0.8 degrees
+    /// each, as a 2 px mouse move turns the Preview's orbit): the latency is from the last
+    /// event to the worker publishing that view
+    #[arg(long, default_value_t = 50)]
+    pub drag_events: u32,
     #[arg(long)]
     pub json: bool,
+}
+
+/// What a simulated orbit drag measured.
+struct OrbitLatency {
+    /// From the last drag event to the worker publishing its view (the UI uploads it on its
+    /// next frame).
+    release_to_final_seconds: f64,
+    /// Views the worker started an accumulation for during the drag and after it.
+    views_rendered: u64,
+    /// Images published from the first drag event to the final view.
+    images_published: u64,
+}
+
+/// Drag the orbit of `request`'s scene with `events` events at 60 Hz, then wait for the view
+/// of the last one.
+fn orbit_drag(
+    preview: &mut crate::model::preview::Preview,
+    request: &crate::model::preview::PreviewRequest,
+    env: &std::sync::Arc<crate::image::HdrImage>,
+    events: u32,
+) -> Result<OrbitLatency, CliError> {
+    use crate::model::preview::Orbit;
+    let status = |p: &crate::model::preview::Preview| {
+        p.status.lock().map(|s| (s.views, s.version, s.shown_serial)).map_err(|_| CliError::Usage("poisoned".into()))
+    };
+    let (views0, version0, _) = status(preview)?;
+    let mut orbit = Orbit::from_scene(&request.scene);
+    let base = request.scene.clone();
+    let mut last_sent = Instant::now();
+    for _ in 0..events.max(1) {
+        orbit.yaw_deg += 0.8;
+        let r = crate::model::preview::PreviewRequest { scene: orbit.apply(&base), ..request.clone() };
+        preview.request(&r, 1, env);
+        last_sent = Instant::now();
+        std::thread::sleep(std::time::Duration::from_micros(16_667));
+    }
+    let target = preview.serial();
+    loop {
+        let (views, version, shown) = status(preview)?;
+        if shown == target && version > version0 {
+            return Ok(OrbitLatency {
+                release_to_final_seconds: last_sent.elapsed().as_secs_f64(),
+                views_rendered: views - views0,
+                images_published: version - version0,
+            });
+        }
+        if last_sent.elapsed().as_secs_f64() > 60.0 {
+            return Err(CliError::Usage("the preview never showed the drag's last view".into()));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -703,14 +759,19 @@ fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
         let compute_rate = pixels * spp as f64 / compute.max(1e-9);
         let wall_rate = pixels * (spp - spp_first) as f64 / wall.max(1e-9);
         let publish_hz = (publishes - version_first) as f64 / wall.max(1e-9);
+        let orbit = orbit_drag(&mut preview, &request, &env, a.drag_events)?;
         drop(preview);
-        rows.push((device, label, baseline, compute_rate, wall_rate, publish_hz, spp));
+        rows.push((device, label, baseline, compute_rate, wall_rate, publish_hz, spp, orbit));
     }
     if a.json {
         let v: Vec<_> = rows
             .iter()
-            .map(|(d, label, base, c, w, hz, spp)| {
+            .map(|(d, label, base, c, w, hz, spp, orbit)| {
                 json!({
+                    "orbit_drag_events": a.drag_events,
+                    "orbit_release_to_final_seconds": orbit.release_to_final_seconds,
+                    "orbit_views_rendered": orbit.views_rendered,
+                    "orbit_images_published": orbit.images_published,
                     "device": d.name(),
                     "adapter": label,
                     "one_shot_paths_per_second": base,
@@ -732,7 +793,7 @@ fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
         "live preview, scene {} ({}x{}), mis, {} s of compute per device",
         a.scene, scene.image.width, scene.image.height, a.seconds
     );
-    for (_, label, base, c, w, hz, spp) in &rows {
+    for (_, label, base, c, w, hz, spp, orbit) in &rows {
         println!("  {label}");
         println!("    one-shot render        {:.2} M paths/s (baseline)", base / 1e6);
         println!("    preview, compute time  {:.2} M paths/s ({:.2}x)", c / 1e6, c / base);
@@ -741,6 +802,14 @@ fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
              times/s), {spp} spp",
             w / 1e6,
             w / base
+        );
+        println!(
+            "    orbit drag of {} events at 60 Hz: final view {:.0} ms after the last event, {} views rendered, {} \
+             images published",
+            a.drag_events,
+            orbit.release_to_final_seconds * 1e3,
+            orbit.views_rendered,
+            orbit.images_published
         );
     }
     Ok(())

@@ -135,10 +135,19 @@ pub struct PreviewStatus {
     pub error: Option<String>,
     /// The accumulation reached the target spp.
     pub done: bool,
+    /// The serial ([`Preview::serial`]) of the request the published images show.
+    pub shown_serial: u64,
+    /// Views (cameras, scenes) the worker has started an accumulation for: during a drag only
+    /// the latest camera is rendered, so this grows by a few per drag, not one per event.
+    pub views: u64,
+    /// Samples per pixel of the split-sum image shown: 1 for the draft of a view that has not
+    /// rested yet (see `Worker::render_split`).
+    pub split_spp: u32,
 }
 
 enum Msg {
-    Request(Box<PreviewRequest>, u64, Arc<HdrImage>),
+    /// A request, its map id and map, and its serial.
+    Request(Box<PreviewRequest>, u64, Arc<HdrImage>, u64),
     RenderReference(u32),
     LoadReference(HdrImage, String),
     ClearReference,
@@ -154,6 +163,7 @@ pub struct Preview {
     paused: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
     last: Option<(PreviewRequest, u64)>,
+    serial: u64,
 }
 
 impl Preview {
@@ -183,7 +193,7 @@ impl Preview {
                 }
             })
             .expect("spawn preview thread");
-        Preview { tx, status, cancel, paused, thread: Some(thread), last: None }
+        Preview { tx, status, cancel, paused, thread: Some(thread), last: None, serial: 0 }
     }
 
     /// Show `request` for map `map_id` (nothing happens if it is what is shown already).
@@ -192,11 +202,18 @@ impl Preview {
             return;
         }
         self.last = Some((request.clone(), map_id));
+        self.serial += 1;
         // Busy until the worker publishes for this request.
         if let Ok(mut s) = self.status.lock() {
             s.done = false;
         }
-        let _ = self.tx.send(Msg::Request(Box::new(request.clone()), map_id, env.clone()));
+        let _ = self.tx.send(Msg::Request(Box::new(request.clone()), map_id, env.clone(), self.serial));
+    }
+
+    /// The serial of the latest request sent (the status's `shown_serial` reaches it once the
+    /// images show that request).
+    pub fn serial(&self) -> u64 {
+        self.serial
     }
 
     pub fn render_reference(&self, spp: u32) {
@@ -292,6 +309,9 @@ struct Worker {
     /// The GPU device once asked for, or why there is none.
     gpu: Option<Result<GpuDevice, String>>,
     request: Option<PreviewRequest>,
+    /// The serial of `request`, and of the request the backend was last synced to.
+    request_serial: u64,
+    built_serial: u64,
     map: Option<(u64, Arc<HdrImage>)>,
     backend: Option<Backend>,
     /// The request and map the backend was built for.
@@ -303,6 +323,15 @@ struct Worker {
     compute_seconds: f64,
     /// Samples per pixel per step (see [`Worker::step`]).
     step_spp: u32,
+    /// The split-sum image is the one-sample draft of a new view (see [`Worker::render_split`]).
+    split_draft: bool,
+    split_spp: u32,
+    /// No image of the current view has been published yet.
+    view_unpublished: bool,
+    /// When the current view's accumulation started.
+    view_started: Instant,
+    /// The split-sum products the GPU tracer holds (uploaded once, not per view).
+    split_uploaded: Option<Arc<SplitSum>>,
     batch: u64,
     live: Vec<(f64, f64)>,
     last_publish: Option<Instant>,
@@ -320,6 +349,11 @@ const MAX_STEP_SPP: u32 = 8;
 
 #[cfg(feature = "gpu")]
 const _: () = assert!(MAX_STEP_SPP == crate::gpu::tracer::SAMPLES_PER_PASS);
+
+/// How long a view goes without a newer camera before its draft split-sum image is replaced by
+/// the full one: longer than the gap between a drag's events (16 ms at 60 Hz), so a drag only
+/// ever pays for drafts.
+const VIEW_REST: Duration = Duration::from_millis(100);
 
 /// The widest map the preview traces (larger maps are halved; see `Worker::reduce`).
 pub const PREVIEW_MAX_WIDTH: usize = 4096;
@@ -346,6 +380,8 @@ impl Worker {
             repaint,
             gpu: None,
             request: None,
+            request_serial: 0,
+            built_serial: 0,
             map: None,
             backend: None,
             built: None,
@@ -355,6 +391,11 @@ impl Worker {
             reference: None,
             compute_seconds: 0.0,
             step_spp: 1,
+            split_draft: false,
+            split_spp: 0,
+            view_unpublished: false,
+            view_started: Instant::now(),
+            split_uploaded: None,
             batch: 0,
             live: Vec::new(),
             last_publish: None,
@@ -399,11 +440,12 @@ impl Worker {
                 for m in msgs {
                     match m {
                         Msg::Shutdown => return,
-                        Msg::Request(r, id, env) => {
+                        Msg::Request(r, id, env, serial) => {
                             if self.map.as_ref().is_none_or(|(m, _)| *m != id) {
                                 self.map = Some((id, self.reduce(env)));
                             }
                             self.request = Some(*r);
+                            self.request_serial = serial;
                         }
                         Msg::RenderReference(spp) => {
                             self.sync();
@@ -434,11 +476,24 @@ impl Worker {
             }
             self.sync();
             if self.backend.is_some() && self.request.as_ref().is_some_and(|r| self.spp() < r.target_spp) {
+                // A view that has rested (no newer camera came) gets its full split-sum image.
+                let refine = self.split_draft && !self.view_unpublished && self.view_started.elapsed() > VIEW_REST;
+                if refine {
+                    self.refine_split();
+                }
                 self.step();
-                let due = self.last_publish.is_none_or(|t| t.elapsed() > Duration::from_millis(120));
                 let done = self.request.as_ref().is_some_and(|r| self.spp() >= r.target_spp);
-                if due || done {
+                if self.split_draft && done {
+                    self.refine_split();
+                    if self.spp() == 0 {
+                        // The GPU's split pass took the accumulation: trace the view again.
+                        self.step();
+                    }
+                }
+                let due = self.last_publish.is_none_or(|t| t.elapsed() > Duration::from_millis(120));
+                if due || done || refine || self.view_unpublished {
                     self.publish(None);
+                    self.view_unpublished = false;
                 }
             }
         }
@@ -448,6 +503,8 @@ impl Worker {
     /// move the camera when only the camera changed, redisplay on a look change.
     fn sync(&mut self) {
         let (Some(req), Some((map_id, env))) = (self.request.clone(), self.map.clone()) else { return };
+        // Whatever is published from here on shows this request.
+        self.built_serial = self.request_serial;
         let same_map = self.built_map == Some(map_id);
         if same_map && self.built.as_ref() == Some(&req) {
             return;
@@ -462,6 +519,9 @@ impl Worker {
                     && b.seed == req.seed =>
             {
                 if b.scene.camera != req.scene.camera {
+                    // The first image of a moved camera comes from one short step, not from a
+                    // step sized for the view that was resting.
+                    self.step_spp = 1;
                     let ok = match &mut self.backend {
                         #[cfg(feature = "gpu")]
                         Some(Backend::Gpu(t)) => t.set_camera(&req.scene).is_ok(),
@@ -496,7 +556,9 @@ impl Worker {
         self.compute_seconds = 0.0;
         self.batch = 0;
         self.live.clear();
-        self.render_split(&req);
+        self.render_split(&req, true);
+        self.view_unpublished = true;
+        self.view_started = Instant::now();
         #[cfg(feature = "gpu")]
         if let Some(Backend::Gpu(t)) = &mut self.backend {
             t.reset(req.seed);
@@ -504,6 +566,7 @@ impl Worker {
         self.set_status(|s| {
             s.live.clear();
             s.done = false;
+            s.views += 1;
         });
     }
 
@@ -535,6 +598,7 @@ impl Worker {
 
     fn build(&mut self, req: &PreviewRequest, map_id: u64, env: &Arc<HdrImage>) {
         self.backend = None;
+        self.split_uploaded = None;
         if self.products.as_ref().is_none_or(|(id, _)| *id != map_id) {
             self.set_status(|s| s.activity = Some(("baking split-sum products".into(), 0.0)));
             let opts = BakeOptions {
@@ -623,22 +687,29 @@ impl Worker {
     }
 
     /// Shade the view with the split-sum products (16 jittered spp on the GPU, 4 on the CPU:
-    /// only pixel coverage is random).
-    fn render_split(&mut self, req: &PreviewRequest) {
+    /// only pixel coverage is random). A `draft` takes one sample per pixel: a new view (a
+    /// camera drag sends tens a second) is shown at once with it, and the full image follows
+    /// once the view rests (`Worker::run`).
+    fn render_split(&mut self, req: &PreviewRequest, draft: bool) {
         let Some((_, products)) = self.products.clone() else { return };
+        self.split_draft = draft;
+        let (gpu_spp, cpu_spp) = if draft { (1, 1) } else { (16, 4) };
         let img = match &mut self.backend {
             #[cfg(feature = "gpu")]
             Some(Backend::Gpu(t)) => {
-                if t.set_split_sum(&products).is_err() {
-                    return;
+                if !self.split_uploaded.as_ref().is_some_and(|u| Arc::ptr_eq(u, &products)) {
+                    if t.set_split_sum(&products).is_err() {
+                        return;
+                    }
+                    self.split_uploaded = Some(products.clone());
                 }
-                match t.render_split_sum(16, req.seed ^ 0x5_0117) {
+                match t.render_split_sum(gpu_spp, req.seed ^ 0x5_0117) {
                     Ok(r) => r.image,
                     Err(_) => return,
                 }
             }
             Some(Backend::Cpu { tracer, .. }) => {
-                match tracer.render_split_sum(&products, 4, req.seed ^ 0x5_0117, &Silent::default()) {
+                match tracer.render_split_sum(&products, cpu_spp, req.seed ^ 0x5_0117, &Silent::default()) {
                     Ok(r) => r.image,
                     Err(_) => return,
                 }
@@ -647,6 +718,24 @@ impl Worker {
         };
         let rgba = to_rgba8(&img, None, &req.look);
         self.split = Some((img, rgba));
+        self.split_spp = if matches!(self.backend, Some(Backend::Cpu { .. })) { cpu_spp } else { gpu_spp };
+    }
+
+    /// Replace the draft split-sum image with the full one. On the GPU the split pass runs in
+    /// the accumulation textures, so the trace of the view starts again (it is a fraction of a
+    /// second old: [`VIEW_REST`]).
+    fn refine_split(&mut self) {
+        let Some(req) = self.request.clone() else { return };
+        self.render_split(&req, false);
+        #[cfg(feature = "gpu")]
+        if let Some(Backend::Gpu(t)) = &mut self.backend {
+            t.reset(req.seed);
+            self.compute_seconds = 0.0;
+            self.batch = 0;
+            self.step_spp = 1;
+            self.live.clear();
+            self.set_status(|s| s.live.clear());
+        }
     }
 
     /// One accumulation step. Its samples per pixel double while a step takes under 60 ms and
@@ -753,7 +842,10 @@ impl Worker {
         let compute_seconds = self.compute_seconds;
         let images = Arc::new(PreviewImages { width: w, height: h, trace, split, diff });
         self.last_publish = Some(Instant::now());
+        let (shown_serial, split_spp) = (self.built_serial, self.split_spp);
         self.set_status(|s| {
+            s.shown_serial = shown_serial;
+            s.split_spp = split_spp;
             s.version += 1;
             s.images = Some(images);
             s.spp = spp;
