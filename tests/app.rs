@@ -916,3 +916,127 @@ fn samples_from_a_dropped_csv_are_checked_with_their_bug_named() {
     let s = h.state().panels.samples.result.as_ref().expect("checked again against the new map");
     assert_eq!((s.map_id, s.file()), (h.state().shared.map_id(), Some(csv.as_path())));
 }
+
+/// Every shortcut in the help overlay does what it says (tev's meanings where tev has the key).
+#[test]
+fn keyboard_shortcuts_do_what_the_help_overlay_lists() {
+    use eframe::egui::{Key, Modifiers};
+    use envscope::app::shortcuts::{EXPOSURE_STEP_EV, PAN_STEP_POINTS, SHORTCUTS, ZOOM_STEP};
+    use envscope::model::display::Projection;
+    if !gpu_available() {
+        return;
+    }
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    let press = |h: &mut Harness<'static, EnvscopeApp>, mods: Modifiers, key: Key| {
+        h.key_press_modifiers(mods, key);
+        h.step();
+        h.step();
+    };
+    // Exposure.
+    press(&mut h, Modifiers::NONE, Key::E);
+    assert_eq!(h.state().shared.look.ev, EXPOSURE_STEP_EV);
+    press(&mut h, Modifiers::SHIFT, Key::E);
+    press(&mut h, Modifiers::SHIFT, Key::E);
+    assert_eq!(h.state().shared.look.ev, -EXPOSURE_STEP_EV);
+    // Zoom, pan and fit in the flat view.
+    press(&mut h, Modifiers::NONE, Key::Plus);
+    assert_eq!(h.state().panels.viewer.pan_zoom.zoom, ZOOM_STEP);
+    press(&mut h, Modifiers::NONE, Key::ArrowLeft);
+    press(&mut h, Modifiers::NONE, Key::ArrowUp);
+    let pan = h.state().panels.viewer.pan_zoom.pan;
+    assert_eq!(
+        (pan.x, pan.y),
+        (PAN_STEP_POINTS, PAN_STEP_POINTS),
+        "Left and Up show what lies left of and above the view"
+    );
+    press(&mut h, Modifiers::NONE, Key::Minus);
+    assert!((h.state().panels.viewer.pan_zoom.zoom - 1.0).abs() < 1e-6);
+    press(&mut h, Modifiers::NONE, Key::F);
+    assert_eq!(h.state().panels.viewer.pan_zoom, envscope::app::panels::PanZoom::default());
+    // In the perspective view the arrows turn and +/- change the field of view.
+    h.state_mut().push(Command::SetProjection(Projection::Perspective));
+    settle(&mut h);
+    press(&mut h, Modifiers::NONE, Key::ArrowRight);
+    press(&mut h, Modifiers::NONE, Key::Plus);
+    let la = h.state().panels.viewer.settings.look_around;
+    assert_eq!(la.yaw_deg, 5.0, "Right turns the view right");
+    assert!((la.fov_deg - 75.0 / ZOOM_STEP).abs() < 1e-4, "{}", la.fov_deg);
+    press(&mut h, Modifiers::NONE, Key::F);
+    assert_eq!(h.state().panels.viewer.settings.look_around, Default::default());
+    // Tabs by number.
+    press(&mut h, Modifiers::NONE, Key::Num2);
+    assert_eq!(h.state().shown, PanelId::Pdf);
+    press(&mut h, Modifiers::NONE, Key::Num1);
+    assert_eq!(h.state().shown, PanelId::Viewer);
+    // Export without a bake says so instead of doing nothing.
+    press(&mut h, Modifiers::COMMAND, Key::E);
+    assert!(h.state().shared.toasts.iter().any(|t| t.text.contains("nothing to export yet")));
+    assert_eq!(h.state().shared.look.ev, -EXPOSURE_STEP_EV, "Ctrl+E is not E");
+    // The help overlay lists every shortcut; Esc closes it, ? opens it too.
+    press(&mut h, Modifiers::NONE, Key::H);
+    assert!(h.state().help);
+    h.get_by_label("Keyboard shortcuts");
+    for s in SHORTCUTS {
+        h.get_by_label(s.what);
+    }
+    press(&mut h, Modifiers::NONE, Key::Escape);
+    assert!(!h.state().help);
+    assert!(h.query_by_label("Keyboard shortcuts").is_none());
+    press(&mut h, Modifiers::NONE, Key::Questionmark);
+    assert!(h.state().help);
+    press(&mut h, Modifiers::NONE, Key::Escape);
+    // Presentation mode hides the side panel and the status bar; Esc brings them back.
+    assert!(h.query_by_label("Statistics").is_some());
+    press(&mut h, Modifiers::NONE, Key::F11);
+    assert!(h.state().presentation);
+    assert!(h.query_by_label("Statistics").is_none(), "no side panel in presentation mode");
+    h.get_by_label_contains("presentation mode");
+    press(&mut h, Modifiers::NONE, Key::Escape);
+    assert!(!h.state().presentation);
+    h.get_by_label("Statistics");
+    // S switches the Preview's strategy (and only there).
+    let before = h.state().panels.preview.settings.strategy;
+    press(&mut h, Modifiers::NONE, Key::S);
+    assert_eq!(h.state().panels.preview.settings.strategy, before, "S does nothing outside the Preview");
+    press(&mut h, Modifiers::NONE, Key::Num6);
+    press(&mut h, Modifiers::NONE, Key::S);
+    assert_ne!(h.state().panels.preview.settings.strategy, before);
+    press(&mut h, Modifiers::NONE, Key::Num1);
+    settle(&mut h);
+}
+
+/// The probe reads the texel under the cursor and nothing once the cursor leaves the image or
+/// the tab changes.
+#[test]
+fn the_probe_clears_when_the_cursor_leaves_the_image_or_the_tab_changes() {
+    if !gpu_available() {
+        return;
+    }
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    // The equirect image fills the centre's width at 1100 x 700: (700, 350) is on it.
+    h.hover_at(eframe::egui::pos2(700.0, 350.0));
+    h.step();
+    h.step();
+    let p = h.state().shared.probe.clone().expect("the cursor is over the map");
+    h.get_by_label_contains(&format!("({}, {})", p.texel.0, p.texel.1));
+    h.get_by_label_contains("RGB ");
+    // Over the side panel: nothing is probed, and the status bar says nothing stale once
+    // the frames the app asks for are drawn (the status bar is drawn before the centre).
+    h.hover_at(eframe::egui::pos2(100.0, 350.0));
+    h.run();
+    assert!(h.state().shared.probe.is_none());
+    assert!(h.query_by_label_contains("RGB ").is_none());
+    // Probing the PDF and switching to Mips leaves nothing behind.
+    h.state_mut().push(Command::ShowPanel(PanelId::Pdf));
+    settle(&mut h);
+    h.hover_at(eframe::egui::pos2(600.0, 300.0));
+    h.step();
+    h.step();
+    assert!(h.state().shared.probe.is_some(), "the PDF heatmap probes the map");
+    h.state_mut().push(Command::ShowPanel(PanelId::Lut));
+    h.run();
+    assert!(h.state().shared.probe.is_none(), "the probe does not carry into another tab");
+    assert!(h.query_by_label_contains("RGB ").is_none());
+}

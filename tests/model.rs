@@ -283,3 +283,44 @@ fn maps_too_wide_for_the_apps_work_are_halved_power_preserving_and_say_so() {
     let (before, after) = (power(&img), power(&half));
     assert!((after / before - 1.0).abs() < 1e-4, "power {before} -> {after}");
 }
+
+#[test]
+fn the_scatter_shows_density_at_a_million_samples_and_dots_at_a_hundred() {
+    use envscope::model::samples::{splat, SAMPLE_DOT};
+    let (w, h) = (512usize, 256usize);
+    let opacity = |img: &[u8], i: usize| (img[4 * i + 1] as f64) / SAMPLE_DOT[1] as f64;
+    // 2^20 samples: uniform over the image, ten times denser in the left eighth.
+    let mut counts = vec![0u32; w * h];
+    let mut rng = 0x1234_5678_9abc_def0u64;
+    let mut next = || {
+        rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (rng >> 33) as usize
+    };
+    let n = 1usize << 20;
+    for _ in 0..n {
+        let dense = next() % 18 < 10; // 10/18 of the samples in 1/8 of the pixels
+        let x = if dense { next() % (w / 8) } else { w / 8 + next() % (w - w / 8) };
+        counts[(next() % h) * w + x] += 1;
+    }
+    let mut img = vec![0u8; w * h * 4];
+    splat(&mut img, &counts, n);
+    let mean_in = |x0: usize, x1: usize| {
+        let idx: Vec<usize> = (0..h).flat_map(|y| (x0..x1).map(move |x| y * w + x)).collect();
+        idx.iter().map(|&i| opacity(&img, i)).sum::<f64>() / idx.len() as f64
+    };
+    let (dense, sparse) = (mean_in(0, w / 8), mean_in(w / 8, w));
+    assert!(sparse < 0.35, "the sparse region is not a solid blob: mean opacity {sparse:.3}");
+    // 35.6 vs 4.1 samples a pixel: 1 - exp(-0.357 m / 8) is 0.80 and 0.17.
+    assert!(dense > 0.7 && dense > 3.0 * sparse, "the dense region stands out: {dense:.3} vs {sparse:.3}");
+    // A hundred samples: each one a solid dot.
+    let mut few = vec![0u32; w * h];
+    for k in 0..100 {
+        few[(k * 977) % (w * h)] += 1;
+    }
+    let mut img = vec![0u8; w * h * 4];
+    splat(&mut img, &few, 100);
+    for k in 0..100 {
+        let i = (k * 977) % (w * h);
+        assert_eq!(&img[4 * i..4 * i + 3], &SAMPLE_DOT, "sample {k}");
+    }
+}

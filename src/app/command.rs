@@ -63,6 +63,14 @@ pub enum Command {
     RunConvergence,
     /// Write the convergence rows as CSV (None: ask with a dialog).
     ExportCsv(Option<PathBuf>),
+    /// The Preview's next light-sampling strategy (in `LightStrategy::ALL` order, wrapping).
+    NextStrategy,
+    /// Presentation mode on or off: full screen, no side panel, larger labels.
+    SetPresentation(bool),
+    /// The keyboard-shortcut overlay shown or hidden.
+    SetHelp(bool),
+    /// The side panel shown or hidden.
+    SetControlsShown(bool),
 }
 
 impl Command {
@@ -120,7 +128,13 @@ pub fn apply(app: &mut EnvscopeApp, c: Command) {
         }
         Command::SetBakeSettings(b) => panels.mips.settings = b,
         Command::Bake => panels.mips.bake(shared),
-        Command::ExportBake(dir) => panels.mips.export(shared, dir),
+        Command::ExportBake(dir) => {
+            if panels.mips.result.is_none() {
+                shared.toast("nothing to export yet: bake in the Mips tab first", None, false);
+            } else {
+                panels.mips.export(shared, dir)
+            }
+        }
         Command::ShowMip(p, l) => panels.mips.show(p, l),
         Command::OpenBake(path) => panels.mips.open_bake(shared, path),
         Command::SetLutSettings(l) => panels.lut.set(shared, l),
@@ -140,5 +154,14 @@ pub fn apply(app: &mut EnvscopeApp, c: Command) {
         Command::SetConvergeSettings(c) => panels.convergence.settings = c,
         Command::RunConvergence => panels.convergence.run(shared),
         Command::ExportCsv(path) => panels.convergence.export_csv(shared, path),
+        Command::NextStrategy => {
+            let all = crate::trace::render::LightStrategy::ALL;
+            let p = &mut panels.preview.settings;
+            let i = all.iter().position(|s| *s == p.strategy).unwrap_or(0);
+            p.strategy = all[(i + 1) % all.len()];
+        }
+        Command::SetPresentation(on) => app.set_presentation(on),
+        Command::SetHelp(on) => app.help = on,
+        Command::SetControlsShown(on) => app.controls_shown = on,
     }
 }

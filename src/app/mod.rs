@@ -22,6 +22,7 @@ pub mod panel;
 pub mod panels;
 mod screenshot;
 mod shell;
+pub mod shortcuts;
 pub mod widgets;
 
 pub use command::Command;
@@ -82,6 +83,8 @@ pub struct Settings {
     pub panel: PanelId,
     /// The built-in scene of the Preview (and of Mips' scene plan and Convergence).
     pub scene: String,
+    /// The side panel is shown (it can be hidden to give the view the whole window).
+    pub controls_shown: bool,
     pub viewer: ViewerSettings,
     pub pdf: PdfSettings,
     pub samples: SampleSettings,
@@ -99,6 +102,7 @@ impl Default for Settings {
             look: Look::default(),
             panel: PanelId::Viewer,
             scene: "balls".into(),
+            controls_shown: true,
             viewer: Default::default(),
             pdf: Default::default(),
             samples: Default::default(),
@@ -207,6 +211,14 @@ pub struct EnvscopeApp {
     pub panels: Panels,
     /// The panel on screen.
     pub shown: PanelId,
+    /// Presentation mode (F11): full screen, no side panel, larger labels.
+    pub presentation: bool,
+    /// The keyboard-shortcut overlay (H, ?).
+    pub help: bool,
+    /// The side panel is shown.
+    pub controls_shown: bool,
+    /// The zoom factor before presentation mode enlarged everything.
+    zoom_before_presentation: Option<f32>,
     pub last_frame_ms: f32,
     /// eframe's CPU time of the previous whole frame (UI, tessellation, paint submission).
     pub last_frame_cpu_ms: Option<f32>,
@@ -225,6 +237,10 @@ pub struct EnvscopeApp {
 /// cores the work runs on, so there progress is drawn 4 times a second.
 const BUSY_REPAINT_GPU: std::time::Duration = std::time::Duration::from_millis(50);
 const BUSY_REPAINT_SOFTWARE: std::time::Duration = std::time::Duration::from_millis(250);
+
+/// How much larger presentation mode draws labels and controls (readable from the back of a
+/// room on a 1080p projector).
+pub const PRESENTATION_ZOOM: f32 = 1.5;
 
 impl EnvscopeApp {
     /// A new app; starts loading `opts.file` (or the embedded default map).
@@ -282,6 +298,10 @@ impl EnvscopeApp {
             } else {
                 settings.panel
             }),
+            presentation: false,
+            help: false,
+            controls_shown: settings.controls_shown,
+            zoom_before_presentation: None,
             last_frame_ms: 0.0,
             last_frame_cpu_ms: None,
             screenshot_result: Default::default(),
@@ -322,6 +342,7 @@ impl EnvscopeApp {
             look: self.shared.look,
             panel: self.shown,
             scene: self.shared.scene.name.clone(),
+            controls_shown: self.controls_shown,
             ..Default::default()
         };
         self.panels.save(&mut s);
@@ -353,6 +374,28 @@ impl EnvscopeApp {
         let id = self.next_map_id;
         self.next_map_id += 1;
         self.load_job = Some(EnvscopeApp::spawn_load(&mut self.shared.jobs, path, id));
+    }
+
+    /// Presentation mode on or off: the window goes full screen and everything is drawn
+    /// [`PRESENTATION_ZOOM`] times larger (the zoom before it comes back after).
+    fn set_presentation(&mut self, on: bool) {
+        if on == self.presentation {
+            return;
+        }
+        self.presentation = on;
+        if on {
+            self.shared.toast("presentation mode: F11 or Esc leaves it", None, false);
+        }
+        if let Some(ctx) = &self.shared.repaint {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Fullscreen(on));
+            if on {
+                let before = ctx.zoom_factor();
+                self.zoom_before_presentation = Some(before);
+                ctx.set_zoom_factor(before * PRESENTATION_ZOOM);
+            } else {
+                ctx.set_zoom_factor(self.zoom_before_presentation.take().unwrap_or(1.0));
+            }
+        }
     }
 
     /// Ask for a file in the desktop's dialog (xdg portal).
@@ -457,6 +500,7 @@ impl EnvscopeApp {
                 self.shared.push(Command::Open(p));
             }
         }
+        shortcuts::handle(self, ui.ctx());
         self.process();
         shell::draw(self, ui);
         if self.busy() {

@@ -1,32 +1,53 @@
 //! The frame around the panels: the menu and tab bar with the running jobs, the status bar
 //! with the probe, the side panel and centre of the shown panel, and the notifications.
 
+use super::shortcuts::{self, keys_of, Action};
+use super::widgets::fmt_value;
 use super::{Command, EnvscopeApp, Panel, Shared};
 use eframe::egui::{self, Color32};
 
 /// Draw the whole app.
 pub fn draw(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
     egui::Panel::top("menu").show(ui, |ui| top_bar(app, ui));
-    egui::Panel::bottom("status").show(ui, |ui| status_bar(app, ui));
+    if !app.presentation {
+        egui::Panel::bottom("status").show(ui, |ui| status_bar(app, ui));
+    }
     let shown = app.shown;
-    let EnvscopeApp { shared, panels, .. } = app;
+    let controls = app.controls_shown && !app.presentation;
+    let EnvscopeApp { shared, panels, help, .. } = app;
     let panel: &mut dyn Panel = panels.get_mut(shown);
-    egui::Panel::left("controls").default_size(290.0).resizable(true).show(ui, |ui| {
-        egui::ScrollArea::vertical().show(ui, |ui| panel.controls(ui, shared));
-    });
+    if controls {
+        egui::Panel::left("controls").default_size(290.0).size_range(220.0..=480.0).resizable(true).show(ui, |ui| {
+            // Each tab keeps its own scroll position. Content wider than the panel scrolls
+            // sideways instead of widening it, so the panel keeps the width the user gave it
+            // on every tab.
+            egui::ScrollArea::both()
+                .id_salt(("controls", shown))
+                .auto_shrink([false, false])
+                .show(ui, |ui| panel.controls(ui, shared));
+        });
+    }
     shared.probe_seen = false;
     egui::CentralPanel::default().show(ui, |ui| panel.view(ui, shared));
-    if !shared.probe_seen {
-        // Nothing under the cursor reads the map this frame.
+    if !shared.probe_seen && shared.probe.is_some() {
+        // Nothing under the cursor reads the map this frame (it left the image, or the tab
+        // changed). The status bar was drawn before the centre, so draw once more without it.
         shared.probe = None;
+        ui.ctx().request_repaint();
     }
     toasts(shared, ui.ctx());
+    let was_open = *help;
+    shortcuts::help_overlay(ui.ctx(), help);
+    if was_open && !*help {
+        // Closed with its own button: keep the state in step through the command queue too.
+        shared.push(Command::SetHelp(false));
+    }
 }
 
 fn top_bar(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
     egui::MenuBar::new().ui(ui, |ui| {
         ui.menu_button("File", |ui| {
-            if ui.button("Open…").clicked() {
+            if ui.add(egui::Button::new("Open…").shortcut_text(keys_of(Action::Open))).clicked() {
                 app.push(Command::OpenDialog);
                 ui.close();
             }
@@ -45,17 +66,23 @@ fn top_bar(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
                     }
                 }
             });
+            if ui.add(egui::Button::new("Export the bake…").shortcut_text(keys_of(Action::Export))).clicked() {
+                app.push(Command::ExportBake(None));
+                ui.close();
+            }
             if ui.button("Quit").clicked() {
                 ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
             }
         });
+        ui.menu_button("View", |ui| view_menu(app, ui));
         ui.separator();
         let tabs: Vec<_> = app.panels.all().iter().map(|p| (p.id(), p.title())).collect();
-        for (id, title) in tabs {
-            if ui.selectable_label(app.shown == id, title).clicked() {
+        for (n, (id, title)) in tabs.into_iter().enumerate() {
+            if ui.selectable_label(app.shown == id, title).on_hover_text(format!("key {}", n + 1)).clicked() {
                 app.push(Command::ShowPanel(id));
             }
         }
+
         ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
             let jobs = app.shared.jobs.running();
             if !jobs.is_empty() {
@@ -81,56 +108,110 @@ fn top_bar(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
     });
 }
 
-fn status_bar(app: &EnvscopeApp, ui: &mut egui::Ui) {
-    let s = &app.shared;
-    ui.horizontal(|ui| {
-        match &s.map {
-            Some(m) if s.stable_for_snapshots => {
-                ui.label(format!("{}  {}x{} {}", m.name, m.image.width(), m.image.height(), m.layout.name()))
+fn view_menu(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
+    let mut item = |ui: &mut egui::Ui, label: &str, action: Action| {
+        if ui.add(egui::Button::new(label).shortcut_text(keys_of(action))).clicked() {
+            for c in shortcuts::commands(app, action) {
+                app.push(c);
             }
-            Some(m) => ui.label(format!(
+            ui.close();
+        }
+    };
+    item(ui, "Exposure +0.5 EV", Action::ExposureUp);
+    item(ui, "Exposure -0.5 EV", Action::ExposureDown);
+    ui.separator();
+    item(ui, "Fit (Viewer)", Action::Fit);
+    item(ui, "Zoom in (Viewer)", Action::ZoomIn);
+    item(ui, "Zoom out (Viewer)", Action::ZoomOut);
+    ui.separator();
+    item(ui, "Next strategy (Preview)", Action::NextStrategy);
+    item(ui, "Presentation mode", Action::Presentation);
+    item(ui, "Keyboard shortcuts", Action::Help);
+    ui.separator();
+    let mut shown = app.controls_shown;
+    if ui.checkbox(&mut shown, "Side panel").on_hover_text("hide it to give the view the whole window").changed() {
+        app.push(Command::SetControlsShown(shown));
+        ui.close();
+    }
+}
+
+fn status_bar(app: &EnvscopeApp, ui: &mut egui::Ui) {
+    // Narrow windows give the probe a row of its own, kept (empty) while nothing is probed,
+    // so that the view above never moves as the cursor enters or leaves an image.
+    if ui.available_width() < STATUS_ONE_ROW_WIDTH {
+        ui.horizontal(|ui| map_line(app, ui));
+        ui.horizontal(|ui| match &app.shared.probe {
+            Some(p) => probe_line(p, ui),
+            None => {
+                ui.weak("point at an image to read its texels");
+            }
+        });
+    } else {
+        ui.horizontal(|ui| {
+            map_line(app, ui);
+            if let Some(p) = &app.shared.probe {
+                ui.separator();
+                probe_line(p, ui);
+            }
+        });
+    }
+}
+
+/// Below this width the status bar takes two rows (the map, then the probe).
+const STATUS_ONE_ROW_WIDTH: f32 = 1000.0;
+
+/// Text that is never wrapped inside itself (a row cuts whole items).
+fn item(ui: &mut egui::Ui, text: String, mono: bool) -> egui::Response {
+    let t = if mono { egui::RichText::new(text).monospace() } else { egui::RichText::new(text) };
+    ui.add(egui::Label::new(t).wrap_mode(egui::TextWrapMode::Extend))
+}
+
+fn map_line(app: &EnvscopeApp, ui: &mut egui::Ui) {
+    let s = &app.shared;
+    match &s.map {
+        Some(m) if s.stable_for_snapshots => {
+            item(ui, format!("{}  {}x{} {}", m.name, m.image.width(), m.image.height(), m.layout.name()), false)
+        }
+        Some(m) => item(
+            ui,
+            format!(
                 "{}  {}x{} {}  loaded in {:.2} s",
                 m.name,
                 m.image.width(),
                 m.image.height(),
                 m.layout.name(),
                 m.load_seconds
-            )),
-            None => ui.label("no map"),
-        };
-        if let Some(m) = s
-            .map
-            .as_ref()
-            .filter(|m| m.display.image.width() < m.image.width() || m.display.image.height() < m.image.height())
-        {
-            ui.separator();
-            ui.label(format!("shown at {}x{}", m.display.image.width(), m.display.image.height())).on_hover_text(
-                "the display is a solid-angle-weighted reduction of the map; every number comes from the full map",
-            );
-        }
-        if !s.stable_for_snapshots {
-            ui.separator();
-            ui.label(format!("frame {:.1} ms", app.last_frame_ms));
-        }
-        if let Some(p) = &s.probe {
-            ui.separator();
-            ui.monospace(format!(
-                "texel ({}, {})  RGB {:.4e} {:.4e} {:.4e}  Y {:.4e}  dir ({:+.3}, {:+.3}, {:+.3})  theta \
-                     {:.2}°  phi {:.2}°",
-                p.texel.0,
-                p.texel.1,
-                p.rgb[0],
-                p.rgb[1],
-                p.rgb[2],
-                p.luminance,
-                p.dir.x,
-                p.dir.y,
-                p.dir.z,
-                p.theta_deg,
-                p.phi_deg
-            ));
-        }
-    });
+            ),
+            false,
+        ),
+        None => item(ui, "no map".into(), false),
+    };
+    if let Some(m) = s
+        .map
+        .as_ref()
+        .filter(|m| m.display.image.width() < m.image.width() || m.display.image.height() < m.image.height())
+    {
+        ui.separator();
+        item(ui, format!("shown at {}x{}", m.display.image.width(), m.display.image.height()), false).on_hover_text(
+            "the display is a solid-angle-weighted reduction of the map; every number comes from the full map",
+        );
+    }
+    if !s.stable_for_snapshots {
+        ui.separator();
+        item(ui, format!("frame {:.1} ms", app.last_frame_ms), false);
+    }
+}
+
+/// The probe, most used first (texel, colour, luminance), so a narrow window cuts the least
+/// used.
+fn probe_line(p: &crate::model::display::Probe, ui: &mut egui::Ui) {
+    item(ui, format!("({}, {})", p.texel.0, p.texel.1), true).on_hover_text("texel column and row");
+    item(ui, format!("RGB {} {} {}", fmt_value(p.rgb[0]), fmt_value(p.rgb[1]), fmt_value(p.rgb[2])), true);
+    item(ui, format!("Y {}", fmt_value(p.luminance)), true).on_hover_text("luminance (Rec. 709)");
+    item(ui, format!("θ {:.1}° φ {:.1}°", p.theta_deg, p.phi_deg), true)
+        .on_hover_text("polar angle from +Y and azimuth of the direction");
+    item(ui, format!("dir {:+.3} {:+.3} {:+.3}", p.dir.x, p.dir.y, p.dir.z), true)
+        .on_hover_text("unit direction (right-handed, +Y up)");
 }
 
 fn toasts(shared: &mut Shared, ctx: &egui::Context) {

@@ -34,6 +34,46 @@ pub fn fitted_image(w: usize, h: usize, rgba: &[u8], max_side: usize) -> egui::C
     egui::ColorImage::from_rgba_unmultiplied([fw, fh], &out)
 }
 
+/// A texel value as people read one: four significant digits in plain notation between 1e-3
+/// and 1e5 (`0.2075`, `3.142`, `12840`), scientific outside it (`2.075e-7`, `1.000e9`), and the
+/// special values by name.
+pub fn fmt_value(v: f32) -> String {
+    if v.is_nan() {
+        return "NaN".into();
+    }
+    if v.is_infinite() {
+        return if v > 0.0 { "+Inf".into() } else { "-Inf".into() };
+    }
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if (1e-3..1e5).contains(&a) {
+        let decimals = (3 - a.log10().floor() as i32).clamp(0, 6) as usize;
+        format!("{v:.decimals$}")
+    } else {
+        format!("{v:.3e}")
+    }
+}
+
+/// The value a log10 axis position stands for, as a tick label: `10^v` to two significant
+/// digits (`0.13` at -0.9, `1.6` at 0.2, `3.2e-19` at -18.5; whole decades as `1e-3`, `100`).
+pub fn fmt_log10_tick(v: f64) -> String {
+    if !v.is_finite() {
+        return String::new();
+    }
+    let x = 10f64.powf(v);
+    if (v - v.round()).abs() < 1e-9 && !(-2.0..=3.0).contains(&v.round()) {
+        return format!("1e{}", v.round() as i64);
+    }
+    if (1e-2..1e4).contains(&x) {
+        let decimals = (1 - x.log10().floor() as i32).max(0) as usize;
+        format!("{x:.decimals$}")
+    } else {
+        format!("{x:.1e}")
+    }
+}
+
 /// A grid row: `label` and a slider over the powers of two `2^exponents` for `value`.
 pub fn pow2_row(ui: &mut egui::Ui, label: &str, value: &mut usize, exponents: std::ops::RangeInclusive<u32>) {
     let l = ui.label(label);
@@ -48,7 +88,8 @@ pub fn pow2_row(ui: &mut egui::Ui, label: &str, value: &mut usize, exponents: st
 /// that shows the map or a product of it).
 pub fn look_controls(ui: &mut egui::Ui, shared: &mut Shared) {
     let mut look: Look = shared.look;
-    ui.add(egui::Slider::new(&mut look.ev, -16.0..=16.0).text("exposure (EV)").step_by(0.1));
+    ui.add(egui::Slider::new(&mut look.ev, -16.0..=16.0).text("exposure (EV)").step_by(0.1))
+        .on_hover_text("E / Shift+E: +/- 0.5 EV");
     ui.add(egui::Slider::new(&mut look.offset, -1.0..=1.0).text("offset"));
     egui::ComboBox::from_label("tone map").selected_text(look.tonemap.name()).show_ui(ui, |ui| {
         for t in ToneMap::ALL {
@@ -60,7 +101,7 @@ pub fn look_controls(ui: &mut egui::Ui, shared: &mut Shared) {
             ui.selectable_value(&mut look.channel, c, c.name());
         }
     });
-    ui.checkbox(&mut look.overlay_special, "mark NaN (magenta) / Inf (cyan) / negative (yellow)");
+    ui.checkbox(&mut look.overlay_special, "mark NaN (magenta) / Inf (cyan) / negative (red)");
     if look != shared.look {
         shared.push(Command::SetLook(look));
     }
@@ -87,12 +128,80 @@ pub fn colour_bar(painter: &egui::Painter, rect: Rect, range: (f32, f32), label:
         painter.text(
             Pos2::new(rect.left() + 18.0, rect.bottom() - t * rect.height()),
             egui::Align2::LEFT_CENTER,
-            format!("1e{v:.1}"),
+            fmt_log10_tick(v as f64),
             font.clone(),
             Color32::LIGHT_GRAY,
         );
     }
     painter.text(Pos2::new(rect.left(), rect.top() - 4.0), egui::Align2::LEFT_BOTTOM, label, font, Color32::LIGHT_GRAY);
+}
+
+/// A horizontal colour bar in `rect`: `colour_at(t)` for t in 0..1 left to right, tick labels
+/// `(t, text)` under it and a caption above it, on a dark backing so it reads over any image.
+pub fn paint_ramp(
+    painter: &egui::Painter,
+    rect: Rect,
+    colour_at: &dyn Fn(f32) -> [u8; 3],
+    ticks: &[(f32, String)],
+    caption: &str,
+) {
+    let font = egui::FontId::proportional(11.0);
+    let backing = rect.expand2(Vec2::new(8.0, 4.0)).with_min_y(rect.top() - 18.0).with_max_y(rect.bottom() + 18.0);
+    painter.rect_filled(backing, 3.0, Color32::from_black_alpha(170));
+    let steps = 64;
+    for i in 0..steps {
+        let t = (i as f32 + 0.5) / steps as f32;
+        let c = colour_at(t);
+        let x0 = rect.left() + rect.width() * i as f32 / steps as f32;
+        painter.rect_filled(
+            Rect::from_min_max(
+                Pos2::new(x0, rect.top()),
+                Pos2::new(x0 + rect.width() / steps as f32 + 0.5, rect.bottom()),
+            ),
+            0.0,
+            Color32::from_rgb(c[0], c[1], c[2]),
+        );
+    }
+    for (t, text) in ticks {
+        let x = rect.left() + rect.width() * t;
+        painter
+            .line_segment([Pos2::new(x, rect.bottom()), Pos2::new(x, rect.bottom() + 3.0)], (1.0, Color32::LIGHT_GRAY));
+        let align = if *t <= 0.0 {
+            egui::Align2::LEFT_TOP
+        } else if *t >= 1.0 {
+            egui::Align2::RIGHT_TOP
+        } else {
+            egui::Align2::CENTER_TOP
+        };
+        painter.text(Pos2::new(x, rect.bottom() + 3.0), align, text, font.clone(), Color32::LIGHT_GRAY);
+    }
+    painter.text(rect.left_top() - Vec2::new(0.0, 2.0), egui::Align2::LEFT_BOTTOM, caption, font, Color32::LIGHT_GRAY);
+}
+
+/// The scale of the look's tone map where it is a colour scale (false colour, log luminance):
+/// the colour at t and tick labels in scene luminance (the exposure taken out), with a caption.
+pub fn look_legend(look: &Look) -> Option<(Box<dyn Fn(f32) -> [u8; 3]>, Vec<(f32, String)>, String)> {
+    let gain_log10 = look.ev as f64 * std::f64::consts::LOG10_2;
+    match look.tonemap {
+        ToneMap::FalseColour => {
+            // viridis over log2 luminance -8..8 EV after exposure.
+            let ticks = [0.0f32, 0.25, 0.5, 0.75, 1.0]
+                .map(|t| (t, fmt_log10_tick((t as f64 * 16.0 - 8.0) * std::f64::consts::LOG10_2 - gain_log10)));
+            Some((Box::new(|t| tonemap::to_u8(tonemap::viridis(t))), ticks.to_vec(), "luminance (false colour)".into()))
+        }
+        ToneMap::LogLuminance => {
+            let ticks = [0.0f32, 0.25, 0.5, 0.75, 1.0].map(|t| (t, fmt_log10_tick(t as f64 * 8.0 - 4.0 - gain_log10)));
+            Some((
+                Box::new(|t| {
+                    let g = (t * 255.0).round() as u8;
+                    [g; 3]
+                }),
+                ticks.to_vec(),
+                "luminance (log scale)".into(),
+            ))
+        }
+        _ => None,
+    }
 }
 
 /// Where an image of `size` sits in `rect`: fitted and centred, then zoomed by `zoom` and
@@ -113,5 +222,33 @@ pub fn strategy_colour(s: LightStrategy) -> Color32 {
         LightStrategy::Uniform => Color32::from_rgb(170, 170, 170),
         LightStrategy::Mis => Color32::from_rgb(100, 210, 110),
         LightStrategy::MisCompensated => Color32::from_rgb(220, 200, 80),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fmt_value;
+
+    #[test]
+    fn texel_values_read_in_plain_notation_where_they_can() {
+        assert_eq!(fmt_value(0.20752), "0.2075");
+        assert_eq!(fmt_value(4.56789), "4.568");
+        assert_eq!(fmt_value(12840.4), "12840");
+        assert_eq!(fmt_value(-0.0012346), "-0.001235");
+        assert_eq!(fmt_value(2.0752e-7), "2.075e-7");
+        assert_eq!(fmt_value(1e9), "1.000e9");
+        assert_eq!(fmt_value(0.0), "0");
+        assert_eq!(super::fmt_log10_tick(-0.9), "0.13");
+        assert_eq!(super::fmt_log10_tick(0.2), "1.6");
+        assert_eq!(super::fmt_log10_tick(-18.5), "3.2e-19");
+        assert_eq!(super::fmt_log10_tick(-3.0), "1e-3");
+        assert_eq!(super::fmt_log10_tick(2.0), "100");
+        assert_eq!(super::fmt_log10_tick(0.0), "1.0");
+        assert_eq!(fmt_value(f32::NAN), "NaN");
+        assert_eq!(fmt_value(f32::NEG_INFINITY), "-Inf");
+        // Never longer than a scientific value, so the probe's width does not jump.
+        for v in [1e-3f32, 9.9999e4, 0.5, 123.456, -7.0e-4, 4.2e12] {
+            assert!(fmt_value(v).len() <= 9, "{v}: {}", fmt_value(v));
+        }
     }
 }

@@ -88,7 +88,7 @@ pub struct Look {
     pub offset: f32,
     pub tonemap: ToneMap,
     pub channel: Channel,
-    /// Paint NaN (magenta), infinite (cyan) and negative (yellow) texels.
+    /// Paint NaN (magenta), infinite (cyan) and negative (red) texels.
     pub overlay_special: bool,
 }
 
@@ -392,6 +392,9 @@ fn special_rank(s: Special) -> u8 {
 
 /// Tone-map `img` into RGBA8 rows with `look`; `special` (same size, optional) paints the
 /// overlay.
+/// The colour negative texels are marked with.
+pub const NEGATIVE_MARK: [u8; 3] = [255, 32, 32];
+
 pub fn to_rgba8(img: &HdrImage, special: Option<&[Special]>, look: &Look) -> Vec<u8> {
     let fast = FastToneMap::new(look);
     let mut out = vec![0u8; img.pixels().len() * 4];
@@ -402,7 +405,8 @@ pub fn to_rgba8(img: &HdrImage, special: Option<&[Special]>, look: &Look) -> Vec
             let rgb = match overlay {
                 Special::Nan => [255, 0, 255],
                 Special::Inf => [0, 255, 255],
-                Special::Negative => [255, 220, 0],
+                // Red: in none of the colour maps (false colour's viridis tops out in yellow).
+                Special::Negative => NEGATIVE_MARK,
                 Special::None => fast.apply(look.channel.apply(img.pixels()[i])),
             };
             px.copy_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);

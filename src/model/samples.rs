@@ -241,6 +241,33 @@ pub fn check_file(
     Ok(samples)
 }
 
+/// The colour of a drawn sample.
+pub const SAMPLE_DOT: [u8; 3] = [90, 255, 120];
+
+/// Mean opacity of the scatter where samples fall at the average density (see [`splat`]).
+const SCATTER_MEAN_ALPHA: f64 = 0.3;
+
+/// Paint `n` samples binned into `counts` (one per pixel of `rgba`) over the image. Each sample
+/// covers its pixel with opacity `a`, and `c` samples with `1 - (1 - a)^c`. With Poisson counts
+/// of mean `m` per pixel the image's mean opacity is about `1 - exp(-a m)`: `a` is 1 (every
+/// sample a solid dot) while that stays under [`SCATTER_MEAN_ALPHA`], and falls as `1/m` above,
+/// so uniform samples never cover more than that and denser regions stand out as more opaque:
+/// at 2^20 samples the scatter shows where samples concentrate instead of a solid blob.
+pub fn splat(rgba: &mut [u8], counts: &[u32], n: usize) {
+    let pixels = counts.len().max(1) as f64;
+    let mean = n as f64 / pixels;
+    let a = (-(1.0 - SCATTER_MEAN_ALPHA).ln() / mean.max(1e-12)).min(1.0);
+    for (px, &c) in rgba.chunks_exact_mut(4).zip(counts) {
+        if c == 0 {
+            continue;
+        }
+        let alpha = 1.0 - (1.0 - a).powi(c.min(i32::MAX as u32) as i32);
+        for k in 0..3 {
+            px[k] = (px[k] as f64 * (1.0 - alpha) + SAMPLE_DOT[k] as f64 * alpha).round() as u8;
+        }
+    }
+}
+
 /// Scatter over the map, both hemispheres, the histogram, the expected counts and the residual
 /// over the map (made on the samples job for the look of the time; again if the look changes).
 pub fn sample_images(map: &MapData, s: &SampleResult, look: &Look) -> SampleImages {
@@ -252,11 +279,12 @@ pub fn sample_images(map: &MapData, s: &SampleResult, look: &Look) -> SampleImag
             *c /= 3;
         }
     }
-    let dot = [90u8, 255, 120, 255];
+    let mut counts = vec![0u32; pw * ph];
     for d in &s.dirs {
         let (x, y) = equirect::dir_to_texel(*d, pw, ph);
-        base[(y * pw + x) * 4..(y * pw + x) * 4 + 4].copy_from_slice(&dot);
+        counts[y * pw + x] += 1;
     }
+    splat(&mut base, &counts, s.dirs.len());
     // Hemispheres seen from +Z (left) and -Z (right), orthographic.
     let n = 256usize;
     let mut sphere = vec![0u8; 2 * n * n * 4];
@@ -279,14 +307,15 @@ pub fn sample_images(map: &MapData, s: &SampleResult, look: &Look) -> SampleImag
             }
         }
     }
+    let mut counts = vec![0u32; 2 * n * n];
     for d in &s.dirs {
         let side = if d.z >= 0.0 { 0 } else { 1 };
         let sx = if side == 0 { d.x } else { -d.x };
         let x = (((sx + 1.0) * 0.5 * n as f32) as usize).min(n - 1);
         let y = (((1.0 - d.y) * 0.5 * n as f32) as usize).min(n - 1);
-        let i = (y * 2 * n + side * n + x) * 4;
-        sphere[i..i + 4].copy_from_slice(&dot);
+        counts[y * 2 * n + side * n + x] += 1;
     }
+    splat(&mut sphere, &counts, s.dirs.len());
     // Histogram and expectation on one scale: log(1 + count), so that a sun's cell does not
     // hide the sky's structure.
     let g = s.grid;

@@ -76,6 +76,14 @@ pub struct FlipResult {
     pub error_map: Vec<f32>,
 }
 
+/// FLIP's magma colour map sampled at `n` evenly spaced values of 0..1 (for legends).
+pub fn magma_ramp(n: usize) -> Vec<[u8; 3]> {
+    let n = n.max(2);
+    let values: Vec<f32> = (0..n).map(|i| i as f32 / (n - 1) as f32).collect();
+    let rgb = nv_flip::FlipImageFloat::with_data(n as u32, 1, &values).apply_color_lut(&nv_flip::magma_lut()).to_vec();
+    rgb.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
 impl FlipResult {
     /// The error map through FLIP's magma colour map, as 8-bit RGB rows.
     pub fn magma_rgb(&self) -> Vec<u8> {

@@ -166,10 +166,10 @@ impl Panel for ConvergencePanel {
         egui_plot::Plot::new("convergence")
             .height(plot_h)
             .legend(egui_plot::Legend::default())
-            .x_axis_label("seconds (log10)")
-            .y_axis_label("relMSE (log10)")
-            .x_axis_formatter(|m, _| format!("1e{:.1}", m.value))
-            .y_axis_formatter(|m, _| format!("1e{:.1}", m.value))
+            .x_axis_label("seconds (log scale)")
+            .y_axis_label("relMSE (log scale)")
+            .x_axis_formatter(|m, _| crate::app::widgets::fmt_log10_tick(m.value))
+            .y_axis_formatter(|m, _| crate::app::widgets::fmt_log10_tick(m.value))
             .show(ui, |plot| {
                 for s in &r.strategies {
                     let pts: Vec<[f64; 2]> = r

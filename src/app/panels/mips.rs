@@ -611,12 +611,13 @@ impl Panel for MipsPanel {
                 let y = (((pos.y - img_rect.top()) / img_rect.height() * img.height() as f32) as usize)
                     .min(img.height() - 1);
                 let c = img.get(x, y);
+                use crate::app::widgets::fmt_value;
                 readout = Some(format!(
-                    "texel ({x}, {y})  RGB {:.4e} {:.4e} {:.4e}  Y {:.4e}",
-                    c[0],
-                    c[1],
-                    c[2],
-                    crate::luminance(c)
+                    "texel ({x}, {y})  RGB {} {} {}  Y {}",
+                    fmt_value(c[0]),
+                    fmt_value(c[1]),
+                    fmt_value(c[2]),
+                    fmt_value(crate::luminance(c))
                 ));
             }
             if size_line.is_empty() {

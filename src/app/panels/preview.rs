@@ -310,30 +310,68 @@ fn error_controls(ui: &mut egui::Ui, shared: &mut Shared, st: &StatusView, p: &m
 }
 
 /// What traces and how fast, and the errors so far.
-fn status_line(ui: &mut egui::Ui, st: &StatusView, stable: bool) {
-    ui.horizontal_wrapped(|ui| {
-        ui.label(format!("{} spp", st.spp));
+fn status_line(ui: &mut egui::Ui, st: &StatusView, strategy: LightStrategy, stable: bool) {
+    // Two rows that never wrap (items past the edge are clipped, the device is on hover), so
+    // the images below stay put while the numbers change.
+    let item = |ui: &mut egui::Ui, text: String| ui.add(egui::Label::new(text).wrap_mode(egui::TextWrapMode::Extend));
+    ui.horizontal(|ui| {
+        ui.add(egui::Label::new(egui::RichText::new(strategy.name()).strong()).wrap_mode(egui::TextWrapMode::Extend))
+            .on_hover_text("light-sampling strategy (S: the next one)");
+        ui.separator();
+        item(ui, format!("{} spp", st.spp));
         if !stable {
             ui.separator();
-            ui.label(format!("{:.2} M samples/s", st.samples_per_second / 1e6));
+            item(ui, format!("{:.2} M samples/s", st.samples_per_second / 1e6)).on_hover_text(&st.device);
             ui.separator();
-            ui.label(format!("{:.2} s of compute", st.compute_seconds));
+            item(ui, format!("{:.2} s of compute", st.compute_seconds));
             ui.separator();
-            ui.label(&st.device);
+            let device = if st.device.starts_with("wgpu") { "GPU" } else { "CPU" };
+            item(ui, device.to_string()).on_hover_text(&st.device);
         }
+    });
+    ui.horizontal(|ui| {
+        let mut any = false;
         if let Some(e) = st.split_relmse {
-            ui.separator();
-            ui.label(format!("split-sum vs {}: relMSE {e:.3e}", st.split_against));
+            item(ui, format!("split-sum vs {}: relMSE {e:.3e}", st.split_against));
+            any = true;
         }
         if let Some(f) = st.split_flip {
             ui.separator();
-            ui.label(format!("FLIP {f:.4}"));
+            item(ui, format!("FLIP {f:.4}"));
+            any = true;
         }
         if let Some(e) = st.reference_relmse {
             ui.separator();
-            ui.label(format!("path traced vs reference: relMSE {e:.3e}"));
+            item(ui, format!("path traced vs reference: relMSE {e:.3e}"));
+            any = true;
+        }
+        if !any {
+            ui.weak("no error figures yet");
         }
     });
+}
+
+/// The error image's colour scale under it.
+fn error_legend(ui: &mut egui::Ui, width: f32, metric: SplitErrorMetric) {
+    let (rect, _) = ui.allocate_exact_size(Vec2::new(width, 50.0), Sense::hover());
+    let bar = egui::Rect::from_min_size(rect.left_top() + Vec2::new(8.0, 20.0), Vec2::new(width - 16.0, 8.0));
+    let painter = ui.painter_at(rect);
+    match metric {
+        SplitErrorMetric::RelMse => {
+            let (lo, hi) = crate::trace::compare::HEATMAP_LOG10_RANGE;
+            let ticks = [0.0f32, 0.5, 1.0]
+                .map(|t| (t, crate::app::widgets::fmt_log10_tick((lo + t * (hi - lo)) as f64)))
+                .to_vec();
+            let colour = |t: f32| crate::tonemap::to_u8(crate::tonemap::inferno(t));
+            crate::app::widgets::paint_ramp(&painter, bar, &colour, &ticks, "per-pixel relMSE");
+        }
+        SplitErrorMetric::Flip => {
+            let ramp = crate::trace::flip::magma_ramp(64);
+            let colour = move |t: f32| ramp[((t * 63.0).round() as usize).min(63)];
+            let ticks = vec![(0.0, "0".to_string()), (0.5, "0.5".to_string()), (1.0, "1".to_string())];
+            crate::app::widgets::paint_ramp(&painter, bar, &colour, &ticks, "FLIP");
+        }
+    }
 }
 
 /// relMSE against compute seconds: the running accumulation and every finished sweep curve.
@@ -346,10 +384,10 @@ fn error_plot(
     egui_plot::Plot::new("live error")
         .height(ui.available_height().max(120.0))
         .legend(egui_plot::Legend::default())
-        .x_axis_label("compute seconds (log10)")
-        .y_axis_label("relMSE vs reference (log10)")
-        .x_axis_formatter(|m, _| format!("1e{:.1}", m.value))
-        .y_axis_formatter(|m, _| format!("1e{:.1}", m.value))
+        .x_axis_label("compute seconds (log scale)")
+        .y_axis_label("relMSE vs reference (log scale)")
+        .x_axis_formatter(|m, _| crate::app::widgets::fmt_log10_tick(m.value))
+        .y_axis_formatter(|m, _| crate::app::widgets::fmt_log10_tick(m.value))
         .show(ui, |plot| {
             let log = |pts: &[(f64, f64)]| -> Vec<[f64; 2]> {
                 pts.iter().filter(|p| p.0 > 0.0 && p.1 > 0.0).map(|p| [p.0.log10(), p.1.log10()]).collect()
@@ -491,7 +529,7 @@ impl Panel for PreviewPanel {
         };
         let st = status.lock().map(|s| StatusView::of(&s)).unwrap_or_default();
         let stable = shared.stable_for_snapshots;
-        status_line(ui, &st, stable);
+        status_line(ui, &st, self.settings.strategy, stable);
         if let Some(n) = &st.notice {
             egui::Frame::new().fill(Color32::from_rgb(110, 80, 20)).inner_margin(6.0).show(ui, |ui| {
                 ui.colored_label(Color32::WHITE, n);
@@ -550,6 +588,7 @@ impl Panel for PreviewPanel {
                 };
                 ui.label(format!("split-sum error ({})", self.settings.error_metric.name())).on_hover_text(hover);
                 ui.add(egui::Image::new((diff.id(), Vec2::new(w, h))).alt_text("split-sum error image"));
+                error_legend(ui, w, self.settings.error_metric);
             });
         });
         if orbit != shared.scene.orbit {

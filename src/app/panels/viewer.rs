@@ -202,6 +202,15 @@ fn histogram(ui: &mut egui::Ui, map: &MapData, ev: f32) {
     ui.label(format!("{} texels at or below 0, {} non-finite", h.zero_or_negative, h.non_finite));
 }
 
+/// The tone map's colour scale at the view's bottom left, for the looks that are one.
+fn legend(painter: &egui::Painter, view: Rect, look: &Look) {
+    if let Some((colour_at, ticks, caption)) = widgets::look_legend(look) {
+        let width = (view.width() * 0.4).clamp(120.0, 320.0);
+        let bar = Rect::from_min_size(view.left_bottom() + Vec2::new(14.0, -36.0), Vec2::new(width, 10.0));
+        widgets::paint_ramp(painter, bar, &*colour_at, &ticks, &caption);
+    }
+}
+
 /// Pan and zoom from the pointer: drag pans, scroll zooms about the cursor, double-click fits.
 fn pan_zoom_input(pz: PanZoom, response: &egui::Response, rect: Rect) -> PanZoom {
     let mut pz = pz;
@@ -328,6 +337,7 @@ impl Panel for ViewerPanel {
             if let Some((tex, _)) = self.display_texture(shared, ui.ctx(), &map, (w, h)) {
                 painter.image(tex.id(), rect, FULL_UV, Color32::WHITE);
             }
+            legend(&painter, rect, &shared.look);
             let probe = response.hover_pos().map(|p| {
                 let sx = 2.0 * (p.x - rect.left()) / rect.width() - 1.0;
                 let sy = 1.0 - 2.0 * (p.y - rect.top()) / rect.height();
@@ -356,6 +366,7 @@ impl Panel for ViewerPanel {
         };
         let img_rect = widgets::image_rect(rect, size, self.pan_zoom.zoom, self.pan_zoom.pan);
         painter.with_clip_rect(rect).image(tex.id(), img_rect, FULL_UV, Color32::WHITE);
+        legend(&painter, rect, &shared.look);
         let probe = response.hover_pos().filter(|p| img_rect.contains(*p)).and_then(|p| {
             let uv =
                 glam::Vec2::new((p.x - img_rect.left()) / img_rect.width(), (p.y - img_rect.top()) / img_rect.height());
