@@ -1040,3 +1040,38 @@ fn the_probe_clears_when_the_cursor_leaves_the_image_or_the_tab_changes() {
     assert!(h.state().shared.probe.is_none(), "the probe does not carry into another tab");
     assert!(h.query_by_label_contains("RGB ").is_none());
 }
+
+/// Where the desktop has no file dialog (no xdg portal), File > Open uses envscope's own: it
+/// lists the folder's maps (not its other files), and choosing one opens it.
+#[test]
+fn without_a_desktop_dialog_the_in_app_dialog_opens_a_map() {
+    use envscope::app::dialog::Purpose;
+    if !gpu_available() {
+        return;
+    }
+    let dir = support::temp_dir();
+    let path = dir.path().join("sky.exr");
+    envscope::io::save(&path, &support::gradient(64, 32), &Default::default()).unwrap();
+    std::fs::write(dir.path().join("notes.txt"), "not a map").unwrap();
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    h.state_mut().shared.dialogs.desktop_missing = Some("the test runs without a portal".into());
+    h.key_press_modifiers(eframe::egui::Modifiers::COMMAND, eframe::egui::Key::O);
+    h.step();
+    h.step();
+    assert_eq!(h.state().shared.dialogs.in_app_purpose(), Some(Purpose::OpenMap));
+    h.state_mut().shared.dialogs.set_in_app_folder(dir.path());
+    h.step();
+    h.step();
+    h.get_by_label_contains("Open a map");
+    assert!(h.query_by_label_contains("notes.txt").is_none(), "only maps are listed");
+    h.get_by_label_contains("sky.exr").click();
+    h.step();
+    h.step();
+    h.get_by_label("Open").click();
+    settle(&mut h);
+    assert!(h.state().shared.dialogs.in_app_purpose().is_none(), "the dialog closed");
+    let app = h.state();
+    assert_eq!(app.shared.map.as_ref().unwrap().image.width(), 64, "the chosen map is loaded");
+    assert_eq!(app.shared.recent.first(), Some(&path));
+}

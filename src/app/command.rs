@@ -1,5 +1,6 @@
 //! Every change to the app's settings and results, and the one place they are applied.
 
+use super::dialog::Purpose;
 use super::{EnvscopeApp, PanelId};
 use crate::model::bake::{BakeSettings, MipLayout, MipProduct};
 use crate::model::converge::ConvergeSettings;
@@ -102,7 +103,7 @@ pub fn apply(app: &mut EnvscopeApp, c: Command) {
     match c {
         Command::Open(p) => app.open(Some(p)),
         Command::OpenDefault => app.open(None),
-        Command::OpenDialog => app.open_dialog(),
+        Command::OpenDialog => shared.dialogs.ask(Purpose::OpenMap, &mut shared.jobs),
         Command::ShowPanel(p) => {
             app.shown = p;
             app.panels.get_mut(p).needs(&mut app.shared);
@@ -115,7 +116,8 @@ pub fn apply(app: &mut EnvscopeApp, c: Command) {
         Command::BuildPdf(s) => panels.pdf.build(shared, s),
         Command::SetSampleSettings(s) => panels.samples.settings = s,
         Command::DrawSamples(s) => panels.samples.draw(shared, s),
-        Command::LoadSamples(p) => panels.samples.load(shared, p),
+        Command::LoadSamples(Some(p)) => panels.samples.load(shared, p),
+        Command::LoadSamples(None) => shared.dialogs.ask(Purpose::LoadSamples, &mut shared.jobs),
         Command::CancelJobs => {
             shared.jobs.cancel_all();
             panels.preview.cancel();
@@ -128,15 +130,14 @@ pub fn apply(app: &mut EnvscopeApp, c: Command) {
         }
         Command::SetBakeSettings(b) => panels.mips.settings = b,
         Command::Bake => panels.mips.bake(shared),
-        Command::ExportBake(dir) => {
-            if panels.mips.result.is_none() {
-                shared.toast("nothing to export yet: bake in the Mips tab first", None, false);
-            } else {
-                panels.mips.export(shared, dir)
-            }
+        Command::ExportBake(_) if panels.mips.result.is_none() => {
+            shared.toast("nothing to export yet: bake in the Mips tab first", None, false)
         }
+        Command::ExportBake(Some(dir)) => panels.mips.export(shared, dir),
+        Command::ExportBake(None) => shared.dialogs.ask(Purpose::ExportBake, &mut shared.jobs),
         Command::ShowMip(p, l) => panels.mips.show(p, l),
-        Command::OpenBake(path) => panels.mips.open_bake(shared, path),
+        Command::OpenBake(Some(path)) => panels.mips.open_bake(shared, path),
+        Command::OpenBake(None) => shared.dialogs.ask(Purpose::OpenBake, &mut shared.jobs),
         Command::SetLutSettings(l) => panels.lut.set(shared, l),
         Command::SetPreviewSettings(p) => panels.preview.settings = p,
         Command::PickScene(name) => {
@@ -147,13 +148,18 @@ pub fn apply(app: &mut EnvscopeApp, c: Command) {
         Command::SetPreviewScene(s) => shared.scene.edited = *s,
         Command::SetOrbit(o) => shared.scene.orbit = o,
         Command::RenderReference => panels.preview.render_reference(shared),
-        Command::LoadReference(path) => panels.preview.load_reference(shared, path),
+        Command::LoadReference(Some(path)) => panels.preview.load_reference(shared, path),
+        Command::LoadReference(None) => shared.dialogs.ask(Purpose::LoadReference, &mut shared.jobs),
         Command::ClearReference => panels.preview.clear_reference(),
         Command::RunAllStrategies => panels.preview.run_all(shared),
         Command::CancelPreviewWork => panels.preview.cancel(),
         Command::SetConvergeSettings(c) => panels.convergence.settings = c,
         Command::RunConvergence => panels.convergence.run(shared),
-        Command::ExportCsv(path) => panels.convergence.export_csv(shared, path),
+        Command::ExportCsv(_) if panels.convergence.result.is_none() => {
+            shared.toast("nothing to write yet: run the convergence study first", None, false)
+        }
+        Command::ExportCsv(Some(path)) => panels.convergence.export_csv(shared, path),
+        Command::ExportCsv(None) => shared.dialogs.ask(Purpose::ExportCsv, &mut shared.jobs),
         Command::NextStrategy => {
             let all = crate::trace::render::LightStrategy::ALL;
             let p = &mut panels.preview.settings;

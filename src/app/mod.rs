@@ -17,7 +17,7 @@
 //!   holds the widgets several panels use.
 
 pub mod command;
-mod dialog;
+pub mod dialog;
 pub mod panel;
 pub mod panels;
 mod screenshot;
@@ -140,6 +140,8 @@ pub struct Shared {
     pub probe: Option<Probe>,
     probe_seen: bool,
     pub jobs: Jobs,
+    /// The file dialogs (the desktop's, or envscope's own where it has none).
+    pub dialogs: dialog::Dialogs,
     /// Hide run-to-run varying text (timings, load toasts) so snapshots are reproducible.
     pub stable_for_snapshots: bool,
     /// The preview stays on the CPU tracer.
@@ -226,7 +228,6 @@ pub struct EnvscopeApp {
     pub screenshot_result: Arc<Mutex<Option<Result<PathBuf, AppError>>>>,
     next_map_id: u64,
     load_job: Option<Job<MapData>>,
-    dialog_job: Option<Job<Option<PathBuf>>>,
     screenshot: Option<screenshot::Screenshot>,
     /// How often frames are drawn while work runs in the background (progress bars move).
     busy_repaint: std::time::Duration,
@@ -282,6 +283,7 @@ impl EnvscopeApp {
             probe: None,
             probe_seen: false,
             jobs,
+            dialogs: Default::default(),
             stable_for_snapshots: false,
             no_gpu: opts.no_gpu,
             pending: Vec::new(),
@@ -307,7 +309,6 @@ impl EnvscopeApp {
             screenshot_result: Default::default(),
             next_map_id: 1,
             load_job: None,
-            dialog_job: None,
             screenshot: opts.screenshot.clone().map(screenshot::Screenshot::new),
             busy_repaint: BUSY_REPAINT_GPU,
         };
@@ -398,22 +399,6 @@ impl EnvscopeApp {
         }
     }
 
-    /// Ask for a file in the desktop's dialog (xdg portal).
-    fn open_dialog(&mut self) {
-        if self.dialog_job.is_none() {
-            self.dialog_job = Some(self.shared.jobs.spawn_quiet("file dialog", |_| {
-                dialog::ask("drop the map on the window, or give it on the command line", || {
-                    rfd::FileDialog::new()
-                        .add_filter(
-                            "HDR images and cube textures",
-                            &["exr", "hdr", "png", "jpg", "jpeg", "ktx2", "dds"],
-                        )
-                        .pick_file()
-                })
-            }));
-        }
-    }
-
     /// Apply queued commands and collect finished work.
     pub fn process(&mut self) {
         for c in std::mem::take(&mut self.shared.pending) {
@@ -422,12 +407,12 @@ impl EnvscopeApp {
         if let Some(r) = take_finished(&mut self.load_job) {
             self.map_loaded(r);
         }
-        if let Some(r) = take_finished(&mut self.dialog_job) {
-            match r {
-                Ok(Some(p)) => self.shared.push(Command::Open(p)),
-                Ok(None) => {}
-                Err(e) => self.shared.toast("file dialog unavailable", Some(e.to_string()), true),
-            }
+        let (answer, missing) = self.shared.dialogs.poll();
+        if let Some(c) = answer {
+            self.shared.push(c);
+        }
+        if let Some(why) = missing {
+            self.shared.toast("no desktop file dialog: envscope's own opens instead", Some(why), false);
         }
         let shown = self.shown;
         for p in self.panels.all_mut() {

@@ -36,6 +36,9 @@ pub fn draw(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
         ui.ctx().request_repaint();
     }
     toasts(shared, ui.ctx());
+    if let Some(c) = shared.dialogs.show(ui.ctx()) {
+        shared.push(c);
+    }
     let was_open = *help;
     shortcuts::help_overlay(ui.ctx(), help);
     if was_open && !*help {
@@ -84,28 +87,34 @@ fn top_bar(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
         }
 
         ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+            // One pill per job, right to left, each with its own stop button: the pill says
+            // what runs, how far it is and how long it has left; the stage is on hover.
             let jobs = app.shared.jobs.running();
-            if !jobs.is_empty() {
-                if ui.button("Cancel").on_hover_text("stop every running job").clicked() {
-                    app.push(Command::CancelJobs);
+            if jobs.len() > 1 && ui.small_button("Stop all").on_hover_text("stop every running job").clicked() {
+                app.push(Command::CancelJobs);
+            }
+            for j in jobs {
+                let eta = j.eta_seconds.map(|s| format!(" · {}", fmt_seconds(s))).unwrap_or_default();
+                if ui.small_button("x").on_hover_text(format!("stop {}", j.label)).clicked() {
+                    app.push(Command::CancelJob(j.id));
                 }
-                for j in jobs {
-                    let eta = j.eta_seconds.map(|s| format!(", {s:.0} s left")).unwrap_or_default();
-                    ui.add(
-                        egui::ProgressBar::new(j.fraction as f32)
-                            .desired_width(140.0)
-                            .text(format!("{}: {}", j.label, j.stage)),
-                    )
-                    .on_hover_text(format!(
-                        "{}: {} ({:.0}%{eta})",
-                        j.label,
-                        j.stage,
-                        100.0 * j.fraction
-                    ));
-                }
+                let text = format!("{} {:.0}%{eta}", j.label, 100.0 * j.fraction);
+                let width = (text.chars().count() as f32 * 7.0 + 16.0).clamp(60.0, 240.0);
+                ui.add(egui::ProgressBar::new(j.fraction as f32).desired_width(width).text(text)).on_hover_text(
+                    format!("{}: {} ({:.0}%{}; running {:.1} s)", j.label, j.stage, 100.0 * j.fraction, eta, j.seconds),
+                );
             }
         });
     });
+}
+
+/// A duration left, as a job pill shows it: "12 s left", "3 min left".
+fn fmt_seconds(s: f64) -> String {
+    if s < 90.0 {
+        format!("{:.0} s left", s.max(0.0))
+    } else {
+        format!("{:.0} min left", s / 60.0)
+    }
 }
 
 fn view_menu(app: &mut EnvscopeApp, ui: &mut egui::Ui) {

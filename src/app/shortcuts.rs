@@ -179,6 +179,10 @@ pub fn commands(app: &EnvscopeApp, action: Action) -> Vec<Command> {
 
 /// Read this frame's shortcuts and queue their commands.
 pub fn handle(app: &mut EnvscopeApp, ctx: &egui::Context) {
+    if app.shared.dialogs.in_app_purpose().is_some() {
+        // The file dialog has the keyboard (typing a name, Enter, Esc).
+        return;
+    }
     for a in pressed(ctx) {
         for c in commands(app, a) {
             app.push(c);

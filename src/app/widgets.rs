@@ -56,6 +56,17 @@ pub fn fmt_value(v: f32) -> String {
     }
 }
 
+/// A probability as a percentage that never reads 0.000% for a texel that has one: three
+/// decimals down to 0.001%, scientific below (`2.38e-4%` for a uniform pdf over 1024x512).
+pub fn fmt_percent(p: f64) -> String {
+    let pc = 100.0 * p;
+    if pc == 0.0 || pc.abs() >= 1e-3 {
+        format!("{pc:.3}%")
+    } else {
+        format!("{pc:.2e}%")
+    }
+}
+
 /// The value a log10 axis position stands for, as a tick label: `10^v` to two significant
 /// digits (`0.13` at -0.9, `1.6` at 0.2, `3.2e-19` at -18.5; whole decades as `1e-3`, `100`).
 pub fn fmt_log10_tick(v: f64) -> String {
@@ -178,27 +189,35 @@ pub fn paint_ramp(
     painter.text(rect.left_top() - Vec2::new(0.0, 2.0), egui::Align2::LEFT_BOTTOM, caption, font, Color32::LIGHT_GRAY);
 }
 
+/// A colour scale as [`paint_ramp`] draws it.
+pub struct Legend {
+    pub colour_at: Box<dyn Fn(f32) -> [u8; 3]>,
+    pub ticks: Vec<(f32, String)>,
+    pub caption: String,
+}
+
 /// The scale of the look's tone map where it is a colour scale (false colour, log luminance):
 /// the colour at t and tick labels in scene luminance (the exposure taken out), with a caption.
-pub fn look_legend(look: &Look) -> Option<(Box<dyn Fn(f32) -> [u8; 3]>, Vec<(f32, String)>, String)> {
+pub fn look_legend(look: &Look) -> Option<Legend> {
     let gain_log10 = look.ev as f64 * std::f64::consts::LOG10_2;
     match look.tonemap {
         ToneMap::FalseColour => {
             // viridis over log2 luminance -8..8 EV after exposure.
             let ticks = [0.0f32, 0.25, 0.5, 0.75, 1.0]
                 .map(|t| (t, fmt_log10_tick((t as f64 * 16.0 - 8.0) * std::f64::consts::LOG10_2 - gain_log10)));
-            Some((Box::new(|t| tonemap::to_u8(tonemap::viridis(t))), ticks.to_vec(), "luminance (false colour)".into()))
+            Some(Legend {
+                colour_at: Box::new(|t| tonemap::to_u8(tonemap::viridis(t))),
+                ticks: ticks.to_vec(),
+                caption: "luminance (false colour)".into(),
+            })
         }
         ToneMap::LogLuminance => {
             let ticks = [0.0f32, 0.25, 0.5, 0.75, 1.0].map(|t| (t, fmt_log10_tick(t as f64 * 8.0 - 4.0 - gain_log10)));
-            Some((
-                Box::new(|t| {
-                    let g = (t * 255.0).round() as u8;
-                    [g; 3]
-                }),
-                ticks.to_vec(),
-                "luminance (log scale)".into(),
-            ))
+            Some(Legend {
+                colour_at: Box::new(|t| [(t * 255.0).round() as u8; 3]),
+                ticks: ticks.to_vec(),
+                caption: "luminance (log scale)".into(),
+            })
         }
         _ => None,
     }
@@ -238,6 +257,9 @@ mod tests {
         assert_eq!(fmt_value(2.0752e-7), "2.075e-7");
         assert_eq!(fmt_value(1e9), "1.000e9");
         assert_eq!(fmt_value(0.0), "0");
+        assert_eq!(super::fmt_percent(0.012571), "1.257%");
+        assert_eq!(super::fmt_percent(1.0 / (1024.0 * 512.0)), "1.91e-4%");
+        assert_eq!(super::fmt_percent(0.0), "0.000%");
         assert_eq!(super::fmt_log10_tick(-0.9), "0.13");
         assert_eq!(super::fmt_log10_tick(0.2), "1.6");
         assert_eq!(super::fmt_log10_tick(-18.5), "3.2e-19");

@@ -60,6 +60,17 @@ pub enum Masking {
 }
 
 impl Masking {
+    pub const ALL: [Masking; 3] = [Masking::Separable, Masking::HeightCorrelated, Masking::Karis];
+
+    /// The name on the command line and in plan.json (kebab-case, as serde writes it).
+    pub fn name(self) -> &'static str {
+        match self {
+            Masking::Separable => "separable",
+            Masking::HeightCorrelated => "height-correlated",
+            Masking::Karis => "karis",
+        }
+    }
+
     /// `G2(l, v)` for unit directions in the local frame.
     /// Mirror: `fn ggx_g2` in shaders/common.wgsl.
     pub fn g2(self, l: Vec3, v: Vec3, alpha: f32) -> f32 {

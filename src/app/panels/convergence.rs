@@ -3,7 +3,7 @@
 //! efficiency `1 / (relMSE x seconds)` at the budget, and the rows as CSV.
 
 use crate::app::widgets::strategy_colour;
-use crate::app::{dialog, Command, Panel, PanelId, Shared};
+use crate::app::{Command, Panel, PanelId, Shared};
 use crate::model::converge::{run_converge, write_csv, ConvergeResult, ConvergeSettings};
 use crate::model::jobs::{take_finished, Job};
 use crate::trace::render::LightStrategy;
@@ -37,21 +37,10 @@ impl ConvergencePanel {
         );
     }
 
-    /// Write the rows as CSV to `path` (None: ask with a dialog).
-    pub fn export_csv(&mut self, shared: &mut Shared, path: Option<PathBuf>) {
+    /// Write the rows as CSV to `path`.
+    pub fn export_csv(&mut self, shared: &mut Shared, path: PathBuf) {
         let (Some(c), None) = (self.result.clone(), &self.csv_job) else { return };
-        self.csv_job = Some(shared.jobs.spawn("csv", move |_| {
-            let path = match path {
-                Some(p) => p,
-                None => match dialog::ask("write it with `envscope converge --csv FILE` instead", || {
-                    rfd::FileDialog::new().add_filter("CSV", &["csv"]).set_file_name("convergence.csv").save_file()
-                })? {
-                    Some(p) => p,
-                    None => return Ok(None),
-                },
-            };
-            write_csv(&c.report, &path).map(Some)
-        }));
+        self.csv_job = Some(shared.jobs.spawn("csv", move |_| write_csv(&c.report, &path).map(Some)));
     }
 }
 

@@ -82,8 +82,8 @@ impl Panel for LutPanel {
         let mut s = self.settings.clone();
         ui.horizontal(|ui| {
             ui.label("masking");
-            for m in [Masking::Separable, Masking::HeightCorrelated, Masking::Karis] {
-                ui.selectable_value(&mut s.masking, m, format!("{m:?}"));
+            for m in Masking::ALL {
+                ui.selectable_value(&mut s.masking, m, m.name());
             }
         });
         egui::Grid::new("lut options").num_columns(2).show(ui, |ui| {

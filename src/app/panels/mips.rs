@@ -7,7 +7,7 @@
 //! are graded as an engine reads them (`bake::grade`), level by level, in one table.
 
 use crate::app::widgets::{self, FULL_UV};
-use crate::app::{dialog, Command, Panel, PanelId, Shared};
+use crate::app::{Command, Panel, PanelId, Shared};
 use crate::bake::plan::{Product, SceneNeeds};
 use crate::bake::prefilter::mip_roughness;
 use crate::bake::run::GltfOutcome;
@@ -77,45 +77,18 @@ impl MipsPanel {
         self.job = Some(shared.jobs.spawn("bake", move |pr| run_bake(&map, options, scene, pr)));
     }
 
-    /// Export the bake into `dir` (None: ask for a folder in a dialog).
-    pub fn export(&mut self, shared: &mut Shared, dir: Option<PathBuf>) {
+    /// Export the bake into `dir`.
+    pub fn export(&mut self, shared: &mut Shared, dir: PathBuf) {
         let (Some(b), None) = (self.result.clone(), &self.export_job) else { return };
-        self.export_job = Some(shared.jobs.spawn("export", move |_| {
-            let dir = match dir {
-                Some(d) => d,
-                None => match dialog::ask("export with `envscope bake MAP --out DIR` instead", || {
-                    rfd::FileDialog::new().set_title("Export the bake into a folder").pick_folder()
-                })? {
-                    Some(d) => d,
-                    None => return Ok(None),
-                },
-            };
-            run_export(&b, &dir).map(|files| Some((dir, files)))
-        }));
+        self.export_job =
+            Some(shared.jobs.spawn("export", move |_| run_export(&b, &dir).map(|files| Some((dir, files)))));
     }
 
-    /// Open another baker's cube at `path` (None: ask in a dialog) and grade it with the bake.
-    pub fn open_bake(&mut self, shared: &mut Shared, path: Option<PathBuf>) {
+    /// Open another baker's cube at `path` and grade it with the bake.
+    pub fn open_bake(&mut self, shared: &mut Shared, path: PathBuf) {
         let Some(map) = shared.map.clone() else { return };
         let own = self.result.as_ref().map(|r| r.baked.clone());
-        self.open_job = Some(shared.jobs.spawn("grade bake", move |pr| {
-            let path = match path {
-                Some(p) => p,
-                None => match dialog::ask(
-                    "drop the .ktx2 or .dds on the Mips panel, or grade it with `envscope grade-bake MAP FILE`",
-                    || {
-                        rfd::FileDialog::new()
-                            .set_title("Open another baker's cube")
-                            .add_filter("Cube textures", &["ktx2", "dds"])
-                            .pick_file()
-                    },
-                )? {
-                    Some(p) => p,
-                    None => return Ok(None),
-                },
-            };
-            run_open_bake(&map, path, own, pr).map(Some)
-        }));
+        self.open_job = Some(shared.jobs.spawn("grade bake", move |pr| run_open_bake(&map, path, own, pr).map(Some)));
     }
 
     pub fn show(&mut self, product: MipProduct, layout: MipLayout) {
@@ -370,10 +343,10 @@ impl Panel for MipsPanel {
             ui.end_row();
             let masking_label = ui.label("masking");
             egui::ComboBox::from_id_salt("bake masking")
-                .selected_text(format!("{:?}", s.masking))
+                .selected_text(s.masking.name())
                 .show_ui(ui, |ui| {
-                    for m in [Masking::Separable, Masking::HeightCorrelated, Masking::Karis] {
-                        ui.selectable_value(&mut s.masking, m, format!("{m:?}"));
+                    for m in Masking::ALL {
+                        ui.selectable_value(&mut s.masking, m, m.name());
                     }
                 })
                 .response

@@ -157,8 +157,8 @@ impl Panel for PdfPanel {
             for (x, y, p) in &pdf.top {
                 cum += p;
                 ui.monospace(format!("({x}, {y})"));
-                ui.monospace(format!("{:.3}%", 100.0 * p));
-                ui.monospace(format!("{:.3}%", 100.0 * cum));
+                ui.monospace(widgets::fmt_percent(*p));
+                ui.monospace(widgets::fmt_percent(cum));
                 ui.end_row();
             }
         });
@@ -195,13 +195,13 @@ impl Panel for PdfPanel {
             let (x, y) = map.layout.texel_of_dir(w, h, d);
             let share = pd as f64 * map.layout.texel_solid_angle(w, h, x, y);
             let text = format!("pdf {pd:.4e} / sr\ntexel ({x}, {y}): {share:.4e} of all samples");
-            painter.text(
-                p + Vec2::new(14.0, 14.0),
-                egui::Align2::LEFT_TOP,
-                text,
-                egui::FontId::monospace(12.0),
-                Color32::WHITE,
-            );
+            // Left of the cursor near the right edge, so it never runs over the colour bar.
+            let (at, align) = if p.x > rect.right() - 280.0 {
+                (p + Vec2::new(-14.0, 14.0), egui::Align2::RIGHT_TOP)
+            } else {
+                (p + Vec2::new(14.0, 14.0), egui::Align2::LEFT_TOP)
+            };
+            painter.text(at, align, text, egui::FontId::monospace(12.0), Color32::WHITE);
             shared.set_probe(Some(display::probe(&map.image, map.layout, d)));
         }
         self.result = Some(pdf);

@@ -6,7 +6,7 @@
 //! for every strategy in turn.
 
 use crate::app::widgets::strategy_colour;
-use crate::app::{dialog, Command, Panel, PanelId, Shared};
+use crate::app::{Command, Panel, PanelId, Shared};
 use crate::image::HdrImage;
 use crate::model::jobs::{take_finished, Job, JobError};
 use crate::model::preview::{Device, Orbit, Preview, PreviewRequest, PreviewStatus, SplitErrorMetric};
@@ -100,20 +100,11 @@ impl PreviewPanel {
     }
 
     /// Load a reference EXR (None: ask with a dialog).
-    pub fn load_reference(&mut self, shared: &mut Shared, path: Option<std::path::PathBuf>) {
+    pub fn load_reference(&mut self, shared: &mut Shared, path: std::path::PathBuf) {
         if self.reference_job.is_some() {
             return;
         }
         self.reference_job = Some(shared.jobs.spawn("reference", move |_| {
-            let path = match path {
-                Some(p) => p,
-                None => match dialog::ask("render the reference here instead", || {
-                    rfd::FileDialog::new().add_filter("HDR images", &["exr", "hdr"]).pick_file()
-                })? {
-                    Some(p) => p,
-                    None => return Ok(None),
-                },
-            };
             let loaded = crate::io::load(&path, &crate::io::Limits::default()).map_err(JobError::from)?;
             Ok(Some((loaded.image, path.display().to_string())))
         }));

@@ -5,7 +5,7 @@
 //! samples..." or a CSV dropped on the window), then checked with a diagnosis of the classic
 //! bugs and, for a pdf column, the ratio of its pdf to the expected one.
 
-use crate::app::{dialog, widgets};
+use crate::app::widgets;
 use crate::app::{Command, Panel, PanelId, Shared};
 use crate::model::display::Look;
 use crate::model::jobs::{take_finished, Job};
@@ -61,29 +61,12 @@ impl SamplesPanel {
     }
 
     /// Check the samples of a CSV against the chosen strategy (None: ask with a dialog).
-    pub fn load(&mut self, shared: &mut Shared, path: Option<PathBuf>) {
+    pub fn load(&mut self, shared: &mut Shared, path: PathBuf) {
         let Some(map) = shared.map.clone() else { return };
         let (settings, look) = (self.settings, shared.look);
-        let label = match &path {
-            Some(p) => format!("check-samples: {}", p.file_name().unwrap_or_default().to_string_lossy()),
-            None => "check-samples".to_string(),
-        };
+        let label = format!("check-samples: {}", path.file_name().unwrap_or_default().to_string_lossy());
         self.job_failure = "samples not checked";
-        self.job = Some(shared.jobs.spawn(label, move |pr| {
-            let path = match path {
-                Some(p) => p,
-                None => {
-                    let otherwise = "drop the CSV on the window, or give it with --samples";
-                    match dialog::ask(otherwise, || {
-                        rfd::FileDialog::new().add_filter("Sample CSV", &["csv"]).pick_file()
-                    })? {
-                        Some(p) => p,
-                        None => return Ok(None),
-                    }
-                }
-            };
-            check_file(&map, &path, settings, look, pr).map(Some)
-        }));
+        self.job = Some(shared.jobs.spawn(label, move |pr| check_file(&map, &path, settings, look, pr).map(Some)));
     }
 
     fn textures(&mut self, ctx: &egui::Context, shared: &Shared) -> Option<Textures> {

@@ -179,6 +179,7 @@ fn make_display_image(
 }
 
 fn histogram(ui: &mut egui::Ui, map: &MapData, ev: f32) {
+    let negative = map.stats.negative_texels;
     let h = &map.histogram;
     let step = (h.hi - h.lo) as f64 / h.counts.len() as f64;
     let bars: Vec<egui_plot::Bar> = h
@@ -199,15 +200,19 @@ fn histogram(ui: &mut egui::Ui, map: &MapData, ev: f32) {
             // Where the exposure puts display white (luminance 1 after exposure).
             plot.vline(egui_plot::VLine::new("display white", -ev as f64).color(Color32::from_rgb(240, 200, 80)));
         });
-    ui.label(format!("{} texels at or below 0, {} non-finite", h.zero_or_negative, h.non_finite));
+    ui.label(format!(
+        "not in the histogram: {} texels of luminance 0 or below, {} non-finite ({negative} texels have a negative \
+         channel)",
+        h.zero_or_negative, h.non_finite
+    ));
 }
 
 /// The tone map's colour scale at the view's bottom left, for the looks that are one.
 fn legend(painter: &egui::Painter, view: Rect, look: &Look) {
-    if let Some((colour_at, ticks, caption)) = widgets::look_legend(look) {
+    if let Some(l) = widgets::look_legend(look) {
         let width = (view.width() * 0.4).clamp(120.0, 320.0);
         let bar = Rect::from_min_size(view.left_bottom() + Vec2::new(14.0, -36.0), Vec2::new(width, 10.0));
-        widgets::paint_ramp(painter, bar, &*colour_at, &ticks, &caption);
+        widgets::paint_ramp(painter, bar, &*l.colour_at, &l.ticks, &l.caption);
     }
 }
 
