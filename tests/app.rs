@@ -326,6 +326,10 @@ fn mips_bake_shows_every_level_with_errors_plan_and_export() {
     }));
     h.state_mut().push(Command::ShowPanel(PanelId::Mips));
     settle(&mut h);
+    assert!(h.state().panels.mips.result.is_none(), "showing the tab does not start a bake");
+    h.get_by_label_contains("no bake yet");
+    h.state_mut().push(Command::Bake);
+    settle(&mut h);
     let bake = h.state().panels.mips.result.clone().expect("the Mips panel bakes");
     assert_eq!(bake.baked.mips.len(), 5);
     assert!(bake.baked.mips[..4].iter().all(Option::is_some) && bake.baked.mips[4].is_none());
@@ -511,7 +515,7 @@ fn lut_panel_reads_out_scale_bias_and_multiple_scattering() {
     h.state_mut().push(Command::SetLutSettings(settings.clone()));
     settle(&mut h);
     // Height-correlated masking shadows less, so it keeps more energy.
-    h.get_by_label("HeightCorrelated").click();
+    h.get_by_label("height-correlated").click();
     settle(&mut h);
     let hc = h.state().panels.lut.result.as_ref().unwrap().lut.clone();
     assert_eq!(hc.masking, Masking::HeightCorrelated);
@@ -740,6 +744,7 @@ fn preview_and_bake_stay_finite_on_stiff_maps() {
         settle(&mut h);
         h.state_mut().push(Command::SetBakeSettings(small_bake()));
         h.state_mut().push(Command::ShowPanel(PanelId::Mips));
+        h.state_mut().push(Command::Bake);
         settle(&mut h);
         let bake = h.state().panels.mips.result.clone().expect("baked");
         for m in bake.baked.mips.iter().flatten() {
@@ -942,6 +947,7 @@ fn keyboard_shortcuts_do_what_the_help_overlay_lists() {
     // Zoom, pan and fit in the flat view.
     press(&mut h, Modifiers::NONE, Key::Plus);
     assert_eq!(h.state().panels.viewer.pan_zoom.zoom, ZOOM_STEP);
+    h.get_by_label_contains("zoom 1.25x");
     press(&mut h, Modifiers::NONE, Key::ArrowLeft);
     press(&mut h, Modifiers::NONE, Key::ArrowUp);
     let pan = h.state().panels.viewer.pan_zoom.pan;
@@ -1074,4 +1080,51 @@ fn without_a_desktop_dialog_the_in_app_dialog_opens_a_map() {
     let app = h.state();
     assert_eq!(app.shared.map.as_ref().unwrap().image.width(), 64, "the chosen map is loaded");
     assert_eq!(app.shared.recent.first(), Some(&path));
+}
+
+/// One bake serves every panel: the BRDF LUT tab shows the Mips bake's LUT when its parameters
+/// match (no second LUT job), and the Preview traces with the bake's split-sum products.
+#[test]
+fn the_mips_bake_is_shared_with_the_lut_tab_and_the_preview() {
+    use envscope::model::lut::LutSettings;
+    if !gpu_available() {
+        return;
+    }
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    let bake = envscope::model::bake::BakeSettings { size: 32, ..small_bake() };
+    h.state_mut().push(Command::SetBakeSettings(bake.clone()));
+    h.state_mut().push(Command::ShowPanel(PanelId::Mips));
+    h.state_mut().push(Command::Bake);
+    settle(&mut h);
+    let baked = h.state().panels.mips.result.clone().expect("baked");
+    // The LUT tab at the bake's LUT parameters: the bake's LUT, no job.
+    h.state_mut().push(Command::SetLutSettings(LutSettings {
+        size: bake.lut_size,
+        samples: bake.lut_samples,
+        masking: bake.masking,
+        ..Default::default()
+    }));
+    h.state_mut().push(Command::ShowPanel(PanelId::Lut));
+    h.step();
+    h.step();
+    assert!(h.state().shared.jobs.running().is_empty(), "no LUT is baked again");
+    let lut = h.state().panels.lut.result.as_ref().expect("the bake's LUT is shown").lut.clone();
+    assert_eq!(&*lut.image.pixels(), &*baked.baked.lut.as_ref().unwrap().image.pixels());
+    h.get_by_label_contains("made by the Mips bake");
+    // Other parameters: baked by the LUT tab itself.
+    h.state_mut().push(Command::SetLutSettings(LutSettings { size: 16, samples: 32, ..Default::default() }));
+    settle(&mut h);
+    h.get_by_label_contains("made by this panel");
+    // The Preview uses the bake's split-sum products and says so.
+    h.state_mut().push(Command::SetPreviewSettings(envscope::app::panels::PreviewSettings {
+        target_spp: 4,
+        ..Default::default()
+    }));
+    h.state_mut().push(Command::ShowPanel(PanelId::Preview));
+    settle(&mut h);
+    let status = preview_status(&h);
+    let note = status.lock().unwrap().split_note.clone();
+    assert!(note.contains("the Mips bake's (32-texel faces"), "{note}");
+    assert!(status.lock().unwrap().split_relmse.is_some_and(f64::is_finite));
 }

@@ -142,6 +142,8 @@ pub struct Shared {
     pub jobs: Jobs,
     /// The file dialogs (the desktop's, or envscope's own where it has none).
     pub dialogs: dialog::Dialogs,
+    /// Bake products one panel made that another uses instead of baking them again.
+    pub bakes: crate::model::bake::BakeCache,
     /// Hide run-to-run varying text (timings, load toasts) so snapshots are reproducible.
     pub stable_for_snapshots: bool,
     /// The preview stays on the CPU tracer.
@@ -284,6 +286,7 @@ impl EnvscopeApp {
             probe_seen: false,
             jobs,
             dialogs: Default::default(),
+            bakes: Default::default(),
             stable_for_snapshots: false,
             no_gpu: opts.no_gpu,
             pending: Vec::new(),
@@ -437,6 +440,7 @@ impl EnvscopeApp {
                     self.shared.toast(format!("loaded {} in {:.2} s", map.name, map.load_seconds), detail, false);
                 }
                 self.shared.map = Some(Arc::new(map));
+                self.shared.bakes.map_changed();
                 for p in self.panels.all_mut() {
                     p.map_loaded(&mut self.shared);
                 }

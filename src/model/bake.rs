@@ -90,6 +90,8 @@ pub struct BakeResult {
     pub options: BakeOptions,
     /// What the plan was made for ("everything" or the scene's name).
     pub planned_for: String,
+    /// Planned for no scene: every product at every level (so any material can use it).
+    pub every_product: bool,
     /// The map it was baked from (written into the exported files).
     pub source: BakeSource,
 }
@@ -129,6 +131,7 @@ pub fn run_bake(
     scene: Option<(String, SceneNeeds)>,
     progress: &JobProgress,
 ) -> Result<BakeResult, JobError> {
+    let every_product = scene.is_none();
     let mut planned_for =
         scene.as_ref().map_or_else(|| "everything (no scene)".to_string(), |(n, _)| format!("scene {n}"));
     if map.layout == crate::mapping::Layout::Equirect {
@@ -147,7 +150,7 @@ pub fn run_bake(
         Some(p) => source.with_file(p),
         None => BakeSource { path: map.name.clone(), ..source },
     };
-    Ok(BakeResult { map_id: map.id, baked: Arc::new(baked), options, planned_for, source })
+    Ok(BakeResult { map_id: map.id, baked: Arc::new(baked), options, planned_for, every_product, source })
 }
 
 /// Write the bake's files into `dir`.
@@ -264,4 +267,65 @@ pub fn run_open_bake(
         }
     }
     Ok(OpenedBake { map_id: map.id, path, texture, grade, own: own_grades, directions: APP_GRADE_DIRECTIONS })
+}
+
+/// Bake products one panel made that another can use instead of baking them again: BRDF LUTs
+/// by their parameters (the LUT panel's and every bake's) and the split-sum products of the
+/// latest bake of every product (the Preview's), for the map they were made of.
+#[derive(Default)]
+pub struct BakeCache {
+    luts: Vec<((crate::brdf::ggx::Masking, usize, u32), Arc<crate::bake::brdf_lut::BrdfLut>, &'static str)>,
+    split_sum: Option<(u64, Arc<crate::trace::split_sum::SplitSum>, String)>,
+}
+
+impl BakeCache {
+    /// The LUT of `(masking, size, samples)` and who made it, if one was made.
+    pub fn lut(
+        &self,
+        key: (crate::brdf::ggx::Masking, usize, u32),
+    ) -> Option<(Arc<crate::bake::brdf_lut::BrdfLut>, &'static str)> {
+        self.luts.iter().find(|(k, _, _)| *k == key).map(|(_, l, who)| (l.clone(), *who))
+    }
+
+    pub fn add_lut(
+        &mut self,
+        key: (crate::brdf::ggx::Masking, usize, u32),
+        lut: Arc<crate::bake::brdf_lut::BrdfLut>,
+        who: &'static str,
+    ) {
+        if self.lut(key).is_none() {
+            // A LUT is at most a few MB; a handful of parameter sets stay.
+            if self.luts.len() >= 8 {
+                self.luts.remove(0);
+            }
+            self.luts.push((key, lut, who));
+        }
+    }
+
+    /// A finished bake: its LUT, and its split-sum products when it made every product.
+    pub fn add_bake(&mut self, b: &BakeResult) {
+        let o = &b.options;
+        if let Some(l) = &b.baked.lut {
+            self.add_lut((o.masking, o.lut_size, o.lut_samples), Arc::new(l.clone()), "the Mips bake");
+        }
+        if b.every_product && !b.baked.mips.is_empty() {
+            let note = format!(
+                "split-sum products: the Mips bake's ({}-texel faces, {} mips, {} samples per texel)",
+                o.size,
+                b.baked.mips.len(),
+                o.samples
+            );
+            self.split_sum = Some((b.map_id, Arc::new(crate::trace::split_sum::SplitSum::from_baked(&b.baked)), note));
+        }
+    }
+
+    /// The split-sum products of a full bake of map `map_id`, with the note that says whose.
+    pub fn split_sum(&self, map_id: u64) -> Option<(Arc<crate::trace::split_sum::SplitSum>, String)> {
+        self.split_sum.as_ref().filter(|(id, _, _)| *id == map_id).map(|(_, s, n)| (s.clone(), n.clone()))
+    }
+
+    /// A new map: the split-sum products of the old one go (LUTs do not depend on the map).
+    pub fn map_changed(&mut self) {
+        self.split_sum = None;
+    }
 }

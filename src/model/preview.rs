@@ -151,6 +151,8 @@ enum Msg {
     RenderReference(u32),
     LoadReference(HdrImage, String),
     ClearReference,
+    /// Split-sum products of map `id` made elsewhere (a full bake), with the note saying whose.
+    Products(u64, Arc<SplitSum>, String),
     RunAll(f64, u32),
     Shutdown,
 }
@@ -229,6 +231,11 @@ impl Preview {
 
     pub fn clear_reference(&self) {
         let _ = self.tx.send(Msg::ClearReference);
+    }
+
+    /// Use split-sum products of map `map_id` baked elsewhere (instead of baking its own).
+    pub fn use_products(&self, map_id: u64, products: Arc<SplitSum>, note: String) {
+        let _ = self.tx.send(Msg::Products(map_id, products, note));
     }
 
     /// Run each strategy for `seconds` of compute against the reference (rendered first at
@@ -467,6 +474,23 @@ impl Worker {
                         Msg::RunAll(seconds, reference_spp) => {
                             self.sync();
                             self.run_all(seconds, reference_spp);
+                        }
+                        Msg::Products(id, products, note) => {
+                            self.products = Some((id, products));
+                            self.set_status(|s| {
+                                s.split_note = note;
+                                s.split_seconds = 0.0;
+                            });
+                            self.split_uploaded = None;
+                            if self.built_map == Some(id) && self.backend.is_some() {
+                                // The view's split-sum image from these products (on the GPU
+                                // the accumulation starts again, and the next step publishes).
+                                self.refine_split();
+                                self.view_unpublished = true;
+                                if self.spp() > 0 {
+                                    self.publish(None);
+                                }
+                            }
                         }
                     }
                 }

@@ -19,11 +19,16 @@ pub struct LutPanel {
     pub hover: Option<(f32, f32)>,
     job: Option<Job<LutResult>>,
     texture: Option<((usize, LutChannel), egui::TextureHandle)>,
+    /// Who made the LUT shown: this panel, or another (a bake with the same LUT parameters).
+    made_by: &'static str,
 }
+
+/// Who made a LUT this panel baked.
+const PANEL_LUT: &str = "this panel";
 
 impl LutPanel {
     pub fn new(settings: LutSettings) -> LutPanel {
-        LutPanel { settings, result: None, hover: None, job: None, texture: None }
+        LutPanel { settings, result: None, hover: None, job: None, texture: None, made_by: PANEL_LUT }
     }
 
     /// New options; the table is baked again only when masking, size or samples change.
@@ -32,6 +37,13 @@ impl LutPanel {
             self.result.as_ref().is_none_or(|r| (r.lut.masking, r.lut.size, r.lut.samples) != settings.bake_params());
         self.settings = settings.clone();
         if rebake {
+            if let Some((lut, who)) = shared.bakes.lut(settings.bake_params()) {
+                // Made already (by a bake with these LUT parameters): shown, not baked again.
+                self.result = Some(LutResult { lut });
+                self.made_by = who;
+                self.job = None;
+                return;
+            }
             self.job =
                 Some(shared.jobs.spawn(format!("LUT: {:?}", settings.masking), move |pr| run_lut(&settings, pr)));
         }
@@ -63,7 +75,11 @@ impl Panel for LutPanel {
 
     fn poll(&mut self, _shown: bool, shared: &mut Shared) {
         match take_finished(&mut self.job) {
-            Some(Ok(l)) => self.result = Some(l),
+            Some(Ok(l)) => {
+                shared.bakes.add_lut((l.lut.masking, l.lut.size, l.lut.samples), l.lut.clone(), PANEL_LUT);
+                self.made_by = PANEL_LUT;
+                self.result = Some(l);
+            }
             Some(Err(e)) => shared.job_ended("LUT not baked", e),
             None => {}
         }
@@ -136,13 +152,11 @@ impl Panel for LutPanel {
             row("multiple scattering 1 - E", format!("{:.5}", o.multiple_scattering));
             row("compensation 1 / E", format!("{:.5}", o.compensation));
         });
+        let what = format!("{0}x{0}, {1} samples per texel, {2}", lut.size, lut.samples, lut.masking.name());
         if shared.stable_for_snapshots {
-            ui.label(format!("{0}x{0}, {1} samples per texel, {2:?}", lut.size, lut.samples, lut.masking));
+            ui.label(format!("{what}, made by {}", self.made_by));
         } else {
-            ui.label(format!(
-                "{0}x{0}, {1} samples per texel, {2:?}, baked in {3:.3} s",
-                lut.size, lut.samples, lut.masking, lut.seconds
-            ));
+            ui.label(format!("{what}, made by {} in {:.3} s", self.made_by, lut.seconds));
         }
     }
 

@@ -234,15 +234,10 @@ impl Panel for MipsPanel {
         PanelId::Mips
     }
 
-    fn needs(&mut self, shared: &mut Shared) {
-        if shared.map.is_some() && self.result.is_none() && self.job.is_none() {
-            shared.push(Command::Bake);
-        }
-    }
-
     fn poll(&mut self, _shown: bool, shared: &mut Shared) {
         match take_finished(&mut self.job) {
             Some(Ok(b)) if b.map_id == shared.map_id() => {
+                shared.bakes.add_bake(&b);
                 self.product = first_product(&b.baked);
                 self.result = Some(Arc::new(b));
                 // A cube opened before this bake was graded against the previous one (or none):
@@ -294,13 +289,14 @@ impl Panel for MipsPanel {
         self.open_job = None;
     }
 
-    fn screenshot_setup(&mut self, _shared: &mut Shared) {
+    fn screenshot_setup(&mut self, shared: &mut Shared) {
         // A smaller bake than the default so the debug build's screenshot is quick, planned
-        // for the balls scene so the shot shows levels left out and why (the bake starts when
-        // the map is loaded: see `needs`).
+        // for the balls scene so the shot shows levels left out and why (the Bake command
+        // waits for the map to load).
         self.settings.size = 128;
         self.settings.samples = 32;
         self.settings.plan_for = PlanFor::CurrentScene;
+        shared.push(Command::Bake);
     }
 
     fn has_content(&self) -> bool {
@@ -465,7 +461,12 @@ impl Panel for MipsPanel {
     fn view(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
         let Some(result) = self.result.clone() else {
             ui.centered_and_justified(|ui| {
-                ui.label(if self.job.is_some() { "baking…" } else { "press Bake to prefilter the map" })
+                ui.label(if self.job.is_some() {
+                    "baking…"
+                } else {
+                    "no bake yet: Bake prefilters the map (specular mips, irradiance, SH9, BRDF LUT) and measures \
+                     each product's error against brute force; the Preview and the BRDF LUT tab then use its products"
+                })
             });
             return;
         };

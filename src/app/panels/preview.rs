@@ -49,11 +49,13 @@ pub struct PreviewPanel {
     reference_job: Option<Job<Option<(HdrImage, String)>>>,
     /// The worker's images as textures and the status version they show.
     textures: Option<(u64, [TextureHandle; 3])>,
+    /// The shared split-sum products last handed to the worker.
+    products_given: Option<std::sync::Arc<crate::trace::split_sum::SplitSum>>,
 }
 
 impl PreviewPanel {
     pub fn new(settings: PreviewSettings) -> PreviewPanel {
-        PreviewPanel { settings, worker: None, reference_job: None, textures: None }
+        PreviewPanel { settings, worker: None, reference_job: None, textures: None, products_given: None }
     }
 
     /// What the worker should show, from the state.
@@ -89,6 +91,13 @@ impl PreviewPanel {
         if let Some(w) = &mut self.worker {
             w.pause(false);
             w.request(&request, id, &env);
+            // A full bake of this map made in the Mips tab: its products replace the preview's own.
+            if let Some((products, note)) = shared.bakes.split_sum(id) {
+                if !self.products_given.as_ref().is_some_and(|g| std::sync::Arc::ptr_eq(g, &products)) {
+                    self.products_given = Some(products.clone());
+                    w.use_products(id, products, note);
+                }
+            }
         }
     }
 

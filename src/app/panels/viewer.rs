@@ -2,7 +2,7 @@
 //! a flat projection with pan and zoom or a perspective look-around, the pixel probe, the
 //! log-luminance histogram and the statistics of `info`.
 
-use crate::app::widgets::{self, FULL_UV};
+use crate::app::widgets::{self, fmt_value, FULL_UV};
 use crate::app::{Command, Panel, PanelId, Shared};
 use crate::image::HdrImage;
 use crate::model::display::{self, DisplayMap, Look, LookAround, Projection, Special};
@@ -207,6 +207,31 @@ fn histogram(ui: &mut egui::Ui, map: &MapData, ev: f32) {
     ));
 }
 
+/// From this many points per texel on, the flat view prints each texel's RGB on it.
+pub const PIXEL_VALUES_MIN_POINTS: f32 = 56.0;
+
+/// The texels of an image of `size` texels drawn in `img_rect` that show in `view`, with the
+/// centre of each on screen.
+pub fn visible_texels(view: Rect, img_rect: Rect, size: Vec2) -> Vec<(usize, usize, egui::Pos2)> {
+    let (w, h) = (size.x.max(1.0), size.y.max(1.0));
+    let (sx, sy) = (img_rect.width() / w, img_rect.height() / h);
+    let range = |lo: f32, hi: f32, origin: f32, step: f32, n: f32| {
+        let a = ((lo - origin) / step).floor().clamp(0.0, n) as usize;
+        let b = ((hi - origin) / step).ceil().clamp(0.0, n) as usize;
+        a..b
+    };
+    let xs = range(view.left(), view.right(), img_rect.left(), sx, w);
+    let ys = range(view.top(), view.bottom(), img_rect.top(), sy, h);
+    let mut out = Vec::with_capacity(xs.len() * ys.len());
+    for ty in ys {
+        for tx in xs.clone() {
+            let c = egui::pos2(img_rect.left() + (tx as f32 + 0.5) * sx, img_rect.top() + (ty as f32 + 0.5) * sy);
+            out.push((tx, ty, c));
+        }
+    }
+    out
+}
+
 /// The tone map's colour scale at the view's bottom left, for the looks that are one.
 fn legend(painter: &egui::Painter, view: Rect, look: &Look) {
     if let Some(l) = widgets::look_legend(look) {
@@ -372,6 +397,44 @@ impl Panel for ViewerPanel {
         let img_rect = widgets::image_rect(rect, size, self.pan_zoom.zoom, self.pan_zoom.pan);
         painter.with_clip_rect(rect).image(tex.id(), img_rect, FULL_UV, Color32::WHITE);
         legend(&painter, rect, &shared.look);
+        let points_per_texel = img_rect.width() / size.x.max(1.0);
+        if let Some(layout) = proj.layout().filter(|_| points_per_texel >= PIXEL_VALUES_MIN_POINTS) {
+            let painter = painter.with_clip_rect(rect);
+            for (tx, ty, centre) in visible_texels(rect, img_rect, size) {
+                let uv = glam::Vec2::new((tx as f32 + 0.5) / size.x, (ty as f32 + 0.5) / size.y);
+                let Some(d) = layout.uv_to_dir(uv) else { continue };
+                let p = display::probe(&map.image, map.layout, d);
+                // Dark text on bright texels, light on dark, as the look draws them.
+                let shown = shared.look.tonemap.apply(p.rgb, shared.look.ev, shared.look.offset);
+                let ink = if crate::luminance(shown) > 0.45 { Color32::BLACK } else { Color32::WHITE };
+                let text = format!("{}\n{}\n{}", fmt_value(p.rgb[0]), fmt_value(p.rgb[1]), fmt_value(p.rgb[2]));
+                painter.text(centre, egui::Align2::CENTER_CENTER, text, egui::FontId::monospace(10.0), ink);
+            }
+        }
+        // The zoom and how many screen pixels a texel of the image on screen takes (1:1 at 1).
+        let ppp = ui.ctx().pixels_per_point();
+        let pixels_per_texel = points_per_texel * ppp;
+        let ratio = if (pixels_per_texel - 1.0).abs() < 0.02 {
+            "1:1".to_string()
+        } else if pixels_per_texel >= 1.0 {
+            format!("1 texel = {pixels_per_texel:.1} px")
+        } else {
+            format!("1 px = {:.1} texels", 1.0 / pixels_per_texel)
+        };
+        let at = Rect::from_min_size(rect.right_top() + Vec2::new(-230.0, 6.0), Vec2::new(224.0, 18.0));
+        ui.put(
+            at,
+            egui::Label::new(
+                egui::RichText::new(format!("zoom {:.2}x · {ratio}", self.pan_zoom.zoom))
+                    .monospace()
+                    .color(Color32::from_gray(230))
+                    .background_color(Color32::from_black_alpha(210)),
+            )
+            .wrap_mode(egui::TextWrapMode::Extend),
+        )
+        .on_hover_text(format!(
+            "values are printed on the texels from {PIXEL_VALUES_MIN_POINTS} points per texel; + / - zoom, F fits"
+        ));
         let probe = response.hover_pos().filter(|p| img_rect.contains(*p)).and_then(|p| {
             let uv =
                 glam::Vec2::new((p.x - img_rect.left()) / img_rect.width(), (p.y - img_rect.top()) / img_rect.height());
@@ -383,5 +446,28 @@ impl Panel for ViewerPanel {
     fn map_loaded(&mut self, _shared: &mut Shared) {
         self.pan_zoom = PanZoom::default();
         self.projected = None;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_the_texels_on_screen_are_labelled() {
+        // A 64x32 image drawn 64 points a texel, its left edge 100 points left of the view.
+        let view = Rect::from_min_size(egui::pos2(0.0, 0.0), Vec2::new(400.0, 300.0));
+        let img = Rect::from_min_size(egui::pos2(-100.0, -20.0), Vec2::new(64.0 * 64.0, 32.0 * 64.0));
+        let t = visible_texels(view, img, Vec2::new(64.0, 32.0));
+        // x: -100..4000 over 0..400 -> texels 1..8 (1 starts at -36); y: -20.. over 0..300 -> 0..5.
+        let xs: std::collections::BTreeSet<usize> = t.iter().map(|v| v.0).collect();
+        let ys: std::collections::BTreeSet<usize> = t.iter().map(|v| v.1).collect();
+        assert_eq!(xs.into_iter().collect::<Vec<_>>(), (1..8).collect::<Vec<_>>());
+        assert_eq!(ys.into_iter().collect::<Vec<_>>(), (0..5).collect::<Vec<_>>());
+        let (_, _, c) = t.iter().find(|v| v.0 == 1 && v.1 == 0).unwrap();
+        assert_eq!((c.x, c.y), (-100.0 + 96.0, -20.0 + 32.0));
+        // Off screen entirely: nothing.
+        let away = Rect::from_min_size(egui::pos2(5000.0, 0.0), Vec2::new(64.0, 32.0));
+        assert!(visible_texels(view, away, Vec2::new(64.0, 32.0)).is_empty());
     }
 }
