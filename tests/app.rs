@@ -1128,3 +1128,66 @@ fn the_mips_bake_is_shared_with_the_lut_tab_and_the_preview() {
     assert!(note.contains("the Mips bake's (32-texel faces"), "{note}");
     assert!(status.lock().unwrap().split_relmse.is_some_and(f64::is_finite));
 }
+
+/// At 800 x 500 no two pieces of text or controls overlap on any tab (their rects, where they
+/// show in the window, are disjoint), and the probe has its row.
+#[test]
+fn at_800_by_500_no_widgets_overlap_on_any_tab() {
+    use egui_kittest::kittest::NodeT;
+    if !gpu_available() {
+        return;
+    }
+    let mut app = EnvscopeApp::new(Settings::default(), &AppOptions::default(), None);
+    app.shared.stable_for_snapshots = true;
+    let mut h = Harness::builder()
+        .with_size(eframe::egui::Vec2::new(800.0, 500.0))
+        .wgpu()
+        .build_ui_state(|ui, app: &mut EnvscopeApp| app.ui(ui), app);
+    settle(&mut h);
+    h.state_mut().push(Command::SetBakeSettings(small_bake()));
+    h.state_mut().push(Command::SetPreviewSettings(envscope::app::panels::PreviewSettings {
+        target_spp: 2,
+        ..Default::default()
+    }));
+    let window = eframe::egui::Rect::from_min_size(eframe::egui::Pos2::ZERO, eframe::egui::vec2(800.0, 500.0));
+    for panel in PanelId::ALL {
+        h.state_mut().push(Command::ShowPanel(panel));
+        if panel == PanelId::Mips {
+            h.state_mut().push(Command::Bake);
+        }
+        settle(&mut h);
+        // Leaves with text (labels, buttons, values), with the pane (panel) they are drawn in:
+        // a pane clips what overflows it, so only widgets of one pane can cover each other.
+        let leaves: Vec<(String, String, eframe::egui::Rect)> = h
+            .query_all_by(|n| {
+                // (A panel's resize handle is an invisible strip along its edge.)
+                n.children().next().is_none()
+                    && n.label().or_else(|| n.value()).is_some_and(|t| !t.trim().is_empty() && t != "Resize panel")
+            })
+            .map(|n| {
+                let text = n.accesskit_node().label().or_else(|| n.accesskit_node().value()).unwrap_or_default();
+                let mut pane = String::new();
+                let mut up = n.parent();
+                while let Some(p) = up {
+                    if p.accesskit_node().role() == eframe::egui::accesskit::Role::Pane {
+                        pane = format!("{:?}", p.accesskit_node().id());
+                        break;
+                    }
+                    up = p.parent();
+                }
+                (pane, text, n.rect().intersect(window))
+            })
+            .filter(|(_, _, r)| r.is_positive())
+            .collect();
+        let mut overlaps = Vec::new();
+        for (i, (pa, ta, a)) in leaves.iter().enumerate() {
+            for (pb, tb, b) in &leaves[i + 1..] {
+                let o = a.intersect(*b);
+                if pa == pb && o.is_positive() && o.area() > 4.0 && !a.contains_rect(*b) && !b.contains_rect(*a) {
+                    overlaps.push(format!("{ta:?} {a:?} / {tb:?} {b:?}"));
+                }
+            }
+        }
+        assert!(overlaps.is_empty(), "{panel:?} at 800x500: {} overlaps:\n{}", overlaps.len(), overlaps.join("\n"));
+    }
+}

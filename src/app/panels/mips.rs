@@ -186,10 +186,26 @@ fn grade_table(ui: &mut egui::Ui, o: &OpenedBake, stable: bool) {
 
 /// Each product's time and error, and the plan.
 fn reports(ui: &mut egui::Ui, result: &BakeResult, stable: bool) {
+    // Side by side where both tables fit, one above the other in a narrow window.
+    if ui.available_width() >= REPORTS_SIDE_BY_SIDE_WIDTH {
+        ui.columns(2, |cols| {
+            let (left, right) = cols.split_at_mut(1);
+            products_table(&mut left[0], result, stable);
+            plan_table(&mut right[0], result);
+        });
+    } else {
+        products_table(ui, result, stable);
+        ui.separator();
+        plan_table(ui, result);
+    }
+}
+
+/// Below this width the products and plan tables are stacked.
+const REPORTS_SIDE_BY_SIDE_WIDTH: f32 = 760.0;
+
+fn products_table(ui: &mut egui::Ui, result: &BakeResult, stable: bool) {
     let baked = &result.baked;
-    ui.columns(2, |cols| {
-        let (left, right) = cols.split_at_mut(1);
-        let ui = &mut left[0];
+    {
         ui.strong("Products: time and error vs brute force");
         if stable {
             ui.label(format!("planned for {}", result.planned_for));
@@ -212,7 +228,12 @@ fn reports(ui: &mut egui::Ui, result: &BakeResult, stable: bool) {
             }
         });
         ui.label("specular and irradiance: relative luminance at fixed directions vs the integral over every texel");
-        let ui = &mut right[0];
+    }
+}
+
+fn plan_table(ui: &mut egui::Ui, result: &BakeResult) {
+    let baked = &result.baked;
+    {
         ui.strong("Plan");
         egui::Grid::new("plan").num_columns(2).striped(true).show(ui, |ui| {
             for e in &baked.plan.entries {
@@ -226,7 +247,7 @@ fn reports(ui: &mut egui::Ui, result: &BakeResult, stable: bool) {
                 ui.end_row();
             }
         });
-    });
+    }
 }
 
 impl Panel for MipsPanel {
