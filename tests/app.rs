@@ -1110,7 +1110,7 @@ fn the_mips_bake_is_shared_with_the_lut_tab_and_the_preview() {
     h.step();
     assert!(h.state().shared.jobs.running().is_empty(), "no LUT is baked again");
     let lut = h.state().panels.lut.result.as_ref().expect("the bake's LUT is shown").lut.clone();
-    assert_eq!(&*lut.image.pixels(), &*baked.baked.lut.as_ref().unwrap().image.pixels());
+    assert_eq!(lut.image.pixels(), baked.baked.lut.as_ref().unwrap().image.pixels());
     h.get_by_label_contains("made by the Mips bake");
     // Other parameters: baked by the LUT tab itself.
     h.state_mut().push(Command::SetLutSettings(LutSettings { size: 16, samples: 32, ..Default::default() }));

@@ -269,30 +269,25 @@ pub fn run_open_bake(
     Ok(OpenedBake { map_id: map.id, path, texture, grade, own: own_grades, directions: APP_GRADE_DIRECTIONS })
 }
 
+/// A BRDF LUT's parameters: masking, size, samples per texel.
+pub type LutKey = (crate::brdf::ggx::Masking, usize, u32);
+
 /// Bake products one panel made that another can use instead of baking them again: BRDF LUTs
 /// by their parameters (the LUT panel's and every bake's) and the split-sum products of the
 /// latest bake of every product (the Preview's), for the map they were made of.
 #[derive(Default)]
 pub struct BakeCache {
-    luts: Vec<((crate::brdf::ggx::Masking, usize, u32), Arc<crate::bake::brdf_lut::BrdfLut>, &'static str)>,
+    luts: Vec<(LutKey, Arc<crate::bake::brdf_lut::BrdfLut>, &'static str)>,
     split_sum: Option<(u64, Arc<crate::trace::split_sum::SplitSum>, String)>,
 }
 
 impl BakeCache {
     /// The LUT of `(masking, size, samples)` and who made it, if one was made.
-    pub fn lut(
-        &self,
-        key: (crate::brdf::ggx::Masking, usize, u32),
-    ) -> Option<(Arc<crate::bake::brdf_lut::BrdfLut>, &'static str)> {
+    pub fn lut(&self, key: LutKey) -> Option<(Arc<crate::bake::brdf_lut::BrdfLut>, &'static str)> {
         self.luts.iter().find(|(k, _, _)| *k == key).map(|(_, l, who)| (l.clone(), *who))
     }
 
-    pub fn add_lut(
-        &mut self,
-        key: (crate::brdf::ggx::Masking, usize, u32),
-        lut: Arc<crate::bake::brdf_lut::BrdfLut>,
-        who: &'static str,
-    ) {
+    pub fn add_lut(&mut self, key: LutKey, lut: Arc<crate::bake::brdf_lut::BrdfLut>, who: &'static str) {
         if self.lut(key).is_none() {
             // A LUT is at most a few MB; a handful of parameter sets stay.
             if self.luts.len() >= 8 {
