@@ -676,7 +676,9 @@ fn convergence_plots_each_strategy_and_exports_csv() {
     settle(&mut h);
     h.state_mut().push(Command::SetConvergeSettings(ConvergeSettings {
         strategies: vec![LightStrategy::Bsdf, LightStrategy::Mis],
-        budget_seconds: 0.2,
+        // Enough for 1, 2, ... spp to make two points even while the other app tests load
+        // both cores (at 0.2 s a loaded run made one).
+        budget_seconds: 1.0,
         reference_spp: 32,
         seed: 3,
     }));

@@ -85,6 +85,9 @@ pub struct Settings {
     pub scene: String,
     /// The side panel is shown (it can be hidden to give the view the whole window).
     pub controls_shown: bool,
+    /// The zoom factor to return to: the app was closed in presentation mode, whose larger zoom
+    /// egui keeps with the window's state.
+    pub zoom_before_presentation: Option<f32>,
     pub viewer: ViewerSettings,
     pub pdf: PdfSettings,
     pub samples: SampleSettings,
@@ -103,6 +106,7 @@ impl Default for Settings {
             panel: PanelId::Viewer,
             scene: "balls".into(),
             controls_shown: true,
+            zoom_before_presentation: None,
             viewer: Default::default(),
             pdf: Default::default(),
             samples: Default::default(),
@@ -223,6 +227,8 @@ pub struct EnvscopeApp {
     pub controls_shown: bool,
     /// The zoom factor before presentation mode enlarged everything.
     zoom_before_presentation: Option<f32>,
+    /// A zoom factor to set on the first frame (the last run ended in presentation mode).
+    zoom_to_restore: Option<f32>,
     pub last_frame_ms: f32,
     /// eframe's CPU time of the previous whole frame (UI, tessellation, paint submission).
     pub last_frame_cpu_ms: Option<f32>,
@@ -307,6 +313,7 @@ impl EnvscopeApp {
             help: false,
             controls_shown: settings.controls_shown,
             zoom_before_presentation: None,
+            zoom_to_restore: settings.zoom_before_presentation,
             last_frame_ms: 0.0,
             last_frame_cpu_ms: None,
             screenshot_result: Default::default(),
@@ -347,6 +354,7 @@ impl EnvscopeApp {
             panel: self.shown,
             scene: self.shared.scene.name.clone(),
             controls_shown: self.controls_shown,
+            zoom_before_presentation: self.zoom_before_presentation,
             ..Default::default()
         };
         self.panels.save(&mut s);
@@ -472,6 +480,9 @@ impl EnvscopeApp {
         let t0 = Instant::now();
         if self.shared.repaint.is_none() {
             self.shared.repaint = Some(ui.ctx().clone());
+        }
+        if let Some(z) = self.zoom_to_restore.take() {
+            ui.ctx().set_zoom_factor(z);
         }
         // Files dropped on the window: a CSV is samples to check, a cube texture dropped on the
         // Mips panel another baker's bake to grade, anything else a map.

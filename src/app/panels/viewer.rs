@@ -421,11 +421,15 @@ impl Panel for ViewerPanel {
         } else {
             format!("1 px = {:.1} texels", 1.0 / pixels_per_texel)
         };
-        let at = Rect::from_min_size(rect.right_top() + Vec2::new(-230.0, 6.0), Vec2::new(224.0, 18.0));
+        let text = format!("zoom {:.2}x · {ratio}", self.pan_zoom.zoom);
+        let font = egui::TextStyle::Monospace.resolve(ui.style());
+        let width = ui.painter().layout_no_wrap(text.clone(), font.clone(), Color32::WHITE).size().x + 8.0;
+        let at =
+            Rect::from_min_size(rect.right_top() + Vec2::new(-width - 6.0, 6.0), Vec2::new(width, font.size + 6.0));
         ui.put(
             at,
             egui::Label::new(
-                egui::RichText::new(format!("zoom {:.2}x · {ratio}", self.pan_zoom.zoom))
+                egui::RichText::new(text)
                     .monospace()
                     .color(Color32::from_gray(230))
                     .background_color(Color32::from_black_alpha(210)),
