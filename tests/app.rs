@@ -1139,7 +1139,12 @@ fn at_800_by_500_no_widgets_overlap_on_any_tab() {
     if !gpu_available() {
         return;
     }
-    let mut app = EnvscopeApp::new(Settings::default(), &AppOptions::default(), None);
+    // With a B loaded, so the Viewer's compare section and its figures are laid out too.
+    let dir = support::temp_dir();
+    let b_path = dir.path().join("b.exr");
+    envscope::io::save(&b_path, &support::gradient(128, 64), &Default::default()).unwrap();
+    let opts = AppOptions { compare: Some(b_path), ..Default::default() };
+    let mut app = EnvscopeApp::new(Settings::default(), &opts, None);
     app.shared.stable_for_snapshots = true;
     let mut h = Harness::builder()
         .with_size(eframe::egui::Vec2::new(800.0, 500.0))
@@ -1192,4 +1197,108 @@ fn at_800_by_500_no_widgets_overlap_on_any_tab() {
         }
         assert!(overlaps.is_empty(), "{panel:?} at 800x500: {} overlaps:\n{}", overlaps.len(), overlaps.join("\n"));
     }
+}
+
+/// A/B compare in the Viewer: B (the map at twice its radiance, same size) loads beside A with
+/// full-resolution metrics equal to relMSE computed here; A | B shows A left of the line and
+/// B right of it; |B - A| (= A) draws exactly as A; the probe reads both; C cycles the views;
+/// FLIP is computed on request; a broken B keeps the current one; the bake's mip 0 compares
+/// by direction.
+#[test]
+fn a_b_compare_splits_shows_differences_and_probes_both() {
+    use eframe::egui::{Key, Modifiers};
+    use envscope::model::compare::CompareView;
+    if !gpu_available() {
+        return;
+    }
+    let dir = support::temp_dir();
+    let a = envscope::io::load_default().image;
+    let doubled = envscope::image::HdrImage::from_fn(a.width(), a.height(), |x, y| a.get(x, y).map(|v| 2.0 * v));
+    let b_path = dir.path().join("doubled.exr");
+    let float =
+        envscope::io::SaveOptions { exr_precision: envscope::io::exr::ExrPrecision::Float, ..Default::default() };
+    envscope::io::save(&b_path, &doubled, &float).unwrap();
+    let mut h = harness(AppOptions { compare: Some(b_path.clone()), ..Default::default() });
+    settle(&mut h);
+    assert_eq!(h.state().shown, PanelId::Viewer);
+    let c = h.state().panels.viewer.compared.clone().expect("B is compared");
+    assert!(c.full_resolution, "same size and layout: {}", c.grid_note);
+    // relMSE of B = 2A against A: mean over finite texels and channels of A^2 / (A^2 + 0.01).
+    let (mut sum, mut n) = (0.0f64, 0u64);
+    for p in a.pixels().iter().filter(|p| p.iter().all(|v| v.is_finite())) {
+        for v in p {
+            let v = *v as f64;
+            sum += v * v / (v * v + 1e-2);
+            n += 1;
+        }
+    }
+    let want = sum / n as f64;
+    assert!((c.error.relmse - want).abs() <= 1e-9 * want.max(1.0), "relMSE {} vs {want}", c.error.relmse);
+    assert_eq!(h.state().panels.viewer.settings.compare_view, CompareView::Split);
+    h.get_by_label_contains("B: doubled.exr");
+    // Renders of A alone, B alone and the split (the line at the middle of the view).
+    let render = |h: &mut Harness<'static, EnvscopeApp>, v: CompareView| {
+        h.state_mut().push(Command::SetCompareView(v));
+        settle(h);
+        h.render().unwrap()
+    };
+    let only_a = render(&mut h, CompareView::A);
+    let only_b = render(&mut h, CompareView::B);
+    let split = render(&mut h, CompareView::Split);
+    let difference = render(&mut h, CompareView::Difference);
+    let px = |img: &image::RgbaImage, x: u32, y: u32| img.get_pixel(x, y).0;
+    // The central view spans about x 290..1100 at 1100 x 700: 450 is left of the line, 1000
+    // right of it; y 420 is on the map (ground, not saturated at twice its radiance).
+    let (left, right, y) = (450, 1000, 420);
+    assert_ne!(px(&only_a, right, y), px(&only_b, right, y), "B is brighter than A");
+    assert_eq!(px(&split, left, y), px(&only_a, left, y), "A left of the line");
+    assert_eq!(px(&split, right, y), px(&only_b, right, y), "B right of the line");
+    for x in [left, 700, right] {
+        assert_eq!(px(&difference, x, y), px(&only_a, x, y), "|B - A| = A draws as A at x {x}");
+    }
+    // The probe reads both, at full resolution.
+    h.hover_at(eframe::egui::pos2(left as f32, y as f32));
+    h.step();
+    h.step();
+    let p = h.state().shared.probe.clone().expect("the cursor is over the map");
+    assert_eq!(p.b_rgb, Some(p.rgb.map(|v| 2.0 * v)));
+    h.get_by_label_contains("ΔY ");
+    // C cycles the views (from the split: difference, relative, FLIP).
+    h.state_mut().push(Command::SetCompareView(CompareView::Split));
+    settle(&mut h);
+    h.key_press_modifiers(Modifiers::NONE, Key::C);
+    settle(&mut h);
+    assert_eq!(h.state().panels.viewer.settings.compare_view, CompareView::Difference);
+    h.key_press_modifiers(Modifiers::NONE, Key::C);
+    h.key_press_modifiers(Modifiers::NONE, Key::C);
+    settle(&mut h);
+    assert_eq!(h.state().panels.viewer.settings.compare_view, CompareView::Flip);
+    let flip = h.state().panels.viewer.flip.clone().expect("FLIP is computed when its view shows");
+    assert!(flip.result.mean > 0.0 && flip.result.mean < 1.0, "FLIP mean {}", flip.result.mean);
+    h.get_by_label_contains("FLIP mean");
+    // A B that does not load: an error toast, the current B stays.
+    let broken = dir.path().join("broken.exr");
+    std::fs::write(&broken, b"not an exr").unwrap();
+    h.state_mut().push(Command::OpenCompare(Some(broken)));
+    settle(&mut h);
+    assert!(h.state().shared.toasts.iter().any(|t| t.error), "a broken B is reported");
+    assert_eq!(h.state().panels.viewer.compared.as_ref().map(|c| c.id), Some(c.id));
+    // The bake's mip 0 (a cube strip) against the map: by direction, on A's grid.
+    h.state_mut().push(Command::SetBakeSettings(envscope::model::bake::BakeSettings { size: 32, ..small_bake() }));
+    h.state_mut().push(Command::ShowPanel(PanelId::Mips));
+    h.state_mut().push(Command::Bake);
+    settle(&mut h);
+    h.state_mut().push(Command::ShowPanel(PanelId::Viewer));
+    h.state_mut().push(Command::CompareBakeMip0);
+    settle(&mut h);
+    let m = h.state().panels.viewer.compared.clone().unwrap();
+    assert!(m.name.contains("mip 0 (32 px faces)"), "{}", m.name);
+    assert!(!m.full_resolution && m.grid_note.contains("resampled"), "{}", m.grid_note);
+    // Mip 0 is the map resampled to 32-texel faces: close to it on average, not equal.
+    assert!(m.error.relmse > 0.0 && m.error.relmse < 0.5, "relMSE {}", m.error.relmse);
+    // Closing B leaves A alone.
+    h.state_mut().push(Command::ClearCompare);
+    settle(&mut h);
+    assert!(h.state().panels.viewer.compared.is_none());
+    assert!(h.query_by_label_contains("B: ").is_none());
 }

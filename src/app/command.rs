@@ -3,6 +3,7 @@
 use super::dialog::Purpose;
 use super::{EnvscopeApp, PanelId};
 use crate::model::bake::{BakeSettings, MipLayout, MipProduct};
+use crate::model::compare::CompareView;
 use crate::model::converge::ConvergeSettings;
 use crate::model::display::{Look, LookAround, Projection};
 use crate::model::lut::LutSettings;
@@ -72,6 +73,15 @@ pub enum Command {
     SetHelp(bool),
     /// The side panel shown or hidden.
     SetControlsShown(bool),
+    /// Load an image as B and compare the map with it (None: ask with a dialog).
+    OpenCompare(Option<PathBuf>),
+    /// Compare the map with mip 0 of its Mips bake.
+    CompareBakeMip0,
+    /// Close B.
+    ClearCompare,
+    SetCompareView(CompareView),
+    /// The split line's place, a fraction of the view's width.
+    SetCompareSplit(f32),
 }
 
 impl Command {
@@ -87,6 +97,8 @@ impl Command {
                 | Command::RenderReference
                 | Command::RunAllStrategies
                 | Command::RunConvergence
+                | Command::OpenCompare(Some(_))
+                | Command::CompareBakeMip0
         )
     }
 }
@@ -169,5 +181,11 @@ pub fn apply(app: &mut EnvscopeApp, c: Command) {
         Command::SetPresentation(on) => app.set_presentation(on),
         Command::SetHelp(on) => app.help = on,
         Command::SetControlsShown(on) => app.controls_shown = on,
+        Command::OpenCompare(Some(path)) => panels.viewer.open_compare(shared, path),
+        Command::OpenCompare(None) => shared.dialogs.ask(Purpose::OpenCompare, &mut shared.jobs),
+        Command::CompareBakeMip0 => panels.viewer.compare_with_bake(shared),
+        Command::ClearCompare => panels.viewer.clear_compare(),
+        Command::SetCompareView(v) => panels.viewer.settings.compare_view = v,
+        Command::SetCompareSplit(f) => panels.viewer.settings.split = f.clamp(0.0, 1.0),
     }
 }

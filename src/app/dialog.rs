@@ -33,6 +33,8 @@ pub fn ask(otherwise: &str, show: impl FnOnce() -> Option<PathBuf>) -> Result<Op
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Purpose {
     OpenMap,
+    /// A second image to compare the map with (B).
+    OpenCompare,
     LoadSamples,
     OpenBake,
     LoadReference,
@@ -53,6 +55,7 @@ impl Purpose {
     pub fn title(self) -> &'static str {
         match self {
             Purpose::OpenMap => "Open a map",
+            Purpose::OpenCompare => "Open an image to compare with the map (B)",
             Purpose::LoadSamples => "Load your renderer's samples (CSV)",
             Purpose::OpenBake => "Open another baker's cube",
             Purpose::LoadReference => "Load a reference image",
@@ -64,7 +67,7 @@ impl Purpose {
     /// The file extensions offered (lower case; empty: folders).
     pub fn extensions(self) -> &'static [&'static str] {
         match self {
-            Purpose::OpenMap => &["exr", "hdr", "png", "jpg", "jpeg", "ktx2", "dds"],
+            Purpose::OpenMap | Purpose::OpenCompare => &["exr", "hdr", "png", "jpg", "jpeg", "ktx2", "dds"],
             Purpose::LoadSamples | Purpose::ExportCsv => &["csv"],
             Purpose::OpenBake => &["ktx2", "dds"],
             Purpose::LoadReference => &["exr", "hdr"],
@@ -84,6 +87,7 @@ impl Purpose {
     fn otherwise(self) -> &'static str {
         match self {
             Purpose::OpenMap => "drop the map on the window, or give it on the command line",
+            Purpose::OpenCompare => "give it with `envscope view MAP --compare B`",
             Purpose::LoadSamples => "drop the CSV on the window, or give it with --samples",
             Purpose::OpenBake => "drop the .ktx2 or .dds on the Mips panel, or use `envscope grade-bake MAP FILE`",
             Purpose::LoadReference => "render the reference here instead",
@@ -96,6 +100,7 @@ impl Purpose {
     pub fn command(self, path: PathBuf) -> Command {
         match self {
             Purpose::OpenMap => Command::Open(path),
+            Purpose::OpenCompare => Command::OpenCompare(Some(path)),
             Purpose::LoadSamples => Command::LoadSamples(Some(path)),
             Purpose::OpenBake => Command::OpenBake(Some(path)),
             Purpose::LoadReference => Command::LoadReference(Some(path)),

@@ -58,6 +58,8 @@ pub struct AppOptions {
     pub samples: Option<PathBuf>,
     /// Another baker's cube to grade beside the bake in the Mips panel.
     pub bake: Option<PathBuf>,
+    /// An image to compare the map with (B) in the Viewer.
+    pub compare: Option<PathBuf>,
 }
 
 impl Default for AppOptions {
@@ -70,6 +72,7 @@ impl Default for AppOptions {
             no_gpu: false,
             samples: None,
             bake: None,
+            compare: None,
         }
     }
 }
@@ -306,6 +309,8 @@ impl EnvscopeApp {
                 PanelId::Samples
             } else if opts.bake.is_some() {
                 PanelId::Mips
+            } else if opts.compare.is_some() {
+                PanelId::Viewer
             } else {
                 settings.panel
             }),
@@ -337,6 +342,9 @@ impl EnvscopeApp {
         }
         if let Some(cube) = &opts.bake {
             app.shared.push(Command::OpenBake(Some(cube.clone())));
+        }
+        if let Some(b) = &opts.compare {
+            app.shared.push(Command::OpenCompare(Some(b.clone())));
         }
         if app.screenshot.is_some() && !(opts.samples.is_some() && app.shown == PanelId::Samples) {
             // The screenshot shows the panel's content, not an empty panel.
@@ -485,7 +493,8 @@ impl EnvscopeApp {
             ui.ctx().set_zoom_factor(z);
         }
         // Files dropped on the window: a CSV is samples to check, a cube texture dropped on the
-        // Mips panel another baker's bake to grade, anything else a map.
+        // Mips panel another baker's bake to grade, anything else a map (with Shift held: B,
+        // the image to compare the map with).
         let dropped: Vec<PathBuf> = ui.ctx().input(|i| {
             i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect()
         });
@@ -496,6 +505,9 @@ impl EnvscopeApp {
                 self.shared.push(Command::LoadSamples(Some(p)));
             } else if (ext == "ktx2" || ext == "dds") && self.shown == PanelId::Mips {
                 self.shared.push(Command::OpenBake(Some(p)));
+            } else if ui.ctx().input(|i| i.modifiers.shift) {
+                self.shared.push(Command::ShowPanel(PanelId::Viewer));
+                self.shared.push(Command::OpenCompare(Some(p)));
             } else {
                 self.shared.push(Command::Open(p));
             }

@@ -54,6 +54,10 @@ fn top_bar(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
                 app.push(Command::OpenDialog);
                 ui.close();
             }
+            if ui.add(egui::Button::new("Open B to compare…").shortcut_text(keys_of(Action::OpenCompare))).clicked() {
+                app.push(Command::OpenCompare(None));
+                ui.close();
+            }
             if ui.button("Open the default map").clicked() {
                 app.push(Command::OpenDefault);
                 ui.close();
@@ -215,7 +219,15 @@ fn map_line(app: &EnvscopeApp, ui: &mut egui::Ui) {
 /// used.
 fn probe_line(p: &crate::model::display::Probe, ui: &mut egui::Ui) {
     item(ui, format!("({}, {})", p.texel.0, p.texel.1), true).on_hover_text("texel column and row");
-    item(ui, format!("RGB {} {} {}", fmt_value(p.rgb[0]), fmt_value(p.rgb[1]), fmt_value(p.rgb[2])), true);
+    let a_name = if p.b_rgb.is_some() { "A" } else { "RGB" };
+    item(ui, format!("{a_name} {} {} {}", fmt_value(p.rgb[0]), fmt_value(p.rgb[1]), fmt_value(p.rgb[2])), true);
+    if let Some(b) = p.b_rgb {
+        item(ui, format!("B {} {} {}", fmt_value(b[0]), fmt_value(b[1]), fmt_value(b[2])), true)
+            .on_hover_text("the compared image (B) in the same direction");
+        let (ya, yb) = (p.luminance, crate::luminance(b));
+        let rel = if ya.abs() > 0.0 { format!(" ({:+.1}%)", 100.0 * (yb - ya) / ya) } else { String::new() };
+        item(ui, format!("ΔY {}{rel}", fmt_value(yb - ya)), true).on_hover_text("B's luminance minus A's");
+    }
     item(ui, format!("Y {}", fmt_value(p.luminance)), true).on_hover_text("luminance (Rec. 709)");
     item(ui, format!("θ {:.1}° φ {:.1}°", p.theta_deg, p.phi_deg), true)
         .on_hover_text("polar angle from +Y and azimuth of the direction");

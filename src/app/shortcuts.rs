@@ -32,6 +32,8 @@ pub enum Action {
     PanDown,
     Tab(usize),
     Open,
+    OpenCompare,
+    NextCompareView,
     Export,
     Presentation,
     NextStrategy,
@@ -61,6 +63,12 @@ pub const SHORTCUTS: &[Shortcut] = &[
         what: "show a tab: Viewer, PDF, Samples, Mips, BRDF LUT, Preview, Convergence",
     },
     Shortcut { keys: "Ctrl+O", action: Action::Open, what: "open a map" },
+    Shortcut { keys: "Ctrl+Shift+O", action: Action::OpenCompare, what: "open an image to compare with the map (B)" },
+    Shortcut {
+        keys: "C",
+        action: Action::NextCompareView,
+        what: "next compare view (Viewer, with a B): A, B, A | B, |B − A|, relative, FLIP",
+    },
     Shortcut { keys: "Ctrl+E", action: Action::Export, what: "export the bake (Mips)" },
     Shortcut { keys: "S", action: Action::NextStrategy, what: "next light-sampling strategy (Preview)" },
     Shortcut {
@@ -91,6 +99,7 @@ pub fn pressed(ctx: &egui::Context) -> Vec<Action> {
             }
         };
         // Most specific first: egui ignores an extra Shift when matching.
+        take(Modifiers::COMMAND | Modifiers::SHIFT, Key::O, Action::OpenCompare);
         take(Modifiers::COMMAND, Key::O, Action::Open);
         take(Modifiers::COMMAND, Key::E, Action::Export);
         take(Modifiers::SHIFT, Key::E, Action::ExposureDown);
@@ -108,6 +117,7 @@ pub fn pressed(ctx: &egui::Context) -> Vec<Action> {
             take(Modifiers::NONE, k, Action::Tab(n));
         }
         take(Modifiers::NONE, Key::S, Action::NextStrategy);
+        take(Modifiers::NONE, Key::C, Action::NextCompareView);
         take(Modifiers::NONE, Key::F11, Action::Presentation);
         take(Modifiers::NONE, Key::H, Action::Help);
         take(Modifiers::NONE, Key::Questionmark, Action::Help);
@@ -167,6 +177,10 @@ pub fn commands(app: &EnvscopeApp, action: Action) -> Vec<Command> {
         }
         Action::Tab(n) => PanelId::ALL.get(n).map(|p| vec![Command::ShowPanel(*p)]).unwrap_or_default(),
         Action::Open => vec![Command::OpenDialog],
+        Action::OpenCompare => vec![Command::OpenCompare(None)],
+        Action::NextCompareView if on_viewer && viewer.compared.is_some() => {
+            vec![Command::SetCompareView(viewer.settings.compare_view.next())]
+        }
         Action::Export => vec![Command::ExportBake(None)],
         Action::NextStrategy if app.shown == PanelId::Preview => vec![Command::NextStrategy],
         Action::Presentation => vec![Command::SetPresentation(!app.presentation)],

@@ -51,6 +51,10 @@ pub struct AppArgs {
     /// Grade another baker's prefiltered cube (.ktx2, .dds) beside the bake in the Mips panel
     #[arg(long, value_name = "CUBE")]
     pub bake: Option<PathBuf>,
+    /// Compare the map with this image (B) in the Viewer: A | B split, difference, relative
+    /// error and FLIP, both probed
+    #[arg(long, value_name = "IMAGE")]
+    pub compare: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -328,6 +332,7 @@ fn run_app(file: Option<PathBuf>, a: &AppArgs) -> CliResult {
         no_gpu: a.no_gpu,
         samples: a.samples.clone(),
         bake: a.bake.clone(),
+        compare: a.compare.clone(),
     })
     .map_err(|e| CliError::Usage(e.to_string()))
 }

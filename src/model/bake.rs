@@ -279,6 +279,9 @@ pub type LutKey = (crate::brdf::ggx::Masking, usize, u32);
 pub struct BakeCache {
     luts: Vec<(LutKey, Arc<crate::bake::brdf_lut::BrdfLut>, &'static str)>,
     split_sum: Option<(u64, Arc<crate::trace::split_sum::SplitSum>, String)>,
+    /// Mip 0 of the latest bake that made it: the map it was baked from, the six-face strip
+    /// and the face size (the Viewer compares the map with it).
+    mip0: Option<(u64, Arc<HdrImage>, usize)>,
 }
 
 impl BakeCache {
@@ -300,6 +303,9 @@ impl BakeCache {
     /// A finished bake: its LUT, and its split-sum products when it made every product.
     pub fn add_bake(&mut self, b: &BakeResult) {
         let o = &b.options;
+        if let Some(Some(m)) = b.baked.mips.first() {
+            self.mip0 = Some((b.map_id, Arc::new(m.strip.clone()), m.size));
+        }
         if let Some(l) = &b.baked.lut {
             self.add_lut((o.masking, o.lut_size, o.lut_samples), Arc::new(l.clone()), "the Mips bake");
         }
@@ -314,6 +320,11 @@ impl BakeCache {
         }
     }
 
+    /// Mip 0 of the latest bake of map `map_id` (six faces side by side) and its face size.
+    pub fn mip0(&self, map_id: u64) -> Option<(Arc<HdrImage>, usize)> {
+        self.mip0.as_ref().filter(|(id, _, _)| *id == map_id).map(|(_, s, n)| (s.clone(), *n))
+    }
+
     /// The split-sum products of a full bake of map `map_id`, with the note that says whose.
     pub fn split_sum(&self, map_id: u64) -> Option<(Arc<crate::trace::split_sum::SplitSum>, String)> {
         self.split_sum.as_ref().filter(|(id, _, _)| *id == map_id).map(|(_, s, n)| (s.clone(), n.clone()))
@@ -322,5 +333,6 @@ impl BakeCache {
     /// A new map: the split-sum products of the old one go (LUTs do not depend on the map).
     pub fn map_changed(&mut self) {
         self.split_sum = None;
+        self.mip0 = None;
     }
 }

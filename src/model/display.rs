@@ -145,14 +145,22 @@ fn display_size(w: usize, h: usize, layout: Layout) -> (usize, usize) {
 }
 
 pub fn display_map(img: &HdrImage, layout: Layout) -> DisplayMap {
+    let (pw, ph) = display_size(img.width(), img.height(), layout);
+    display_map_at(img, layout, pw, ph)
+}
+
+/// The display copy of `img` (read in `layout`) on a `pw x ph` equirect grid: another map's
+/// grid when two maps are compared texel for texel on screen.
+pub fn display_map_at(img: &HdrImage, layout: Layout, pw: usize, ph: usize) -> DisplayMap {
     // An equirect map whose display copy is an integer reduction: k x k block averages, made
     // by the same code as the load's (see [`DeriveSink`]).
-    if let Some(sink) = DeriveSink::new(img.width(), img.height(), layout) {
-        crate::io::feed_bands(img, &sink);
-        return sink.finish(img).1;
+    if display_size(img.width(), img.height(), layout) == (pw, ph) {
+        if let Some(sink) = DeriveSink::new(img.width(), img.height(), layout) {
+            crate::io::feed_bands(img, &sink);
+            return sink.finish(img).1;
+        }
     }
     let (w, h) = (img.width(), img.height());
-    let (pw, ph) = display_size(w, h, layout);
     let (sanitized, _) = img.sanitized();
     let image = resample::resample(&sanitized, layout, Layout::Equirect, pw, ph, None)
         .unwrap_or_else(|_| HdrImage::new(pw, ph));
@@ -415,6 +423,61 @@ pub fn to_rgba8(img: &HdrImage, special: Option<&[Special]>, look: &Look) -> Vec
     out
 }
 
+/// The colour scales of error images (they replace the look's tone map).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ErrorRamp {
+    /// log10 of the value over [`crate::trace::compare::HEATMAP_LOG10_RANGE`], inferno (as
+    /// `envscope compare --heatmap`).
+    RelativeLog,
+    /// The value over 0..1, FLIP's magma.
+    Flip,
+}
+
+impl ErrorRamp {
+    /// Where `v` falls on the scale, 0..1.
+    pub fn position(self, v: f32) -> f32 {
+        let v = if v.is_finite() { v } else { 0.0 };
+        match self {
+            ErrorRamp::RelativeLog => {
+                let (lo, hi) = crate::trace::compare::HEATMAP_LOG10_RANGE;
+                ((v.max(1e-30).log10() - lo) / (hi - lo)).clamp(0.0, 1.0)
+            }
+            ErrorRamp::Flip => v.clamp(0.0, 1.0),
+        }
+    }
+
+    /// The scale as 256 colours.
+    pub fn table(self) -> Vec<[u8; 3]> {
+        match self {
+            ErrorRamp::RelativeLog => {
+                (0..256).map(|i| crate::tonemap::to_u8(crate::tonemap::inferno(i as f32 / 255.0))).collect()
+            }
+            ErrorRamp::Flip => crate::trace::flip::magma_ramp(256),
+        }
+    }
+}
+
+/// An error image (channel 0 holds the value) through `ramp`, special texels marked as
+/// [`to_rgba8`] marks them when `overlay` is on.
+pub fn ramp_rgba8(img: &HdrImage, special: Option<&[Special]>, ramp: ErrorRamp, overlay: bool) -> Vec<u8> {
+    let table = ramp.table();
+    let mut out = vec![0u8; img.pixels().len() * 4];
+    out.par_chunks_mut(4 * img.width().max(1)).enumerate().for_each(|(y, row)| {
+        for (x, px) in row.chunks_exact_mut(4).enumerate() {
+            let i = y * img.width() + x;
+            let mark = if overlay { special.map_or(Special::None, |s| s[i]) } else { Special::None };
+            let rgb = match mark {
+                Special::Nan => [255, 0, 255],
+                Special::Inf => [0, 255, 255],
+                Special::Negative => NEGATIVE_MARK,
+                Special::None => table[(ramp.position(img.pixels()[i][0]) * 255.0).round() as usize],
+            };
+            px.copy_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
+        }
+    });
+    out
+}
+
 /// [`ToneMap::apply`] then 8-bit quantization, with the sRGB curve from a table: clamp,
 /// Reinhard and ACES end in `srgb_encode` of a value in `[0, 1]`, which a 4096-entry table
 /// gives to within one 8-bit step (the `powf` it saves is most of the cost).
@@ -450,20 +513,28 @@ impl FastToneMap {
     }
 }
 
-/// The display copy re-projected into a flat layout (equirect is the copy itself).
-pub fn project_flat(display: &DisplayMap, projection: Projection) -> (HdrImage, Vec<Special>) {
-    let (pw, ph) = (display.image.width(), display.image.height());
-    let (layout, w, h) = match projection {
-        Projection::Equirect | Projection::Perspective => return (display.image.clone(), display.special.clone()),
+/// The size of a `pw x ph` display copy re-projected by [`project_flat`].
+pub fn flat_size(pw: usize, ph: usize, projection: Projection) -> (usize, usize) {
+    match projection {
+        Projection::Equirect | Projection::Perspective => (pw, ph),
         Projection::CubeCross => {
             let n = (pw / 5).clamp(8, 384);
-            (Layout::CubeCross, 4 * n, 3 * n)
+            (4 * n, 3 * n)
         }
         Projection::Octahedral => {
             let n = ph.clamp(16, 1024);
-            (Layout::Octahedral, n, n)
+            (n, n)
         }
+    }
+}
+
+/// The display copy re-projected into a flat layout (equirect is the copy itself).
+pub fn project_flat(display: &DisplayMap, projection: Projection) -> (HdrImage, Vec<Special>) {
+    let (pw, ph) = (display.image.width(), display.image.height());
+    let Some(layout) = projection.layout().filter(|l| *l != Layout::Equirect) else {
+        return (display.image.clone(), display.special.clone());
     };
+    let (w, h) = flat_size(pw, ph, projection);
     let img = HdrImage::from_fn(w, h, |x, y| {
         let uv = glam::Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
         match layout.uv_to_dir(uv) {
@@ -532,6 +603,9 @@ pub struct Probe {
     pub dir: Vec3,
     pub theta_deg: f32,
     pub phi_deg: f32,
+    /// The compared image's (B's) value in the same direction, from its full resolution,
+    /// when one is loaded.
+    pub b_rgb: Option<Rgb>,
 }
 
 pub fn probe(img: &HdrImage, layout: Layout, d: Vec3) -> Probe {
@@ -545,6 +619,7 @@ pub fn probe(img: &HdrImage, layout: Layout, d: Vec3) -> Probe {
         dir: d,
         theta_deg: d.y.clamp(-1.0, 1.0).acos().to_degrees(),
         phi_deg: d.z.atan2(d.x).to_degrees(),
+        b_rgb: None,
     }
 }
 

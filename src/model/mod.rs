@@ -9,6 +9,7 @@
 //! preview worker then runs the CPU tracer only).
 
 pub mod bake;
+pub mod compare;
 pub mod converge;
 pub mod display;
 pub mod jobs;

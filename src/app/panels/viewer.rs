@@ -1,15 +1,21 @@
 //! The Viewer: the map under the look (exposure, tone map, channel, special-value overlay) in
 //! a flat projection with pan and zoom or a perspective look-around, the pixel probe, the
-//! log-luminance histogram and the statistics of `info`.
+//! log-luminance histogram and the statistics of `info`; and A/B compare: a second image (B)
+//! beside the map (A) with a split line, their difference, relative error and FLIP, both
+//! probed (see [`crate::model::compare`]).
 
+use crate::app::shortcuts::{keys_of, Action};
 use crate::app::widgets::{self, fmt_value, FULL_UV};
 use crate::app::{Command, Panel, PanelId, Shared};
 use crate::image::HdrImage;
-use crate::model::display::{self, DisplayMap, Look, LookAround, Projection, Special};
+use crate::mapping::Layout;
+use crate::model::compare::{self, CompareSource, CompareView, Compared, FlipMap};
+use crate::model::display::{self, DisplayMap, ErrorRamp, Look, LookAround, Projection, Special};
 use crate::model::jobs::{take_finished, Job};
 use crate::model::map::MapData;
 use eframe::egui::{self, Color32, Rect, Sense, TextureHandle, Vec2};
 use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 /// Log field-of-view change per scrolled point in the perspective view.
@@ -21,11 +27,29 @@ const FOV_PER_SCROLL_POINT: f32 = 0.0008;
 pub struct ViewerSettings {
     pub projection: Projection,
     pub look_around: LookAround,
+    /// What is shown while a B is loaded.
+    pub compare_view: CompareView,
+    /// Where the A | B split line is, as a fraction of the view's width from its left.
+    pub split: f32,
 }
 
 impl Default for ViewerSettings {
     fn default() -> Self {
-        ViewerSettings { projection: Projection::Equirect, look_around: LookAround::default() }
+        ViewerSettings {
+            projection: Projection::Equirect,
+            look_around: LookAround::default(),
+            compare_view: CompareView::Split,
+            split: 0.5,
+        }
+    }
+}
+
+/// A duration as the compare figures print it.
+fn took(s: f64) -> String {
+    if s < 1.0 {
+        format!("{:.0} ms", s * 1e3)
+    } else {
+        format!("{s:.2} s")
     }
 }
 
@@ -43,7 +67,7 @@ impl Default for PanZoom {
     }
 }
 
-/// A flat projection of the display copy and its special-value overlay.
+/// A flat projection of a display-grid image and its special-value overlay.
 type Projected = Arc<(HdrImage, Vec<Special>)>;
 
 /// A tone-mapped display image made by a job, with the flat projection it computed (kept for
@@ -52,18 +76,106 @@ struct DisplayImage {
     width: usize,
     height: usize,
     rgba: Vec<u8>,
-    projected: Option<(u64, Projection, Projected)>,
+    projected: Option<(String, Projection, Projected)>,
+}
+
+/// What a layer shows: an image on a map's display grid and how it is coloured.
+#[derive(Clone)]
+struct Source {
+    /// Names the image's content (a new content gets a new key).
+    key: String,
+    map: Arc<DisplayMap>,
+    /// An error image's colour scale (None: the look's tone map).
+    ramp: Option<ErrorRamp>,
+}
+
+/// How the view frames an image: the projection, the look-around camera and the perspective
+/// render's size.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Framing {
+    proj: Projection,
+    look_around: LookAround,
+    persp_size: (usize, usize),
+}
+
+/// One image on screen: its texture and the job preparing the next one. The Viewer has two
+/// (the second shows B right of the split line).
+#[derive(Default)]
+struct Layer {
+    /// The texture on screen and what it shows (its key).
+    display: Option<(String, TextureHandle)>,
+    /// The display image being prepared off the UI thread, and its key.
+    job: Option<Job<DisplayImage>>,
+    job_key: String,
+    projected: Option<(String, Projection, Projected)>,
+}
+
+impl Layer {
+    /// `src` in the current projection, as a texture. Tone mapping and projecting run as a
+    /// job so no frame waits for them: until the new image is ready the previous one stays on
+    /// screen (`None` before the first).
+    fn texture(
+        &mut self,
+        shared: &mut Shared,
+        ctx: &egui::Context,
+        name: &str,
+        src: &Source,
+        framing: Framing,
+    ) -> Option<(TextureHandle, Vec2)> {
+        let Framing { proj, look_around, persp_size } = framing;
+        let look = shared.look;
+        let key = match proj {
+            Projection::Perspective => format!("{}-{:?}-{:?}-{:?}-{:?}", src.key, look, proj, look_around, persp_size),
+            _ => format!("{}-{:?}-{:?}", src.key, look, proj),
+        };
+        match take_finished(&mut self.job) {
+            Some(Ok(img)) => {
+                if let Some(p) = img.projected {
+                    self.projected = Some(p);
+                }
+                self.display = Some((
+                    std::mem::take(&mut self.job_key),
+                    widgets::texture(ctx, name, img.width, img.height, &img.rgba),
+                ));
+            }
+            Some(Err(e)) => shared.job_ended("display image not made", e),
+            None => {}
+        }
+        let current = self.display.clone();
+        if current.as_ref().is_none_or(|(k, _)| *k != key) && self.job.is_none() {
+            let src = src.clone();
+            let cached = match &self.projected {
+                Some((k, p, data)) if *k == src.key && *p == proj => Some(data.clone()),
+                _ => None,
+            };
+            self.job = Some(shared.jobs.spawn_quiet("display", move |_| {
+                Ok(make_display_image(&src, proj, look, look_around, persp_size, cached))
+            }));
+            self.job_key = key;
+        }
+        current.map(|(_, t)| {
+            let size = t.size_vec2();
+            (t, size)
+        })
+    }
+
+    fn clear(&mut self) {
+        *self = Layer::default();
+    }
 }
 
 pub struct ViewerPanel {
     pub settings: ViewerSettings,
     pub pan_zoom: PanZoom,
-    /// The texture on screen and what it shows (its key).
-    display: Option<(String, TextureHandle)>,
-    /// The display image being prepared off the UI thread, and its key.
-    display_job: Option<Job<DisplayImage>>,
-    display_job_key: String,
-    projected: Option<(u64, Projection, Projected)>,
+    /// The shown image, and B right of the split line.
+    layers: [Layer; 2],
+    /// The image compared with the map (B), and the job comparing one.
+    pub compared: Option<Arc<Compared>>,
+    compare_job: Option<Job<Compared>>,
+    next_compare_id: u64,
+    /// FLIP of the comparison, made when the FLIP view is first shown.
+    pub flip: Option<Arc<FlipMap>>,
+    flip_job: Option<Job<FlipMap>>,
 }
 
 impl ViewerPanel {
@@ -71,10 +183,12 @@ impl ViewerPanel {
         ViewerPanel {
             settings,
             pan_zoom: PanZoom::default(),
-            display: None,
-            display_job: None,
-            display_job_key: String::new(),
-            projected: None,
+            layers: Default::default(),
+            compared: None,
+            compare_job: None,
+            next_compare_id: 1,
+            flip: None,
+            flip_job: None,
         }
     }
 
@@ -88,91 +202,225 @@ impl ViewerPanel {
         self.settings.look_around = LookAround::default();
     }
 
-    /// The flat image (or perspective render) of the current projection, as a texture. Tone
-    /// mapping and projecting run as a job so no frame waits for them: until the new image is
-    /// ready the previous one stays on screen (`None` before the first).
-    fn display_texture(
-        &mut self,
-        shared: &mut Shared,
-        ctx: &egui::Context,
-        map: &Arc<MapData>,
-        persp_size: (usize, usize),
-    ) -> Option<(TextureHandle, Vec2)> {
-        let proj = self.settings.projection;
-        let look = shared.look;
-        let look_around = self.settings.look_around;
-        let key = match proj {
-            Projection::Perspective => format!("{}-{:?}-{:?}-{:?}-{:?}", map.id, look, proj, look_around, persp_size),
-            _ => format!("{}-{:?}-{:?}", map.id, look, proj),
+    /// Whether a comparison is being made.
+    pub fn comparing(&self) -> bool {
+        self.compare_job.is_some()
+    }
+
+    fn compare_id(&mut self) -> u64 {
+        self.next_compare_id += 1;
+        self.next_compare_id
+    }
+
+    /// Load `path` as B and compare the map with it (the current B stays until it is done).
+    pub fn open_compare(&mut self, shared: &mut Shared, path: PathBuf) {
+        let Some(a) = shared.map.clone() else { return };
+        let id = self.compare_id();
+        let label = format!("comparing with {}", path.display());
+        let limits = crate::io::Limits::default();
+        self.compare_job =
+            Some(shared.jobs.spawn(label, move |pr| compare::load_and_compare(&path, &a, id, &limits, pr)));
+    }
+
+    /// Compare the map with mip 0 of its Mips bake.
+    pub fn compare_with_bake(&mut self, shared: &mut Shared) {
+        let Some(a) = shared.map.clone() else { return };
+        let Some((strip, size)) = shared.bakes.mip0(a.id) else {
+            shared.toast("no bake of this map yet: bake in the Mips tab first", None, false);
+            return;
         };
-        match take_finished(&mut self.display_job) {
-            Some(Ok(img)) => {
-                if let Some(p) = img.projected {
-                    self.projected = Some(p);
+        let id = self.compare_id();
+        let name = format!("Mips bake, mip 0 ({size} px faces)");
+        self.compare_job = Some(shared.jobs.spawn("comparing with the bake's mip 0", move |pr| {
+            compare::compare_with(&a, strip, Layout::CubeStrip, name, CompareSource::BakeMip0 { size }, id, pr)
+        }));
+    }
+
+    pub fn clear_compare(&mut self) {
+        self.compared = None;
+        self.compare_job = None;
+        self.flip = None;
+        self.flip_job = None;
+        self.layers[1].clear();
+    }
+
+    /// What the view shows of the comparison (A alone when there is none for this map).
+    fn compare_view(&self, map: &MapData) -> (CompareView, Option<Arc<Compared>>) {
+        match self.compared.clone().filter(|c| c.a_id == map.id) {
+            Some(c) => (self.settings.compare_view, Some(c)),
+            None => (CompareView::A, None),
+        }
+    }
+
+    /// The source of the shown image and, in the split view, of B; starts FLIP when its view
+    /// is shown without it. Also says what is still being made.
+    fn sources(&mut self, shared: &mut Shared, map: &Arc<MapData>) -> (Source, Option<Source>, Option<&'static str>) {
+        let a = Source { key: format!("a{}", map.id), map: map.display.clone(), ramp: None };
+        let (view, compared) = self.compare_view(map);
+        let Some(c) = compared else { return (a, None, None) };
+        let of =
+            |kind: &str, m: &Arc<DisplayMap>, ramp| Source { key: format!("{kind}{}", c.id), map: m.clone(), ramp };
+        match view {
+            CompareView::A => (a, None, None),
+            CompareView::B => (of("b", &c.display, None), None, None),
+            CompareView::Split => (a, Some(of("b", &c.display, None)), None),
+            CompareView::Difference => (of("d", &c.difference, None), None, None),
+            CompareView::Relative => (of("r", &c.relative, Some(ErrorRamp::RelativeLog)), None, None),
+            CompareView::Flip => match self.flip.clone().filter(|f| f.compared_id == c.id) {
+                Some(f) => (of("f", &f.map, Some(ErrorRamp::Flip)), None, None),
+                None => {
+                    if self.flip_job.is_none() {
+                        let (a_map, c) = (map.clone(), c.clone());
+                        self.flip_job =
+                            Some(shared.jobs.spawn("FLIP of B against A", move |pr| compare::flip(&a_map, &c, pr)));
+                    }
+                    (a, None, Some("computing FLIP…"))
                 }
-                self.display = Some((
-                    std::mem::take(&mut self.display_job_key),
-                    widgets::texture(ctx, "display", img.width, img.height, &img.rgba),
-                ));
+            },
+        }
+    }
+
+    /// The side panel's A/B section.
+    fn compare_controls(&mut self, ui: &mut egui::Ui, shared: &mut Shared, map: &MapData) {
+        ui.heading("Compare (A/B)");
+        let open_keys = keys_of(Action::OpenCompare);
+        let bake = shared.bakes.mip0(map.id);
+        ui.horizontal_wrapped(|ui| {
+            if ui
+                .button("Open B…")
+                .on_hover_text(format!("an .exr/.hdr map or render to hold against this one (A); {open_keys}"))
+                .clicked()
+            {
+                shared.push(Command::OpenCompare(None));
             }
-            Some(Err(e)) => shared.job_ended("display image not made", e),
-            None => {}
-        }
-        let current = self.display.clone();
-        if current.as_ref().is_none_or(|(k, _)| *k != key) && self.display_job.is_none() {
-            let map = map.clone();
-            let cached = match &self.projected {
-                Some((id, p, data)) if *id == map.id && *p == proj => Some(data.clone()),
-                _ => None,
+            let bake_button = ui.add_enabled(bake.is_some(), egui::Button::new("B = the bake's mip 0"));
+            let bake_button = match &bake {
+                Some((_, n)) => bake_button.on_hover_text(format!("level 0 of the Mips bake ({n} px faces)")),
+                None => bake_button.on_disabled_hover_text("bake in the Mips tab first"),
             };
-            self.display_job = Some(shared.jobs.spawn_quiet("display", move |_| {
-                Ok(make_display_image(&map, proj, look, look_around, persp_size, cached))
-            }));
-            self.display_job_key = key;
+            if bake_button.clicked() {
+                shared.push(Command::CompareBakeMip0);
+            }
+            if self.compared.is_some() && ui.button("Close B").clicked() {
+                shared.push(Command::ClearCompare);
+            }
+        });
+        if self.comparing() {
+            ui.horizontal(|ui| {
+                ui.spinner();
+                ui.label("comparing…");
+            });
         }
-        current.map(|(_, t)| {
-            let size = t.size_vec2();
-            (t, size)
-        })
+        let Some(c) = self.compared.clone().filter(|c| c.a_id == map.id) else {
+            if self.compared.is_none() {
+                ui.weak("A is the loaded map. Load a second map, a render or the bake's mip 0 as B to see both, their difference and its error.");
+            }
+            return;
+        };
+        ui.label(format!("A: {}", map.name));
+        ui.label(format!("B: {}", c.name));
+        ui.weak(&c.grid_note);
+        ui.horizontal_wrapped(|ui| {
+            for v in CompareView::ALL {
+                let r = ui.selectable_label(self.settings.compare_view == v, v.name()).on_hover_text(format!(
+                    "{}; {} cycles the views",
+                    v.describe(),
+                    keys_of(Action::NextCompareView)
+                ));
+                if r.clicked() {
+                    shared.push(Command::SetCompareView(v));
+                }
+            }
+        });
+        if self.settings.compare_view == CompareView::Split {
+            let mut split = self.settings.split;
+            if ui.add(egui::Slider::new(&mut split, 0.0..=1.0).fixed_decimals(2).text("split")).changed() {
+                shared.push(Command::SetCompareSplit(split));
+            }
+        }
+        let e = &c.error;
+        egui::Grid::new("compare metrics").num_columns(2).striped(true).show(ui, |ui| {
+            let mut row = |k: &str, v: String, tip: &str| {
+                ui.label(k).on_hover_text(tip);
+                ui.monospace(v);
+                ui.end_row();
+            };
+            row("relMSE", fmt_value(e.relmse as f32), "mean of (B − A)² / (A² + 0.01) over texels and channels");
+            row("RMSE", fmt_value(e.rmse as f32), "root mean squared difference");
+            row("mean |B − A|", fmt_value(e.mean_abs_error as f32), "mean absolute difference per channel");
+            row("max |B − A|", fmt_value(e.max_abs_error as f32), "largest absolute difference of a channel");
+            let over = if c.full_resolution { "every texel" } else { "display grid" };
+            row("compared", format!("{} ({over})", e.compared_pixels), "texels finite in both images");
+            if e.non_finite_pixels + e.non_finite_reference_pixels > 0 {
+                row(
+                    "left out",
+                    format!("{} B, {} A", e.non_finite_pixels, e.non_finite_reference_pixels),
+                    "NaN or infinite texels, not in the sums",
+                );
+            }
+            match self.flip.as_ref().filter(|f| f.compared_id == c.id) {
+                Some(f) => {
+                    let r = &f.result;
+                    let on = format!("HDR-FLIP at {}x{}", r.width, r.height);
+                    row("FLIP mean", format!("{:.4}", r.mean), &on);
+                    row("FLIP median", format!("{:.4}", r.median), &on);
+                    row("FLIP 99%", format!("{:.4}", r.p99), &on);
+                    if !shared.stable_for_snapshots {
+                        row("FLIP took", took(f.seconds), &on);
+                    }
+                }
+                None => row(
+                    "FLIP",
+                    "not yet (FLIP view)".into(),
+                    "computed when the FLIP view is first shown (a few seconds)",
+                ),
+            }
+            if !shared.stable_for_snapshots {
+                if let Some(s) = c.load_seconds {
+                    row("B loaded in", took(s), "decoding B");
+                }
+                row("compared in", took(c.compare_seconds), "B onto A's grid, metrics, difference images");
+            }
+        });
     }
 }
 
-/// Tone-map (and project) the display copy for the current projection.
+/// Tone-map (or colour an error image) and project a display-grid image for the current
+/// projection.
 fn make_display_image(
-    map: &MapData,
+    src: &Source,
     proj: Projection,
     look: Look,
     look_around: LookAround,
     persp_size: (usize, usize),
     cached: Option<Projected>,
 ) -> DisplayImage {
-    let display: &DisplayMap = &map.display;
+    let colour = |img: &HdrImage, special: Option<&[Special]>| match src.ramp {
+        None => display::to_rgba8(img, special, &look),
+        Some(r) => display::ramp_rgba8(img, special, r, look.overlay_special),
+    };
+    let display: &DisplayMap = &src.map;
     match proj {
         // Equirect reads the display copy itself (no copy).
         Projection::Equirect => {
-            let rgba = display::to_rgba8(&display.image, Some(&display.special), &look);
+            let rgba = colour(&display.image, Some(&display.special));
             DisplayImage { width: display.image.width(), height: display.image.height(), rgba, projected: None }
         }
         Projection::Perspective => {
             let img = display::perspective(&display.image, &look_around, persp_size.0, persp_size.1);
-            DisplayImage {
-                width: img.width(),
-                height: img.height(),
-                rgba: display::to_rgba8(&img, None, &look),
-                projected: None,
-            }
+            DisplayImage { width: img.width(), height: img.height(), rgba: colour(&img, None), projected: None }
         }
         _ => {
             let (data, fresh) = match cached {
                 Some(data) => (data, false),
                 None => (Arc::new(display::project_flat(display, proj)), true),
             };
-            let rgba = display::to_rgba8(&data.0, Some(&data.1), &look);
+            let rgba = colour(&data.0, Some(&data.1));
             DisplayImage {
                 width: data.0.width(),
                 height: data.0.height(),
                 rgba,
-                projected: fresh.then(|| (map.id, proj, data.clone())),
+                projected: fresh.then(|| (src.key.clone(), proj, data.clone())),
             }
         }
     }
@@ -232,13 +480,76 @@ pub fn visible_texels(view: Rect, img_rect: Rect, size: Vec2) -> Vec<(usize, usi
     out
 }
 
-/// The tone map's colour scale at the view's bottom left, for the looks that are one.
-fn legend(painter: &egui::Painter, view: Rect, look: &Look) {
-    if let Some(l) = widgets::look_legend(look) {
-        let width = (view.width() * 0.4).clamp(120.0, 320.0);
-        let bar = Rect::from_min_size(view.left_bottom() + Vec2::new(14.0, -36.0), Vec2::new(width, 10.0));
-        widgets::paint_ramp(painter, bar, &*l.colour_at, &l.ticks, &l.caption);
+/// The colour scale at the view's bottom left: the error image's, else the look's where it
+/// is one.
+fn legend(painter: &egui::Painter, view: Rect, look: &Look, ramp: Option<ErrorRamp>) {
+    let width = (view.width() * 0.4).clamp(120.0, 320.0);
+    let bar = Rect::from_min_size(view.left_bottom() + Vec2::new(14.0, -36.0), Vec2::new(width, 10.0));
+    match ramp {
+        Some(r) => {
+            let table = r.table();
+            let colour = move |t: f32| table[((t * 255.0).round() as usize).min(255)];
+            let (ticks, caption) = match r {
+                ErrorRamp::RelativeLog => {
+                    let (lo, hi) = crate::trace::compare::HEATMAP_LOG10_RANGE;
+                    let ticks = [0.0f32, 0.5, 1.0].map(|t| (t, widgets::fmt_log10_tick((lo + t * (hi - lo)) as f64)));
+                    (ticks.to_vec(), "(B − A)² / (A² + 0.01)")
+                }
+                ErrorRamp::Flip => {
+                    (vec![(0.0, "0".to_string()), (0.5, "0.5".to_string()), (1.0, "1".to_string())], "FLIP error")
+                }
+            };
+            widgets::paint_ramp(painter, bar, &colour, &ticks, caption);
+        }
+        None => {
+            if let Some(l) = widgets::look_legend(look) {
+                widgets::paint_ramp(painter, bar, &*l.colour_at, &l.ticks, &l.caption);
+            }
+        }
     }
+}
+
+/// The split line between A (left) and B (right), with their names.
+fn split_line(painter: &egui::Painter, view: Rect, x: f32) {
+    let painter = painter.with_clip_rect(view);
+    painter.line_segment([egui::pos2(x, view.top()), egui::pos2(x, view.bottom())], (2.0, Color32::WHITE));
+    let knob = Rect::from_center_size(egui::pos2(x, view.center().y), Vec2::new(10.0, 36.0));
+    painter.rect_filled(knob, 3.0, Color32::from_gray(230));
+    let font = egui::FontId::proportional(14.0);
+    for (text, at, align) in [("A", x - 8.0, egui::Align2::RIGHT_TOP), ("B", x + 8.0, egui::Align2::LEFT_TOP)] {
+        // Below the row of the badge and the zoom label.
+        let pos = egui::pos2(at, view.top() + 40.0);
+        let galley = painter.layout_no_wrap(text.to_string(), font.clone(), Color32::WHITE);
+        let r = align.anchor_size(pos, galley.size()).expand(3.0);
+        painter.rect_filled(r, 3.0, Color32::from_black_alpha(190));
+        painter.galley(r.min + Vec2::splat(3.0), galley, Color32::WHITE);
+    }
+}
+
+/// Width the zoom label at the view's top right keeps free of the badge.
+const ZOOM_LABEL_ROOM: f32 = 240.0;
+
+/// What the comparison view shows, at the view's top left (only while a B is loaded): its
+/// name and what it is, or the name alone where the two do not fit beside the zoom label.
+fn compare_badge(ui: &egui::Ui, view: Rect, shown: CompareView, comparing: bool, making: Option<&str>) {
+    if !comparing {
+        return;
+    }
+    let painter = ui.painter().with_clip_rect(view);
+    let font = egui::FontId::proportional(13.0);
+    let ink = Color32::from_gray(235);
+    let room = view.width() - ZOOM_LABEL_ROOM;
+    let long = match making {
+        Some(m) => format!("{}: {m}", shown.name()),
+        None => format!("{}: {}", shown.name(), shown.describe()),
+    };
+    let mut galley = painter.layout_no_wrap(long, font.clone(), ink);
+    if galley.size().x + 8.0 > room {
+        galley = painter.layout_no_wrap(making.unwrap_or(shown.name()).to_string(), font, ink);
+    }
+    let at = view.left_top() + Vec2::new(8.0, 8.0);
+    painter.rect_filled(Rect::from_min_size(at, galley.size() + Vec2::splat(8.0)), 3.0, Color32::from_black_alpha(200));
+    painter.galley(at + Vec2::splat(4.0), galley, ink);
 }
 
 /// Pan and zoom from the pointer: drag pans, scroll zooms about the cursor, double-click fits.
@@ -294,6 +605,8 @@ impl Panel for ViewerPanel {
         }
         let Some(map) = shared.map.clone() else { return };
         ui.separator();
+        self.compare_controls(ui, shared, &map);
+        ui.separator();
         ui.heading("Log luminance");
         histogram(ui, &map, shared.look.ev);
         ui.separator();
@@ -338,7 +651,35 @@ impl Panel for ViewerPanel {
         let (response, painter) = ui.allocate_painter(ui.available_size(), Sense::click_and_drag());
         let rect = response.rect;
         painter.rect_filled(rect, 0.0, Color32::from_gray(24));
+        let (shown, b_split, making) = self.sources(shared, &map);
+        let (view, compared) = self.compare_view(&map);
+        // The split line takes drags near it before the image does (it is on top).
+        let split_x = rect.left() + self.settings.split.clamp(0.0, 1.0) * rect.width();
+        if b_split.is_some() {
+            let handle = Rect::from_x_y_ranges(split_x - 6.0..=split_x + 6.0, rect.y_range());
+            let r = ui.interact(handle, egui::Id::unique("viewer split line"), Sense::drag());
+            if r.hovered() || r.dragged() {
+                ui.ctx().set_cursor_icon(egui::CursorIcon::ResizeHorizontal);
+            }
+            if r.dragged() {
+                if let Some(p) = r.interact_pointer_pos() {
+                    let split = ((p.x - rect.left()) / rect.width().max(1.0)).clamp(0.0, 1.0);
+                    shared.push(Command::SetCompareSplit(split));
+                }
+            }
+        }
+        let right_of_split = Rect::from_min_max(egui::pos2(split_x, rect.top()), rect.max);
+        // The pointer over the view, the split line's handle included (it is a widget of its own).
+        let pointer =
+            ui.input(|i| i.pointer.hover_pos()).filter(|p| rect.contains(*p) && ui.rect_contains_pointer(rect));
         let proj = self.settings.projection;
+        // What the probe and the texel labels read in direction d: A, B, or their difference.
+        let b_at = |d: glam::Vec3| compared.as_ref().map(|c| display::probe(&c.image, c.layout, d).rgb);
+        let probe_at = |d: glam::Vec3| {
+            let mut p = display::probe(&map.image, map.layout, d);
+            p.b_rgb = b_at(d);
+            p
+        };
         if proj == Projection::Perspective {
             let (w, h) =
                 (((rect.width() / 2.0) as usize).clamp(16, 960), ((rect.height() / 2.0) as usize).clamp(16, 540));
@@ -364,18 +705,34 @@ impl Panel for ViewerPanel {
             if la != self.settings.look_around {
                 shared.push(Command::SetLookAround(la));
             }
-            if let Some((tex, _)) = self.display_texture(shared, ui.ctx(), &map, (w, h)) {
+            let look_around = self.settings.look_around;
+            if let Some((tex, _)) = self.layers[0].texture(
+                shared,
+                ui.ctx(),
+                "display",
+                &shown,
+                Framing { proj, look_around, persp_size: (w, h) },
+            ) {
                 painter.image(tex.id(), rect, FULL_UV, Color32::WHITE);
             }
-            legend(&painter, rect, &shared.look);
-            let probe = response.hover_pos().map(|p| {
+            if let Some(b) = &b_split {
+                if let Some((tex, _)) = self.layers[1].texture(
+                    shared,
+                    ui.ctx(),
+                    "display B",
+                    b,
+                    Framing { proj, look_around, persp_size: (w, h) },
+                ) {
+                    painter.with_clip_rect(right_of_split).image(tex.id(), rect, FULL_UV, Color32::WHITE);
+                }
+                split_line(&painter, rect, split_x);
+            }
+            legend(&painter, rect, &shared.look, shown.ramp);
+            compare_badge(ui, rect, view, compared.is_some(), making);
+            let probe = pointer.map(|p| {
                 let sx = 2.0 * (p.x - rect.left()) / rect.width() - 1.0;
                 let sy = 1.0 - 2.0 * (p.y - rect.top()) / rect.height();
-                display::probe(
-                    &map.image,
-                    map.layout,
-                    self.settings.look_around.dir(sx, sy, rect.width() / rect.height()),
-                )
+                probe_at(look_around.dir(sx, sy, rect.width() / rect.height()))
             });
             shared.set_probe(probe);
             return;
@@ -384,7 +741,14 @@ impl Panel for ViewerPanel {
         if pz != self.pan_zoom {
             shared.push(Command::SetPanZoom(pz));
         }
-        let Some((tex, size)) = self.display_texture(shared, ui.ctx(), &map, (0, 0)) else {
+        let look_around = self.settings.look_around;
+        let Some((tex, _)) = self.layers[0].texture(
+            shared,
+            ui.ctx(),
+            "display",
+            &shown,
+            Framing { proj, look_around, persp_size: (0, 0) },
+        ) else {
             painter.text(
                 rect.center(),
                 egui::Align2::CENTER_CENTER,
@@ -394,20 +758,65 @@ impl Panel for ViewerPanel {
             );
             return;
         };
+        // Every image is laid over A's grid in this projection (FLIP's smaller grid stretched).
+        let (w, h) = display::flat_size(map.display.image.width(), map.display.image.height(), proj);
+        let size = Vec2::new(w as f32, h as f32);
         let img_rect = widgets::image_rect(rect, size, self.pan_zoom.zoom, self.pan_zoom.pan);
         painter.with_clip_rect(rect).image(tex.id(), img_rect, FULL_UV, Color32::WHITE);
-        legend(&painter, rect, &shared.look);
+        if let Some(b) = &b_split {
+            if let Some((tex, _)) = self.layers[1].texture(
+                shared,
+                ui.ctx(),
+                "display B",
+                b,
+                Framing { proj, look_around, persp_size: (0, 0) },
+            ) {
+                painter.with_clip_rect(right_of_split.intersect(rect)).image(
+                    tex.id(),
+                    img_rect,
+                    FULL_UV,
+                    Color32::WHITE,
+                );
+            }
+            split_line(&painter, rect, split_x);
+        }
+        legend(&painter, rect, &shared.look, shown.ramp);
+        compare_badge(ui, rect, view, compared.is_some(), making);
         let points_per_texel = img_rect.width() / size.x.max(1.0);
-        if let Some(layout) = proj.layout().filter(|_| points_per_texel >= PIXEL_VALUES_MIN_POINTS) {
+        if let Some(layout) = proj.layout().filter(|_| points_per_texel >= PIXEL_VALUES_MIN_POINTS && making.is_none())
+        {
             let painter = painter.with_clip_rect(rect);
             for (tx, ty, centre) in visible_texels(rect, img_rect, size) {
                 let uv = glam::Vec2::new((tx as f32 + 0.5) / size.x, (ty as f32 + 0.5) / size.y);
                 let Some(d) = layout.uv_to_dir(uv) else { continue };
-                let p = display::probe(&map.image, map.layout, d);
+                let p = probe_at(d);
+                let b_side = view == CompareView::B || (view == CompareView::Split && centre.x >= split_x);
+                let (values, ink) = match (view, p.b_rgb) {
+                    (CompareView::Difference, Some(b)) => {
+                        let diff = [(b[0] - p.rgb[0]).abs(), (b[1] - p.rgb[1]).abs(), (b[2] - p.rgb[2]).abs()];
+                        (diff, shared.look.tonemap.apply(diff, shared.look.ev, shared.look.offset))
+                    }
+                    (CompareView::Relative | CompareView::Flip, Some(_)) => (p.rgb, [0.0; 3]),
+                    (_, Some(b)) if b_side => (b, shared.look.tonemap.apply(b, shared.look.ev, shared.look.offset)),
+                    _ => (p.rgb, shared.look.tonemap.apply(p.rgb, shared.look.ev, shared.look.offset)),
+                };
+                if matches!(view, CompareView::Relative | CompareView::Flip) && compared.is_some() {
+                    // The error views print A and B side by side: the scale gives the error.
+                    let b = p.b_rgb.unwrap_or([0.0; 3]);
+                    let text =
+                        format!("A {}\nB {}", fmt_value(crate::luminance(p.rgb)), fmt_value(crate::luminance(b)));
+                    painter.text(
+                        centre,
+                        egui::Align2::CENTER_CENTER,
+                        text,
+                        egui::FontId::monospace(10.0),
+                        Color32::WHITE,
+                    );
+                    continue;
+                }
                 // Dark text on bright texels, light on dark, as the look draws them.
-                let shown = shared.look.tonemap.apply(p.rgb, shared.look.ev, shared.look.offset);
-                let ink = if crate::luminance(shown) > 0.45 { Color32::BLACK } else { Color32::WHITE };
-                let text = format!("{}\n{}\n{}", fmt_value(p.rgb[0]), fmt_value(p.rgb[1]), fmt_value(p.rgb[2]));
+                let ink = if crate::luminance(ink) > 0.45 { Color32::BLACK } else { Color32::WHITE };
+                let text = format!("{}\n{}\n{}", fmt_value(values[0]), fmt_value(values[1]), fmt_value(values[2]));
                 painter.text(centre, egui::Align2::CENTER_CENTER, text, egui::FontId::monospace(10.0), ink);
             }
         }
@@ -439,17 +848,63 @@ impl Panel for ViewerPanel {
         .on_hover_text(format!(
             "values are printed on the texels from {PIXEL_VALUES_MIN_POINTS} points per texel; + / - zoom, F fits"
         ));
-        let probe = response.hover_pos().filter(|p| img_rect.contains(*p)).and_then(|p| {
+        let probe = pointer.filter(|p| img_rect.contains(*p)).and_then(|p| {
             let uv =
                 glam::Vec2::new((p.x - img_rect.left()) / img_rect.width(), (p.y - img_rect.top()) / img_rect.height());
-            proj.layout().and_then(|l| l.uv_to_dir(uv)).map(|d| display::probe(&map.image, map.layout, d))
+            proj.layout().and_then(|l| l.uv_to_dir(uv)).map(probe_at)
         });
         shared.set_probe(probe);
     }
 
-    fn map_loaded(&mut self, _shared: &mut Shared) {
+    fn poll(&mut self, _shown: bool, shared: &mut Shared) {
+        match take_finished(&mut self.compare_job) {
+            Some(Ok(c)) => {
+                if !shared.stable_for_snapshots {
+                    shared.toast(
+                        format!("B: {} (relMSE {})", c.name, fmt_value(c.error.relmse as f32)),
+                        Some(c.grid_note.clone()),
+                        false,
+                    );
+                }
+                self.compared = Some(Arc::new(c));
+                self.flip = None;
+                self.flip_job = None;
+                self.layers[1].clear();
+                if self.settings.compare_view == CompareView::A {
+                    self.settings.compare_view = CompareView::Split;
+                }
+            }
+            Some(Err(e)) => shared.job_ended("could not compare; the map and any B stay as they were", e),
+            None => {}
+        }
+        match take_finished(&mut self.flip_job) {
+            Some(Ok(f)) => self.flip = Some(Arc::new(f)),
+            Some(Err(e)) => shared.job_ended("FLIP not computed", e),
+            None => {}
+        }
+    }
+
+    fn busy(&self, _shown: bool) -> bool {
+        self.compare_job.is_some() || self.flip_job.is_some()
+    }
+
+    fn map_loaded(&mut self, shared: &mut Shared) {
         self.pan_zoom = PanZoom::default();
-        self.projected = None;
+        for l in &mut self.layers {
+            l.projected = None;
+        }
+        // B stays: compared again with the new A.
+        self.flip = None;
+        self.flip_job = None;
+        if let (Some(c), Some(a)) = (self.compared.clone(), shared.map.clone()) {
+            let id = self.compare_id();
+            self.compare_job = Some(shared.jobs.spawn(format!("comparing with {}", c.name), move |pr| {
+                let mut out =
+                    compare::compare_with(&a, c.image.clone(), c.layout, c.name.clone(), c.source.clone(), id, pr)?;
+                out.load_seconds = c.load_seconds;
+                Ok(out)
+            }));
+        }
     }
 }
 
