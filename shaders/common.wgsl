@@ -303,6 +303,11 @@ fn power_heuristic(p_this: f32, p_other: f32) -> f32 {
 // ---------------------------------------------------------------------------------------
 // Scene bindings (group 0, shared by every pipeline)
 
+// The same buffer twice: static values through the uniform binding, the camera and the
+// per-dispatch frame through the storage one. Mesa's lavapipe inlines uniform values used in
+// control flow and compiles a shader variant per set of values: a camera or a sample index read
+// from the uniform made every orbit step compile the trace and split-sum shaders again
+// (0.4-0.6 s each), while inlined scene constants (sphere count, depth) make it faster.
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> spheres: array<Sphere>;
 @group(0) @binding(2) var<storage, read> materials: array<Material>;
@@ -310,6 +315,7 @@ fn power_heuristic(p_this: f32, p_other: f32) -> f32 {
 @group(0) @binding(4) var<storage, read> light_rows_alias: array<AliasBin>;
 @group(0) @binding(5) var<storage, read> light_bins: array<AliasBin>;
 @group(0) @binding(6) var<storage, read> light_rows: array<LightRow>;
+@group(0) @binding(7) var<storage, read> view: Params;
 
 // ---------------------------------------------------------------------------------------
 // Environment light
@@ -539,11 +545,11 @@ fn offset_origin(p: vec3f, n: vec3f, d: vec3f) -> vec3f {
     return select(p - n * eps, p + n * eps, dot(d, n) >= 0.0);
 }
 
-// Mirror: trace::render::Camera::ray (returns the direction; the origin is params.origin_half_x.xyz)
+// Mirror: trace::render::Camera::ray (returns the direction; the origin is view.origin_half_x.xyz)
 fn camera_dir(px: f32, py: f32) -> vec3f {
     let sx = (2.0 * px / params.right_width.w - 1.0) * params.origin_half_x.w;
     let sy = (1.0 - 2.0 * py / params.up_height.w) * params.forward_half_y.w;
-    return normalize(params.forward_half_y.xyz + sx * params.right_width.xyz + sy * params.up_height.xyz);
+    return normalize(view.forward_half_y.xyz + sx * view.right_width.xyz + sy * view.up_height.xyz);
 }
 
 // ---------------------------------------------------------------------------------------

@@ -1,15 +1,16 @@
 // Formula parity: evaluates one library function per invocation on fixed inputs, so that
-// tests/gpu.rs can compare it with its Rust twin. `op` selects the function; `a` and `b` are
-// its inputs, `out` its result (layout per op in src/gpu/parity.rs).
+// tests/gpu.rs can compare it with its Rust twin. `op` selects the function; `inputs` holds
+// its inputs a (the first n) then b (the next n), `out` its n results (layout per op in
+// src/gpu/parity.rs). One input buffer: with the scene group's six storage buffers a second
+// would pass the 8 storage buffers a stage may bind by default.
 
 struct ParityOp {
     op: vec4u,
 }
 
 @group(1) @binding(0) var<uniform> parity: ParityOp;
-@group(1) @binding(1) var<storage, read> in_a: array<vec4f>;
-@group(1) @binding(2) var<storage, read> in_b: array<vec4f>;
-@group(1) @binding(3) var<storage, read_write> out: array<vec4f>;
+@group(1) @binding(1) var<storage, read> inputs: array<vec4f>;
+@group(1) @binding(2) var<storage, read_write> out: array<vec4f>;
 
 @compute @workgroup_size(64, 1, 1)
 fn parity_main(@builtin(global_invocation_id) gid: vec3u) {
@@ -17,8 +18,8 @@ fn parity_main(@builtin(global_invocation_id) gid: vec3u) {
     if (i >= arrayLength(&out)) {
         return;
     }
-    let a = in_a[i];
-    let b = in_b[i];
+    let a = inputs[i];
+    let b = inputs[arrayLength(&out) + i];
     var r = vec4f(0.0);
     switch parity.op.x {
         case 0u: { r = vec4f(dir_to_uv(a.xyz), 0.0, 0.0); }

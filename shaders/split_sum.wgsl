@@ -178,15 +178,15 @@ fn split_sum_main(@builtin(global_invocation_id) gid: vec3u) {
     }
     let pixel = gid.y * w + gid.x;
     var acc = textureLoad(accum_in, vec2u(gid.x, gid.y), 0);
-    if (params.frame.y == 0u) {
+    if (view.frame.y == 0u) {
         acc = vec4f(0.0);
     }
     var added = vec3f(0.0);
-    for (var k = 0u; k < params.frame.z; k = k + 1u) {
-        var rng = rng_new(pixel, params.frame.y + k, params.frame.x);
+    for (var k = 0u; k < view.frame.z; k = k + 1u) {
+        var rng = rng_new(pixel, view.frame.y + k, view.frame.x);
         let px = f32(gid.x) + rng_next(&rng);
         let py = f32(gid.y) + rng_next(&rng);
-        added = added + split_sum_radiance(params.origin_half_x.xyz, camera_dir(px, py));
+        added = added + split_sum_radiance(view.origin_half_x.xyz, camera_dir(px, py));
     }
-    textureStore(accum_out, vec2u(gid.x, gid.y), vec4f(acc.xyz + added, acc.w + f32(params.frame.z)));
+    textureStore(accum_out, vec2u(gid.x, gid.y), vec4f(acc.xyz + added, acc.w + f32(view.frame.z)));
 }

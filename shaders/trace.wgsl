@@ -1,4 +1,4 @@
-// Path-tracing pass: adds params.frame.z samples per pixel to the accumulation (rgb = sum of
+// Path-tracing pass: adds view.frame.z samples per pixel to the accumulation (rgb = sum of
 // radiance, a = sample count), ping-ponging between two rgba32float textures.
 // Mirror: trace::render::Tracer::radiance (src/trace/render.rs).
 
@@ -116,16 +116,16 @@ fn trace_main(@builtin(global_invocation_id) gid: vec3u) {
     }
     let pixel = gid.y * w + gid.x;
     var acc = textureLoad(accum_in, vec2u(gid.x, gid.y), 0);
-    if (params.frame.y == 0u) {
+    if (view.frame.y == 0u) {
         acc = vec4f(0.0);
     }
     var added = vec3f(0.0);
     var count = 0.0;
-    for (var k = 0u; k < params.frame.z; k = k + 1u) {
-        var rng = rng_new(pixel, params.frame.y + k, params.frame.x);
+    for (var k = 0u; k < view.frame.z; k = k + 1u) {
+        var rng = rng_new(pixel, view.frame.y + k, view.frame.x);
         let px = f32(gid.x) + rng_next(&rng);
         let py = f32(gid.y) + rng_next(&rng);
-        let l = radiance(params.origin_half_x.xyz, camera_dir(px, py), &rng);
+        let l = radiance(view.origin_half_x.xyz, camera_dir(px, py), &rng);
         if (finite3(l)) {
             added = added + l;
         }

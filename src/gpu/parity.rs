@@ -25,15 +25,13 @@ impl GpuTracer {
             contents: bytemuck::cast_slice(&[op, 0, 0, 0]),
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        let pad = |v: &[[f32; 4]]| if v.is_empty() { vec![[0.0f32; 4]] } else { v.to_vec() };
-        let ab = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("parity a"),
-            contents: bytemuck::cast_slice(&pad(a)),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
-        let bb = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("parity b"),
-            contents: bytemuck::cast_slice(&pad(b)),
+        // a then b, each padded with zeros to n entries (one buffer: see shaders/parity.wgsl).
+        let mut inputs = vec![[0.0f32; 4]; 2 * n];
+        inputs[..a.len()].copy_from_slice(a);
+        inputs[n..n + b.len().min(n)].copy_from_slice(&b[..b.len().min(n)]);
+        let ib = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("parity inputs"),
+            contents: bytemuck::cast_slice(&inputs),
             usage: wgpu::BufferUsages::STORAGE,
         });
         let size = (n * 16) as u64;
@@ -61,8 +59,7 @@ impl GpuTracer {
             entries: &[
                 entry(0, buf(wgpu::BufferBindingType::Uniform)),
                 entry(1, buf(wgpu::BufferBindingType::Storage { read_only: true })),
-                entry(2, buf(wgpu::BufferBindingType::Storage { read_only: true })),
-                entry(3, buf(wgpu::BufferBindingType::Storage { read_only: false })),
+                entry(2, buf(wgpu::BufferBindingType::Storage { read_only: false })),
             ],
         });
         let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -70,9 +67,8 @@ impl GpuTracer {
             layout: &layout,
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: opb.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: ab.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: bb.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: ib.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: out.as_entire_binding() },
             ],
         });
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {

@@ -268,7 +268,9 @@ impl SceneBindings {
         let params_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("params"),
             contents: bytemuck::bytes_of(params),
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            // Bound twice (see the scene bindings in shaders/common.wgsl): as a uniform for
+            // the scene's constants and as storage for the camera and the frame.
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
         });
         let spheres = storage(ctx, "spheres", &records.0);
         let materials = storage(ctx, "materials", &records.1);
@@ -286,6 +288,7 @@ impl SceneBindings {
                 layout_entry(4, storage_ro()),
                 layout_entry(5, storage_ro()),
                 layout_entry(6, storage_ro()),
+                layout_entry(7, storage_ro()),
             ],
         });
         let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -299,6 +302,7 @@ impl SceneBindings {
                 wgpu::BindGroupEntry { binding: 4, resource: rows_alias.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 5, resource: bins.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 6, resource: rows.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 7, resource: params_buffer.as_entire_binding() },
             ],
         });
         SceneBindings { params_buffer, layout, group }

@@ -4,7 +4,8 @@
 use bytemuck::{Pod, Zeroable};
 use std::mem::{offset_of, size_of};
 
-/// Mirror: `struct Params` in shaders/common.wgsl.
+/// Mirror: `struct Params` in shaders/common.wgsl (bound twice, as `params` (uniform) and
+/// `view` (storage): the shaders read the camera and the frame from `view`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuParams {
