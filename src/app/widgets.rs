@@ -86,11 +86,18 @@ pub fn fmt_log10_tick(v: f64) -> String {
 }
 
 /// A grid row: `label` and a slider over the powers of two `2^exponents` for `value`.
-pub fn pow2_row(ui: &mut egui::Ui, label: &str, value: &mut usize, exponents: std::ops::RangeInclusive<u32>) {
-    let l = ui.label(label);
+pub fn pow2_row(
+    ui: &mut egui::Ui,
+    label: &str,
+    value: &mut usize,
+    exponents: std::ops::RangeInclusive<u32>,
+    tip: &str,
+) {
+    let l = ui.label(label).on_hover_text(tip);
     let mut e = (*value).max(1).ilog2();
     ui.add(egui::Slider::new(&mut e, exponents).custom_formatter(|x, _| format!("{}", 1u64 << x as u32)))
-        .labelled_by(l.id);
+        .labelled_by(l.id)
+        .on_hover_text(tip);
     *value = 1 << e;
     ui.end_row();
 }
@@ -101,18 +108,29 @@ pub fn look_controls(ui: &mut egui::Ui, shared: &mut Shared) {
     let mut look: Look = shared.look;
     ui.add(egui::Slider::new(&mut look.ev, -16.0..=16.0).text("exposure (EV)").step_by(0.1))
         .on_hover_text("E / Shift+E: +/- 0.5 EV");
-    ui.add(egui::Slider::new(&mut look.offset, -1.0..=1.0).text("offset"));
-    egui::ComboBox::from_label("tone map").selected_text(look.tonemap.name()).show_ui(ui, |ui| {
-        for t in ToneMap::ALL {
-            ui.selectable_value(&mut look.tonemap, t, t.name());
-        }
-    });
+    ui.add(egui::Slider::new(&mut look.offset, -1.0..=1.0).text("offset"))
+        .on_hover_text("added after the exposure, before the tone map (lifts or sinks the blacks)");
+    egui::ComboBox::from_label("tone map")
+        .selected_text(look.tonemap.name())
+        .show_ui(ui, |ui| {
+            for t in ToneMap::ALL {
+                ui.selectable_value(&mut look.tonemap, t, t.name()).on_hover_text(tonemap_tip(t));
+            }
+        })
+        .response
+        .on_hover_text(tonemap_tip(look.tonemap));
     ui.horizontal(|ui| {
         for c in Channel::ALL {
-            ui.selectable_value(&mut look.channel, c, c.name());
+            let tip = match c {
+                Channel::Rgb => "the three channels",
+                Channel::Luminance => "Rec. 709 luminance as grey",
+                _ => "this channel alone, as grey",
+            };
+            ui.selectable_value(&mut look.channel, c, c.name()).on_hover_text(tip);
         }
     });
-    ui.checkbox(&mut look.overlay_special, "mark NaN (magenta) / Inf (cyan) / negative (red)");
+    ui.checkbox(&mut look.overlay_special, "mark NaN (magenta) / Inf (cyan) / negative (red)")
+        .on_hover_text("texels that are NaN, infinite or have a negative channel, in colours no tone map uses");
     if look != shared.look {
         shared.push(Command::SetLook(look));
     }
@@ -241,6 +259,51 @@ pub fn strategy_colour(s: LightStrategy) -> Color32 {
         LightStrategy::Uniform => Color32::from_rgb(170, 170, 170),
         LightStrategy::Mis => Color32::from_rgb(100, 210, 110),
         LightStrategy::MisCompensated => Color32::from_rgb(220, 200, 80),
+    }
+}
+
+/// What a sampling strategy draws (tooltips of the strategy pickers).
+pub fn strategy_tip(s: crate::sampling::Strategy) -> &'static str {
+    use crate::sampling::Strategy;
+    match s {
+        Strategy::Env => "luminance x exact texel solid angle, uniform in solid angle inside a texel (the default)",
+        Strategy::EnvClassic => "the textbook luminance x sin(theta) weights, uniform in uv inside a texel",
+        Strategy::EnvCompensated => {
+            "max(luminance - mean, 0) (Karlik et al. 2019): meant to be combined with BSDF sampling by MIS"
+        }
+        Strategy::Uniform => "uniform over the sphere, pdf 1 / 4π",
+    }
+}
+
+/// What a light-sampling strategy of the tracers does.
+pub fn light_strategy_tip(s: LightStrategy) -> &'static str {
+    match s {
+        LightStrategy::Bsdf => "BSDF sampling only: the map is found when a path escapes",
+        LightStrategy::Env => "light sampling only, from the map's luminance (env)",
+        LightStrategy::Uniform => "light sampling only, uniform over the sphere",
+        LightStrategy::Mis => "BSDF and env light sampling combined by the power heuristic (the default)",
+        LightStrategy::MisCompensated => "BSDF and env-compensated light sampling combined by the power heuristic",
+    }
+}
+
+/// What a tone map does.
+pub fn tonemap_tip(t: ToneMap) -> &'static str {
+    match t {
+        ToneMap::Clamp => "clamp to [0, 1], then sRGB",
+        ToneMap::Reinhard => "x / (1 + x) per channel, then sRGB",
+        ToneMap::AcesFitted => "Stephen Hill's fit of the ACES RRT + ODT, then sRGB",
+        ToneMap::FalseColour => "luminance in stops through viridis over -8..+8 EV around the exposure",
+        ToneMap::LogLuminance => "log10 luminance as grey over -4..+4 decades",
+    }
+}
+
+/// What a GGX masking-shadowing term is.
+pub fn masking_tip(m: crate::brdf::ggx::Masking) -> &'static str {
+    use crate::brdf::ggx::Masking;
+    match m {
+        Masking::Separable => "G1(l) G1(v) (Walter et al. 2007)",
+        Masking::HeightCorrelated => "1 / (1 + Λ(l) + Λ(v)) (Heitz 2014; Filament's choice)",
+        Masking::Karis => "Schlick-GGX with k = α / 2 per direction (Karis 2013, UE4)",
     }
 }
 

@@ -2,7 +2,7 @@
 //! map ([`crate::model::converge`]): relMSE against seconds on log-log axes, a table of
 //! efficiency `1 / (relMSE x seconds)` at the budget, and the rows as CSV.
 
-use crate::app::widgets::strategy_colour;
+use crate::app::widgets::{self, strategy_colour};
 use crate::app::{Command, Panel, PanelId, Shared};
 use crate::model::converge::{run_converge, write_csv, ConvergeResult, ConvergeSettings};
 use crate::model::jobs::{take_finished, Job};
@@ -90,7 +90,7 @@ impl Panel for ConvergencePanel {
         ui.horizontal_wrapped(|ui| {
             for st in LightStrategy::ALL {
                 let mut on = s.strategies.contains(&st);
-                if ui.checkbox(&mut on, st.name()).changed() {
+                if ui.checkbox(&mut on, st.name()).on_hover_text(widgets::light_strategy_tip(st)).changed() {
                     if on {
                         s.strategies.push(st);
                         s.strategies.sort_by_key(|x| LightStrategy::ALL.iter().position(|y| y == x));
@@ -102,22 +102,37 @@ impl Panel for ConvergencePanel {
         });
         egui::Grid::new("converge options").num_columns(2).show(ui, |ui| {
             let l = ui.label("budget per strategy (s)");
-            ui.add(egui::Slider::new(&mut s.budget_seconds, 0.1..=60.0).logarithmic(true)).labelled_by(l.id);
+            ui.add(egui::Slider::new(&mut s.budget_seconds, 0.1..=60.0).logarithmic(true))
+                .labelled_by(l.id)
+                .on_hover_text("compute seconds each strategy renders for (1, 2, 4, ... spp until it is spent)");
             ui.end_row();
             let l = ui.label("reference spp");
-            ui.add(egui::Slider::new(&mut s.reference_spp, 16..=16384).logarithmic(true)).labelled_by(l.id);
+            ui.add(egui::Slider::new(&mut s.reference_spp, 16..=16384).logarithmic(true))
+                .labelled_by(l.id)
+                .on_hover_text("samples per pixel of the MIS reference (two halves: its own noise is reported)");
             ui.end_row();
             let l = ui.label("seed");
-            ui.add(egui::DragValue::new(&mut s.seed)).labelled_by(l.id);
+            ui.add(egui::DragValue::new(&mut s.seed))
+                .labelled_by(l.id)
+                .on_hover_text("the same seed gives the same curves");
             ui.end_row();
         });
         if s != self.settings {
             shared.push(Command::SetConvergeSettings(s));
         }
-        if ui.add_enabled(shared.map.is_some(), egui::Button::new("Run")).clicked() {
+        if ui
+            .add_enabled(shared.map.is_some(), egui::Button::new("Run"))
+            .on_hover_text("the study in the background: relMSE against compute seconds per strategy")
+            .clicked()
+        {
             shared.push(Command::RunConvergence);
         }
-        if ui.add_enabled(self.result.is_some(), egui::Button::new("Export CSV…")).clicked() {
+        if ui
+            .add_enabled(self.result.is_some(), egui::Button::new("Export CSV…"))
+            .on_hover_text("one row per strategy and spp: seconds, relMSE, efficiency")
+            .on_disabled_hover_text("run the study first")
+            .clicked()
+        {
             shared.push(Command::ExportCsv(None));
         }
         if let Some(p) = &self.csv_written {

@@ -99,13 +99,15 @@ impl Panel for LutPanel {
         ui.horizontal(|ui| {
             ui.label("masking");
             for m in Masking::ALL {
-                ui.selectable_value(&mut s.masking, m, m.name());
+                ui.selectable_value(&mut s.masking, m, m.name()).on_hover_text(widgets::masking_tip(m));
             }
         });
         egui::Grid::new("lut options").num_columns(2).show(ui, |ui| {
-            widgets::pow2_row(ui, "size", &mut s.size, 3..=9);
+            widgets::pow2_row(ui, "size", &mut s.size, 3..=9, "texels per side (NdotV across, roughness down)");
             let l = ui.label("samples per texel");
-            ui.add(egui::Slider::new(&mut s.samples, 16..=8192).logarithmic(true)).labelled_by(l.id);
+            ui.add(egui::Slider::new(&mut s.samples, 16..=8192).logarithmic(true))
+                .labelled_by(l.id)
+                .on_hover_text("GGX importance samples (Hammersley) per texel");
             ui.end_row();
             let channel_label = ui.label("show");
             egui::ComboBox::from_id_salt("lut channel")
@@ -116,13 +118,18 @@ impl Panel for LutPanel {
                     }
                 })
                 .response
-                .labelled_by(channel_label.id);
+                .labelled_by(channel_label.id)
+                .on_hover_text("scale and bias of F0 in the split sum, or the directional albedo E = scale + bias");
             ui.end_row();
             let l = ui.label("slice roughness");
-            ui.add(egui::Slider::new(&mut s.slice_roughness, 0.0..=1.0)).labelled_by(l.id);
+            ui.add(egui::Slider::new(&mut s.slice_roughness, 0.0..=1.0))
+                .labelled_by(l.id)
+                .on_hover_text("the roughness of the plot along NdotV");
             ui.end_row();
             let l = ui.label("slice NdotV");
-            ui.add(egui::Slider::new(&mut s.slice_n_dot_v, 0.0..=1.0)).labelled_by(l.id);
+            ui.add(egui::Slider::new(&mut s.slice_n_dot_v, 0.0..=1.0))
+                .labelled_by(l.id)
+                .on_hover_text("the NdotV of the plot along roughness");
             ui.end_row();
         });
         ui.label("click the table to move both slices there");

@@ -6,6 +6,7 @@
 //! baker's cube (KTX2 or DDS) beside it: its levels can be shown like envscope's own, and both
 //! are graded as an engine reads them (`bake::grade`), level by level, in one table.
 
+use crate::app::shortcuts::{keys_of, Action};
 use crate::app::widgets::{self, FULL_UV};
 use crate::app::{Command, Panel, PanelId, Shared};
 use crate::bake::plan::{Product, SceneNeeds};
@@ -336,41 +337,57 @@ impl Panel for MipsPanel {
                     PlanFor::CurrentScene => format!("scene {scene_name}"),
                 })
                 .show_ui(ui, |ui| {
-                    ui.selectable_value(&mut s.plan_for, PlanFor::Everything, "everything");
+                    ui.selectable_value(&mut s.plan_for, PlanFor::Everything, "everything")
+                        .on_hover_text("every product at every level, for any material");
                     ui.selectable_value(
                         &mut s.plan_for,
                         PlanFor::CurrentScene,
                         format!("scene {scene_name} (Preview panel)"),
-                    );
+                    )
+                    .on_hover_text("only what the scene's materials read; the plan says what it skipped and why");
                 })
                 .response
-                .labelled_by(plan_label.id);
+                .labelled_by(plan_label.id)
+                .on_hover_text("what the bake is planned for");
             ui.end_row();
-            widgets::pow2_row(ui, "face size", &mut s.size, 2..=10);
-            widgets::pow2_row(ui, "LUT size", &mut s.lut_size, 3..=9);
-            widgets::pow2_row(ui, "irradiance face", &mut s.irradiance_size, 1..=7);
+            widgets::pow2_row(ui, "face size", &mut s.size, 2..=10, "texels per cube face edge at mip 0");
+            widgets::pow2_row(ui, "LUT size", &mut s.lut_size, 3..=9, "texels per side of the BRDF LUT");
+            widgets::pow2_row(ui, "irradiance face", &mut s.irradiance_size, 1..=7, "face edge of the irradiance cube");
             let l = ui.label("mips (0: full chain)");
-            ui.add(egui::Slider::new(&mut s.mips, 0..=12)).labelled_by(l.id);
+            ui.add(egui::Slider::new(&mut s.mips, 0..=12))
+                .labelled_by(l.id)
+                .on_hover_text("specular levels, roughness spread evenly from 0 to 1 (0: down to 1x1 faces)");
             ui.end_row();
             let l = ui.label("samples per texel");
-            ui.add(egui::Slider::new(&mut s.samples, 1..=1024).logarithmic(true)).labelled_by(l.id);
+            ui.add(egui::Slider::new(&mut s.samples, 1..=1024).logarithmic(true))
+                .labelled_by(l.id)
+                .on_hover_text("GGX samples per texel of each glossy mip");
             ui.end_row();
             let l = ui.label("LUT samples");
-            ui.add(egui::Slider::new(&mut s.lut_samples, 16..=8192).logarithmic(true)).labelled_by(l.id);
+            ui.add(egui::Slider::new(&mut s.lut_samples, 16..=8192).logarithmic(true))
+                .labelled_by(l.id)
+                .on_hover_text("samples per texel of the BRDF LUT");
             ui.end_row();
             let masking_label = ui.label("masking");
             egui::ComboBox::from_id_salt("bake masking")
                 .selected_text(s.masking.name())
                 .show_ui(ui, |ui| {
                     for m in Masking::ALL {
-                        ui.selectable_value(&mut s.masking, m, m.name());
+                        ui.selectable_value(&mut s.masking, m, m.name()).on_hover_text(widgets::masking_tip(m));
                     }
                 })
                 .response
-                .labelled_by(masking_label.id);
+                .labelled_by(masking_label.id)
+                .on_hover_text(widgets::masking_tip(s.masking));
             ui.end_row();
         });
-        if ui.add_enabled(shared.map.is_some(), egui::Button::new("Bake")).clicked() {
+        if ui
+            .add_enabled(shared.map.is_some(), egui::Button::new("Bake"))
+            .on_hover_text(
+                "bake in the background; the LUT and split-sum products then serve the LUT tab and the Preview",
+            )
+            .clicked()
+        {
             shared.push(Command::Bake);
         }
         ui.separator();
@@ -379,15 +396,21 @@ impl Panel for MipsPanel {
             ui.label("KTX2, SH9 json, glTF (RGBD PNG faces), plus");
         });
         ui.horizontal(|ui| {
-            ui.checkbox(&mut s.exr, "EXR");
-            ui.checkbox(&mut s.dds, "DDS");
-            ui.checkbox(&mut s.bc6h, "BC6H");
-            ui.checkbox(&mut s.float32, "32-bit float");
+            ui.checkbox(&mut s.exr, "EXR").on_hover_text("each product as an EXR cross");
+            ui.checkbox(&mut s.dds, "DDS").on_hover_text("RGBA16F DDS cubes with their mips");
+            ui.checkbox(&mut s.bc6h, "BC6H")
+                .on_hover_text("BC6H-compressed cubes too (1 byte a texel), with their error");
+            ui.checkbox(&mut s.float32, "32-bit float").on_hover_text("32-bit float instead of 16-bit half");
         });
         if s != self.settings {
             shared.push(Command::SetBakeSettings(s));
         }
-        if ui.add_enabled(self.result.is_some(), egui::Button::new("Export…")).clicked() {
+        if ui
+            .add_enabled(self.result.is_some(), egui::Button::new("Export…"))
+            .on_hover_text(format!("write the bake into a folder ({})", keys_of(Action::Export)))
+            .on_disabled_hover_text("bake first")
+            .clicked()
+        {
             shared.push(Command::ExportBake(None));
         }
         if let Some((dir, out)) = &self.exported {
@@ -437,7 +460,10 @@ impl Panel for MipsPanel {
         ui.separator();
         ui.heading("Another baker");
         ui.label("a prefiltered cube from any baker (KTX2, DDS; or drop one here), graded beside this bake");
-        if ui.add_enabled(shared.map.is_some() && self.open_job.is_none(), egui::Button::new("Open bake…")).clicked()
+        if ui
+            .add_enabled(shared.map.is_some() && self.open_job.is_none(), egui::Button::new("Open bake…"))
+            .on_hover_text("grade another baker's cube against the brute-force truth, level by level")
+            .clicked()
         {
             shared.push(Command::OpenBake(None));
         }
@@ -452,10 +478,15 @@ impl Panel for MipsPanel {
         ui.horizontal_wrapped(|ui| {
             for (m, mip) in baked.mips.iter().enumerate() {
                 let label = if mip.is_some() { format!("mip {m}") } else { format!("mip {m} (skipped)") };
-                ui.selectable_value(&mut product, MipProduct::Specular(m), label);
+                let tip = match mip {
+                    Some(mip) => format!("specular level {m}: roughness {:.3}, {} px faces", mip.roughness, mip.size),
+                    None => "not baked: the plan left it out (see the plan below)".to_string(),
+                };
+                ui.selectable_value(&mut product, MipProduct::Specular(m), label).on_hover_text(tip);
             }
             if baked.irradiance.is_some() {
-                ui.selectable_value(&mut product, MipProduct::Irradiance, "irradiance");
+                ui.selectable_value(&mut product, MipProduct::Irradiance, "irradiance")
+                    .on_hover_text("the cosine-convolved irradiance cube");
             }
         });
         if let Some(o) = &self.opened {
@@ -465,12 +496,17 @@ impl Panel for MipsPanel {
                     ui.selectable_value(&mut product, MipProduct::Opened(m), format!("level {m}"));
                 }
             });
-            ui.checkbox(&mut self.side_by_side, "side by side with envscope's mip");
+            ui.checkbox(&mut self.side_by_side, "side by side with envscope's mip")
+                .on_hover_text("the opened level beside envscope's level of the same roughness");
         }
         let mut layout = self.layout;
         ui.horizontal(|ui| {
             for l in MipLayout::ALL {
-                ui.selectable_value(&mut layout, l, l.name());
+                ui.selectable_value(&mut layout, l, l.name()).on_hover_text(match l {
+                    MipLayout::Cross => "the six faces as a horizontal cross",
+                    MipLayout::Faces => "the six faces in a row (+X -X +Y -Y +Z -Z)",
+                    MipLayout::Equirect => "resampled to a longitude-latitude map",
+                });
             }
         });
         if product != self.product || layout != self.layout {

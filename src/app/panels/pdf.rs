@@ -106,17 +106,24 @@ impl Panel for PdfPanel {
     fn controls(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
         ui.heading("Sampling pdf");
         let mut s = self.settings.strategy;
-        egui::ComboBox::from_label("strategy").selected_text(s.name()).show_ui(ui, |ui| {
-            for st in Strategy::ALL {
-                ui.selectable_value(&mut s, st, st.name());
-            }
-        });
+        egui::ComboBox::from_label("strategy")
+            .selected_text(s.name())
+            .show_ui(ui, |ui| {
+                for st in Strategy::ALL {
+                    ui.selectable_value(&mut s, st, st.name()).on_hover_text(widgets::strategy_tip(st));
+                }
+            })
+            .response
+            .on_hover_text(widgets::strategy_tip(s));
         if s != self.settings.strategy {
             shared.push(Command::BuildPdf(s));
         }
         if self.job.is_none()
             && !self.current(shared)
-            && ui.add_enabled(shared.map.is_some(), egui::Button::new("Build")).clicked()
+            && ui
+                .add_enabled(shared.map.is_some(), egui::Button::new("Build"))
+                .on_hover_text("build the strategy's sampling tables for the map")
+                .clicked()
         {
             shared.push(Command::BuildPdf(s));
         }

@@ -5,7 +5,7 @@
 //! (rendered here or loaded from an EXR of the same size), for the running accumulation and
 //! for every strategy in turn.
 
-use crate::app::widgets::strategy_colour;
+use crate::app::widgets::{self, strategy_colour};
 use crate::app::{Command, Panel, PanelId, Shared};
 use crate::image::HdrImage;
 use crate::model::jobs::{take_finished, Job, JobError};
@@ -185,7 +185,7 @@ fn material_editor(ui: &mut egui::Ui, label: &str, m: &mut MaterialDesc) {
         match m {
             MaterialDesc::Diffuse { albedo } => {
                 ui.label("diffuse albedo");
-                ui.color_edit_button_rgb(albedo);
+                ui.color_edit_button_rgb(albedo).on_hover_text("the Lambertian albedo (linear RGB)");
             }
             MaterialDesc::Conductor { alpha, roughness, f0 } => {
                 let mut a = alpha.or(roughness.map(|r| r * r)).unwrap_or(0.0);
@@ -193,13 +193,14 @@ fn material_editor(ui: &mut egui::Ui, label: &str, m: &mut MaterialDesc) {
                 if ui
                     .add(egui::Slider::new(&mut a, 0.0..=1.0).logarithmic(true).smallest_positive(1e-4))
                     .labelled_by(l.id)
+                    .on_hover_text("GGX alpha (roughness squared): 0 a mirror, 1 the roughest")
                     .changed()
                 {
                     *alpha = Some(a);
                     *roughness = None;
                 }
                 ui.label("f0");
-                ui.color_edit_button_rgb(f0);
+                ui.color_edit_button_rgb(f0).on_hover_text("reflectance at normal incidence (Schlick Fresnel)");
             }
         }
     });
@@ -263,7 +264,9 @@ fn material_controls(ui: &mut egui::Ui, shared: &mut Shared) {
         material_editor(ui, "ground", &mut g.material);
     }
     let l = ui.label("environment scale");
-    ui.add(egui::Slider::new(&mut scene.env.scale, 0.0..=8.0)).labelled_by(l.id);
+    ui.add(egui::Slider::new(&mut scene.env.scale, 0.0..=8.0))
+        .labelled_by(l.id)
+        .on_hover_text("the map's radiance is multiplied by this in both renders");
     if scene != shared.scene.edited && scene.materials().len() == shared.scene.edited.materials().len() {
         shared.push(Command::SetPreviewScene(Box::new(scene)));
     }
@@ -275,30 +278,43 @@ fn error_controls(ui: &mut egui::Ui, shared: &mut Shared, st: &StatusView, p: &m
     ui.heading("Error against time");
     ui.horizontal(|ui| {
         let l = ui.label("reference spp");
-        ui.add(egui::DragValue::new(&mut p.reference_spp).range(16..=1 << 20)).labelled_by(l.id);
+        ui.add(egui::DragValue::new(&mut p.reference_spp).range(16..=1 << 20))
+            .labelled_by(l.id)
+            .on_hover_text("samples per pixel of the MIS reference render");
     });
     ui.horizontal(|ui| {
         let l = ui.label("seconds per strategy");
-        ui.add(egui::DragValue::new(&mut p.sweep_seconds).range(0.1..=120.0).speed(0.1)).labelled_by(l.id);
+        ui.add(egui::DragValue::new(&mut p.sweep_seconds).range(0.1..=120.0).speed(0.1))
+            .labelled_by(l.id)
+            .on_hover_text("compute seconds each strategy renders for in the sweep");
     });
     ui.horizontal_wrapped(|ui| {
-        if ui.button("Render reference").clicked() {
+        if ui.button("Render reference").on_hover_text("a MIS reference of this view, in the background").clicked() {
             shared.push(Command::RenderReference);
         }
-        if ui.button("Load reference…").clicked() {
+        if ui.button("Load reference…").on_hover_text("an EXR or HDR render of this view at the same size").clicked()
+        {
             shared.push(Command::LoadReference(None));
         }
-        if ui.add_enabled(st.reference.is_some(), egui::Button::new("Clear")).clicked() {
+        if ui
+            .add_enabled(st.reference.is_some(), egui::Button::new("Clear"))
+            .on_hover_text("drop the reference (errors then compare split-sum with the running image)")
+            .clicked()
+        {
             shared.push(Command::ClearReference);
         }
     });
-    if ui.button(format!("Run every strategy ({} s each)", p.sweep_seconds)).clicked() {
+    if ui
+        .button(format!("Run every strategy ({} s each)", p.sweep_seconds))
+        .on_hover_text("relMSE against compute seconds for each strategy on this view, plotted together")
+        .clicked()
+    {
         shared.push(Command::RunAllStrategies);
     }
     if let Some((label, f)) = &st.activity {
         ui.horizontal(|ui| {
             ui.add(egui::ProgressBar::new(*f as f32).desired_width(160.0).text(label.as_str()));
-            if ui.button("Cancel").clicked() {
+            if ui.button("Cancel").on_hover_text("stop the reference or the sweep").clicked() {
                 shared.push(Command::CancelPreviewWork);
             }
         });
@@ -457,12 +473,15 @@ impl Panel for PreviewPanel {
                     }
                 })
                 .response
-                .labelled_by(scene_label.id);
+                .labelled_by(scene_label.id)
+                .on_hover_text("a built-in scene: its materials and camera as shipped");
             ui.end_row();
             ui.label("device");
             ui.horizontal(|ui| {
-                ui.selectable_value(&mut p.device, Device::Gpu, Device::Gpu.name());
-                ui.selectable_value(&mut p.device, Device::Cpu, Device::Cpu.name());
+                ui.selectable_value(&mut p.device, Device::Gpu, Device::Gpu.name())
+                    .on_hover_text("the wgpu path tracer (the CPU tracer runs where no adapter works, and says so)");
+                ui.selectable_value(&mut p.device, Device::Cpu, Device::Cpu.name())
+                    .on_hover_text("the CPU reference tracer, on every core");
             });
             ui.end_row();
             let strategy_label = ui.label("strategy");
@@ -470,19 +489,25 @@ impl Panel for PreviewPanel {
                 .selected_text(p.strategy.name())
                 .show_ui(ui, |ui| {
                     for s in LightStrategy::ALL {
-                        ui.selectable_value(&mut p.strategy, s, s.name());
+                        ui.selectable_value(&mut p.strategy, s, s.name()).on_hover_text(widgets::light_strategy_tip(s));
                     }
                 })
                 .response
-                .labelled_by(strategy_label.id);
+                .labelled_by(strategy_label.id)
+                .on_hover_text(format!("{} (S: the next one)", widgets::light_strategy_tip(p.strategy)));
             ui.end_row();
             let l = ui.label("stop at spp");
-            ui.add(egui::Slider::new(&mut p.target_spp, 1..=65536).logarithmic(true)).labelled_by(l.id);
+            ui.add(egui::Slider::new(&mut p.target_spp, 1..=65536).logarithmic(true))
+                .labelled_by(l.id)
+                .on_hover_text("the accumulation stops at this many samples per pixel");
             ui.end_row();
             ui.label("split-sum error");
             ui.horizontal(|ui| {
                 for m in [SplitErrorMetric::RelMse, SplitErrorMetric::Flip] {
-                    ui.selectable_value(&mut p.error_metric, m, m.name());
+                    ui.selectable_value(&mut p.error_metric, m, m.name()).on_hover_text(match m {
+                        SplitErrorMetric::RelMse => "per-pixel relMSE, log scale (inferno)",
+                        SplitErrorMetric::Flip => "NVIDIA's HDR-FLIP error map, 0..1 (magma)",
+                    });
                 }
             });
             ui.end_row();
@@ -491,7 +516,7 @@ impl Panel for PreviewPanel {
             shared.push(Command::PickScene(scene_name));
         }
         ui.label("drag the left image to orbit, scroll to dolly");
-        if ui.button("Reset camera").clicked() {
+        if ui.button("Reset camera").on_hover_text("the scene's own camera").clicked() {
             shared.push(Command::SetOrbit(Orbit::from_scene(&shared.scene.edited)));
         }
         material_controls(ui, shared);

@@ -102,18 +102,29 @@ impl SamplesPanel {
 
     fn draw_controls(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
         let mut s = self.settings;
-        egui::ComboBox::from_label("strategy ").selected_text(s.strategy.name()).show_ui(ui, |ui| {
-            for st in Strategy::ALL {
-                ui.selectable_value(&mut s.strategy, st, st.name());
-            }
-        });
+        egui::ComboBox::from_label("strategy ")
+            .selected_text(s.strategy.name())
+            .show_ui(ui, |ui| {
+                for st in Strategy::ALL {
+                    ui.selectable_value(&mut s.strategy, st, st.name()).on_hover_text(widgets::strategy_tip(st));
+                }
+            })
+            .response
+            .on_hover_text(widgets::strategy_tip(s.strategy));
         ui.heading("Draw samples");
-        ui.add(egui::Slider::new(&mut s.log2_n, SampleSettings::LOG2_RANGE).text("log2 N"));
+        ui.add(egui::Slider::new(&mut s.log2_n, SampleSettings::LOG2_RANGE).text("log2 N"))
+            .on_hover_text("how many samples to draw, as a power of two");
         ui.horizontal(|ui| {
             let label = ui.label("seed");
-            ui.add(egui::DragValue::new(&mut s.seed)).labelled_by(label.id);
+            ui.add(egui::DragValue::new(&mut s.seed))
+                .labelled_by(label.id)
+                .on_hover_text("the same seed draws the same samples");
         });
-        if ui.button(format!("Draw {} samples", s.n())).clicked() {
+        if ui
+            .button(format!("Draw {} samples", s.n()))
+            .on_hover_text("draw them, bin them against the integrated pdf and run the chi-square test")
+            .clicked()
+        {
             shared.push(Command::DrawSamples(s));
         }
         ui.separator();
@@ -126,11 +137,19 @@ impl SamplesPanel {
             );
         egui::ComboBox::from_label("directions ").selected_text(s.frame.name()).show_ui(ui, |ui| {
             for f in Frame::ALL {
-                ui.selectable_value(&mut s.frame, f, f.name());
+                let tip = match f {
+                    Frame::YUp => "the map's convention: right-handed, +Y up",
+                    Frame::ZUp => "right-handed, +Z up (x right, y forward), read as (x, z, -y)",
+                };
+                ui.selectable_value(&mut s.frame, f, f.name()).on_hover_text(tip);
             }
         });
         ui.horizontal(|ui| {
-            if ui.button("Load samples...").clicked() {
+            if ui
+                .button("Load samples...")
+                .on_hover_text("a CSV of your renderer's samples (or drop one on the window)")
+                .clicked()
+            {
                 shared.push(Command::LoadSamples(None));
             }
             let loaded = self.result.as_ref().and_then(|r| r.file().map(|p| (p.to_path_buf(), r)));
@@ -139,7 +158,12 @@ impl SamplesPanel {
                     crate::model::samples::SampleSource::File { frame, .. } => frame,
                     _ => s.frame,
                 };
-                if (r.strategy, frame) != (s.strategy, s.frame) && ui.button("Check again").clicked() {
+                if (r.strategy, frame) != (s.strategy, s.frame)
+                    && ui
+                        .button("Check again")
+                        .on_hover_text("check the file against the strategy and frame above")
+                        .clicked()
+                {
                     shared.push(Command::SetSampleSettings(s));
                     shared.push(Command::LoadSamples(Some(path)));
                 }

@@ -586,7 +586,15 @@ impl Panel for ViewerPanel {
         widgets::look_controls(ui, shared);
         ui.horizontal_wrapped(|ui| {
             for p in Projection::ALL {
-                if ui.selectable_label(self.settings.projection == p, p.name()).clicked() {
+                let tip = match p {
+                    Projection::Equirect => {
+                        "longitude-latitude: u = atan2(z, x) / 2π + 0.5, v = acos(y) / π from the top"
+                    }
+                    Projection::CubeCross => "the six cube faces as a horizontal cross",
+                    Projection::Octahedral => "the sphere folded onto an octahedron, then a square",
+                    Projection::Perspective => "a pinhole camera inside the sphere: drag to look around",
+                };
+                if ui.selectable_label(self.settings.projection == p, p.name()).on_hover_text(tip).clicked() {
                     shared.push(Command::SetProjection(p));
                 }
             }
@@ -595,7 +603,8 @@ impl Panel for ViewerPanel {
             let mut la = self.settings.look_around;
             ui.add(
                 egui::Slider::new(&mut la.fov_deg, 10.0..=150.0).fixed_decimals(0).suffix("°").text("field of view"),
-            );
+            )
+            .on_hover_text("vertical field of view; scroll over the view, or + / -");
             if la != self.settings.look_around {
                 shared.push(Command::SetLookAround(la));
             }
