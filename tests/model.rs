@@ -243,7 +243,17 @@ fn an_orbit_drag_renders_only_the_latest_camera_and_ends_on_the_last() {
         worker.request(&last, 1, &env);
     }
     let final_serial = worker.serial();
-    wait_for(&worker, "the drag's last view was never shown", &|s| s.shown_serial == final_serial && s.done);
+    // Its first picture is the moving camera's draft (no accumulation yet), then the
+    // accumulation replaces it.
+    wait_for(&worker, "the drag's last view was never shown", &|s| s.shown_serial == final_serial);
+    {
+        let s = worker.status.lock().unwrap();
+        if s.spp == 0 {
+            assert!(s.draft, "an image with no samples yet is the draft");
+        }
+    }
+    wait_for(&worker, "the drag's last view did not accumulate", &|s| s.shown_serial == final_serial && s.done);
+    assert!(!worker.status.lock().unwrap().draft, "the accumulated view is no draft");
     let s = worker.status.lock().unwrap();
     let views = s.views - views_before;
     assert!((1..=3).contains(&views), "{views} views rendered for a 50-event drag (the latest only)");

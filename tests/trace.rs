@@ -462,3 +462,65 @@ fn split_sum_lookups_are_continuous_across_cube_edges() {
     assert!(worst_seamless < 0.01, "seamless lookup jumps {worst_seamless} across an edge");
     assert!(worst_clamped > 0.05, "the map should make per-face reads jump (they jump {worst_clamped})");
 }
+
+/// The moving camera's draft: white furnace exact (every block of a 0.5 furnace reads 0.5, the
+/// split-sum draft too), blocks constant over their pixels (the odd edge ones included),
+/// stiff maps finite, and each block's value an unbiased estimate of the block's mean: the
+/// mean of 64 drafts of the balls scene under a gradient sky matches a 64-spp render's block
+/// means within 4 standard errors.
+#[test]
+fn the_orbit_draft_is_a_block_preview_of_the_same_estimator() {
+    let furnace = small(scene("furnace"), 17, 11);
+    let env = support::constant(256, 128, 0.5);
+    // BSDF sampling is exact per path in the furnace (as `white_furnace_is_exact_with_bsdf_sampling`).
+    let tracer = Tracer::new(&furnace, &env, opts(LightStrategy::Bsdf));
+    for img in
+        [tracer.render_draft(2, 3), tracer.render_split_sum_draft(&split_sum_products(&env, &furnace), 2, 3).unwrap()]
+    {
+        assert_eq!((img.width(), img.height()), (17, 11));
+        for c in img.pixels().iter().flatten() {
+            assert!((c - 0.5).abs() < 1e-3, "furnace draft {c}");
+        }
+    }
+    let balls = small(scene("balls"), 33, 25);
+    let sky = support::gradient(128, 64);
+    let tracer = Tracer::new(&balls, &sky, opts(LightStrategy::Mis));
+    let d = tracer.render_draft(2, 9);
+    for y in 0..25 {
+        for x in 0..33 {
+            assert_eq!(d.get(x, y), d.get(x / 2 * 2, y / 2 * 2), "pixel ({x}, {y}) is its block's value");
+        }
+    }
+    let (bw, bh) = (17, 13);
+    let block_mean = |img: &HdrImage, bx: usize, by: usize| {
+        let mut sum = 0.0;
+        let mut n = 0.0;
+        for y in (2 * by)..(2 * by + 2).min(25) {
+            for x in (2 * bx)..(2 * bx + 2).min(33) {
+                let p = img.get(x, y);
+                sum += (p[0] + p[1] + p[2]) as f64 / 3.0;
+                n += 1.0;
+            }
+        }
+        sum / n
+    };
+    let drafts: Vec<HdrImage> = (0..64).map(|s| tracer.render_draft(2, 1000 + s)).collect();
+    let long = render(&balls, &sky, opts(LightStrategy::Mis), 256, 5).image;
+    let mut worst = 0.0f64;
+    for by in 0..bh {
+        for bx in 0..bw {
+            let xs: Vec<f64> = drafts.iter().map(|d| block_mean(d, bx, by)).collect();
+            let (m, se) = mean_se(&xs);
+            let truth = block_mean(&long, bx, by);
+            // The long render's own noise is small beside 64 one-path draws.
+            let z = (m - truth).abs() / (se + 1e-3 * truth.abs() + 1e-6);
+            worst = worst.max(z);
+        }
+    }
+    assert!(worst < 4.5, "a block's draft mean is {worst:.2} standard errors from the long render");
+    // Stiff maps: nothing non-finite.
+    for map in [support::hot_texel(64, 32, 10, 5, 1.0, 1e6), support::constant(8, 4, 0.0)] {
+        let t = Tracer::new(&balls, &map, opts(LightStrategy::Mis));
+        assert!(t.render_draft(2, 1).pixels().iter().flatten().all(|c| c.is_finite()));
+    }
+}

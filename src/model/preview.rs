@@ -143,6 +143,9 @@ pub struct PreviewStatus {
     /// Samples per pixel of the split-sum image shown: 1 for the draft of a view that has not
     /// rested yet (see `Worker::render_split`).
     pub split_spp: u32,
+    /// The images shown are a moving camera's draft (one path per 2x2 pixels), not yet an
+    /// accumulation.
+    pub draft: bool,
 }
 
 enum Msg {
@@ -344,6 +347,17 @@ struct Worker {
     last_publish: Option<Instant>,
     /// Why the traced map is smaller than the loaded one, if it is.
     map_note: Option<PlanNote>,
+    /// The draft picture of a view whose camera moves ([`DRAFT_STRIDE`]), shown until its
+    /// first accumulation step; never accumulated.
+    draft: Option<HdrImage>,
+    /// A CPU tracer for the drafts when the GPU tracer runs on a software adapter (lavapipe):
+    /// there a one-sample step of the whole view takes tens of milliseconds, a draft on the
+    /// CPU a few. `None` on hardware adapters (a full step is faster than a draft there) and
+    /// with the CPU backend (its own tracer draws the drafts).
+    draft_tracer: Option<Box<Tracer>>,
+    /// While the camera moves: no accumulation step starts before this (the next drag event
+    /// is due sooner than a step would end).
+    moving_until: Option<Instant>,
 }
 
 #[cfg(feature = "gpu")]
@@ -361,6 +375,14 @@ const _: () = assert!(MAX_STEP_SPP == crate::gpu::tracer::SAMPLES_PER_PASS);
 /// the full one: longer than the gap between a drag's events (16 ms at 60 Hz), so a drag only
 /// ever pays for drafts.
 const VIEW_REST: Duration = Duration::from_millis(100);
+
+/// A moving camera's draft traces one path per `DRAFT_STRIDE x DRAFT_STRIDE` pixels.
+const DRAFT_STRIDE: usize = 2;
+
+/// After a camera move with a draft shown, how long the worker waits for the next move before
+/// it starts accumulating: longer than a drag's event gap (16 ms at 60 Hz), so a drag renders
+/// only drafts and each move is answered within one draft, not behind a step.
+const MOVE_SETTLE: Duration = Duration::from_millis(40);
 
 /// The widest map the preview traces (larger maps are halved; see `Worker::reduce`).
 pub const PREVIEW_MAX_WIDTH: usize = 4096;
@@ -407,6 +429,9 @@ impl Worker {
             live: Vec::new(),
             last_publish: None,
             map_note: None,
+            draft: None,
+            draft_tracer: None,
+            moving_until: None,
         }
     }
 
@@ -428,11 +453,12 @@ impl Worker {
 
     fn run(&mut self, rx: Receiver<Msg>) {
         loop {
+            let settle = self.moving_until.and_then(|t| t.checked_duration_since(Instant::now()));
             let idle = self.paused.load(Ordering::Relaxed)
                 || self.backend.is_none()
                 || self.request.as_ref().is_none_or(|r| self.spp() >= r.target_spp);
-            let msg = if idle {
-                match rx.recv_timeout(Duration::from_millis(200)) {
+            let msg = if idle || settle.is_some() {
+                match rx.recv_timeout(settle.unwrap_or(Duration::from_millis(200))) {
                     Ok(m) => Some(m),
                     Err(RecvTimeoutError::Timeout) => None,
                     Err(RecvTimeoutError::Disconnected) => return,
@@ -499,6 +525,15 @@ impl Worker {
                 continue;
             }
             self.sync();
+            if self.draft.is_some() && self.view_unpublished {
+                // A moved camera's draft goes on screen at once.
+                self.publish(None);
+                self.view_unpublished = false;
+            }
+            if self.moving_until.is_some_and(|t| Instant::now() < t) {
+                continue;
+            }
+            self.moving_until = None;
             if self.backend.is_some() && self.request.as_ref().is_some_and(|r| self.spp() < r.target_spp) {
                 // A view that has rested (no newer camera came) gets its full split-sum image.
                 let refine = self.split_draft && !self.view_unpublished && self.view_started.elapsed() > VIEW_REST;
@@ -506,6 +541,7 @@ impl Worker {
                     self.refine_split();
                 }
                 self.step();
+                self.draft = None;
                 let done = self.request.as_ref().is_some_and(|r| self.spp() >= r.target_spp);
                 if self.split_draft && done {
                     self.refine_split();
@@ -534,6 +570,7 @@ impl Worker {
             return;
         }
         let built = self.built.clone();
+        let mut camera_moved = false;
         match &built {
             Some(b)
                 if same_map
@@ -546,6 +583,10 @@ impl Worker {
                     // The first image of a moved camera comes from one short step, not from a
                     // step sized for the view that was resting.
                     self.step_spp = 1;
+                    camera_moved = true;
+                    if let Some(t) = &mut self.draft_tracer {
+                        t.set_camera(&req.scene);
+                    }
                     let ok = match &mut self.backend {
                         #[cfg(feature = "gpu")]
                         Some(Backend::Gpu(t)) => t.set_camera(&req.scene).is_ok(),
@@ -580,7 +621,10 @@ impl Worker {
         self.compute_seconds = 0.0;
         self.batch = 0;
         self.live.clear();
-        self.render_split(&req, true);
+        self.draft = None;
+        if !(camera_moved && self.make_drafts(&req)) {
+            self.render_split(&req, true);
+        }
         self.view_unpublished = true;
         self.view_started = Instant::now();
         #[cfg(feature = "gpu")]
@@ -622,6 +666,9 @@ impl Worker {
 
     fn build(&mut self, req: &PreviewRequest, map_id: u64, env: &Arc<HdrImage>) {
         self.backend = None;
+        self.draft_tracer = None;
+        self.draft = None;
+        self.moving_until = None;
         self.split_uploaded = None;
         if self.products.as_ref().is_none_or(|(id, _)| *id != map_id) {
             self.set_status(|s| s.activity = Some(("baking split-sum products".into(), 0.0)));
@@ -675,6 +722,9 @@ impl Worker {
             match self.gpu_context() {
                 Ok(ctx) => match GpuTracer::new(ctx.clone(), &req.scene, env, options) {
                     Ok(t) => {
+                        if ctx.adapter_info.device_type == wgpu::DeviceType::Cpu {
+                            self.draft_tracer = Some(Box::new(Tracer::new(&req.scene, env, options)));
+                        }
                         let device = format!("wgpu: {}", ctx.describe());
                         let notes: Vec<PlanNote> =
                             self.map_note.iter().cloned().chain(t.notes().iter().cloned()).collect();
@@ -743,6 +793,35 @@ impl Worker {
         let rgba = to_rgba8(&img, None, &req.look);
         self.split = Some((img, rgba));
         self.split_spp = if matches!(self.backend, Some(Backend::Cpu { .. })) { cpu_spp } else { gpu_spp };
+    }
+
+    /// The drafts of a moved camera ([`Tracer::render_draft`]): the traced view and its
+    /// split-sum image, on the CPU tracer (the backend's, or the draft tracer beside a GPU
+    /// tracer on a software adapter). False where there is no CPU tracer (hardware adapters).
+    fn make_drafts(&mut self, req: &PreviewRequest) -> bool {
+        let tracer: &Tracer = match (&self.backend, &self.draft_tracer) {
+            (Some(Backend::Cpu { tracer, .. }), _) => tracer,
+            (_, Some(t)) => t,
+            _ => return false,
+        };
+        let seed = crate::trace::converge::mix_seed(req.seed, 0xD2AF7, self.batch);
+        let trace = tracer.render_draft(DRAFT_STRIDE, seed);
+        let split = self
+            .products
+            .as_ref()
+            .and_then(|(_, p)| tracer.render_split_sum_draft(p, DRAFT_STRIDE, seed ^ 0x5_0117).ok());
+        self.draft = Some(trace);
+        match split {
+            Some(img) => {
+                let rgba = to_rgba8(&img, None, &req.look);
+                self.split = Some((img, rgba));
+                self.split_draft = true;
+                self.split_spp = 1;
+            }
+            None => self.render_split(req, true),
+        }
+        self.moving_until = Some(Instant::now() + MOVE_SETTLE);
+        true
     }
 
     /// Replace the draft split-sum image with the full one. On the GPU the split pass runs in
@@ -828,7 +907,11 @@ impl Worker {
     /// Read the accumulation back, score it and hand the images to the UI.
     fn publish(&mut self, look_change: Option<&PreviewRequest>) {
         let Some(req) = look_change.cloned().or_else(|| self.request.clone()) else { return };
-        let Some(img) = self.image() else { return };
+        let img = match &self.draft {
+            Some(d) if self.spp() == 0 => Some(d.clone()),
+            _ => self.image(),
+        };
+        let Some(img) = img else { return };
         let spp = self.spp();
         let (w, h) = (img.width(), img.height());
         let trace = to_rgba8(&img, None, &req.look);
@@ -867,7 +950,9 @@ impl Worker {
         let images = Arc::new(PreviewImages { width: w, height: h, trace, split, diff });
         self.last_publish = Some(Instant::now());
         let (shown_serial, split_spp) = (self.built_serial, self.split_spp);
+        let draft = self.draft.is_some() && spp == 0;
         self.set_status(|s| {
+            s.draft = draft;
             s.shown_serial = shown_serial;
             s.split_spp = split_spp;
             s.version += 1;

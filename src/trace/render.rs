@@ -476,6 +476,44 @@ impl Tracer {
         self.render_with(spp, seed, progress, |ray, _| self.split_sum_radiance(products, ray))
     }
 
+    /// A quick picture of the view while its camera moves: one path per `stride x stride`
+    /// block of pixels, through a random point of the block, copied to the block's pixels.
+    /// Stride 2 traces a quarter of the paths of a one-sample render. Each block's value is an
+    /// unbiased estimate of the block's mean, not of its pixels: a preview, never accumulated.
+    pub fn render_draft(&self, stride: usize, seed: u64) -> HdrImage {
+        self.draft_with(stride, seed, |ray, rng| self.radiance(ray, rng))
+    }
+
+    /// [`Tracer::render_draft`] of the split-sum approximation.
+    pub fn render_split_sum_draft(&self, products: &SplitSum, stride: usize, seed: u64) -> Result<HdrImage, ErrorKind> {
+        products.covers(&self.bsdfs, &self.geometry.owners)?;
+        Ok(self.draft_with(stride, seed, |ray, _| self.split_sum_radiance(products, ray)))
+    }
+
+    fn draft_with(&self, stride: usize, seed: u64, shade: impl Fn(Ray, &mut Pcg32) -> Vec3 + Sync) -> HdrImage {
+        let s = stride.max(1);
+        let (w, h) = (self.width, self.height);
+        let (bw, bh) = (w.div_ceil(s), h.div_ceil(s));
+        let blocks: Vec<[f32; 3]> = (0..bw * bh)
+            .into_par_iter()
+            .map(|b| {
+                let (bx, by) = (b % bw, b / bw);
+                let mut rng = pixel_rng(seed, b as u64);
+                // Edge blocks of a size that is not a multiple of the stride are narrower.
+                let (span_x, span_y) = (s.min(w - bx * s) as f32, s.min(h - by * s) as f32);
+                let (x, y) = ((bx * s) as f32, (by * s) as f32);
+                let ray = self.camera.ray(x + rng.random::<f32>() * span_x, y + rng.random::<f32>() * span_y);
+                let l = shade(ray, &mut rng);
+                if l.is_finite() {
+                    l.to_array()
+                } else {
+                    [0.0; 3]
+                }
+            })
+            .collect();
+        HdrImage::from_fn(w, h, |x, y| blocks[(y / s) * bw + x / s])
+    }
+
     fn render_with(
         &self,
         spp: u32,

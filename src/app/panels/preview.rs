@@ -210,6 +210,7 @@ fn material_editor(ui: &mut egui::Ui, label: &str, m: &mut MaterialDesc) {
 #[derive(Default)]
 struct StatusView {
     spp: u32,
+    draft: bool,
     samples_per_second: f64,
     compute_seconds: f64,
     device: String,
@@ -230,6 +231,7 @@ impl StatusView {
     fn of(s: &PreviewStatus) -> StatusView {
         StatusView {
             spp: s.spp,
+            draft: s.draft,
             samples_per_second: s.samples_per_second,
             compute_seconds: s.compute_seconds,
             device: s.device.clone(),
@@ -334,7 +336,12 @@ fn status_line(ui: &mut egui::Ui, st: &StatusView, strategy: LightStrategy, stab
         ui.add(egui::Label::new(egui::RichText::new(strategy.name()).strong()).wrap_mode(egui::TextWrapMode::Extend))
             .on_hover_text("light-sampling strategy (S: the next one)");
         ui.separator();
-        item(ui, format!("{} spp", st.spp));
+        if st.draft {
+            item(ui, "draft".to_string())
+                .on_hover_text("the camera is moving: one path per 2x2 pixels until it stops for 40 ms");
+        } else {
+            item(ui, format!("{} spp", st.spp));
+        }
         if !stable {
             ui.separator();
             item(ui, format!("{:.2} M samples/s", st.samples_per_second / 1e6)).on_hover_text(&st.device);
