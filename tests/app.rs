@@ -1082,6 +1082,23 @@ fn without_a_desktop_dialog_the_in_app_dialog_opens_a_map() {
     let app = h.state();
     assert_eq!(app.shared.map.as_ref().unwrap().image.width(), 64, "the chosen map is loaded");
     assert_eq!(app.shared.recent.first(), Some(&path));
+    // Ctrl+Shift+O asks for B the same way; the chosen file is compared with the map.
+    h.key_press_modifiers(eframe::egui::Modifiers::COMMAND | eframe::egui::Modifiers::SHIFT, eframe::egui::Key::O);
+    h.step();
+    h.step();
+    assert_eq!(h.state().shared.dialogs.in_app_purpose(), Some(Purpose::OpenCompare));
+    h.state_mut().shared.dialogs.set_in_app_folder(dir.path());
+    h.step();
+    h.step();
+    // The dialog's entry (the status bar and the Viewer also name the loaded sky.exr).
+    h.get_by_role_and_label(eframe::egui::accesskit::Role::Button, "🗋 sky.exr").click();
+    h.step();
+    h.step();
+    h.get_by_label("Open").click();
+    settle(&mut h);
+    let c = h.state().panels.viewer.compared.clone().expect("B is compared");
+    assert_eq!(c.name, "sky.exr");
+    assert_eq!(c.error.max_abs_error, 0.0, "the map against itself");
 }
 
 /// One bake serves every panel: the BRDF LUT tab shows the Mips bake's LUT when its parameters
