@@ -212,13 +212,7 @@ pub fn compare_with(
 
 /// The worse of two texels' special classes (the overlay marks what either image holds).
 fn worse(a: Special, b: Special) -> Special {
-    let rank = |s: Special| match s {
-        Special::None => 0,
-        Special::Negative => 1,
-        Special::Inf => 2,
-        Special::Nan => 3,
-    };
-    if rank(b) > rank(a) {
+    if display::special_rank(b) > display::special_rank(a) {
         b
     } else {
         a

@@ -389,7 +389,7 @@ impl crate::io::RowSink for DeriveSink {
     }
 }
 
-fn special_rank(s: Special) -> u8 {
+pub(crate) fn special_rank(s: Special) -> u8 {
     match s {
         Special::None => 0,
         Special::Negative => 1,
