@@ -3,7 +3,7 @@
 mod support;
 
 use envscope::bake::plan::{plan, SceneNeeds};
-use envscope::bake::prefilter::{bake_mip, reference, PrefilterSource};
+use envscope::bake::prefilter::{bake_mip, reference, ChainSource, PrefilterSource};
 use envscope::bake::run::{bake, export, BakeOptions};
 use envscope::mapping::{resample, Layout};
 use envscope::progress::Silent;
@@ -96,36 +96,121 @@ fn white_furnace_bake_is_constant() {
     }
 }
 
+/// Radiance x solid angle summed over an image.
+fn power(img: &envscope::HdrImage, layout: Layout) -> f64 {
+    let omegas = layout.texel_solid_angles(img.width(), img.height());
+    img.pixels().iter().zip(&omegas).map(|(p, o)| envscope::luminance(*p) as f64 * o).sum()
+}
+
 #[test]
-fn mip0_is_the_resampled_source() {
-    let img = support::gradient(64, 32);
-    let src = PrefilterSource::new(&img, Layout::Equirect);
-    let mip = bake_mip(&src, 16, 0, 5, 8);
-    let expect = resample::resample(&img, Layout::Equirect, Layout::CubeStrip, 96, 16, None).unwrap();
-    assert_eq!(mip.strip, expect);
+fn mip0_is_the_source_averaged_over_each_cube_texel() {
+    // Splatting keeps the power to within the sub-texels' quantisation, also with a one-texel
+    // sun, and each texel stays close to the supersampled box filter.
+    for img in [support::gradient(64, 32), support::hot_texel(64, 32, 17, 9, 0.5, 3e4)] {
+        let src = PrefilterSource::new(&img, Layout::Equirect);
+        let chain = ChainSource::new(&src, 16);
+        let mip = bake_mip(&chain, 0, 5, 8);
+        let (p_src, p_mip) = (power(&img, Layout::Equirect), power(&mip.strip, Layout::CubeStrip));
+        assert!((p_mip - p_src).abs() <= 0.01 * p_src, "power {p_mip} vs {p_src}");
+        let boxed = resample::resample(&img, Layout::Equirect, Layout::CubeStrip, 96, 16, None).unwrap();
+        let mean_rel: f64 = mip
+            .strip
+            .pixels()
+            .iter()
+            .zip(boxed.pixels())
+            .map(|(a, b)| {
+                ((envscope::luminance(*a) - envscope::luminance(*b)).abs() / envscope::luminance(*b).max(1e-6)) as f64
+            })
+            .sum::<f64>()
+            / boxed.pixels().len() as f64;
+        assert!(mean_rel < 0.02, "mean relative difference from the box filter {mean_rel}");
+    }
 }
 
 #[test]
 fn rough_mips_under_a_sun_stay_within_bound_of_brute_force() {
-    // A sun of 30000 over a dim sky: every texel of the rough mips within 2% of the exact value.
+    // A sun of 30000 over a dim sky: no texel of the rough mips more than 2% above the exact
+    // value (no fireflies), and the mean within 1% (the sun is not lost). The hot texels are
+    // mip 0's, which places the sun to within one of its texels, so texels with the sun within
+    // 0.2 of their horizon (where that shift moves `cos` the most) are left out of the bound.
     let img = support::hot_texel(128, 64, 90, 20, 0.5, 30000.0);
     let src = PrefilterSource::new(&img, Layout::Equirect);
-    let mips = 6;
+    let chain = ChainSource::new(&src, 64);
+    let sun = Layout::Equirect.texel_dir(128, 64, 90, 20).unwrap();
+    let mips = 7;
+    // Levels whose lobe spans several mip-0 texels.
     for level in 3..mips {
-        let mip = bake_mip(&src, 32, level, mips, 32);
+        let mip = bake_mip(&chain, level, mips, 32);
         let alpha = mip.roughness * mip.roughness;
         let (w, h) = (mip.strip.width(), mip.strip.height());
-        let mut worst = 0.0f32;
+        let (mut worst, mut mean) = (0.0f32, 0.0f64);
         for y in 0..h {
             for x in 0..w {
                 let n = Layout::CubeStrip.texel_dir(w, h, x, y).unwrap();
                 let want = envscope::luminance(reference(&img.sanitized().0, Layout::Equirect, n, alpha));
                 let got = envscope::luminance(mip.strip.get(x, y));
                 assert!(got.is_finite());
-                worst = worst.max(got / want);
+                if n.dot(sun).abs() > 0.2 {
+                    worst = worst.max(got / want);
+                }
+                mean += ((got - want).abs() / want) as f64 / (w * h) as f64;
             }
         }
         assert!(worst <= 1.02, "mip {level} (roughness {}): a texel is {worst}x its brute-force value", mip.roughness);
+        assert!(mean <= 0.01, "mip {level} (roughness {}): mean error {mean}", mip.roughness);
+    }
+}
+
+#[test]
+fn the_default_chain_reads_within_one_percent_as_an_engine_reads_it() {
+    // The goal of the default chain: under a 3e4 sun, every level of roughness >= 0.2 read with
+    // seamless bilinear lookups at random directions has a median error below 1% and no
+    // direction off by 10%, against the brute-force sum over every source texel (here at
+    // directions of another seed than the report's, so the check is independent of it).
+    // A one-texel sun of 3.3e4 holding about half the power (as in a clear-sky HDRI), a sky
+    // gradient and a checkered ground.
+    let mut img = envscope::HdrImage::from_fn(512, 256, |x, y| {
+        let v = (y as f32 + 0.5) / 256.0;
+        let sky = if v < 0.5 { 0.4 + 0.6 * (1.0 - v) } else { 0.05 + 0.1 * ((x / 32 + y / 32) % 2) as f32 };
+        [sky * 0.8, sky * 0.9, sky]
+    });
+    img.set(121, 61, [3.3e4, 3.0e4, 2.6e4]);
+    let opts = BakeOptions { measure_errors: true, ..Default::default() };
+    assert_eq!(opts.mip_count(), 5, "256 px faces down to 16 px");
+    let baked = bake(&img, Layout::Equirect, None, &opts, &Silent::default()).unwrap();
+    let mut rng = 0x2545_f491_4f6c_dd1du64;
+    let mut uniform = || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let dirs: Vec<glam::Vec3> =
+        (0..64).map(|_| envscope::sampling::warp::sample_uniform_sphere([uniform(), uniform()])).collect();
+    let sanitized = img.sanitized().0;
+    for (mip, report) in baked.mips.iter().flatten().zip(&baked.mip_errors).filter(|(m, _)| m.roughness >= 0.2) {
+        let alpha = mip.roughness * mip.roughness;
+        let mut errs: Vec<f32> = dirs
+            .iter()
+            .map(|&d| {
+                let got = envscope::luminance(resample::sample_seamless_bilinear(&mip.strip, Layout::CubeStrip, d));
+                let want = envscope::luminance(reference(&sanitized, Layout::Equirect, d, alpha));
+                (got - want).abs() / want
+            })
+            .collect();
+        errs.sort_by(f32::total_cmp);
+        let (median, worst) = (errs[errs.len() / 2], errs[errs.len() - 1]);
+        assert!(
+            median < 0.01 && worst < 0.1,
+            "level {} (roughness {}): median {median}, worst {worst}",
+            mip.level,
+            mip.roughness
+        );
+        assert!(
+            report.lookup_median_relative_error < 0.01 && report.lookup_max_relative_error < 0.1,
+            "the report of level {}: {report:?}",
+            mip.level
+        );
     }
 }
 

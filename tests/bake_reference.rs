@@ -192,7 +192,7 @@ fn irradiance_source_reduction_is_accurate_on_real_hdri() {
 
 mod prefilter {
     use super::support;
-    use envscope::bake::prefilter::{bake_mip, lobe_normalization, reference, PrefilterSource};
+    use envscope::bake::prefilter::{bake_mip, reference, ChainSource, LevelFilter, PrefilterSource, RestMethod};
     use envscope::mapping::Layout;
     use envscope::sampling::warp::frame;
     use glam::Vec3;
@@ -210,8 +210,9 @@ mod prefilter {
     fn white_furnace_mips_stay_constant() {
         let img = support::constant(64, 32, 2.0);
         let src = PrefilterSource::new(&img, Layout::Equirect);
-        for level in [1, 3, 5] {
-            let mip = bake_mip(&src, 16, level, 6, 256);
+        let chain = ChainSource::new(&src, 16);
+        for level in [1, 3, 4] {
+            let mip = bake_mip(&chain, level, 5, 256);
             for p in mip.strip.pixels() {
                 for &c in p {
                     assert!((c - 2.0).abs() < 0.02, "level {level}: {c}");
@@ -221,21 +222,57 @@ mod prefilter {
     }
 
     #[test]
-    fn estimator_matches_brute_force_with_a_hot_texel() {
-        // Sky 1 with a 1e4 texel: the lobe and the environment strategies must agree with the
-        // exact sum over all texels within 2% at high sample counts.
-        let img = support::hot_texel(64, 32, 20, 12, 1.0, 1e4);
+    fn the_reports_split_reference_is_the_brute_force_sum() {
+        // The report's reference (hot texels exact, the rest over a reduced copy) against the
+        // sum over every texel, within 0.5%, at roughness 0.25 to 1 under a 3e4 sun.
+        let mut img = support::gradient(256, 128);
+        img.set(70, 40, [3e4, 2.5e4, 2e4]);
+        img.set(71, 40, [3e4, 2.5e4, 2e4]);
         let src = PrefilterSource::new(&img, Layout::Equirect);
-        let sun = Layout::Equirect.texel_dir(64, 32, 20, 12).unwrap();
-        for roughness in [0.3f32, 0.6, 1.0] {
+        let sun = Layout::Equirect.texel_dir(256, 128, 70, 40).unwrap();
+        for roughness in [0.25f32, 0.5, 0.75, 1.0] {
             let alpha = roughness * roughness;
-            let norm = lobe_normalization(alpha);
+            let split = src.split_reference(alpha);
+            for n in
+                envscope::bake::sh::fibonacci_sphere(24).into_iter().chain([sun, (sun + 0.3 * Vec3::Y).normalize()])
+            {
+                let want = envscope::luminance(reference(&img.sanitized().0, Layout::Equirect, n, alpha));
+                let got = envscope::luminance(split.at(n));
+                assert!((got - want).abs() <= 0.005 * want, "roughness {roughness} n {n}: {got} vs {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn every_filter_matches_brute_force_with_a_hot_texel() {
+        // Sky 1 with a 1e4 texel: each level's filter (hot texels exact, the rest exact, near-far
+        // or importance-sampled) within 0.5% of the exact sum over all texels of the source, at
+        // the sun, beside it, opposite it and straight up.
+        // The source is finer than mip 0 (as bakes are), so mip 0 holds the sun's power exactly.
+        let img = support::hot_texel(512, 256, 160, 96, 1.0, 1e4);
+        let src = PrefilterSource::new(&img, Layout::Equirect);
+        let chain = ChainSource::new(&src, 128);
+        let sun = Layout::Equirect.texel_dir(512, 256, 160, 96).unwrap();
+        let cases = [
+            (0.25f32, 64, RestMethod::Exact),
+            (0.25f32, 64, RestMethod::Auto),
+            (0.25, 64, RestMethod::NearFar),
+            (0.25, 64, RestMethod::Sampled),
+            (0.3, 32, RestMethod::Exact),
+            (0.6, 16, RestMethod::Auto),
+            (0.6, 16, RestMethod::Sampled),
+            (1.0, 8, RestMethod::Auto),
+        ];
+        for (roughness, face, method) in cases {
+            let filter = LevelFilter::with_method(&chain, roughness, face, 256, method);
+            assert!(method == RestMethod::Auto || filter.method() == method, "{method:?} gave {:?}", filter.method());
+            let alpha = roughness * roughness;
             for n in [sun, (sun + Vec3::Y * 0.5).normalize(), -sun, Vec3::Y] {
-                let got = src.estimate(n, alpha, 4096, [0.3, 0.7], norm);
+                let got = filter.at(&chain, n);
                 let want = reference(&img, Layout::Equirect, n, alpha);
                 let (g, w) = (envscope::luminance(got), envscope::luminance(want));
                 assert!(g.is_finite());
-                assert!((g - w).abs() <= 0.02 * w, "roughness {roughness} n {n}: {g} vs {w}");
+                assert!((g - w).abs() <= 0.005 * w, "roughness {roughness} {method:?} n {n}: {g} vs {w}");
             }
         }
     }

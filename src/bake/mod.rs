@@ -16,4 +16,5 @@ pub mod plan;
 pub mod prefilter;
 pub mod run;
 pub mod sh;
+pub mod split;
 pub mod texels;

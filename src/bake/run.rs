@@ -15,7 +15,7 @@ use super::brdf_lut::BrdfLut;
 use super::gltf::GltfReport;
 use super::irradiance::IrradianceCube;
 use super::plan::{plan, Plan, Product, SceneNeeds};
-use super::prefilter::{bake_mip, mip_error, Mip, MipError, PrefilterSource};
+use super::prefilter::{bake_level, mip_error, ChainSource, Mip, MipError, PrefilterSource};
 use super::sh::{ShIrradiance, Windowing};
 use crate::brdf::ggx::Masking;
 use crate::error::{Error, ErrorKind, WithPath};
@@ -36,9 +36,10 @@ use std::time::Instant;
 pub struct BakeOptions {
     /// Specular cube face edge.
     pub size: usize,
-    /// Mip count (default: a full chain to 1x1).
+    /// Mip count (default: [`super::prefilter::default_chain_length`]).
     pub mips: Option<usize>,
-    /// Samples per strategy per texel for the sampled specular mips.
+    /// GGX samples per texel for the levels whose smooth rest is filtered by importance
+    /// sampling (the others are exact sums).
     pub samples: u32,
     pub lut_size: usize,
     pub lut_samples: u32,
@@ -81,7 +82,7 @@ impl Default for BakeOptions {
 
 impl BakeOptions {
     pub fn mip_count(&self) -> usize {
-        self.mips.unwrap_or_else(|| super::prefilter::full_chain_length(self.size)).max(1)
+        self.mips.unwrap_or_else(|| super::prefilter::default_chain_length(self.size)).max(1)
     }
 }
 
@@ -202,15 +203,25 @@ fn bake_specular(
     reports: &mut Vec<ProductReport>,
     step: &dyn Fn(f64, &str) -> bool,
 ) -> Result<(Vec<Option<Mip>>, Vec<MipError>), ErrorKind> {
-    let src = PrefilterSource::new(img, layout);
     let mut mips: Vec<Option<Mip>> = vec![None; plan.mip_count];
     let mut errors = Vec::new();
+    if plan.mips_needed.is_empty() {
+        return Ok((mips, errors));
+    }
+    let src = PrefilterSource::new(img, layout);
+    let chain = ChainSource::new(&src, opts.size);
     for (i, &m) in plan.mips_needed.iter().enumerate() {
         if !step(i as f64, &format!("specular mip {m}")) {
             return Err(ErrorKind::Cancelled("bake"));
         }
-        let mip = bake_mip(&src, opts.size, m, plan.mip_count, opts.samples);
-        let err = opts.measure_errors.then(|| mip_error(&src, &mip, opts.samples));
+        let (mut mip, filter) = bake_level(&chain, m, plan.mip_count, opts.samples);
+        if i == 0 && m != 0 {
+            // Every level filters mip 0 and its split: the first level baked carries their time.
+            mip.seconds += chain.mip0_seconds + chain.split_seconds;
+        } else if m == 0 {
+            mip.seconds += chain.split_seconds;
+        }
+        let err = opts.measure_errors.then(|| mip_error(&src, &chain, &mip, opts.samples, filter.as_ref()));
         reports.push(ProductReport {
             product: Product::SpecularMip(m),
             seconds: mip.seconds,
@@ -223,23 +234,11 @@ fn bake_specular(
 }
 
 /// The BRDF LUT with its report; its error is the worst of a sparse grid of texels against 16x
-/// the samples.
+/// the samples, measured when the table was made (it does not depend on the map: see
+/// [`BrdfLut::stored`]).
 fn bake_lut(opts: &BakeOptions, reports: &mut Vec<ProductReport>) -> BrdfLut {
-    let lut = BrdfLut::bake(opts.lut_size, opts.masking, opts.lut_samples);
-    let error = opts.measure_errors.then(|| {
-        let n = opts.lut_size;
-        let step = (n / 8).max(1);
-        let mut worst = 0.0f64;
-        for j in (0..n).step_by(step) {
-            for i in (0..n).step_by(step) {
-                let at = |k: usize| (k as f32 + 0.5) / n as f32;
-                let (s, b) = super::brdf_lut::integrate(at(i), at(j), opts.masking, opts.lut_samples * 16);
-                let t = lut.texel(i, j);
-                worst = worst.max(((t[0] - s).abs()).max((t[1] - b).abs()) as f64);
-            }
-        }
-        ProductError::Lut { max_abs_error_vs_16x_samples: worst }
-    });
+    let (lut, error, _) = BrdfLut::stored(opts.lut_size, opts.masking, opts.lut_samples);
+    let error = opts.measure_errors.then_some(ProductError::Lut { max_abs_error_vs_16x_samples: error });
     reports.push(ProductReport { product: Product::BrdfLut, seconds: lut.seconds, error });
     lut
 }

@@ -2,7 +2,7 @@
 
 use super::{check_outputs, load_input, Bar, CliError, CliResult, LayoutArg, LimitArgs};
 use crate::bake::plan::SceneNeeds;
-use crate::bake::prefilter::{bake_mip, mip_error, PrefilterSource};
+use crate::bake::prefilter::{bake_mip, mip_error, ChainSource, LevelFilter, PrefilterSource};
 use crate::bake::run::{bake, export, BakeOptions, BakeSource, GltfOutcome, MAX_MIP_COUNT};
 use crate::bake::sh::Windowing;
 use crate::brdf::ggx::Masking;
@@ -40,10 +40,12 @@ pub struct BakeArgs {
     /// Specular cube face edge, 1 to 8192
     #[arg(long, default_value_t = 256, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=8192))]
     pub size: usize,
-    /// Specular mip count, 1 to log2(size) + 1 (default: the full chain to 1x1)
+    /// Specular mip count, 1 to log2(size) + 1 (default: down to a 16 px face, at least 5
+    /// levels; roughness of level m = m / (levels - 1))
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_MIP_COUNT as u64))]
     pub mips: Option<usize>,
-    /// Samples per strategy per texel for the sampled (glossy) mips, 1 to 65536
+    /// GGX samples per texel where a level's smooth rest is filtered by importance sampling
+    /// (the sun and other hot texels are always summed exactly), 1 to 65536
     #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=65536))]
     pub samples: u32,
     /// BRDF LUT edge, 1 to 4096
@@ -258,23 +260,25 @@ fn write_report(
     mips: &[usize],
 ) -> CliResult {
     let src = PrefilterSource::new(img, layout);
-    let mut csv = String::from("mip,roughness,samples_per_texel,seconds,mean_relative_error,max_relative_error\n");
+    let chain = ChainSource::new(&src, opts.size);
+    let mut csv = String::from("mip,roughness,samples_per_texel,seconds,mean_relative_error,max_relative_error,lookup_median_relative_error,lookup_max_relative_error\n");
     let mip_count = opts.mip_count();
     for &m in mips.iter().filter(|&&m| m > 0) {
         for spp in [8u32, 16, 32, 64, 128, 256] {
-            let mip = bake_mip(&src, opts.size, m, mip_count, spp);
-            let e = mip_error(&src, &mip, spp);
-            // Both strategies draw `spp` points, so a texel costs 2 spp samples.
+            let mip = bake_mip(&chain, m, mip_count, spp);
+            let e = mip_error(&src, &chain, &mip, spp, None);
             csv.push_str(&format!(
-                "{m},{:.4},{},{:.6},{:.6},{:.6}\n",
+                "{m},{:.4},{},{:.6},{:.6},{:.6},{:.6},{:.6}\n",
                 mip.roughness,
-                2 * spp,
+                spp,
                 mip.seconds,
                 e.mean_relative_luminance_error,
-                e.max_relative_luminance_error
+                e.max_relative_luminance_error,
+                e.lookup_median_relative_error,
+                e.lookup_max_relative_error
             ));
-            if crate::bake::prefilter::baked_exactly(m, mip.size, mip.roughness) {
-                break; // baked exactly: samples do not apply
+            if LevelFilter::new(&chain, mip.roughness, mip.size, spp).is_exact() {
+                break; // summed exactly: samples do not apply
             }
         }
     }

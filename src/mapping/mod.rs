@@ -223,6 +223,34 @@ impl Layout {
         }
     }
 
+    /// [`Layout::texel_solid_angle`] of every texel of a `width x height` image, row by row:
+    /// for cube layouts one face's table is computed and placed six times, for equirect one
+    /// value per row, so callers that visit every texel pay a fraction of the per-texel cost.
+    pub fn texel_solid_angles(self, width: usize, height: usize) -> Vec<f64> {
+        match (self, self.atlas()) {
+            (Layout::Equirect, _) => {
+                let rows: Vec<f64> = (0..height).map(|y| equirect::texel_solid_angle(width, height, y)).collect();
+                (0..width * height).map(|i| rows[i / width.max(1)]).collect()
+            }
+            (_, Some(atlas)) => {
+                let n = width / atlas.cols;
+                let face: Vec<f64> = (0..n * n).map(|i| cube::texel_solid_angle(n, i % n, i / n)).collect();
+                let mut out = vec![0.0; width * height];
+                for y in 0..height {
+                    for x in 0..width {
+                        if let Some((_, i, j)) = atlas.atlas_texel_to_face_texel(n, x, y) {
+                            // Faces are symmetric, so every face shares one table whatever its
+                            // orientation in the atlas.
+                            out[y * width + x] = face[j * n + i];
+                        }
+                    }
+                }
+                out
+            }
+            _ => (0..width * height).map(|i| self.texel_solid_angle(width, height, i % width, i / width)).collect(),
+        }
+    }
+
     /// Direction through the centre of texel `(x, y)`; `None` in unused cross cells.
     pub fn texel_dir(self, width: usize, height: usize, x: usize, y: usize) -> Option<Vec3> {
         let uv = Vec2::new((x as f32 + 0.5) / width as f32, (y as f32 + 0.5) / height as f32);

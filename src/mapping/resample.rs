@@ -51,13 +51,14 @@ fn halve_while_much_finer(src: &HdrImage, layout: Layout, target_texels: usize) 
 /// the child centres, which is accurate to second order).
 pub fn halve(img: &HdrImage, layout: Layout) -> HdrImage {
     let (w, h) = (img.width(), img.height());
+    let table = (layout != Layout::Octahedral).then(|| layout.texel_solid_angles(w, h));
     let weight = |x: usize, y: usize| -> f64 {
-        match layout {
-            Layout::Octahedral => {
+        match &table {
+            None => {
                 let uv = Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
                 layout.jacobian(uv) as f64
             }
-            _ => layout.texel_solid_angle(w, h, x, y),
+            Some(t) => t[y * w + x],
         }
     };
     HdrImage::from_fn(w / 2, h / 2, |px, py| {
@@ -245,6 +246,136 @@ pub fn resample(
     Ok(HdrImage::from_fn(dst_w, dst_h, |x, y| {
         average_over_texel(src, src_layout, dst_layout, dst_w, dst_h, x, y, supersample)
     }))
+}
+
+/// A cube strip with `face`-texel faces holding `src` (read in `src_layout`, a source at least
+/// as fine as the cube) averaged over each cube texel's solid angle, by splatting: every source
+/// texel is split into `m x m` sub-texels and each sub-texel's power (radiance x exact solid
+/// angle) goes to the cube texel holding its centre; a cube texel is the power it received over
+/// the solid angle of the sub-texels it received, so a constant map stays constant and the
+/// power is kept to within the sub-texels' quantisation (0.3% for a 64 x 32 map to 16 px
+/// faces; sub-texels partition the source, so none is lost or counted twice). `m` is chosen so that the smallest
+/// cube texel receives about four sub-texels; a cube texel that receives none (a corner texel
+/// smaller than the sub-texel spacing) is filled by [`average_over_texel`]. This is
+/// [`resample`]'s box filter computed from the source side: a few sub-texels per source texel
+/// instead of 16 sub-samples per covered source texel per output texel.
+pub fn splat_to_cube_strip(src: &HdrImage, src_layout: Layout, face: usize) -> Result<HdrImage, ErrorKind> {
+    Ok(splat_pair_to_cube_strip(src, None, src_layout, face)?.0)
+}
+
+/// [`splat_to_cube_strip`] of `src` and, in the same pass and with the same weights, of `part`
+/// (an image of `src`'s size holding a part of it, e.g. its hot texels): each cube texel of the
+/// second image is the part's power it received over the solid angle of all the sub-texels it
+/// received, so `cube(src) - cube(part)` is the cube of `src - part` texel by texel.
+// `fx` indexes the column table and names the sub-texel for the generic layouts alike.
+#[allow(clippy::needless_range_loop)]
+pub fn splat_pair_to_cube_strip(
+    src: &HdrImage,
+    part: Option<&HdrImage>,
+    src_layout: Layout,
+    face: usize,
+) -> Result<(HdrImage, Option<HdrImage>), ErrorKind> {
+    src_layout.validate(src.width(), src.height())?;
+    let (w, h) = Layout::CubeStrip.dims_for_size(face);
+    let (sw, sh) = (src.width(), src.height());
+    // The smallest cube texel (a face corner) against the largest source texel.
+    let smallest_cube = cube::texel_solid_angle(face, 0, 0);
+    let largest_src = (0..sh).map(|y| src_layout.texel_solid_angle(sw, sh, sw / 2, y)).fold(0.0, f64::max);
+    let m = ((4.0 * largest_src / smallest_cube).sqrt().ceil() as usize).clamp(1, 8);
+    let (fw, fh) = (sw * m, sh * m);
+    // Rows of sub-texels in bands, each band splatting into its own accumulator.
+    let bands = rayon::current_num_threads().max(1) * 2;
+    let rows_per_band = fh.div_ceil(bands);
+    // Equirect sub-texels: one sine and cosine per column and per row instead of per sub-texel.
+    let equirect = src_layout == Layout::Equirect;
+    let strip = Layout::CubeStrip.atlas().expect("a cube layout");
+    let columns: Vec<(f32, f32)> = if equirect {
+        (0..fw).map(|fx| (((fx as f32 + 0.5) / fw as f32 - 0.5) * std::f32::consts::TAU).sin_cos()).collect()
+    } else {
+        Vec::new()
+    };
+    let accumulate = |band: usize| {
+        let mut acc = vec![[0.0f64; 4]; w * h];
+        let mut part_acc = vec![[0.0f64; 3]; if part.is_some() { w * h } else { 0 }];
+        for fy in band * rows_per_band..((band + 1) * rows_per_band).min(fh) {
+            let row = equirect.then(|| {
+                let (sin_t, cos_t) = ((fy as f32 + 0.5) / fh as f32 * std::f32::consts::PI).sin_cos();
+                (sin_t, cos_t, super::equirect::texel_solid_angle(fw, fh, fy))
+            });
+            for fx in 0..fw {
+                let (d, omega) = match row {
+                    Some((sin_t, cos_t, omega)) => {
+                        let (sin_p, cos_p) = columns[fx];
+                        (Vec3::new(sin_t * cos_p, cos_t, sin_t * sin_p), omega)
+                    }
+                    None => {
+                        let Some(d) = src_layout.texel_dir(fw, fh, fx, fy) else { continue };
+                        (d, src_layout.texel_solid_angle(fw, fh, fx, fy))
+                    }
+                };
+                if omega <= 0.0 {
+                    continue;
+                }
+                let c = src.get(fx / m, fy / m);
+                let (face_of, fuv) = cube::dir_to_face_uv_f64(d.as_dvec3());
+                let texel = |t: f64| ((t * face as f64) as usize).min(face - 1);
+                let (x, y) = strip.face_texel_to_atlas_texel(face, face_of, texel(fuv.x), texel(fuv.y));
+                let a = &mut acc[y * w + x];
+                for k in 0..3 {
+                    a[k] += c[k] as f64 * omega;
+                }
+                a[3] += omega;
+                if let Some(p) = part {
+                    let pc = p.get(fx / m, fy / m);
+                    if pc != [0.0; 3] {
+                        let pa = &mut part_acc[y * w + x];
+                        for k in 0..3 {
+                            pa[k] += pc[k] as f64 * omega;
+                        }
+                    }
+                }
+            }
+        }
+        (acc, part_acc)
+    };
+    use rayon::prelude::*;
+    let (acc, part_acc) = (0..bands).into_par_iter().map(accumulate).reduce(
+        || (vec![[0.0f64; 4]; w * h], vec![[0.0f64; 3]; if part.is_some() { w * h } else { 0 }]),
+        |mut a, b| {
+            for (x, y) in a.0.iter_mut().zip(&b.0) {
+                for k in 0..4 {
+                    x[k] += y[k];
+                }
+            }
+            for (x, y) in a.1.iter_mut().zip(&b.1) {
+                for k in 0..3 {
+                    x[k] += y[k];
+                }
+            }
+            a
+        },
+    );
+    let cube = HdrImage::from_fn(w, h, |x, y| {
+        let a = acc[y * w + x];
+        if a[3] > 0.0 {
+            // Divided by the sub-texels' solid angle rather than the cube texel's: the two
+            // differ by how the sub-texel centres fell, and this keeps a constant map constant.
+            [0, 1, 2].map(|k| (a[k] / a[3]) as f32)
+        } else {
+            average_over_texel(src, src_layout, Layout::CubeStrip, w, h, x, y, None)
+        }
+    });
+    let part_cube = part.map(|p| {
+        HdrImage::from_fn(w, h, |x, y| {
+            let (a, pa) = (acc[y * w + x], part_acc[y * w + x]);
+            if a[3] > 0.0 {
+                [0, 1, 2].map(|k| (pa[k] / a[3]) as f32)
+            } else {
+                average_over_texel(p, src_layout, Layout::CubeStrip, w, h, x, y, None)
+            }
+        })
+    });
+    Ok((cube, part_cube))
 }
 
 /// The value [`resample`] gives output texel `(x, y)`: the source averaged over the texel's

@@ -28,7 +28,7 @@ pub enum PlanFor {
 #[serde(default)]
 pub struct BakeSettings {
     pub size: usize,
-    /// 0: a full chain to 1x1.
+    /// 0: the default chain (down to 16 px faces, at least 5 levels).
     pub mips: usize,
     pub samples: u32,
     pub lut_size: usize,

@@ -353,10 +353,10 @@ impl Panel for MipsPanel {
             widgets::pow2_row(ui, "face size", &mut s.size, 2..=10, "texels per cube face edge at mip 0");
             widgets::pow2_row(ui, "LUT size", &mut s.lut_size, 3..=9, "texels per side of the BRDF LUT");
             widgets::pow2_row(ui, "irradiance face", &mut s.irradiance_size, 1..=7, "face edge of the irradiance cube");
-            let l = ui.label("mips (0: full chain)");
+            let l = ui.label("mips (0: default)");
             ui.add(egui::Slider::new(&mut s.mips, 0..=12))
                 .labelled_by(l.id)
-                .on_hover_text("specular levels, roughness spread evenly from 0 to 1 (0: down to 1x1 faces)");
+                .on_hover_text("specular levels, roughness spread evenly from 0 to 1 (0: down to 16 px faces, at least 5 levels)");
             ui.end_row();
             let l = ui.label("samples per texel");
             ui.add(egui::Slider::new(&mut s.samples, 1..=1024).logarithmic(true))
