@@ -11,7 +11,7 @@ use crate::app::widgets::{self, FULL_UV};
 use crate::app::{Command, Panel, PanelId, Shared};
 use crate::bake::plan::{Product, SceneNeeds};
 use crate::bake::prefilter::mip_roughness;
-use crate::bake::run::GltfOutcome;
+use crate::bake::run::{GltfOutcome, ProductError};
 use crate::brdf::ggx::Masking;
 use crate::image::HdrImage;
 use crate::model::bake::{
@@ -189,10 +189,15 @@ fn grade_table(ui: &mut egui::Ui, o: &OpenedBake, stable: bool) {
 fn reports(ui: &mut egui::Ui, result: &BakeResult, stable: bool) {
     // Side by side where both tables fit, one above the other in a narrow window.
     if ui.available_width() >= REPORTS_SIDE_BY_SIDE_WIDTH {
-        ui.columns(2, |cols| {
-            let (left, right) = cols.split_at_mut(1);
-            products_table(&mut left[0], result, stable);
-            plan_table(&mut right[0], result);
+        // The products table at its own width (six columns), the plan wrapping in the rest.
+        ui.horizontal_top(|ui| {
+            ui.vertical(|ui| {
+                // The note under the table wraps at the table's width, leaving the rest to the plan.
+                ui.set_max_width(PRODUCTS_TABLE_WIDTH);
+                products_table(ui, result, stable)
+            });
+            ui.separator();
+            ui.vertical(|ui| plan_table(ui, result));
         });
     } else {
         products_table(ui, result, stable);
@@ -200,6 +205,9 @@ fn reports(ui: &mut egui::Ui, result: &BakeResult, stable: bool) {
         plan_table(ui, result);
     }
 }
+
+/// Width of the products table beside the plan.
+const PRODUCTS_TABLE_WIDTH: f32 = 440.0;
 
 /// Below this width the products and plan tables are stacked.
 const REPORTS_SIDE_BY_SIDE_WIDTH: f32 = 760.0;
@@ -213,11 +221,18 @@ fn products_table(ui: &mut egui::Ui, result: &BakeResult, stable: bool) {
         } else {
             ui.label(format!("bake total {:.2} s, planned for {}", baked.seconds, result.planned_for));
         }
-        egui::Grid::new("products").num_columns(4).striped(true).show(ui, |ui| {
+        egui::Grid::new("products").num_columns(6).striped(true).show(ui, |ui| {
             ui.label("product");
             ui.label("seconds");
             ui.label("mean err");
             ui.label("max err");
+            ui.label("lookup med").on_hover_text(
+                "the mip read as an engine reads it: median relative error of seamless bilinear lookups at 256 \
+                 random directions",
+            );
+            ui.label("worst").on_hover_text(
+                "the lookup farthest from the truth, as baked / true luminance (0.5: reads 2x too dark)",
+            );
             ui.end_row();
             for r in &baked.reports {
                 let (mean, max) = error_summary(r);
@@ -225,10 +240,24 @@ fn products_table(ui: &mut egui::Ui, result: &BakeResult, stable: bool) {
                 ui.monospace(if stable { "-".to_string() } else { format!("{:.3}", r.seconds) });
                 ui.monospace(mean);
                 ui.monospace(max);
+                match &r.error {
+                    Some(ProductError::Specular(e)) => {
+                        ui.monospace(format!("{:.2}%", 100.0 * e.lookup_median_relative_error));
+                        ui.monospace(format!("{:.3}x", e.lookup_worst_ratio))
+                            .on_hover_text(format!("at direction {:?}", e.lookup_worst_direction));
+                    }
+                    _ => {
+                        ui.monospace("-");
+                        ui.monospace("-");
+                    }
+                }
                 ui.end_row();
             }
         });
-        ui.label("specular and irradiance: relative luminance at fixed directions vs the integral over every texel");
+        ui.label(
+            "mean/max: relative luminance at 65 fixed directions vs the integral over every texel; lookups: \
+             seamless bilinear reads at random directions",
+        );
     }
 }
 
@@ -354,9 +383,9 @@ impl Panel for MipsPanel {
             widgets::pow2_row(ui, "LUT size", &mut s.lut_size, 3..=9, "texels per side of the BRDF LUT");
             widgets::pow2_row(ui, "irradiance face", &mut s.irradiance_size, 1..=7, "face edge of the irradiance cube");
             let l = ui.label("mips (0: default)");
-            ui.add(egui::Slider::new(&mut s.mips, 0..=12))
-                .labelled_by(l.id)
-                .on_hover_text("specular levels, roughness spread evenly from 0 to 1 (0: down to 16 px faces, at least 5 levels)");
+            ui.add(egui::Slider::new(&mut s.mips, 0..=12)).labelled_by(l.id).on_hover_text(
+                "specular levels, roughness spread evenly from 0 to 1 (0: down to 16 px faces, at least 5 levels)",
+            );
             ui.end_row();
             let l = ui.label("samples per texel");
             ui.add(egui::Slider::new(&mut s.samples, 1..=1024).logarithmic(true))
