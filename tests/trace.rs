@@ -435,7 +435,8 @@ fn split_sum_lookups_are_continuous_across_cube_edges() {
     for (i, p) in env.pixels_mut().iter_mut().enumerate() {
         p[2] += (i % 64) as f32 / 16.0;
     }
-    let opts = BakeOptions { size: 32, samples: 32, lut_samples: 256, ..Default::default() };
+    // The full chain down to 1 px faces, where a per-face read jumps the most.
+    let opts = BakeOptions { size: 32, mips: Some(6), samples: 32, lut_samples: 256, ..Default::default() };
     let baked = bake(&env, Layout::Equirect, None, &opts, &Silent::default()).unwrap();
     let products = SplitSum::from_baked(&baked);
     let roughest = baked.mips.last().unwrap().as_ref().unwrap();
