@@ -5,7 +5,7 @@
 //! `P(n) = integral L(l) (n.l)+ D(h) dl / integral (n.l)+ D(h) dl` with `h = normalize(n + l)`.
 //!
 //! How the chain is baked ([`ChainSource`], [`LevelFilter`]): mip 0 is the source averaged
-//! over each cube texel ([`resample::splat_to_cube_strip`]); every glossy level filters mip 0,
+//! over each cube texel ([`resample::splat_pair_to_cube_strip`]); every glossy level filters mip 0,
 //! split ([`super::split`]) into its few hot texels and the smooth rest, both summed exactly
 //! (each texel's direction, solid angle and `D`, no sampling noise):
 //! - each part at the finer of two pyramid levels: texels at most 1/8 of the lobe, or the
@@ -87,8 +87,9 @@ pub struct PrefilterSource {
     /// The colour of a constant map, whose every mip is that colour (no filtering needed).
     constant: Option<Rgb>,
     /// Power-preserving halvings of `image` (level 0 is `image` itself) down to
-    /// [`REDUCED_SOURCE_MIN_TEXELS`].
-    pyramid: Vec<HdrImage>,
+    /// [`REDUCED_SOURCE_MIN_TEXELS`], made when the full brute force first needs them (a bake's
+    /// report reads the split instead).
+    pyramid: OnceLock<Vec<HdrImage>>,
     /// The source split into hot texels and the rest, made when a report first needs it.
     split: OnceLock<std::sync::Arc<Split>>,
     /// The brightest texel's direction and the luminance floor of relative errors (1e-6 of the
@@ -101,31 +102,45 @@ impl PrefilterSource {
         let image = img.sanitized().0;
         let first = image.pixels()[0];
         let constant = image.pixels().iter().all(|p| *p == first).then_some(first);
-        let mut pyramid = vec![image.clone()];
-        loop {
-            let last = pyramid.last().expect("level 0");
-            let (w, h) = (last.width(), last.height());
-            if w * h / 4 < REDUCED_SOURCE_MIN_TEXELS
-                || w % 2 != 0
-                || h % 2 != 0
-                || layout.validate(w / 2, h / 2).is_err()
-            {
-                break;
-            }
-            let next = resample::halve(last, layout);
-            pyramid.push(next);
+        PrefilterSource {
+            image,
+            layout,
+            constant,
+            pyramid: OnceLock::new(),
+            split: OnceLock::new(),
+            report_facts: OnceLock::new(),
         }
-        PrefilterSource { image, layout, constant, pyramid, split: OnceLock::new(), report_facts: OnceLock::new() }
+    }
+
+    fn pyramid(&self) -> &[HdrImage] {
+        self.pyramid.get_or_init(|| {
+            let mut pyramid = vec![self.image.clone()];
+            loop {
+                let last = pyramid.last().expect("level 0");
+                let (w, h) = (last.width(), last.height());
+                if w * h / 4 < REDUCED_SOURCE_MIN_TEXELS
+                    || w % 2 != 0
+                    || h % 2 != 0
+                    || self.layout.validate(w / 2, h / 2).is_err()
+                {
+                    break;
+                }
+                let next = resample::halve(last, self.layout);
+                pyramid.push(next);
+            }
+            pyramid
+        })
     }
 
     /// Index of the coarsest pyramid level whose texels are at most `fraction` of the lobe's
     /// angular width (0, the source, if none is fine enough).
     fn level_index(&self, alpha: f32, fraction: f64) -> usize {
         let lobe_angle = super::split::lobe_angle(alpha);
-        (0..self.pyramid.len())
+        let pyramid = self.pyramid();
+        (0..pyramid.len())
             .rev()
             .find(|&i| {
-                let img = &self.pyramid[i];
+                let img = &pyramid[i];
                 (4.0 * std::f64::consts::PI / (img.width() * img.height()) as f64).sqrt() <= lobe_angle * fraction
             })
             .unwrap_or(0)
@@ -141,10 +156,11 @@ impl PrefilterSource {
     fn reference_image(&self, alpha: f32) -> &HdrImage {
         // As fine as REFERENCE_MAX_TEXELS allows even for broad lobes: the horizon's kink needs
         // fine texels at any roughness.
-        let affordable = (0..self.pyramid.len())
-            .find(|&j| self.pyramid[j].pixels().len() <= REFERENCE_MAX_TEXELS)
-            .unwrap_or(self.pyramid.len() - 1);
-        &self.pyramid[self.level_index(alpha, 1.0 / 32.0).min(affordable)]
+        let pyramid = self.pyramid();
+        let affordable = (0..pyramid.len())
+            .find(|&j| pyramid[j].pixels().len() <= REFERENCE_MAX_TEXELS)
+            .unwrap_or(pyramid.len() - 1);
+        &pyramid[self.level_index(alpha, 1.0 / 32.0).min(affordable)]
     }
 
     /// The texels [`Self::reference`] sums over for `alpha` (the chosen pyramid level split

@@ -254,18 +254,15 @@ pub fn resample(
 /// angle) goes to the cube texel holding its centre; a cube texel is the power it received over
 /// the solid angle of the sub-texels it received, so a constant map stays constant and the
 /// power is kept to within the sub-texels' quantisation (0.3% for a 64 x 32 map to 16 px
-/// faces; sub-texels partition the source, so none is lost or counted twice). `m` is chosen so that the smallest
-/// cube texel receives about four sub-texels; a cube texel that receives none (a corner texel
+/// faces; sub-texels partition the source, so none is lost or counted twice). `m` is chosen so
+/// that the smallest cube texel receives about four sub-texels; a cube texel that receives none (a corner texel
 /// smaller than the sub-texel spacing) is filled by [`average_over_texel`]. This is
 /// [`resample`]'s box filter computed from the source side: a few sub-texels per source texel
 /// instead of 16 sub-samples per covered source texel per output texel.
-pub fn splat_to_cube_strip(src: &HdrImage, src_layout: Layout, face: usize) -> Result<HdrImage, ErrorKind> {
-    Ok(splat_pair_to_cube_strip(src, None, src_layout, face)?.0)
-}
-
-/// [`splat_to_cube_strip`] of `src` and, in the same pass and with the same weights, of `part`
-/// (an image of `src`'s size holding a part of it, e.g. its hot texels): each cube texel of the
-/// second image is the part's power it received over the solid angle of all the sub-texels it
+///
+/// With `part` (an image of `src`'s size holding a part of it, e.g. its hot texels) the same
+/// pass splats it too, with the same weights: each cube texel of the second
+/// image is the part's power it received over the solid angle of all the sub-texels it
 /// received, so `cube(src) - cube(part)` is the cube of `src - part` texel by texel.
 // `fx` indexes the column table and names the sub-texel for the generic layouts alike.
 #[allow(clippy::needless_range_loop)]
