@@ -137,6 +137,42 @@ fn uv_to_dir(uv: vec2f) -> vec3f {
     return vec3f(sin(theta) * cos(phi), cos(theta), sin(theta) * sin(phi));
 }
 
+// Cube faces (KTX2 order +X -X +Y -Y +Z -Z), face uv origin at the top-left texel.
+
+// Face index and face uv of a direction. Mirror: mapping::cube::dir_to_face_uv
+fn dir_to_face_uv(d: vec3f) -> vec3f {
+    let a = abs(d);
+    var face = 0u;
+    var sc = 0.0;
+    var tc = 0.0;
+    var ma = 0.0;
+    if (a.x >= a.y && a.x >= a.z) {
+        ma = a.x;
+        if (d.x >= 0.0) { face = 0u; sc = -d.z; tc = -d.y; } else { face = 1u; sc = d.z; tc = -d.y; }
+    } else if (a.y >= a.z) {
+        ma = a.y;
+        if (d.y >= 0.0) { face = 2u; sc = d.x; tc = d.z; } else { face = 3u; sc = d.x; tc = -d.z; }
+    } else {
+        ma = a.z;
+        if (d.z >= 0.0) { face = 4u; sc = d.x; tc = -d.y; } else { face = 5u; sc = -d.x; tc = -d.y; }
+    }
+    let inv = select(0.0, 1.0 / ma, ma > 0.0);
+    return vec3f(f32(face), (sc * inv + 1.0) * 0.5, (tc * inv + 1.0) * 0.5);
+}
+
+// A point on face `face`'s plane (extended past its edges) at face coordinates (s, t) in
+// [-1, 1]. Mirror: mapping::cube::face_st_to_cube_point
+fn face_st_to_cube_point(face: u32, s: f32, t: f32) -> vec3f {
+    switch face {
+        case 0u: { return vec3f(1.0, -t, -s); }
+        case 1u: { return vec3f(-1.0, -t, s); }
+        case 2u: { return vec3f(s, 1.0, t); }
+        case 3u: { return vec3f(s, -1.0, -t); }
+        case 4u: { return vec3f(s, -t, 1.0); }
+        default: { return vec3f(-s, -t, -1.0); }
+    }
+}
+
 // Mirror: sampling::warp::frame (Duff et al. 2017): tangent and bitangent of n.
 fn frame_t(n: vec3f) -> vec3f {
     let s = select(-1.0, 1.0, n.z >= 0.0);

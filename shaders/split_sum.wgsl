@@ -16,27 +16,6 @@ struct SplitParams {
 @group(1) @binding(4) var irradiance: texture_2d<f32>;
 @group(1) @binding(5) var lut: texture_2d<f32>;
 
-// Face index and face uv of a direction. Mirror: mapping::cube::dir_to_face_uv
-fn dir_to_face_uv(d: vec3f) -> vec3f {
-    let a = abs(d);
-    var face = 0u;
-    var sc = 0.0;
-    var tc = 0.0;
-    var ma = 0.0;
-    if (a.x >= a.y && a.x >= a.z) {
-        ma = a.x;
-        if (d.x >= 0.0) { face = 0u; sc = -d.z; tc = -d.y; } else { face = 1u; sc = d.z; tc = -d.y; }
-    } else if (a.y >= a.z) {
-        ma = a.y;
-        if (d.y >= 0.0) { face = 2u; sc = d.x; tc = d.z; } else { face = 3u; sc = d.x; tc = -d.z; }
-    } else {
-        ma = a.z;
-        if (d.z >= 0.0) { face = 4u; sc = d.x; tc = -d.y; } else { face = 5u; sc = -d.x; tc = -d.y; }
-    }
-    let inv = select(0.0, 1.0 / ma, ma > 0.0);
-    return vec3f(f32(face), (sc * inv + 1.0) * 0.5, (tc * inv + 1.0) * 0.5);
-}
-
 // GPU only: a clamped texel fetch from the strip textures (the CPU indexes `HdrImage`).
 fn strip_texel(which: u32, level: u32, face: u32, i: i32, j: i32, n: u32) -> vec3f {
     let ci = u32(clamp(i, 0, i32(n) - 1));
@@ -48,19 +27,6 @@ fn strip_texel(which: u32, level: u32, face: u32, i: i32, j: i32, n: u32) -> vec
         return textureLoad(specular, p, i32(level)).xyz;
     }
     return textureLoad(irradiance, p, 0).xyz;
-}
-
-// A point on face `face`'s plane (extended past its edges) at face coordinates (s, t) in
-// [-1, 1]. Mirror: mapping::cube::face_st_to_cube_point
-fn face_st_to_cube_point(face: u32, s: f32, t: f32) -> vec3f {
-    switch face {
-        case 0u: { return vec3f(1.0, -t, -s); }
-        case 1u: { return vec3f(-1.0, -t, s); }
-        case 2u: { return vec3f(s, 1.0, t); }
-        case 3u: { return vec3f(s, -1.0, -t); }
-        case 4u: { return vec3f(s, -t, 1.0); }
-        default: { return vec3f(-s, -t, -1.0); }
-    }
 }
 
 // Texel (i, j) of face `face`, read across an edge from the neighbouring face as seamless cube

@@ -55,6 +55,8 @@ pub enum ErrorKind {
     SizeMismatch(#[from] SizeMismatch),
     #[error("{0}")]
     Invalid(String),
+    #[error(transparent)]
+    Device(#[from] crate::bake::device::DeviceError),
 }
 
 /// Two images that cannot be compared pixel by pixel.

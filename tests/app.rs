@@ -310,6 +310,46 @@ fn small_bake() -> envscope::model::bake::BakeSettings {
 }
 
 #[test]
+fn mips_bakes_on_the_gpu_and_falls_back_to_the_cpu_saying_why() {
+    use envscope::model::bake::BakeDeviceChoice;
+    if !gpu_available() {
+        return;
+    }
+    // The device picker on gpu: the bake runs on the adapter and says so.
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    h.state_mut().push(Command::SetBakeSettings(envscope::model::bake::BakeSettings {
+        device: BakeDeviceChoice::Gpu,
+        ..small_bake()
+    }));
+    h.state_mut().push(Command::ShowPanel(PanelId::Mips));
+    h.state_mut().push(Command::Bake);
+    settle(&mut h);
+    let bake = h.state().panels.mips.result.clone().expect("the GPU bake finishes");
+    assert!(bake.baked.device.starts_with("gpu: "), "{}", bake.baked.device);
+    assert!(bake.fallback.is_none());
+    h.get_by_label_contains("baked on gpu");
+    assert!(bake.baked.mips.iter().all(Option::is_some));
+
+    // With the GPU turned off the same choice bakes on the CPU and the panel says why.
+    let mut h = harness(AppOptions { no_gpu: true, ..Default::default() });
+    settle(&mut h);
+    h.state_mut().push(Command::SetBakeSettings(envscope::model::bake::BakeSettings {
+        device: BakeDeviceChoice::Gpu,
+        ..small_bake()
+    }));
+    h.state_mut().push(Command::ShowPanel(PanelId::Mips));
+    h.state_mut().push(Command::Bake);
+    settle(&mut h);
+    let bake = h.state().panels.mips.result.clone().expect("the bake falls back and finishes");
+    assert!(bake.baked.device.starts_with("cpu"), "{}", bake.baked.device);
+    let why = bake.fallback.clone().expect("the fallback is stated");
+    assert!(why.contains("--no-gpu"), "{why}");
+    assert!(h.state().shared.toasts.iter().any(|t| t.text.contains("baked on the CPU")));
+    assert!(h.query_all_by_label_contains("baked on the CPU").count() >= 2, "the toast and the panel say it");
+}
+
+#[test]
 fn mips_bake_shows_every_level_with_errors_plan_and_export() {
     use envscope::model::bake::{MipLayout, MipProduct, PlanFor};
     if !gpu_available() {

@@ -128,6 +128,19 @@ fn mip0_is_the_source_averaged_over_each_cube_texel() {
 }
 
 #[test]
+fn mip0_keeps_a_one_texel_suns_power() {
+    // The sun's texel splits into 16 sub-texels that land on a few cube texels; dividing its
+    // power by the solid angle those texels received (rather than their own) lost 7.4% of the
+    // map's power here. The hot part now goes over exact solid angles: within 0.1%.
+    let img = support::hot_texel(128, 64, 90, 20, 0.5, 3e4);
+    let src = PrefilterSource::new(&img, Layout::Equirect);
+    let chain = ChainSource::new(&src, 32);
+    let mip = bake_mip(&chain, 0, 5, 8);
+    let (p_src, p_mip) = (power(&img, Layout::Equirect), power(&mip.strip, Layout::CubeStrip));
+    assert!((p_mip - p_src).abs() <= 1e-3 * p_src, "power {p_mip} vs {p_src}");
+}
+
+#[test]
 fn rough_mips_under_a_sun_stay_within_bound_of_brute_force() {
     // A sun of 30000 over a dim sky: no texel of the rough mips more than 2% above the exact
     // value (no fireflies), and the mean within 1% (the sun is not lost). The hot texels are

@@ -5,12 +5,16 @@
 
 mod support;
 
+use envscope::bake::device::{BakeDevice, Cpu};
+use envscope::bake::prefilter::{ChainSource, LevelFilter, PrefilterSource, RestMethod};
 use envscope::brdf::ggx::{self, Masking};
+use envscope::gpu::bake::GpuBaker;
 use envscope::gpu::light::{self as gpu_light, GpuLightTable};
 use envscope::gpu::tracer::GpuTracer;
 use envscope::gpu::Context;
 use envscope::image::HdrImage;
 use envscope::mapping::equirect;
+use envscope::mapping::Layout;
 use envscope::progress::Silent;
 use envscope::sampling::{warp, Strategy};
 use envscope::scene::Scene;
@@ -360,5 +364,158 @@ fn stiff_maps_stay_finite_on_the_gpu() {
                 "{strategy}: non-finite GPU pixel"
             );
         }
+    }
+}
+
+// ---- The bake on the GPU (src/gpu/bake.rs, shaders/bake.wgsl) against the CPU bake ----
+
+fn baker() -> Option<GpuBaker> {
+    gpu().map(|ctx| GpuBaker::new(ctx).expect("the bake pipelines build"))
+}
+
+/// The largest relative luminance difference between two images, luminances floored at
+/// `floor` (so that black texels compare as equal).
+fn max_rel_luminance(a: &HdrImage, b: &HdrImage, floor: f32) -> f64 {
+    assert_eq!((a.width(), a.height()), (b.width(), b.height()));
+    a.pixels()
+        .iter()
+        .zip(b.pixels())
+        .map(|(p, q)| {
+            let (x, y) = (envscope::luminance(*p).max(floor), envscope::luminance(*q).max(floor));
+            ((x - y).abs() / y) as f64
+        })
+        .fold(0.0, f64::max)
+}
+
+fn cube_power(img: &HdrImage) -> f64 {
+    let omegas = Layout::CubeStrip.texel_solid_angles(img.width(), img.height());
+    img.pixels().iter().zip(&omegas).map(|(p, o)| envscope::luminance(*p) as f64 * o).sum()
+}
+
+#[test]
+fn gpu_bake_lut_matches_the_cpu_for_every_masking() {
+    // The same Hammersley points and formulas in f32 (the CPU sums in f64): within 1e-4 absolute.
+    let Some(b) = baker() else { return };
+    for masking in Masking::ALL {
+        let gpu = b.lut(16, masking, 512).unwrap();
+        let cpu = Cpu.lut(16, masking, 512).unwrap();
+        let worst = gpu
+            .pixels()
+            .iter()
+            .zip(cpu.pixels())
+            .flat_map(|(g, c)| (0..3).map(move |k| (g[k] - c[k]).abs()))
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-4, "{masking:?}: LUT differs by {worst}");
+        assert!(gpu.pixels().iter().flatten().all(|v| v.is_finite() && *v >= 0.0));
+    }
+}
+
+#[test]
+fn gpu_irradiance_matches_the_cpu_under_a_sun() {
+    let Some(b) = baker() else { return };
+    let img = support::hot_texel(64, 32, 40, 9, 0.5, 3e4);
+    let set = envscope::bake::texels::TexelSet::new(&img, Layout::Equirect);
+    let (gpu, cpu) = (b.irradiance(&set, 8).unwrap(), Cpu.irradiance(&set, 8).unwrap());
+    let worst = max_rel_luminance(&gpu, &cpu, 1e-6);
+    assert!(worst < 1e-4, "irradiance differs by {worst} relative");
+}
+
+#[test]
+fn gpu_glossy_levels_match_the_cpu_for_each_method() {
+    // The same texel sets summed on both devices: one set and near-far, with a 3e4 sun, at
+    // three roughnesses; within 1e-4 relative (f32 blocks added in f32 vs in f64).
+    let Some(b) = baker() else { return };
+    let img = support::hot_texel(128, 64, 90, 20, 0.5, 3e4);
+    let src = PrefilterSource::new(&img, Layout::Equirect);
+    let chain = ChainSource::new(&src, 64);
+    for (roughness, face) in [(0.25f32, 32usize), (0.5, 16), (1.0, 8)] {
+        for method in [RestMethod::Exact, RestMethod::NearFar] {
+            let filter = LevelFilter::with_method(&chain, roughness, face, 16, method);
+            if method == RestMethod::NearFar && filter.method() != RestMethod::NearFar {
+                continue; // no coarse level to spare at this roughness
+            }
+            let cpu = filter.bake_strip(&chain, face);
+            let gpu = b.level(&chain, &filter, face).unwrap();
+            let worst = max_rel_luminance(&gpu, &cpu, 1e-6);
+            assert!(worst < 1e-4, "roughness {roughness} {method:?}: {worst} relative");
+        }
+    }
+    // The narrowest lobe does run near-far here (the test above is not empty).
+    let nf = LevelFilter::with_method(&chain, 0.25, 32, 16, RestMethod::NearFar);
+    assert_eq!(nf.method(), RestMethod::NearFar);
+}
+
+#[test]
+fn gpu_mip0_averages_the_source_over_each_cube_texel() {
+    // The GPU gathers sub-points where the CPU splats sub-texels: both average the source over
+    // each cube texel. A smooth map agrees texel by texel within 0.5% (measured 0.38%); under
+    // a one-texel sun of 3e4 the power of mip 0 and of its hot part agree within 0.1% (both
+    // keep the source's power: the hot texels are splatted over exact solid angles), and the
+    // rest (mip 0 less the hot part) never goes negative.
+    let Some(b) = baker() else { return };
+    let smooth = support::gradient(128, 64);
+    let src = PrefilterSource::new(&smooth, Layout::Equirect);
+    let (gpu, _) = b.mip0(&src, 32).unwrap();
+    let (cpu, _) = Cpu.mip0(&src, 32).unwrap();
+    let worst = max_rel_luminance(&gpu, &cpu, 1e-6);
+    assert!(worst < 5e-3, "smooth map: mip 0 differs by {worst}");
+
+    let sun = support::hot_texel(128, 64, 90, 20, 0.5, 3e4);
+    let src = PrefilterSource::new(&sun, Layout::Equirect);
+    let (gpu, gpu_hot) = b.mip0(&src, 32).unwrap();
+    let (cpu, cpu_hot) = Cpu.mip0(&src, 32).unwrap();
+    let (gpu_hot, cpu_hot) = (gpu_hot.expect("a hot part"), cpu_hot.expect("a hot part"));
+    for (what, g, c) in [("mip 0", &gpu, &cpu), ("hot part", &gpu_hot, &cpu_hot)] {
+        let (pg, pc) = (cube_power(g), cube_power(c));
+        assert!((pg - pc).abs() <= 1e-3 * pc, "{what}: power {pg} on the GPU vs {pc}");
+    }
+    for (m, h) in gpu.pixels().iter().zip(gpu_hot.pixels()) {
+        assert!((0..3).all(|k| h[k] <= m[k] * (1.0 + 1e-5) && h[k] >= 0.0), "hot {h:?} above mip 0 {m:?}");
+    }
+
+    // A source too large for one binding goes up in bands of rows: the same sums, bit for bit.
+    let banded = GpuBaker::new(b.context().clone()).unwrap().with_band_bytes(10 * 128 * 12);
+    let (gb, _) = banded.mip0(&src, 32).unwrap();
+    assert_eq!(gb.pixels(), gpu.pixels(), "7 bands of 10 rows differ from one pass");
+
+    // A cube-strip source is gathered through the cube mapping (48 px source faces to 32 px:
+    // each cube texel overlaps 1.5 x 1.5 source texels, which 5 x 5 sub-points and the CPU's
+    // sub-texels each quantise; measured 1.1%).
+    let strip =
+        envscope::mapping::resample::resample(&smooth, Layout::Equirect, Layout::CubeStrip, 6 * 48, 48, None).unwrap();
+    let src = PrefilterSource::new(&strip, Layout::CubeStrip);
+    let (gpu, _) = b.mip0(&src, 32).unwrap();
+    let (cpu, _) = Cpu.mip0(&src, 32).unwrap();
+    let worst = max_rel_luminance(&gpu, &cpu, 1e-6);
+    assert!(worst < 0.02, "cube-strip source: mip 0 differs by {worst}");
+}
+
+#[test]
+fn a_whole_gpu_bake_matches_the_cpu_bake() {
+    // Every product of the default bake of a sun map, on both devices: mip 0's power within
+    // 0.1%, glossy levels within 1e-3 relative luminance per texel (measured 1.4e-4: mip 0's
+    // gather and splat differ by up to 0.5% per texel, which the lobes blur), the irradiance
+    // cube within 1e-4, and the GPU's levels read within 1% median as an engine reads them.
+    let Some(b) = baker() else { return };
+    let img = support::hot_texel(256, 128, 180, 40, 0.5, 3e4);
+    let opts = envscope::bake::run::BakeOptions { size: 64, ..Default::default() };
+    let cpu = envscope::bake::run::bake(&img, Layout::Equirect, None, &opts, &Silent::default()).unwrap();
+    let gpu = envscope::bake::run::bake_on(&img, Layout::Equirect, None, &opts, &Silent::default(), &b).unwrap();
+    assert!(gpu.device.starts_with("gpu: "), "{}", gpu.device);
+    assert_eq!(cpu.mips.len(), gpu.mips.len());
+    for (c, g) in cpu.mips.iter().zip(&gpu.mips) {
+        let (c, g) = (c.as_ref().unwrap(), g.as_ref().unwrap());
+        if c.level == 0 {
+            let (pc, pg) = (cube_power(&c.strip), cube_power(&g.strip));
+            assert!((pg - pc).abs() <= 1e-3 * pc, "mip 0 power {pg} vs {pc}");
+            continue;
+        }
+        let worst = max_rel_luminance(&g.strip, &c.strip, 1e-3);
+        assert!(worst < 1e-3, "level {} (roughness {}): {worst} relative", c.level, c.roughness);
+    }
+    let (ci, gi) = (cpu.irradiance.as_ref().unwrap(), gpu.irradiance.as_ref().unwrap());
+    assert!(max_rel_luminance(&gi.strip, &ci.strip, 1e-6) < 1e-4);
+    for e in &gpu.mip_errors {
+        assert!(e.lookup_median_relative_error < 0.01, "GPU level {}: {e:?}", e.level);
     }
 }

@@ -119,7 +119,7 @@ fn every_module_validates_and_every_file_is_built() {
         );
     }
     let names: Vec<&str> = modules.iter().map(|(n, _)| *n).collect();
-    assert_eq!(names, ["trace", "parity", "split_sum", "tonemap"]);
+    assert_eq!(names, ["trace", "parity", "split_sum", "bake", "tonemap"]);
 }
 
 #[test]

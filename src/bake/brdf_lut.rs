@@ -60,6 +60,7 @@ pub fn cache_dir() -> Option<PathBuf> {
 }
 
 /// `(scale, bias)` at one `NdotV` and roughness with `samples` Hammersley points.
+/// Mirror: `fn lut_integrate` in shaders/bake.wgsl.
 pub fn integrate(n_dot_v: f32, roughness: f32, masking: Masking, samples: u32) -> (f32, f32) {
     let nov = n_dot_v.clamp(1e-4, 1.0);
     let alpha = roughness.clamp(0.0, 1.0).powi(2);
@@ -130,11 +131,22 @@ impl BrdfLut {
         masking: Masking,
         samples: u32,
     ) -> (BrdfLut, f64, LutOrigin) {
+        Self::stored_with(cache, size, masking, samples, &super::device::Cpu).expect("the CPU does every pass")
+    }
+
+    /// [`Self::stored_in`], a table that must be baked integrated on `device`.
+    pub fn stored_with(
+        cache: Option<&std::path::Path>,
+        size: usize,
+        masking: Masking,
+        samples: u32,
+        device: &dyn super::device::BakeDevice,
+    ) -> Result<(BrdfLut, f64, LutOrigin), super::device::DeviceError> {
         let t0 = Instant::now();
         let size = size.max(1);
         let done = |mut lut: BrdfLut, error: f64, origin: LutOrigin| {
             lut.seconds = t0.elapsed().as_secs_f64();
-            (lut, error, origin)
+            Ok((lut, error, origin))
         };
         if (size, samples, masking) == SHIPPED_PARAMS {
             if let Some((lut, error)) = BrdfLut::from_bytes(SHIPPED) {
@@ -150,7 +162,8 @@ impl BrdfLut {
                 return done(lut, error, LutOrigin::Cached(p.clone()));
             }
         }
-        let lut = BrdfLut::bake(size, masking, samples);
+        let image = device.lut(size, masking, samples)?;
+        let lut = BrdfLut { size, masking, samples, image, seconds: 0.0 };
         let error = lut.error_vs_16x_samples();
         if let Some(p) = &path {
             // A cache that cannot be written only costs the next bake the time of this one.

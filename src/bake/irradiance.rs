@@ -10,7 +10,6 @@ use super::texels::TexelSet;
 use crate::image::{HdrImage, Rgb};
 use crate::mapping::{resample, Layout};
 use glam::Vec3;
-use rayon::prelude::*;
 
 /// Largest source used for the convolution (256 x 128 equirect).
 pub const MAX_SOURCE_TEXELS: usize = 256 * 128;
@@ -46,18 +45,21 @@ pub struct IrradianceCube {
 
 impl IrradianceCube {
     pub fn bake(img: &HdrImage, layout: Layout, size: usize) -> IrradianceCube {
+        Self::bake_on(img, layout, size, &super::device::Cpu).expect("the CPU does every pass")
+    }
+
+    /// [`Self::bake`], the convolution on `device`.
+    pub fn bake_on(
+        img: &HdrImage,
+        layout: Layout,
+        size: usize,
+        device: &dyn super::device::BakeDevice,
+    ) -> Result<IrradianceCube, super::device::DeviceError> {
         let t0 = std::time::Instant::now();
         let size = size.max(1);
         let src = ConvolutionSource::new(img, layout);
-        let (w, h) = Layout::CubeStrip.dims_for_size(size);
-        let mut strip = HdrImage::new(w, h);
-        strip.pixels_mut().par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-            for (x, p) in row.iter_mut().enumerate() {
-                let n = Layout::CubeStrip.texel_dir(w, h, x, y).expect("strips have no empty cells");
-                *p = src.irradiance(n);
-            }
-        });
-        IrradianceCube { size, strip, seconds: t0.elapsed().as_secs_f64() }
+        let strip = device.irradiance(&src.texels, size)?;
+        Ok(IrradianceCube { size, strip, seconds: t0.elapsed().as_secs_f64() })
     }
 
     /// Irradiance at `n` (nearest texel).

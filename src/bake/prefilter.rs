@@ -368,27 +368,21 @@ pub struct ChainSource {
 }
 
 impl ChainSource {
-    /// Resample `src` to a cube of `size` faces and split it.
+    /// Resample `src` to a cube of `size` faces on the CPU and split it.
     pub fn new(src: &PrefilterSource, size: usize) -> ChainSource {
+        Self::on(src, size, &super::device::Cpu).expect("the CPU does every pass")
+    }
+
+    /// [`Self::new`] with mip 0 made by `device`.
+    pub fn on(
+        src: &PrefilterSource,
+        size: usize,
+        device: &dyn super::device::BakeDevice,
+    ) -> Result<ChainSource, super::device::DeviceError> {
         let t0 = Instant::now();
         let size = size.max(1);
-        let (w, h) = Layout::CubeStrip.dims_for_size(size);
         let hot = src.split().clone();
-        let hot_part = (hot.hot_texels > 0).then(|| hot.hot(0));
-        let (mip0, hot_cube) = match src.constant {
-            Some(c) => (HdrImage::filled(w, h, c), None),
-            // A source at least as fine as the cube is splatted (a fraction of the supersampled
-            // filter's time); a coarser one is resampled.
-            None if src.image.width() * src.image.height() >= w * h => {
-                resample::splat_pair_to_cube_strip(&src.image, hot_part, src.layout, size).expect("valid layouts")
-            }
-            None => {
-                let cube = |img: &HdrImage| {
-                    resample::resample(img, src.layout, Layout::CubeStrip, w, h, None).expect("valid layouts")
-                };
-                (cube(&src.image), hot_part.map(cube))
-            }
-        };
+        let (mip0, hot_cube) = device.mip0(src, size)?;
         let mip0_seconds = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
         let mut rest = mip0.clone();
@@ -398,7 +392,7 @@ impl ChainSource {
             }
         }
         let split = Split::rest_only(rest, Layout::CubeStrip);
-        ChainSource {
+        Ok(ChainSource {
             size,
             mip0,
             split,
@@ -406,7 +400,7 @@ impl ChainSource {
             constant: src.constant,
             mip0_seconds,
             split_seconds: t1.elapsed().as_secs_f64(),
-        }
+        })
     }
 }
 
@@ -418,14 +412,14 @@ impl ChainSource {
 /// its fine texels to that tile, every other cell its coarse texel. The rest is smooth (it holds
 /// no value above the split's threshold), so a far cell's radiance is its mean; `D` changes
 /// slowly that far from the peak, so reading it at the cell's centre costs little.
-struct NearFar {
+pub(crate) struct NearFar {
     near_angle: f64,
-    fine: TexelSet,
+    pub(crate) fine: TexelSet,
     /// Fine texels of each cell, as a range of `fine`.
-    cell_ranges: Vec<std::ops::Range<usize>>,
+    pub(crate) cell_ranges: Vec<std::ops::Range<usize>>,
     /// Each cell's coarse texel (index = cell) and its centre direction and angular radius.
-    coarse: TexelSet,
-    cell_dirs: Vec<Vec3>,
+    pub(crate) coarse: TexelSet,
+    pub(crate) cell_dirs: Vec<Vec3>,
     max_cell_radius: f64,
 }
 
@@ -460,13 +454,10 @@ impl NearFar {
     }
 
     /// The texels for outputs within `radius` of `centre`.
+    /// Mirror: `fn near_far_sums` in shaders/bake.wgsl (which sums the cells as it tests them).
     fn set_around(&self, centre: Vec3, radius: f64) -> TexelSet {
         let mut set = TexelSet::with_capacity(self.coarse.len() + self.fine.len() / 8);
-        // A cell is near when the angle to its centre is below near + radius + its radius;
-        // the largest cell radius makes that one cosine per tile (a few more cells count as
-        // near, which only makes the sum finer).
-        let limit = self.near_angle + radius + self.max_cell_radius;
-        let cos_limit = if limit >= std::f64::consts::PI { -2.0 } else { limit.cos() as f32 };
+        let cos_limit = self.cos_limit(radius);
         for (i, d) in self.cell_dirs.iter().enumerate() {
             if centre.dot(*d) > cos_limit {
                 set.extend_from(&self.fine, self.cell_ranges[i].clone());
@@ -476,6 +467,46 @@ impl NearFar {
         }
         set
     }
+}
+
+impl NearFar {
+    /// A cell is near outputs within `radius` of a centre when the cosine of the angle from the
+    /// centre to the cell's centre is above this: the angle is below near + radius + the cell's
+    /// radius; the largest cell radius makes that one cosine per tile (a few more cells count
+    /// as near, which only makes the sum finer).
+    pub(crate) fn cos_limit(&self, radius: f64) -> f32 {
+        let limit = self.near_angle + radius + self.max_cell_radius;
+        if limit >= std::f64::consts::PI {
+            -2.0
+        } else {
+            limit.cos() as f32
+        }
+    }
+
+    /// Per tile of a `w x h` strip (rows of [`TILE`] x [`TILE`] tiles, as [`bake_tiled`] runs
+    /// them): the tile's centre and the cosine limit of its near cells.
+    #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
+    pub(crate) fn tile_limits(&self, w: usize, h: usize) -> Vec<[f32; 4]> {
+        let (tiles_x, tiles_y) = (w.div_ceil(TILE), h.div_ceil(TILE));
+        (0..tiles_x * tiles_y)
+            .map(|t| {
+                let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
+                let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
+                let (centre, radius) = tile_extent(w, h, x0, y0, x1, y1);
+                [centre.x, centre.y, centre.z, self.cos_limit(radius)]
+            })
+            .collect()
+    }
+}
+
+/// The texel sets a level's rest sums, for devices other than the CPU.
+#[cfg_attr(not(feature = "gpu"), allow(dead_code))]
+pub(crate) enum RestSets<'a> {
+    /// One set for every output.
+    One(&'a TexelSet),
+    NearFar(&'a NearFar),
+    /// Filtered importance sampling (no set).
+    Sampled,
 }
 
 /// The centre direction of texel `(x, y)` of a `w x h` strip and the largest angle from it to
@@ -633,6 +664,18 @@ impl LevelFilter {
         self.hot.len()
     }
 
+    /// The GGX width, the hot part's texels and normalisation `1 / (4 W(alpha))`, and the
+    /// rest's sets: what a device other than the CPU sums.
+    #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
+    pub(crate) fn parts(&self) -> (f32, &TexelSet, f64, RestSets<'_>) {
+        let rest = match &self.rest {
+            RestFilter::Exact(set) => RestSets::One(set),
+            RestFilter::NearFar(nf) => RestSets::NearFar(nf),
+            RestFilter::Sampled(_) => RestSets::Sampled,
+        };
+        (self.alpha, &self.hot, self.hot_scale, rest)
+    }
+
     /// The filtered value at direction `n`.
     pub fn at(&self, chain: &ChainSource, n: Vec3) -> Rgb {
         let around = self.set_around(n, 0.0);
@@ -640,6 +683,7 @@ impl LevelFilter {
     }
 
     /// [`Self::at`] with the rest's texels `around` `n` already gathered (near-far filters).
+    /// Mirror: `fn level_values` in shaders/bake.wgsl (four at a time).
     fn at_with(&self, chain: &ChainSource, n: Vec3, around: Option<&TexelSet>) -> Rgb {
         let hot = self.hot.ggx_sums(n, self.alpha);
         let exact = |set: &TexelSet| {
@@ -690,11 +734,18 @@ pub struct Mip {
 /// Bake mip `level` of a `mips`-level chain (face edge `chain.size >> level`) with `samples`
 /// GGX samples per texel where the rest is sampled.
 pub fn bake_mip(chain: &ChainSource, level: usize, mips: usize, samples: u32) -> Mip {
-    bake_level(chain, level, mips, samples).0
+    bake_level(chain, level, mips, samples, &super::device::Cpu).expect("the CPU does every pass").0
 }
 
-/// [`bake_mip`], with the level's filter (None for mip 0 and constant maps) for [`mip_error`].
-pub fn bake_level(chain: &ChainSource, level: usize, mips: usize, samples: u32) -> (Mip, Option<LevelFilter>) {
+/// [`bake_mip`] on `device`, with the level's filter (None for mip 0 and constant maps) for
+/// [`mip_error`].
+pub fn bake_level(
+    chain: &ChainSource,
+    level: usize,
+    mips: usize,
+    samples: u32,
+    device: &dyn super::device::BakeDevice,
+) -> Result<(Mip, Option<LevelFilter>), super::device::DeviceError> {
     let t0 = Instant::now();
     let face = (chain.size >> level).max(1);
     let roughness = mip_roughness(level, mips);
@@ -705,19 +756,27 @@ pub fn bake_level(chain: &ChainSource, level: usize, mips: usize, samples: u32) 
     } else if level == 0 {
         (chain.mip0.clone(), None)
     } else {
-        let filter = LevelFilter::new(chain, roughness, face, samples);
-        let strip = if matches!(filter.rest, RestFilter::NearFar(_)) {
-            bake_tiled(chain, &filter, w, h)
-        } else {
-            HdrImage::from_fn(w, h, |x, y| {
-                let n = Layout::CubeStrip.texel_dir(w, h, x, y).expect("strips have no empty cells");
-                filter.at(chain, n)
-            })
-        };
+        let filter = device.level_filter(chain, roughness, face, samples);
+        let strip = device.level(chain, &filter, face)?;
         (strip, Some(filter))
     };
     let seconds = t0.elapsed().as_secs_f64() + if level == 0 { chain.mip0_seconds } else { 0.0 };
-    (Mip { level, roughness, size: face, strip, seconds }, filter)
+    Ok((Mip { level, roughness, size: face, strip, seconds }, filter))
+}
+
+impl LevelFilter {
+    /// The level of `face`-texel faces through this filter on the CPU, as a strip.
+    pub fn bake_strip(&self, chain: &ChainSource, face: usize) -> HdrImage {
+        let (w, h) = Layout::CubeStrip.dims_for_size(face.max(1));
+        if matches!(self.rest, RestFilter::NearFar(_)) {
+            bake_tiled(chain, self, w, h)
+        } else {
+            HdrImage::from_fn(w, h, |x, y| {
+                let n = Layout::CubeStrip.texel_dir(w, h, x, y).expect("strips have no empty cells");
+                self.at(chain, n)
+            })
+        }
+    }
 }
 
 /// Outputs per tile side of a near-far level: a tile's cells are gathered once.

@@ -12,6 +12,7 @@
 //! ([`Bc6hReport`], in plan.json). Skipped products write no file.
 
 use super::brdf_lut::BrdfLut;
+use super::device::{BakeDevice, Cpu};
 use super::gltf::GltfReport;
 use super::irradiance::IrradianceCube;
 use super::plan::{plan, Plan, Product, SceneNeeds};
@@ -157,9 +158,11 @@ pub struct Baked {
     pub irradiance: Option<IrradianceCube>,
     pub reports: Vec<ProductReport>,
     pub seconds: f64,
+    /// What ran the passes ([`BakeDevice::describe`]).
+    pub device: String,
 }
 
-/// Bake `img` (read in `layout`) for `scene` (None: everything).
+/// Bake `img` (read in `layout`) for `scene` (None: everything) on the CPU.
 pub fn bake(
     img: &HdrImage,
     layout: Layout,
@@ -167,30 +170,54 @@ pub fn bake(
     opts: &BakeOptions,
     progress: &dyn Progress,
 ) -> Result<Baked, ErrorKind> {
+    bake_on(img, layout, scene, opts, progress, &Cpu)
+}
+
+/// [`bake`] with the passes on `device` (the plan, the split and the error report stay on the
+/// CPU).
+pub fn bake_on(
+    img: &HdrImage,
+    layout: Layout,
+    scene: Option<&SceneNeeds>,
+    opts: &BakeOptions,
+    progress: &dyn Progress,
+    device: &dyn BakeDevice,
+) -> Result<Baked, ErrorKind> {
     let t0 = Instant::now();
     let plan = plan(scene, opts.mip_count());
     let mut reports = Vec::new();
     // One step per specular mip, then the LUT, then SH9 and irradiance.
     let steps = (plan.mips_needed.len() + 3) as f64;
     progress.update(0.0, "preparing source");
-    let (mips, mip_errors) = bake_specular(img, layout, &plan, opts, &mut reports, &|i, stage| {
+    let (mips, mip_errors) = bake_specular(img, layout, &plan, opts, device, &mut reports, &|i, stage| {
         progress.update(i / steps, stage);
         !progress.cancelled()
     })?;
     let done = plan.mips_needed.len() as f64;
     let lut = plan.lut.then(|| {
         progress.update(done / steps, "BRDF LUT");
-        bake_lut(opts, &mut reports)
+        bake_lut(opts, device, &mut reports)
     });
+    let lut = lut.transpose()?;
     let (sh, irradiance) = if plan.sh {
         progress.update((done + 1.0) / steps, "SH9 and irradiance");
-        let (sh, cube) = bake_irradiance(img, layout, opts, &mut reports);
+        let (sh, cube) = bake_irradiance(img, layout, opts, device, &mut reports)?;
         (Some(sh), Some(cube))
     } else {
         (None, None)
     };
     progress.update(1.0, "done");
-    Ok(Baked { plan, mips, mip_errors, lut, sh, irradiance, reports, seconds: t0.elapsed().as_secs_f64() })
+    Ok(Baked {
+        plan,
+        mips,
+        mip_errors,
+        lut,
+        sh,
+        irradiance,
+        reports,
+        seconds: t0.elapsed().as_secs_f64(),
+        device: device.describe(),
+    })
 }
 
 /// The specular mips the plan asks for, each with its report (and error when measured).
@@ -200,6 +227,7 @@ fn bake_specular(
     layout: Layout,
     plan: &Plan,
     opts: &BakeOptions,
+    device: &dyn BakeDevice,
     reports: &mut Vec<ProductReport>,
     step: &dyn Fn(f64, &str) -> bool,
 ) -> Result<(Vec<Option<Mip>>, Vec<MipError>), ErrorKind> {
@@ -209,12 +237,12 @@ fn bake_specular(
         return Ok((mips, errors));
     }
     let src = PrefilterSource::new(img, layout);
-    let chain = ChainSource::new(&src, opts.size);
+    let chain = ChainSource::on(&src, opts.size, device)?;
     for (i, &m) in plan.mips_needed.iter().enumerate() {
         if !step(i as f64, &format!("specular mip {m}")) {
             return Err(ErrorKind::Cancelled("bake"));
         }
-        let (mut mip, filter) = bake_level(&chain, m, plan.mip_count, opts.samples);
+        let (mut mip, filter) = bake_level(&chain, m, plan.mip_count, opts.samples, device)?;
         if i == 0 && m != 0 {
             // Every level filters mip 0 and its split: the first level baked carries their time.
             mip.seconds += chain.mip0_seconds + chain.split_seconds;
@@ -236,11 +264,17 @@ fn bake_specular(
 /// The BRDF LUT with its report; its error is the worst of a sparse grid of texels against 16x
 /// the samples, measured when the table was made (it does not depend on the map: see
 /// [`BrdfLut::stored`]).
-fn bake_lut(opts: &BakeOptions, reports: &mut Vec<ProductReport>) -> BrdfLut {
-    let (lut, error, _) = BrdfLut::stored(opts.lut_size, opts.masking, opts.lut_samples);
+fn bake_lut(
+    opts: &BakeOptions,
+    device: &dyn BakeDevice,
+    reports: &mut Vec<ProductReport>,
+) -> Result<BrdfLut, ErrorKind> {
+    let cache = super::brdf_lut::cache_dir();
+    let (lut, error, _) =
+        BrdfLut::stored_with(cache.as_deref(), opts.lut_size, opts.masking, opts.lut_samples, device)?;
     let error = opts.measure_errors.then_some(ProductError::Lut { max_abs_error_vs_16x_samples: error });
     reports.push(ProductReport { product: Product::BrdfLut, seconds: lut.seconds, error });
-    lut
+    Ok(lut)
 }
 
 /// SH9 and the irradiance cube with their reports; their errors are relative luminance at 64
@@ -249,10 +283,11 @@ fn bake_irradiance(
     img: &HdrImage,
     layout: Layout,
     opts: &BakeOptions,
+    device: &dyn BakeDevice,
     reports: &mut Vec<ProductReport>,
-) -> (ShIrradiance, IrradianceCube) {
+) -> Result<(ShIrradiance, IrradianceCube), ErrorKind> {
     let sh = ShIrradiance::project(img, layout, opts.sh_window);
-    let cube = IrradianceCube::bake(img, layout, opts.irradiance_size);
+    let cube = IrradianceCube::bake_on(img, layout, opts.irradiance_size, device)?;
     let (sh_error, cube_error) = if opts.measure_errors {
         let exact = super::irradiance::ConvolutionSource::new(img, layout);
         let dirs = super::sh::fibonacci_sphere(64);
@@ -286,7 +321,7 @@ fn bake_irradiance(
     };
     reports.push(ProductReport { product: Product::Sh9, seconds: sh.seconds, error: sh_error });
     reports.push(ProductReport { product: Product::IrradianceCube, seconds: cube.seconds, error: cube_error });
-    (sh, cube)
+    Ok((sh, cube))
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), Error> {
@@ -564,6 +599,7 @@ pub fn export(baked: &Baked, source: &BakeSource, dir: &Path, opts: &BakeOptions
         "plan": baked.plan,
         "products": baked.reports,
         "total_seconds": baked.seconds,
+        "device": baked.device,
         "options": {
             "size": opts.size, "mips": opts.mip_count(), "samples": opts.samples, "lut_size": opts.lut_size,
             "lut_samples": opts.lut_samples, "masking": opts.masking, "irradiance_size": opts.irradiance_size,

@@ -21,7 +21,7 @@
 //! side by side in KTX2 order, [`Layout::CubeStrip`]).
 
 use super::texels::TexelSet;
-use crate::image::HdrImage;
+use crate::image::{HdrImage, Rgb};
 use crate::mapping::{resample, Layout};
 use rayon::prelude::*;
 
@@ -56,9 +56,8 @@ impl Split {
         if threshold.is_finite() {
             for ((h, r), &y) in hot.pixels_mut().iter_mut().zip(rest.pixels_mut()).zip(&lum) {
                 if y > threshold {
-                    let keep = threshold / y;
-                    *h = r.map(|c| c * (1.0 - keep));
-                    *r = r.map(|c| c * keep);
+                    *h = hot_excess(*r, threshold);
+                    *r = [0, 1, 2].map(|k| r[k] - h[k]);
                     hot_texels += 1;
                 }
             }
@@ -164,6 +163,19 @@ impl Split {
     /// Level `j` of the hot part (the coarsest one past the end).
     pub fn hot(&self, j: usize) -> &HdrImage {
         &self.hot[j.min(self.hot.len() - 1)]
+    }
+}
+
+/// The hot excess of texel `c`: `c (1 - T / Y)` where its luminance `Y` is above the
+/// threshold `T`, else nothing.
+/// Mirror: `fn hot_excess` in shaders/bake.wgsl.
+pub fn hot_excess(c: Rgb, threshold: f32) -> Rgb {
+    let y = crate::luminance(c);
+    if y > threshold {
+        let keep = threshold / y;
+        c.map(|v| v * (1.0 - keep))
+    } else {
+        [0.0; 3]
     }
 }
 

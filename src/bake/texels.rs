@@ -114,6 +114,17 @@ impl TexelSet {
         self.x.len()
     }
 
+    /// Append the texels to `out` as two vec4 each: `(direction, solid angle)` and
+    /// `(radiance x solid angle, 0)` (the GPU bake's layout).
+    #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
+    pub(crate) fn append_packed(&self, out: &mut Vec<[f32; 4]>) {
+        out.reserve(2 * self.len());
+        for i in 0..self.len() {
+            out.push([self.x[i], self.y[i], self.z[i], self.omega[i]]);
+            out.push([self.r[i], self.g[i], self.b[i], 0.0]);
+        }
+    }
+
     pub fn is_empty(&self) -> bool {
         self.x.is_empty()
     }
@@ -146,6 +157,7 @@ impl TexelSet {
         s.map(|v| v * k)
     }
 
+    /// Mirror: `fn sum_range` in shaders/bake.wgsl.
     fn sums(&self, n: Vec3, lobe: Lobe) -> [f64; 4] {
         let mut total = [0.0f64; 4];
         let len = self.len();
@@ -189,6 +201,7 @@ fn block_sums(n: [f32; 3], lobe: Lobe, block: Block) -> [f32; 4] {
     scalar_block_sums(n, lobe, block)
 }
 
+/// Mirror: `fn lobe_weights` in shaders/bake.wgsl (four at a time).
 #[inline]
 fn weight(lobe: Lobe, c: f32) -> f32 {
     match lobe {

@@ -90,6 +90,7 @@ impl Masking {
 }
 
 /// Schlick's Fresnel weight `(1 - cos)^5` (the part multiplied by `1 - F0`).
+/// Mirror: `fn schlick_weight` in shaders/bake.wgsl.
 #[inline]
 pub fn schlick_weight(cos_theta: f32) -> f32 {
     let m = (1.0 - cos_theta).clamp(0.0, 1.0);

@@ -1,9 +1,10 @@
 //! `envscope bake FILE... --out DIR`: split-sum products with a progress bar.
 
 use super::{check_outputs, load_input, Bar, CliError, CliResult, LayoutArg, LimitArgs};
+use crate::bake::device::{BakeDevice, Cpu};
 use crate::bake::plan::SceneNeeds;
 use crate::bake::prefilter::{bake_mip, mip_error, ChainSource, LevelFilter, PrefilterSource};
-use crate::bake::run::{bake, export, BakeOptions, BakeSource, GltfOutcome, MAX_MIP_COUNT};
+use crate::bake::run::{bake_on, export, BakeOptions, BakeSource, GltfOutcome, MAX_MIP_COUNT};
 use crate::bake::sh::Windowing;
 use crate::brdf::ggx::Masking;
 use crate::error::{Error, WithPath};
@@ -24,6 +25,15 @@ impl From<MaskingArg> for Masking {
             MaskingArg::Karis => Masking::Karis,
         }
     }
+}
+
+/// Where `envscope bake` runs its passes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BakeDeviceArg {
+    /// The multithreaded CPU (the reference)
+    Cpu,
+    /// wgpu compute on the best adapter found (fails with a message when there is none)
+    Gpu,
 }
 
 #[derive(Debug, clap::Args)]
@@ -69,8 +79,27 @@ pub struct BakeArgs {
     pub report: bool,
     #[arg(long, value_enum)]
     pub layout: Option<LayoutArg>,
+    /// Where mip 0, the glossy levels, the irradiance cube and a LUT that must be integrated
+    /// run: cpu, or gpu (wgpu compute; plan, split and error report stay on the CPU)
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub device: BakeDeviceArg,
     #[command(flatten)]
     pub limits: LimitArgs,
+}
+
+/// The device `--device` names.
+fn open_device(arg: BakeDeviceArg) -> Result<Box<dyn BakeDevice>, CliError> {
+    match arg {
+        BakeDeviceArg::Cpu => Ok(Box::new(Cpu)),
+        #[cfg(feature = "gpu")]
+        BakeDeviceArg::Gpu => crate::gpu::bake::GpuBaker::open()
+            .map(|b| Box::new(b) as Box<dyn BakeDevice>)
+            .map_err(|e| CliError::Usage(format!("--device gpu: {e}; bake on the CPU with --device cpu"))),
+        #[cfg(not(feature = "gpu"))]
+        BakeDeviceArg::Gpu => Err(CliError::Usage(
+            "--device gpu: this build has no GPU bake (built without the `gpu` feature); use --device cpu".into(),
+        )),
+    }
 }
 
 fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, CliError> {
@@ -173,6 +202,7 @@ pub fn run(a: &BakeArgs) -> CliResult {
     };
     let files = collect_inputs(&a.inputs)?;
     let dirs = output_dirs(&files, &a.out);
+    let device = open_device(a.device)?;
     // No product may land on an input (a map called irradiance.exr in the output folder).
     let names = crate::bake::run::product_names(opts.mip_count());
     let products: Vec<PathBuf> = dirs.iter().flat_map(|d| names.iter().map(move |n| d.join(n))).collect();
@@ -196,7 +226,8 @@ pub fn run(a: &BakeArgs) -> CliResult {
         );
         bar.set_prefix(file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
         let progress = Bar(bar);
-        let baked = bake(&loaded.image, layout, scene.as_ref(), &opts, &progress).with_path(file)?;
+        let baked =
+            bake_on(&loaded.image, layout, scene.as_ref(), &opts, &progress, device.as_ref()).with_path(file)?;
         progress.0.finish_and_clear();
         let source = BakeSource::of(&loaded.image).with_file(file);
         let written = export(&baked, &source, &dir, &opts)?;
@@ -212,10 +243,11 @@ pub fn run(a: &BakeArgs) -> CliResult {
         }
         let product_seconds: f64 = baked.reports.iter().map(|r| r.seconds).sum();
         println!(
-            "{}: products {:.3} s, with error references {:.3} s -> {} ({} files)",
+            "{}: products {:.3} s, with error references {:.3} s on {} -> {} ({} files)",
             file.display(),
             product_seconds,
             baked.seconds,
+            baked.device,
             dir.display(),
             written.files.len()
         );

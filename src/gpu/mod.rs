@@ -12,6 +12,7 @@
 //! Headless: [`Context::new`] asks for any adapter (a discrete GPU first, then integrated,
 //! then software such as Mesa's lavapipe) and fails with a message naming what was tried.
 
+pub mod bake;
 pub mod codes;
 pub mod light;
 pub mod parity;
@@ -28,6 +29,8 @@ pub const TRACE_WGSL: &str = include_str!("../../shaders/trace.wgsl");
 pub const PARITY_WGSL: &str = include_str!("../../shaders/parity.wgsl");
 /// WGSL of the split-sum shading pass.
 pub const SPLIT_SUM_WGSL: &str = include_str!("../../shaders/split_sum.wgsl");
+/// WGSL of the bake passes (mip 0, glossy levels, irradiance, BRDF LUT).
+pub const BAKE_WGSL: &str = include_str!("../../shaders/bake.wgsl");
 /// WGSL of the display (tone-map) pass.
 pub const TONEMAP_WGSL: &str = include_str!("../../shaders/tonemap.wgsl");
 
@@ -48,6 +51,7 @@ pub fn all_modules() -> Vec<(&'static str, String)> {
         ("trace", module_source(TRACE_WGSL)),
         ("parity", module_source(PARITY_WGSL)),
         ("split_sum", module_source(SPLIT_SUM_WGSL)),
+        ("bake", module_source(BAKE_WGSL)),
         ("tonemap", standalone_source(TONEMAP_WGSL)),
     ]
 }

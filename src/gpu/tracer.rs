@@ -370,12 +370,24 @@ fn split_sum_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
 
 /// A compute pipeline, or the device's own words for why it cannot build one (a driver whose
 /// shader compiler rejects the translated WGSL, say) rather than the uncaptured-error panic.
-fn compute_pipeline(
+pub(crate) fn compute_pipeline(
     device: &wgpu::Device,
     name: &str,
     source: String,
     entry: &str,
     groups: [&wgpu::BindGroupLayout; 2],
+) -> Result<wgpu::ComputePipeline, GpuError> {
+    compute_pipeline_with(device, name, source, entry, &[Some(groups[0]), Some(groups[1])])
+}
+
+/// [`compute_pipeline`] over any bind group layouts (None: a group the entry point leaves
+/// empty).
+pub(crate) fn compute_pipeline_with(
+    device: &wgpu::Device,
+    name: &str,
+    source: String,
+    entry: &str,
+    groups: &[Option<&wgpu::BindGroupLayout>],
 ) -> Result<wgpu::ComputePipeline, GpuError> {
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -384,7 +396,7 @@ fn compute_pipeline(
     });
     let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
         label: Some(name),
-        bind_group_layouts: &[Some(groups[0]), Some(groups[1])],
+        bind_group_layouts: groups,
         immediate_size: 0,
     });
     let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -402,7 +414,7 @@ fn compute_pipeline(
 }
 
 /// The first `n` lines of a driver message (shader compilers list every overload they tried).
-fn first_lines(text: &str, n: usize) -> String {
+pub(crate) fn first_lines(text: &str, n: usize) -> String {
     let lines: Vec<&str> = text.lines().collect();
     let mut out = lines.iter().take(n).copied().collect::<Vec<_>>().join(" / ");
     if lines.len() > n {

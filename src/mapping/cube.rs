@@ -53,7 +53,7 @@ impl Face {
 }
 
 /// Direction (non-zero) to face and face uv in `[0,1]^2`. Ties between axes go to X, then Y.
-/// Mirror: `fn dir_to_face_uv` in shaders/split_sum.wgsl.
+/// Mirror: `fn dir_to_face_uv` in shaders/common.wgsl.
 #[inline]
 pub fn dir_to_face_uv(d: Vec3) -> (Face, Vec2) {
     let (face, uv) = dir_to_face_uv_f64(d.as_dvec3());
@@ -86,7 +86,7 @@ pub fn dir_to_face_uv_f64(d: DVec3) -> (Face, glam::DVec2) {
 }
 
 /// Face coordinates `(s, t)` in `[-1,1]^2` to the (unnormalized) point on the unit cube.
-/// Mirror: `fn face_st_to_cube_point` in shaders/split_sum.wgsl.
+/// Mirror: `fn face_st_to_cube_point` in shaders/common.wgsl.
 #[inline]
 pub(crate) fn face_st_to_cube_point(face: Face, s: f64, t: f64) -> DVec3 {
     match face {
@@ -100,6 +100,7 @@ pub(crate) fn face_st_to_cube_point(face: Face, s: f64, t: f64) -> DVec3 {
 }
 
 /// Face uv to a unit direction.
+/// Mirror: `fn strip_texel_dir` in shaders/bake.wgsl (at texel centres).
 #[inline]
 pub fn face_uv_to_dir(face: Face, uv: Vec2) -> Vec3 {
     face_uv_to_dir_f64(face, uv.x as f64, uv.y as f64).as_vec3()

@@ -261,9 +261,10 @@ pub fn resample(
 /// instead of 16 sub-samples per covered source texel per output texel.
 ///
 /// With `part` (an image of `src`'s size holding a part of it, e.g. its hot texels) the same
-/// pass splats it too, with the same weights: each cube texel of the second
-/// image is the part's power it received over the solid angle of all the sub-texels it
-/// received, so `cube(src) - cube(part)` is the cube of `src - part` texel by texel.
+/// pass splats it too: each cube texel of the second image is the part's power it received
+/// over the texel's exact solid angle (the part's power is kept exactly: a one-texel sun's
+/// would otherwise be off by how its sub-texels fell), and the first image is `src - part`
+/// splatted as above plus that, so `cube(src) - cube(part)` is the cube of `src - part`.
 // `fx` indexes the column table and names the sub-texel for the generic layouts alike.
 #[allow(clippy::needless_range_loop)]
 pub fn splat_pair_to_cube_strip(
@@ -352,27 +353,78 @@ pub fn splat_pair_to_cube_strip(
             a
         },
     );
+    // The part over the cube texel's exact solid angle, which keeps its power exactly (a sun
+    // texel's sub-texels land on a few cube texels, whose received solid angle can be 10% off
+    // their own); the rest over the solid angle received, which keeps a constant constant.
+    let part_cube = part.map(|_| {
+        HdrImage::from_fn(w, h, |x, y| {
+            let pa = part_acc[y * w + x];
+            if pa == [0.0; 3] {
+                return [0.0; 3];
+            }
+            let omega = cube::texel_solid_angle(face, x % face, y);
+            [0, 1, 2].map(|k| (pa[k] / omega) as f32)
+        })
+    });
     let cube = HdrImage::from_fn(w, h, |x, y| {
         let a = acc[y * w + x];
+        let p = part_cube.as_ref().map_or([0.0; 3], |pc| pc.get(x, y));
+        let pa = if part.is_some() { part_acc[y * w + x] } else { [0.0; 3] };
         if a[3] > 0.0 {
-            // Divided by the sub-texels' solid angle rather than the cube texel's: the two
-            // differ by how the sub-texel centres fell, and this keeps a constant map constant.
-            [0, 1, 2].map(|k| (a[k] / a[3]) as f32)
+            [0, 1, 2].map(|k| ((a[k] - pa[k]) / a[3]) as f32 + p[k])
         } else {
             average_over_texel(src, src_layout, Layout::CubeStrip, w, h, x, y, None)
         }
     });
-    let part_cube = part.map(|p| {
-        HdrImage::from_fn(w, h, |x, y| {
-            let (a, pa) = (acc[y * w + x], part_acc[y * w + x]);
-            if a[3] > 0.0 {
-                [0, 1, 2].map(|k| (pa[k] / a[3]) as f32)
-            } else {
-                average_over_texel(p, src_layout, Layout::CubeStrip, w, h, x, y, None)
-            }
-        })
-    });
     Ok((cube, part_cube))
+}
+
+/// A cube strip with `face`-texel faces holding a sparse image `part` (read in `src_layout`:
+/// a map's few hot texels) splatted as [`splat_pair_to_cube_strip`] splats, visiting only the
+/// texels with power: each is split into `m x m` sub-texels (at least 4 x 4, so a sun's
+/// texel spreads over the cube texels it overlaps), each sub-texel's power goes to the cube
+/// texel holding its centre, and each cube texel is the power it received over its exact solid
+/// angle, so the part's power is kept exactly.
+#[allow(clippy::needless_range_loop)]
+pub fn splat_sparse_to_cube_strip(part: &HdrImage, src_layout: Layout, face: usize) -> Result<HdrImage, ErrorKind> {
+    src_layout.validate(part.width(), part.height())?;
+    let (w, h) = Layout::CubeStrip.dims_for_size(face);
+    let (sw, sh) = (part.width(), part.height());
+    let smallest_cube = cube::texel_solid_angle(face, 0, 0);
+    let largest_src = (0..sh).map(|y| src_layout.texel_solid_angle(sw, sh, sw / 2, y)).fold(0.0, f64::max);
+    let m = ((4.0 * largest_src / smallest_cube).sqrt().ceil() as usize).clamp(4, 16);
+    let (fw, fh) = (sw * m, sh * m);
+    let strip = Layout::CubeStrip.atlas().expect("a cube layout");
+    let mut acc = vec![[0.0f64; 3]; w * h];
+    for y in 0..sh {
+        for x in 0..sw {
+            let c = part.get(x, y);
+            if c == [0.0; 3] {
+                continue;
+            }
+            for fy in y * m..(y + 1) * m {
+                for fx in x * m..(x + 1) * m {
+                    let Some(d) = src_layout.texel_dir(fw, fh, fx, fy) else { continue };
+                    let omega = src_layout.texel_solid_angle(fw, fh, fx, fy);
+                    let (face_of, fuv) = cube::dir_to_face_uv_f64(d.as_dvec3());
+                    let texel = |t: f64| ((t * face as f64) as usize).min(face - 1);
+                    let (cx, cy) = strip.face_texel_to_atlas_texel(face, face_of, texel(fuv.x), texel(fuv.y));
+                    let a = &mut acc[cy * w + cx];
+                    for k in 0..3 {
+                        a[k] += c[k] as f64 * omega;
+                    }
+                }
+            }
+        }
+    }
+    Ok(HdrImage::from_fn(w, h, |x, y| {
+        let a = acc[y * w + x];
+        if a == [0.0; 3] {
+            return [0.0; 3];
+        }
+        let omega = cube::texel_solid_angle(face, x % face, y);
+        [0, 1, 2].map(|k| (a[k] / omega) as f32)
+    }))
 }
 
 /// The value [`resample`] gives output texel `(x, y)`: the source averaged over the texel's

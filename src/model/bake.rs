@@ -5,8 +5,9 @@
 
 use super::jobs::{JobError, JobProgress};
 use super::map::MapData;
+use crate::bake::device::{BakeDevice, Cpu};
 use crate::bake::plan::SceneNeeds;
-use crate::bake::run::{bake, export, BakeOptions, BakeSource, Baked, Exported};
+use crate::bake::run::{bake_on, export, BakeOptions, BakeSource, Baked, Exported};
 use crate::brdf::ggx::Masking;
 use crate::image::HdrImage;
 use crate::mapping::{resample, Layout};
@@ -21,6 +22,23 @@ pub enum PlanFor {
     Everything,
     /// The preview's scene with its material edits.
     CurrentScene,
+}
+
+/// Where the panel bakes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum BakeDeviceChoice {
+    Cpu,
+    /// wgpu compute (the app falls back to the CPU, saying so, where no adapter works).
+    Gpu,
+}
+
+impl BakeDeviceChoice {
+    pub fn name(self) -> &'static str {
+        match self {
+            BakeDeviceChoice::Cpu => "cpu",
+            BakeDeviceChoice::Gpu => "gpu",
+        }
+    }
 }
 
 /// Bake options as the panel edits them (persisted).
@@ -41,6 +59,7 @@ pub struct BakeSettings {
     /// Also BC6H cubes: KTX2, and DDS when `dds` is on.
     pub bc6h: bool,
     pub float32: bool,
+    pub device: BakeDeviceChoice,
 }
 
 impl Default for BakeSettings {
@@ -59,6 +78,7 @@ impl Default for BakeSettings {
             dds: true,
             bc6h: false,
             float32: false,
+            device: BakeDeviceChoice::Cpu,
         }
     }
 }
@@ -94,6 +114,9 @@ pub struct BakeResult {
     pub every_product: bool,
     /// The map it was baked from (written into the exported files).
     pub source: BakeSource,
+    /// Why the bake ran on another device than the one asked for (a GPU bake that fell back to
+    /// the CPU).
+    pub fallback: Option<String>,
 }
 
 /// Which product the panel shows.
@@ -124,12 +147,15 @@ impl MipLayout {
     }
 }
 
-/// Bake the map for `scene` (`(name, needs)`; None: everything).
+/// Bake the map for `scene` (`(name, needs)`; None: everything) on `device` (None: the CPU;
+/// `Err(why)`: the device asked for could not be opened, so the CPU bakes and the result says
+/// why). A bake the device fails part-way is baked again on the CPU, saying so.
 pub fn run_bake(
     map: &MapData,
     options: BakeOptions,
     scene: Option<(String, SceneNeeds)>,
     progress: &JobProgress,
+    device: Option<Result<Arc<dyn BakeDevice>, String>>,
 ) -> Result<BakeResult, JobError> {
     let every_product = scene.is_none();
     let mut planned_for =
@@ -141,7 +167,24 @@ pub fn run_bake(
     if let Some(note) = note {
         planned_for = format!("{planned_for}; the map {note} (envscope bake reads it whole)");
     }
-    let baked = bake(&image, map.layout, scene.as_ref().map(|(_, s)| s), &options, progress).map_err(|e| match e {
+    let needs = scene.as_ref().map(|(_, s)| s);
+    let mut fallback = None;
+    let on = |device: &dyn BakeDevice| bake_on(&image, map.layout, needs, &options, progress, device);
+    let baked = match device {
+        None => on(&Cpu),
+        Some(Err(why)) => {
+            fallback = Some(format!("no GPU for the bake ({why}): baked on the CPU"));
+            on(&Cpu)
+        }
+        Some(Ok(device)) => match on(device.as_ref()) {
+            Err(crate::error::ErrorKind::Device(e)) => {
+                fallback = Some(format!("the GPU bake failed ({e}): baked on the CPU"));
+                on(&Cpu)
+            }
+            other => other,
+        },
+    };
+    let baked = baked.map_err(|e| match e {
         crate::error::ErrorKind::Cancelled(_) => JobError::Cancelled,
         other => JobError::failed(format!("{}: {other}", map.name)),
     })?;
@@ -150,7 +193,7 @@ pub fn run_bake(
         Some(p) => source.with_file(p),
         None => BakeSource { path: map.name.clone(), ..source },
     };
-    Ok(BakeResult { map_id: map.id, baked: Arc::new(baked), options, planned_for, every_product, source })
+    Ok(BakeResult { map_id: map.id, baked: Arc::new(baked), options, planned_for, every_product, source, fallback })
 }
 
 /// Write the bake's files into `dir`.

@@ -2,6 +2,7 @@
 //! BRDF LUT): the base-2 van der Corput radical inverse and the Hammersley set built on it.
 
 /// Van der Corput radical inverse in base 2.
+/// Mirror: `fn radical_inverse` in shaders/bake.wgsl.
 #[inline]
 pub fn radical_inverse_vdc(mut bits: u32) -> f32 {
     bits = bits.rotate_right(16);
@@ -13,6 +14,7 @@ pub fn radical_inverse_vdc(mut bits: u32) -> f32 {
 }
 
 /// Point `i` of an `n`-point Hammersley set in `[0,1)^2`.
+/// Mirror: `fn hammersley` in shaders/bake.wgsl.
 #[inline]
 pub fn hammersley(i: u32, n: u32) -> [f32; 2] {
     [(i as f32 + 0.5) / n as f32, radical_inverse_vdc(i)]

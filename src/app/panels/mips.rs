@@ -15,14 +15,23 @@ use crate::bake::run::{GltfOutcome, ProductError};
 use crate::brdf::ggx::Masking;
 use crate::image::HdrImage;
 use crate::model::bake::{
-    error_summary, first_product, product_image, run_bake, run_export, run_open_bake, strip_image, BakeResult,
-    BakeSettings, MipLayout, MipProduct, OpenedBake, PlanFor,
+    error_summary, first_product, product_image, run_bake, run_export, run_open_bake, strip_image, BakeDeviceChoice,
+    BakeResult, BakeSettings, MipLayout, MipProduct, OpenedBake, PlanFor,
 };
 use crate::model::display;
 use crate::model::jobs::{take_finished, Job};
 use eframe::egui::{self, Color32, Pos2, Sense, TextureHandle, Vec2};
 use std::path::PathBuf;
 use std::sync::Arc;
+
+/// The app's GPU baker, opened on first use and kept (or why none could be opened).
+fn gpu_baker() -> Result<Arc<dyn crate::bake::device::BakeDevice>, String> {
+    static BAKER: std::sync::OnceLock<Result<Arc<crate::gpu::bake::GpuBaker>, String>> = std::sync::OnceLock::new();
+    BAKER
+        .get_or_init(|| crate::gpu::bake::GpuBaker::open().map(Arc::new))
+        .clone()
+        .map(|b| b as Arc<dyn crate::bake::device::BakeDevice>)
+}
 
 /// A texture on screen and the HDR image it shows.
 type ShownTexture = (TextureHandle, Arc<HdrImage>);
@@ -75,7 +84,16 @@ impl MipsPanel {
             PlanFor::Everything => None,
             PlanFor::CurrentScene => Some((shared.scene.name.clone(), SceneNeeds::from_scene(&shared.scene.current()))),
         };
-        self.job = Some(shared.jobs.spawn("bake", move |pr| run_bake(&map, options, scene, pr)));
+        let device = match self.settings.device {
+            BakeDeviceChoice::Cpu => None,
+            BakeDeviceChoice::Gpu if shared.no_gpu => Some(Err("the GPU is turned off (--no-gpu)".to_string())),
+            BakeDeviceChoice::Gpu => Some(Ok(())),
+        };
+        self.job = Some(shared.jobs.spawn("bake", move |pr| {
+            // The GPU baker opens on the job's thread (an adapter and three pipelines), once.
+            let device = device.map(|d| d.and_then(|()| gpu_baker()));
+            run_bake(&map, options, scene, pr, device)
+        }));
     }
 
     /// Export the bake into `dir`.
@@ -217,9 +235,17 @@ fn products_table(ui: &mut egui::Ui, result: &BakeResult, stable: bool) {
     {
         ui.strong("Products: time and error vs brute force");
         if stable {
-            ui.label(format!("planned for {}", result.planned_for));
+            // The adapter's name differs between machines: its kind only.
+            let kind = baked.device.split([':', ' ']).next().unwrap_or_default();
+            ui.label(format!("baked on {kind}, planned for {}", result.planned_for));
         } else {
-            ui.label(format!("bake total {:.2} s, planned for {}", baked.seconds, result.planned_for));
+            ui.label(format!(
+                "bake total {:.2} s on {}, planned for {}",
+                baked.seconds, baked.device, result.planned_for
+            ));
+        }
+        if let Some(why) = &result.fallback {
+            ui.colored_label(Color32::from_rgb(220, 170, 70), why);
         }
         egui::Grid::new("products").num_columns(6).striped(true).show(ui, |ui| {
             ui.label("product");
@@ -288,6 +314,9 @@ impl Panel for MipsPanel {
     fn poll(&mut self, _shown: bool, shared: &mut Shared) {
         match take_finished(&mut self.job) {
             Some(Ok(b)) if b.map_id == shared.map_id() => {
+                if let Some(why) = &b.fallback {
+                    shared.toast("baked on the CPU".to_string(), Some(why.clone()), true);
+                }
                 shared.bakes.add_bake(&b);
                 self.product = first_product(&b.baked);
                 self.result = Some(Arc::new(b));
@@ -388,14 +417,29 @@ impl Panel for MipsPanel {
             );
             ui.end_row();
             let l = ui.label("samples per texel");
-            ui.add(egui::Slider::new(&mut s.samples, 1..=1024).logarithmic(true))
-                .labelled_by(l.id)
-                .on_hover_text("GGX samples per texel of each glossy mip");
+            ui.add(egui::Slider::new(&mut s.samples, 1..=1024).logarithmic(true)).labelled_by(l.id).on_hover_text(
+                "GGX samples per texel where a level's smooth rest is importance-sampled (levels past 2e9 \
+                     texel pairs, faces of 512 px and up); the other levels are exact sums",
+            );
             ui.end_row();
             let l = ui.label("LUT samples");
             ui.add(egui::Slider::new(&mut s.lut_samples, 16..=8192).logarithmic(true))
                 .labelled_by(l.id)
                 .on_hover_text("samples per texel of the BRDF LUT");
+            ui.end_row();
+            let device_label = ui.label("device");
+            egui::ComboBox::from_id_salt("bake device")
+                .selected_text(s.device.name())
+                .show_ui(ui, |ui| {
+                    ui.selectable_value(&mut s.device, BakeDeviceChoice::Cpu, "cpu")
+                        .on_hover_text("the multithreaded CPU (the reference)");
+                    ui.selectable_value(&mut s.device, BakeDeviceChoice::Gpu, "gpu").on_hover_text(
+                        "wgpu compute on the best adapter; the CPU bakes instead, saying why, where none works",
+                    );
+                })
+                .response
+                .labelled_by(device_label.id)
+                .on_hover_text("where mip 0, the glossy levels and the irradiance cube are computed");
             ui.end_row();
             let masking_label = ui.label("masking");
             egui::ComboBox::from_id_salt("bake masking")
