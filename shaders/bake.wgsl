@@ -20,7 +20,7 @@ struct BakeParams {
     //        (near-far: cells). mip0: source layout (0 equirect, 1 cube strip), the band's
     //        first and end source rows, 1 for the first band. lut: end row.
     ranges: vec4u,
-    // level: coarse offset (near-far), tiles across, 0, 0.
+    // level: coarse offset (near-far), tiles across, outer offset, outer cells.
     more: vec4u,
     // level: (a2 - 1) / 2, the hot part's factor a2 / pi / (4 W(alpha)), 0, 0.
     // mip0: the hot threshold (luminance; above 3e38 when nothing is hot).
@@ -162,31 +162,51 @@ fn sum_range(normals: mat4x3f, start: u32, end: u32) -> mat4x4f {
     return total;
 }
 
-// The rest's sums over the near-far cells for four outputs of tile `tile` (centre, cosine
-// limit): a cell nearer than the limit adds its fine texels, a farther one its coarse texel.
-// Mirror: bake::prefilter::NearFar::set_around
-fn near_far_sums(normals: mat4x3f, tile: vec4f) -> mat4x4f {
+// GPU only: one texel's terms of four outputs' sums (a column per output).
+fn texel_terms(normals: mat4x3f, index: u32) -> mat4x4f {
+    let a = texels[2u * index];
+    let v = vec4f(texels[2u * index + 1u].xyz, a.w);
+    let w = lobe_weights(a.xyz * normals);
+    return mat4x4f(v * w.x, v * w.y, v * w.z, v * w.w);
+}
+
+// The rest's sums over the near-far cells for four outputs of tile `tile` (tiles[2 tile]:
+// centre and near cosine limit; tiles[2 tile + 1].x: the outer limit): an outer cell past its
+// limit adds its own texel, else its cells; a cell nearer than the near limit adds its fine
+// texels, a farther one its coarse texel. The outer cells' directions and cell ranges follow
+// the cells' in cell_dirs and cell_ranges. Mirror: bake::prefilter::NearFar::set_around
+fn near_far_sums(normals: mat4x3f, tile: u32) -> mat4x4f {
     let cells = bake.ranges.w;
-    let coarse = bake.more.x;
     let fine = bake.ranges.z;
-    var total = mat4x4f(vec4f(0.0), vec4f(0.0), vec4f(0.0), vec4f(0.0));
-    var far = total;
+    let coarse = bake.more.x;
+    let outer = bake.more.z;
+    let outers = bake.more.w;
+    let t = tiles[2u * tile];
+    let cos_outer = tiles[2u * tile + 1u].x;
+    let zero = mat4x4f(vec4f(0.0), vec4f(0.0), vec4f(0.0), vec4f(0.0));
+    var total = zero;
+    var far = zero;
     var far_terms = 0u;
-    for (var c = 0u; c < cells; c = c + 1u) {
-        if (dot(tile.xyz, cell_dirs[c].xyz) > tile.w) {
-            let r = cell_ranges[c];
-            total = total + sum_range(normals, fine + r.x, fine + r.y);
-        } else {
-            let a = texels[2u * (coarse + c)];
-            let v = vec4f(texels[2u * (coarse + c) + 1u].xyz, a.w);
-            let w = lobe_weights(a.xyz * normals);
-            far = far + mat4x4f(v * w.x, v * w.y, v * w.z, v * w.w);
+    for (var o = 0u; o < outers; o = o + 1u) {
+        if (dot(t.xyz, cell_dirs[cells + o].xyz) <= cos_outer) {
+            far = far + texel_terms(normals, outer + o);
             far_terms = far_terms + 1u;
-            if (far_terms == SUM_BLOCK) {
-                total = total + far;
-                far = mat4x4f(vec4f(0.0), vec4f(0.0), vec4f(0.0), vec4f(0.0));
-                far_terms = 0u;
+        } else {
+            let span = cell_ranges[cells + o];
+            for (var c = span.x; c < span.y; c = c + 1u) {
+                if (dot(t.xyz, cell_dirs[c].xyz) > t.w) {
+                    let r = cell_ranges[c];
+                    total = total + sum_range(normals, fine + r.x, fine + r.y);
+                } else {
+                    far = far + texel_terms(normals, coarse + c);
+                    far_terms = far_terms + 1u;
+                }
             }
+        }
+        if (far_terms >= SUM_BLOCK) {
+            total = total + far;
+            far = zero;
+            far_terms = 0u;
         }
     }
     return total + far;
@@ -203,7 +223,7 @@ fn level_column(rest: vec4f, hot: vec4f) -> vec3f {
 }
 
 // The level's values at four outputs (the columns of `normals`). Mirror: bake::prefilter::LevelFilter::at_with
-fn level_values(normals: mat4x3f, tile: vec4f) -> mat4x3f {
+fn level_values(normals: mat4x3f, tile: u32) -> mat4x3f {
     let rest_offset = bake.ranges.z;
     var rest: mat4x4f;
     if (bake.sizes.z == MODE_NEAR_FAR) {
@@ -233,10 +253,7 @@ fn bake_level_main(@builtin(workgroup_id) wg: vec3u, @builtin(local_invocation_i
     if (x >= 6u * face || y0 >= face) {
         return;
     }
-    var tile = vec4f(0.0);
-    if (bake.sizes.z == MODE_NEAR_FAR) {
-        tile = tiles[tile_y * bake.more.y + wg.x];
-    }
+    let tile = tile_y * bake.more.y + wg.x;
     // Rows past the face's edge repeat the last row (computed, not written).
     let last = face - 1u;
     let normals = mat4x3f(

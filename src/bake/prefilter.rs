@@ -345,6 +345,10 @@ pub const NEAR_LOBES: f64 = 3.0;
 const NEAR_TEXEL_SHARE: f64 = 1.0 / 4.0;
 /// The coarse level's texels are at most this share of the near angle.
 const FAR_TEXEL_SHARE: f64 = 1.0 / 6.0;
+/// Past this many near angles a near-far level reads an outer level, whose texels are at most
+/// [`FAR_TEXEL_SHARE`] of that angle (`D` falls as the fourth power of the angle out there:
+/// 46% fewer texel pairs at roughness 0.25 of a 256 px chain, lookups unchanged).
+const OUTER_FACTOR: f64 = 3.0;
 /// The source pyramid for the references keeps at least this many texels (128 x 64).
 pub const REDUCED_SOURCE_MIN_TEXELS: usize = 128 * 64;
 /// Texels of a filter's pyramid level at most this share of the lobe's width.
@@ -411,9 +415,12 @@ impl ChainSource {
 /// whose every point is within `near_angle` of some direction of a tile of outputs contributes
 /// its fine texels to that tile, every other cell its coarse texel. The rest is smooth (it holds
 /// no value above the split's threshold), so a far cell's radiance is its mean; `D` changes
-/// slowly that far from the peak, so reading it at the cell's centre costs little.
+/// slowly that far from the peak, so reading it at the cell's centre costs little. Outer cells
+/// are the texels of a coarser level still, each holding its cells (stored outer cell by outer
+/// cell): one beyond `outer_angle` of the tile contributes its own texel instead of its cells.
 pub(crate) struct NearFar {
     near_angle: f64,
+    outer_angle: f64,
     pub(crate) fine: TexelSet,
     /// Fine texels of each cell, as a range of `fine`.
     pub(crate) cell_ranges: Vec<std::ops::Range<usize>>,
@@ -421,48 +428,93 @@ pub(crate) struct NearFar {
     pub(crate) coarse: TexelSet,
     pub(crate) cell_dirs: Vec<Vec3>,
     max_cell_radius: f64,
+    /// Each outer cell's texel, centre direction and cells (a range of cell indices).
+    pub(crate) outer: TexelSet,
+    pub(crate) outer_dirs: Vec<Vec3>,
+    pub(crate) outer_cells: Vec<std::ops::Range<usize>>,
+    max_outer_radius: f64,
 }
 
 impl NearFar {
     fn new(split: &Split, fine_level: usize, coarse_level: usize, near_angle: f64) -> NearFar {
-        let (fine_img, coarse_img) = (split.rest(fine_level), split.rest(coarse_level));
-        let (nf, nc) = (fine_img.height(), coarse_img.height());
-        let k = nf / nc;
+        let outer_angle = OUTER_FACTOR * near_angle;
+        let outer_level = split.level_for_angle(outer_angle * FAR_TEXEL_SHARE).max(coarse_level);
+        let (fine_img, coarse_img, outer_img) =
+            (split.rest(fine_level), split.rest(coarse_level), split.rest(outer_level));
+        let (nf, nc, no) = (fine_img.height(), coarse_img.height(), outer_img.height());
+        let (k, ko) = (nf / nc, nc / no);
         let (fw, fh) = (fine_img.width(), fine_img.height());
+        let (cw, ow) = (coarse_img.width(), outer_img.width());
         let mut fine = TexelSet::with_capacity(fw * fh);
         let mut cell_ranges = Vec::with_capacity(6 * nc * nc);
         let mut cell_dirs = Vec::with_capacity(6 * nc * nc);
-        let mut max_cell_radius = 0.0f64;
-        let coarse = TexelSet::new(coarse_img, Layout::CubeStrip);
-        let omegas = Layout::CubeStrip.texel_solid_angles(fw, fh);
-        for cy in 0..nc {
-            for cx in 0..6 * nc {
-                let start = fine.len();
-                for fy in cy * k..(cy + 1) * k {
-                    for fx in cx * k..(cx + 1) * k {
-                        let d = Layout::CubeStrip.texel_dir(fw, fh, fx, fy).expect("strips have no empty cells");
-                        fine.push(d, omegas[fy * fw + fx], fine_img.get(fx, fy));
+        let mut coarse = TexelSet::with_capacity(6 * nc * nc);
+        let mut outer = TexelSet::with_capacity(6 * no * no);
+        let (mut outer_dirs, mut outer_cells) = (Vec::new(), Vec::new());
+        let (mut max_cell_radius, mut max_outer_radius) = (0.0f64, 0.0f64);
+        let fine_omegas = Layout::CubeStrip.texel_solid_angles(fw, fh);
+        let coarse_omegas = Layout::CubeStrip.texel_solid_angles(cw, nc);
+        let outer_omegas = Layout::CubeStrip.texel_solid_angles(ow, no);
+        let dir = |w: usize, h: usize, x: usize, y: usize| {
+            Layout::CubeStrip.texel_dir(w, h, x, y).expect("strips have no empty cells")
+        };
+        // Outer cells never straddle faces: their edge divides the coarse face's.
+        for oy in 0..no {
+            for ox in 0..6 * no {
+                let first_cell = cell_dirs.len();
+                for cy in oy * ko..(oy + 1) * ko {
+                    for cx in ox * ko..(ox + 1) * ko {
+                        let start = fine.len();
+                        for fy in cy * k..(cy + 1) * k {
+                            for fx in cx * k..(cx + 1) * k {
+                                fine.push(dir(fw, fh, fx, fy), fine_omegas[fy * fw + fx], fine_img.get(fx, fy));
+                            }
+                        }
+                        cell_ranges.push(start..fine.len());
+                        coarse.push(dir(cw, nc, cx, cy), coarse_omegas[cy * cw + cx], coarse_img.get(cx, cy));
+                        let (d, radius) = cell_extent(cw, nc, cx, cy);
+                        cell_dirs.push(d);
+                        max_cell_radius = max_cell_radius.max(radius);
                     }
                 }
-                cell_ranges.push(start..fine.len());
-                let (dir, radius) = cell_extent(6 * nc, nc, cx, cy);
-                cell_dirs.push(dir);
-                max_cell_radius = max_cell_radius.max(radius);
+                outer_cells.push(first_cell..cell_dirs.len());
+                outer.push(dir(ow, no, ox, oy), outer_omegas[oy * ow + ox], outer_img.get(ox, oy));
+                let (d, radius) = cell_extent(ow, no, ox, oy);
+                outer_dirs.push(d);
+                max_outer_radius = max_outer_radius.max(radius);
             }
         }
-        NearFar { near_angle, fine, cell_ranges, coarse, cell_dirs, max_cell_radius }
+        NearFar {
+            near_angle,
+            outer_angle,
+            fine,
+            cell_ranges,
+            coarse,
+            cell_dirs,
+            max_cell_radius,
+            outer,
+            outer_dirs,
+            outer_cells,
+            max_outer_radius,
+        }
     }
 
     /// The texels for outputs within `radius` of `centre`.
     /// Mirror: `fn near_far_sums` in shaders/bake.wgsl (which sums the cells as it tests them).
     fn set_around(&self, centre: Vec3, radius: f64) -> TexelSet {
-        let mut set = TexelSet::with_capacity(self.coarse.len() + self.fine.len() / 8);
-        let cos_limit = self.cos_limit(radius);
-        for (i, d) in self.cell_dirs.iter().enumerate() {
-            if centre.dot(*d) > cos_limit {
-                set.extend_from(&self.fine, self.cell_ranges[i].clone());
-            } else {
-                set.push_from(&self.coarse, i);
+        let mut set = TexelSet::with_capacity(self.coarse.len() / 2 + self.fine.len() / 8);
+        let [cos_near, cos_outer] = self.cos_limits(radius);
+        for (o, od) in self.outer_dirs.iter().enumerate() {
+            if centre.dot(*od) <= cos_outer {
+                set.push_from(&self.outer, o);
+                continue;
+            }
+            for i in self.outer_cells[o].clone() {
+                if centre.dot(self.cell_dirs[i]) > cos_near {
+                    set.extend_from(&self.fine, self.cell_ranges[i].clone());
+                } else {
+                    set.push_from(&self.coarse, i);
+                }
             }
         }
         set
@@ -471,29 +523,26 @@ impl NearFar {
 
 impl NearFar {
     /// A cell is near outputs within `radius` of a centre when the cosine of the angle from the
-    /// centre to the cell's centre is above this: the angle is below near + radius + the cell's
-    /// radius; the largest cell radius makes that one cosine per tile (a few more cells count
-    /// as near, which only makes the sum finer).
-    pub(crate) fn cos_limit(&self, radius: f64) -> f32 {
-        let limit = self.near_angle + radius + self.max_cell_radius;
-        if limit >= std::f64::consts::PI {
-            -2.0
-        } else {
-            limit.cos() as f32
-        }
+    /// centre to the cell's centre is above the first: the angle is below near + radius + the
+    /// cell's radius; the largest cell radius makes that one cosine per tile (a few more cells
+    /// count as near, which only makes the sum finer). An outer cell is opened into its cells
+    /// when the cosine to its centre is above the second (outer angle + radius + its radius).
+    pub(crate) fn cos_limits(&self, radius: f64) -> [f32; 2] {
+        let cos = |limit: f64| if limit >= std::f64::consts::PI { -2.0 } else { limit.cos() as f32 };
+        [cos(self.near_angle + radius + self.max_cell_radius), cos(self.outer_angle + radius + self.max_outer_radius)]
     }
 
     /// Per tile of a `w x h` strip (rows of [`TILE`] x [`TILE`] tiles, as [`bake_tiled`] runs
-    /// them): the tile's centre and the cosine limit of its near cells.
+    /// them): the tile's centre and the cosine limits of its near cells and opened outer cells.
     #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
-    pub(crate) fn tile_limits(&self, w: usize, h: usize) -> Vec<[f32; 4]> {
+    pub(crate) fn tile_limits(&self, w: usize, h: usize) -> Vec<([f32; 3], [f32; 2])> {
         let (tiles_x, tiles_y) = (w.div_ceil(TILE), h.div_ceil(TILE));
         (0..tiles_x * tiles_y)
             .map(|t| {
                 let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
                 let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
                 let (centre, radius) = tile_extent(w, h, x0, y0, x1, y1);
-                [centre.x, centre.y, centre.z, self.cos_limit(radius)]
+                (centre.to_array(), self.cos_limits(radius))
             })
             .collect()
     }

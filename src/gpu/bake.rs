@@ -354,52 +354,75 @@ impl BakeDevice for GpuBaker {
         let hot_factor = (a2 as f64 / std::f64::consts::PI * hot_scale) as f32;
         let mut texels = Vec::new();
         hot.append_packed(&mut texels);
-        let (mode, rest_count, coarse_offset, near_far) = match rest {
+        let (mode, rest_count, near_far) = match rest {
             RestSets::One(set) => {
                 set.append_packed(&mut texels);
-                (0, set.len(), 0, None)
+                (0, set.len(), None)
             }
             RestSets::NearFar(nf) => {
                 nf.fine.append_packed(&mut texels);
-                let coarse_offset = hot.len() + nf.fine.len();
                 nf.coarse.append_packed(&mut texels);
-                (1, nf.cell_dirs.len(), coarse_offset, Some(nf))
+                nf.outer.append_packed(&mut texels);
+                (1, nf.cell_dirs.len(), Some(nf))
             }
             RestSets::Sampled => unreachable!("handled above"),
         };
+        let coarse_offset = hot.len() + near_far.map_or(0, |nf| nf.fine.len());
+        let outer_offset = coarse_offset + near_far.map_or(0, |nf| nf.coarse.len());
         let tiles_x = w.div_ceil(TILE);
         let tiles_y = h.div_ceil(TILE);
-        let (dirs, ranges, tiles) = match near_far {
+        let (dirs, ranges, limits) = match near_far {
             Some(nf) => (
-                nf.cell_dirs.iter().map(|d| [d.x, d.y, d.z, 0.0]).collect::<Vec<[f32; 4]>>(),
-                nf.cell_ranges.iter().map(|r| [r.start as u32, r.end as u32]).collect::<Vec<[u32; 2]>>(),
+                nf.cell_dirs.iter().chain(&nf.outer_dirs).map(|d| [d.x, d.y, d.z, 0.0]).collect::<Vec<[f32; 4]>>(),
+                nf.cell_ranges
+                    .iter()
+                    .chain(&nf.outer_cells)
+                    .map(|r| [r.start as u32, r.end as u32])
+                    .collect::<Vec<[u32; 2]>>(),
                 nf.tile_limits(w, h),
             ),
             None => (Vec::new(), Vec::new(), Vec::new()),
         };
+        let tiles: Vec<[f32; 4]> =
+            limits.iter().flat_map(|(c, l)| [[c[0], c[1], c[2], l[0]], [l[1], 0.0, 0.0, 0.0]]).collect();
         // Texels each tile row sums per output, for chunking.
         let row_terms: Vec<u64> = (0..tiles_y)
             .map(|ty| match near_far {
                 None => (hot.len() + rest_count) as u64 * tiles_x as u64,
                 Some(nf) => (0..tiles_x)
                     .map(|tx| {
-                        let t = tiles[ty * tiles_x + tx];
-                        let centre = glam::Vec3::new(t[0], t[1], t[2]);
-                        let near: usize = nf
-                            .cell_dirs
+                        let (c, [cos_near, cos_outer]) = limits[ty * tiles_x + tx];
+                        let centre = glam::Vec3::from_array(c);
+                        let terms: usize = nf
+                            .outer_dirs
                             .iter()
-                            .zip(&nf.cell_ranges)
-                            .map(|(d, r)| if centre.dot(*d) > t[3] { r.len() } else { 1 })
+                            .zip(&nf.outer_cells)
+                            .map(|(od, cells)| {
+                                if centre.dot(*od) <= cos_outer {
+                                    return 1;
+                                }
+                                cells
+                                    .clone()
+                                    .map(|i| {
+                                        if centre.dot(nf.cell_dirs[i]) > cos_near {
+                                            nf.cell_ranges[i].len()
+                                        } else {
+                                            1
+                                        }
+                                    })
+                                    .sum()
+                            })
                             .sum();
-                        (hot.len() + near) as u64
+                        (hot.len() + terms) as u64
                     })
                     .sum(),
             })
             .collect();
+        let outers = near_far.map_or(0, |nf| nf.outer_dirs.len());
         let params = |first_row: usize| BakeParams {
             sizes: [face as u32, first_row as u32, mode, 0],
             ranges: [0, hot.len() as u32, hot.len() as u32, rest_count as u32],
-            more: [coarse_offset as u32, tiles_x as u32, 0, 0],
+            more: [coarse_offset as u32, tiles_x as u32, outer_offset as u32, outers as u32],
             values: [0.5 * (a2 - 1.0), hot_factor, 0.0, 0.0],
         };
         self.run_level(&texels, &dirs, &ranges, &tiles, &row_terms, (w, h), params)

@@ -281,8 +281,10 @@ pub fn splat_pair_to_cube_strip(
     let largest_src = (0..sh).map(|y| src_layout.texel_solid_angle(sw, sh, sw / 2, y)).fold(0.0, f64::max);
     let m = ((4.0 * largest_src / smallest_cube).sqrt().ceil() as usize).clamp(1, 8);
     let (fw, fh) = (sw * m, sh * m);
-    // Rows of sub-texels in bands, each band splatting into its own accumulator.
-    let bands = rayon::current_num_threads().max(1) * 2;
+    // Rows of sub-texels in one band per thread, each splatting into its own accumulator (f32:
+    // a cube texel sums a few dozen sub-texels; the accumulators are the pass's memory, and
+    // fresh memory costs a page fault per page).
+    let bands = rayon::current_num_threads().max(1);
     let rows_per_band = fh.div_ceil(bands);
     // Equirect sub-texels: one sine and cosine per column and per row instead of per sub-texel.
     let equirect = src_layout == Layout::Equirect;
@@ -293,8 +295,8 @@ pub fn splat_pair_to_cube_strip(
         Vec::new()
     };
     let accumulate = |band: usize| {
-        let mut acc = vec![[0.0f64; 4]; w * h];
-        let mut part_acc = vec![[0.0f64; 3]; if part.is_some() { w * h } else { 0 }];
+        let mut acc = vec![[0.0f32; 4]; w * h];
+        let mut part_acc = vec![[0.0f32; 3]; if part.is_some() { w * h } else { 0 }];
         for fy in band * rows_per_band..((band + 1) * rows_per_band).min(fh) {
             let row = equirect.then(|| {
                 let (sin_t, cos_t) = ((fy as f32 + 0.5) / fh as f32 * std::f32::consts::PI).sin_cos();
@@ -318,18 +320,18 @@ pub fn splat_pair_to_cube_strip(
                 let (face_of, fuv) = cube::dir_to_face_uv_f64(d.as_dvec3());
                 let texel = |t: f64| ((t * face as f64) as usize).min(face - 1);
                 let (x, y) = strip.face_texel_to_atlas_texel(face, face_of, texel(fuv.x), texel(fuv.y));
+                let omega = omega as f32;
+                // The first accumulator sums src - part (no cancellation against a sun's part).
+                let pc = part.map_or([0.0; 3], |p| p.get(fx / m, fy / m));
                 let a = &mut acc[y * w + x];
                 for k in 0..3 {
-                    a[k] += c[k] as f64 * omega;
+                    a[k] += (c[k] - pc[k]) * omega;
                 }
                 a[3] += omega;
-                if let Some(p) = part {
-                    let pc = p.get(fx / m, fy / m);
-                    if pc != [0.0; 3] {
-                        let pa = &mut part_acc[y * w + x];
-                        for k in 0..3 {
-                            pa[k] += pc[k] as f64 * omega;
-                        }
+                if pc != [0.0; 3] {
+                    let pa = &mut part_acc[y * w + x];
+                    for k in 0..3 {
+                        pa[k] += pc[k] * omega;
                     }
                 }
             }
@@ -337,22 +339,20 @@ pub fn splat_pair_to_cube_strip(
         (acc, part_acc)
     };
     use rayon::prelude::*;
-    let (acc, part_acc) = (0..bands).into_par_iter().map(accumulate).reduce(
-        || (vec![[0.0f64; 4]; w * h], vec![[0.0f64; 3]; if part.is_some() { w * h } else { 0 }]),
-        |mut a, b| {
-            for (x, y) in a.0.iter_mut().zip(&b.0) {
-                for k in 0..4 {
-                    x[k] += y[k];
-                }
+    let mut banded: Vec<(Vec<[f32; 4]>, Vec<[f32; 3]>)> = (0..bands).into_par_iter().map(accumulate).collect();
+    let (mut acc, mut part_acc) = banded.swap_remove(0);
+    for (b, pb) in &banded {
+        for (x, y) in acc.iter_mut().zip(b) {
+            for k in 0..4 {
+                x[k] += y[k];
             }
-            for (x, y) in a.1.iter_mut().zip(&b.1) {
-                for k in 0..3 {
-                    x[k] += y[k];
-                }
+        }
+        for (x, y) in part_acc.iter_mut().zip(pb) {
+            for k in 0..3 {
+                x[k] += y[k];
             }
-            a
-        },
-    );
+        }
+    }
     // The part over the cube texel's exact solid angle, which keeps its power exactly (a sun
     // texel's sub-texels land on a few cube texels, whose received solid angle can be 10% off
     // their own); the rest over the solid angle received, which keeps a constant constant.
@@ -363,15 +363,14 @@ pub fn splat_pair_to_cube_strip(
                 return [0.0; 3];
             }
             let omega = cube::texel_solid_angle(face, x % face, y);
-            [0, 1, 2].map(|k| (pa[k] / omega) as f32)
+            [0, 1, 2].map(|k| (pa[k] as f64 / omega) as f32)
         })
     });
     let cube = HdrImage::from_fn(w, h, |x, y| {
         let a = acc[y * w + x];
         let p = part_cube.as_ref().map_or([0.0; 3], |pc| pc.get(x, y));
-        let pa = if part.is_some() { part_acc[y * w + x] } else { [0.0; 3] };
         if a[3] > 0.0 {
-            [0, 1, 2].map(|k| ((a[k] - pa[k]) / a[3]) as f32 + p[k])
+            [0, 1, 2].map(|k| (a[k] / a[3]).max(0.0) + p[k])
         } else {
             average_over_texel(src, src_layout, Layout::CubeStrip, w, h, x, y, None)
         }
