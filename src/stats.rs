@@ -233,13 +233,19 @@ impl HalfOverflow {
     /// Of `img` read in `layout`.
     pub fn of(img: &HdrImage, layout: Layout) -> HalfOverflow {
         let (w, h) = (img.width(), img.height());
+        // Most products clamp nothing: a plain scan says so without the solid angles.
+        let over = |p: &crate::Rgb| p.iter().any(|&c| sanitize_channel(c, 0.0) > HALF_MAX);
+        if !img.pixels().par_iter().any(over) {
+            return HalfOverflow::default();
+        }
+        let omegas = layout.texel_solid_angles(w, h);
         let (texels, lost, total) = (0..h)
             .into_par_iter()
             .map(|y| {
                 let mut acc = (0u64, 0.0f64, 0.0f64);
                 for (x, &p) in img.row(y).iter().enumerate() {
                     let s = p.map(|c| sanitize_channel(c, 0.0));
-                    let omega = layout.texel_solid_angle(w, h, x, y);
+                    let omega = omegas[y * w + x];
                     let l = luminance(s) as f64 * omega;
                     acc.2 += l;
                     if s.iter().any(|&c| c > HALF_MAX) {

@@ -13,6 +13,8 @@ use glam::Vec3;
 
 /// Largest source used for the convolution (256 x 128 equirect).
 pub const MAX_SOURCE_TEXELS: usize = 256 * 128;
+/// Largest rest used beside the hot texels ([`IrradianceCube::from_split`]).
+pub const SPLIT_REST_TEXELS: usize = 128 * 64;
 
 /// A reduced, sanitized source ready for convolution.
 pub struct ConvolutionSource {
@@ -59,6 +61,32 @@ impl IrradianceCube {
         let size = size.max(1);
         let src = ConvolutionSource::new(img, layout);
         let strip = device.irradiance(&src.texels, size)?;
+        Ok(IrradianceCube { size, strip, seconds: t0.elapsed().as_secs_f64() })
+    }
+
+    /// [`Self::bake_on`] from the source's split: its hot texels at their own directions and
+    /// solid angles plus its rest reduced to at most [`SPLIT_REST_TEXELS`] (the rest holds no
+    /// value above the split's threshold, so the cosine lobe averages it as well at 128 x 64
+    /// as at 256 x 128; the hot texels keep their exact place). A quarter of the texel pairs of
+    /// the plain reduction, or less.
+    pub fn from_split(
+        src: &super::prefilter::PrefilterSource,
+        size: usize,
+        device: &dyn super::device::BakeDevice,
+    ) -> Result<IrradianceCube, super::device::DeviceError> {
+        let t0 = std::time::Instant::now();
+        let size = size.max(1);
+        let split = src.split();
+        let level = (0..split.levels())
+            .find(|&j| {
+                let r = split.rest(j);
+                r.width() * r.height() <= SPLIT_REST_TEXELS
+            })
+            .unwrap_or(split.levels() - 1);
+        let mut texels = split.rest_set(level);
+        let hot = split.hot_set(0);
+        texels.extend_from(&hot, 0..hot.len());
+        let strip = device.irradiance(&texels, size)?;
         Ok(IrradianceCube { size, strip, seconds: t0.elapsed().as_secs_f64() })
     }
 

@@ -189,7 +189,10 @@ pub fn bake_on(
     // One step per specular mip, then the LUT, then SH9 and irradiance.
     let steps = (plan.mips_needed.len() + 3) as f64;
     progress.update(0.0, "preparing source");
-    let (mips, mip_errors) = bake_specular(img, layout, &plan, opts, device, &mut reports, &|i, stage| {
+    // One sanitized source (with its split, made on first use) for the specular chain and the
+    // irradiance cube.
+    let src = PrefilterSource::new(img, layout);
+    let (mips, mip_errors) = bake_specular(&src, &plan, opts, device, &mut reports, &|i, stage| {
         progress.update(i / steps, stage);
         !progress.cancelled()
     })?;
@@ -201,7 +204,7 @@ pub fn bake_on(
     let lut = lut.transpose()?;
     let (sh, irradiance) = if plan.sh {
         progress.update((done + 1.0) / steps, "SH9 and irradiance");
-        let (sh, cube) = bake_irradiance(img, layout, opts, device, &mut reports)?;
+        let (sh, cube) = bake_irradiance(&src, opts, device, &mut reports)?;
         (Some(sh), Some(cube))
     } else {
         (None, None)
@@ -223,8 +226,7 @@ pub fn bake_on(
 /// The specular mips the plan asks for, each with its report (and error when measured).
 /// `step(i, stage)` reports progress before mip `i` and answers whether to go on.
 fn bake_specular(
-    img: &HdrImage,
-    layout: Layout,
+    src: &PrefilterSource,
     plan: &Plan,
     opts: &BakeOptions,
     device: &dyn BakeDevice,
@@ -236,8 +238,7 @@ fn bake_specular(
     if plan.mips_needed.is_empty() {
         return Ok((mips, errors));
     }
-    let src = PrefilterSource::new(img, layout);
-    let chain = ChainSource::on(&src, opts.size, device)?;
+    let chain = ChainSource::on(src, opts.size, device)?;
     for (i, &m) in plan.mips_needed.iter().enumerate() {
         if !step(i as f64, &format!("specular mip {m}")) {
             return Err(ErrorKind::Cancelled("bake"));
@@ -249,7 +250,7 @@ fn bake_specular(
         } else if m == 0 {
             mip.seconds += chain.split_seconds;
         }
-        let err = opts.measure_errors.then(|| mip_error(&src, &chain, &mip, opts.samples, filter.as_ref()));
+        let err = opts.measure_errors.then(|| mip_error(src, &chain, &mip, opts.samples, filter.as_ref()));
         reports.push(ProductReport {
             product: Product::SpecularMip(m),
             seconds: mip.seconds,
@@ -280,14 +281,14 @@ fn bake_lut(
 /// SH9 and the irradiance cube with their reports; their errors are relative luminance at 64
 /// fixed directions against exact convolution.
 fn bake_irradiance(
-    img: &HdrImage,
-    layout: Layout,
+    src: &PrefilterSource,
     opts: &BakeOptions,
     device: &dyn BakeDevice,
     reports: &mut Vec<ProductReport>,
 ) -> Result<(ShIrradiance, IrradianceCube), ErrorKind> {
+    let (img, layout) = src.source();
     let sh = ShIrradiance::project(img, layout, opts.sh_window);
-    let cube = IrradianceCube::bake_on(img, layout, opts.irradiance_size, device)?;
+    let cube = IrradianceCube::from_split(src, opts.irradiance_size, device)?;
     let (sh_error, cube_error) = if opts.measure_errors {
         let exact = super::irradiance::ConvolutionSource::new(img, layout);
         let dirs = super::sh::fibonacci_sphere(64);

@@ -216,7 +216,9 @@ pub fn run(a: &BakeArgs) -> CliResult {
                 dir.display()
             );
         }
+        let t_load = std::time::Instant::now();
         let (loaded, layout) = load_input(file, a.layout, &a.limits.limits())?;
+        let load_seconds = t_load.elapsed().as_secs_f64();
         let dir = dir.clone();
         let bar = indicatif::ProgressBar::new(1000);
         bar.set_style(
@@ -230,7 +232,9 @@ pub fn run(a: &BakeArgs) -> CliResult {
             bake_on(&loaded.image, layout, scene.as_ref(), &opts, &progress, device.as_ref()).with_path(file)?;
         progress.0.finish_and_clear();
         let source = BakeSource::of(&loaded.image).with_file(file);
+        let t_export = std::time::Instant::now();
         let written = export(&baked, &source, &dir, &opts)?;
+        let export_seconds = t_export.elapsed().as_secs_f64();
         for (product, over) in &written.clamped {
             eprintln!("note: {}: {product}: {over}; bake with --float32 to keep them", file.display());
         }
@@ -243,11 +247,13 @@ pub fn run(a: &BakeArgs) -> CliResult {
         }
         let product_seconds: f64 = baked.reports.iter().map(|r| r.seconds).sum();
         println!(
-            "{}: products {:.3} s, with error references {:.3} s on {} -> {} ({} files)",
+            "{}: read {:.3} s, products {:.3} s, with error references {:.3} s on {}, written {:.3} s -> {} ({} files)",
             file.display(),
+            load_seconds,
             product_seconds,
             baked.seconds,
             baked.device,
+            export_seconds,
             dir.display(),
             written.files.len()
         );

@@ -266,17 +266,30 @@ pub(crate) fn finite_f32(s: &str) -> Result<f32, String> {
 /// Refuse outputs that would overwrite an input (the same file under any name: a symlink or a
 /// hard link too) or another output, before any work starts.
 pub(crate) fn check_outputs(inputs: &[&Path], outputs: &[&Path]) -> CliResult {
-    for (i, out) in outputs.iter().enumerate() {
-        if let Some(input) = inputs.iter().find(|i| crate::io::same_file(out, i)) {
+    use crate::io::file_identity;
+    use std::collections::HashMap;
+    // One stat per path (a bake checks some two hundred product names).
+    let inputs: Vec<(&Path, crate::io::FileIdentity)> =
+        inputs.iter().filter_map(|p| file_identity(p).map(|id| (*p, id))).collect();
+    let mut by_path: HashMap<&Path, &Path> = HashMap::new();
+    let mut by_identity: HashMap<crate::io::FileIdentity, &Path> = HashMap::new();
+    for out in outputs {
+        let id = file_identity(out);
+        if let Some((input, _)) = id.as_ref().and_then(|id| inputs.iter().find(|(_, i)| i == id)) {
             return Err(Error::new(out, crate::ErrorKind::OverwritesInput { input: input.to_path_buf() }).into());
         }
-        if let Some(other) = outputs[..i].iter().find(|o| *o == out || crate::io::same_file(out, o)) {
+        let other = by_path.get(out).copied().or_else(|| id.as_ref().and_then(|id| by_identity.get(id).copied()));
+        if let Some(other) = other {
             return Err(CliError::Usage(format!(
                 "{} is given as two outputs ({} and {})",
                 out.display(),
                 other.display(),
                 out.display()
             )));
+        }
+        by_path.insert(out, out);
+        if let Some(id) = id {
+            by_identity.insert(id, out);
         }
     }
     Ok(())

@@ -71,15 +71,26 @@ fn encode_texels(img: &HdrImage, format: KtxFormat, out: &mut Vec<u8>) {
         out.extend_from_slice(&super::texture::encode_bc6h(img));
         return;
     }
-    for p in img.pixels() {
-        let vals = [p[0], p[1], p[2], 1.0];
-        for &v in &vals[..format.channels()] {
-            match format.channel_bytes() {
-                2 => out.extend_from_slice(&super::half_clamped(v).to_le_bytes()),
-                _ => out.extend_from_slice(&v.to_le_bytes()),
+    // Rows in parallel into the output's own memory (a 256 px chain is 2M values).
+    use rayon::prelude::*;
+    let (channels, bytes) = (format.channels(), format.channel_bytes());
+    let row_bytes = img.width() * channels * bytes;
+    let start = out.len();
+    out.resize(start + row_bytes * img.height(), 0);
+    if row_bytes == 0 {
+        return;
+    }
+    out[start..].par_chunks_mut(row_bytes).enumerate().for_each(|(y, row)| {
+        for (p, texel) in img.row(y).iter().zip(row.chunks_exact_mut(channels * bytes)) {
+            let vals = [p[0], p[1], p[2], 1.0];
+            for (v, slot) in vals[..channels].iter().zip(texel.chunks_exact_mut(bytes)) {
+                match bytes {
+                    2 => slot.copy_from_slice(&super::half_clamped(*v).to_le_bytes()),
+                    _ => slot.copy_from_slice(&v.to_le_bytes()),
+                }
             }
         }
-    }
+    });
 }
 
 /// The data format descriptor: one basic block, from the KTX2 / Khronos Data Format specs

@@ -450,16 +450,25 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
 /// Whether `a` and `b` name the same file: the same path after resolving links, or another
 /// name of it (a hard link). A path that does not exist is no other file.
 pub fn same_file(a: &Path, b: &Path) -> bool {
-    let (Ok(ma), Ok(mb)) = (std::fs::metadata(a), std::fs::metadata(b)) else { return false };
+    matches!((file_identity(a), file_identity(b)), (Some(x), Some(y)) if x == y)
+}
+
+/// What identifies an existing file whatever name it is reached by: device and inode on Unix,
+/// the canonical path elsewhere; None for a path that does not exist.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct FileIdentity(#[cfg(unix)] (u64, u64), #[cfg(not(unix))] std::path::PathBuf);
+
+/// The identity of the file at `path` (one `stat`), for comparing many paths at once.
+pub fn file_identity(path: &Path) -> Option<FileIdentity> {
     #[cfg(unix)]
     {
         use std::os::unix::fs::MetadataExt;
-        ma.dev() == mb.dev() && ma.ino() == mb.ino()
+        let m = std::fs::metadata(path).ok()?;
+        Some(FileIdentity((m.dev(), m.ino())))
     }
     #[cfg(not(unix))]
     {
-        let _ = (ma, mb);
-        matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
+        path.canonicalize().ok().map(FileIdentity)
     }
 }
 
