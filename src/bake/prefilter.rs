@@ -185,12 +185,16 @@ impl PrefilterSource {
             let img = split.hot(0);
             subdivided_set(img, self.layout, subtexels(img, alpha), |c| c.iter().any(|v| *v > 0.0))
         };
-        // As fine as REFERENCE_MAX_TEXELS allows even for broad lobes: the horizon's kink needs
-        // fine texels at any roughness.
-        let affordable = (0..split.levels())
-            .find(|&j| split.rest(j).pixels().len() <= REFERENCE_MAX_TEXELS)
-            .unwrap_or(split.levels() - 1);
-        let rest = split.rest_set(split.level_for(alpha, REFERENCE_TEXEL_SHARE).min(affordable));
+        // As fine as REFERENCE_MAX_TEXELS allows even for broad lobes (the horizon's kink needs
+        // fine texels at any roughness), REFERENCE_BROAD_MAX_TEXELS for lobes whose 1/12 is
+        // coarser than that anyway.
+        let finest_within = |texels: usize| {
+            (0..split.levels()).find(|&j| split.rest(j).pixels().len() <= texels).unwrap_or(split.levels() - 1)
+        };
+        let by_lobe = split.level_for(alpha, REFERENCE_TEXEL_SHARE);
+        let affordable = finest_within(REFERENCE_MAX_TEXELS);
+        let level = if by_lobe > affordable { by_lobe.min(finest_within(REFERENCE_BROAD_MAX_TEXELS)) } else { by_lobe };
+        let rest = split.rest_set(level);
         SplitReference { alpha, hot, rest }
     }
 
@@ -350,6 +354,9 @@ pub const EXACT_MAX_PAIRS: usize = 160_000_000;
 const REFERENCE_TEXEL_SHARE: f64 = 1.0 / 12.0;
 /// ... and over at most this many texels when the lobe allows coarser ones.
 const REFERENCE_MAX_TEXELS: usize = 512 * 256;
+/// The report's reference rest for broad lobes keeps at most this many texels (measured on the
+/// shared HDRIs against the sum over every texel: within 0.05% at roughness 0.5 to 1).
+const REFERENCE_BROAD_MAX_TEXELS: usize = 256 * 128;
 /// A part of a level is summed at the finest pyramid level within this many texel pairs.
 const FINE_LEVEL_PAIRS: usize = 60_000_000;
 /// The most texel pairs a near-far level sums; above it the rest is filtered by importance
@@ -1012,7 +1019,8 @@ pub fn mip_error(
                 &built
             }
         };
-        let (at_fixed, truth_fixed, truth_looked) = (filter.at_all(chain, &dirs), truth.at_all(&dirs), truth.at_all(&lookups));
+        let (at_fixed, truth_fixed, truth_looked) =
+            (filter.at_all(chain, &dirs), truth.at_all(&dirs), truth.at_all(&lookups));
         let fixed = at_fixed.iter().zip(&truth_fixed).map(|(&a, &t)| rel(a, t).0).collect();
         let looked = lookups
             .iter()
