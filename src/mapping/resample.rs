@@ -339,7 +339,7 @@ pub fn splat_pair_to_cube_strip(
         (acc, part_acc)
     };
     use rayon::prelude::*;
-    let mut banded: Vec<(Vec<[f32; 4]>, Vec<[f32; 3]>)> = (0..bands).into_par_iter().map(accumulate).collect();
+    let mut banded: Vec<_> = (0..bands).into_par_iter().map(accumulate).collect();
     let (mut acc, mut part_acc) = banded.swap_remove(0);
     for (b, pb) in &banded {
         for (x, y) in acc.iter_mut().zip(b) {
