@@ -309,6 +309,21 @@ fn small_bake() -> envscope::model::bake::BakeSettings {
     }
 }
 
+/// The Mips panel's bake of [`small_bake`] on the device picker's `device`.
+fn bake_on(
+    opts: AppOptions,
+    device: envscope::model::bake::BakeDeviceChoice,
+) -> (Harness<'static, EnvscopeApp>, std::sync::Arc<envscope::model::bake::BakeResult>) {
+    let mut h = harness(opts);
+    settle(&mut h);
+    h.state_mut().push(Command::SetBakeSettings(envscope::model::bake::BakeSettings { device, ..small_bake() }));
+    h.state_mut().push(Command::ShowPanel(PanelId::Mips));
+    h.state_mut().push(Command::Bake);
+    settle(&mut h);
+    let bake = h.state().panels.mips.result.clone().expect("the bake finishes");
+    (h, bake)
+}
+
 #[test]
 fn mips_bakes_on_the_gpu_and_falls_back_to_the_cpu_saying_why() {
     use envscope::model::bake::BakeDeviceChoice;
@@ -316,32 +331,14 @@ fn mips_bakes_on_the_gpu_and_falls_back_to_the_cpu_saying_why() {
         return;
     }
     // The device picker on gpu: the bake runs on the adapter and says so.
-    let mut h = harness(AppOptions::default());
-    settle(&mut h);
-    h.state_mut().push(Command::SetBakeSettings(envscope::model::bake::BakeSettings {
-        device: BakeDeviceChoice::Gpu,
-        ..small_bake()
-    }));
-    h.state_mut().push(Command::ShowPanel(PanelId::Mips));
-    h.state_mut().push(Command::Bake);
-    settle(&mut h);
-    let bake = h.state().panels.mips.result.clone().expect("the GPU bake finishes");
+    let (h, bake) = bake_on(AppOptions::default(), BakeDeviceChoice::Gpu);
     assert!(bake.baked.device.starts_with("gpu: "), "{}", bake.baked.device);
     assert!(bake.fallback.is_none());
     h.get_by_label_contains("baked on gpu");
     assert!(bake.baked.mips.iter().all(Option::is_some));
 
     // With the GPU turned off the same choice bakes on the CPU and the panel says why.
-    let mut h = harness(AppOptions { no_gpu: true, ..Default::default() });
-    settle(&mut h);
-    h.state_mut().push(Command::SetBakeSettings(envscope::model::bake::BakeSettings {
-        device: BakeDeviceChoice::Gpu,
-        ..small_bake()
-    }));
-    h.state_mut().push(Command::ShowPanel(PanelId::Mips));
-    h.state_mut().push(Command::Bake);
-    settle(&mut h);
-    let bake = h.state().panels.mips.result.clone().expect("the bake falls back and finishes");
+    let (h, bake) = bake_on(AppOptions { no_gpu: true, ..Default::default() }, BakeDeviceChoice::Gpu);
     assert!(bake.baked.device.starts_with("cpu"), "{}", bake.baked.device);
     let why = bake.fallback.clone().expect("the fallback is stated");
     assert!(why.contains("--no-gpu"), "{why}");

@@ -276,10 +276,7 @@ pub fn splat_pair_to_cube_strip(
     src_layout.validate(src.width(), src.height())?;
     let (w, h) = Layout::CubeStrip.dims_for_size(face);
     let (sw, sh) = (src.width(), src.height());
-    // The smallest cube texel (a face corner) against the largest source texel.
-    let smallest_cube = cube::texel_solid_angle(face, 0, 0);
-    let largest_src = (0..sh).map(|y| src_layout.texel_solid_angle(sw, sh, sw / 2, y)).fold(0.0, f64::max);
-    let m = ((4.0 * largest_src / smallest_cube).sqrt().ceil() as usize).clamp(1, 8);
+    let m = subtexels_per_side(src, src_layout, face, 1..=8);
     let (fw, fh) = (sw * m, sh * m);
     // Rows of sub-texels in one band per thread, each splatting into its own accumulator (f32:
     // a cube texel sums a few dozen sub-texels; the accumulators are the pass's memory, and
@@ -378,6 +375,16 @@ pub fn splat_pair_to_cube_strip(
     Ok((cube, part_cube))
 }
 
+/// Sub-texels per side of each source texel when splatting `src` into `face`-texel cube faces:
+/// enough that the smallest cube texel (a face corner) receives about four sub-texels of the
+/// largest source texel, within `range`.
+fn subtexels_per_side(src: &HdrImage, layout: Layout, face: usize, range: std::ops::RangeInclusive<usize>) -> usize {
+    let (sw, sh) = (src.width(), src.height());
+    let smallest_cube = cube::texel_solid_angle(face, 0, 0);
+    let largest_src = (0..sh).map(|y| layout.texel_solid_angle(sw, sh, sw / 2, y)).fold(0.0, f64::max);
+    ((4.0 * largest_src / smallest_cube).sqrt().ceil() as usize).clamp(*range.start(), *range.end())
+}
+
 /// A cube strip with `face`-texel faces holding a sparse image `part` (read in `src_layout`:
 /// a map's few hot texels) splatted as [`splat_pair_to_cube_strip`] splats, visiting only the
 /// texels with power: each is split into `m x m` sub-texels (at least 4 x 4, so a sun's
@@ -389,9 +396,7 @@ pub fn splat_sparse_to_cube_strip(part: &HdrImage, src_layout: Layout, face: usi
     src_layout.validate(part.width(), part.height())?;
     let (w, h) = Layout::CubeStrip.dims_for_size(face);
     let (sw, sh) = (part.width(), part.height());
-    let smallest_cube = cube::texel_solid_angle(face, 0, 0);
-    let largest_src = (0..sh).map(|y| src_layout.texel_solid_angle(sw, sh, sw / 2, y)).fold(0.0, f64::max);
-    let m = ((4.0 * largest_src / smallest_cube).sqrt().ceil() as usize).clamp(4, 16);
+    let m = subtexels_per_side(part, src_layout, face, 4..=16);
     let (fw, fh) = (sw * m, sh * m);
     let strip = Layout::CubeStrip.atlas().expect("a cube layout");
     let mut acc = vec![[0.0f64; 3]; w * h];
