@@ -271,33 +271,14 @@ pub struct SplitReference {
 impl SplitReference {
     /// The reference `P(n)`.
     pub fn at(&self, n: Vec3) -> Rgb {
-        self.at_n([n])[0]
+        let rest = self.rest.ggx_sums(n, self.alpha);
+        let hot = self.hot.ggx_sums(n, self.alpha);
+        if rest[3] > 0.0 {
+            [0, 1, 2].map(|k| ((rest[k] + hot[k]) / rest[3]) as f32)
+        } else {
+            [0.0; 3]
+        }
     }
-
-    /// [`Self::at`] at `N` directions in one pass over the texels.
-    pub fn at_n<const N: usize>(&self, ns: [Vec3; N]) -> [Rgb; N] {
-        let rest = self.rest.ggx_sums_n(ns, self.alpha);
-        let hot = self.hot.ggx_sums_n(ns, self.alpha);
-        std::array::from_fn(|i| {
-            if rest[i][3] > 0.0 {
-                [0, 1, 2].map(|k| ((rest[i][k] + hot[i][k]) / rest[i][3]) as f32)
-            } else {
-                [0.0; 3]
-            }
-        })
-    }
-
-    /// [`Self::at`] at every direction of `dirs`, four at a time, in parallel.
-    pub fn at_all(&self, dirs: &[Vec3]) -> Vec<Rgb> {
-        dirs.par_chunks(4).flat_map_iter(|c| in_fours(c, |four| self.at_n(four))).collect()
-    }
-}
-
-/// `f` over `dirs` (at most four) as one group of four, the last direction repeated to fill
-/// it; the results for `dirs`.
-fn in_fours(dirs: &[Vec3], f: impl Fn([Vec3; 4]) -> [Rgb; 4]) -> Vec<Rgb> {
-    let four = std::array::from_fn(|k| dirs[k.min(dirs.len() - 1)]);
-    f(four)[..dirs.len()].to_vec()
 }
 
 /// Brute-force prefiltered radiance over every texel of `img` (already sanitized), each texel
@@ -757,31 +738,6 @@ impl LevelFilter {
         self.at_with(chain, n, around.as_ref())
     }
 
-    /// [`Self::at_with`] at `N` directions, one pass over each set for all of them.
-    fn at_n<const N: usize>(&self, chain: &ChainSource, ns: [Vec3; N], around: Option<&TexelSet>) -> [Rgb; N] {
-        let set = match &self.rest {
-            RestFilter::Exact(set) => set,
-            RestFilter::NearFar(_) => around.expect("gathered for near-far filters"),
-            RestFilter::Sampled(_) => return ns.map(|n| self.at_with(chain, n, around)),
-        };
-        let hot = self.hot.ggx_sums_n(ns, self.alpha);
-        let rest = set.ggx_sums_n(ns, self.alpha);
-        std::array::from_fn(|i| {
-            let r = if rest[i][3] > 0.0 { [0, 1, 2].map(|k| rest[i][k] / rest[i][3]) } else { [0.0; 3] };
-            [0, 1, 2].map(|k| (r[k] + hot[i][k] * self.hot_scale) as f32)
-        })
-    }
-
-    /// [`Self::at`] at every direction of `dirs` in parallel (four at a time where every
-    /// direction reads the same set; a near-far filter gathers around each direction, as
-    /// [`Self::at`] does).
-    pub fn at_all(&self, chain: &ChainSource, dirs: &[Vec3]) -> Vec<Rgb> {
-        match self.rest {
-            RestFilter::NearFar(_) => dirs.par_iter().map(|&d| self.at(chain, d)).collect(),
-            _ => dirs.par_chunks(4).flat_map_iter(|c| in_fours(c, |four| self.at_n(chain, four, None))).collect(),
-        }
-    }
-
     /// [`Self::at`] with the rest's texels `around` `n` already gathered (near-far filters).
     /// Mirror: `fn level_values` in shaders/bake.wgsl (four at a time).
     fn at_with(&self, chain: &ChainSource, n: Vec3, around: Option<&TexelSet>) -> Rgb {
@@ -871,17 +827,10 @@ impl LevelFilter {
         if matches!(self.rest, RestFilter::NearFar(_)) {
             bake_tiled(chain, self, w, h)
         } else {
-            // Four texels of a row at a time: one pass over the sets for the four.
-            let mut img = HdrImage::new(w, h);
-            img.pixels_mut().par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-                let dirs: Vec<Vec3> = (0..w)
-                    .map(|x| Layout::CubeStrip.texel_dir(w, h, x, y).expect("strips have no empty cells"))
-                    .collect();
-                for (out, c) in row.chunks_mut(4).zip(dirs.chunks(4)) {
-                    out.copy_from_slice(&in_fours(c, |four| self.at_n(chain, four, None)));
-                }
-            });
-            img
+            HdrImage::from_fn(w, h, |x, y| {
+                let n = Layout::CubeStrip.texel_dir(w, h, x, y).expect("strips have no empty cells");
+                self.at(chain, n)
+            })
         }
     }
 }
@@ -903,14 +852,14 @@ fn bake_tiled(chain: &ChainSource, filter: &LevelFilter, w: usize, h: usize) -> 
             // tile is the whole face.
             let (centre, radius) = tile_extent(w, h, x0, y0, x1, y1);
             let around = filter.set_around(centre, radius);
-            let texels: Vec<(usize, usize)> = (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).collect();
-            let dirs: Vec<Vec3> = texels
-                .iter()
-                .map(|&(x, y)| Layout::CubeStrip.texel_dir(w, h, x, y).expect("strips have no empty cells"))
-                .collect();
-            // Four outputs at a time: one pass over the tile's texels for the four.
-            let values = dirs.chunks(4).flat_map(|c| in_fours(c, |four| filter.at_n(chain, four, around.as_ref())));
-            texels.iter().zip(values).map(|(&(x, y), v)| (x, y, v)).collect::<Vec<_>>()
+            let mut out = Vec::with_capacity((x1 - x0) * (y1 - y0));
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    let n = Layout::CubeStrip.texel_dir(w, h, x, y).expect("strips have no empty cells");
+                    out.push((x, y, filter.at_with(chain, n, around.as_ref())));
+                }
+            }
+            out
         })
         .collect();
     let mut img = HdrImage::new(w, h);
@@ -1019,13 +968,10 @@ pub fn mip_error(
                 &built
             }
         };
-        let (at_fixed, truth_fixed, truth_looked) =
-            (filter.at_all(chain, &dirs), truth.at_all(&dirs), truth.at_all(&lookups));
-        let fixed = at_fixed.iter().zip(&truth_fixed).map(|(&a, &t)| rel(a, t).0).collect();
+        let fixed = dirs.par_iter().map(|&d| rel(filter.at(chain, d), truth.at(d)).0).collect();
         let looked = lookups
-            .iter()
-            .zip(&truth_looked)
-            .map(|(&d, &t)| rel(resample::sample_seamless_bilinear(&mip.strip, Layout::CubeStrip, d), t))
+            .par_iter()
+            .map(|&d| rel(resample::sample_seamless_bilinear(&mip.strip, Layout::CubeStrip, d), truth.at(d)))
             .collect();
         (fixed, looked)
     };

@@ -131,7 +131,7 @@ impl TexelSet {
 
     /// Irradiance `sum L max(0, n.w) omega` at unit normal `n`.
     pub fn irradiance(&self, n: Vec3) -> Rgb {
-        let s = self.sums([n], Lobe::Cosine)[0];
+        let s = self.sums(n, Lobe::Cosine);
         [s[0], s[1], s[2]].map(|v| v as f32)
     }
 
@@ -149,34 +149,25 @@ impl TexelSet {
     /// of width `alpha` for `v = n`: the numerator and denominator of [`Self::prefiltered`],
     /// for callers that add several sets over one normalisation.
     pub fn ggx_sums(&self, n: Vec3, alpha: f32) -> [f64; 4] {
-        self.ggx_sums_n([n], alpha)[0]
-    }
-
-    /// [`Self::ggx_sums`] at `N` normals in one pass over the texels (each texel is loaded once
-    /// for all of them: the bake evaluates outputs four at a time).
-    pub fn ggx_sums_n<const N: usize>(&self, normals: [Vec3; N], alpha: f32) -> [[f64; 4]; N] {
         let alpha = alpha.max(warp::MIN_ALPHA);
         let a2 = alpha * alpha;
-        let s = self.sums(normals, Lobe::Ggx { half_a2_minus_1: 0.5 * (a2 - 1.0) });
+        let s = self.sums(n, Lobe::Ggx { half_a2_minus_1: 0.5 * (a2 - 1.0) });
         // D = a2 / (pi t^2); the kernel leaves the constant out.
         let k = a2 as f64 / std::f64::consts::PI;
-        s.map(|one| one.map(|v| v * k))
+        s.map(|v| v * k)
     }
 
     /// Mirror: `fn sum_range` in shaders/bake.wgsl.
-    fn sums<const N: usize>(&self, normals: [Vec3; N], lobe: Lobe) -> [[f64; 4]; N] {
-        let mut total = [[0.0f64; 4]; N];
+    fn sums(&self, n: Vec3, lobe: Lobe) -> [f64; 4] {
+        let mut total = [0.0f64; 4];
         let len = self.len();
-        let ns = normals.map(|n| [n.x, n.y, n.z]);
         let mut start = 0;
         while start < len {
             let end = (start + BLOCK).min(len);
             let block = [&self.x, &self.y, &self.z, &self.omega, &self.r, &self.g, &self.b].map(|v| &v[start..end]);
-            let part = block_sums(&ns, lobe, block);
-            for (t, p) in total.iter_mut().zip(&part) {
-                for k in 0..4 {
-                    t[k] += p[k] as f64;
-                }
+            let part = block_sums([n.x, n.y, n.z], lobe, block);
+            for k in 0..4 {
+                total[k] += part[k] as f64;
             }
             start = end;
         }
@@ -196,18 +187,18 @@ enum Lobe {
 /// A block of texels: `x, y, z, omega, r, g, b`, all the same length.
 type Block<'a> = [&'a [f32]; 7];
 
-/// One block's `[sum r w, sum g w, sum b w, sum omega w]` per normal, with `w` the lobe at
-/// `c = n.l` (`r`, `g`, `b` already carry the solid angle): AVX2 where the CPU has it, else
-/// the scalar loop (the same sums, in another order).
-fn block_sums<const N: usize>(ns: &[[f32; 3]; N], lobe: Lobe, block: Block) -> [[f32; 4]; N] {
+/// One block's `[sum r w, sum g w, sum b w, sum omega w]` with `w` the lobe at `c = n.l`
+/// (`r`, `g`, `b` already carry the solid angle): AVX2 where the CPU has it, else the scalar
+/// loop (the same sums, in another order).
+fn block_sums(n: [f32; 3], lobe: Lobe, block: Block) -> [f32; 4] {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             // SAFETY: the CPU has AVX2 and FMA (checked above).
-            return unsafe { avx2::block_sums(ns, lobe, block) };
+            return unsafe { avx2::block_sums(n, lobe, block) };
         }
     }
-    ns.map(|n| scalar_block_sums(n, lobe, block))
+    scalar_block_sums(n, lobe, block)
 }
 
 /// Mirror: `fn lobe_weights` in shaders/bake.wgsl (four at a time).
@@ -240,45 +231,35 @@ mod avx2 {
     use super::{scalar_block_sums, Block, Lobe};
     use std::arch::x86_64::*;
 
-    /// [`super::block_sums`] eight texels at a time, each loaded once for the `N` normals.
-    /// `1 / t^2` by the reciprocal estimate and one Newton step (relative error ~1e-7, well
-    /// inside the 1e-5 the sums are tested to; a division per texel per normal costs more than
-    /// the rest of the loop).
+    /// [`super::block_sums`] eight texels at a time.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn block_sums<const N: usize>(ns: &[[f32; 3]; N], lobe: Lobe, block: Block) -> [[f32; 4]; N] {
+    pub(super) unsafe fn block_sums(n: [f32; 3], lobe: Lobe, block: Block) -> [f32; 4] {
         let [x, y, z, omega, r, g, b] = block;
         let len = x.len();
         let whole = len / 8 * 8;
-        let normals = ns.map(|n| (_mm256_set1_ps(n[0]), _mm256_set1_ps(n[1]), _mm256_set1_ps(n[2])));
-        let (one, two, zero) = (_mm256_set1_ps(1.0), _mm256_set1_ps(2.0), _mm256_setzero_ps());
+        let (nx, ny, nz) = (_mm256_set1_ps(n[0]), _mm256_set1_ps(n[1]), _mm256_set1_ps(n[2]));
+        let (one, zero) = (_mm256_set1_ps(1.0), _mm256_setzero_ps());
         let (ggx, h) = match lobe {
             Lobe::Cosine => (false, zero),
             Lobe::Ggx { half_a2_minus_1 } => (true, _mm256_set1_ps(half_a2_minus_1)),
         };
-        let mut acc = [[zero; 4]; N];
+        let (mut ar, mut ag, mut ab, mut ao) = (zero, zero, zero, zero);
         let mut i = 0;
         while i < whole {
             // SAFETY: i + 8 <= len for every slice of the block (all `len` long).
             let ld = |s: &[f32]| _mm256_loadu_ps(s.as_ptr().add(i));
-            let (lx, ly, lz) = (ld(x), ld(y), ld(z));
-            let (lr, lg, lb, lo) = (ld(r), ld(g), ld(b), ld(omega));
-            for (a, &(nx, ny, nz)) in acc.iter_mut().zip(&normals) {
-                let c = _mm256_fmadd_ps(nz, lz, _mm256_fmadd_ps(ny, ly, _mm256_mul_ps(nx, lx)));
-                let cp = _mm256_max_ps(c, zero);
-                let w = if ggx {
-                    let t = _mm256_fmadd_ps(_mm256_add_ps(one, c), h, one);
-                    let t2 = _mm256_mul_ps(t, t);
-                    let e = _mm256_rcp_ps(t2);
-                    let inv = _mm256_mul_ps(e, _mm256_fnmadd_ps(t2, e, two));
-                    _mm256_mul_ps(cp, inv)
-                } else {
-                    cp
-                };
-                a[0] = _mm256_fmadd_ps(lr, w, a[0]);
-                a[1] = _mm256_fmadd_ps(lg, w, a[1]);
-                a[2] = _mm256_fmadd_ps(lb, w, a[2]);
-                a[3] = _mm256_fmadd_ps(lo, w, a[3]);
-            }
+            let c = _mm256_fmadd_ps(nz, ld(z), _mm256_fmadd_ps(ny, ld(y), _mm256_mul_ps(nx, ld(x))));
+            let cp = _mm256_max_ps(c, zero);
+            let w = if ggx {
+                let t = _mm256_fmadd_ps(_mm256_add_ps(one, c), h, one);
+                _mm256_div_ps(cp, _mm256_mul_ps(t, t))
+            } else {
+                cp
+            };
+            ar = _mm256_fmadd_ps(ld(r), w, ar);
+            ag = _mm256_fmadd_ps(ld(g), w, ag);
+            ab = _mm256_fmadd_ps(ld(b), w, ab);
+            ao = _mm256_fmadd_ps(ld(omega), w, ao);
             i += 8;
         }
         let sum = |v: __m256| -> f32 {
@@ -286,12 +267,8 @@ mod avx2 {
             _mm256_storeu_ps(lanes.as_mut_ptr(), v);
             lanes.iter().sum()
         };
-        let mut out = [[0.0f32; 4]; N];
-        for (k, o) in out.iter_mut().enumerate() {
-            let tail = scalar_block_sums(ns[k], lobe, [x, y, z, omega, r, g, b].map(|s| &s[whole..]));
-            *o = [0, 1, 2, 3].map(|j| sum(acc[k][j]) + tail[j]);
-        }
-        out
+        let tail = scalar_block_sums(n, lobe, [x, y, z, omega, r, g, b].map(|s| &s[whole..]));
+        [sum(ar) + tail[0], sum(ag) + tail[1], sum(ab) + tail[2], sum(ao) + tail[3]]
     }
 }
 
@@ -327,12 +304,6 @@ mod tests {
                     }
                     den += w;
                 }
-            }
-            // Four normals in one pass give the same sums as one at a time.
-            let four = set.ggx_sums_n([n, Vec3::X, n, Vec3::new(0.0, 0.6, 0.8)], alpha);
-            let one = set.ggx_sums(n, alpha);
-            for s in [four[0], four[2]] {
-                assert!((0..4).all(|k| ((s[k] - one[k]) / one[k]).abs() < 1e-6), "{s:?} vs {one:?}");
             }
             let got = set.prefiltered(n, alpha);
             let got_irr = set.irradiance(n);
