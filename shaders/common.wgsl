@@ -30,6 +30,19 @@ struct Params {
     disk: vec4f,
     // disk material index, env filter (ENV_FILTER_*), masking (MASKING_*), unused
     flags: vec4u,
+    // sun count, unused x3
+    sun_info: vec4u,
+    suns: array<SunLight, MAX_SUNS>,
+}
+
+// Mirror: gpu::types::GpuSun (one trace::sun::Sun)
+struct SunLight {
+    // unit direction toward the sun (world), cos of the half-angle
+    dir_cos: vec4f,
+    // radiance rgb, probability of picking this sun
+    radiance_pmf: vec4f,
+    // 1 - cos of the half-angle, unused x3
+    one_minus_cos: vec4f,
 }
 
 // Mirror: gpu::types::GpuSphere
@@ -465,6 +478,78 @@ fn light_pdf(d: vec3f) -> f32 {
     let x = min(u32(uv.x * f32(lw)), lw - 1u);
     let y = min(u32(uv.y * f32(lh)), lh - 1u);
     return light_rows_alias[y].pmf * light_bins[y * lw + x].pmf * light_rows[y].inv_omega;
+}
+
+// ---------------------------------------------------------------------------------------
+// Sun lights (disks at infinity, sampled uniformly in their cones)
+
+// Mirror: trace::sun::Sun::contains (compared on 1 - cos through the chord)
+fn sun_contains(k: u32, d: vec3f) -> bool {
+    let c = d - params.suns[k].dir_cos.xyz;
+    return 0.5 * dot(c, c) <= params.suns[k].one_minus_cos.x;
+}
+
+fn sun_solid_angle(k: u32) -> f32 {
+    return TAU * params.suns[k].one_minus_cos.x;
+}
+
+// Mirror: trace::sun::SunLights::eval
+fn suns_eval(d: vec3f) -> vec3f {
+    var l = vec3f(0.0);
+    for (var k = 0u; k < params.sun_info.x; k = k + 1u) {
+        if (sun_contains(k, d)) {
+            l = l + params.suns[k].radiance_pmf.xyz;
+        }
+    }
+    return l;
+}
+
+// Mirror: trace::sun::SunLights::pdf
+fn suns_pdf(d: vec3f) -> f32 {
+    var p = 0.0;
+    for (var k = 0u; k < params.sun_info.x; k = k + 1u) {
+        if (sun_contains(k, d)) {
+            p = p + params.suns[k].radiance_pmf.w / sun_solid_angle(k);
+        }
+    }
+    return p;
+}
+
+struct SunSample {
+    dir: vec3f,
+    pdf: f32,
+    radiance: vec3f,
+}
+
+// Mirror: trace::sun::SunLights::sample (u.x picks the sun, u.yz the direction in its cone)
+fn suns_sample(u: vec3f) -> SunSample {
+    let count = params.sun_info.x;
+    var pick = count - 1u;
+    var acc = 0.0;
+    for (var k = 0u; k < count; k = k + 1u) {
+        acc = acc + params.suns[k].radiance_pmf.w;
+        if (u.x < acc) {
+            pick = k;
+            break;
+        }
+    }
+    let c = params.suns[pick].dir_cos.xyz;
+    let one_minus = u.y * params.suns[pick].one_minus_cos.x;
+    let cos_t = 1.0 - one_minus;
+    let sin_t = sqrt(max(one_minus * (2.0 - one_minus), 0.0));
+    let phi = TAU * u.z;
+    let dir = normalize(frame_t(c) * (sin_t * cos(phi)) + frame_b(c) * (sin_t * sin(phi)) + c * cos_t);
+    var s: SunSample;
+    s.dir = dir;
+    s.pdf = params.suns[pick].radiance_pmf.w / sun_solid_angle(pick);
+    s.radiance = params.suns[pick].radiance_pmf.xyz;
+    for (var k = 0u; k < count; k = k + 1u) {
+        if (k != pick && sun_contains(k, dir)) {
+            s.pdf = s.pdf + params.suns[k].radiance_pmf.w / sun_solid_angle(k);
+            s.radiance = s.radiance + params.suns[k].radiance_pmf.xyz;
+        }
+    }
+    return s;
 }
 
 // ---------------------------------------------------------------------------------------

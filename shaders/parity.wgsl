@@ -42,6 +42,11 @@ fn parity_main(@builtin(global_invocation_id) gid: vec3u) {
         }
         case 12u: { r = vec4f(camera_dir(a.x, a.y), 0.0); }
         case 13u: { r = vec4f(frame_t(normalize(a.xyz)), frame_b(normalize(a.xyz)).x); }
+        case 14u: {
+            let s = suns_sample(a.xyz);
+            r = vec4f(s.dir, s.pdf);
+        }
+        case 15u: { r = vec4f(suns_eval(a.xyz), suns_pdf(a.xyz)); }
         default: {}
     }
     out[i] = r;

@@ -113,7 +113,7 @@ fn lut_lookup(n_dot_v: f32, roughness: f32) -> vec2f {
 fn split_sum_radiance(o: vec3f, d: vec3f) -> vec3f {
     let hit = intersect(o, d);
     if (!hit.found) {
-        return select(env_eval(d), vec3f(0.0), params.env.w > 0.5);
+        return select(env_eval(d) + suns_eval(d), vec3f(0.0), params.env.w > 0.5);
     }
     let n = hit.normal;
     let wo = -d;

@@ -27,6 +27,17 @@ fn bsdf_hit_weight(strategy: u32, pdf_bsdf: f32, dir: vec3f) -> f32 {
     return power_heuristic(pdf_bsdf, light_pdf(env_to_local(dir)));
 }
 
+// Mirror: trace::render::Tracer::sun_hit_weight
+fn sun_hit_weight(strategy: u32, pdf_bsdf: f32, dir: vec3f) -> f32 {
+    if (strategy == STRATEGY_BSDF) {
+        return 1.0;
+    }
+    if (strategy == STRATEGY_ENV || strategy == STRATEGY_UNIFORM) {
+        return 0.0;
+    }
+    return power_heuristic(pdf_bsdf, suns_pdf(dir));
+}
+
 // Mirror: trace::render::Tracer::radiance
 fn radiance(o_in: vec3f, d_in: vec3f, rng: ptr<function, Rng>) -> vec3f {
     var sum = vec3f(0.0);
@@ -38,18 +49,26 @@ fn radiance(o_in: vec3f, d_in: vec3f, rng: ptr<function, Rng>) -> vec3f {
     let strategy = params.counts.w;
     let sample_light = params.frame.w != LIGHT_NONE && strategy != STRATEGY_BSDF;
     let mis = strategy == STRATEGY_MIS || strategy == STRATEGY_MIS_COMPENSATED;
+    let has_suns = params.sun_info.x > 0u;
+    let sample_suns = has_suns && strategy != STRATEGY_BSDF;
     let max_depth = params.counts.z;
     for (var segment = 1u; segment <= max_depth; segment = segment + 1u) {
         let hit = intersect(o, d);
         if (!hit.found) {
             var w = 1.0;
+            var w_sun = 1.0;
             if (prev == PREV_CAMERA) {
                 w = select(1.0, 0.0, params.env.w > 0.5);
+                w_sun = w;
             } else if (prev == PREV_SAMPLED) {
                 w = bsdf_hit_weight(strategy, prev_pdf, d);
+                w_sun = sun_hit_weight(strategy, prev_pdf, d);
             }
             if (w > 0.0) {
                 sum = sum + throughput * env_eval(d) * w;
+            }
+            if (has_suns && w_sun > 0.0) {
+                sum = sum + throughput * suns_eval(d) * w_sun;
             }
             break;
         }
@@ -86,6 +105,23 @@ fn radiance(o_in: vec3f, d_in: vec3f, rng: ptr<function, Rng>) -> vec3f {
                         if (finite3(c)) {
                             sum = sum + c;
                         }
+                    }
+                }
+            }
+        }
+        if (sample_suns && !delta) {
+            let ss = suns_sample(vec3f(rng_next(rng), rng_next(rng), rng_next(rng)));
+            if (dot(ss.dir, n) > 0.0) {
+                let wi = vec3f(dot(ss.dir, t), dot(ss.dir, b), dot(ss.dir, n));
+                let f = bsdf_eval(m, wo, wi);
+                if (any(f != vec3f(0.0)) && !occluded(offset_origin(hit.point, n, ss.dir), ss.dir)) {
+                    var w = 1.0;
+                    if (mis) {
+                        w = power_heuristic(ss.pdf, bsdf_pdf(m, wo, wi));
+                    }
+                    let c = throughput * f * ss.radiance * (w / ss.pdf);
+                    if (finite3(c)) {
+                        sum = sum + c;
                     }
                 }
             }

@@ -57,6 +57,7 @@ pub mod error;
 pub mod gpu;
 pub mod image;
 pub mod io;
+pub mod lights;
 pub mod mapping;
 pub mod model;
 pub mod plot;

@@ -7,6 +7,12 @@
 //! (facing +Y), `env {scale, hide, rotation_y_deg}`. Materials: `{"type": "diffuse", "albedo":
 //! [r, g, b]}` and `{"type": "conductor", "alpha": a}` or `"roughness": r` (`alpha = r^2`; 0 is
 //! a mirror) with optional `"f0": [r, g, b]` (default `[1, 1, 1]`, no Fresnel loss).
+//!
+//! `lights [{"type": "sun", "direction": [x, y, z], "angular_diameter_deg": d, "radiance":
+//! [r, g, b]}]` (at most [`MAX_LIGHTS`]): disks of uniform radiance at infinity, part of the
+//! environment: `direction` (toward the sun, any length) is in the map's frame and turns with
+//! `env.rotation_y_deg`, the radiance is scaled by `env.scale`, and `env.hide` hides them from
+//! the camera too. `envscope lights --extract` writes them for a map's residual.
 
 use crate::error::{Error, SceneError, WithPath};
 use serde::{Deserialize, Serialize};
@@ -151,6 +157,49 @@ impl Default for EnvDesc {
     }
 }
 
+/// A disk light at infinity (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SunDesc {
+    pub direction: [f32; 3],
+    pub angular_diameter_deg: f32,
+    pub radiance: [f32; 3],
+}
+
+/// A light of the scene as written.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum LightDesc {
+    Sun(SunDesc),
+}
+
+/// Most lights a scene may hold (the GPU tracer keeps them in its uniform block).
+pub const MAX_LIGHTS: usize = 8;
+/// Smallest sun a scene may hold, in degrees (the real sun is 0.53).
+pub const MIN_SUN_DIAMETER_DEG: f32 = 0.01;
+
+/// Scene lights from a JSON file: an object with `scene_lights` (the `lights.json` that
+/// `envscope lights --extract` writes) or `lights`, or a bare array.
+pub fn load_lights(path: impl AsRef<Path>) -> Result<Vec<LightDesc>, Error> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).with_path(path)?;
+    lights_from_json_str(&text).with_path(path)
+}
+
+/// See [`load_lights`].
+pub fn lights_from_json_str(text: &str) -> Result<Vec<LightDesc>, SceneError> {
+    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| SceneError::Json(e.to_string()))?;
+    let list = match &value {
+        serde_json::Value::Array(_) => value.clone(),
+        serde_json::Value::Object(o) => {
+            o.get("scene_lights").or_else(|| o.get("lights")).cloned().ok_or_else(|| {
+                SceneError::field("", "expected \"scene_lights\" (from envscope lights --extract) or \"lights\"")
+            })?
+        }
+        _ => return Err(SceneError::field("", "expected an array of lights or an object with \"scene_lights\"")),
+    };
+    serde_json::from_value(list).map_err(|e| SceneError::field("scene_lights", e.to_string()))
+}
+
 /// The scenes shipped in `assets/scenes`, embedded so the app and tests need no files:
 /// `(name, JSON)`.
 pub const BUILTIN: [(&str, &str); 3] = [
@@ -171,6 +220,8 @@ pub struct Scene {
     pub ground: Option<GroundDesc>,
     #[serde(default)]
     pub env: EnvDesc,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub lights: Vec<LightDesc>,
 }
 
 /// Largest image edge a scene may ask for.
@@ -255,7 +306,43 @@ impl Scene {
         if !(self.env.scale.is_finite() && self.env.scale >= 0.0 && self.env.rotation_y_deg.is_finite()) {
             return Err(SceneError::field("env", "scale must be finite and >= 0, rotation_y_deg finite"));
         }
+        if self.lights.len() > MAX_LIGHTS {
+            return Err(SceneError::field("lights", format!("{} lights: at most {MAX_LIGHTS}", self.lights.len())));
+        }
+        for (i, LightDesc::Sun(sun)) in self.lights.iter().enumerate() {
+            let at = |f: &str| format!("lights[{i}].{f}");
+            finite(&sun.direction, &at("direction"))?;
+            if sun.direction.iter().map(|c| c * c).sum::<f32>() <= 1e-12 {
+                return Err(SceneError::field(at("direction"), "must not be zero"));
+            }
+            let d = sun.angular_diameter_deg;
+            if !(d.is_finite() && (MIN_SUN_DIAMETER_DEG..=180.0).contains(&d)) {
+                return Err(SceneError::field(
+                    at("angular_diameter_deg"),
+                    format!("{d} must be in [{MIN_SUN_DIAMETER_DEG}, 180] degrees"),
+                ));
+            }
+            if !sun.radiance.iter().all(|c| c.is_finite() && *c >= 0.0) {
+                return Err(SceneError::field(at("radiance"), format!("{:?} must be finite and >= 0", sun.radiance)));
+            }
+        }
         Ok(())
+    }
+
+    /// Add `lights` and validate the result (at most [`MAX_LIGHTS`], each valid).
+    pub fn add_lights(&mut self, lights: Vec<LightDesc>) -> Result<(), SceneError> {
+        let before = self.lights.len();
+        self.lights.extend(lights);
+        if let Err(e) = self.validate() {
+            self.lights.truncate(before);
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// The scene's sun lights.
+    pub fn suns(&self) -> Vec<SunDesc> {
+        self.lights.iter().map(|LightDesc::Sun(s)| *s).collect()
     }
 
     /// Every material in the scene, resolved (validated on load, so this cannot fail then).

@@ -432,3 +432,80 @@ fn render_on_the_gpu_prints_the_same_json() {
     assert!((g - c).abs() < 0.1 * c, "GPU mean {g} vs CPU {c}");
     assert!(io::load(&out, &io::Limits::default()).is_ok());
 }
+
+#[test]
+fn lights_finds_the_sun_and_extracts_a_residual_that_keeps_the_power() {
+    let dir = support::temp_dir();
+    let map = dir.path().join("sun.exr");
+    // A sky of 0.5 with a 3x2-texel sun of 5e4 at texel (40..43, 20..22) of 128x64.
+    let mut img = support::constant(128, 64, 0.5);
+    for (x, y) in [(40, 20), (41, 20), (42, 20), (40, 21), (41, 21), (42, 21)] {
+        img.set(x, y, [5e4, 4e4, 3e4]);
+    }
+    io::save(&map, &img, &SaveOptions::default()).unwrap();
+    let out = dir.path().join("extracted");
+    let v: Value = serde_json::from_str(&ok(&envscope(&["lights", p(&map), "--json", "--extract", p(&out)]))).unwrap();
+    for key in ["total_power", "dynamic_range_ev", "lights"] {
+        assert!(!v[key].is_null(), "missing {key}");
+    }
+    let lights = v["lights"].as_array().unwrap();
+    assert_eq!(lights.len(), 1);
+    for key in [
+        "direction",
+        "elevation_deg",
+        "azimuth_deg",
+        "solid_angle_sr",
+        "angular_diameter_deg",
+        "texels",
+        "peak_luminance",
+        "mean_radiance",
+        "power",
+        "power_share",
+        "irradiance_share",
+        "color",
+        "cct_kelvin",
+        "clipped",
+        "clip_value",
+        "clipped_fraction",
+    ] {
+        assert!(lights[0].get(key).is_some(), "light lacks {key}");
+    }
+    assert_eq!(lights[0]["texels"], 6);
+    // Residual power + the lights' power == the map's total power.
+    let residual = info_json(&out.join("residual.exr"), &[]);
+    let total = v["total_power"].as_f64().unwrap();
+    let balance = residual["total_power"].as_f64().unwrap() + lights[0]["power"].as_f64().unwrap();
+    assert!((balance / total - 1.0).abs() < 0.005, "{balance} vs {total}");
+    assert_eq!(residual["width"], 128);
+    let lj: Value = serde_json::from_str(&std::fs::read_to_string(out.join("lights.json")).unwrap()).unwrap();
+    assert_eq!(lj["scene_lights"][0]["type"], "sun");
+    let gltf: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("khr_lights_punctual.json")).unwrap()).unwrap();
+    assert_eq!(gltf["extensions"]["KHR_lights_punctual"]["lights"][0]["type"], "directional");
+    // The text output names the light; a render takes the extracted suns with --lights.
+    let text = ok(&envscope(&["lights", p(&map)]));
+    assert!(text.contains("light 1") && text.contains("elevation") && text.contains("of the map"), "{text}");
+    let scene = format!("{}/assets/scenes/furnace.json", env!("CARGO_MANIFEST_DIR"));
+    let r: Value = serde_json::from_str(&ok(&envscope(&[
+        "render",
+        "--scene",
+        &scene,
+        "--hdri",
+        p(&out.join("residual.exr")),
+        "--lights",
+        p(&out.join("lights.json")),
+        "--spp",
+        "1",
+        "--json",
+    ])))
+    .unwrap();
+    assert!(r["mean"].as_f64().unwrap().is_finite());
+    // A broken map: a clear error naming the file, nothing written.
+    let bad = dir.path().join("bad.exr");
+    std::fs::write(&bad, b"not an exr").unwrap();
+    let out2 = dir.path().join("nothing");
+    let e = envscope(&["lights", p(&bad), "--extract", p(&out2)]);
+    assert!(!e.status.success());
+    assert!(String::from_utf8_lossy(&e.stderr).contains("bad.exr"));
+    assert!(!out2.join("residual.exr").exists());
+}

@@ -43,6 +43,18 @@ fn scene(name: &str, w: u32, h: u32) -> Scene {
     s
 }
 
+/// Three suns: two overlapping ones and a tiny one, in the map's frame.
+fn with_suns(mut s: Scene) -> Scene {
+    use envscope::scene::{LightDesc, SunDesc};
+    s.env.rotation_y_deg = 30.0;
+    s.lights = vec![
+        LightDesc::Sun(SunDesc { direction: [0.3, 1.0, 0.2], angular_diameter_deg: 6.0, radiance: [40.0, 30.0, 20.0] }),
+        LightDesc::Sun(SunDesc { direction: [0.33, 1.0, 0.2], angular_diameter_deg: 3.0, radiance: [100.0; 3] }),
+        LightDesc::Sun(SunDesc { direction: [-1.0, 0.4, 0.3], angular_diameter_deg: 0.5, radiance: [3e3, 3e3, 2e3] }),
+    ];
+    s
+}
+
 fn sun_map() -> HdrImage {
     let mut img = support::gradient(64, 32);
     for (x, y) in [(40, 9), (41, 9), (42, 9), (40, 10), (41, 10), (42, 10)] {
@@ -78,7 +90,7 @@ fn worst(gpu: &[[f32; 4]], cpu: &[[f32; 4]], comps: usize, floor: f32) -> f32 {
 #[test]
 fn formulas_match_their_rust_twins() {
     let Some(ctx) = gpu() else { return };
-    let s = scene("balls", 32, 24);
+    let s = with_suns(scene("balls", 32, 24));
     let env = sun_map();
     let opts = TraceOptions { strategy: LightStrategy::Mis, ..Default::default() };
     let tracer = GpuTracer::new(ctx, &s, &env, opts).unwrap();
@@ -223,6 +235,28 @@ fn formulas_match_their_rust_twins() {
         })
         .collect();
     check("frame", 13, a.clone(), a, cpu, 4, 1e-5);
+    // Sun lights: samples (u.y below 1 - 1e-3, off the cone's rounding edge), then radiance
+    // and pdf at the sampled directions and at random ones.
+    let suns = envscope::trace::sun::SunLights::of_scene(&s);
+    let su: Vec<[f32; 4]> = u.iter().map(|p| [p[0], p[1] * 0.999, p[2], 0.0]).collect();
+    let cpu: Vec<_> = su
+        .iter()
+        .map(|p| {
+            let ss = suns.sample([p[0], p[1], p[2]]).unwrap();
+            v4(ss.dir, ss.pdf)
+        })
+        .collect();
+    check("suns_sample", 14, su.clone(), su, cpu.clone(), 4, 1e-4);
+    let probes: Vec<[f32; 4]> =
+        cpu.iter().map(|c| [c[0], c[1], c[2], 0.0]).chain(dirs.iter().map(|&d| v4(d, 0.0))).collect();
+    let cpu: Vec<_> = probes
+        .iter()
+        .map(|p| {
+            let d = Vec3::new(p[0], p[1], p[2]);
+            v4(suns.eval(d), suns.pdf(d))
+        })
+        .collect();
+    check("suns_eval + suns_pdf", 15, probes.clone(), probes, cpu, 4, 1e-5);
     eprintln!("GPU formula parity (worst relative error): {}", report.join(", "));
     assert!(failures.is_empty(), "{}", failures.join("; "));
 }
@@ -286,6 +320,39 @@ fn gpu_renders_agree_with_the_cpu_tracer_per_region() {
         assert!(
             worst < 5.0 && sum_z2 < 120.0,
             "{strategy}: GPU and CPU disagree (worst |z| {worst:.2}, sum z^2 {sum_z2:.1})"
+        );
+    }
+}
+
+#[test]
+fn gpu_renders_with_sun_lights_agree_with_the_cpu_tracer() {
+    let Some(ctx) = gpu() else { return };
+    let mut s = with_suns(scene("balls", 32, 24));
+    s.max_depth = 3;
+    let env = sun_map();
+    for strategy in LightStrategy::ALL {
+        let opts = TraceOptions { strategy, ..Default::default() };
+        let cpu = Tracer::new(&s, &env, opts);
+        let mut gpu = GpuTracer::new(ctx.clone(), &s, &env, opts).unwrap();
+        let k = 32;
+        let a: Vec<HdrImage> = (0..k).map(|i| cpu.render(16, 100 + i, &Silent::default()).unwrap().image).collect();
+        let b: Vec<HdrImage> = (0..k).map(|i| gpu.render(16, 900 + i).image).collect();
+        let (ma, va) = region_stats(&a);
+        let (mb, vb) = region_stats(&b);
+        let (mut worst, mut sum_z2) = (0.0f64, 0.0);
+        for r in 0..ma.len() {
+            let se = ((va[r] + vb[r]) / k as f64).sqrt().max(1e-9);
+            let z = (ma[r] - mb[r]) / se;
+            worst = worst.max(z.abs());
+            sum_z2 += z * z;
+        }
+        eprintln!(
+            "{strategy} with suns: GPU vs CPU worst |z| {worst:.2}, sum z^2 {sum_z2:.1} over {} regions",
+            ma.len()
+        );
+        assert!(
+            worst < 5.0 && sum_z2 < 120.0,
+            "{strategy}: GPU and CPU disagree with suns (worst |z| {worst:.2}, sum z^2 {sum_z2:.1})"
         );
     }
 }

@@ -8,6 +8,7 @@ mod check;
 mod convert;
 mod grade;
 mod info;
+mod lights;
 mod sample;
 mod trace;
 
@@ -71,6 +72,9 @@ pub enum Command {
     View(ViewArgs),
     /// Print size, layout, channels and statistics of an image
     Info(info::InfoArgs),
+    /// Find the lights of a map (sun, softboxes): direction, size, power, colour, clipping;
+    /// extract them as sun lights plus a residual map
+    Lights(lights::LightsArgs),
     /// Convert between layouts (equirect, cube faces/crosses, octahedral, equal-area) and formats
     Convert(convert::ConvertArgs),
     /// Draw directions from an importance-sampling strategy (CSV, chi-square test, power estimate)
@@ -200,6 +204,7 @@ pub fn run(cli: Cli) -> ExitCode {
         None => run_app(cli.file, &cli.app),
         Some(Command::View(v)) => run_app(Some(v.file), &v.app),
         Some(Command::Info(a)) => info::run(&a),
+        Some(Command::Lights(a)) => lights::run(&a),
         Some(Command::Convert(a)) => convert::run(&a),
         Some(Command::Sample(a)) => sample::run_sample(&a),
         Some(Command::Pdf(a)) => sample::run_pdf(&a),

@@ -29,6 +29,10 @@ pub struct EnvArgs {
     pub hdri: Option<PathBuf>,
     #[arg(long, value_enum)]
     pub layout: Option<LayoutArg>,
+    /// Sun lights to add to the scene: the lights.json of `envscope lights --extract` (its
+    /// "scene_lights"), or a JSON array of scene lights
+    #[arg(long, value_name = "JSON")]
+    pub lights: Option<PathBuf>,
     /// Environment lookup between texel centres
     #[arg(long, default_value = "bilinear", value_parser = parse_filter)]
     pub env_filter: EnvFilter,
@@ -183,6 +187,16 @@ fn check_finite(path: &Path, count: u64, pixels: u64, skip: bool, what: &'static
     Err(Error::new(path, crate::ErrorKind::NonFinite { count, pixels, why: what }).into())
 }
 
+/// The scene of `--scene` with the sun lights of `--lights` added.
+pub fn load_scene(e: &EnvArgs) -> Result<Scene, CliError> {
+    let mut scene = Scene::load(&e.scene)?;
+    if let Some(path) = &e.lights {
+        let added = crate::scene::load_lights(path)?;
+        scene.add_lights(added).with_path(path)?;
+    }
+    Ok(scene)
+}
+
 /// The environment as an equirect map (other layouts are resampled to about the same
 /// number of texels), its display name, and the content hash of the map as loaded (what a bake
 /// of it records).
@@ -244,7 +258,7 @@ pub fn run_render(a: &RenderArgs) -> CliResult {
         check_outputs(&super::paths(&inputs), &[out])?;
         check_extension(out, &["exr", "hdr", "png"], "a render")?;
     }
-    let scene = Scene::load(&a.env.scene)?;
+    let scene = load_scene(&a.env)?;
     let (env, env_name, env_hash) = load_env_equirect(a.env.hdri.as_deref(), a.env.layout, &a.env.limits.limits())?;
     let options = trace_options(&a.env, a.strategy);
     let bar = Bar::new();
@@ -409,7 +423,7 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
     if let Some(p) = &a.save_reference {
         check_extension(p, &["exr", "hdr"], "the reference")?;
     }
-    let scene = Scene::load(&a.env.scene)?;
+    let scene = load_scene(&a.env)?;
     let (env, _, _) = load_env_equirect(a.env.hdri.as_deref(), a.env.layout, &a.env.limits.limits())?;
     let bar = Bar::new();
     let scene_path = a.env.scene.clone();

@@ -121,6 +121,8 @@ pub fn wgsl_constants() -> String {
     for (name, value) in all() {
         out.push_str(&format!("const {name}: u32 = {value}u;\n"));
     }
+    // The size of `Params.suns`: gpu::types::GpuParams holds as many.
+    out.push_str(&format!("const MAX_SUNS: u32 = {}u;\n", crate::scene::MAX_LIGHTS));
     out
 }
 

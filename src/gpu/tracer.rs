@@ -2,7 +2,7 @@
 //! rgba32float textures: rgb = radiance sum, a = samples), read-back and the display pass.
 
 use super::codes;
-use super::types::{GpuDisplay, GpuMaterial, GpuParams, GpuSphere};
+use super::types::{GpuDisplay, GpuMaterial, GpuParams, GpuSphere, GpuSun};
 use super::{Context, GpuError};
 use crate::gpu::light::{GpuLightTable, LightKind};
 use crate::image::HdrImage;
@@ -15,6 +15,7 @@ use crate::trace::geometry::Geometry;
 use crate::trace::material::Bsdf;
 use crate::trace::render::{light_plan, Camera, PlanNote, Render, TraceOptions};
 use crate::trace::split_sum::SplitSum;
+use crate::trace::sun::SunLights;
 use std::sync::Arc;
 use std::time::Instant;
 use wgpu::util::DeviceExt;
@@ -171,6 +172,18 @@ fn light_table(wanted: Option<Strategy>, light: &EnvLight, map: &HdrImage, filte
             };
             GpuLightTable::build(&weights, strategy)
         }
+    }
+}
+
+/// The suns' part of [`GpuParams`] (the scene holds at most `MAX_LIGHTS`).
+fn set_sun_params(params: &mut GpuParams, suns: &SunLights) {
+    params.sun_info = [suns.suns.len().min(params.suns.len()) as u32, 0, 0, 0];
+    for (g, s) in params.suns.iter_mut().zip(&suns.suns) {
+        *g = GpuSun {
+            dir_cos: [s.dir.x, s.dir.y, s.dir.z, s.cos_max],
+            radiance_pmf: [s.radiance.x, s.radiance.y, s.radiance.z, s.pmf],
+            one_minus_cos: [s.one_minus_cos, 0.0, 0.0, 0.0],
+        };
     }
 }
 
@@ -438,7 +451,10 @@ impl GpuTracer {
             used: table.kind != LightKind::None,
             reason: format!("{} ({} bytes)", table.note, table.bytes()),
         });
-        let params = scene_params(scene, &geometry, options, &map, &table);
+        let suns = SunLights::of_scene(scene);
+        notes.push(crate::trace::render::sun_note(scene, &suns, &bsdfs, options.strategy));
+        let mut params = scene_params(scene, &geometry, options, &map, &table);
+        set_sun_params(&mut params, &suns);
         let bindings = SceneBindings::new(&ctx, &params, scene_records(&geometry, &bsdfs), &map, &table);
         let (width, height) = (scene.image.width, scene.image.height);
         let device = &ctx.device;

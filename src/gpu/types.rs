@@ -25,9 +25,27 @@ pub struct GpuParams {
     pub disk: [f32; 4],
     /// disk material, env filter (0 bilinear, 1 nearest), masking (0 separable, 1 height-correlated, 2 karis), shading.
     pub flags: [u32; 4],
+    /// sun count, unused x3.
+    pub sun_info: [u32; 4],
+    pub suns: [GpuSun; crate::scene::MAX_LIGHTS],
 }
 
-const _: () = assert!(size_of::<GpuParams>() == 160);
+/// Mirror: `struct SunLight` in shaders/common.wgsl; one `trace::sun::Sun`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuSun {
+    /// unit direction toward the sun (world), cos of the half-angle.
+    pub dir_cos: [f32; 4],
+    /// radiance rgb, probability of picking this sun.
+    pub radiance_pmf: [f32; 4],
+    /// 1 - cos of the half-angle, unused x3.
+    pub one_minus_cos: [f32; 4],
+}
+
+const _: () = assert!(size_of::<GpuSun>() == 48);
+const _: () = assert!(size_of::<GpuParams>() == 176 + 48 * crate::scene::MAX_LIGHTS);
+const _: () = assert!(offset_of!(GpuParams, sun_info) == 160);
+const _: () = assert!(offset_of!(GpuParams, suns) == 176);
 const _: () = assert!(offset_of!(GpuParams, env) == 64);
 const _: () = assert!(offset_of!(GpuParams, counts) == 80);
 const _: () = assert!(offset_of!(GpuParams, frame) == 112);

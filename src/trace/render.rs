@@ -11,12 +11,15 @@
 //! `env` and `uniform` only by light sampling (next-event estimation; BSDF sampling then only
 //! extends the path); `mis` and `mis-compensated` do both and weight them with the power
 //! heuristic. Delta lobes (mirrors) skip light sampling and take the environment they hit
-//! with weight 1 under every strategy.
+//! with weight 1 under every strategy. The scene's sun lights ([`super::sun`]) follow the same
+//! rule with their own sampler: `bsdf` finds them only by escaping rays, `env` and `uniform`
+//! only by sampling the suns, `mis` and `mis-compensated` both, with the power heuristic.
 
 use super::env::{EnvFilter, EnvLight};
 use super::geometry::{offset_origin, Geometry, Ray};
 use super::material::{power_heuristic, Bsdf};
 use super::split_sum::SplitSum;
+use super::sun::SunLights;
 use crate::brdf::ggx::Masking;
 use crate::error::ErrorKind;
 use crate::image::HdrImage;
@@ -204,6 +207,7 @@ pub struct Tracer {
     geometry: Geometry,
     bsdfs: Vec<Bsdf>,
     light: EnvLight,
+    suns: SunLights,
     max_depth: u32,
     hide_env: bool,
     env_scale: f32,
@@ -237,6 +241,34 @@ pub fn light_plan(scene: &Scene, bsdfs: &[Bsdf], strategy: LightStrategy) -> Res
         return Err("every material is a mirror: delta lobes skip light sampling");
     }
     Ok(sampler)
+}
+
+/// The plan line for the scene's sun lights (CPU and GPU alike).
+pub fn sun_note(scene: &Scene, suns: &SunLights, bsdfs: &[Bsdf], strategy: LightStrategy) -> PlanNote {
+    let note = |used: bool, reason: String| PlanNote { component: "sun lights".into(), used, reason };
+    if scene.lights.is_empty() {
+        return note(false, "the scene has no sun lights".into());
+    }
+    if suns.is_empty() {
+        return note(false, format!("{} sun light(s), none with radiance after env.scale", scene.lights.len()));
+    }
+    let how = match strategy {
+        LightStrategy::Bsdf => "found by BSDF sampling only (the bsdf strategy)",
+        LightStrategy::Env | LightStrategy::Uniform => "sampled uniformly in their cones (light sampling only)",
+        _ => "sampled uniformly in their cones, power heuristic with BSDF sampling",
+    };
+    let shaded = scene.max_depth >= 2 && !bsdfs.is_empty() && !bsdfs.iter().all(Bsdf::is_delta);
+    let diameters: Vec<String> = scene.suns().iter().map(|s| format!("{:.2} deg", s.angular_diameter_deg)).collect();
+    note(
+        true,
+        format!(
+            "{} sun(s) ({}): {}{}",
+            suns.suns.len(),
+            diameters.join(", "),
+            how,
+            if shaded { "" } else { "; no surface is shaded, so only what the camera sees" }
+        ),
+    )
 }
 
 /// Image rows per parallel work item.
@@ -298,11 +330,14 @@ impl Tracer {
             },
         ));
         notes.extend(light.sanitize_note());
+        let suns = SunLights::of_scene(scene);
+        notes.push(sun_note(scene, &suns, &bsdfs, options.strategy));
         Tracer {
             camera: Camera::from_scene(scene),
             geometry,
             bsdfs,
             light,
+            suns,
             max_depth: scene.max_depth,
             hide_env: scene.env.hide,
             env_scale: scene.env.scale,
@@ -346,6 +381,21 @@ impl Tracer {
         &self.bsdfs
     }
 
+    pub fn suns(&self) -> &SunLights {
+        &self.suns
+    }
+
+    /// Weight of sun radiance found by a BSDF-sampled ray of density `pdf_bsdf`.
+    /// Mirror: `fn sun_hit_weight` in shaders/trace.wgsl.
+    #[inline]
+    fn sun_hit_weight(&self, pdf_bsdf: f32, dir: Vec3) -> f32 {
+        match self.options.strategy {
+            LightStrategy::Bsdf => 1.0,
+            LightStrategy::Env | LightStrategy::Uniform => 0.0,
+            LightStrategy::Mis | LightStrategy::MisCompensated => power_heuristic(pdf_bsdf, self.suns.pdf(dir)),
+        }
+    }
+
     /// Weight of environment radiance found by a BSDF-sampled ray of density `pdf_bsdf`.
     /// Mirror: `fn bsdf_hit_weight` in shaders/trace.wgsl.
     #[inline]
@@ -370,15 +420,19 @@ impl Tracer {
         let mut prev = Prev::Camera;
         let mut ray = camera_ray;
         let sample_light = self.light.can_sample();
+        let sample_suns = !self.suns.is_empty() && self.options.strategy != LightStrategy::Bsdf;
         for segment in 1..=self.max_depth {
             let Some(hit) = self.geometry.intersect(&ray) else {
-                let w = match prev {
-                    Prev::Camera => (!self.hide_env) as u8 as f32,
-                    Prev::Delta => 1.0,
-                    Prev::Sampled(pdf) => self.bsdf_hit_weight(pdf, ray.dir),
+                let (w, w_sun) = match prev {
+                    Prev::Camera => ((!self.hide_env) as u8 as f32, (!self.hide_env) as u8 as f32),
+                    Prev::Delta => (1.0, 1.0),
+                    Prev::Sampled(pdf) => (self.bsdf_hit_weight(pdf, ray.dir), self.sun_hit_weight(pdf, ray.dir)),
                 };
                 if w > 0.0 {
                     sum += throughput * self.light.eval(ray.dir) * w;
+                }
+                if w_sun > 0.0 && !self.suns.is_empty() {
+                    sum += throughput * self.suns.eval(ray.dir) * w_sun;
                 }
                 break;
             };
@@ -414,6 +468,27 @@ impl Tracer {
                     }
                 }
             }
+            if sample_suns && !bsdf.is_delta() {
+                let u = [rng.random::<f32>(), rng.random::<f32>(), rng.random::<f32>()];
+                if let Some(ss) = self.suns.sample(u) {
+                    if ss.dir.dot(n) > 0.0 {
+                        let wi = to_local(ss.dir);
+                        let f = bsdf.eval(wo, wi);
+                        if f != Vec3::ZERO
+                            && !self
+                                .geometry
+                                .occluded(&Ray { origin: offset_origin(hit.point, n, ss.dir), dir: ss.dir })
+                        {
+                            let w = if self.options.strategy.is_mis() {
+                                power_heuristic(ss.pdf, bsdf.pdf(wo, wi))
+                            } else {
+                                1.0
+                            };
+                            sum += throughput * f * ss.radiance * (w / ss.pdf);
+                        }
+                    }
+                }
+            }
             let Some(bs) = bsdf.sample(wo, [rng.random::<f32>(), rng.random::<f32>()]) else { break };
             throughput *= bs.weight;
             if throughput == Vec3::ZERO {
@@ -433,7 +508,7 @@ impl Tracer {
     /// Mirror: `fn split_sum_radiance` in shaders/split_sum.wgsl.
     pub fn split_sum_radiance(&self, products: &SplitSum, ray: Ray) -> Vec3 {
         let Some(hit) = self.geometry.intersect(&ray) else {
-            return if self.hide_env { Vec3::ZERO } else { self.light.eval(ray.dir) };
+            return if self.hide_env { Vec3::ZERO } else { self.light.eval(ray.dir) + self.suns.eval(ray.dir) };
         };
         let n = hit.normal;
         let wo = -ray.dir;

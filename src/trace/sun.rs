@@ -1,0 +1,170 @@
+//! Sun lights: disks of uniform radiance at infinity ([`crate::scene::SunDesc`]), sampled
+//! uniformly in their cones with an exact pdf.
+//!
+//! The suns are a second light beside the map: radiance from a direction is the map's plus
+//! every sun's whose cone holds it. Each light has its own estimator (next-event estimation of
+//! the map by its sampler, of the suns by this one), and each is weighted against BSDF
+//! sampling with the power heuristic under `mis`; the two lights carry different radiance, so
+//! their estimates add without a weight between them.
+//!
+//! Conventions: a sun's `direction` is in the map's frame, turned with `env.rotation_y_deg`
+//! and scaled by `env.scale` like the map. A cone of half-angle `a` has solid angle
+//! `2 pi (1 - cos a)`, with `1 - cos a = 2 sin^2(a / 2)` computed in f64 so that a 0.01-degree
+//! sun keeps its digits. One sun is picked per sample with probability proportional to its
+//! power (luminance x solid angle).
+
+use crate::image::luminance;
+use crate::sampling::warp::frame;
+use crate::scene::SunDesc;
+use glam::Vec3;
+
+/// One sun in world space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sun {
+    /// Unit vector toward the sun's centre (world).
+    pub dir: Vec3,
+    pub cos_max: f32,
+    /// `1 - cos_max`, computed without cancellation.
+    pub one_minus_cos: f32,
+    pub radiance: Vec3,
+    /// Probability of picking this sun.
+    pub pmf: f32,
+}
+
+impl Sun {
+    #[inline]
+    pub fn solid_angle(&self) -> f32 {
+        std::f32::consts::TAU * self.one_minus_cos
+    }
+
+    /// Whether `d` (unit, world) is inside the cone. The cone's edge is compared on
+    /// `1 - cos`, since for a small sun `cos` sits within a few ulps of 1.
+    #[inline]
+    pub fn contains(&self, d: Vec3) -> bool {
+        // |d - c|^2 = 2 (1 - cos): exact where the dot product rounds to 1.
+        let chord2 = (d - self.dir).length_squared();
+        0.5 * chord2 <= self.one_minus_cos
+    }
+}
+
+/// A sample of the suns.
+#[derive(Clone, Copy, Debug)]
+pub struct SunSample {
+    pub dir: Vec3,
+    /// Density over solid angle of picking `dir` (all suns that contain it).
+    pub pdf: f32,
+    /// Radiance from `dir` (all suns that contain it).
+    pub radiance: Vec3,
+}
+
+/// The scene's suns, ready to evaluate and sample.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SunLights {
+    pub suns: Vec<Sun>,
+}
+
+impl SunLights {
+    /// Suns of `descs` (in the map's frame) turned to world space by `to_world` and scaled.
+    /// Suns with no radiance are left out.
+    pub fn new(descs: &[SunDesc], scale: f32, to_world: impl Fn(Vec3) -> Vec3) -> SunLights {
+        let scale = if scale.is_finite() { scale.max(0.0) } else { 0.0 };
+        let mut suns: Vec<Sun> = descs
+            .iter()
+            .filter_map(|s| {
+                let dir = to_world(Vec3::from(s.direction).try_normalize()?);
+                let half = (0.5 * s.angular_diameter_deg as f64).to_radians();
+                let one_minus_cos = 2.0 * (0.5 * half).sin().powi(2);
+                let radiance = Vec3::from(s.radiance).max(Vec3::ZERO) * scale;
+                let radiance = radiance.min(Vec3::splat(super::env::MAX_RADIANCE));
+                (radiance.max_element() > 0.0).then_some(Sun {
+                    dir,
+                    cos_max: (1.0 - one_minus_cos) as f32,
+                    one_minus_cos: one_minus_cos as f32,
+                    radiance,
+                    pmf: 0.0,
+                })
+            })
+            .collect();
+        let weights: Vec<f64> = suns
+            .iter()
+            .map(|s| (luminance(s.radiance.to_array()) as f64).max(1e-30) * s.solid_angle() as f64)
+            .collect();
+        let total: f64 = weights.iter().sum();
+        for (s, w) in suns.iter_mut().zip(&weights) {
+            s.pmf = (w / total) as f32;
+        }
+        SunLights { suns }
+    }
+
+    /// The suns of `scene`, turned by `env.rotation_y_deg` as [`super::env::EnvLight::to_world`]
+    /// turns the map, and scaled by `env.scale` (the CPU and GPU tracers both build them here).
+    pub fn of_scene(scene: &crate::scene::Scene) -> SunLights {
+        let (sin_r, cos_r) = scene.env.rotation_y_deg.to_radians().sin_cos();
+        SunLights::new(&scene.suns(), scene.env.scale, |d| {
+            Vec3::new(cos_r * d.x + sin_r * d.z, d.y, -sin_r * d.x + cos_r * d.z)
+        })
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.suns.is_empty()
+    }
+
+    /// Radiance of the suns from world direction `d` (unit).
+    /// Mirror: `fn suns_eval` in shaders/common.wgsl.
+    #[inline]
+    pub fn eval(&self, d: Vec3) -> Vec3 {
+        let mut l = Vec3::ZERO;
+        for s in &self.suns {
+            if s.contains(d) {
+                l += s.radiance;
+            }
+        }
+        l
+    }
+
+    /// Density over solid angle of [`Self::sample`] drawing `d`.
+    /// Mirror: `fn suns_pdf` in shaders/common.wgsl.
+    #[inline]
+    pub fn pdf(&self, d: Vec3) -> f32 {
+        let mut p = 0.0;
+        for s in &self.suns {
+            if s.contains(d) {
+                p += s.pmf / s.solid_angle();
+            }
+        }
+        p
+    }
+
+    /// Pick a sun with `u[0]` (by power) and a direction uniformly in its cone with
+    /// `u[1], u[2]`. The picked sun counts as containing the direction even where rounding
+    /// puts it a hair outside, so its radiance and pdf are never lost.
+    /// Mirror: `fn suns_sample` in shaders/common.wgsl.
+    pub fn sample(&self, u: [f32; 3]) -> Option<SunSample> {
+        let mut pick = self.suns.len().checked_sub(1)?;
+        let mut acc = 0.0;
+        for (k, s) in self.suns.iter().enumerate() {
+            acc += s.pmf;
+            if u[0] < acc {
+                pick = k;
+                break;
+            }
+        }
+        let sun = &self.suns[pick];
+        // cos theta = 1 - u (1 - cos_max), so 1 - cos theta is exact for small cones.
+        let one_minus = u[1] * sun.one_minus_cos;
+        let cos_t = 1.0 - one_minus;
+        let sin_t = (one_minus * (2.0 - one_minus)).max(0.0).sqrt();
+        let phi = std::f32::consts::TAU * u[2];
+        let (t, b) = frame(sun.dir);
+        let dir = (t * (sin_t * phi.cos()) + b * (sin_t * phi.sin()) + sun.dir * cos_t).normalize();
+        let mut pdf = sun.pmf / sun.solid_angle();
+        let mut radiance = sun.radiance;
+        for (k, s) in self.suns.iter().enumerate() {
+            if k != pick && s.contains(dir) {
+                pdf += s.pmf / s.solid_angle();
+                radiance += s.radiance;
+            }
+        }
+        Some(SunSample { dir, pdf, radiance })
+    }
+}
