@@ -182,9 +182,9 @@ impl LightReport {
             .filter(|(_, l)| l.clipped)
             .map(|(i, l)| {
                 format!(
-                    "{} is clipped at {:.4}: {:.0}% of its texels sit on that plateau, so its true strength is unknown",
+                    "{} is clipped at {}: {:.0}% of its texels sit on that plateau, so its true strength is unknown",
                     light_name(i, l),
-                    l.clip_value.unwrap_or(0.0),
+                    (l.clip_value.unwrap_or(0.0) * 1e3).round() / 1e3,
                     100.0 * l.clipped_fraction
                 )
             })
@@ -216,16 +216,32 @@ struct Grid {
     layout: Layout,
     /// Per texel for non-equirect layouts, per row for equirect.
     omega: Vec<f64>,
+    /// Equirect only: `(cos phi, sin phi)` per column and `(sin theta, cos theta)` per row, so
+    /// that a texel's direction costs no trigonometry (a 16K map's scans visit 134 M texels).
+    columns: Vec<(f64, f64)>,
+    rows: Vec<(f64, f64)>,
 }
 
 impl Grid {
     fn new(width: usize, height: usize, layout: Layout) -> Grid {
-        let omega = if layout == Layout::Equirect {
-            (0..height).map(|y| equirect::texel_solid_angle(width, height, y)).collect()
+        let (omega, columns, rows) = if layout == Layout::Equirect {
+            let columns = (0..width)
+                .map(|x| {
+                    let d = equirect::uv_to_dir_f64((x as f64 + 0.5) / width as f64, 0.5);
+                    (d.x, d.z)
+                })
+                .collect();
+            let rows = (0..height)
+                .map(|y| {
+                    let theta = std::f64::consts::PI * (y as f64 + 0.5) / height as f64;
+                    theta.sin_cos()
+                })
+                .collect();
+            ((0..height).map(|y| equirect::texel_solid_angle(width, height, y)).collect(), columns, rows)
         } else {
-            layout.texel_solid_angles(width, height)
+            (layout.texel_solid_angles(width, height), Vec::new(), Vec::new())
         };
-        Grid { width, height, layout, omega }
+        Grid { width, height, layout, omega, columns, rows }
     }
 
     #[inline]
@@ -241,9 +257,8 @@ impl Grid {
     fn dir(&self, i: usize) -> Option<DVec3> {
         let (x, y) = (i % self.width, i / self.width);
         if self.layout == Layout::Equirect {
-            let u = (x as f64 + 0.5) / self.width as f64;
-            let v = (y as f64 + 0.5) / self.height as f64;
-            return Some(equirect::uv_to_dir_f64(u, v));
+            let ((c, s), (st, ct)) = (self.columns[x], self.rows[y]);
+            return Some(DVec3::new(st * c, ct, st * s));
         }
         if self.omega[i] <= 0.0 {
             return None;
@@ -622,6 +637,64 @@ impl Detection {
         }
         out
     }
+}
+
+/// The files [`write_extraction`] writes, in its folder.
+pub const EXTRACT_FILES: [&str; 3] = ["residual.exr", "lights.json", "khr_lights_punctual.json"];
+
+/// The report as JSON (`envscope lights --json`): `total_power`, `dynamic_range_ev` and
+/// `lights` (sorted by power, each with the keys of [`Light`]) are the contract; the rest are
+/// extras.
+pub fn report_json(r: &LightReport) -> serde_json::Value {
+    serde_json::json!({
+        "width": r.width,
+        "height": r.height,
+        "layout": r.layout,
+        "total_power": r.total_power,
+        "dynamic_range_ev": r.dynamic_range_ev,
+        "median_luminance": r.median_luminance,
+        "threshold": r.threshold,
+        "rule": r.rule,
+        "lights": r.lights,
+        "residual_power": r.residual_power,
+        "rejected": r.rejected,
+        "warnings": r.clipping_warnings(),
+        "seconds": r.seconds,
+    })
+}
+
+/// Write `residual.exr` (32-bit float, the map's size and layout), `lights.json` (the report,
+/// each light with the power removed, plus `scene_lights` ready for a scene's `lights` or
+/// `render --lights`) and `khr_lights_punctual.json` into `dir` (made if missing). `source`
+/// names the map in `lights.json`. Returns the paths written.
+pub fn write_extraction(
+    dir: &std::path::Path,
+    img: &HdrImage,
+    det: &Detection,
+    source: &str,
+) -> Result<Vec<std::path::PathBuf>, crate::Error> {
+    use serde_json::json;
+    std::fs::create_dir_all(dir).map_err(|e| crate::Error::new(dir, crate::ErrorKind::Io(e)))?;
+    let paths: Vec<std::path::PathBuf> = EXTRACT_FILES.iter().map(|f| dir.join(f)).collect();
+    let residual = det.residual(img);
+    crate::io::save(
+        &paths[0],
+        &residual,
+        &crate::io::SaveOptions { exr_precision: crate::io::exr::ExrPrecision::Float, ..Default::default() },
+    )?;
+    let mut lights = report_json(&det.report);
+    lights["source"] = json!(source);
+    lights["residual"] = json!(EXTRACT_FILES[0]);
+    lights["scene_lights"] =
+        json!(det.report.suns().into_iter().map(crate::scene::LightDesc::Sun).collect::<Vec<_>>());
+    let write = |path: &std::path::Path, v: &serde_json::Value| {
+        let mut text = serde_json::to_string_pretty(v).expect("json");
+        text.push('\n');
+        crate::io::write_atomic(path, text.as_bytes())
+    };
+    write(&paths[1], &lights)?;
+    write(&paths[2], &khr_lights_punctual(&det.report))?;
+    Ok(paths)
 }
 
 /// Angular diameter (degrees) of a disk of solid angle `omega` (steradians).

@@ -1356,3 +1356,85 @@ fn a_b_compare_splits_shows_differences_and_probes_both() {
     assert!(h.state().panels.viewer.compared.is_none());
     assert!(h.query_by_label_contains("B: ").is_none());
 }
+
+#[test]
+fn the_viewer_marks_the_lights_extracts_them_and_exports_the_files() {
+    if !gpu_available() {
+        return;
+    }
+    let dir = support::temp_dir();
+    // A sky with one 6-degree sun at elevation 30, azimuth 0 (+X: the middle of the equirect
+    // view), and its power.
+    let sun_dir = glam::DVec3::new(30f64.to_radians().cos(), 30f64.to_radians().sin(), 0.0);
+    let img = envscope::image::HdrImage::from_fn(256, 128, |x, y| {
+        let d = envscope::mapping::equirect::uv_to_dir_f64((x as f64 + 0.5) / 256.0, (y as f64 + 0.5) / 128.0);
+        let sky = if d.y > 0.0 { 0.5 + 0.5 * d.y as f32 } else { 0.2 };
+        // Limb-darkened (a peaked profile, not a clipped plateau).
+        let rho = d.dot(sun_dir).clamp(-1.0, 1.0).acos() / 3f64.to_radians();
+        let sun = if rho < 1.0 { 5e3 * (1.0 - 0.6 * (1.0 - (1.0 - rho * rho).sqrt())) as f32 } else { 0.0 };
+        [sky + sun, sky + sun, sky + 0.8 * sun]
+    });
+    let path = dir.path().join("sun.exr");
+    let float =
+        envscope::io::SaveOptions { exr_precision: envscope::io::exr::ExrPrecision::Float, ..Default::default() };
+    envscope::io::save(&path, &img, &float).unwrap();
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    h.state_mut().push(Command::Open(path.clone()));
+    settle(&mut h);
+    let map = h.state().shared.map.clone().unwrap();
+    assert!(map.name.contains("sun.exr"));
+    let det = h.state().panels.viewer.lights_of(&map).expect("the lights were found when the map loaded");
+    assert_eq!(det.report.lights.len(), 1);
+    let light = det.report.lights[0].clone();
+    assert!((light.elevation_deg - 30.0).abs() < 0.5 && light.azimuth_deg.abs() < 0.5, "{light:?}");
+    assert!(!light.clipped);
+    // The statistics list it, and the view marks it: the mark's ink is drawn with the marks
+    // on and not with them off.
+    h.get_by_label_contains("light 1 · el ");
+    let ink = |img: &image::RgbaImage| {
+        img.pixels().filter(|p| p.0[0] > 240 && (200..=220).contains(&p.0[1]) && p.0[2] < 80).count()
+    };
+    let marked = h.render().unwrap();
+    h.state_mut().push(Command::SetMarkLights(false));
+    settle(&mut h);
+    let unmarked = h.render().unwrap();
+    assert!(ink(&marked) > ink(&unmarked) + 50, "marks drawn: {} vs {}", ink(&marked), ink(&unmarked));
+    h.state_mut().push(Command::SetMarkLights(true));
+    settle(&mut h);
+    // Every projection draws the mark (the perspective view looks along -Z by default, so
+    // it is turned toward the light first).
+    for p in [
+        envscope::model::display::Projection::CubeCross,
+        envscope::model::display::Projection::Octahedral,
+        envscope::model::display::Projection::Equirect,
+    ] {
+        h.state_mut().push(Command::SetProjection(p));
+        settle(&mut h);
+        assert!(ink(&h.render().unwrap()) > ink(&unmarked) + 20, "{p:?} marks the light");
+    }
+    // Extract: the residual is shown as B, without the sun.
+    // (The button is below the fold of the side panel at this size: the command it pushes.)
+    h.get_by_label("Extract lights");
+    h.state_mut().push(Command::ExtractLights);
+    settle(&mut h);
+    let c = h.state().panels.viewer.compared.clone().expect("the residual is B");
+    assert_eq!(c.source, envscope::model::compare::CompareSource::Residual);
+    let residual_power = envscope::stats::Statistics::of(&c.image, c.layout).total_power;
+    assert!((residual_power + light.power) / map.stats.total_power - 1.0 < 0.005);
+    // Export into a folder: the three files, the residual's power + the light's = the map's.
+    let out = dir.path().join("lights out");
+    h.state_mut().push(Command::ExportLights(Some(out.clone())));
+    settle(&mut h);
+    for f in envscope::lights::EXTRACT_FILES {
+        assert!(out.join(f).is_file(), "{f} written");
+    }
+    let written = envscope::io::load(out.join("residual.exr"), &Default::default()).unwrap().image;
+    let p = envscope::stats::Statistics::of(&written, envscope::mapping::Layout::Equirect).total_power;
+    assert!(((p + light.power) / map.stats.total_power - 1.0).abs() < 0.005);
+    h.get_by_label_contains("exported 3 files");
+    // A new map drops the residual of the old one.
+    h.state_mut().push(Command::OpenDefault);
+    settle(&mut h);
+    assert!(h.state().panels.viewer.compared.is_none());
+}

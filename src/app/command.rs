@@ -82,6 +82,13 @@ pub enum Command {
     SetCompareView(CompareView),
     /// The split line's place, a fraction of the view's width.
     SetCompareSplit(f32),
+    /// Mark the lights found in the map on the Viewer.
+    SetMarkLights(bool),
+    /// Show the map with its lights extracted (the residual) as B.
+    ExtractLights,
+    /// Write residual.exr, lights.json and khr_lights_punctual.json into a folder (None: ask
+    /// with a dialog).
+    ExportLights(Option<PathBuf>),
 }
 
 impl Command {
@@ -99,6 +106,8 @@ impl Command {
                 | Command::RunConvergence
                 | Command::OpenCompare(Some(_))
                 | Command::CompareBakeMip0
+                | Command::ExtractLights
+                | Command::ExportLights(Some(_))
         )
     }
 }
@@ -187,5 +196,9 @@ pub fn apply(app: &mut EnvscopeApp, c: Command) {
         Command::ClearCompare => panels.viewer.clear_compare(),
         Command::SetCompareView(v) => panels.viewer.settings.compare_view = v,
         Command::SetCompareSplit(f) => panels.viewer.settings.split = f.clamp(0.0, 1.0),
+        Command::SetMarkLights(on) => panels.viewer.settings.mark_lights = on,
+        Command::ExtractLights => panels.viewer.extract_lights(shared),
+        Command::ExportLights(Some(dir)) => panels.viewer.export_lights(shared, dir),
+        Command::ExportLights(None) => shared.dialogs.ask(Purpose::ExportLights, &mut shared.jobs),
     }
 }

@@ -40,6 +40,7 @@ pub enum Purpose {
     LoadReference,
     ExportBake,
     ExportCsv,
+    ExportLights,
 }
 
 /// What kind of path a purpose needs.
@@ -61,6 +62,7 @@ impl Purpose {
             Purpose::LoadReference => "Load a reference image",
             Purpose::ExportBake => "Export the bake into a folder",
             Purpose::ExportCsv => "Write the convergence rows as CSV",
+            Purpose::ExportLights => "Export the extracted lights into a folder",
         }
     }
 
@@ -71,13 +73,13 @@ impl Purpose {
             Purpose::LoadSamples | Purpose::ExportCsv => &["csv"],
             Purpose::OpenBake => &["ktx2", "dds"],
             Purpose::LoadReference => &["exr", "hdr"],
-            Purpose::ExportBake => &[],
+            Purpose::ExportBake | Purpose::ExportLights => &[],
         }
     }
 
     fn pick(self) -> Pick {
         match self {
-            Purpose::ExportBake => Pick::Folder,
+            Purpose::ExportBake | Purpose::ExportLights => Pick::Folder,
             Purpose::ExportCsv => Pick::Save("convergence.csv"),
             _ => Pick::File,
         }
@@ -93,6 +95,7 @@ impl Purpose {
             Purpose::LoadReference => "render the reference here instead",
             Purpose::ExportBake => "export with `envscope bake MAP --out DIR` instead",
             Purpose::ExportCsv => "write it with `envscope converge --csv FILE` instead",
+            Purpose::ExportLights => "extract with `envscope lights MAP --extract DIR` instead",
         }
     }
 
@@ -106,6 +109,7 @@ impl Purpose {
             Purpose::LoadReference => Command::LoadReference(Some(path)),
             Purpose::ExportBake => Command::ExportBake(Some(path)),
             Purpose::ExportCsv => Command::ExportCsv(Some(path)),
+            Purpose::ExportLights => Command::ExportLights(Some(path)),
         }
     }
 

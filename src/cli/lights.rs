@@ -3,7 +3,7 @@
 //! a residual map.
 
 use super::{check_outputs, load_input, CliResult, LayoutArg, LimitArgs};
-use crate::lights::{self, light_name, LightReport};
+use crate::lights::{self, light_name, LightReport, EXTRACT_FILES};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -25,9 +25,6 @@ pub struct LightsArgs {
     pub limits: LimitArgs,
 }
 
-/// The files `--extract` writes, in its folder.
-pub const EXTRACT_FILES: [&str; 3] = ["residual.exr", "lights.json", "khr_lights_punctual.json"];
-
 pub fn run(a: &LightsArgs) -> CliResult {
     let outputs: Vec<PathBuf> =
         a.extract.iter().flat_map(|dir| EXTRACT_FILES.iter().map(move |f| dir.join(f))).collect();
@@ -39,25 +36,12 @@ pub fn run(a: &LightsArgs) -> CliResult {
     let load_seconds = t0.elapsed().as_secs_f64();
     let detection = lights::detect(&loaded.image, layout);
     let report = &detection.report;
-    let mut value = report_json(report);
+    let mut value = lights::report_json(report);
     value["file"] = json!(a.file.display().to_string());
     value["load_seconds"] = json!(load_seconds);
     if let Some(dir) = &a.extract {
         let t1 = std::time::Instant::now();
-        std::fs::create_dir_all(dir).map_err(|e| crate::Error::new(dir, crate::ErrorKind::Io(e)))?;
-        let residual = detection.residual(&loaded.image);
-        crate::io::save(
-            &outputs[0],
-            &residual,
-            &crate::io::SaveOptions { exr_precision: crate::io::exr::ExrPrecision::Float, ..Default::default() },
-        )?;
-        let mut lights_json = report_json(report);
-        lights_json["source"] = json!(a.file.display().to_string());
-        lights_json["residual"] = json!(EXTRACT_FILES[0]);
-        lights_json["scene_lights"] =
-            json!(report.suns().into_iter().map(crate::scene::LightDesc::Sun).collect::<Vec<_>>());
-        write_json(&outputs[1], &lights_json)?;
-        write_json(&outputs[2], &lights::khr_lights_punctual(report))?;
+        lights::write_extraction(dir, &loaded.image, &detection, &a.file.display().to_string())?;
         value["extracted"] = json!({
             "dir": dir.display().to_string(),
             "files": EXTRACT_FILES,
@@ -70,32 +54,6 @@ pub fn run(a: &LightsArgs) -> CliResult {
         print_text(a, report, load_seconds);
     }
     Ok(())
-}
-
-fn write_json(path: &std::path::Path, v: &serde_json::Value) -> Result<(), crate::Error> {
-    let mut text = serde_json::to_string_pretty(v).expect("json");
-    text.push('\n');
-    crate::io::write_atomic(path, text.as_bytes())
-}
-
-/// The `--json` object: `total_power`, `dynamic_range_ev`, `lights` (sorted by power, each
-/// with the keys of [`lights::Light`]) are the contract; the rest are extras.
-pub fn report_json(r: &LightReport) -> serde_json::Value {
-    json!({
-        "width": r.width,
-        "height": r.height,
-        "layout": r.layout,
-        "total_power": r.total_power,
-        "dynamic_range_ev": r.dynamic_range_ev,
-        "median_luminance": r.median_luminance,
-        "threshold": r.threshold,
-        "rule": r.rule,
-        "lights": r.lights,
-        "residual_power": r.residual_power,
-        "rejected": r.rejected,
-        "warnings": r.clipping_warnings(),
-        "seconds": r.seconds,
-    })
 }
 
 fn print_text(a: &LightsArgs, r: &LightReport, load_seconds: f64) {

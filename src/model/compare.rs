@@ -87,6 +87,8 @@ pub enum CompareSource {
     BakeMip0 {
         size: usize,
     },
+    /// A with its lights extracted ([`crate::lights::Detection::residual`]).
+    Residual,
 }
 
 /// B against A, ready to show.

@@ -12,7 +12,9 @@ use crate::mapping::Layout;
 use crate::model::compare::{self, CompareSource, CompareView, Compared, FlipMap};
 use crate::model::display::{self, DisplayMap, ErrorRamp, Look, LookAround, Projection, Special};
 use crate::model::jobs::{take_finished, Job};
+use crate::model::lights as lights_model;
 use crate::model::map::MapData;
+use crate::lights::Detection;
 use eframe::egui::{self, Color32, Rect, Sense, TextureHandle, Vec2};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -31,6 +33,8 @@ pub struct ViewerSettings {
     pub compare_view: CompareView,
     /// Where the A | B split line is, as a fraction of the view's width from its left.
     pub split: f32,
+    /// Mark the lights found in the map (circle of their size and a label).
+    pub mark_lights: bool,
 }
 
 impl Default for ViewerSettings {
@@ -40,7 +44,44 @@ impl Default for ViewerSettings {
             look_around: LookAround::default(),
             compare_view: CompareView::Split,
             split: 0.5,
+            mark_lights: true,
         }
+    }
+}
+
+fn plural(n: usize) -> &'static str {
+    if n == 1 {
+        ""
+    } else {
+        "s"
+    }
+}
+
+/// Colour of the light marks.
+const LIGHT_INK: Color32 = Color32::from_rgb(255, 210, 60);
+/// Smallest radius (points) a light's mark is drawn with: a 0.5-degree sun is under a point on
+/// a fitted equirect view, so a ring of this size goes round it too.
+const LIGHT_MARK_MIN_POINTS: f32 = 7.0;
+
+/// Draw each light's outline (`lines` in screen points per light), a ring where it is too
+/// small to see, and its label.
+fn draw_light_marks(painter: &egui::Painter, marks: &[(Vec<Vec<egui::Pos2>>, Option<egui::Pos2>, String)]) {
+    let stroke = egui::Stroke::new(1.5, LIGHT_INK);
+    for (lines, centre, text) in marks {
+        for line in lines {
+            painter.add(egui::Shape::line(line.clone(), stroke));
+        }
+        let Some(c) = *centre else { continue };
+        let extent = lines.iter().flatten().map(|p| (*p - c).length()).fold(0.0f32, f32::max);
+        if extent < LIGHT_MARK_MIN_POINTS {
+            painter.circle_stroke(c, LIGHT_MARK_MIN_POINTS, stroke);
+        }
+        let at = c + Vec2::new(extent.max(LIGHT_MARK_MIN_POINTS) + 4.0, -extent.max(LIGHT_MARK_MIN_POINTS) - 4.0);
+        let font = egui::FontId::proportional(12.0);
+        let galley = painter.layout_no_wrap(text.clone(), font, LIGHT_INK);
+        let bg = Rect::from_min_size(at - Vec2::new(3.0, 2.0), galley.size() + Vec2::new(6.0, 4.0));
+        painter.rect_filled(bg, 3.0, Color32::from_black_alpha(190));
+        painter.galley(at, galley, LIGHT_INK);
     }
 }
 
@@ -176,6 +217,13 @@ pub struct ViewerPanel {
     /// FLIP of the comparison, made when the FLIP view is first shown.
     pub flip: Option<Arc<FlipMap>>,
     flip_job: Option<Job<FlipMap>>,
+    /// The lights of the map (with the id of the map they were found in), and the job
+    /// finding them.
+    pub lights: Option<(u64, Arc<Detection>)>,
+    lights_job: Option<Job<(u64, Detection)>>,
+    /// The last export of the extracted lights, and the job writing one.
+    pub lights_exported: Option<(PathBuf, Vec<PathBuf>)>,
+    export_lights_job: Option<Job<(PathBuf, Vec<PathBuf>)>>,
 }
 
 impl ViewerPanel {
@@ -189,7 +237,50 @@ impl ViewerPanel {
             next_compare_id: 1,
             flip: None,
             flip_job: None,
+            lights: None,
+            lights_job: None,
+            lights_exported: None,
+            export_lights_job: None,
         }
+    }
+
+    /// The lights of `map` when they have been found.
+    pub fn lights_of(&self, map: &MapData) -> Option<Arc<Detection>> {
+        self.lights.as_ref().filter(|(id, _)| *id == map.id).map(|(_, d)| d.clone())
+    }
+
+    /// Show the map with its lights removed as B (beside A with the split line).
+    pub fn extract_lights(&mut self, shared: &mut Shared) {
+        let Some(a) = shared.map.clone() else { return };
+        let Some(det) = self.lights_of(&a) else {
+            shared.toast("the lights are still being found; try again in a moment", None, false);
+            return;
+        };
+        if det.report.lights.is_empty() {
+            shared.toast("no light to extract: no compact region of the map stands out", None, false);
+            return;
+        }
+        let id = self.compare_id();
+        let name = format!("residual ({} light{} extracted)", det.report.lights.len(), plural(det.report.lights.len()));
+        self.compare_job = Some(shared.jobs.spawn("extracting the lights", move |pr| {
+            let residual = lights_model::residual(&a, &det);
+            compare::compare_with(&a, residual, a.layout, name, CompareSource::Residual, id, pr)
+        }));
+    }
+
+    /// Write the extraction into `dir`.
+    pub fn export_lights(&mut self, shared: &mut Shared, dir: PathBuf) {
+        let Some(a) = shared.map.clone() else { return };
+        let Some(det) = self.lights_of(&a) else {
+            shared.toast("the lights are still being found; try again in a moment", None, false);
+            return;
+        };
+        if self.export_lights_job.is_some() {
+            return;
+        }
+        self.export_lights_job = Some(shared.jobs.spawn("exporting the lights", move |_| {
+            lights_model::export(&a, &det, &dir).map(|files| (dir, files))
+        }));
     }
 
     pub fn set_projection(&mut self, p: Projection) {
@@ -576,6 +667,101 @@ fn pan_zoom_input(pz: PanZoom, response: &egui::Response, rect: Rect) -> PanZoom
     pz
 }
 
+impl ViewerPanel {
+    /// The Lights section: what was found, clipping warnings, marks, extraction and export.
+    fn lights_controls(&mut self, ui: &mut egui::Ui, shared: &mut Shared, map: &MapData) {
+        ui.heading("Lights");
+        let Some(det) = self.lights_of(map) else {
+            ui.horizontal(|ui| {
+                ui.spinner();
+                ui.label("finding the lights…");
+            });
+            return;
+        };
+        let r = &det.report;
+        let mut mark = self.settings.mark_lights;
+        if ui.checkbox(&mut mark, "mark them on the map").changed() {
+            shared.push(Command::SetMarkLights(mark));
+        }
+        egui::Grid::new("lights stats").num_columns(2).striped(true).show(ui, |ui| {
+            ui.label("dynamic range");
+            ui.monospace(format!("{:.1} EV", r.dynamic_range_ev));
+            ui.end_row();
+            ui.label("lights");
+            ui.monospace(if r.lights.is_empty() { "none".to_string() } else { r.lights.len().to_string() });
+            ui.end_row();
+        });
+        if r.lights.is_empty() {
+            ui.label("no compact region stands out: an overcast or evenly lit map")
+                .on_hover_text(format!("texels over {:.3e} ({}x the median)", r.threshold, r.rule.threshold_ratio));
+        }
+        for (i, l) in r.lights.iter().enumerate() {
+            let name = crate::lights::light_name(i, l);
+            ui.label(egui::RichText::new(lights_model::label(i, l)).strong());
+            ui.monospace(format!(
+                "  {:.2}° across, {:.1}% of the irradiance facing it\n  peak {}, colour {}",
+                l.angular_diameter_deg,
+                100.0 * l.irradiance_share,
+                fmt_value(l.peak_luminance as f32),
+                l.cct_kelvin.map(|t| format!("{t:.0} K")).unwrap_or_else(|| "off the Planckian locus".into())
+            ))
+            .on_hover_text(format!(
+                "{name}: power {:.4e} (luminance x sr above its background {:.3e}), {} texels, {:.3e} sr",
+                l.power, l.background_luminance, l.texels, l.solid_angle_sr
+            ));
+        }
+        for w in r.clipping_warnings() {
+            ui.colored_label(Color32::from_rgb(255, 140, 90), w);
+        }
+        ui.horizontal(|ui| {
+            let any = !r.lights.is_empty();
+            if ui
+                .add_enabled(any, egui::Button::new("Extract lights"))
+                .on_hover_text("show the map with its lights removed (the residual) as B beside it")
+                .clicked()
+            {
+                shared.push(Command::ExtractLights);
+            }
+            if ui
+                .add_enabled(any && self.export_lights_job.is_none(), egui::Button::new("Export…"))
+                .on_hover_text("write residual.exr, lights.json and khr_lights_punctual.json into a folder")
+                .clicked()
+            {
+                shared.push(Command::ExportLights(None));
+            }
+        });
+        if let Some((dir, files)) = &self.lights_exported {
+            ui.label(format!("exported {} files to {}", files.len(), dir.display()));
+        }
+    }
+
+    /// The marks of the lights on the view: outlines in screen points, the centre, the label.
+    fn light_marks(
+        &self,
+        map: &MapData,
+        to_screen: impl Fn(glam::Vec2) -> egui::Pos2,
+        proj: Projection,
+        aspect: f32,
+    ) -> Vec<(Vec<Vec<egui::Pos2>>, Option<egui::Pos2>, String)> {
+        let Some(det) = self.lights_of(map).filter(|_| self.settings.mark_lights) else { return Vec::new() };
+        let la = self.settings.look_around;
+        det.report
+            .lights
+            .iter()
+            .enumerate()
+            .map(|(i, l)| {
+                let d = glam::Vec3::from(l.direction.map(|c| c as f32));
+                let (lines, centre) = match proj.layout() {
+                    Some(layout) => (lights_model::outline_flat(l, layout), Some(layout.dir_to_uv(d))),
+                    None => (lights_model::outline_perspective(l, &la, aspect), lights_model::project(&la, d, aspect)),
+                };
+                let lines = lines.into_iter().map(|line| line.into_iter().map(&to_screen).collect()).collect();
+                (lines, centre.map(&to_screen), lights_model::label(i, l))
+            })
+            .collect()
+    }
+}
+
 impl Panel for ViewerPanel {
     fn id(&self) -> PanelId {
         PanelId::Viewer
@@ -650,6 +836,8 @@ impl Panel for ViewerPanel {
             row("Inf texels", s.inf_texels.to_string());
             row("negative texels", s.negative_texels.to_string());
         });
+        ui.separator();
+        self.lights_controls(ui, shared, &map);
     }
 
     fn view(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
@@ -736,6 +924,11 @@ impl Panel for ViewerPanel {
                 }
                 split_line(&painter, rect, split_x);
             }
+            let to_screen = |p: glam::Vec2| {
+                egui::pos2(rect.left() + (p.x + 1.0) * 0.5 * rect.width(), rect.top() + (1.0 - p.y) * 0.5 * rect.height())
+            };
+            let marks = self.light_marks(&map, to_screen, proj, rect.width() / rect.height().max(1.0));
+            draw_light_marks(&painter.with_clip_rect(rect), &marks);
             legend(&painter, rect, &shared.look, shown.ramp);
             compare_badge(ui, rect, view, compared.is_some(), making);
             let probe = pointer.map(|p| {
@@ -789,6 +982,9 @@ impl Panel for ViewerPanel {
             }
             split_line(&painter, rect, split_x);
         }
+        let to_screen = |uv: glam::Vec2| img_rect.min + Vec2::new(uv.x * img_rect.width(), uv.y * img_rect.height());
+        let marks = self.light_marks(&map, to_screen, proj, 1.0);
+        draw_light_marks(&painter.with_clip_rect(rect), &marks);
         legend(&painter, rect, &shared.look, shown.ramp);
         compare_badge(ui, rect, view, compared.is_some(), making);
         let points_per_texel = img_rect.width() / size.x.max(1.0);
@@ -891,16 +1087,48 @@ impl Panel for ViewerPanel {
             Some(Err(e)) => shared.job_ended("FLIP not computed", e),
             None => {}
         }
+        match take_finished(&mut self.lights_job) {
+            Some(Ok((id, det))) => {
+                let warnings = det.report.clipping_warnings();
+                if !warnings.is_empty() && shared.map.as_ref().is_some_and(|m| m.id == id) {
+                    shared.toast(warnings[0].clone(), (warnings.len() > 1).then(|| warnings[1..].join("; ")), false);
+                }
+                self.lights = Some((id, Arc::new(det)));
+            }
+            Some(Err(e)) => shared.job_ended("lights not found", e),
+            None => {}
+        }
+        match take_finished(&mut self.export_lights_job) {
+            Some(Ok((dir, files))) => {
+                shared.toast(format!("exported the lights ({} files) to {}", files.len(), dir.display()), None, false);
+                self.lights_exported = Some((dir, files));
+            }
+            Some(Err(e)) => shared.job_ended("exporting the lights failed; nothing else changed", e),
+            None => {}
+        }
     }
 
     fn busy(&self, _shown: bool) -> bool {
-        self.compare_job.is_some() || self.flip_job.is_some()
+        self.compare_job.is_some()
+            || self.flip_job.is_some()
+            || self.lights_job.is_some()
+            || self.export_lights_job.is_some()
     }
 
     fn map_loaded(&mut self, shared: &mut Shared) {
         self.pan_zoom = PanZoom::default();
         for l in &mut self.layers {
             l.projected = None;
+        }
+        if let Some(a) = shared.map.clone() {
+            self.lights_exported = None;
+            self.lights_job = Some(shared.jobs.spawn("finding the lights", move |pr| {
+                lights_model::detect(&a, pr).map(|d| (a.id, d))
+            }));
+        }
+        // A residual belongs to the map it was extracted from.
+        if self.compared.as_ref().is_some_and(|c| c.source == CompareSource::Residual) {
+            self.clear_compare();
         }
         // B stays: compared again with the new A.
         self.flip = None;
