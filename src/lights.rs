@@ -685,8 +685,7 @@ pub fn write_extraction(
     let mut lights = report_json(&det.report);
     lights["source"] = json!(source);
     lights["residual"] = json!(EXTRACT_FILES[0]);
-    lights["scene_lights"] =
-        json!(det.report.suns().into_iter().map(crate::scene::LightDesc::Sun).collect::<Vec<_>>());
+    lights["scene_lights"] = json!(det.report.suns().into_iter().map(crate::scene::LightDesc::Sun).collect::<Vec<_>>());
     let write = |path: &std::path::Path, v: &serde_json::Value| {
         let mut text = serde_json::to_string_pretty(v).expect("json");
         text.push('\n');

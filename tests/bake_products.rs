@@ -394,3 +394,81 @@ fn cli_bakes_a_folder_into_one_subfolder_per_map() {
         }
     }
 }
+
+/// A 256 x 128 sky with a 4-degree uniform sun of 2e3 at (elevation 35, azimuth 70).
+fn disk_sun_map() -> envscope::image::HdrImage {
+    let (e, a) = (35f64.to_radians(), 70f64.to_radians());
+    let c = glam::DVec3::new(e.cos() * a.cos(), e.sin(), e.cos() * a.sin());
+    let cos_r = 2f64.to_radians().cos();
+    envscope::image::HdrImage::from_fn(256, 128, |x, y| {
+        // 4x4 sub-points so the disk's edge texels get their share.
+        let mut sun = 0.0;
+        for j in 0..4 {
+            for i in 0..4 {
+                let d = envscope::mapping::equirect::uv_to_dir_f64(
+                    (x as f64 + (i as f64 + 0.5) / 4.0) / 256.0,
+                    (y as f64 + (j as f64 + 0.5) / 4.0) / 128.0,
+                );
+                sun += (d.dot(c) >= cos_r) as u32 as f32 / 16.0;
+            }
+        }
+        let d = envscope::mapping::equirect::uv_to_dir_f64((x as f64 + 0.5) / 256.0, (y as f64 + 0.5) / 128.0);
+        let sky = if d.y > 0.0 { 0.4 + 0.6 * d.y as f32 } else { 0.2 };
+        [sky + 2e3 * sun, sky + 1.8e3 * sun, sky + 1.5e3 * sun]
+    })
+}
+
+#[test]
+fn split_lights_bakes_the_residual_and_adds_the_sun_exactly() {
+    let img = disk_sun_map();
+    let opts =
+        BakeOptions { size: 32, samples: 32, lut_size: 16, lut_samples: 256, irradiance_size: 8, ..Default::default() };
+    let plain =
+        bake(&img, Layout::Equirect, None, &BakeOptions { measure_errors: true, ..opts.clone() }, &Silent::default())
+            .unwrap();
+    let split = bake(
+        &img,
+        Layout::Equirect,
+        None,
+        &BakeOptions { measure_errors: true, split_lights: true, ..opts.clone() },
+        &Silent::default(),
+    )
+    .unwrap();
+    let s = split.split_lights.as_ref().expect("split lights report");
+    assert_eq!(s.suns.len(), 1, "{}", s.note);
+    assert!((s.suns[0].angular_diameter_deg - 4.0).abs() < 1.0, "{}", s.suns[0].angular_diameter_deg);
+    assert!(s.power_share > 0.5);
+    // Every level, read as an engine reads it, is as close to the original map's brute force
+    // as the plain bake's (the sun is a disk in both; small faces limit both alike).
+    for (p, q) in plain.mip_errors.iter().zip(&split.mip_errors) {
+        assert_eq!(p.level, q.level);
+        if q.roughness >= 0.25 {
+            assert!(
+                q.lookup_median_relative_error <= 1.25 * p.lookup_median_relative_error + 0.002,
+                "level {}: split {:.4} vs plain {:.4}",
+                q.level,
+                q.lookup_median_relative_error,
+                p.lookup_median_relative_error
+            );
+        }
+    }
+    // Mip 0 keeps the power; the irradiance matches the plain bake's.
+    let power = |m: &envscope::bake::prefilter::Mip| {
+        let om = Layout::CubeStrip.texel_solid_angles(m.strip.width(), m.strip.height());
+        m.strip.pixels().iter().zip(&om).map(|(p, o)| envscope::luminance(*p) as f64 * o).sum::<f64>()
+    };
+    let (p0, s0) = (plain.mips[0].as_ref().unwrap(), split.mips[0].as_ref().unwrap());
+    assert!((power(s0) / power(p0) - 1.0).abs() < 0.01, "{} vs {}", power(s0), power(p0));
+    for d in envscope::bake::sh::fibonacci_sphere(32) {
+        let (a, b) = (plain.irradiance.as_ref().unwrap().lookup(d), split.irradiance.as_ref().unwrap().lookup(d));
+        let (ya, yb) = (envscope::luminance(a), envscope::luminance(b));
+        assert!((yb / ya - 1.0).abs() < 0.02, "irradiance at {d}: {yb} vs {ya}");
+        let (a, b) = (plain.sh.as_ref().unwrap().irradiance(d), split.sh.as_ref().unwrap().irradiance(d));
+        assert!((envscope::luminance(b) / envscope::luminance(a) - 1.0).abs() < 0.02);
+    }
+    // A map with no light bakes as it is and says so.
+    let flat = support::gradient(64, 32);
+    let b =
+        bake(&flat, Layout::Equirect, None, &BakeOptions { split_lights: true, ..opts }, &Silent::default()).unwrap();
+    assert!(b.split_lights.unwrap().note.contains("no light"));
+}

@@ -3,7 +3,8 @@
 //! irradiance cube by exact convolution ([`irradiance`], over texel sets from [`texels`]); what a
 //! scene needs baked and why the rest is left out ([`plan`]); a whole bake with its reports and
 //! its export ([`run`]); where the heavy passes run ([`device`]: the CPU, or the GPU through
-//! wgpu compute with feature `gpu`). Every product reports the time it took and its error against a
+//! wgpu compute with feature `gpu`); the map's lights split off as exact disks ([`suns`],
+//! `bake --split-lights`). Every product reports the time it took and its error against a
 //! reference computed in the same module.
 //!
 //! Conventions: world axes right-handed, +Y up, as everywhere in the crate; `roughness` is the
@@ -19,4 +20,5 @@ pub mod prefilter;
 pub mod run;
 pub mod sh;
 pub mod split;
+pub mod suns;
 pub mod texels;

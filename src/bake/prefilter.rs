@@ -925,6 +925,20 @@ pub fn mip_error(
     samples: u32,
     filter: Option<&LevelFilter>,
 ) -> MipError {
+    mip_error_with(src, chain, mip, samples, filter, &|_| [0.0; 3])
+}
+
+/// [`mip_error`] of a mip baked from `chain` plus `extra` (what was added to every texel
+/// after the chain's filter: `bake --split-lights`'s disks), against the truth of `src`.
+/// The level's filter at the fixed directions is read as `filter + extra`.
+pub fn mip_error_with(
+    src: &PrefilterSource,
+    chain: &ChainSource,
+    mip: &Mip,
+    samples: u32,
+    filter: Option<&LevelFilter>,
+    extra: &(dyn Fn(Vec3) -> Rgb + Sync),
+) -> MipError {
     let t0 = Instant::now();
     let dirs = error_directions(src);
     let lookups = super::grade::grade_directions(LOOKUP_DIRECTIONS);
@@ -968,7 +982,13 @@ pub fn mip_error(
                 &built
             }
         };
-        let fixed = dirs.par_iter().map(|&d| rel(filter.at(chain, d), truth.at(d)).0).collect();
+        let fixed = dirs
+            .par_iter()
+            .map(|&d| {
+                let (f, e) = (filter.at(chain, d), extra(d));
+                rel([f[0] + e[0], f[1] + e[1], f[2] + e[2]], truth.at(d)).0
+            })
+            .collect();
         let looked = lookups
             .par_iter()
             .map(|&d| rel(resample::sample_seamless_bilinear(&mip.strip, Layout::CubeStrip, d), truth.at(d)))

@@ -58,6 +58,9 @@ pub struct BakeOptions {
     /// preview turns this off: it only needs the products, and the references cost more than
     /// the bake.
     pub measure_errors: bool,
+    /// Take the map's lights out ([`crate::lights`]), bake the residual, and add each light
+    /// back as a uniform disk integrated exactly ([`super::suns`]).
+    pub split_lights: bool,
 }
 
 impl Default for BakeOptions {
@@ -77,6 +80,7 @@ impl Default for BakeOptions {
             bc6h_ktx2: false,
             bc6h_dds: false,
             measure_errors: true,
+            split_lights: false,
         }
     }
 }
@@ -160,6 +164,23 @@ pub struct Baked {
     pub seconds: f64,
     /// What ran the passes ([`BakeDevice::describe`]).
     pub device: String,
+    /// What `split_lights` did (None: not asked for).
+    pub split_lights: Option<SplitLights>,
+}
+
+/// What a bake with `split_lights` took out of the map and added back.
+#[derive(Clone, Debug, Serialize)]
+pub struct SplitLights {
+    /// The lights as disks, in the map's frame.
+    pub suns: Vec<crate::scene::SunDesc>,
+    /// Their share of the map's power.
+    pub power_share: f64,
+    /// Finding the lights and making the residual.
+    pub detect_seconds: f64,
+    /// Adding the disks to every product.
+    pub add_seconds: f64,
+    /// What was done, in words (also when nothing was found).
+    pub note: String,
 }
 
 /// Bake `img` (read in `layout`) for `scene` (None: everything) on the CPU.
@@ -183,6 +204,9 @@ pub fn bake_on(
     progress: &dyn Progress,
     device: &dyn BakeDevice,
 ) -> Result<Baked, ErrorKind> {
+    if opts.split_lights {
+        return bake_split_lights(img, layout, scene, opts, progress, device);
+    }
     let t0 = Instant::now();
     let plan = plan(scene, opts.mip_count());
     let mut reports = Vec::new();
@@ -220,7 +244,137 @@ pub fn bake_on(
         reports,
         seconds: t0.elapsed().as_secs_f64(),
         device: device.describe(),
+        split_lights: None,
     })
+}
+
+/// [`bake_on`] with the lights split off: the residual baked as usual, each light's disk added
+/// to every product exactly, and every error measured against the brute force of the original
+/// map (not the residual), so the report compares with a plain bake's.
+fn bake_split_lights(
+    img: &HdrImage,
+    layout: Layout,
+    scene: Option<&SceneNeeds>,
+    opts: &BakeOptions,
+    progress: &dyn Progress,
+    device: &dyn BakeDevice,
+) -> Result<Baked, ErrorKind> {
+    let t0 = Instant::now();
+    progress.update(0.0, "finding lights");
+    let det = crate::lights::detect(img, layout);
+    let plain = BakeOptions { split_lights: false, ..opts.clone() };
+    if det.report.lights.is_empty() {
+        let mut baked = bake_on(img, layout, scene, &plain, progress, device)?;
+        baked.split_lights = Some(SplitLights {
+            suns: Vec::new(),
+            power_share: 0.0,
+            detect_seconds: det.report.seconds,
+            add_seconds: 0.0,
+            note: "no light found in the map: baked as it is".into(),
+        });
+        return Ok(baked);
+    }
+    let residual = det.residual(img);
+    let suns = det.report.suns();
+    let disks = super::suns::disks(&suns);
+    let detect_seconds = t0.elapsed().as_secs_f64();
+    let inner = BakeOptions { measure_errors: false, ..plain };
+    let mut baked = bake_on(&residual, layout, scene, &inner, progress, device)?;
+    progress.update(0.95, "adding the lights");
+    let t_add = Instant::now();
+    for mip in baked.mips.iter_mut().flatten() {
+        let t = Instant::now();
+        let alpha = mip.roughness * mip.roughness;
+        for d in &disks {
+            if mip.level == 0 {
+                d.add_to_mip0(&mut mip.strip);
+            } else {
+                d.add_to_level(&mut mip.strip, alpha, 4.0 * super::prefilter::lobe_normalization(alpha));
+            }
+        }
+        mip.seconds += t.elapsed().as_secs_f64();
+    }
+    if let Some(cube) = &mut baked.irradiance {
+        let t = Instant::now();
+        for d in &disks {
+            d.add_to_irradiance(&mut cube.strip);
+        }
+        cube.seconds += t.elapsed().as_secs_f64();
+    }
+    if let Some(sh) = &mut baked.sh {
+        let t = Instant::now();
+        for d in &disks {
+            for (o, a) in sh.radiance.iter_mut().zip(d.sh_radiance()) {
+                for c in 0..3 {
+                    o[c] += a[c];
+                }
+            }
+        }
+        sh.rewindow(opts.sh_window);
+        sh.seconds += t.elapsed().as_secs_f64();
+    }
+    let add_seconds = t_add.elapsed().as_secs_f64();
+    // Reports: each product's time, its error against the original map.
+    let mut reports = Vec::new();
+    baked.mip_errors.clear();
+    let original = opts.measure_errors.then(|| PrefilterSource::new(img, layout));
+    let residual_src = opts.measure_errors.then(|| PrefilterSource::new(&residual, layout));
+    let chain = match &residual_src {
+        Some(r) if !baked.plan.mips_needed.is_empty() => Some(ChainSource::on(r, opts.size, device)?),
+        _ => None,
+    };
+    for mip in baked.mips.iter().flatten() {
+        let err = match (&original, &chain) {
+            (Some(src), Some(chain)) => {
+                let alpha = mip.roughness * mip.roughness;
+                let lobe = 4.0 * super::prefilter::lobe_normalization(alpha);
+                let extra = |n: glam::Vec3| super::suns::prefiltered(&disks, n, alpha, lobe).to_array();
+                Some(super::prefilter::mip_error_with(src, chain, mip, opts.samples, None, &extra))
+            }
+            _ => None,
+        };
+        reports.push(ProductReport {
+            product: Product::SpecularMip(mip.level),
+            seconds: mip.seconds,
+            error: err.clone().map(ProductError::Specular),
+        });
+        baked.mip_errors.extend(err);
+    }
+    if let Some(lut) = &baked.lut {
+        let error = if opts.measure_errors {
+            let cache = super::brdf_lut::cache_dir();
+            let (_, e, _) =
+                BrdfLut::stored_with(cache.as_deref(), opts.lut_size, opts.masking, opts.lut_samples, device)?;
+            Some(ProductError::Lut { max_abs_error_vs_16x_samples: e })
+        } else {
+            None
+        };
+        reports.push(ProductReport { product: Product::BrdfLut, seconds: lut.seconds, error });
+    }
+    if let (Some(sh), Some(cube)) = (&baked.sh, &baked.irradiance) {
+        let (sh_error, cube_error) =
+            if opts.measure_errors { irradiance_errors(img, layout, sh, cube) } else { (None, None) };
+        reports.push(ProductReport { product: Product::Sh9, seconds: sh.seconds, error: sh_error });
+        reports.push(ProductReport { product: Product::IrradianceCube, seconds: cube.seconds, error: cube_error });
+    }
+    baked.reports = reports;
+    let power_share = det.report.lights.iter().map(|l| l.power_share).sum::<f64>();
+    baked.split_lights = Some(SplitLights {
+        note: format!(
+            "{} light{} ({:.1}% of the power) taken out as disks of {} degrees, added back exactly to every product; the residual baked as usual",
+            suns.len(),
+            if suns.len() == 1 { "" } else { "s" },
+            100.0 * power_share,
+            suns.iter().map(|s| format!("{:.2}", s.angular_diameter_deg)).collect::<Vec<_>>().join(", ")
+        ),
+        suns,
+        power_share,
+        detect_seconds,
+        add_seconds,
+    });
+    baked.seconds = t0.elapsed().as_secs_f64();
+    progress.update(1.0, "done");
+    Ok(baked)
 }
 
 /// The specular mips the plan asks for, each with its report (and error when measured).
@@ -289,40 +443,48 @@ fn bake_irradiance(
     let (img, layout) = src.source();
     let sh = ShIrradiance::project(img, layout, opts.sh_window);
     let cube = IrradianceCube::from_split(src, opts.irradiance_size, device)?;
-    let (sh_error, cube_error) = if opts.measure_errors {
-        let exact = super::irradiance::ConvolutionSource::new(img, layout);
-        let dirs = super::sh::fibonacci_sphere(64);
-        let rel = |a: f32, b: f32| ((a - b) as f64).abs() / (b as f64).abs().max(1e-12);
-        let (mut sh_mean, mut sh_max, mut cube_mean, mut cube_max) = (0.0, 0.0f64, 0.0, 0.0f64);
-        for &d in &dirs {
-            let want = crate::luminance(exact.irradiance(d));
-            let e1 = rel(crate::luminance(sh.irradiance(d)), want);
-            let e2 = rel(crate::luminance(cube.lookup(d)), want);
-            sh_mean += e1 / dirs.len() as f64;
-            cube_mean += e2 / dirs.len() as f64;
-            sh_max = sh_max.max(e1);
-            cube_max = cube_max.max(e2);
-        }
-        (
-            Some(ProductError::Irradiance {
-                mean_relative_luminance_error: sh_mean,
-                max_relative_luminance_error: sh_max,
-                window_t: Some(sh.window_t),
-                note: None,
-            }),
-            Some(ProductError::Irradiance {
-                mean_relative_luminance_error: cube_mean,
-                max_relative_luminance_error: cube_max,
-                window_t: None,
-                note: Some("nearest texel of the cube vs exact convolution at the direction"),
-            }),
-        )
-    } else {
-        (None, None)
-    };
+    let (sh_error, cube_error) =
+        if opts.measure_errors { irradiance_errors(img, layout, &sh, &cube) } else { (None, None) };
     reports.push(ProductReport { product: Product::Sh9, seconds: sh.seconds, error: sh_error });
     reports.push(ProductReport { product: Product::IrradianceCube, seconds: cube.seconds, error: cube_error });
     Ok((sh, cube))
+}
+
+/// SH9's and the irradiance cube's errors at 64 fixed directions against the exact
+/// convolution of `img`.
+fn irradiance_errors(
+    img: &HdrImage,
+    layout: Layout,
+    sh: &ShIrradiance,
+    cube: &IrradianceCube,
+) -> (Option<ProductError>, Option<ProductError>) {
+    let exact = super::irradiance::ConvolutionSource::new(img, layout);
+    let dirs = super::sh::fibonacci_sphere(64);
+    let rel = |a: f32, b: f32| ((a - b) as f64).abs() / (b as f64).abs().max(1e-12);
+    let (mut sh_mean, mut sh_max, mut cube_mean, mut cube_max) = (0.0, 0.0f64, 0.0, 0.0f64);
+    for &d in &dirs {
+        let want = crate::luminance(exact.irradiance(d));
+        let e1 = rel(crate::luminance(sh.irradiance(d)), want);
+        let e2 = rel(crate::luminance(cube.lookup(d)), want);
+        sh_mean += e1 / dirs.len() as f64;
+        cube_mean += e2 / dirs.len() as f64;
+        sh_max = sh_max.max(e1);
+        cube_max = cube_max.max(e2);
+    }
+    (
+        Some(ProductError::Irradiance {
+            mean_relative_luminance_error: sh_mean,
+            max_relative_luminance_error: sh_max,
+            window_t: Some(sh.window_t),
+            note: None,
+        }),
+        Some(ProductError::Irradiance {
+            mean_relative_luminance_error: cube_mean,
+            max_relative_luminance_error: cube_max,
+            window_t: None,
+            note: Some("nearest texel of the cube vs exact convolution at the direction"),
+        }),
+    )
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), Error> {
@@ -601,11 +763,12 @@ pub fn export(baked: &Baked, source: &BakeSource, dir: &Path, opts: &BakeOptions
         "products": baked.reports,
         "total_seconds": baked.seconds,
         "device": baked.device,
+        "split_lights": baked.split_lights,
         "options": {
             "size": opts.size, "mips": opts.mip_count(), "samples": opts.samples, "lut_size": opts.lut_size,
             "lut_samples": opts.lut_samples, "masking": opts.masking, "irradiance_size": opts.irradiance_size,
             "float32": opts.float32, "exr": opts.exr, "dds": opts.dds,
-            "bc6h_ktx2": opts.bc6h_ktx2, "bc6h_dds": opts.bc6h_dds,
+            "bc6h_ktx2": opts.bc6h_ktx2, "bc6h_dds": opts.bc6h_dds, "split_lights": opts.split_lights,
         },
         "bc6h": out.bc6h,
         "gltf": out.gltf,

@@ -111,6 +111,15 @@ impl ShIrradiance {
         sh
     }
 
+    /// Choose the window again for the current radiance coefficients (after light was added).
+    pub fn rewindow(&mut self, windowing: Windowing) {
+        self.window_t = match windowing {
+            Windowing::None => 0.0,
+            Windowing::Fixed(t) => t.max(0.0),
+            Windowing::Auto => self.smallest_non_negative_window(),
+        };
+    }
+
     /// Irradiance coefficients `A_l w_l L_lm` (what an engine evaluates with the basis).
     pub fn irradiance_coefficients(&self) -> [[f64; 3]; 9] {
         self.coefficients_with_window(self.window_t)

@@ -83,6 +83,10 @@ pub struct BakeArgs {
     /// run: cpu, or gpu (wgpu compute; plan, split and error report stay on the CPU)
     #[arg(long, value_enum, default_value = "cpu")]
     pub device: BakeDeviceArg,
+    /// Take the map's lights (sun, softboxes: `envscope lights`) out, bake the residual, and
+    /// add each light back as a uniform disk integrated exactly into every product
+    #[arg(long)]
+    pub split_lights: bool,
     #[command(flatten)]
     pub limits: LimitArgs,
 }
@@ -170,6 +174,7 @@ pub fn run(a: &BakeArgs) -> CliResult {
         lut_size: a.lut_size,
         masking: a.masking.into(),
         float32: a.float32,
+        split_lights: a.split_lights,
         ..Default::default()
     };
     for f in &a.format {
@@ -257,6 +262,12 @@ pub fn run(a: &BakeArgs) -> CliResult {
             dir.display(),
             written.files.len()
         );
+        if let Some(split) = &baked.split_lights {
+            println!(
+                "  split lights: {} (finding {:.3} s, adding {:.3} s)",
+                split.note, split.detect_seconds, split.add_seconds
+            );
+        }
         for r in &baked.reports {
             let err = r.error.as_ref().map(|e| serde_json::to_string(e).expect("json")).unwrap_or_default();
             println!("  {:<18} {:>8.4} s  {}", r.product.to_string(), r.seconds, err);

@@ -8,13 +8,13 @@ use crate::app::shortcuts::{keys_of, Action};
 use crate::app::widgets::{self, fmt_value, FULL_UV};
 use crate::app::{Command, Panel, PanelId, Shared};
 use crate::image::HdrImage;
+use crate::lights::Detection;
 use crate::mapping::Layout;
 use crate::model::compare::{self, CompareSource, CompareView, Compared, FlipMap};
 use crate::model::display::{self, DisplayMap, ErrorRamp, Look, LookAround, Projection, Special};
 use crate::model::jobs::{take_finished, Job};
 use crate::model::lights as lights_model;
 use crate::model::map::MapData;
-use crate::lights::Detection;
 use eframe::egui::{self, Color32, Rect, Sense, TextureHandle, Vec2};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -278,9 +278,10 @@ impl ViewerPanel {
         if self.export_lights_job.is_some() {
             return;
         }
-        self.export_lights_job = Some(shared.jobs.spawn("exporting the lights", move |_| {
-            lights_model::export(&a, &det, &dir).map(|files| (dir, files))
-        }));
+        self.export_lights_job =
+            Some(shared.jobs.spawn("exporting the lights", move |_| {
+                lights_model::export(&a, &det, &dir).map(|files| (dir, files))
+            }));
     }
 
     pub fn set_projection(&mut self, p: Projection) {
@@ -925,7 +926,10 @@ impl Panel for ViewerPanel {
                 split_line(&painter, rect, split_x);
             }
             let to_screen = |p: glam::Vec2| {
-                egui::pos2(rect.left() + (p.x + 1.0) * 0.5 * rect.width(), rect.top() + (1.0 - p.y) * 0.5 * rect.height())
+                egui::pos2(
+                    rect.left() + (p.x + 1.0) * 0.5 * rect.width(),
+                    rect.top() + (1.0 - p.y) * 0.5 * rect.height(),
+                )
             };
             let marks = self.light_marks(&map, to_screen, proj, rect.width() / rect.height().max(1.0));
             draw_light_marks(&painter.with_clip_rect(rect), &marks);
@@ -1122,9 +1126,9 @@ impl Panel for ViewerPanel {
         }
         if let Some(a) = shared.map.clone() {
             self.lights_exported = None;
-            self.lights_job = Some(shared.jobs.spawn("finding the lights", move |pr| {
-                lights_model::detect(&a, pr).map(|d| (a.id, d))
-            }));
+            self.lights_job = Some(
+                shared.jobs.spawn("finding the lights", move |pr| lights_model::detect(&a, pr).map(|d| (a.id, d))),
+            );
         }
         // A residual belongs to the map it was extracted from.
         if self.compared.as_ref().is_some_and(|c| c.source == CompareSource::Residual) {
