@@ -489,6 +489,7 @@ fn sun_contains(k: u32, d: vec3f) -> bool {
     return 0.5 * dot(c, c) <= params.suns[k].one_minus_cos.x;
 }
 
+// Mirror: trace::sun::Sun::solid_angle
 fn sun_solid_angle(k: u32) -> f32 {
     return TAU * params.suns[k].one_minus_cos.x;
 }
@@ -515,6 +516,7 @@ fn suns_pdf(d: vec3f) -> f32 {
     return p;
 }
 
+// Mirror: trace::sun::SunSample
 struct SunSample {
     dir: vec3f,
     pdf: f32,

@@ -21,10 +21,12 @@
 //!   alias tables, warps, QMC points, the environment samplers (`env`, `env-classic`,
 //!   `env-compensated`, `uniform`) and the weight rule they share, the chi-square harness and
 //!   power estimators that report error against time.
+//! - [`lights`]: the lights of a map (sun, softboxes): detection, strength, colour
+//!   temperature, clipping, extraction into a residual plus sun lights, the glTF fragment.
 //! - [`bake`]: split-sum products (prefiltered specular cube, BRDF LUT, SH9, irradiance
 //!   cube), the bake plan for a scene, export.
-//! - [`trace`]: the CPU reference path tracer (BSDFs, env NEE + MIS, split-sum shading, image
-//!   metrics, error against time).
+//! - [`trace`]: the CPU reference path tracer (BSDFs, env and sun-light NEE + MIS, split-sum
+//!   shading, image metrics, error against time).
 //! - [`gpu`] (feature `gpu`): the wgpu/WGSL tracer, its light table, the WGSL integer codes
 //!   generated from the Rust enums, formula parity.
 //! - [`model`]: what the app computes, without egui (map loading, display copy, pdf, samples,

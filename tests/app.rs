@@ -1438,3 +1438,38 @@ fn the_viewer_marks_the_lights_extracts_them_and_exports_the_files() {
     settle(&mut h);
     assert!(h.state().panels.viewer.compared.is_none());
 }
+
+#[test]
+fn the_preview_renders_with_the_extracted_lights() {
+    use envscope::app::panels::PreviewSettings;
+    if !gpu_available() {
+        return;
+    }
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    let plain = PreviewSettings { target_spp: 16, ..Default::default() };
+    h.state_mut().push(Command::SetPreviewSettings(plain.clone()));
+    h.state_mut().push(Command::ShowPanel(PanelId::Preview));
+    settle(&mut h);
+    let (plain_relmse, plain_images) = {
+        let s = preview_status(&h);
+        let s = s.lock().unwrap();
+        (s.split_relmse.unwrap(), s.images.clone().unwrap())
+    };
+    h.state_mut().push(Command::SetPreviewSettings(PreviewSettings { extracted_lights: true, ..plain }));
+    settle(&mut h);
+    let e = h.state().panels.preview.extraction.clone().expect("the lights were extracted");
+    assert_eq!(e.2.len(), 1, "the embedded map has one sun");
+    h.get_by_label_contains("sun light(s) (");
+    let s = preview_status(&h);
+    let s = s.lock().unwrap();
+    assert!(s.error.is_none(), "{:?}", s.error);
+    assert_eq!(s.spp, 16);
+    assert!(s.notes.iter().any(|n| n.component == "sun lights" && n.used), "plan: {:?}", s.notes);
+    assert!(s.split_note.contains("sun light(s) added as exact disks"), "{}", s.split_note);
+    // The split-sum carries the sun too: its error against the path tracer stays of the same
+    // size as with the map as it is, and the picture changes only by noise.
+    let relmse = s.split_relmse.unwrap();
+    assert!(relmse.is_finite() && relmse < 2.0 * plain_relmse + 0.01, "{relmse} vs {plain_relmse}");
+    assert_ne!(s.images.as_ref().unwrap().trace, plain_images.trace);
+}

@@ -248,6 +248,45 @@ pub fn bake_on(
     })
 }
 
+/// Add sun disks (in the map's frame) to every product of `baked`: the glossy levels, mip 0,
+/// the irradiance cube and SH9 (whose window is chosen again). Returns the seconds taken; each
+/// product's time grows by its share.
+pub fn add_suns(baked: &mut Baked, disks: &[super::suns::SunDisk], sh_window: Windowing) -> f64 {
+    let t_add = Instant::now();
+    for mip in baked.mips.iter_mut().flatten() {
+        let t = Instant::now();
+        let alpha = mip.roughness * mip.roughness;
+        for d in disks {
+            if mip.level == 0 {
+                d.add_to_mip0(&mut mip.strip);
+            } else {
+                d.add_to_level(&mut mip.strip, alpha, 4.0 * super::prefilter::lobe_normalization(alpha));
+            }
+        }
+        mip.seconds += t.elapsed().as_secs_f64();
+    }
+    if let Some(cube) = &mut baked.irradiance {
+        let t = Instant::now();
+        for d in disks {
+            d.add_to_irradiance(&mut cube.strip);
+        }
+        cube.seconds += t.elapsed().as_secs_f64();
+    }
+    if let Some(sh) = &mut baked.sh {
+        let t = Instant::now();
+        for d in disks {
+            for (o, a) in sh.radiance.iter_mut().zip(d.sh_radiance()) {
+                for (oc, ac) in o.iter_mut().zip(a) {
+                    *oc += ac;
+                }
+            }
+        }
+        sh.rewindow(sh_window);
+        sh.seconds += t.elapsed().as_secs_f64();
+    }
+    t_add.elapsed().as_secs_f64()
+}
+
 /// [`bake_on`] with the lights split off: the residual baked as usual, each light's disk added
 /// to every product exactly, and every error measured against the brute force of the original
 /// map (not the residual), so the report compares with a plain bake's.
@@ -281,39 +320,7 @@ fn bake_split_lights(
     let inner = BakeOptions { measure_errors: false, ..plain };
     let mut baked = bake_on(&residual, layout, scene, &inner, progress, device)?;
     progress.update(0.95, "adding the lights");
-    let t_add = Instant::now();
-    for mip in baked.mips.iter_mut().flatten() {
-        let t = Instant::now();
-        let alpha = mip.roughness * mip.roughness;
-        for d in &disks {
-            if mip.level == 0 {
-                d.add_to_mip0(&mut mip.strip);
-            } else {
-                d.add_to_level(&mut mip.strip, alpha, 4.0 * super::prefilter::lobe_normalization(alpha));
-            }
-        }
-        mip.seconds += t.elapsed().as_secs_f64();
-    }
-    if let Some(cube) = &mut baked.irradiance {
-        let t = Instant::now();
-        for d in &disks {
-            d.add_to_irradiance(&mut cube.strip);
-        }
-        cube.seconds += t.elapsed().as_secs_f64();
-    }
-    if let Some(sh) = &mut baked.sh {
-        let t = Instant::now();
-        for d in &disks {
-            for (o, a) in sh.radiance.iter_mut().zip(d.sh_radiance()) {
-                for c in 0..3 {
-                    o[c] += a[c];
-                }
-            }
-        }
-        sh.rewindow(opts.sh_window);
-        sh.seconds += t.elapsed().as_secs_f64();
-    }
-    let add_seconds = t_add.elapsed().as_secs_f64();
+    let add_seconds = add_suns(&mut baked, &disks, opts.sh_window);
     // Reports: each product's time, its error against the original map.
     let mut reports = Vec::new();
     baked.mip_errors.clear();

@@ -99,8 +99,8 @@ impl SunDisk {
         for &l in &self.points {
             let b = super::sh::basis(l);
             for (o, bk) in out.iter_mut().zip(b) {
-                for c in 0..3 {
-                    o[c] += bk * self.radiance[c] as f64 * w;
+                for (oc, rc) in o.iter_mut().zip(self.radiance.to_array()) {
+                    *oc += bk * rc as f64 * w;
                 }
             }
         }
@@ -124,10 +124,7 @@ impl SunDisk {
         let omegas = Layout::CubeStrip.texel_solid_angles(w, h);
         strip.pixels_mut().par_iter_mut().zip(acc.par_iter().zip(omegas.par_iter())).for_each(|(p, (&a, &om))| {
             if a > 0.0 && om > 0.0 {
-                let share = (a / om) as f32;
-                for c in 0..3 {
-                    p[c] += self.radiance[c] * share;
-                }
+                add_rgb(p, self.radiance * (a / om) as f32);
             }
         });
     }

@@ -60,6 +60,8 @@ pub struct BakeSettings {
     pub bc6h: bool,
     pub float32: bool,
     pub device: BakeDeviceChoice,
+    /// `bake --split-lights`: the map's lights added back as exact disks.
+    pub split_lights: bool,
 }
 
 impl Default for BakeSettings {
@@ -79,6 +81,7 @@ impl Default for BakeSettings {
             bc6h: false,
             float32: false,
             device: BakeDeviceChoice::Cpu,
+            split_lights: false,
         }
     }
 }
@@ -98,6 +101,7 @@ impl BakeSettings {
             dds: self.dds,
             bc6h_ktx2: self.bc6h,
             bc6h_dds: self.bc6h && self.dds,
+            split_lights: self.split_lights,
             ..Default::default()
         }
     }

@@ -682,12 +682,23 @@ impl Worker {
             };
             let t0 = Instant::now();
             match bake(env, Layout::Equirect, None, &opts, &Silent::default()) {
-                Ok(b) => {
+                Ok(mut b) => {
+                    let suns = req.scene.suns();
+                    if !suns.is_empty() {
+                        // The scene's sun lights are part of its environment: the products
+                        // carry them as the bake --split-lights does.
+                        crate::bake::run::add_suns(&mut b, &crate::bake::suns::disks(&suns), opts.sh_window);
+                    }
                     let note = format!(
-                        "split-sum products: every product baked in memory ({}-texel faces, {} mips); materials \
+                        "split-sum products: every product baked in memory ({}-texel faces, {} mips{}); materials \
                          are edited live, so nothing is left out",
                         opts.size,
-                        opts.mip_count()
+                        opts.mip_count(),
+                        if suns.is_empty() {
+                            String::new()
+                        } else {
+                            format!(", the {} sun light(s) added as exact disks", suns.len())
+                        }
                     );
                     let seconds = t0.elapsed().as_secs_f64();
                     self.products = Some((map_id, Arc::new(SplitSum::from_baked(&b))));

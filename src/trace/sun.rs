@@ -32,6 +32,7 @@ pub struct Sun {
 }
 
 impl Sun {
+    /// Mirror: `fn sun_solid_angle` in shaders/common.wgsl.
     #[inline]
     pub fn solid_angle(&self) -> f32 {
         std::f32::consts::TAU * self.one_minus_cos
@@ -39,6 +40,7 @@ impl Sun {
 
     /// Whether `d` (unit, world) is inside the cone. The cone's edge is compared on
     /// `1 - cos`, since for a small sun `cos` sits within a few ulps of 1.
+    /// Mirror: `fn sun_contains` in shaders/common.wgsl.
     #[inline]
     pub fn contains(&self, d: Vec3) -> bool {
         // |d - c|^2 = 2 (1 - cos): exact where the dot product rounds to 1.

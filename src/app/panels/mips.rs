@@ -247,6 +247,9 @@ fn products_table(ui: &mut egui::Ui, result: &BakeResult, stable: bool) {
         if let Some(why) = &result.fallback {
             ui.colored_label(Color32::from_rgb(220, 170, 70), why);
         }
+        if let Some(split) = &baked.split_lights {
+            ui.label(format!("split lights: {}", split.note));
+        }
         egui::Grid::new("products").num_columns(6).striped(true).show(ui, |ui| {
             ui.label("product");
             ui.label("seconds");
@@ -440,6 +443,12 @@ impl Panel for MipsPanel {
                 .response
                 .labelled_by(device_label.id)
                 .on_hover_text("where mip 0, the glossy levels and the irradiance cube are computed");
+            ui.end_row();
+            ui.label("lights");
+            ui.checkbox(&mut s.split_lights, "split off as disks").on_hover_text(
+                "bake --split-lights: the map's lights (Viewer › Lights) taken out, the residual baked, each light \
+                 added back as a uniform disk integrated exactly; errors still against the map as it is",
+            );
             ui.end_row();
             let masking_label = ui.label("masking");
             egui::ComboBox::from_id_salt("bake masking")

@@ -14,6 +14,7 @@ use crate::scene::{MaterialDesc, BUILTIN};
 use crate::trace::render::LightStrategy;
 use eframe::egui::{self, Color32, Sense, TextureHandle, Vec2};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Preview options (persisted).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -27,6 +28,9 @@ pub struct PreviewSettings {
     pub sweep_seconds: f64,
     /// What the split-sum error image shows.
     pub error_metric: SplitErrorMetric,
+    /// Light the scene by the map's extracted lights (sun lights) over its residual instead
+    /// of the map as it is ([`crate::lights`]).
+    pub extracted_lights: bool,
 }
 
 impl Default for PreviewSettings {
@@ -38,9 +42,17 @@ impl Default for PreviewSettings {
             reference_spp: 1024,
             sweep_seconds: 3.0,
             error_metric: SplitErrorMetric::RelMse,
+            extracted_lights: false,
         }
     }
 }
+
+/// The preview's worker keys its caches (products, reference) by map id: a residual with its
+/// suns is another environment, so it gets the map's id with this bit set.
+const EXTRACTED_ID_BIT: u64 = 1 << 62;
+
+/// A map's lights, extracted for the preview: the map id, the residual, the suns, a note.
+type Extraction = (u64, Arc<HdrImage>, Vec<crate::scene::LightDesc>, String);
 
 pub struct PreviewPanel {
     pub settings: PreviewSettings,
@@ -51,18 +63,40 @@ pub struct PreviewPanel {
     textures: Option<(u64, [TextureHandle; 3])>,
     /// The shared split-sum products last handed to the worker.
     products_given: Option<std::sync::Arc<crate::trace::split_sum::SplitSum>>,
+    /// The map's lights extracted (with `extracted_lights`), and the job extracting them.
+    pub extraction: Option<Extraction>,
+    extraction_job: Option<Job<Extraction>>,
 }
 
 impl PreviewPanel {
     pub fn new(settings: PreviewSettings) -> PreviewPanel {
-        PreviewPanel { settings, worker: None, reference_job: None, textures: None, products_given: None }
+        PreviewPanel {
+            settings,
+            worker: None,
+            reference_job: None,
+            textures: None,
+            products_given: None,
+            extraction: None,
+            extraction_job: None,
+        }
+    }
+
+    /// The extraction of map `id` when it is ready.
+    fn extraction_of(&self, id: u64) -> Option<&Extraction> {
+        self.extraction.as_ref().filter(|e| e.0 == id)
     }
 
     /// What the worker should show, from the state.
     pub fn request(&self, shared: &Shared) -> PreviewRequest {
         let p = &self.settings;
+        let mut scene = shared.scene.current();
+        if p.extracted_lights {
+            if let Some(e) = self.extraction_of(shared.map_id()) {
+                scene.lights = e.2.clone();
+            }
+        }
         PreviewRequest {
-            scene: shared.scene.current(),
+            scene,
             strategy: p.strategy,
             device: p.device,
             target_spp: p.target_spp.max(1),
@@ -81,8 +115,37 @@ impl PreviewPanel {
             }
             return;
         }
-        let Some(env) = shared.trace_env() else { return };
-        let id = shared.map_id();
+        let Some(mut env) = shared.trace_env() else { return };
+        let mut id = shared.map_id();
+        if self.settings.extracted_lights {
+            match self.extraction_of(id) {
+                Some(e) => {
+                    env = e.1.clone();
+                    id |= EXTRACTED_ID_BIT;
+                }
+                None => {
+                    if self.extraction_job.is_none() {
+                        let map_env = env.clone();
+                        self.extraction_job = Some(shared.jobs.spawn("extracting the lights", move |_| {
+                            let det = crate::lights::detect(&map_env, crate::mapping::Layout::Equirect);
+                            let suns: Vec<_> =
+                                det.report.suns().into_iter().map(crate::scene::LightDesc::Sun).collect();
+                            let note = if suns.is_empty() {
+                                "no light found: the map is its own residual".to_string()
+                            } else {
+                                format!(
+                                    "{} sun light(s) ({:.1}% of the power) over the residual",
+                                    suns.len(),
+                                    100.0 * det.report.lights.iter().map(|l| l.power_share).sum::<f64>()
+                                )
+                            };
+                            Ok((id, Arc::new(det.residual(&map_env)), suns, note))
+                        }));
+                    }
+                    return;
+                }
+            }
+        }
         if self.worker.is_none() {
             let disabled = shared.no_gpu.then(|| "the GPU is turned off (--no-gpu)".to_string());
             self.worker = Some(Preview::start(shared.repaint_fn(), disabled));
@@ -91,8 +154,9 @@ impl PreviewPanel {
         if let Some(w) = &mut self.worker {
             w.pause(false);
             w.request(&request, id, &env);
-            // A full bake of this map made in the Mips tab: its products replace the preview's own.
-            if let Some((products, note)) = shared.bakes.split_sum(id) {
+            // A full bake of this map made in the Mips tab: its products replace the preview's own
+            // (not for the extracted lights: the bake is of the map as it is).
+            if let Some((products, note)) = shared.bakes.split_sum(id).filter(|_| id & EXTRACTED_ID_BIT == 0) {
                 if !self.products_given.as_ref().is_some_and(|g| std::sync::Arc::ptr_eq(g, &products)) {
                     self.products_given = Some(products.clone());
                     w.use_products(id, products, note);
@@ -442,11 +506,19 @@ impl Panel for PreviewPanel {
             Some(Err(e)) => shared.job_ended("reference not loaded", e),
             None => {}
         }
+        match take_finished(&mut self.extraction_job) {
+            Some(Ok(e)) => self.extraction = Some(e),
+            Some(Err(e)) => {
+                shared.job_ended("lights not extracted; the preview shows the map as it is", e);
+                self.settings.extracted_lights = false;
+            }
+            None => {}
+        }
         self.sync(shown, shared);
     }
 
     fn busy(&self, shown: bool) -> bool {
-        shown && self.worker.as_ref().is_some_and(|w| w.busy())
+        self.extraction_job.is_some() || (shown && self.worker.as_ref().is_some_and(|w| w.busy()))
     }
 
     fn screenshot_setup(&mut self, shared: &mut Shared) {
@@ -521,6 +593,16 @@ impl Panel for PreviewPanel {
         });
         if scene_name != shared.scene.name {
             shared.push(Command::PickScene(scene_name));
+        }
+        ui.checkbox(&mut p.extracted_lights, "light by the extracted lights").on_hover_text(
+            "the map's lights (envscope lights) as sun lights, sampled exactly, over the map without them; \
+             the split-sum products carry the same suns",
+        );
+        if p.extracted_lights {
+            match self.extraction_of(shared.map_id()) {
+                Some(e) => ui.label(&e.3),
+                None => ui.label("extracting the lights…"),
+            };
         }
         ui.label("drag the left image to orbit, scroll to dolly");
         if ui.button("Reset camera").on_hover_text("the scene's own camera").clicked() {

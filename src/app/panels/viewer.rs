@@ -65,7 +65,10 @@ const LIGHT_MARK_MIN_POINTS: f32 = 7.0;
 
 /// Draw each light's outline (`lines` in screen points per light), a ring where it is too
 /// small to see, and its label.
-fn draw_light_marks(painter: &egui::Painter, marks: &[(Vec<Vec<egui::Pos2>>, Option<egui::Pos2>, String)]) {
+/// A light's mark on screen: its outline's pieces, its centre when on screen, its label.
+type LightMark = (Vec<Vec<egui::Pos2>>, Option<egui::Pos2>, String);
+
+fn draw_light_marks(painter: &egui::Painter, marks: &[LightMark]) {
     let stroke = egui::Stroke::new(1.5, LIGHT_INK);
     for (lines, centre, text) in marks {
         for line in lines {
@@ -699,12 +702,12 @@ impl ViewerPanel {
         for (i, l) in r.lights.iter().enumerate() {
             let name = crate::lights::light_name(i, l);
             ui.label(egui::RichText::new(lights_model::label(i, l)).strong());
-            ui.monospace(format!(
-                "  {:.2}° across, {:.1}% of the irradiance facing it\n  peak {}, colour {}",
+            ui.label(format!(
+                "{:.2}° across, peak {}, {}; {:.0}% of the irradiance on a surface facing it",
                 l.angular_diameter_deg,
-                100.0 * l.irradiance_share,
                 fmt_value(l.peak_luminance as f32),
-                l.cct_kelvin.map(|t| format!("{t:.0} K")).unwrap_or_else(|| "off the Planckian locus".into())
+                l.cct_kelvin.map(|t| format!("{t:.0} K")).unwrap_or_else(|| "off the Planckian locus".into()),
+                100.0 * l.irradiance_share
             ))
             .on_hover_text(format!(
                 "{name}: power {:.4e} (luminance x sr above its background {:.3e}), {} texels, {:.3e} sr",
@@ -743,7 +746,7 @@ impl ViewerPanel {
         to_screen: impl Fn(glam::Vec2) -> egui::Pos2,
         proj: Projection,
         aspect: f32,
-    ) -> Vec<(Vec<Vec<egui::Pos2>>, Option<egui::Pos2>, String)> {
+    ) -> Vec<LightMark> {
         let Some(det) = self.lights_of(map).filter(|_| self.settings.mark_lights) else { return Vec::new() };
         let la = self.settings.look_around;
         det.report
