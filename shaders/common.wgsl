@@ -39,8 +39,8 @@ struct Params {
 struct SunLight {
     // unit direction toward the sun (world), cos of the half-angle
     dir_cos: vec4f,
-    // radiance rgb, probability of picking this sun
-    radiance_pmf: vec4f,
+    // radiance rgb, density of sampling it (1 / solid angle)
+    radiance_pdf: vec4f,
     // 1 - cos of the half-angle, unused x3
     one_minus_cos: vec4f,
 }
@@ -481,7 +481,7 @@ fn light_pdf(d: vec3f) -> f32 {
 }
 
 // ---------------------------------------------------------------------------------------
-// Sun lights (disks at infinity, sampled uniformly in their cones)
+// Sun lights (disks at infinity, each sampled uniformly in its cone)
 
 // Mirror: trace::sun::Sun::contains (compared on 1 - cos through the chord)
 fn sun_contains(k: u32, d: vec3f) -> bool {
@@ -489,9 +489,14 @@ fn sun_contains(k: u32, d: vec3f) -> bool {
     return 0.5 * dot(c, c) <= params.suns[k].one_minus_cos.x;
 }
 
-// Mirror: trace::sun::Sun::solid_angle
-fn sun_solid_angle(k: u32) -> f32 {
-    return TAU * params.suns[k].one_minus_cos.x;
+// Mirror: trace::sun::Sun::sample
+fn sun_sample(k: u32, u: vec2f) -> vec3f {
+    let c = params.suns[k].dir_cos.xyz;
+    let one_minus = u.x * params.suns[k].one_minus_cos.x;
+    let cos_t = 1.0 - one_minus;
+    let sin_t = sqrt(max(one_minus * (2.0 - one_minus), 0.0));
+    let phi = TAU * u.y;
+    return normalize(frame_t(c) * (sin_t * cos(phi)) + frame_b(c) * (sin_t * sin(phi)) + c * cos_t);
 }
 
 // Mirror: trace::sun::SunLights::eval
@@ -499,59 +504,21 @@ fn suns_eval(d: vec3f) -> vec3f {
     var l = vec3f(0.0);
     for (var k = 0u; k < params.sun_info.x; k = k + 1u) {
         if (sun_contains(k, d)) {
-            l = l + params.suns[k].radiance_pmf.xyz;
+            l = l + params.suns[k].radiance_pdf.xyz;
         }
     }
     return l;
 }
 
-// Mirror: trace::sun::SunLights::pdf
-fn suns_pdf(d: vec3f) -> f32 {
-    var p = 0.0;
+// Mirror: trace::sun::SunLights::eval_weighted (each sun by the power heuristic against pdf_bsdf)
+fn suns_eval_mis(d: vec3f, pdf_bsdf: f32) -> vec3f {
+    var l = vec3f(0.0);
     for (var k = 0u; k < params.sun_info.x; k = k + 1u) {
         if (sun_contains(k, d)) {
-            p = p + params.suns[k].radiance_pmf.w / sun_solid_angle(k);
+            l = l + params.suns[k].radiance_pdf.xyz * power_heuristic(pdf_bsdf, params.suns[k].radiance_pdf.w);
         }
     }
-    return p;
-}
-
-// Mirror: trace::sun::SunSample
-struct SunSample {
-    dir: vec3f,
-    pdf: f32,
-    radiance: vec3f,
-}
-
-// Mirror: trace::sun::SunLights::sample (u.x picks the sun, u.yz the direction in its cone)
-fn suns_sample(u: vec3f) -> SunSample {
-    let count = params.sun_info.x;
-    var pick = count - 1u;
-    var acc = 0.0;
-    for (var k = 0u; k < count; k = k + 1u) {
-        acc = acc + params.suns[k].radiance_pmf.w;
-        if (u.x < acc) {
-            pick = k;
-            break;
-        }
-    }
-    let c = params.suns[pick].dir_cos.xyz;
-    let one_minus = u.y * params.suns[pick].one_minus_cos.x;
-    let cos_t = 1.0 - one_minus;
-    let sin_t = sqrt(max(one_minus * (2.0 - one_minus), 0.0));
-    let phi = TAU * u.z;
-    let dir = normalize(frame_t(c) * (sin_t * cos(phi)) + frame_b(c) * (sin_t * sin(phi)) + c * cos_t);
-    var s: SunSample;
-    s.dir = dir;
-    s.pdf = params.suns[pick].radiance_pmf.w / sun_solid_angle(pick);
-    s.radiance = params.suns[pick].radiance_pmf.xyz;
-    for (var k = 0u; k < count; k = k + 1u) {
-        if (k != pick && sun_contains(k, dir)) {
-            s.pdf = s.pdf + params.suns[k].radiance_pmf.w / sun_solid_angle(k);
-            s.radiance = s.radiance + params.suns[k].radiance_pmf.xyz;
-        }
-    }
-    return s;
+    return l;
 }
 
 // ---------------------------------------------------------------------------------------

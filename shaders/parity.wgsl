@@ -42,11 +42,9 @@ fn parity_main(@builtin(global_invocation_id) gid: vec3u) {
         }
         case 12u: { r = vec4f(camera_dir(a.x, a.y), 0.0); }
         case 13u: { r = vec4f(frame_t(normalize(a.xyz)), frame_b(normalize(a.xyz)).x); }
-        case 14u: {
-            let s = suns_sample(a.xyz);
-            r = vec4f(s.dir, s.pdf);
-        }
-        case 15u: { r = vec4f(suns_eval(a.xyz), suns_pdf(a.xyz)); }
+        case 14u: { r = vec4f(sun_sample(u32(a.w), a.xy), params.suns[u32(a.w)].radiance_pdf.w); }
+        case 15u: { r = vec4f(suns_eval(a.xyz), 0.0); }
+        case 16u: { r = vec4f(suns_eval_mis(a.xyz, b.x), 0.0); }
         default: {}
     }
     out[i] = r;

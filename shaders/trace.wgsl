@@ -27,15 +27,15 @@ fn bsdf_hit_weight(strategy: u32, pdf_bsdf: f32, dir: vec3f) -> f32 {
     return power_heuristic(pdf_bsdf, light_pdf(env_to_local(dir)));
 }
 
-// Mirror: trace::render::Tracer::sun_hit_weight
-fn sun_hit_weight(strategy: u32, pdf_bsdf: f32, dir: vec3f) -> f32 {
+// Mirror: trace::render::Tracer::sun_hit
+fn sun_hit(strategy: u32, pdf_bsdf: f32, dir: vec3f) -> vec3f {
     if (strategy == STRATEGY_BSDF) {
-        return 1.0;
+        return suns_eval(dir);
     }
     if (strategy == STRATEGY_ENV || strategy == STRATEGY_UNIFORM) {
-        return 0.0;
+        return vec3f(0.0);
     }
-    return power_heuristic(pdf_bsdf, suns_pdf(dir));
+    return suns_eval_mis(dir, pdf_bsdf);
 }
 
 // Mirror: trace::render::Tracer::radiance
@@ -56,19 +56,22 @@ fn radiance(o_in: vec3f, d_in: vec3f, rng: ptr<function, Rng>) -> vec3f {
         let hit = intersect(o, d);
         if (!hit.found) {
             var w = 1.0;
-            var w_sun = 1.0;
             if (prev == PREV_CAMERA) {
                 w = select(1.0, 0.0, params.env.w > 0.5);
-                w_sun = w;
             } else if (prev == PREV_SAMPLED) {
                 w = bsdf_hit_weight(strategy, prev_pdf, d);
-                w_sun = sun_hit_weight(strategy, prev_pdf, d);
             }
             if (w > 0.0) {
                 sum = sum + throughput * env_eval(d) * w;
             }
-            if (has_suns && w_sun > 0.0) {
-                sum = sum + throughput * suns_eval(d) * w_sun;
+            if (has_suns) {
+                var sun = vec3f(0.0);
+                if (prev == PREV_SAMPLED) {
+                    sun = sun_hit(strategy, prev_pdf, d);
+                } else if (prev == PREV_DELTA || params.env.w <= 0.5) {
+                    sun = suns_eval(d);
+                }
+                sum = sum + throughput * sun;
             }
             break;
         }
@@ -110,16 +113,20 @@ fn radiance(o_in: vec3f, d_in: vec3f, rng: ptr<function, Rng>) -> vec3f {
             }
         }
         if (sample_suns && !delta) {
-            let ss = suns_sample(vec3f(rng_next(rng), rng_next(rng), rng_next(rng)));
-            if (dot(ss.dir, n) > 0.0) {
-                let wi = vec3f(dot(ss.dir, t), dot(ss.dir, b), dot(ss.dir, n));
+            for (var k = 0u; k < params.sun_info.x; k = k + 1u) {
+                let dir = sun_sample(k, vec2f(rng_next(rng), rng_next(rng)));
+                if (dot(dir, n) <= 0.0) {
+                    continue;
+                }
+                let wi = vec3f(dot(dir, t), dot(dir, b), dot(dir, n));
                 let f = bsdf_eval(m, wo, wi);
-                if (any(f != vec3f(0.0)) && !occluded(offset_origin(hit.point, n, ss.dir), ss.dir)) {
+                if (any(f != vec3f(0.0)) && !occluded(offset_origin(hit.point, n, dir), dir)) {
+                    let pdf = params.suns[k].radiance_pdf.w;
                     var w = 1.0;
                     if (mis) {
-                        w = power_heuristic(ss.pdf, bsdf_pdf(m, wo, wi));
+                        w = power_heuristic(pdf, bsdf_pdf(m, wo, wi));
                     }
-                    let c = throughput * f * ss.radiance * (w / ss.pdf);
+                    let c = throughput * f * params.suns[k].radiance_pdf.xyz * (w / pdf);
                     if (finite3(c)) {
                         sum = sum + c;
                     }

@@ -235,28 +235,30 @@ fn formulas_match_their_rust_twins() {
         })
         .collect();
     check("frame", 13, a.clone(), a, cpu, 4, 1e-5);
-    // Sun lights: samples (u.y below 1 - 1e-3, off the cone's rounding edge), then radiance
-    // and pdf at the sampled directions and at random ones.
+    // Sun lights: each sun's samples, then radiance (plain and MIS-weighted) at the sampled
+    // directions and at random ones.
     let suns = envscope::trace::sun::SunLights::of_scene(&s);
-    let su: Vec<[f32; 4]> = u.iter().map(|p| [p[0], p[1] * 0.999, p[2], 0.0]).collect();
+    let su: Vec<[f32; 4]> =
+        u.iter().enumerate().map(|(i, p)| [p[0] * 0.999, p[1], 0.0, (i % suns.suns.len()) as f32]).collect();
     let cpu: Vec<_> = su
         .iter()
         .map(|p| {
-            let ss = suns.sample([p[0], p[1], p[2]]).unwrap();
-            v4(ss.dir, ss.pdf)
+            let sun = &suns.suns[p[3] as usize];
+            v4(sun.sample([p[0], p[1]]), sun.pdf())
         })
         .collect();
-    check("suns_sample", 14, su.clone(), su, cpu.clone(), 4, 1e-4);
+    check("sun_sample", 14, su.clone(), su, cpu.clone(), 4, 1e-4);
     let probes: Vec<[f32; 4]> =
         cpu.iter().map(|c| [c[0], c[1], c[2], 0.0]).chain(dirs.iter().map(|&d| v4(d, 0.0))).collect();
-    let cpu: Vec<_> = probes
+    let cpu_eval: Vec<_> = probes.iter().map(|p| v4(suns.eval(Vec3::new(p[0], p[1], p[2])), 0.0)).collect();
+    check("suns_eval", 15, probes.clone(), probes.clone(), cpu_eval, 3, 1e-5);
+    let pdfs: Vec<[f32; 4]> = ub.iter().map(|q| [q[0] * 1e3, 0.0, 0.0, 0.0]).cycle().take(probes.len()).collect();
+    let cpu_mis: Vec<_> = probes
         .iter()
-        .map(|p| {
-            let d = Vec3::new(p[0], p[1], p[2]);
-            v4(suns.eval(d), suns.pdf(d))
-        })
+        .zip(&pdfs)
+        .map(|(p, q)| v4(suns.eval_weighted(Vec3::new(p[0], p[1], p[2]), |ps| power_heuristic(q[0], ps)), 0.0))
         .collect();
-    check("suns_eval + suns_pdf", 15, probes.clone(), probes, cpu, 4, 1e-5);
+    check("suns_eval_mis", 16, probes.clone(), pdfs, cpu_mis, 3, 1e-5);
     eprintln!("GPU formula parity (worst relative error): {}", report.join(", "));
     assert!(failures.is_empty(), "{}", failures.join("; "));
 }

@@ -13,7 +13,7 @@ use envscope::progress::Silent;
 use envscope::scene::{LightDesc, Scene, SunDesc};
 use envscope::stats::Statistics;
 use envscope::trace::{LightStrategy, TraceOptions, Tracer};
-use glam::{DVec3, Vec3};
+use glam::DVec3;
 
 const SUB: usize = 4;
 
@@ -331,48 +331,41 @@ fn a_diffuse_plane_under_a_sun_is_lit_by_its_exact_irradiance() {
 }
 
 #[test]
-fn sun_sampling_pdf_matches_its_samples_and_integrates_to_one() {
+fn each_sun_samples_its_cone_uniformly_with_an_exact_pdf() {
     let s = plane_scene(vec![
         SunDesc { direction: [0.3, 1.0, 0.2], angular_diameter_deg: 5.0, radiance: [1.0; 3] },
         SunDesc { direction: [0.32, 1.0, 0.2], angular_diameter_deg: 3.0, radiance: [5.0; 3] },
         SunDesc { direction: [-1.0, 0.1, 0.0], angular_diameter_deg: 0.01, radiance: [1e9; 3] },
     ]);
     let suns = envscope::trace::sun::SunLights::of_scene(&s);
+    assert_eq!(suns.suns.len(), 3);
     let mut rng = envscope::sampling::rng_for(3, 0);
     use rand::Rng;
-    let mut checked = 0;
-    for _ in 0..20000 {
-        let u = [rng.random::<f32>(), rng.random::<f32>() * 0.999, rng.random::<f32>()];
-        let ss = suns.sample(u).unwrap();
-        assert!(ss.pdf.is_finite() && ss.pdf > 0.0);
-        let p = suns.pdf(ss.dir);
-        assert!((p / ss.pdf - 1.0).abs() < 1e-4, "pdf(sample) {p} vs sample.pdf {}", ss.pdf);
-        assert_eq!(suns.eval(ss.dir), ss.radiance);
-        checked += 1;
+    for sun in &suns.suns {
+        // A 0.01-degree sun keeps its solid angle: 2 pi (1 - cos a) with 1 - cos a ~ 7.6e-9.
+        let want = std::f64::consts::TAU * (1.0 - (0.5 * 0.01f64).to_radians().cos());
+        if sun.radiance.x > 1e8 {
+            assert!((sun.solid_angle() as f64 / want - 1.0).abs() < 1e-3, "{} vs {want}", sun.solid_angle());
+        }
+        assert!(sun.pdf().is_finite() && sun.pdf() > 0.0);
+        // Uniform in solid angle: 1 - cos(theta) is uniform on [0, 1 - cos a], so its mean is
+        // half of that; every sample is inside the cone.
+        let n = 20000;
+        let mut mean = 0.0f64;
+        for _ in 0..n {
+            let d = sun.sample([rng.random::<f32>() * 0.999, rng.random::<f32>()]);
+            assert!(sun.contains(d), "sample outside its cone");
+            mean += 0.5 * (d - sun.dir).length_squared() as f64 / n as f64;
+        }
+        let half = 0.5 * sun.one_minus_cos as f64;
+        assert!((mean / half - 1.0).abs() < 0.03, "mean 1 - cos {mean} vs {half}");
     }
-    assert_eq!(checked, 20000);
-    // Integral of the pdf over the sphere by uniform sampling near the two overlapping suns
-    // plus the tiny one's exact mass: every sun's mass sums to 1.
-    let total: f32 = suns.suns.iter().map(|s| s.pmf).sum();
-    assert!((total - 1.0).abs() < 1e-6);
-    let tiny = &suns.suns[2];
-    assert!(tiny.one_minus_cos > 0.0 && tiny.solid_angle() > 0.0, "a 0.01-degree sun keeps a solid angle");
-    let n = 400_000;
-    let mut sum = 0.0f64;
-    let axis = Vec3::new(0.31, 1.0, 0.2).normalize();
-    let cap_cos = 0.99f32;
-    let cap_omega = std::f64::consts::TAU * (1.0 - cap_cos as f64);
-    let (t, b) = envscope::sampling::warp::frame(axis);
-    for _ in 0..n {
-        let c = 1.0 - rng.random::<f32>() * (1.0 - cap_cos);
-        let sn = (1.0 - c * c).max(0.0).sqrt();
-        let phi = std::f32::consts::TAU * rng.random::<f32>();
-        let d = (t * sn * phi.cos() + b * sn * phi.sin() + axis * c).normalize();
-        sum += suns.pdf(d) as f64;
-    }
-    let mass = sum / n as f64 * cap_omega;
-    let expected = (suns.suns[0].pmf + suns.suns[1].pmf) as f64;
-    assert!((mass / expected - 1.0).abs() < 0.01, "pdf mass in the cap {mass} vs {expected}");
+    // Overlapping cones: eval adds both, and the weighted eval with weight 1 is eval.
+    let d = suns.suns[1].dir;
+    assert_eq!(suns.eval(d), suns.suns[0].radiance + suns.suns[1].radiance);
+    assert_eq!(suns.eval_weighted(d, |_| 1.0), suns.eval(d));
+    assert_eq!(suns.eval_weighted(d, |_| 0.0), glam::Vec3::ZERO);
+    assert_eq!(suns.eval(-d), glam::Vec3::ZERO);
 }
 
 /// Mean and variance of 4x4-pixel regions over renders.

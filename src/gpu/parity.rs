@@ -8,8 +8,8 @@
 //! (+ its pdf), 7 `fresnel_schlick_rgb(f0 = a.xyz, cos = a.w)` and `power_heuristic(b.x, b.y)`,
 //! 8 `env_eval(a.xyz)`, 9 `light_sample(a.xy, a.zw, b.xy)`, 10 `light_pdf(a.xyz)`,
 //! 11 `sphere_t` of the sphere (0, 0.6, 0) r 0.6 from `a.xyz` along `b.xyz`, 12
-//! `camera_dir(a.x, a.y)`, 13 `frame_t(a.xyz)` and `frame_b(a.xyz).x`, 14 `suns_sample(a.xyz)`
-//! (direction, pdf), 15 `suns_eval(a.xyz)` and `suns_pdf(a.xyz)`.
+//! `camera_dir(a.x, a.y)`, 13 `frame_t(a.xyz)` and `frame_b(a.xyz).x`, 14 `sun_sample(k = a.w,
+//! a.xy)` (direction, the sun's pdf), 15 `suns_eval(a.xyz)`, 16 `suns_eval_mis(a.xyz, b.x)`.
 
 use super::tracer::GpuTracer;
 use wgpu::util::DeviceExt;

@@ -181,7 +181,7 @@ fn set_sun_params(params: &mut GpuParams, suns: &SunLights) {
     for (g, s) in params.suns.iter_mut().zip(&suns.suns) {
         *g = GpuSun {
             dir_cos: [s.dir.x, s.dir.y, s.dir.z, s.cos_max],
-            radiance_pmf: [s.radiance.x, s.radiance.y, s.radiance.z, s.pmf],
+            radiance_pdf: [s.radiance.x, s.radiance.y, s.radiance.z, s.pdf()],
             one_minus_cos: [s.one_minus_cos, 0.0, 0.0, 0.0],
         };
     }

@@ -36,8 +36,8 @@ pub struct GpuParams {
 pub struct GpuSun {
     /// unit direction toward the sun (world), cos of the half-angle.
     pub dir_cos: [f32; 4],
-    /// radiance rgb, probability of picking this sun.
-    pub radiance_pmf: [f32; 4],
+    /// radiance rgb, density of sampling it (1 / solid angle).
+    pub radiance_pdf: [f32; 4],
     /// 1 - cos of the half-angle, unused x3.
     pub one_minus_cos: [f32; 4],
 }

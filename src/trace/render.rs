@@ -12,8 +12,9 @@
 //! extends the path); `mis` and `mis-compensated` do both and weight them with the power
 //! heuristic. Delta lobes (mirrors) skip light sampling and take the environment they hit
 //! with weight 1 under every strategy. The scene's sun lights ([`super::sun`]) follow the same
-//! rule with their own sampler: `bsdf` finds them only by escaping rays, `env` and `uniform`
-//! only by sampling the suns, `mis` and `mis-compensated` both, with the power heuristic.
+//! rule with their own sampler (one shadow ray per sun): `bsdf` finds them only by escaping
+//! rays, `env` and `uniform` only by sampling the suns, `mis` and `mis-compensated` both, each
+//! sun with the power heuristic on its own pdf.
 
 use super::env::{EnvFilter, EnvLight};
 use super::geometry::{offset_origin, Geometry, Ray};
@@ -254,8 +255,10 @@ pub fn sun_note(scene: &Scene, suns: &SunLights, bsdfs: &[Bsdf], strategy: Light
     }
     let how = match strategy {
         LightStrategy::Bsdf => "found by BSDF sampling only (the bsdf strategy)",
-        LightStrategy::Env | LightStrategy::Uniform => "sampled uniformly in their cones (light sampling only)",
-        _ => "sampled uniformly in their cones, power heuristic with BSDF sampling",
+        LightStrategy::Env | LightStrategy::Uniform => {
+            "one shadow ray per sun, uniform in its cone (light sampling only)"
+        }
+        _ => "one shadow ray per sun, uniform in its cone, power heuristic with BSDF sampling",
     };
     let shaded = scene.max_depth >= 2 && !bsdfs.is_empty() && !bsdfs.iter().all(Bsdf::is_delta);
     let diameters: Vec<String> = scene.suns().iter().map(|s| format!("{:.2} deg", s.angular_diameter_deg)).collect();
@@ -385,14 +388,17 @@ impl Tracer {
         &self.suns
     }
 
-    /// Weight of sun radiance found by a BSDF-sampled ray of density `pdf_bsdf`.
-    /// Mirror: `fn sun_hit_weight` in shaders/trace.wgsl.
+    /// Sun radiance (weighted) found by a BSDF-sampled ray of density `pdf_bsdf`.
+    /// Mirror: `fn sun_hit` in shaders/trace.wgsl.
     #[inline]
-    fn sun_hit_weight(&self, pdf_bsdf: f32, dir: Vec3) -> f32 {
+    fn sun_hit(&self, pdf_bsdf: f32, dir: Vec3) -> Vec3 {
         match self.options.strategy {
-            LightStrategy::Bsdf => 1.0,
-            LightStrategy::Env | LightStrategy::Uniform => 0.0,
-            LightStrategy::Mis | LightStrategy::MisCompensated => power_heuristic(pdf_bsdf, self.suns.pdf(dir)),
+            LightStrategy::Bsdf => self.suns.eval(dir),
+            // Sampling the suns covers these paths.
+            LightStrategy::Env | LightStrategy::Uniform => Vec3::ZERO,
+            LightStrategy::Mis | LightStrategy::MisCompensated => {
+                self.suns.eval_weighted(dir, |pdf_sun| power_heuristic(pdf_bsdf, pdf_sun))
+            }
         }
     }
 
@@ -423,16 +429,21 @@ impl Tracer {
         let sample_suns = !self.suns.is_empty() && self.options.strategy != LightStrategy::Bsdf;
         for segment in 1..=self.max_depth {
             let Some(hit) = self.geometry.intersect(&ray) else {
-                let (w, w_sun) = match prev {
-                    Prev::Camera => ((!self.hide_env) as u8 as f32, (!self.hide_env) as u8 as f32),
-                    Prev::Delta => (1.0, 1.0),
-                    Prev::Sampled(pdf) => (self.bsdf_hit_weight(pdf, ray.dir), self.sun_hit_weight(pdf, ray.dir)),
+                let w = match prev {
+                    Prev::Camera => (!self.hide_env) as u8 as f32,
+                    Prev::Delta => 1.0,
+                    Prev::Sampled(pdf) => self.bsdf_hit_weight(pdf, ray.dir),
                 };
                 if w > 0.0 {
                     sum += throughput * self.light.eval(ray.dir) * w;
                 }
-                if w_sun > 0.0 && !self.suns.is_empty() {
-                    sum += throughput * self.suns.eval(ray.dir) * w_sun;
+                if !self.suns.is_empty() {
+                    let sun = match prev {
+                        Prev::Camera if self.hide_env => Vec3::ZERO,
+                        Prev::Camera | Prev::Delta => self.suns.eval(ray.dir),
+                        Prev::Sampled(pdf) => self.sun_hit(pdf, ray.dir),
+                    };
+                    sum += throughput * sun;
                 }
                 break;
             };
@@ -469,23 +480,20 @@ impl Tracer {
                 }
             }
             if sample_suns && !bsdf.is_delta() {
-                let u = [rng.random::<f32>(), rng.random::<f32>(), rng.random::<f32>()];
-                if let Some(ss) = self.suns.sample(u) {
-                    if ss.dir.dot(n) > 0.0 {
-                        let wi = to_local(ss.dir);
-                        let f = bsdf.eval(wo, wi);
-                        if f != Vec3::ZERO
-                            && !self
-                                .geometry
-                                .occluded(&Ray { origin: offset_origin(hit.point, n, ss.dir), dir: ss.dir })
-                        {
-                            let w = if self.options.strategy.is_mis() {
-                                power_heuristic(ss.pdf, bsdf.pdf(wo, wi))
-                            } else {
-                                1.0
-                            };
-                            sum += throughput * f * ss.radiance * (w / ss.pdf);
-                        }
+                for sun in &self.suns.suns {
+                    let dir = sun.sample([rng.random::<f32>(), rng.random::<f32>()]);
+                    if dir.dot(n) <= 0.0 {
+                        continue;
+                    }
+                    let wi = to_local(dir);
+                    let f = bsdf.eval(wo, wi);
+                    if f != Vec3::ZERO
+                        && !self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n, dir), dir })
+                    {
+                        let pdf = sun.pdf();
+                        let w =
+                            if self.options.strategy.is_mis() { power_heuristic(pdf, bsdf.pdf(wo, wi)) } else { 1.0 };
+                        sum += throughput * f * sun.radiance * (w / pdf);
                     }
                 }
             }

@@ -1,19 +1,19 @@
-//! Sun lights: disks of uniform radiance at infinity ([`crate::scene::SunDesc`]), sampled
-//! uniformly in their cones with an exact pdf.
+//! Sun lights: disks of uniform radiance at infinity ([`crate::scene::SunDesc`]), each sampled
+//! uniformly in its cone with an exact pdf.
 //!
-//! The suns are a second light beside the map: radiance from a direction is the map's plus
-//! every sun's whose cone holds it. Each light has its own estimator (next-event estimation of
-//! the map by its sampler, of the suns by this one), and each is weighted against BSDF
-//! sampling with the power heuristic under `mis`; the two lights carry different radiance, so
-//! their estimates add without a weight between them.
+//! The suns are lights beside the map: radiance from a direction is the map's plus every sun's
+//! whose cone holds it. Each light has its own estimator: the map's next-event estimation by its
+//! sampler, and one shadow ray per sun per shading point (every sun, not one picked: with a few
+//! softboxes on all sides, picking one by power wasted most draws on lights behind the surface).
+//! Under `mis` each sun is weighted against BSDF sampling with the power heuristic on its own
+//! pdf `1 / Omega`; the lights carry different radiance, so their estimates add without a
+//! weight between them.
 //!
 //! Conventions: a sun's `direction` is in the map's frame, turned with `env.rotation_y_deg`
 //! and scaled by `env.scale` like the map. A cone of half-angle `a` has solid angle
 //! `2 pi (1 - cos a)`, with `1 - cos a = 2 sin^2(a / 2)` computed in f64 so that a 0.01-degree
-//! sun keeps its digits. One sun is picked per sample with probability proportional to its
-//! power (luminance x solid angle).
+//! sun keeps its digits.
 
-use crate::image::luminance;
 use crate::sampling::warp::frame;
 use crate::scene::SunDesc;
 use glam::Vec3;
@@ -27,12 +27,9 @@ pub struct Sun {
     /// `1 - cos_max`, computed without cancellation.
     pub one_minus_cos: f32,
     pub radiance: Vec3,
-    /// Probability of picking this sun.
-    pub pmf: f32,
 }
 
 impl Sun {
-    /// Mirror: `fn sun_solid_angle` in shaders/common.wgsl.
     #[inline]
     pub fn solid_angle(&self) -> f32 {
         std::f32::consts::TAU * self.one_minus_cos
@@ -47,16 +44,24 @@ impl Sun {
         let chord2 = (d - self.dir).length_squared();
         0.5 * chord2 <= self.one_minus_cos
     }
-}
 
-/// A sample of the suns.
-#[derive(Clone, Copy, Debug)]
-pub struct SunSample {
-    pub dir: Vec3,
-    /// Density over solid angle of picking `dir` (all suns that contain it).
-    pub pdf: f32,
-    /// Radiance from `dir` (all suns that contain it).
-    pub radiance: Vec3,
+    /// Density over solid angle of [`Self::sample`]: `1 / Omega`.
+    #[inline]
+    pub fn pdf(&self) -> f32 {
+        1.0 / self.solid_angle()
+    }
+
+    /// A direction uniformly in the cone (`cos theta = 1 - u0 (1 - cos a)`, so `1 - cos theta`
+    /// is exact for small cones).
+    /// Mirror: `fn sun_sample` in shaders/common.wgsl.
+    pub fn sample(&self, u: [f32; 2]) -> Vec3 {
+        let one_minus = u[0] * self.one_minus_cos;
+        let cos_t = 1.0 - one_minus;
+        let sin_t = (one_minus * (2.0 - one_minus)).max(0.0).sqrt();
+        let phi = std::f32::consts::TAU * u[1];
+        let (t, b) = frame(self.dir);
+        (t * (sin_t * phi.cos()) + b * (sin_t * phi.sin()) + self.dir * cos_t).normalize()
+    }
 }
 
 /// The scene's suns, ready to evaluate and sample.
@@ -70,7 +75,7 @@ impl SunLights {
     /// Suns with no radiance are left out.
     pub fn new(descs: &[SunDesc], scale: f32, to_world: impl Fn(Vec3) -> Vec3) -> SunLights {
         let scale = if scale.is_finite() { scale.max(0.0) } else { 0.0 };
-        let mut suns: Vec<Sun> = descs
+        let suns: Vec<Sun> = descs
             .iter()
             .filter_map(|s| {
                 let dir = to_world(Vec3::from(s.direction).try_normalize()?);
@@ -83,18 +88,9 @@ impl SunLights {
                     cos_max: (1.0 - one_minus_cos) as f32,
                     one_minus_cos: one_minus_cos as f32,
                     radiance,
-                    pmf: 0.0,
                 })
             })
             .collect();
-        let weights: Vec<f64> = suns
-            .iter()
-            .map(|s| (luminance(s.radiance.to_array()) as f64).max(1e-30) * s.solid_angle() as f64)
-            .collect();
-        let total: f64 = weights.iter().sum();
-        for (s, w) in suns.iter_mut().zip(&weights) {
-            s.pmf = (w / total) as f32;
-        }
         SunLights { suns }
     }
 
@@ -124,49 +120,17 @@ impl SunLights {
         l
     }
 
-    /// Density over solid angle of [`Self::sample`] drawing `d`.
-    /// Mirror: `fn suns_pdf` in shaders/common.wgsl.
+    /// Radiance of the suns from `d` found by a BSDF-sampled ray, each sun's weighted by
+    /// `weight(its pdf)` (the power heuristic against the BSDF's density under `mis`).
+    /// Mirror: `fn suns_eval_mis` in shaders/common.wgsl.
     #[inline]
-    pub fn pdf(&self, d: Vec3) -> f32 {
-        let mut p = 0.0;
+    pub fn eval_weighted(&self, d: Vec3, weight: impl Fn(f32) -> f32) -> Vec3 {
+        let mut l = Vec3::ZERO;
         for s in &self.suns {
             if s.contains(d) {
-                p += s.pmf / s.solid_angle();
+                l += s.radiance * weight(s.pdf());
             }
         }
-        p
-    }
-
-    /// Pick a sun with `u[0]` (by power) and a direction uniformly in its cone with
-    /// `u[1], u[2]`. The picked sun counts as containing the direction even where rounding
-    /// puts it a hair outside, so its radiance and pdf are never lost.
-    /// Mirror: `fn suns_sample` in shaders/common.wgsl.
-    pub fn sample(&self, u: [f32; 3]) -> Option<SunSample> {
-        let mut pick = self.suns.len().checked_sub(1)?;
-        let mut acc = 0.0;
-        for (k, s) in self.suns.iter().enumerate() {
-            acc += s.pmf;
-            if u[0] < acc {
-                pick = k;
-                break;
-            }
-        }
-        let sun = &self.suns[pick];
-        // cos theta = 1 - u (1 - cos_max), so 1 - cos theta is exact for small cones.
-        let one_minus = u[1] * sun.one_minus_cos;
-        let cos_t = 1.0 - one_minus;
-        let sin_t = (one_minus * (2.0 - one_minus)).max(0.0).sqrt();
-        let phi = std::f32::consts::TAU * u[2];
-        let (t, b) = frame(sun.dir);
-        let dir = (t * (sin_t * phi.cos()) + b * (sin_t * phi.sin()) + sun.dir * cos_t).normalize();
-        let mut pdf = sun.pmf / sun.solid_angle();
-        let mut radiance = sun.radiance;
-        for (k, s) in self.suns.iter().enumerate() {
-            if k != pick && s.contains(dir) {
-                pdf += s.pmf / s.solid_angle();
-                radiance += s.radiance;
-            }
-        }
-        Some(SunSample { dir, pdf, radiance })
+        l
     }
 }
