@@ -165,6 +165,15 @@ pub struct SunDesc {
     pub radiance: [f32; 3],
 }
 
+impl SunDesc {
+    /// `1 - cos` of the disk's half-angle, as `2 sin^2(half / 2)` in f64 so that a
+    /// 0.01-degree sun keeps its digits (the tracer and the bake both read it).
+    pub fn one_minus_cos(&self) -> f64 {
+        let half = (0.5 * self.angular_diameter_deg as f64).to_radians();
+        2.0 * (0.5 * half).sin().powi(2)
+    }
+}
+
 /// A light of the scene as written.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "lowercase")]

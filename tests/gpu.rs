@@ -263,33 +263,25 @@ fn formulas_match_their_rust_twins() {
     assert!(failures.is_empty(), "{}", failures.join("; "));
 }
 
-/// Per-region (4x4 pixels) mean and variance over renders.
-fn region_stats(renders: &[HdrImage]) -> (Vec<f64>, Vec<f64>) {
-    let per: Vec<Vec<f64>> = renders
-        .iter()
-        .map(|img| {
-            let (w, h) = (img.width(), img.height());
-            let mut out = Vec::new();
-            for ry in (0..h).step_by(4) {
-                for rx in (0..w).step_by(4) {
-                    let mut s = 0.0;
-                    for y in ry..ry + 4 {
-                        for x in rx..rx + 4 {
-                            let p = img.get(x, y);
-                            s += (p[0] + p[1] + p[2]) as f64 / 48.0;
-                        }
-                    }
-                    out.push(s);
-                }
-            }
-            out
-        })
-        .collect();
-    let k = per.len() as f64;
-    let mean: Vec<f64> = (0..per[0].len()).map(|r| per.iter().map(|v| v[r]).sum::<f64>() / k).collect();
-    let var: Vec<f64> =
-        (0..per[0].len()).map(|r| per.iter().map(|v| (v[r] - mean[r]).powi(2)).sum::<f64>() / (k - 1.0)).collect();
-    (mean, var)
+/// Every strategy's GPU renders of `s` under `env` agree with the CPU tracer's per 4x4
+/// region: `k` renders of 16 spp each side, every GPU pixel finite and non-negative, worst
+/// |z| < 5 and sum z^2 < 120.
+fn assert_gpu_agrees_with_cpu(ctx: &Arc<Context>, s: &Scene, env: &HdrImage, k: u64, what: &str) {
+    for strategy in LightStrategy::ALL {
+        let opts = TraceOptions { strategy, ..Default::default() };
+        let cpu = Tracer::new(s, env, opts);
+        let mut gpu = GpuTracer::new(ctx.clone(), s, env, opts).unwrap();
+        let a: Vec<HdrImage> = (0..k).map(|i| cpu.render(16, 100 + i, &Silent::default()).unwrap().image).collect();
+        let b: Vec<HdrImage> = (0..k).map(|i| gpu.render(16, 900 + i).image).collect();
+        assert!(b.iter().all(|img| img.pixels().iter().flatten().all(|c| c.is_finite() && *c >= 0.0)));
+        let (sa, sb) = (support::region_stats(&a), support::region_stats(&b));
+        let (worst, sum_z2) = support::region_z(&sa, &sb, k as usize, |_| 1e-9);
+        eprintln!("{strategy}{what}: GPU vs CPU worst |z| {worst:.2}, sum z^2 {sum_z2:.1} over {} regions", sa.0.len());
+        assert!(
+            worst < 5.0 && sum_z2 < 120.0,
+            "{strategy}{what}: GPU and CPU disagree (worst |z| {worst:.2}, sum z^2 {sum_z2:.1})"
+        );
+    }
 }
 
 #[test]
@@ -299,31 +291,7 @@ fn gpu_renders_agree_with_the_cpu_tracer_per_region() {
     s.max_depth = 3;
     s.spheres[1].material =
         envscope::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
-    let env = sun_map();
-    for strategy in LightStrategy::ALL {
-        let opts = TraceOptions { strategy, ..Default::default() };
-        let cpu = Tracer::new(&s, &env, opts);
-        let mut gpu = GpuTracer::new(ctx.clone(), &s, &env, opts).unwrap();
-        let k = 48;
-        let a: Vec<HdrImage> = (0..k).map(|i| cpu.render(16, 100 + i, &Silent::default()).unwrap().image).collect();
-        let b: Vec<HdrImage> = (0..k).map(|i| gpu.render(16, 900 + i).image).collect();
-        assert!(b.iter().all(|img| img.pixels().iter().flatten().all(|c| c.is_finite() && *c >= 0.0)));
-        let (ma, va) = region_stats(&a);
-        let (mb, vb) = region_stats(&b);
-        let mut worst = 0.0f64;
-        let mut sum_z2 = 0.0;
-        for r in 0..ma.len() {
-            let se = ((va[r] + vb[r]) / k as f64).sqrt().max(1e-9);
-            let z = (ma[r] - mb[r]) / se;
-            worst = worst.max(z.abs());
-            sum_z2 += z * z;
-        }
-        eprintln!("{strategy}: GPU vs CPU worst |z| {worst:.2}, sum z^2 {sum_z2:.1} over {} regions", ma.len());
-        assert!(
-            worst < 5.0 && sum_z2 < 120.0,
-            "{strategy}: GPU and CPU disagree (worst |z| {worst:.2}, sum z^2 {sum_z2:.1})"
-        );
-    }
+    assert_gpu_agrees_with_cpu(&ctx, &s, &sun_map(), 48, "");
 }
 
 #[test]
@@ -331,32 +299,7 @@ fn gpu_renders_with_sun_lights_agree_with_the_cpu_tracer() {
     let Some(ctx) = gpu() else { return };
     let mut s = with_suns(scene("balls", 32, 24));
     s.max_depth = 3;
-    let env = sun_map();
-    for strategy in LightStrategy::ALL {
-        let opts = TraceOptions { strategy, ..Default::default() };
-        let cpu = Tracer::new(&s, &env, opts);
-        let mut gpu = GpuTracer::new(ctx.clone(), &s, &env, opts).unwrap();
-        let k = 32;
-        let a: Vec<HdrImage> = (0..k).map(|i| cpu.render(16, 100 + i, &Silent::default()).unwrap().image).collect();
-        let b: Vec<HdrImage> = (0..k).map(|i| gpu.render(16, 900 + i).image).collect();
-        let (ma, va) = region_stats(&a);
-        let (mb, vb) = region_stats(&b);
-        let (mut worst, mut sum_z2) = (0.0f64, 0.0);
-        for r in 0..ma.len() {
-            let se = ((va[r] + vb[r]) / k as f64).sqrt().max(1e-9);
-            let z = (ma[r] - mb[r]) / se;
-            worst = worst.max(z.abs());
-            sum_z2 += z * z;
-        }
-        eprintln!(
-            "{strategy} with suns: GPU vs CPU worst |z| {worst:.2}, sum z^2 {sum_z2:.1} over {} regions",
-            ma.len()
-        );
-        assert!(
-            worst < 5.0 && sum_z2 < 120.0,
-            "{strategy}: GPU and CPU disagree with suns (worst |z| {worst:.2}, sum z^2 {sum_z2:.1})"
-        );
-    }
+    assert_gpu_agrees_with_cpu(&ctx, &s, &sun_map(), 32, " with suns");
 }
 
 #[test]

@@ -368,34 +368,6 @@ fn each_sun_samples_its_cone_uniformly_with_an_exact_pdf() {
     assert_eq!(suns.eval(-d), glam::Vec3::ZERO);
 }
 
-/// Mean and variance of 4x4-pixel regions over renders.
-fn regions(renders: &[HdrImage]) -> (Vec<f64>, Vec<f64>) {
-    let per: Vec<Vec<f64>> = renders
-        .iter()
-        .map(|img| {
-            let mut out = Vec::new();
-            for ry in (0..img.height()).step_by(4) {
-                for rx in (0..img.width()).step_by(4) {
-                    let mut s = 0.0;
-                    for y in ry..ry + 4 {
-                        for x in rx..rx + 4 {
-                            let p = img.get(x, y);
-                            s += (p[0] + p[1] + p[2]) as f64 / 48.0;
-                        }
-                    }
-                    out.push(s);
-                }
-            }
-            out
-        })
-        .collect();
-    let k = per.len() as f64;
-    let mean: Vec<f64> = (0..per[0].len()).map(|r| per.iter().map(|v| v[r]).sum::<f64>() / k).collect();
-    let var: Vec<f64> =
-        (0..per[0].len()).map(|r| per.iter().map(|v| (v[r] - mean[r]).powi(2)).sum::<f64>() / (k - 1.0)).collect();
-    (mean, var)
-}
-
 #[test]
 fn the_residual_with_its_suns_renders_like_the_original_map() {
     let centre = dir(40.0, 120.0);
@@ -414,15 +386,9 @@ fn the_residual_with_its_suns_renders_like_the_original_map() {
     let k = 24;
     let a: Vec<HdrImage> = (0..k).map(|i| a_tracer.render(16, 10 + i, &Silent::default()).unwrap().image).collect();
     let b: Vec<HdrImage> = (0..k).map(|i| b_tracer.render(16, 500 + i, &Silent::default()).unwrap().image).collect();
-    let (ma, va) = regions(&a);
-    let (mb, vb) = regions(&b);
-    let (mut worst, mut sum_z2) = (0.0f64, 0.0);
-    for r in 0..ma.len() {
-        let se = ((va[r] + vb[r]) / k as f64).sqrt().max(1e-6 * ma[r].abs().max(1e-6));
-        let z = (ma[r] - mb[r]) / se;
-        worst = worst.max(z.abs());
-        sum_z2 += z * z;
-    }
+    let (sa, sb) = (support::region_stats(&a), support::region_stats(&b));
+    let (worst, sum_z2) = support::region_z(&sa, &sb, k as usize, |m| 1e-6 * m.abs().max(1e-6));
+    let ((ma, va), (_, vb)) = (&sa, &sb);
     let image_means = |renders: &[HdrImage]| -> (f64, f64) {
         let m: Vec<f64> = renders
             .iter()

@@ -93,38 +93,6 @@ fn sun_map() -> HdrImage {
     img
 }
 
-/// Per-region means of a render (4x4-pixel regions, channels averaged).
-fn region_means(img: &HdrImage) -> Vec<f64> {
-    let (w, h) = (img.width(), img.height());
-    let mut out = Vec::new();
-    for ry in (0..h).step_by(4) {
-        for rx in (0..w).step_by(4) {
-            let mut s = 0.0;
-            let mut n = 0.0;
-            for y in ry..(ry + 4).min(h) {
-                for x in rx..(rx + 4).min(w) {
-                    let p = img.get(x, y);
-                    s += (p[0] + p[1] + p[2]) as f64 / 3.0;
-                    n += 1.0;
-                }
-            }
-            out.push(s / n);
-        }
-    }
-    out
-}
-
-/// Means and variances (of one render) per region over several renders.
-fn region_stats(renders: &[HdrImage]) -> (Vec<f64>, Vec<f64>) {
-    let per: Vec<Vec<f64>> = renders.iter().map(region_means).collect();
-    let k = per.len() as f64;
-    let regions = per[0].len();
-    let mean: Vec<f64> = (0..regions).map(|r| per.iter().map(|v| v[r]).sum::<f64>() / k).collect();
-    let var: Vec<f64> =
-        (0..regions).map(|r| per.iter().map(|v| (v[r] - mean[r]).powi(2)).sum::<f64>() / (k - 1.0)).collect();
-    (mean, var)
-}
-
 #[test]
 fn every_strategy_is_unbiased_against_a_long_render_under_a_sun() {
     let mut s = small(scene("balls"), 32, 24);
@@ -139,14 +107,14 @@ fn every_strategy_is_unbiased_against_a_long_render_under_a_sun() {
     // estimate has enough degrees of freedom).
     let reference: Vec<HdrImage> =
         (0..32).map(|k| render(&s, &env, opts(LightStrategy::Mis), 32, 1000 + k).image).collect();
-    let (ref_mean, ref_var) = region_stats(&reference);
+    let (ref_mean, ref_var) = support::region_stats(&reference);
     for strategy in ALL {
         let tracer = Tracer::new(&s, &env, opts(strategy));
         // Uniform light sampling meets the sun rarely (heavy tails): twice the renders.
         let count = if strategy == LightStrategy::Uniform { 512 } else { 256 };
         let renders: Vec<HdrImage> =
             (0..count).map(|k| tracer.render(4, 5000 + k, &Silent::default()).unwrap().image).collect();
-        let (mean, var) = region_stats(&renders);
+        let (mean, var) = support::region_stats(&renders);
         let mut worst = 0.0f64;
         let mut sum_z2 = 0.0;
         for r in 0..mean.len() {

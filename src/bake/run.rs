@@ -256,11 +256,12 @@ pub fn add_suns(baked: &mut Baked, disks: &[super::suns::SunDisk], sh_window: Wi
     for mip in baked.mips.iter_mut().flatten() {
         let t = Instant::now();
         let alpha = mip.roughness * mip.roughness;
+        // A 4096-sample integral: once per level, not per disk.
+        let lobe = (mip.level > 0).then(|| 4.0 * super::prefilter::lobe_normalization(alpha));
         for d in disks {
-            if mip.level == 0 {
-                d.add_to_mip0(&mut mip.strip);
-            } else {
-                d.add_to_level(&mut mip.strip, alpha, 4.0 * super::prefilter::lobe_normalization(alpha));
+            match lobe {
+                None => d.add_to_mip0(&mut mip.strip),
+                Some(lobe) => d.add_to_level(&mut mip.strip, alpha, lobe),
             }
         }
         mip.seconds += t.elapsed().as_secs_f64();

@@ -39,8 +39,7 @@ pub struct SunDisk {
 impl SunDisk {
     pub fn new(sun: &SunDesc) -> SunDisk {
         let dir = Vec3::from(sun.direction).normalize_or(Vec3::Y);
-        let half = (0.5 * sun.angular_diameter_deg as f64).to_radians();
-        let one_minus_cos = 2.0 * (0.5 * half).sin().powi(2);
+        let one_minus_cos = sun.one_minus_cos();
         let mut disk =
             SunDisk { dir, radiance: Vec3::from(sun.radiance).max(Vec3::ZERO), one_minus_cos, points: vec![] };
         disk.points = disk.spiral(DISK_POINTS);
@@ -53,15 +52,12 @@ impl SunDisk {
 
     /// `n` equal-area points over the cap (a Fibonacci spiral).
     fn spiral(&self, n: usize) -> Vec<Vec3> {
-        let (t, b) = crate::sampling::warp::frame(self.dir);
         let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
         (0..n)
             .map(|k| {
                 let one_minus = (k as f64 + 0.5) / n as f64 * self.one_minus_cos;
-                let cos_t = 1.0 - one_minus;
-                let sin_t = (one_minus * (2.0 - one_minus)).max(0.0).sqrt();
-                let phi = golden * k as f64;
-                (self.dir * cos_t as f32 + (t * phi.cos() as f32 + b * phi.sin() as f32) * sin_t as f32).normalize()
+                let phi = (golden * k as f64).rem_euclid(std::f64::consts::TAU);
+                crate::sampling::warp::cone_direction(self.dir, one_minus as f32, phi as f32)
             })
             .collect()
     }

@@ -575,12 +575,24 @@ impl Default for LookAround {
 impl LookAround {
     /// Direction through `(sx, sy)` in `[-1, 1]^2` (y up) of an image of aspect `aspect`.
     pub fn dir(&self, sx: f32, sy: f32, aspect: f32) -> Vec3 {
+        let (forward, right, up, t) = self.basis();
+        (forward + right * (sx * t * aspect) + up * (sy * t)).normalize()
+    }
+
+    /// Where `d` falls in the view (the inverse of [`Self::dir`]): `(sx, sy)` in `[-1, 1]^2`
+    /// (y up) when in front of the camera.
+    pub fn project(&self, d: Vec3, aspect: f32) -> Option<glam::Vec2> {
+        let (forward, right, up, t) = self.basis();
+        let z = d.dot(forward);
+        (z > 1e-4).then(|| glam::Vec2::new(d.dot(right) / (z * t * aspect), d.dot(up) / (z * t)))
+    }
+
+    /// The view's forward, right and up axes and `tan(fov / 2)`.
+    pub fn basis(&self) -> (Vec3, Vec3, Vec3, f32) {
         let (yaw, pitch) = (self.yaw_deg.to_radians(), self.pitch_deg.to_radians());
         let forward = Vec3::new(yaw.sin() * pitch.cos(), pitch.sin(), -yaw.cos() * pitch.cos());
         let right = forward.cross(Vec3::Y).try_normalize().unwrap_or(Vec3::X);
-        let up = right.cross(forward);
-        let t = (self.fov_deg.to_radians() * 0.5).tan();
-        (forward + right * (sx * t * aspect) + up * (sy * t)).normalize()
+        (forward, right, right.cross(forward), (self.fov_deg.to_radians() * 0.5).tan())
     }
 }
 

@@ -27,12 +27,11 @@ pub fn detect(map: &MapData, progress: &JobProgress) -> Result<Detection, JobErr
 /// Directions on the circle of angular radius `radius` (radians) around `centre`.
 pub fn circle(centre: Vec3, radius: f32) -> Vec<Vec3> {
     let c = centre.normalize_or(Vec3::Y);
-    let (t, b) = crate::sampling::warp::frame(c);
-    let (s, co) = radius.sin_cos();
+    let one_minus_cos = 2.0 * (0.5 * radius).sin().powi(2);
     (0..=OUTLINE_POINTS)
         .map(|k| {
             let phi = std::f32::consts::TAU * k as f32 / OUTLINE_POINTS as f32;
-            (c * co + (t * phi.cos() + b * phi.sin()) * s).normalize()
+            crate::sampling::warp::cone_direction(c, one_minus_cos, phi)
         })
         .collect()
 }
@@ -69,27 +68,12 @@ pub fn outline_flat(light: &Light, layout: Layout) -> Vec<Vec<Vec2>> {
     lines
 }
 
-/// Where `d` falls in the perspective view of `cam` at aspect `aspect`: `(sx, sy)` in
-/// `[-1, 1]^2` (y up) when in front of the camera.
-pub fn project(cam: &LookAround, d: Vec3, aspect: f32) -> Option<Vec2> {
-    let (yaw, pitch) = (cam.yaw_deg.to_radians(), cam.pitch_deg.to_radians());
-    let forward = Vec3::new(yaw.sin() * pitch.cos(), pitch.sin(), -yaw.cos() * pitch.cos());
-    let right = forward.cross(Vec3::Y).try_normalize().unwrap_or(Vec3::X);
-    let up = right.cross(forward);
-    let t = (cam.fov_deg.to_radians() * 0.5).tan();
-    let z = d.dot(forward);
-    if z <= 1e-4 {
-        return None;
-    }
-    Some(Vec2::new(d.dot(right) / (z * t * aspect), d.dot(up) / (z * t)))
-}
-
 /// A light's outline in the perspective view, split where it goes behind the camera.
 pub fn outline_perspective(light: &Light, cam: &LookAround, aspect: f32) -> Vec<Vec<Vec2>> {
     let centre = Vec3::from(light.direction.map(|c| c as f32));
     let mut lines: Vec<Vec<Vec2>> = vec![Vec::new()];
     for d in circle(centre, radius(light)) {
-        match project(cam, d, aspect) {
+        match cam.project(d, aspect) {
             Some(p) => lines.last_mut().expect("one line").push(p),
             None if !lines.last().expect("one line").is_empty() => lines.push(Vec::new()),
             None => {}
@@ -167,10 +151,7 @@ mod tests {
         // Straight ahead in the perspective view: a circle about the centre of radius
         // tan(5 deg) / tan(fov / 2).
         let cam = LookAround::default();
-        let ahead = {
-            let (yaw, pitch) = (cam.yaw_deg.to_radians(), cam.pitch_deg.to_radians());
-            Vec3::new(yaw.sin() * pitch.cos(), pitch.sin(), -yaw.cos() * pitch.cos())
-        };
+        let ahead = cam.basis().0;
         let lines = outline_perspective(&light_at(ahead, 10.0), &cam, 1.0);
         assert_eq!(lines.len(), 1);
         let want = 5f32.to_radians().tan() / (cam.fov_deg.to_radians() * 0.5).tan();
@@ -181,7 +162,7 @@ mod tests {
         assert!(outline_perspective(&light_at(-ahead, 10.0), &cam, 1.0).is_empty());
         // project inverts LookAround::dir.
         let d = cam.dir(0.3, -0.4, 1.5);
-        let p = project(&cam, d, 1.5).unwrap();
+        let p = cam.project(d, 1.5).unwrap();
         assert!((p - Vec2::new(0.3, -0.4)).length() < 1e-4);
         assert!(label(0, &l).contains("clipped"));
     }

@@ -134,6 +134,18 @@ pub fn half_to_reflected_pdf(pdf_h: f32, v: Vec3, h: Vec3) -> f32 {
 }
 
 /// A right-handed orthonormal frame with `n` as its third axis (Duff et al. 2017).
+/// The direction at `1 - cos theta = one_minus_cos` from `axis` (unit) and azimuth `phi` in
+/// [`frame`]'s tangent plane. Taking `1 - cos` keeps a small cone's angle exact where `cos`
+/// would round to 1. Sun sampling, the bake's sun quadrature and the Viewer's light outlines
+/// use it; `fn sun_sample` in shaders/common.wgsl computes the same.
+#[inline]
+pub fn cone_direction(axis: Vec3, one_minus_cos: f32, phi: f32) -> Vec3 {
+    let cos_t = 1.0 - one_minus_cos;
+    let sin_t = (one_minus_cos * (2.0 - one_minus_cos)).max(0.0).sqrt();
+    let (t, b) = frame(axis);
+    (t * (sin_t * phi.cos()) + b * (sin_t * phi.sin()) + axis * cos_t).normalize()
+}
+
 /// Mirror: `fn frame_t and fn frame_b` in shaders/common.wgsl.
 #[inline]
 pub fn frame(n: Vec3) -> (Vec3, Vec3) {

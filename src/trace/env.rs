@@ -68,6 +68,13 @@ impl FromStr for EnvFilter {
 /// Largest radiance per channel a render uses (after the scene's `env.scale`).
 pub const MAX_RADIANCE: f32 = 1e30;
 
+/// `d` in the map's frame turned to world space by a rotation about +Y of cosine `cos_rot`
+/// and sine `sin_rot` (the map and the scene's suns turn alike).
+#[inline]
+pub fn rotate_to_world(cos_rot: f32, sin_rot: f32, d: Vec3) -> Vec3 {
+    Vec3::new(cos_rot * d.x + sin_rot * d.z, d.y, -sin_rot * d.x + cos_rot * d.z)
+}
+
 /// A sampled light direction.
 #[derive(Clone, Copy, Debug)]
 pub struct LightSample {
@@ -181,7 +188,7 @@ impl EnvLight {
     /// Mirror: `fn env_to_world` in shaders/common.wgsl.
     #[inline]
     pub fn to_world(&self, d: Vec3) -> Vec3 {
-        Vec3::new(self.cos_rot * d.x + self.sin_rot * d.z, d.y, -self.sin_rot * d.x + self.cos_rot * d.z)
+        rotate_to_world(self.cos_rot, self.sin_rot, d)
     }
 
     /// Radiance arriving from world direction `d` (unit).

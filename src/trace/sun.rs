@@ -14,7 +14,7 @@
 //! `2 pi (1 - cos a)`, with `1 - cos a = 2 sin^2(a / 2)` computed in f64 so that a 0.01-degree
 //! sun keeps its digits.
 
-use crate::sampling::warp::frame;
+use crate::sampling::warp::cone_direction;
 use crate::scene::SunDesc;
 use glam::Vec3;
 
@@ -55,12 +55,7 @@ impl Sun {
     /// is exact for small cones).
     /// Mirror: `fn sun_sample` in shaders/common.wgsl.
     pub fn sample(&self, u: [f32; 2]) -> Vec3 {
-        let one_minus = u[0] * self.one_minus_cos;
-        let cos_t = 1.0 - one_minus;
-        let sin_t = (one_minus * (2.0 - one_minus)).max(0.0).sqrt();
-        let phi = std::f32::consts::TAU * u[1];
-        let (t, b) = frame(self.dir);
-        (t * (sin_t * phi.cos()) + b * (sin_t * phi.sin()) + self.dir * cos_t).normalize()
+        cone_direction(self.dir, u[0] * self.one_minus_cos, std::f32::consts::TAU * u[1])
     }
 }
 
@@ -79,8 +74,7 @@ impl SunLights {
             .iter()
             .filter_map(|s| {
                 let dir = to_world(Vec3::from(s.direction).try_normalize()?);
-                let half = (0.5 * s.angular_diameter_deg as f64).to_radians();
-                let one_minus_cos = 2.0 * (0.5 * half).sin().powi(2);
+                let one_minus_cos = s.one_minus_cos();
                 let radiance = Vec3::from(s.radiance).max(Vec3::ZERO) * scale;
                 let radiance = radiance.min(Vec3::splat(super::env::MAX_RADIANCE));
                 (radiance.max_element() > 0.0).then_some(Sun {
@@ -98,9 +92,7 @@ impl SunLights {
     /// turns the map, and scaled by `env.scale` (the CPU and GPU tracers both build them here).
     pub fn of_scene(scene: &crate::scene::Scene) -> SunLights {
         let (sin_r, cos_r) = scene.env.rotation_y_deg.to_radians().sin_cos();
-        SunLights::new(&scene.suns(), scene.env.scale, |d| {
-            Vec3::new(cos_r * d.x + sin_r * d.z, d.y, -sin_r * d.x + cos_r * d.z)
-        })
+        SunLights::new(&scene.suns(), scene.env.scale, |d| super::env::rotate_to_world(cos_r, sin_r, d))
     }
 
     pub fn is_empty(&self) -> bool {
@@ -111,13 +103,7 @@ impl SunLights {
     /// Mirror: `fn suns_eval` in shaders/common.wgsl.
     #[inline]
     pub fn eval(&self, d: Vec3) -> Vec3 {
-        let mut l = Vec3::ZERO;
-        for s in &self.suns {
-            if s.contains(d) {
-                l += s.radiance;
-            }
-        }
-        l
+        self.eval_weighted(d, |_| 1.0)
     }
 
     /// Radiance of the suns from `d` found by a BSDF-sampled ray, each sun's weighted by

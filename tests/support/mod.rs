@@ -101,3 +101,55 @@ pub fn chi2_equirect(
     let expected = chi2::expected_equirect_texels(&grid, w, img.height(), within, |x, y| probs[y * w + x]);
     chi2::test(&chi2::histogram(&grid, dirs), &expected, 0.01, tests)
 }
+
+/// Per-region means of a render (4x4-pixel regions, channels averaged; edge regions as large
+/// as the image allows).
+pub fn region_means(img: &HdrImage) -> Vec<f64> {
+    let (w, h) = (img.width(), img.height());
+    let mut out = Vec::new();
+    for ry in (0..h).step_by(4) {
+        for rx in (0..w).step_by(4) {
+            let mut s = 0.0;
+            let mut n = 0.0;
+            for y in ry..(ry + 4).min(h) {
+                for x in rx..(rx + 4).min(w) {
+                    let p = img.get(x, y);
+                    s += (p[0] + p[1] + p[2]) as f64 / 3.0;
+                    n += 1.0;
+                }
+            }
+            out.push(s / n);
+        }
+    }
+    out
+}
+
+/// Means and variances (of one render) per region over several renders.
+pub fn region_stats(renders: &[HdrImage]) -> (Vec<f64>, Vec<f64>) {
+    let per: Vec<Vec<f64>> = renders.iter().map(region_means).collect();
+    let k = per.len() as f64;
+    let regions = per[0].len();
+    let mean: Vec<f64> = (0..regions).map(|r| per.iter().map(|v| v[r]).sum::<f64>() / k).collect();
+    let var: Vec<f64> =
+        (0..regions).map(|r| per.iter().map(|v| (v[r] - mean[r]).powi(2)).sum::<f64>() / (k - 1.0)).collect();
+    (mean, var)
+}
+
+/// The worst |z| and the sum of z^2 over regions of two sets of `k` renders each, from their
+/// [`region_stats`].
+pub fn region_z(
+    a: &(Vec<f64>, Vec<f64>),
+    b: &(Vec<f64>, Vec<f64>),
+    k: usize,
+    se_floor: impl Fn(f64) -> f64,
+) -> (f64, f64) {
+    let ((ma, va), (mb, vb)) = (a, b);
+    let (mut worst, mut sum_z2) = (0.0f64, 0.0);
+    for r in 0..ma.len() {
+        let se = ((va[r] + vb[r]) / k as f64).sqrt().max(se_floor(ma[r]));
+        let z = (ma[r] - mb[r]) / se;
+        worst = worst.max(z.abs());
+        sum_z2 += z * z;
+    }
+    (worst, sum_z2)
+}

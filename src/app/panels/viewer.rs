@@ -757,7 +757,7 @@ impl ViewerPanel {
                 let d = glam::Vec3::from(l.direction.map(|c| c as f32));
                 let (lines, centre) = match proj.layout() {
                     Some(layout) => (lights_model::outline_flat(l, layout), Some(layout.dir_to_uv(d))),
-                    None => (lights_model::outline_perspective(l, &la, aspect), lights_model::project(&la, d, aspect)),
+                    None => (lights_model::outline_perspective(l, &la, aspect), la.project(d, aspect)),
                 };
                 let lines = lines.into_iter().map(|line| line.into_iter().map(&to_screen).collect()).collect();
                 (lines, centre.map(&to_screen), lights_model::label(i, l))
