@@ -90,23 +90,20 @@ impl ShIrradiance {
                 }
                 acc
             })
-            .reduce(
-                || [[0.0; 3]; 9],
-                |mut a, b| {
-                    for (x, y) in a.iter_mut().zip(b) {
-                        for k in 0..3 {
-                            x[k] += y[k];
-                        }
+            .collect::<Vec<_>>()
+            // Rows summed in order, not by rayon's reduce (whose tree follows work stealing):
+            // the same map projects to the same bits on every run.
+            .into_iter()
+            .fold([[0.0; 3]; 9], |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    for k in 0..3 {
+                        x[k] += y[k];
                     }
-                    a
-                },
-            );
+                }
+                a
+            });
         let mut sh = ShIrradiance { radiance, window_t: 0.0, seconds: 0.0 };
-        sh.window_t = match windowing {
-            Windowing::None => 0.0,
-            Windowing::Fixed(t) => t.max(0.0),
-            Windowing::Auto => sh.smallest_non_negative_window(),
-        };
+        sh.rewindow(windowing);
         sh.seconds = t0.elapsed().as_secs_f64();
         sh
     }
