@@ -15,7 +15,8 @@ fn finite3(v: vec3f) -> bool {
     return all(v == v) && all(abs(v) < vec3f(3.4e38));
 }
 
-// Mirror: trace::render::Tracer::bsdf_hit_weight
+// The weight of trace::render::Tracer::bsdf_hit (which also returns the radiance, from the
+// same lookup). Mirror: trace::render::Tracer::bsdf_hit
 fn bsdf_hit_weight(strategy: u32, pdf_bsdf: f32, dir: vec3f) -> f32 {
     let can_sample = params.frame.w != LIGHT_NONE;
     if (strategy == STRATEGY_BSDF || !can_sample) {
@@ -38,6 +39,57 @@ fn sun_hit(strategy: u32, pdf_bsdf: f32, dir: vec3f) -> vec3f {
     return suns_eval_mis(dir, pdf_bsdf);
 }
 
+// A kept RIS candidate (weight 0: none). Mirror: trace::render::RisSample
+struct RisSample {
+    dir: vec3f,
+    f_radiance: vec3f,
+    weight: f32,
+    pdf_source: f32,
+}
+
+// RIS_CANDIDATES env draws, one kept by reservoir sampling on goal / pdf (goal, the RIS
+// target: the luminance of the unshadowed f cos L), with its contribution weight
+// sum / (M goal).
+// Mirror: trace::render::Tracer::ris_light_sample
+fn ris_light_sample(m: Material, wo: vec3f, n: vec3f, t: vec3f, b: vec3f, rng: ptr<function, Rng>) -> RisSample {
+    var kept = RisSample(vec3f(0.0, 1.0, 0.0), vec3f(0.0), 0.0, 0.0);
+    var weight_sum = 0.0;
+    var kept_goal = 0.0;
+    for (var k = 0u; k < RIS_CANDIDATES; k = k + 1u) {
+        let u0 = vec2f(rng_next(rng), rng_next(rng));
+        let u1 = vec2f(rng_next(rng), rng_next(rng));
+        let u2 = vec2f(rng_next(rng), rng_next(rng));
+        let coin = rng_next(rng);
+        let ls = light_sample(u0, u1, u2);
+        if (!(ls.w > 0.0)) {
+            continue;
+        }
+        let dir = env_to_world(ls.xyz);
+        if (dot(dir, n) <= 0.0) {
+            continue;
+        }
+        let wi = vec3f(dot(dir, t), dot(dir, b), dot(dir, n));
+        let fl = bsdf_eval(m, wo, wi) * env_eval(dir);
+        let goal = dot(fl, vec3f(0.2126, 0.7152, 0.0722));
+        if (!(goal > 0.0)) {
+            continue;
+        }
+        let w = goal / ls.w;
+        weight_sum = weight_sum + w;
+        if (coin * weight_sum < w) {
+            kept = RisSample(dir, fl, 0.0, ls.w);
+            kept_goal = goal;
+        }
+    }
+    if (kept_goal > 0.0) {
+        kept.weight = weight_sum / (f32(RIS_CANDIDATES) * kept_goal);
+        if (!(kept.weight < 3.4e38)) {
+            kept.weight = 0.0;
+        }
+    }
+    return kept;
+}
+
 // Mirror: trace::render::Tracer::radiance
 fn radiance(o_in: vec3f, d_in: vec3f, rng: ptr<function, Rng>) -> vec3f {
     var sum = vec3f(0.0);
@@ -48,7 +100,7 @@ fn radiance(o_in: vec3f, d_in: vec3f, rng: ptr<function, Rng>) -> vec3f {
     var d = d_in;
     let strategy = params.counts.w;
     let sample_light = params.frame.w != LIGHT_NONE && strategy != STRATEGY_BSDF;
-    let mis = strategy == STRATEGY_MIS || strategy == STRATEGY_MIS_COMPENSATED;
+    let mis = strategy == STRATEGY_MIS || strategy == STRATEGY_MIS_COMPENSATED || strategy == STRATEGY_RIS;
     let has_suns = params.sun_info.x > 0u;
     let sample_suns = has_suns && strategy != STRATEGY_BSDF;
     let max_depth = params.counts.z;
@@ -88,7 +140,17 @@ fn radiance(o_in: vec3f, d_in: vec3f, rng: ptr<function, Rng>) -> vec3f {
         let wo = vec3f(dot(wo_world, t), dot(wo_world, b), dot(wo_world, n));
         let m = materials[hit.material];
         let delta = m.kind.x == MATERIAL_MIRROR;
-        if (sample_light && !delta) {
+        if (sample_light && !delta && strategy == STRATEGY_RIS) {
+            let r = ris_light_sample(m, wo, n, t, b, rng);
+            if (r.weight > 0.0 && !occluded(offset_origin(hit.point, n, r.dir), r.dir)) {
+                let wi = vec3f(dot(r.dir, t), dot(r.dir, b), dot(r.dir, n));
+                let w = power_heuristic(r.pdf_source, bsdf_pdf(m, wo, wi));
+                let c = throughput * r.f_radiance * (r.weight * w);
+                if (finite3(c)) {
+                    sum = sum + c;
+                }
+            }
+        } else if (sample_light && !delta) {
             let u0 = vec2f(rng_next(rng), rng_next(rng));
             let u1 = vec2f(rng_next(rng), rng_next(rng));
             let u2 = vec2f(rng_next(rng), rng_next(rng));

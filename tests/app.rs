@@ -662,7 +662,7 @@ fn preview_accumulates_beside_split_sum_and_tracks_error_against_time() {
     settle(&mut h);
     {
         let s = status.lock().unwrap();
-        assert_eq!(s.curves.len(), 5);
+        assert_eq!(s.curves.len(), envscope::trace::LightStrategy::ALL.len());
         for c in &s.curves {
             assert!(
                 !c.points.is_empty() && c.points.iter().all(|p| p.0 > 0.0 && p.1.is_finite() && p.1 > 0.0),

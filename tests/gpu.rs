@@ -191,7 +191,7 @@ fn formulas_match_their_rust_twins() {
     let a: Vec<_> = off_seam.iter().map(|&d| v4(d, 0.0)).collect();
     let cpu: Vec<_> = off_seam.iter().map(|&d| v4(light.eval(d), 0.0)).collect();
     check("env_eval", 8, a.clone(), a.clone(), cpu, 3, 1e-5);
-    let table = GpuLightTable::build(&bilinear_support_weights(light.image()), Strategy::Env);
+    let table = GpuLightTable::build(&bilinear_support_weights(&light.image()), Strategy::Env);
     let cpu: Vec<_> = u
         .iter()
         .zip(&ub)

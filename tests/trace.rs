@@ -17,7 +17,7 @@ use envscope::trace::split_sum::SplitSum;
 use envscope::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
 use glam::Vec3;
 
-const ALL: [LightStrategy; 5] = LightStrategy::ALL;
+const ALL: [LightStrategy; 6] = LightStrategy::ALL;
 
 fn scene(name: &str) -> Scene {
     Scene::load(format!("{}/assets/scenes/{name}.json", env!("CARGO_MANIFEST_DIR"))).unwrap()

@@ -259,6 +259,7 @@ pub fn strategy_colour(s: LightStrategy) -> Color32 {
         LightStrategy::Uniform => Color32::from_rgb(170, 170, 170),
         LightStrategy::Mis => Color32::from_rgb(100, 210, 110),
         LightStrategy::MisCompensated => Color32::from_rgb(220, 200, 80),
+        LightStrategy::Ris => Color32::from_rgb(210, 110, 220),
     }
 }
 
@@ -283,6 +284,9 @@ pub fn light_strategy_tip(s: LightStrategy) -> &'static str {
         LightStrategy::Uniform => "light sampling only, uniform over the sphere",
         LightStrategy::Mis => "BSDF and env light sampling combined by the power heuristic (the default)",
         LightStrategy::MisCompensated => "BSDF and env-compensated light sampling combined by the power heuristic",
+        LightStrategy::Ris => {
+            "BSDF sampling and resampled env light sampling: 8 env candidates, one kept by its unshadowed BSDF x cos x radiance, one shadow ray; power heuristic on the env density"
+        }
     }
 }
 

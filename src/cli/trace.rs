@@ -78,7 +78,7 @@ pub struct RenderArgs {
     /// Samples per pixel, 1 to 1048576
     #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u32).range(1..=super::MAX_SPP as i64))]
     pub spp: u32,
-    /// bsdf, env, uniform, mis or mis-compensated
+    /// bsdf, env, uniform, mis, mis-compensated or ris
     #[arg(long, default_value = "mis", value_parser = parse_strategy)]
     pub strategy: LightStrategy,
     #[arg(long, default_value_t = 1)]
@@ -103,7 +103,7 @@ pub struct ConvergeArgs {
     #[command(flatten)]
     pub env: EnvArgs,
     /// Comma-separated strategies
-    #[arg(long, default_value = "bsdf,env,mis,mis-compensated", value_delimiter = ',', value_parser = parse_strategy)]
+    #[arg(long, default_value = "bsdf,env,mis,mis-compensated,ris", value_delimiter = ',', value_parser = parse_strategy)]
     pub strategies: Vec<LightStrategy>,
     /// Reference image (EXR/HDR of the same scene and size)
     #[arg(long, conflicts_with = "reference_spp")]

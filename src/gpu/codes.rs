@@ -9,12 +9,13 @@ use crate::trace::material::Bsdf;
 use crate::trace::{EnvFilter, LightStrategy};
 
 /// `(value, WGSL name)` per light strategy: `params.counts.w`.
-pub const STRATEGIES: [(LightStrategy, &str); 5] = [
+pub const STRATEGIES: [(LightStrategy, &str); 6] = [
     (LightStrategy::Bsdf, "STRATEGY_BSDF"),
     (LightStrategy::Env, "STRATEGY_ENV"),
     (LightStrategy::Uniform, "STRATEGY_UNIFORM"),
     (LightStrategy::Mis, "STRATEGY_MIS"),
     (LightStrategy::MisCompensated, "STRATEGY_MIS_COMPENSATED"),
+    (LightStrategy::Ris, "STRATEGY_RIS"),
 ];
 
 /// How the GPU draws light directions: `params.frame.w`.
@@ -123,6 +124,7 @@ pub fn wgsl_constants() -> String {
     }
     // The size of `Params.suns`: gpu::types::GpuParams holds as many.
     out.push_str(&format!("const MAX_SUNS: u32 = {}u;\n", crate::scene::MAX_LIGHTS));
+    out.push_str(&format!("const RIS_CANDIDATES: u32 = {}u;\n", crate::trace::render::RIS_CANDIDATES));
     out
 }
 

@@ -134,7 +134,7 @@ pub struct GpuTracer {
 fn device_map(ctx: &Context, light: &EnvLight) -> Result<(HdrImage, Option<PlanNote>), GpuError> {
     let max_dim = ctx.limits.max_texture_dimension_2d as usize;
     let full = light.image();
-    let mut map = full.clone();
+    let mut map = full.clone().into_owned();
     while (map.width() > max_dim || map.height() > max_dim) && map.width() % 2 == 0 && map.height() % 2 == 0 {
         map = resample::halve(&map, Layout::Equirect);
     }

@@ -15,7 +15,7 @@ pub struct GpuParams {
     pub up_height: [f32; 4],
     /// cos, sin of the env rotation, env scale, hide (1.0 = hidden from the camera).
     pub env: [f32; 4],
-    /// sphere count, has disk, max_depth, strategy (0 bsdf, 1 env, 2 uniform, 3 mis, 4 mis-compensated).
+    /// sphere count, has disk, max_depth, strategy (0 bsdf, 1 env, 2 uniform, 3 mis, 4 mis-compensated, 5 ris).
     pub counts: [u32; 4],
     /// env width, env height, light table width, light table height.
     pub dims: [u32; 4],

@@ -158,7 +158,7 @@ impl Distribution1D {
 /// lines of the CDF instead of ~log2(n) scattered ones.
 const GUIDE_BINS_PER_ENTRY: usize = 4;
 
-fn guide_len(n: usize) -> usize {
+pub(crate) fn guide_len(n: usize) -> usize {
     (n / GUIDE_BINS_PER_ENTRY).max(1) + 1
 }
 
@@ -170,7 +170,7 @@ fn guide_len_1d(n: usize) -> usize {
 
 /// `guide[k]` = the bin holding `u = k / G` (largest `i < n` with `cdf[i] <= k / G`), and
 /// `guide[G] = n - 1`.
-fn fill_guide(cdf: &[f64], guide: &mut [u32]) {
+pub(crate) fn fill_guide(cdf: &[f64], guide: &mut [u32]) {
     let n = cdf.len() - 1;
     let g = guide.len() - 1;
     let mut i = 0usize;
@@ -186,7 +186,7 @@ fn fill_guide(cdf: &[f64], guide: &mut [u32]) {
 
 /// Largest `i < n` with `cdf[i] <= u` (so zero-width bins are skipped), using the guide.
 #[inline]
-fn guided_search(cdf: &[f64], guide: &[u32], u: f64) -> usize {
+pub(crate) fn guided_search(cdf: &[f64], guide: &[u32], u: f64) -> usize {
     let g = guide.len() - 1;
     let k = ((u * g as f64) as usize).min(g - 1);
     let lo = guide[k] as usize;

@@ -8,6 +8,7 @@
 
 pub mod alias;
 pub mod batch;
+pub mod bilinear;
 pub mod check;
 pub mod chi2;
 pub mod distribution;

@@ -19,7 +19,8 @@
 
 use crate::image::HdrImage;
 use crate::mapping::{equirect, Layout};
-use crate::sampling::env::BuildReport;
+use crate::sampling::bilinear::BilinearEnv;
+use crate::sampling::env::{weight_rule, BuildReport, MapWeights, Weighting};
 use crate::sampling::{Backend, EnvSampler, Strategy};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -83,14 +84,56 @@ pub struct LightSample {
     pub radiance: Vec3,
 }
 
+/// The light sampler of an [`EnvLight`]: the density follows the lookup.
+enum LightSampler {
+    /// Piecewise constant per texel (nearest lookup, and `uniform` under either filter).
+    Texels(EnvSampler),
+    /// The piecewise-bilinear density of the bilinear lookup, sampled exactly.
+    Bilinear(BilinearEnv),
+}
+
+/// The sampler for a bilinearly looked-up map: the strategy's weight rule (black, constant,
+/// compensation) on the texels' luminance, then the exact bilinear sampler of those weights.
+fn bilinear_sampler(image: &HdrImage, strategy: Strategy) -> LightSampler {
+    use rayon::prelude::*;
+    let (w, h) = (image.width(), image.height());
+    let texels = || LightSampler::Texels(EnvSampler::build(image, Layout::Equirect, strategy, Backend::Alias));
+    if strategy == Strategy::Uniform {
+        return texels();
+    }
+    let mut lum: Vec<f32> = image.pixels().par_iter().map(|&p| crate::luminance(p).max(0.0)).collect();
+    let power: f64 = lum
+        .par_chunks(w)
+        .enumerate()
+        .map(|(y, row)| row.iter().map(|&l| l as f64).sum::<f64>() * equirect::texel_solid_angle(w, h, y))
+        .sum();
+    let (min, max) = lum
+        .par_iter()
+        .fold(|| (f32::INFINITY, 0.0f32), |(a, b), &l| (a.min(l), b.max(l)))
+        .reduce(|| (f32::INFINITY, 0.0f32), |(a, b), (c, d)| (a.min(c), b.max(d)));
+    let rule = weight_rule(strategy, MapWeights { power, min_luminance: min as f64, constant: min == max });
+    match rule.weighting {
+        // Black, overflowing or constant: the texel sampler already says so and draws
+        // uniformly (or not at all).
+        Weighting::Nothing | Weighting::Uniform => return texels(),
+        Weighting::Luminance | Weighting::Compensated { .. } => {}
+    }
+    rule.weighting.apply(&mut lum);
+    match BilinearEnv::build(&lum, Some(image.pixels()), w, h, (strategy, rule.used), rule.fallback, 0) {
+        Some(b) => LightSampler::Bilinear(b),
+        None => texels(),
+    }
+}
+
 /// The environment light of a render.
 pub struct EnvLight {
-    /// Sanitized, scaled radiance (equirect).
-    image: HdrImage,
+    /// Sanitized, scaled radiance (equirect); `None` with the bilinear sampler, whose texels
+    /// hold the same radiance beside the weights (one fetch serves the lookup and the density).
+    image: Option<HdrImage>,
     filter: EnvFilter,
     cos_rot: f32,
     sin_rot: f32,
-    sampler: Option<EnvSampler>,
+    sampler: Option<LightSampler>,
     /// Every texel is zero: nothing to look up or sample.
     pub black: bool,
     /// Texels that were NaN, Inf or negative and were replaced.
@@ -127,12 +170,16 @@ impl EnvLight {
         let (sin_rot, cos_rot) = rotation_y_deg.to_radians().sin_cos();
         let sampler = match sample_with {
             Some(strategy) if !black => Some(match filter {
-                EnvFilter::Nearest => EnvSampler::build(&image, Layout::Equirect, strategy, Backend::Alias),
-                EnvFilter::Bilinear => {
-                    EnvSampler::build(&bilinear_support_weights(&image), Layout::Equirect, strategy, Backend::Alias)
+                EnvFilter::Nearest => {
+                    LightSampler::Texels(EnvSampler::build(&image, Layout::Equirect, strategy, Backend::Alias))
                 }
+                EnvFilter::Bilinear => bilinear_sampler(&image, strategy),
             }),
             _ => None,
+        };
+        let image = match sampler {
+            Some(LightSampler::Bilinear(_)) => None,
+            _ => Some(image),
         };
         EnvLight {
             image,
@@ -162,8 +209,20 @@ impl EnvLight {
         })
     }
 
-    pub fn image(&self) -> &HdrImage {
-        &self.image
+    /// The sanitized, scaled map (borrowed, or rebuilt from the bilinear sampler's texels).
+    pub fn image(&self) -> std::borrow::Cow<'_, HdrImage> {
+        match (&self.image, &self.sampler) {
+            (Some(img), _) => std::borrow::Cow::Borrowed(img),
+            (None, Some(LightSampler::Bilinear(b))) => {
+                let (w, h) = b.size();
+                let t = b.texels();
+                std::borrow::Cow::Owned(HdrImage::from_fn(w, h, |x, y| {
+                    let p = t[y * w + x];
+                    [p[0], p[1], p[2]]
+                }))
+            }
+            (None, _) => unreachable!("an EnvLight without its image has the bilinear sampler"),
+        }
     }
 
     pub fn filter(&self) -> EnvFilter {
@@ -172,7 +231,10 @@ impl EnvLight {
 
     /// What building the sampler did (None: no sampler was built).
     pub fn sampler_report(&self) -> Option<&BuildReport> {
-        self.sampler.as_ref().map(|s| s.report())
+        self.sampler.as_ref().map(|s| match s {
+            LightSampler::Texels(s) => s.report(),
+            LightSampler::Bilinear(s) => s.report(),
+        })
     }
 
     pub fn can_sample(&self) -> bool {
@@ -199,16 +261,21 @@ impl EnvLight {
             return Vec3::ZERO;
         }
         let local = self.to_local(d);
-        let (w, h) = (self.image.width(), self.image.height());
+        let image = match (&self.image, &self.sampler) {
+            (Some(image), _) => image,
+            (None, Some(LightSampler::Bilinear(b))) => return Vec3::from(b.radiance(local)),
+            (None, _) => unreachable!("an EnvLight without its image has the bilinear sampler"),
+        };
+        let (w, h) = (image.width(), image.height());
         match self.filter {
             EnvFilter::Nearest => {
                 let (x, y) = equirect::dir_to_texel(local, w, h);
-                Vec3::from(self.image.get(x, y))
+                Vec3::from(image.get(x, y))
             }
             EnvFilter::Bilinear => {
                 let uv = equirect::dir_to_uv_fast(local);
                 let (x0, x1, y0, y1, fx, fy) = bilinear_taps(uv.x, uv.y, w, h);
-                let px = |x: usize, y: usize| Vec3::from(self.image.get(x, y));
+                let px = |x: usize, y: usize| Vec3::from(image.get(x, y));
                 let top = px(x0, y0).lerp(px(x1, y0), fx);
                 let bottom = px(x0, y1).lerp(px(x1, y1), fx);
                 top.lerp(bottom, fy)
@@ -219,18 +286,46 @@ impl EnvLight {
     /// Draw a direction from the light sampler (None without one, or on a zero-density draw).
     #[inline]
     pub fn sample(&self, u: [f64; 2]) -> Option<LightSample> {
-        let s = self.sampler.as_ref()?.sample(u);
-        if !(s.pdf > 0.0 && s.pdf.is_finite()) {
-            return None;
+        match self.sampler.as_ref()? {
+            LightSampler::Texels(sampler) => {
+                let s = sampler.sample(u);
+                if !(s.pdf > 0.0 && s.pdf.is_finite()) {
+                    return None;
+                }
+                let dir = self.to_world(s.direction);
+                Some(LightSample { dir, pdf: s.pdf, radiance: self.eval(dir) })
+            }
+            LightSampler::Bilinear(sampler) => {
+                let local = sampler.sample(u).direction;
+                let (radiance, pdf) = sampler.lookup(local);
+                if !(pdf > 0.0 && pdf.is_finite()) {
+                    return None;
+                }
+                Some(LightSample { dir: self.to_world(local), pdf, radiance: Vec3::from(radiance) })
+            }
         }
-        let dir = self.to_world(s.direction);
-        Some(LightSample { dir, pdf: s.pdf, radiance: self.eval(dir) })
+    }
+
+    /// [`Self::eval`] and [`Self::pdf`] at once (one lookup with the bilinear sampler).
+    #[inline]
+    pub fn eval_with_pdf(&self, d: Vec3) -> (Vec3, f32) {
+        match &self.sampler {
+            Some(LightSampler::Bilinear(b)) if !self.black => {
+                let (radiance, pdf) = b.lookup(self.to_local(d));
+                (Vec3::from(radiance), pdf)
+            }
+            _ => (self.eval(d), self.pdf(d)),
+        }
     }
 
     /// Density of [`Self::sample`] at world direction `d` (0 without a sampler).
     #[inline]
     pub fn pdf(&self, d: Vec3) -> f32 {
-        self.sampler.as_ref().map_or(0.0, |s| s.pdf(self.to_local(d)))
+        match &self.sampler {
+            None => 0.0,
+            Some(LightSampler::Texels(s)) => s.pdf(self.to_local(d)),
+            Some(LightSampler::Bilinear(s)) => s.pdf(self.to_local(d)),
+        }
     }
 }
 
@@ -272,12 +367,12 @@ impl EnvLight {
             out.fill([0.0; 3]);
             return;
         }
-        if self.filter == EnvFilter::Nearest {
+        let Some(image) = self.image.as_ref().filter(|_| self.filter == EnvFilter::Bilinear) else {
             for i in 0..n {
                 out[i] = self.eval(Vec3::new(x[i], y[i], z[i])).to_array();
             }
             return;
-        }
+        };
         let (mut lx, mut ly, mut lz) = ([0.0f32; EVAL_BLOCK], [0.0f32; EVAL_BLOCK], [0.0f32; EVAL_BLOCK]);
         for i in 0..n {
             let l = self.to_local(Vec3::new(x[i], y[i], z[i]));
@@ -285,8 +380,8 @@ impl EnvLight {
         }
         let (mut u, mut v) = ([0.0f32; EVAL_BLOCK], [0.0f32; EVAL_BLOCK]);
         uv_block(&lx[..n], &ly[..n], &lz[..n], &mut u[..n], &mut v[..n]);
-        let (w, h) = (self.image.width(), self.image.height());
-        let pixels = self.image.pixels();
+        let (w, h) = (image.width(), image.height());
+        let pixels = image.pixels();
         let mut at = [(0usize, 0usize, 0usize, 0usize, 0.0f32, 0.0f32); EVAL_BLOCK];
         for i in 0..n {
             at[i] = bilinear_taps(u[i], v[i], w, h);

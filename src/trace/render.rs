@@ -10,13 +10,19 @@
 //! Strategies (see [`LightStrategy`]): `bsdf` finds the environment only by BSDF sampling;
 //! `env` and `uniform` only by light sampling (next-event estimation; BSDF sampling then only
 //! extends the path); `mis` and `mis-compensated` do both and weight them with the power
-//! heuristic. Delta lobes (mirrors) skip light sampling and take the environment they hit
+//! heuristic; `ris` does both too, its light sample resampled from [`RIS_CANDIDATES`] env
+//! draws by their unshadowed contribution (the weights use the env density, see
+//! [`Tracer::ris_light_sample`]). Delta lobes (mirrors) skip light sampling and take the environment they hit
 //! with weight 1 under every strategy. The scene's sun lights ([`super::sun`]) follow the same
 //! rule with their own sampler (one shadow ray per sun): `bsdf` finds them only by escaping
-//! rays, `env` and `uniform` only by sampling the suns, `mis` and `mis-compensated` both, each
-//! sun with the power heuristic on its own pdf.
+//! rays, `env` and `uniform` only by sampling the suns, `mis`, `mis-compensated` and `ris`
+//! both, each sun with the power heuristic on its own pdf.
+//!
+//! Light samples come from a per-tile [`LightPool`] drawn again every [`POOL_PASS_SPP`]
+//! samples per pixel: each is a draw from the env sampler, read from a cache-resident table;
+//! a tile runs pass by pass (every pixel `POOL_PASS_SPP` samples, then the next pool).
 
-use super::env::{EnvFilter, EnvLight};
+use super::env::{EnvFilter, EnvLight, LightSample};
 use super::geometry::{offset_origin, Geometry, Ray};
 use super::material::{power_heuristic, Bsdf};
 use super::split_sum::SplitSum;
@@ -53,15 +59,24 @@ pub enum LightStrategy {
     Mis,
     /// BSDF and compensated (`env-compensated`) light sampling, power heuristic.
     MisCompensated,
+    /// BSDF sampling and resampled light sampling (RIS, Talbot et al. 2005): draw
+    /// [`RIS_CANDIDATES`] directions from the `env` sampler, keep one with probability
+    /// proportional to its unshadowed `f cos L / p`, trace one shadow ray; combined with BSDF
+    /// sampling by the power heuristic on the `env` density.
+    Ris,
 }
 
+/// Candidates per shading point of the `ris` strategy.
+pub const RIS_CANDIDATES: usize = 8;
+
 impl LightStrategy {
-    pub const ALL: [LightStrategy; 5] = [
+    pub const ALL: [LightStrategy; 6] = [
         LightStrategy::Bsdf,
         LightStrategy::Env,
         LightStrategy::Uniform,
         LightStrategy::Mis,
         LightStrategy::MisCompensated,
+        LightStrategy::Ris,
     ];
 
     pub fn name(self) -> &'static str {
@@ -71,6 +86,7 @@ impl LightStrategy {
             LightStrategy::Uniform => "uniform",
             LightStrategy::Mis => "mis",
             LightStrategy::MisCompensated => "mis-compensated",
+            LightStrategy::Ris => "ris",
         }
     }
 
@@ -78,14 +94,14 @@ impl LightStrategy {
     pub fn light_sampler(self) -> Option<Strategy> {
         match self {
             LightStrategy::Bsdf => None,
-            LightStrategy::Env | LightStrategy::Mis => Some(Strategy::Env),
+            LightStrategy::Env | LightStrategy::Mis | LightStrategy::Ris => Some(Strategy::Env),
             LightStrategy::Uniform => Some(Strategy::Uniform),
             LightStrategy::MisCompensated => Some(Strategy::EnvCompensated),
         }
     }
 
     pub fn is_mis(self) -> bool {
-        matches!(self, LightStrategy::Mis | LightStrategy::MisCompensated)
+        matches!(self, LightStrategy::Mis | LightStrategy::MisCompensated | LightStrategy::Ris)
     }
 }
 
@@ -101,7 +117,7 @@ impl FromStr for LightStrategy {
         LightStrategy::ALL.into_iter().find(|x| x.name() == s).ok_or_else(|| crate::error::UnknownName {
             what: "strategy",
             given: s.into(),
-            expected: "bsdf, env, uniform, mis or mis-compensated".into(),
+            expected: "bsdf, env, uniform, mis, mis-compensated or ris".into(),
         })
     }
 }
@@ -274,6 +290,46 @@ pub fn sun_note(scene: &Scene, suns: &SunLights, bsdfs: &[Bsdf], strategy: Light
     )
 }
 
+/// Light samples drawn ahead from the map's sampler for one tile of a render: a path takes
+/// its light samples (and RIS candidates) from here by a uniform index, a cache-resident read
+/// instead of a table walk and two texel fetches scattered over the map. Each entry is a draw
+/// from the sampler, so every sample taken from the pool is distributed as a direct draw
+/// (light sampling and RIS stay unbiased); what sharing adds is the pool's own variance, of
+/// the order of one estimate from its size, spread over the tile.
+pub struct LightPool {
+    samples: Vec<Option<LightSample>>,
+}
+
+impl LightPool {
+    pub fn new(light: &EnvLight, size: usize, rng: &mut Pcg32) -> LightPool {
+        LightPool { samples: (0..size.max(1)).map(|_| light.sample(next_2d(rng))).collect() }
+    }
+
+    #[inline]
+    pub fn draw(&self, rng: &mut Pcg32) -> Option<LightSample> {
+        let i = ((rng.random::<u32>() as u64 * self.samples.len() as u64) >> 32) as usize;
+        self.samples[i]
+    }
+}
+
+/// A kept RIS candidate: direction, unshadowed `f cos L`, contribution weight `W`, and its
+/// density under the source (env) sampler.
+struct RisSample {
+    dir: Vec3,
+    f_radiance: Vec3,
+    weight: f32,
+    pdf_source: f32,
+}
+
+/// Samples per pixel between two draws of a tile's [`LightPool`].
+const POOL_PASS_SPP: u32 = 4;
+/// Entries of a tile's light pool: half the paths of one pass, within these bounds (1024
+/// entries are 40 KB, resident in the first cache levels).
+const POOL_MIN: usize = 128;
+const POOL_MAX: usize = 1024;
+/// Keeps the pools' random streams apart from the pixels'.
+const POOL_SEED_SALT: u64 = 0x6c69_6768_745f_706f;
+
 /// Image rows per parallel work item.
 const TILE_ROWS: usize = 2;
 
@@ -396,31 +452,83 @@ impl Tracer {
             LightStrategy::Bsdf => self.suns.eval(dir),
             // Sampling the suns covers these paths.
             LightStrategy::Env | LightStrategy::Uniform => Vec3::ZERO,
-            LightStrategy::Mis | LightStrategy::MisCompensated => {
+            LightStrategy::Mis | LightStrategy::MisCompensated | LightStrategy::Ris => {
                 self.suns.eval_weighted(dir, |pdf_sun| power_heuristic(pdf_bsdf, pdf_sun))
             }
         }
     }
 
-    /// Weight of environment radiance found by a BSDF-sampled ray of density `pdf_bsdf`.
+    /// Environment radiance found by a BSDF-sampled ray of density `pdf_bsdf` and its weight
+    /// (the radiance and the light's density come from one lookup).
     /// Mirror: `fn bsdf_hit_weight` in shaders/trace.wgsl.
     #[inline]
-    fn bsdf_hit_weight(&self, pdf_bsdf: f32, dir: Vec3) -> f32 {
+    fn bsdf_hit(&self, pdf_bsdf: f32, dir: Vec3) -> (Vec3, f32) {
         match self.options.strategy {
-            LightStrategy::Bsdf => 1.0,
+            LightStrategy::Bsdf => (self.light.eval(dir), 1.0),
             // Light sampling covers these paths; counting them again would double them.
-            LightStrategy::Env | LightStrategy::Uniform if self.light.can_sample() => 0.0,
-            LightStrategy::Env | LightStrategy::Uniform => 1.0,
-            LightStrategy::Mis | LightStrategy::MisCompensated if self.light.can_sample() => {
-                power_heuristic(pdf_bsdf, self.light.pdf(dir))
+            LightStrategy::Env | LightStrategy::Uniform if self.light.can_sample() => (Vec3::ZERO, 0.0),
+            LightStrategy::Env | LightStrategy::Uniform => (self.light.eval(dir), 1.0),
+            LightStrategy::Mis | LightStrategy::MisCompensated | LightStrategy::Ris if self.light.can_sample() => {
+                let (radiance, pdf_light) = self.light.eval_with_pdf(dir);
+                (radiance, power_heuristic(pdf_bsdf, pdf_light))
             }
-            LightStrategy::Mis | LightStrategy::MisCompensated => 1.0,
+            LightStrategy::Mis | LightStrategy::MisCompensated | LightStrategy::Ris => (self.light.eval(dir), 1.0),
         }
+    }
+
+    /// The `ris` light sample at a shading point: [`RIS_CANDIDATES`] directions from the env
+    /// sampler, one kept by reservoir sampling with weight `target / p_source` (target: the
+    /// luminance of the unshadowed `f cos L`), and its unbiased contribution weight
+    /// `W = sum(weights) / (M target)`. `E[f cos L W] = integral of f cos L`
+    /// wherever the target is positive, which is wherever `f cos L` is; the MIS weight against
+    /// BSDF sampling is the power heuristic on the source density, a fixed function of the
+    /// direction, so the two weights still sum to one.
+    /// Mirror: `fn ris_light_sample` in shaders/trace.wgsl.
+    #[inline]
+    fn ris_light_sample(
+        &self,
+        bsdf: &Bsdf,
+        wo: Vec3,
+        n: Vec3,
+        to_local: impl Fn(Vec3) -> Vec3,
+        rng: &mut Pcg32,
+        draw_light: impl Fn(&mut Pcg32) -> Option<LightSample>,
+    ) -> Option<RisSample> {
+        let mut weight_sum = 0.0f32;
+        let mut kept: Option<(Vec3, Vec3, f32, f32)> = None;
+        for _ in 0..RIS_CANDIDATES {
+            let Some(ls) = draw_light(rng) else { continue };
+            if ls.dir.dot(n) <= 0.0 || ls.radiance == Vec3::ZERO {
+                continue;
+            }
+            let f_radiance = bsdf.eval(wo, to_local(ls.dir)) * ls.radiance;
+            let target = crate::luminance(f_radiance.to_array());
+            if target.is_nan() || target <= 0.0 {
+                continue;
+            }
+            let w = target / ls.pdf;
+            weight_sum += w;
+            if rng.random::<f32>() * weight_sum < w {
+                kept = Some((ls.dir, f_radiance, target, ls.pdf));
+            }
+        }
+        let (dir, f_radiance, target, pdf_source) = kept?;
+        let weight = weight_sum / (RIS_CANDIDATES as f32 * target);
+        weight.is_finite().then_some(RisSample { dir, f_radiance, weight, pdf_source })
     }
 
     /// Radiance along one camera ray: one path sample.
     /// Mirror: `fn radiance` in shaders/trace.wgsl.
     pub fn radiance(&self, camera_ray: Ray, rng: &mut Pcg32) -> Vec3 {
+        self.radiance_with(camera_ray, rng, None)
+    }
+
+    /// [`Self::radiance`] drawing its light samples from `pool` (see [`LightPool`]) when given.
+    pub fn radiance_with(&self, camera_ray: Ray, rng: &mut Pcg32, pool: Option<&LightPool>) -> Vec3 {
+        let draw_light = |rng: &mut Pcg32| match pool {
+            Some(p) => p.draw(rng),
+            None => self.light.sample(next_2d(rng)),
+        };
         let mut sum = Vec3::ZERO;
         let mut throughput = Vec3::ONE;
         let mut prev = Prev::Camera;
@@ -429,13 +537,13 @@ impl Tracer {
         let sample_suns = !self.suns.is_empty() && self.options.strategy != LightStrategy::Bsdf;
         for segment in 1..=self.max_depth {
             let Some(hit) = self.geometry.intersect(&ray) else {
-                let w = match prev {
-                    Prev::Camera => (!self.hide_env) as u8 as f32,
-                    Prev::Delta => 1.0,
-                    Prev::Sampled(pdf) => self.bsdf_hit_weight(pdf, ray.dir),
+                let (radiance, w) = match prev {
+                    Prev::Camera => (self.light.eval(ray.dir), (!self.hide_env) as u8 as f32),
+                    Prev::Delta => (self.light.eval(ray.dir), 1.0),
+                    Prev::Sampled(pdf) => self.bsdf_hit(pdf, ray.dir),
                 };
                 if w > 0.0 {
-                    sum += throughput * self.light.eval(ray.dir) * w;
+                    sum += throughput * radiance * w;
                 }
                 if !self.suns.is_empty() {
                     let sun = match prev {
@@ -459,8 +567,15 @@ impl Tracer {
             let to_local = |v: Vec3| Vec3::new(v.dot(t), v.dot(b), v.dot(n));
             let wo = to_local(wo_world);
             let bsdf = &self.bsdfs[hit.material];
-            if sample_light && !bsdf.is_delta() {
-                if let Some(ls) = self.light.sample(next_2d(rng)) {
+            if sample_light && !bsdf.is_delta() && self.options.strategy == LightStrategy::Ris {
+                if let Some(r) = self.ris_light_sample(bsdf, wo, n, to_local, rng, draw_light) {
+                    if !self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n, r.dir), dir: r.dir }) {
+                        let w = power_heuristic(r.pdf_source, bsdf.pdf(wo, to_local(r.dir)));
+                        sum += throughput * r.f_radiance * (r.weight * w);
+                    }
+                }
+            } else if sample_light && !bsdf.is_delta() {
+                if let Some(ls) = draw_light(rng) {
                     if ls.dir.dot(n) > 0.0 && ls.radiance != Vec3::ZERO {
                         let wi = to_local(ls.dir);
                         let f = bsdf.eval(wo, wi);
@@ -544,7 +659,7 @@ impl Tracer {
 
     /// Path-trace the image at `spp` samples per pixel.
     pub fn render(&self, spp: u32, seed: u64, progress: &dyn Progress) -> Result<Render, ErrorKind> {
-        self.render_with(spp, seed, progress, |ray, rng| self.radiance(ray, rng))
+        self.render_with(spp, seed, progress, |ray, rng, pool| self.radiance_with(ray, rng, pool))
     }
 
     /// Render the split-sum approximation with the same camera, jitter and seed handling.
@@ -556,7 +671,7 @@ impl Tracer {
         progress: &dyn Progress,
     ) -> Result<Render, ErrorKind> {
         products.covers(&self.bsdfs, &self.geometry.owners)?;
-        self.render_with(spp, seed, progress, |ray, _| self.split_sum_radiance(products, ray))
+        self.render_with(spp, seed, progress, |ray, _, _| self.split_sum_radiance(products, ray))
     }
 
     /// A quick picture of the view while its camera moves: one path per `stride x stride`
@@ -602,7 +717,7 @@ impl Tracer {
         spp: u32,
         seed: u64,
         progress: &dyn Progress,
-        shade: impl Fn(Ray, &mut Pcg32) -> Vec3 + Sync,
+        shade: impl Fn(Ray, &mut Pcg32, Option<&LightPool>) -> Vec3 + Sync,
     ) -> Result<Render, ErrorKind> {
         let spp = spp.max(1);
         let t0 = Instant::now();
@@ -618,26 +733,42 @@ impl Tracer {
                 return;
             }
             let mut bad = 0u64;
-            for (k, px) in chunk.iter_mut().enumerate() {
-                let index = tile * w * TILE_ROWS + k;
-                let (x, y) = ((index % w) as f32, (index / w) as f32);
-                let mut rng = pixel_rng(seed, index as u64);
-                let mut acc = DVec3::ZERO;
-                for s in 0..spp {
-                    // A pixel can take minutes at a huge spp: check for a stop now and then.
-                    if s % 256 == 255 && (cancelled.load(Ordering::Relaxed) || progress.cancelled()) {
-                        cancelled.store(true, Ordering::Relaxed);
-                        break;
-                    }
-                    let ray = self.camera.ray(x + rng.random::<f32>(), y + rng.random::<f32>());
-                    let l = shade(ray, &mut rng);
-                    if l.is_finite() {
-                        acc += l.as_dvec3();
-                    } else {
-                        bad += 1;
+            // Pass-major inside the tile: every pixel takes POOL_PASS_SPP samples, then the
+            // light pool is drawn again, so one pool serves a few samples of each pixel and the
+            // pool's own variance stays a small part of a pixel's.
+            let first = tile * w * TILE_ROWS;
+            let mut state: Vec<(Pcg32, DVec3)> =
+                (0..chunk.len()).map(|k| (pixel_rng(seed, (first + k) as u64), DVec3::ZERO)).collect();
+            let pool_size = (chunk.len() * POOL_PASS_SPP as usize / 2).clamp(POOL_MIN, POOL_MAX);
+            let mut pass_start = 0u32;
+            'passes: while pass_start < spp {
+                let pass_spp = POOL_PASS_SPP.min(spp - pass_start);
+                let pool = self.light.can_sample().then(|| {
+                    let stream = (tile as u64) << 32 | (pass_start / POOL_PASS_SPP) as u64;
+                    LightPool::new(&self.light, pool_size, &mut pixel_rng(seed ^ POOL_SEED_SALT, stream))
+                });
+                for (k, (rng, acc)) in state.iter_mut().enumerate() {
+                    let index = first + k;
+                    let (x, y) = ((index % w) as f32, (index / w) as f32);
+                    for _ in 0..pass_spp {
+                        let ray = self.camera.ray(x + rng.random::<f32>(), y + rng.random::<f32>());
+                        let l = shade(ray, rng, pool.as_ref());
+                        if l.is_finite() {
+                            *acc += l.as_dvec3();
+                        } else {
+                            bad += 1;
+                        }
                     }
                 }
-                *px = (acc / spp as f64).as_vec3().to_array();
+                pass_start += pass_spp;
+                // A tile can take minutes at a huge spp: check for a stop between passes.
+                if cancelled.load(Ordering::Relaxed) || progress.cancelled() {
+                    cancelled.store(true, Ordering::Relaxed);
+                    break 'passes;
+                }
+            }
+            for (px, (_, acc)) in chunk.iter_mut().zip(&state) {
+                *px = (*acc / spp as f64).as_vec3().to_array();
             }
             if bad > 0 {
                 non_finite.fetch_add(bad, Ordering::Relaxed);
