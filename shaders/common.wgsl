@@ -438,11 +438,96 @@ fn alias_draw_bins(offset: u32, n: u32, u_index: f32, u_coin: f32) -> vec2f {
     return vec2f(f32(b.alias_index), b.alias_pmf);
 }
 
+// Mirror: gpu::light::linear_inverse
+fn linear_inverse(a: f32, c: f32, t: f32) -> f32 {
+    let denom = a + sqrt(max(a * a + t * (c * c - a * a), 0.0));
+    var y = t;
+    if (denom > 0.0) {
+        y = t * (a + c) / denom;
+    }
+    return clamp(y, 0.0, 0.99999994);
+}
+
+// LIGHT_BILINEAR: the buffers' fields as gpu::light documents them (rows_alias: bands;
+// light_bins[r * W + i].pmf: vertex value; light_rows[r]: v, sin(theta), row total, 1 / (Z 2 pi^2)).
+// Mirror: gpu::light::bilinear_light_pdf
+fn bilinear_light_pdf(d: vec3f) -> f32 {
+    let w = params.dims.z;
+    let h = params.dims.w;
+    let sin_t = sqrt(d.x * d.x + d.z * d.z);
+    if (!(sin_t > 0.0)) {
+        return 0.0;
+    }
+    let uv = dir_to_uv(d);
+    let px = uv.x * f32(w) - 0.5;
+    let xf = floor(px);
+    let fx = px - xf;
+    var x0 = w - 1u;
+    if (xf >= 0.0) {
+        x0 = min(u32(xf), w - 1u);
+    }
+    let x1 = select(x0 + 1u, 0u, x0 + 1u == w);
+    let vh = clamp(uv.y, 0.0, 1.0) * f32(h);
+    var band = 0u;
+    var y = 2.0 * vh;
+    if (vh >= f32(h) - 0.5) {
+        band = h;
+        y = min(2.0 * (vh - (f32(h) - 0.5)), 1.0);
+    } else if (vh >= 0.5) {
+        let s = vh - 0.5;
+        let r = min(u32(s), h - 2u);
+        band = r + 1u;
+        y = clamp(s - f32(r), 0.0, 1.0);
+    }
+    let a0 = light_bins[band * w + x0].pmf;
+    let a1 = light_bins[band * w + x1].pmf;
+    let b0 = light_bins[(band + 1u) * w + x0].pmf;
+    let b1 = light_bins[(band + 1u) * w + x1].pmf;
+    let top = a0 + fx * (a1 - a0);
+    let bottom = b0 + fx * (b1 - b0);
+    let value = top + y * (bottom - top);
+    if (value > 0.0) {
+        return value * light_rows[0].pad / sin_t;
+    }
+    return 0.0;
+}
+
+// Mirror: gpu::light::bilinear_light_sample
+fn bilinear_light_sample(u0: vec2f, u1: vec2f, u2: vec2f) -> vec4f {
+    let w = params.dims.z;
+    let h = params.dims.w;
+    let b = u32(alias_draw_rows(h + 1u, u0.x, u0.y).x);
+    let ra = light_rows[b].inv_omega;
+    let rc = light_rows[b + 1u].inv_omega;
+    let y = linear_inverse(ra, rc, u1.x);
+    let wa = (1.0 - y) * ra;
+    let wc = y * rc;
+    if (!(wa + wc > 0.0)) {
+        return vec4f(0.0, 1.0, 0.0, 0.0);
+    }
+    let row = select(b + 1u, b, u1.y * (wa + wc) < wa);
+    let cell = u32(alias_draw_bins(row * w, w, u2.x, u2.y).x);
+    let scaled = u2.x * f32(w);
+    let frac = scaled - floor(scaled);
+    let f0 = light_bins[row * w + cell].pmf;
+    let f1 = light_bins[row * w + select(cell + 1u, 0u, cell + 1u == w)].pmf;
+    let fx = linear_inverse(f0, f1, frac);
+    let v0 = light_rows[b].cos_top;
+    let v1 = light_rows[b + 1u].cos_top;
+    let theta = (v0 + y * (v1 - v0)) * PI;
+    let phi = ((f32(cell) + 0.5 + fx) / f32(w) - 0.5) * TAU;
+    let d = vec3f(sin(theta) * cos(phi), cos(theta), sin(theta) * sin(phi));
+    return vec4f(d, bilinear_light_pdf(d));
+}
+
 // A direction in the map's frame and its pdf (xyz, w). Mirror: gpu::light::light_sample
 fn light_sample(u0: vec2f, u1: vec2f, u2: vec2f) -> vec4f {
     let kind = params.frame.w;
     if (kind == LIGHT_NONE) {
         return vec4f(0.0, 1.0, 0.0, 0.0);
+    }
+    if (kind == LIGHT_BILINEAR) {
+        return bilinear_light_sample(u0, u1, u2);
     }
     if (kind == LIGHT_UNIFORM) {
         return vec4f(sample_uniform_sphere(u2), UNIFORM_SPHERE_PDF);
@@ -470,6 +555,9 @@ fn light_pdf(d: vec3f) -> f32 {
     }
     if (kind == LIGHT_UNIFORM) {
         return UNIFORM_SPHERE_PDF;
+    }
+    if (kind == LIGHT_BILINEAR) {
+        return bilinear_light_pdf(d);
     }
     // LIGHT_TABLE
     let lw = params.dims.z;

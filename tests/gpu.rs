@@ -18,7 +18,7 @@ use envscope::mapping::Layout;
 use envscope::progress::Silent;
 use envscope::sampling::{warp, Strategy};
 use envscope::scene::Scene;
-use envscope::trace::env::{bilinear_support_weights, EnvLight};
+use envscope::trace::env::EnvLight;
 use envscope::trace::material::{fresnel_schlick_rgb, power_heuristic};
 use envscope::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
 use glam::Vec3;
@@ -191,7 +191,12 @@ fn formulas_match_their_rust_twins() {
     let a: Vec<_> = off_seam.iter().map(|&d| v4(d, 0.0)).collect();
     let cpu: Vec<_> = off_seam.iter().map(|&d| v4(light.eval(d), 0.0)).collect();
     check("env_eval", 8, a.clone(), a.clone(), cpu, 3, 1e-5);
-    let table = GpuLightTable::build(&bilinear_support_weights(&light.image()), Strategy::Env);
+    let map = light.image();
+    let luminance = HdrImage::from_fn(map.width(), map.height(), |x, y| {
+        let l = envscope::luminance(map.get(x, y));
+        [l, l, l]
+    });
+    let table = GpuLightTable::build_bilinear(&luminance, Strategy::Env);
     let cpu: Vec<_> = u
         .iter()
         .zip(&ub)

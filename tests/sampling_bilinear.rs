@@ -242,3 +242,38 @@ fn bilinear_sampling_lowers_the_variance_of_direct_lighting() {
     assert!(z.abs() < 4.0, "both unbiased: means {m_b} vs {m_p}, z {z:.2}");
     assert!(v_p > 1.5 * v_b, "bilinear sampling variance {v_b:.4e} vs piecewise {v_p:.4e}");
 }
+
+/// The GPU's f32 bilinear table (and its Rust twin of the WGSL sampler): chi-square against its
+/// own pdf, and the pdf equal to the CPU sampler's density of the same weights.
+#[cfg(feature = "gpu")]
+#[test]
+fn gpu_bilinear_table_samples_its_pdf_and_matches_the_cpu_density() {
+    use envscope::gpu::light::{bilinear_light_pdf, bilinear_light_sample, GpuLightTable};
+    for (name, img) in [
+        ("noise 48x24", support::noise(48, 24, 13, 3.0)),
+        ("sun 1e4 in 64x32", support::hot_texel(64, 32, 40, 9, 1.0, 1e4)),
+        ("3x2", support::noise(3, 2, 6, 2.0)),
+    ] {
+        let lum = HdrImage::from_fn(img.width(), img.height(), |x, y| {
+            let l = envscope::luminance(img.get(x, y));
+            [l, l, l]
+        });
+        let table = GpuLightTable::build_bilinear(&lum, Strategy::Env);
+        let cpu = build(&img);
+        let mut rng = rng_for(31, 0);
+        let mut dirs = Vec::new();
+        for _ in 0..300_000 {
+            let u: [f32; 6] = std::array::from_fn(|_| rand::Rng::random::<f32>(&mut rng));
+            let (d, pdf) = bilinear_light_sample(&table, u);
+            assert!(pdf > 0.0 && pdf.is_finite() && d.is_finite(), "{name}: {d} {pdf}");
+            let p_cpu = cpu.pdf(d);
+            assert!(support::rel_err(pdf as f64, p_cpu as f64) < 2e-3, "{name}: GPU pdf {pdf} vs CPU {p_cpu} at {d}");
+            dirs.push(d);
+        }
+        let grid = chi2::Grid { cos_theta_bins: 24, phi_bins: 48 };
+        let observed = chi2::histogram(&grid, &dirs);
+        let expected = chi2::expected_numeric(&grid, (12, 12), |d| bilinear_light_pdf(&table, d) as f64);
+        let r = chi2::test(&observed, &expected, 0.01, 3);
+        assert!(r.pass, "{name}: chi-square p {:.3e} ({r:?})", r.p_value);
+    }
+}

@@ -25,12 +25,19 @@ pub enum LightKind {
     None,
     /// Uniform over the sphere.
     Uniform,
-    /// From the alias tables.
+    /// From the alias tables, piecewise constant per texel.
     Table,
+    /// The bilinear density of the table's texel weights, sampled exactly (see
+    /// [`crate::gpu::light::GpuLightTable::build_bilinear`]).
+    Bilinear,
 }
 
-pub const LIGHT_KINDS: [(LightKind, &str); 3] =
-    [(LightKind::None, "LIGHT_NONE"), (LightKind::Uniform, "LIGHT_UNIFORM"), (LightKind::Table, "LIGHT_TABLE")];
+pub const LIGHT_KINDS: [(LightKind, &str); 4] = [
+    (LightKind::None, "LIGHT_NONE"),
+    (LightKind::Uniform, "LIGHT_UNIFORM"),
+    (LightKind::Table, "LIGHT_TABLE"),
+    (LightKind::Bilinear, "LIGHT_BILINEAR"),
+];
 
 /// Material kinds: `Material.kind.x`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

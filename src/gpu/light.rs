@@ -1,17 +1,29 @@
 //! The light-sampling table the GPU tracer draws from, and its f32 Rust twins.
 //!
-//! The GPU works in f32 with independent uniforms (no recycled bits), on a distribution that
-//! may be coarser than the map: a 16K map's full-resolution table would not fit a 128 MiB
-//! storage binding (lavapipe's limit). The weight image (luminance, or the bilinear support
-//! weights of [`crate::trace::env::bilinear_support_weights`]) is reduced by exact power-preserving
-//! 2x2 halvings to at most [`GPU_LIGHT_MAX_TEXELS`]; the GPU then samples a coarse texel by
-//! its power and a direction uniformly in its solid angle, and its pdf is the pdf of exactly
-//! that (`P(row) P(column | row) / Omega(texel)`), so estimators stay unbiased. Lookup of the
+//! The GPU works in f32 with independent uniforms (the bilinear kind's one exception: u in a
+//! cell reuses what the cell index leaves of its uniform, 13 bits or more at 2048 cells), on
+//! a distribution that may be coarser than the map: a 16K map's full-resolution table would
+//! not fit a 128 MiB storage binding (lavapipe's limit). The weight image (luminance) is
+//! reduced by exact power-preserving 2x2 halvings to at most [`GPU_LIGHT_MAX_TEXELS`]. Under
+//! the nearest lookup the GPU then samples a coarse texel by its power and a direction
+//! uniformly in its solid angle, and its pdf is the pdf of exactly that
+//! (`P(row) P(column | row) / Omega(texel)`), so estimators stay unbiased. Lookup of the
 //! radiance itself stays at full resolution.
 //!
 //! Layout: two-level alias tables (rows, then one per row), each bin
 //! `{keep, alias, pmf, alias_pmf}` (16 bytes). Every function here has a WGSL twin of the
 //! same name in `shaders/common.wgsl`; the parity tests compare them on fixed inputs.
+//!
+//! Under the bilinear lookup the table is [`LightKind::Bilinear`]: the piecewise-bilinear
+//! density of [`crate::sampling::bilinear`] on the table's grid (vertex rows at the poles and
+//! the texel centres, vertex value = weight x sin(theta)), sampled exactly in f32: a band by
+//! its alias table, v in it by the band's linear profile, one of the two bounding rows by its
+//! weight at v, a cell by that row's alias table, u in the cell by the row's linear profile.
+//! The same three buffers then hold: `rows_alias` the `H + 1` band bins (`pmf` = the band's
+//! probability); `bins` one row of `W` cell bins per vertex row (`H + 2` rows; `pmf` = the
+//! vertex value `f[r][i]`, `alias_pmf` unused); `rows` one entry per vertex row with
+//! `cos_top` = v of the row, `cos_bottom` = sin(theta) of the row, `inv_omega` = the row's
+//! total `sum_i f[r][i]`, `_pad` = `1 / (Z 2 pi^2)` (the density's normalisation).
 
 use crate::image::HdrImage;
 use crate::mapping::{equirect, resample, Layout};
@@ -139,6 +151,94 @@ impl GpuLightTable {
         GpuLightTable { kind: LightKind::Table, width: w as u32, height: h as u32, rows_alias, bins, rows, note }
     }
 
+    /// The bilinear table ([`LightKind::Bilinear`], see the module docs) of the grey weight
+    /// image (equirect, luminance per texel) for a strategy (`env` or `env-compensated`), reduced
+    /// like [`Self::build`]. On a reduced grid the density is still positive wherever the full
+    /// map's lookup is: a lit fine texel makes its coarse vertex positive, and the interpolant
+    /// is positive over the four cells around a positive vertex, which cover the fine
+    /// lookup's reach.
+    pub fn build_bilinear(weights: &HdrImage, strategy: Strategy) -> GpuLightTable {
+        let mut img = weights.clone();
+        let (w0, h0) = (img.width(), img.height());
+        while img.width() * img.height() > GPU_LIGHT_MAX_TEXELS && img.width() % 2 == 0 && img.height() % 2 == 0 {
+            img = resample::halve(&img, Layout::Equirect);
+        }
+        let (w, h) = (img.width(), img.height());
+        let mut note = if (w, h) == (w0, h0) {
+            format!("{w}x{h}, the map's resolution, bilinear density sampled exactly")
+        } else {
+            format!("{w}x{h}, reduced from {w0}x{h0} by power-preserving halving, bilinear density sampled exactly")
+        };
+        let omega: Vec<f64> = (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect();
+        let mut lum: Vec<f32> = img.pixels().iter().map(|p| crate::luminance(*p).max(0.0)).collect();
+        let power: f64 =
+            (0..h).map(|y| lum[y * w..(y + 1) * w].iter().map(|&l| l as f64).sum::<f64>() * omega[y]).sum();
+        let min_luminance = lum.iter().copied().fold(f32::INFINITY, f32::min) as f64;
+        let max_luminance = lum.iter().copied().fold(0.0f32, f32::max) as f64;
+        let constant = max_luminance - min_luminance <= 1e-6 * max_luminance;
+        let rule = weight_rule(strategy, MapWeights { power, min_luminance, constant });
+        match rule.weighting {
+            Weighting::Nothing => return Self::trivial(LightKind::None, rule.fallback.unwrap_or_default()),
+            Weighting::Uniform => {
+                return Self::trivial(
+                    LightKind::Uniform,
+                    rule.fallback.unwrap_or_else(|| "uniform sphere sampling".into()),
+                )
+            }
+            Weighting::Compensated { .. } => note.push_str(", compensated (mean subtracted)"),
+            Weighting::Luminance => {}
+        }
+        if let Some(why) = &rule.fallback {
+            note.push_str(&format!("; {why}"));
+        }
+        rule.weighting.apply(&mut lum);
+        let rows = h + 2;
+        let row_v: Vec<f64> = (0..rows)
+            .map(|r| match r {
+                0 => 0.0,
+                r if r == h + 1 => 1.0,
+                r => (r as f64 - 0.5) / h as f64,
+            })
+            .collect();
+        let row_sin: Vec<f64> =
+            row_v.iter().map(|&v| if v == 0.0 || v == 1.0 { 0.0 } else { (std::f64::consts::PI * v).sin() }).collect();
+        let vertex = |r: usize, i: usize| -> f64 {
+            if row_sin[r] > 0.0 {
+                lum[(r - 1).min(h - 1) * w + i] as f64 * row_sin[r]
+            } else {
+                0.0
+            }
+        };
+        let mut bins = Vec::with_capacity(rows * w);
+        let mut row_total = vec![0.0f64; rows];
+        for (r, total) in row_total.iter_mut().enumerate() {
+            let masses: Vec<f64> = (0..w).map(|i| 0.5 * (vertex(r, i) + vertex(r, (i + 1) % w))).collect();
+            *total = masses.iter().sum();
+            let table = AliasTable::from_f64(&masses);
+            bins.extend((0..w).map(|i| {
+                let (keep, alias) = table.bin(i);
+                GpuAliasBin { keep, alias, pmf: vertex(r, i) as f32, alias_pmf: 0.0 }
+            }));
+        }
+        let band_mass: Vec<f64> =
+            (0..=h).map(|b| (row_v[b + 1] - row_v[b]) * 0.5 * (row_total[b] + row_total[b + 1])).collect();
+        let z = band_mass.iter().sum::<f64>() / w as f64;
+        if !(z > 0.0 && z.is_finite()) {
+            return Self::trivial(LightKind::None, "the weights integrate to zero".into());
+        }
+        let inv_norm = (1.0 / (z * 2.0 * std::f64::consts::PI * std::f64::consts::PI)) as f32;
+        let rows_alias = pack(&AliasTable::from_f64(&band_mass));
+        let rows = (0..rows)
+            .map(|r| GpuLightRow {
+                cos_top: row_v[r] as f32,
+                cos_bottom: row_sin[r] as f32,
+                inv_omega: row_total[r] as f32,
+                _pad: inv_norm,
+            })
+            .collect();
+        GpuLightTable { kind: LightKind::Bilinear, width: w as u32, height: h as u32, rows_alias, bins, rows, note }
+    }
+
     /// Bytes the table uploads.
     pub fn bytes(&self) -> usize {
         (self.rows_alias.len() + self.bins.len() + self.rows.len()) * 16
@@ -167,12 +267,86 @@ pub fn alias_draw(bins: &[GpuAliasBin], offset: usize, n: u32, u_index: f32, u_c
     }
 }
 
+/// Fraction in `[0, 1)` where the CDF of the linear density from `a` to `c` reaches `t`
+/// (f32 twin of [`crate::sampling::bilinear::linear_inverse`]).
+/// Mirror: `fn linear_inverse` in shaders/common.wgsl.
+#[inline]
+pub fn linear_inverse(a: f32, c: f32, t: f32) -> f32 {
+    let denom = a + (a * a + t * (c * c - a * a)).max(0.0).sqrt();
+    let y = if denom > 0.0 { t * (a + c) / denom } else { t };
+    y.clamp(0.0, 0.999_999_94)
+}
+
+/// [`LightKind::Bilinear`] draw from six uniforms (see the module docs): `u[0..2]` the band,
+/// `u[2]` v in it, `u[3]` the row, `u[4..6]` the cell (and u in it, from what `u[4]` leaves).
+/// Mirror: `fn bilinear_light_sample` in shaders/common.wgsl.
+#[inline]
+pub fn bilinear_light_sample(t: &GpuLightTable, u: [f32; 6]) -> (Vec3, f32) {
+    let (w, h) = (t.width, t.height);
+    let (b, _) = alias_draw(&t.rows_alias, 0, h + 1, u[0], u[1]);
+    let (ra, rc) = (t.rows[b as usize].inv_omega, t.rows[b as usize + 1].inv_omega);
+    let y = linear_inverse(ra, rc, u[2]);
+    let (wa, wc) = ((1.0 - y) * ra, y * rc);
+    if (wa + wc).is_nan() || wa + wc <= 0.0 {
+        return (Vec3::Y, 0.0);
+    }
+    let row = if u[3] * (wa + wc) < wa { b } else { b + 1 };
+    let (cell, _) = alias_draw(&t.bins, (row * w) as usize, w, u[4], u[5]);
+    let scaled = u[4] * w as f32;
+    let frac = scaled - scaled.floor();
+    let f0 = t.bins[(row * w + cell) as usize].pmf;
+    let f1 = t.bins[(row * w + if cell + 1 == w { 0 } else { cell + 1 }) as usize].pmf;
+    let fx = linear_inverse(f0, f1, frac);
+    let (v0, v1) = (t.rows[b as usize].cos_top, t.rows[b as usize + 1].cos_top);
+    let theta = (v0 + y * (v1 - v0)) * PI;
+    let phi = ((cell as f32 + 0.5 + fx) / w as f32 - 0.5) * (2.0 * PI);
+    let d = Vec3::new(theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin());
+    (d, bilinear_light_pdf(t, d))
+}
+
+/// Density of [`bilinear_light_sample`] at `d` (map frame).
+/// Mirror: `fn bilinear_light_pdf` in shaders/common.wgsl.
+#[inline]
+pub fn bilinear_light_pdf(t: &GpuLightTable, d: Vec3) -> f32 {
+    let (w, h) = (t.width, t.height);
+    let sin_t = (d.x * d.x + d.z * d.z).sqrt();
+    if sin_t.is_nan() || sin_t <= 0.0 {
+        return 0.0;
+    }
+    let uv = equirect::dir_to_uv_fast(d);
+    let px = uv.x * w as f32 - 0.5;
+    let xf = px.floor();
+    let fx = px - xf;
+    let x0 = if xf < 0.0 { w - 1 } else { (xf as u32).min(w - 1) };
+    let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
+    let vh = uv.y.clamp(0.0, 1.0) * h as f32;
+    let (band, y) = if vh < 0.5 {
+        (0, 2.0 * vh)
+    } else if vh >= h as f32 - 0.5 {
+        (h, (2.0 * (vh - (h as f32 - 0.5))).min(1.0))
+    } else {
+        let s = vh - 0.5;
+        let r = (s as u32).min(h - 2);
+        (r + 1, (s - r as f32).clamp(0.0, 1.0))
+    };
+    let f = |r: u32, x: u32| t.bins[(r * w + x) as usize].pmf;
+    let top = f(band, x0) + fx * (f(band, x1) - f(band, x0));
+    let bottom = f(band + 1, x0) + fx * (f(band + 1, x1) - f(band + 1, x0));
+    let value = top + y * (bottom - top);
+    if value > 0.0 {
+        value * t.rows[0]._pad / sin_t
+    } else {
+        0.0
+    }
+}
+
 /// Draw a light direction (in the map's frame) from six uniforms: `(direction, pdf)`.
 /// Mirror: `fn light_sample` in shaders/common.wgsl.
 #[inline]
 pub fn light_sample(t: &GpuLightTable, u: [f32; 6]) -> (Vec3, f32) {
     match t.kind {
         LightKind::None => (Vec3::Y, 0.0),
+        LightKind::Bilinear => bilinear_light_sample(t, u),
         LightKind::Uniform => (warp::sample_uniform_sphere([u[4], u[5]]), warp::UNIFORM_SPHERE_PDF),
         LightKind::Table => {
             let (y, p_row) = alias_draw(&t.rows_alias, 0, t.height, u[0], u[1]);
@@ -194,6 +368,7 @@ pub fn light_pdf(t: &GpuLightTable, d: Vec3) -> f32 {
     match t.kind {
         LightKind::None => 0.0,
         LightKind::Uniform => warp::UNIFORM_SPHERE_PDF,
+        LightKind::Bilinear => bilinear_light_pdf(t, d),
         LightKind::Table => {
             let uv = equirect::dir_to_uv_fast(d);
             let x = ((uv.x * t.width as f32) as u32).min(t.width - 1);

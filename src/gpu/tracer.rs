@@ -10,7 +10,7 @@ use crate::mapping::{resample, Layout};
 use crate::sampling::Strategy;
 use crate::scene::Scene;
 use crate::tonemap::ToneMap;
-use crate::trace::env::{bilinear_support_weights, EnvFilter, EnvLight};
+use crate::trace::env::{EnvFilter, EnvLight};
 use crate::trace::geometry::Geometry;
 use crate::trace::material::Bsdf;
 use crate::trace::render::{light_plan, Camera, PlanNote, Render, TraceOptions};
@@ -163,14 +163,14 @@ fn light_table(wanted: Option<Strategy>, light: &EnvLight, map: &HdrImage, filte
             GpuLightTable::trivial(LightKind::None, "the map is black: there is no light to sample".into())
         }
         Some(strategy) => {
-            let weights = match filter {
-                EnvFilter::Bilinear => bilinear_support_weights(map),
-                EnvFilter::Nearest => HdrImage::from_fn(map.width(), map.height(), |x, y| {
-                    let l = crate::luminance(map.get(x, y));
-                    [l, l, l]
-                }),
-            };
-            GpuLightTable::build(&weights, strategy)
+            let luminance = HdrImage::from_fn(map.width(), map.height(), |x, y| {
+                let l = crate::luminance(map.get(x, y));
+                [l, l, l]
+            });
+            match filter {
+                EnvFilter::Bilinear => GpuLightTable::build_bilinear(&luminance, strategy),
+                EnvFilter::Nearest => GpuLightTable::build(&luminance, strategy),
+            }
         }
     }
 }

@@ -237,6 +237,15 @@ impl EnvLight {
         })
     }
 
+    /// What the light sampler's density is, for a render's plan.
+    pub fn sampler_density(&self) -> &'static str {
+        match &self.sampler {
+            Some(LightSampler::Bilinear(_)) => "the bilinear lookup's own density, sampled exactly",
+            Some(LightSampler::Texels(_)) => "piecewise constant per texel",
+            None => "none",
+        }
+    }
+
     pub fn can_sample(&self) -> bool {
         self.sampler.is_some()
     }

@@ -355,8 +355,14 @@ impl Tracer {
                 match &r.fallback {
                     Some(why) => format!("{s} requested, {} used: {why}", r.used),
                     None => format!(
-                        "{} over {}x{} texels ({}, {} table bytes, {:.3} s)",
-                        r.used, r.width, r.height, options.env_filter, r.table_bytes, r.seconds
+                        "{} over {}x{} texels ({} lookup, {}; {} table bytes, {:.3} s; drawn ahead into per-tile pools of up to {POOL_MAX})",
+                        r.used,
+                        r.width,
+                        r.height,
+                        options.env_filter,
+                        light.sampler_density(),
+                        r.table_bytes,
+                        r.seconds
                     ),
                 },
             ),
@@ -659,7 +665,7 @@ impl Tracer {
 
     /// Path-trace the image at `spp` samples per pixel.
     pub fn render(&self, spp: u32, seed: u64, progress: &dyn Progress) -> Result<Render, ErrorKind> {
-        self.render_with(spp, seed, progress, |ray, rng, pool| self.radiance_with(ray, rng, pool))
+        self.render_with(spp, seed, progress, true, |ray, rng, pool| self.radiance_with(ray, rng, pool))
     }
 
     /// Render the split-sum approximation with the same camera, jitter and seed handling.
@@ -671,7 +677,7 @@ impl Tracer {
         progress: &dyn Progress,
     ) -> Result<Render, ErrorKind> {
         products.covers(&self.bsdfs, &self.geometry.owners)?;
-        self.render_with(spp, seed, progress, |ray, _, _| self.split_sum_radiance(products, ray))
+        self.render_with(spp, seed, progress, false, |ray, _, _| self.split_sum_radiance(products, ray))
     }
 
     /// A quick picture of the view while its camera moves: one path per `stride x stride`
@@ -717,6 +723,8 @@ impl Tracer {
         spp: u32,
         seed: u64,
         progress: &dyn Progress,
+        // Whether `shade` samples the light (the split-sum shading does not: no pools).
+        samples_light: bool,
         shade: impl Fn(Ray, &mut Pcg32, Option<&LightPool>) -> Vec3 + Sync,
     ) -> Result<Render, ErrorKind> {
         let spp = spp.max(1);
@@ -743,7 +751,7 @@ impl Tracer {
             let mut pass_start = 0u32;
             'passes: while pass_start < spp {
                 let pass_spp = POOL_PASS_SPP.min(spp - pass_start);
-                let pool = self.light.can_sample().then(|| {
+                let pool = (samples_light && self.light.can_sample()).then(|| {
                     let stream = (tile as u64) << 32 | (pass_start / POOL_PASS_SPP) as u64;
                     LightPool::new(&self.light, pool_size, &mut pixel_rng(seed ^ POOL_SEED_SALT, stream))
                 });
