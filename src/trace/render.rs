@@ -323,10 +323,13 @@ struct RisSample {
 
 /// Samples per pixel between two draws of a tile's [`LightPool`].
 const POOL_PASS_SPP: u32 = 4;
-/// Entries of a tile's light pool: half the paths of one pass, within these bounds (1024
-/// entries are 40 KB, resident in the first cache levels).
-const POOL_MIN: usize = 128;
+/// Bounds on a tile's light pool (1024 entries are 40 KB, resident in the first cache
+/// levels); see [`Tracer::pool_size`].
+const POOL_MIN: usize = 64;
 const POOL_MAX: usize = 1024;
+/// Pool entries per light draw a pixel takes in one pass: the pool adds about
+/// 1 / POOL_PER_PIXEL_DRAW of a pixel's light-sampling variance.
+const POOL_PER_PIXEL_DRAW: usize = 20;
 /// Keeps the pools' random streams apart from the pixels'.
 const POOL_SEED_SALT: u64 = 0x6c69_6768_745f_706f;
 
@@ -480,6 +483,17 @@ impl Tracer {
             }
             LightStrategy::Mis | LightStrategy::MisCompensated | LightStrategy::Ris => (self.light.eval(dir), 1.0),
         }
+    }
+
+    /// Entries of the light pool for a tile of `pixels`: [`POOL_PER_PIXEL_DRAW`] per light draw
+    /// one pixel takes in a pass (its shading points times the draws at each: 1, or the RIS
+    /// candidates), so the pool's own variance stays a small part of each pixel's; at most a
+    /// quarter of the draws the whole tile takes in the pass, so drawing the pool stays a small
+    /// part of the work.
+    fn pool_size(&self, pixels: usize) -> usize {
+        let per_point = if self.options.strategy == LightStrategy::Ris { RIS_CANDIDATES } else { 1 };
+        let per_pixel = POOL_PASS_SPP as usize * per_point * (self.max_depth as usize).saturating_sub(1).max(1);
+        (POOL_PER_PIXEL_DRAW * per_pixel).min(pixels * per_pixel / 4).clamp(POOL_MIN, POOL_MAX)
     }
 
     /// The `ris` light sample at a shading point: [`RIS_CANDIDATES`] directions from the env
@@ -747,7 +761,7 @@ impl Tracer {
             let first = tile * w * TILE_ROWS;
             let mut state: Vec<(Pcg32, DVec3)> =
                 (0..chunk.len()).map(|k| (pixel_rng(seed, (first + k) as u64), DVec3::ZERO)).collect();
-            let pool_size = (chunk.len() * POOL_PASS_SPP as usize / 2).clamp(POOL_MIN, POOL_MAX);
+            let pool_size = self.pool_size(chunk.len());
             let mut pass_start = 0u32;
             'passes: while pass_start < spp {
                 let pass_spp = POOL_PASS_SPP.min(spp - pass_start);
