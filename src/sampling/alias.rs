@@ -100,19 +100,26 @@ impl AliasTable {
     /// Draw a bin; returns it and a fresh uniform number in `[0, 1)` left over from `u`.
     #[inline]
     pub fn sample(&self, u: f64) -> (usize, f64) {
-        let n = self.bins.len();
-        let scaled = u.clamp(0.0, super::distribution::ONE_MINUS_EPSILON) * n as f64;
-        let i = (scaled as usize).min(n - 1);
-        let frac = scaled - i as f64;
-        let bin = self.bins[i];
-        let keep = bin.keep as f64;
-        if frac < keep {
-            (i, (frac / keep).min(super::distribution::ONE_MINUS_EPSILON))
-        } else {
-            let rest = 1.0 - keep;
-            let remapped = if rest > 0.0 { (frac - keep) / rest } else { 0.5 };
-            (bin.alias as usize, remapped.clamp(0.0, super::distribution::ONE_MINUS_EPSILON))
-        }
+        draw(&self.bins, u)
+    }
+}
+
+/// One draw from the alias bins of a table (or of one row of a flat array of them): the bin
+/// and a fresh uniform number in `[0, 1)` left over from `u`.
+#[inline]
+pub(crate) fn draw(bins: &[AliasBin], u: f64) -> (usize, f64) {
+    let n = bins.len();
+    let scaled = u.clamp(0.0, super::distribution::ONE_MINUS_EPSILON) * n as f64;
+    let i = (scaled as usize).min(n - 1);
+    let frac = scaled - i as f64;
+    let bin = bins[i];
+    let keep = bin.keep as f64;
+    if frac < keep {
+        (i, (frac / keep).min(super::distribution::ONE_MINUS_EPSILON))
+    } else {
+        let rest = 1.0 - keep;
+        let remapped = if rest > 0.0 { (frac - keep) / rest } else { 0.5 };
+        (bin.alias as usize, remapped.clamp(0.0, super::distribution::ONE_MINUS_EPSILON))
     }
 }
 

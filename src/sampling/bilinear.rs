@@ -31,7 +31,7 @@
 // `!(x > 0.0)` is the test here that also refuses NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use super::alias::{AliasBin, AliasTable};
+use super::alias::{self, AliasBin, AliasTable};
 use super::distribution::{fill_guide, guide_len, guided_search, Distribution1D, ONE_MINUS_EPSILON};
 use super::env::{rotate_by_offset, Backend, BuildReport, EnvSample, Strategy};
 use crate::mapping::{equirect, Layout};
@@ -312,6 +312,25 @@ impl BilinearEnv {
         top + p.y * (bottom - top)
     }
 
+    /// The band `b` and the fraction `y` across it that `u1` picks (the band's CDF, then its
+    /// linear profile exactly), with [`Self::upper_row_weight`] there; `None` where neither
+    /// bounding row has weight (a zero-probability draw).
+    #[inline]
+    fn draw_band(&self, u1: f64) -> Option<(usize, f64, f64)> {
+        let band = self.marginal.sample_discrete(u1);
+        let b = band.index;
+        let y = linear_inverse(self.row_total[b], self.row_total[b + 1], band.remapped);
+        Some((b, y, self.upper_row_weight(b, y)?))
+    }
+
+    /// The share of vertex row `b` (against row `b + 1`) in the conditional density at
+    /// fraction `y` across band `b`: the two rows' profiles mix by their weights there.
+    #[inline]
+    fn upper_row_weight(&self, b: usize, y: f64) -> Option<f64> {
+        let (wa, wc) = ((1.0 - y) * self.row_total[b], y * self.row_total[b + 1]);
+        (wa + wc > 0.0).then(|| wa / (wa + wc))
+    }
+
     /// Draw a direction (map frame) from `u in [0,1)^2`, O(1): `u[1]` picks the band (its CDF)
     /// and v in it (the band's linear profile, exactly); `u[0]` picks one of the two bounding
     /// rows by its weight at v (the conditional density at v is the two rows' piecewise-linear
@@ -321,31 +340,14 @@ impl BilinearEnv {
     #[inline]
     pub fn sample(&self, u: [f64; 2]) -> EnvSample {
         let w = self.width;
-        let band = self.marginal.sample_discrete(u[1]);
-        let b = band.index;
-        let (ra, rc) = (self.row_total[b], self.row_total[b + 1]);
-        let y = linear_inverse(ra, rc, band.remapped);
-        let (wa, wc) = ((1.0 - y) * ra, y * rc);
-        if !(wa + wc > 0.0) {
+        let Some((b, y, alpha)) = self.draw_band(u[1]) else {
             return EnvSample { direction: Vec3::Y, pdf: 0.0 };
-        }
-        let alpha = wa / (wa + wc);
+        };
         let u0 = u[0].clamp(0.0, ONE_MINUS_EPSILON);
         let (row, rest) =
             if u0 < alpha { (b, u0 / alpha) } else { (b + 1, ((u0 - alpha) / (1.0 - alpha)).min(ONE_MINUS_EPSILON)) };
-        // The alias draw of the row's cell, with the rest of the number left over.
-        let scaled = rest * w as f64;
-        let slot = (scaled as usize).min(w - 1);
-        let frac = scaled - slot as f64;
-        let bin = self.alias[row * w + slot];
-        let keep = bin.keep as f64;
-        let (cell, t) = if frac < keep {
-            (slot, frac / keep)
-        } else {
-            let other = 1.0 - keep;
-            (bin.alias as usize, if other > 0.0 { (frac - keep) / other } else { 0.5 })
-        };
-        let fx = linear_inverse(self.f(row, cell), self.f(row, self.next_col(cell)), t.clamp(0.0, ONE_MINUS_EPSILON));
+        let (cell, t) = alias::draw(&self.alias[row * w..(row + 1) * w], rest);
+        let fx = linear_inverse(self.f(row, cell), self.f(row, self.next_col(cell)), t);
         let direction = self.direction_at(GridPoint { band: b, y, cell, fx });
         EnvSample { direction, pdf: self.pdf(direction) }
     }
@@ -355,16 +357,10 @@ impl BilinearEnv {
     /// [`Self::invert`] undoes it (warps and stratified points keep their structure).
     #[inline]
     pub fn sample_invertible(&self, u: [f64; 2]) -> EnvSample {
-        let band = self.marginal.sample_discrete(u[1]);
-        let b = band.index;
-        let (ra, rc) = (self.row_total[b], self.row_total[b + 1]);
-        let y = linear_inverse(ra, rc, band.remapped);
         // The conditional CDF at y is the two rows' CDFs mixed by their weight at y.
-        let (wa, wc) = ((1.0 - y) * ra, y * rc);
-        if !(wa + wc > 0.0) {
+        let Some((b, y, alpha)) = self.draw_band(u[1]) else {
             return EnvSample { direction: Vec3::Y, pdf: 0.0 };
-        }
-        let alpha = wa / (wa + wc);
+        };
         let (cdfs, w) = (self.cdfs(), self.width);
         let (ca, cc) = (Self::cdf_row(cdfs, w, b), Self::cdf_row(cdfs, w, b + 1));
         let mix = |i: usize| cc[i] + alpha * (ca[i] - cc[i]);
@@ -524,11 +520,10 @@ impl BilinearEnv {
             return None;
         }
         let b = p.band;
-        let (ra, rc) = (self.row_total[b], self.row_total[b + 1]);
         let cdf = self.marginal.cdf();
-        let u1 = cdf[b] + (cdf[b + 1] - cdf[b]) * linear_cdf(ra, rc, p.y);
-        let (wa, wc) = ((1.0 - p.y) * ra, p.y * rc);
-        let alpha = wa / (wa + wc);
+        let u1 = cdf[b] + (cdf[b + 1] - cdf[b]) * linear_cdf(self.row_total[b], self.row_total[b + 1], p.y);
+        // Positive: the density at p is.
+        let alpha = self.upper_row_weight(b, p.y).unwrap_or(1.0);
         let (cdfs, w) = (self.cdfs(), self.width);
         let (ca, cc) = (Self::cdf_row(cdfs, w, b), Self::cdf_row(cdfs, w, b + 1));
         let mix = |i: usize| cc[i] + alpha * (ca[i] - cc[i]);
