@@ -28,6 +28,7 @@
 use crate::image::HdrImage;
 use crate::mapping::{equirect, resample, Layout};
 use crate::sampling::alias::AliasTable;
+use crate::sampling::bilinear::BilinearEnv;
 use crate::sampling::env::{weight_rule, MapWeights, Weighting};
 use crate::sampling::warp;
 use crate::sampling::Strategy;
@@ -93,41 +94,12 @@ impl GpuLightTable {
     /// Build from the grey weight image (equirect; luminance per texel, sanitized) for a
     /// strategy (`env` or `env-compensated`; others make no table).
     pub fn build(weights: &HdrImage, strategy: Strategy) -> GpuLightTable {
-        let mut img = weights.clone();
-        let (w0, h0) = (img.width(), img.height());
-        while img.width() * img.height() > GPU_LIGHT_MAX_TEXELS && img.width() % 2 == 0 && img.height() % 2 == 0 {
-            img = resample::halve(&img, Layout::Equirect);
-        }
-        let (w, h) = (img.width(), img.height());
-        let mut note = if (w, h) == (w0, h0) {
-            format!("{w}x{h}, the map's resolution")
-        } else {
-            format!("{w}x{h}, reduced from {w0}x{h0} by power-preserving halving")
+        let weighed = match Weighed::new(weights, strategy, "") {
+            Ok(weighed) => weighed,
+            Err(trivial) => return trivial,
         };
+        let Weighed { width: w, height: h, luminance: lum, note } = weighed;
         let omega: Vec<f64> = (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect();
-        let mut lum: Vec<f32> = img.pixels().iter().map(|p| crate::luminance(*p).max(0.0)).collect();
-        let power: f64 =
-            (0..h).map(|y| lum[y * w..(y + 1) * w].iter().map(|&l| l as f64).sum::<f64>() * omega[y]).sum();
-        let min_luminance = lum.iter().copied().fold(f32::INFINITY, f32::min) as f64;
-        let max_luminance = lum.iter().copied().fold(0.0f32, f32::max) as f64;
-        let constant = max_luminance - min_luminance <= 1e-6 * max_luminance;
-        // The same rule as the CPU sampler (`EnvSampler::build`), on the table's own grid.
-        let rule = weight_rule(strategy, MapWeights { power, min_luminance, constant });
-        match rule.weighting {
-            Weighting::Nothing => return Self::trivial(LightKind::None, rule.fallback.unwrap_or_default()),
-            Weighting::Uniform => {
-                return Self::trivial(
-                    LightKind::Uniform,
-                    rule.fallback.unwrap_or_else(|| "uniform sphere sampling".into()),
-                )
-            }
-            Weighting::Compensated { .. } => note.push_str(", compensated (mean subtracted)"),
-            Weighting::Luminance => {}
-        }
-        if let Some(why) = &rule.fallback {
-            note.push_str(&format!("; {why}"));
-        }
-        rule.weighting.apply(&mut lum);
         let lum: Vec<f64> = lum.into_iter().map(f64::from).collect();
         let row_power: Vec<f64> = (0..h).map(|y| lum[y * w..(y + 1) * w].iter().sum::<f64>() * omega[y]).collect();
         let marginal = AliasTable::from_f64(&row_power);
@@ -153,11 +125,60 @@ impl GpuLightTable {
 
     /// The bilinear table ([`LightKind::Bilinear`], see the module docs) of the grey weight
     /// image (equirect, luminance per texel) for a strategy (`env` or `env-compensated`), reduced
-    /// like [`Self::build`]. On a reduced grid the density is still positive wherever the full
-    /// map's lookup is: a lit fine texel makes its coarse vertex positive, and the interpolant
-    /// is positive over the four cells around a positive vertex, which cover the fine
-    /// lookup's reach.
+    /// like [`Self::build`]: the grid of [`BilinearEnv`] on the table's texels, packed. On a
+    /// reduced grid the density is still positive wherever the full map's lookup is: a lit
+    /// fine texel makes its coarse vertex positive, and the interpolant is positive over the
+    /// four cells around a positive vertex, which cover the fine lookup's reach.
     pub fn build_bilinear(weights: &HdrImage, strategy: Strategy) -> GpuLightTable {
+        let weighed = match Weighed::new(weights, strategy, ", bilinear density sampled exactly") {
+            Ok(weighed) => weighed,
+            Err(trivial) => return trivial,
+        };
+        let Weighed { width: w, height: h, luminance, note } = weighed;
+        let Some(grid) = BilinearEnv::build(&luminance, None, w, h, (strategy, strategy), None, 0) else {
+            return Self::trivial(LightKind::None, "the weights integrate to zero".into());
+        };
+        let inv_norm = grid.inv_norm() as f32;
+        let (mut bins, mut rows) = (Vec::with_capacity((h + 2) * w), Vec::with_capacity(h + 2));
+        for r in 0..h + 2 {
+            let (v, sin_t, total, cells) = grid.vertex_row(r);
+            bins.extend(cells.iter().enumerate().map(|(i, bin)| GpuAliasBin {
+                keep: bin.keep,
+                alias: bin.alias,
+                pmf: grid.vertex_value(r, i) as f32,
+                alias_pmf: 0.0,
+            }));
+            rows.push(GpuLightRow {
+                cos_top: v as f32,
+                cos_bottom: sin_t as f32,
+                inv_omega: total as f32,
+                _pad: inv_norm,
+            });
+        }
+        let bands: Vec<f64> = (0..=h).map(|b| grid.band_probability(b)).collect();
+        let rows_alias = pack(&AliasTable::from_f64(&bands));
+        GpuLightTable { kind: LightKind::Bilinear, width: w as u32, height: h as u32, rows_alias, bins, rows, note }
+    }
+
+    /// Bytes the table uploads.
+    pub fn bytes(&self) -> usize {
+        (self.rows_alias.len() + self.bins.len() + self.rows.len()) * 16
+    }
+}
+
+/// The weight image as both table kinds start from it: reduced by power-preserving halving to
+/// at most [`GPU_LIGHT_MAX_TEXELS`], its luminance weighted by the strategy's rule (the same
+/// rule as the CPU sampler's, `EnvSampler::build`, on the table's own grid), and the plan's
+/// note; or, where the rule samples nothing or uniformly, the trivial table.
+struct Weighed {
+    width: usize,
+    height: usize,
+    luminance: Vec<f32>,
+    note: String,
+}
+
+impl Weighed {
+    fn new(weights: &HdrImage, strategy: Strategy, how: &str) -> Result<Weighed, GpuLightTable> {
         let mut img = weights.clone();
         let (w0, h0) = (img.width(), img.height());
         while img.width() * img.height() > GPU_LIGHT_MAX_TEXELS && img.width() % 2 == 0 && img.height() % 2 == 0 {
@@ -165,25 +186,29 @@ impl GpuLightTable {
         }
         let (w, h) = (img.width(), img.height());
         let mut note = if (w, h) == (w0, h0) {
-            format!("{w}x{h}, the map's resolution, bilinear density sampled exactly")
+            format!("{w}x{h}, the map's resolution{how}")
         } else {
-            format!("{w}x{h}, reduced from {w0}x{h0} by power-preserving halving, bilinear density sampled exactly")
+            format!("{w}x{h}, reduced from {w0}x{h0} by power-preserving halving{how}")
         };
-        let omega: Vec<f64> = (0..h).map(|y| equirect::texel_solid_angle(w, h, y)).collect();
         let mut lum: Vec<f32> = img.pixels().iter().map(|p| crate::luminance(*p).max(0.0)).collect();
-        let power: f64 =
-            (0..h).map(|y| lum[y * w..(y + 1) * w].iter().map(|&l| l as f64).sum::<f64>() * omega[y]).sum();
+        let power: f64 = (0..h)
+            .map(|y| {
+                lum[y * w..(y + 1) * w].iter().map(|&l| l as f64).sum::<f64>() * equirect::texel_solid_angle(w, h, y)
+            })
+            .sum();
         let min_luminance = lum.iter().copied().fold(f32::INFINITY, f32::min) as f64;
         let max_luminance = lum.iter().copied().fold(0.0f32, f32::max) as f64;
         let constant = max_luminance - min_luminance <= 1e-6 * max_luminance;
         let rule = weight_rule(strategy, MapWeights { power, min_luminance, constant });
         match rule.weighting {
-            Weighting::Nothing => return Self::trivial(LightKind::None, rule.fallback.unwrap_or_default()),
+            Weighting::Nothing => {
+                return Err(GpuLightTable::trivial(LightKind::None, rule.fallback.unwrap_or_default()))
+            }
             Weighting::Uniform => {
-                return Self::trivial(
+                return Err(GpuLightTable::trivial(
                     LightKind::Uniform,
                     rule.fallback.unwrap_or_else(|| "uniform sphere sampling".into()),
-                )
+                ))
             }
             Weighting::Compensated { .. } => note.push_str(", compensated (mean subtracted)"),
             Weighting::Luminance => {}
@@ -192,56 +217,7 @@ impl GpuLightTable {
             note.push_str(&format!("; {why}"));
         }
         rule.weighting.apply(&mut lum);
-        let rows = h + 2;
-        let row_v: Vec<f64> = (0..rows)
-            .map(|r| match r {
-                0 => 0.0,
-                r if r == h + 1 => 1.0,
-                r => (r as f64 - 0.5) / h as f64,
-            })
-            .collect();
-        let row_sin: Vec<f64> =
-            row_v.iter().map(|&v| if v == 0.0 || v == 1.0 { 0.0 } else { (std::f64::consts::PI * v).sin() }).collect();
-        let vertex = |r: usize, i: usize| -> f64 {
-            if row_sin[r] > 0.0 {
-                lum[(r - 1).min(h - 1) * w + i] as f64 * row_sin[r]
-            } else {
-                0.0
-            }
-        };
-        let mut bins = Vec::with_capacity(rows * w);
-        let mut row_total = vec![0.0f64; rows];
-        for (r, total) in row_total.iter_mut().enumerate() {
-            let masses: Vec<f64> = (0..w).map(|i| 0.5 * (vertex(r, i) + vertex(r, (i + 1) % w))).collect();
-            *total = masses.iter().sum();
-            let table = AliasTable::from_f64(&masses);
-            bins.extend((0..w).map(|i| {
-                let (keep, alias) = table.bin(i);
-                GpuAliasBin { keep, alias, pmf: vertex(r, i) as f32, alias_pmf: 0.0 }
-            }));
-        }
-        let band_mass: Vec<f64> =
-            (0..=h).map(|b| (row_v[b + 1] - row_v[b]) * 0.5 * (row_total[b] + row_total[b + 1])).collect();
-        let z = band_mass.iter().sum::<f64>() / w as f64;
-        if !(z > 0.0 && z.is_finite()) {
-            return Self::trivial(LightKind::None, "the weights integrate to zero".into());
-        }
-        let inv_norm = (1.0 / (z * 2.0 * std::f64::consts::PI * std::f64::consts::PI)) as f32;
-        let rows_alias = pack(&AliasTable::from_f64(&band_mass));
-        let rows = (0..rows)
-            .map(|r| GpuLightRow {
-                cos_top: row_v[r] as f32,
-                cos_bottom: row_sin[r] as f32,
-                inv_omega: row_total[r] as f32,
-                _pad: inv_norm,
-            })
-            .collect();
-        GpuLightTable { kind: LightKind::Bilinear, width: w as u32, height: h as u32, rows_alias, bins, rows, note }
-    }
-
-    /// Bytes the table uploads.
-    pub fn bytes(&self) -> usize {
-        (self.rows_alias.len() + self.bins.len() + self.rows.len()) * 16
+        Ok(Weighed { width: w, height: h, luminance: lum, note })
     }
 }
 

@@ -248,6 +248,28 @@ impl BilinearEnv {
         (self.width, self.height)
     }
 
+    /// The grid as a table: `(v, sin(theta))` of vertex row `r`, its total `R_r`, its cells'
+    /// alias bins, and the density's normalisation `1 / (Z 2 pi^2)` (the GPU's light table
+    /// packs these; see `gpu::light::GpuLightTable::build_bilinear`).
+    pub fn vertex_row(&self, r: usize) -> (f64, f64, f64, &[AliasBin]) {
+        let w = self.width;
+        (self.row_v[r], self.row_trig[r].1, self.row_total[r], &self.alias[r * w..(r + 1) * w])
+    }
+
+    /// Probability of band `b` (between vertex rows `b` and `b + 1`).
+    pub fn band_probability(&self, b: usize) -> f64 {
+        self.marginal.pmf_f64(b)
+    }
+
+    pub fn inv_norm(&self) -> f64 {
+        self.inv_norm
+    }
+
+    /// Vertex value `f[r][i]`.
+    pub fn vertex_value(&self, r: usize, i: usize) -> f64 {
+        self.f(r, i)
+    }
+
     /// Vertex value `f[r][i]`.
     #[inline]
     fn f(&self, r: usize, i: usize) -> f64 {
