@@ -711,8 +711,10 @@ fn convergence_plots_each_strategy_and_exports_csv() {
     }
     let mut h = harness(AppOptions::default());
     settle(&mut h);
+    use envscope::trace::SamplerKind;
     h.state_mut().push(Command::SetConvergeSettings(ConvergeSettings {
         strategies: vec![LightStrategy::Bsdf, LightStrategy::Mis],
+        samplers: vec![SamplerKind::Independent, SamplerKind::Sobol],
         // Enough for 1, 2, ... spp to make two points even while the other app tests load
         // both cores (at 0.2 s a loaded run made one).
         budget_seconds: 1.0,
@@ -723,20 +725,24 @@ fn convergence_plots_each_strategy_and_exports_csv() {
     h.state_mut().push(Command::RunConvergence);
     settle(&mut h);
     let c = h.state().panels.convergence.result.clone().expect("study finished");
-    assert_eq!(c.report.strategies.len(), 2);
+    assert_eq!(c.report.strategies.len(), 4, "two strategies under two samplers");
     for s in [LightStrategy::Bsdf, LightStrategy::Mis] {
-        let rows: Vec<_> = c.report.rows.iter().filter(|r| r.strategy == s).collect();
-        assert!(rows.len() >= 2, "{s}: {} points", rows.len());
-        assert!(rows.iter().all(|r| r.relmse.is_finite() && r.relmse > 0.0 && r.seconds > 0.0));
+        for sampler in SamplerKind::ALL {
+            let rows: Vec<_> = c.report.rows.iter().filter(|r| r.strategy == s && r.sampler == sampler).collect();
+            assert!(rows.len() >= 2, "{s} {sampler}: {} points", rows.len());
+            assert!(rows.iter().all(|r| r.relmse.is_finite() && r.relmse > 0.0 && r.seconds > 0.0));
+        }
     }
     h.get_by_label("Efficiency at the budget: 1 / (relMSE x seconds)");
     assert!(h.query_all_by_label("mis").count() >= 1);
+    assert!(h.query_all_by_label("mis+sobol").count() >= 1);
     let dir = support::temp_dir();
     let path = dir.path().join("convergence.csv");
     h.state_mut().push(Command::ExportCsv(Some(path.clone())));
     settle(&mut h);
     let csv = std::fs::read_to_string(&path).unwrap();
-    assert!(csv.starts_with("strategy,spp,seconds,rmse,relmse,efficiency,at_budget\n"));
+    assert!(csv.starts_with("strategy,sampler,spp,seconds,rmse,relmse,efficiency,at_budget\n"));
+    assert!(csv.lines().any(|l| l.starts_with("mis,sobol,")), "{csv}");
     assert_eq!(csv.lines().count(), c.report.rows.len() + 1);
 }
 

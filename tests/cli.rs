@@ -298,6 +298,30 @@ fn render_writes_float_exr_and_json() {
         assert!(v.get(key).is_some(), "missing {key}: {v}");
     }
     assert_eq!(v["spp"], 4);
+    assert_eq!(v["sampler"], "independent");
+    // The Sobol' sampler: same keys, the same image size, a mean near the independent one.
+    let sobol_out = dir.path().join("sobol.exr");
+    let sobol: Value = serde_json::from_str(&ok(&envscope(&[
+        "render",
+        "--scene",
+        p(&scene),
+        "--hdri",
+        p(&hdri),
+        "--spp",
+        "4",
+        "--sampler",
+        "sobol",
+        "--out",
+        p(&sobol_out),
+        "--json",
+    ])))
+    .unwrap();
+    assert_eq!(sobol["sampler"], "sobol");
+    let (a, b) = (v["mean"].as_f64().unwrap(), sobol["mean"].as_f64().unwrap());
+    assert!((a - b).abs() < 0.05 * a, "means {a} vs {b}");
+    let bad = envscope(&["render", "--scene", p(&scene), "--spp", "1", "--sampler", "halton", "--out", p(&sobol_out)]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("independent or sobol"));
     let img = io::load(&out, &io::Limits::default()).unwrap();
     assert_eq!((img.image.width(), img.image.height()), (24, 18));
     assert!(img.channels.contains("float"), "{}", img.channels);
@@ -362,6 +386,8 @@ fn converge_reports_rows_csv_and_plot() {
         p(&scene),
         "--strategies",
         "bsdf,mis",
+        "--samplers",
+        "independent,sobol",
         "--reference-spp",
         "64",
         "--max-seconds",
@@ -379,15 +405,17 @@ fn converge_reports_rows_csv_and_plot() {
     let rows = v["rows"].as_array().unwrap();
     assert!(rows.len() >= 2);
     for r in rows {
-        for key in ["strategy", "spp", "seconds", "rmse", "relmse"] {
+        for key in ["strategy", "sampler", "spp", "seconds", "rmse", "relmse"] {
             assert!(r.get(key).is_some(), "row lacks {key}: {r}");
         }
         assert!(r["relmse"].as_f64().unwrap() > 0.0);
     }
     assert!(rows.iter().any(|r| r["strategy"] == "bsdf") && rows.iter().any(|r| r["strategy"] == "mis"));
+    assert!(rows.iter().any(|r| r["strategy"] == "mis" && r["sampler"] == "sobol"));
+    assert_eq!(v["strategies"].as_array().unwrap().len(), 4, "each strategy under each sampler");
     assert!(v["reference"]["noise_relmse"].as_f64().unwrap() > 0.0);
     let text = std::fs::read_to_string(&csv).unwrap();
-    assert!(text.starts_with("strategy,spp,seconds,rmse,relmse"));
+    assert!(text.starts_with("strategy,sampler,spp,seconds,rmse,relmse"));
     assert_eq!(text.lines().count(), rows.len() + 1);
     let img = image::open(&plot).unwrap().to_rgb8();
     let coloured = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();

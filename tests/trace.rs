@@ -9,12 +9,12 @@ use envscope::bake::run::{bake, export, BakeOptions};
 use envscope::image::HdrImage;
 use envscope::mapping::Layout;
 use envscope::progress::Silent;
-use envscope::sampling::rng_for;
 use envscope::scene::Scene;
 use envscope::trace::geometry::Ray;
 use envscope::trace::material::power_heuristic;
+use envscope::trace::sampler::PathSampler;
 use envscope::trace::split_sum::SplitSum;
-use envscope::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
+use envscope::trace::{EnvFilter, LightStrategy, SamplerKind, TraceOptions, Tracer};
 use glam::Vec3;
 
 const ALL: [LightStrategy; 6] = LightStrategy::ALL;
@@ -76,11 +76,14 @@ fn white_furnace_holds_for_every_light_sampling_strategy() {
                 note.reason
             );
         }
-        let r = tracer.render(4, 11, &Silent::default()).unwrap();
-        let values = pixel_values(&r.image);
-        let (m, se) = mean_se(&values);
-        assert!(values.iter().all(|v| v.is_finite() && *v >= 0.0));
-        assert!((m - 0.5).abs() <= 5.0 * se + 1e-6, "{strategy}: furnace mean {m} vs 0.5 (se {se})");
+        for sampler in SamplerKind::ALL {
+            let tracer = Tracer::new(&s, &env, TraceOptions { sampler, ..opts(strategy) });
+            let r = tracer.render(4, 11, &Silent::default()).unwrap();
+            let values = pixel_values(&r.image);
+            let (m, se) = mean_se(&values);
+            assert!(values.iter().all(|v| v.is_finite() && *v >= 0.0));
+            assert!((m - 0.5).abs() <= 5.0 * se + 1e-6, "{strategy} {sampler}: furnace mean {m} vs 0.5 (se {se})");
+        }
     }
 }
 
@@ -108,8 +111,12 @@ fn every_strategy_is_unbiased_against_a_long_render_under_a_sun() {
     let reference: Vec<HdrImage> =
         (0..32).map(|k| render(&s, &env, opts(LightStrategy::Mis), 32, 1000 + k).image).collect();
     let (ref_mean, ref_var) = support::region_stats(&reference);
-    for strategy in ALL {
-        let tracer = Tracer::new(&s, &env, opts(strategy));
+    let runs = ALL.map(|st| (st, SamplerKind::Independent)).into_iter().chain(
+        [LightStrategy::Bsdf, LightStrategy::Env, LightStrategy::Mis, LightStrategy::Ris]
+            .map(|st| (st, SamplerKind::Sobol)),
+    );
+    for (strategy, sampler) in runs {
+        let tracer = Tracer::new(&s, &env, TraceOptions { strategy, sampler, ..Default::default() });
         // Uniform light sampling meets the sun rarely (heavy tails): twice the renders.
         let count = if strategy == LightStrategy::Uniform { 512 } else { 256 };
         let renders: Vec<HdrImage> =
@@ -125,8 +132,8 @@ fn every_strategy_is_unbiased_against_a_long_render_under_a_sun() {
         }
         // 48 regions: the Sidak-corrected two-sided 1e-3 bound is |z| < 4.4; the sum of z^2
         // is chi-square-like with 48 dof (the 1e-4 quantile is about 95).
-        assert!(worst < 4.6, "{strategy}: worst region z = {worst:.2}");
-        assert!(sum_z2 < 110.0, "{strategy}: sum of z^2 = {sum_z2:.1} over {} regions", mean.len());
+        assert!(worst < 4.6, "{strategy} {sampler}: worst region z = {worst:.2}");
+        assert!(sum_z2 < 110.0, "{strategy} {sampler}: sum of z^2 = {sum_z2:.1} over {} regions", mean.len());
     }
 }
 
@@ -171,16 +178,27 @@ fn one_texel_sun_a_million_times_the_sky_stays_unbiased() {
     env.set(44, 11, [2e6, 2e6, 2e6]);
     let expected = exact_irradiance(&env, Vec3::Z).map(|e| e / std::f64::consts::PI);
     let ray = Ray { origin: Vec3::new(0.0, 0.0, 3.0), dir: -Vec3::Z };
-    for strategy in [LightStrategy::Env, LightStrategy::Mis, LightStrategy::MisCompensated, LightStrategy::Uniform] {
-        let tracer =
-            Tracer::new(&s, &env, TraceOptions { strategy, env_filter: EnvFilter::Nearest, ..Default::default() });
+    let strategies = [LightStrategy::Env, LightStrategy::Mis, LightStrategy::MisCompensated, LightStrategy::Uniform];
+    for (strategy, sampler) in strategies.into_iter().flat_map(|st| SamplerKind::ALL.map(|sa| (st, sa))) {
+        let tracer = Tracer::new(
+            &s,
+            &env,
+            TraceOptions { strategy, sampler, env_filter: EnvFilter::Nearest, ..Default::default() },
+        );
+        // 200 000 samples of one "pixel": under Sobol' past the 2^16 points of one sequence.
         let n = 200_000;
-        let mut rng = rng_for(3, 0);
-        let xs: Vec<f64> = (0..n).map(|_| tracer.radiance(ray, &mut rng).x as f64).collect();
+        let mut samples = PathSampler::new(sampler, 3, 0);
+        let xs: Vec<f64> = (0..n)
+            .map(|i| {
+                samples.start_sample(i);
+                tracer.radiance(ray, &mut samples).x as f64
+            })
+            .collect();
+        // The standard error of independent draws (an overestimate for a stratified sequence).
         let (m, se) = mean_se(&xs);
         assert!(
             (m - expected[0]).abs() <= 5.0 * se + 1e-4 * expected[0],
-            "{strategy}: {m} vs exact {} (se {se})",
+            "{strategy} {sampler}: {m} vs exact {} (se {se})",
             expected[0]
         );
     }
@@ -203,7 +221,7 @@ fn mis_weights_sum_to_one() {
     let env = sun_map();
     let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
     let bsdf = tracer.bsdfs()[1];
-    let mut rng = rng_for(9, 0);
+    let mut rng = envscope::sampling::rng_for(9, 0);
     let wo = Vec3::new(0.3, 0.2, 0.932).normalize();
     for _ in 0..1000 {
         use rand::Rng;
@@ -262,6 +280,47 @@ fn renders_do_not_depend_on_the_thread_count() {
     assert!(one.image.pixels() == three.image.pixels(), "1 and 3 threads differ");
     let other_seed = tracer.render(3, 43, &Silent::default()).unwrap();
     assert!(one.image.pixels() != other_seed.image.pixels(), "the seed must matter");
+    let sobol = Tracer::new(&s, &env, TraceOptions { sampler: SamplerKind::Sobol, ..opts(LightStrategy::Ris) });
+    let [one, three] = [1, 3].map(|n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+            .install(|| sobol.render(6, 42, &Silent::default()).unwrap())
+    });
+    assert!(one.image.pixels() == three.image.pixels(), "sobol: 1 and 3 threads differ");
+}
+
+/// The Sobol' sampler exists to lower variance at the same spp: on a diffuse ball under a
+/// sun (direct light and one bounce), every strategy's per-pixel variance over 24 seeds at
+/// 16 spp must fall by at least the stated factor against the independent sampler, and the
+/// means must agree within their standard errors.
+#[test]
+fn the_sobol_sampler_lowers_variance_at_equal_spp() {
+    let mut s = small(scene("furnace"), 24, 24);
+    s.max_depth = 2;
+    let env = sun_map();
+    for (strategy, min_ratio) in [(LightStrategy::Mis, 1.5), (LightStrategy::Ris, 1.1), (LightStrategy::Bsdf, 1.1)] {
+        let stats = SamplerKind::ALL.map(|sampler| {
+            let tracer = Tracer::new(&s, &env, TraceOptions { strategy, sampler, ..Default::default() });
+            let renders: Vec<Vec<f64>> =
+                (0..24).map(|k| pixel_values(&tracer.render(16, 900 + k, &Silent::default()).unwrap().image)).collect();
+            let px = renders[0].len();
+            let mut var_sum = 0.0;
+            let mut mean_sum = 0.0;
+            for p in 0..px {
+                let (m, se) = mean_se(&renders.iter().map(|r| r[p]).collect::<Vec<_>>());
+                var_sum += se * se * renders.len() as f64;
+                mean_sum += m;
+            }
+            (var_sum / px as f64, mean_sum / px as f64)
+        });
+        let ratio = stats[0].0 / stats[1].0.max(1e-300);
+        eprintln!("{strategy}: per-pixel variance independent / sobol = {ratio:.2}");
+        assert!(ratio >= min_ratio, "{strategy}: variance ratio {ratio:.2} < {min_ratio}");
+        let se = ((stats[0].0 + stats[1].0) / (24.0 * 576.0)).sqrt();
+        assert!((stats[0].1 - stats[1].1).abs() < 5.0 * se + 1e-6, "{strategy}: means {:?}", stats);
+    }
 }
 
 fn mirror_scene(alpha: f32, f0: [f32; 3]) -> Scene {

@@ -6,6 +6,7 @@ use super::{Command, Shared};
 use crate::model::display::{Channel, Look};
 use crate::tonemap::{self, ToneMap};
 use crate::trace::render::LightStrategy;
+use crate::trace::sampler::SamplerKind;
 use eframe::egui::{self, Color32, Pos2, Rect, TextureHandle, TextureOptions, Vec2};
 
 /// Upload RGBA8 rows as a texture (nearest filtering: texels stay visible when zoomed). An image
@@ -286,6 +287,16 @@ pub fn light_strategy_tip(s: LightStrategy) -> &'static str {
         LightStrategy::MisCompensated => "BSDF and env-compensated light sampling combined by the power heuristic",
         LightStrategy::Ris => {
             "BSDF sampling and resampled env light sampling: 8 env candidates, one kept by its unshadowed BSDF x cos x radiance, one shadow ray; power heuristic on the env density"
+        }
+    }
+}
+
+/// What a path sampler does.
+pub fn sampler_tip(s: SamplerKind) -> &'static str {
+    match s {
+        SamplerKind::Independent => "one independent random stream per pixel (the default)",
+        SamplerKind::Sobol => {
+            "Owen-scrambled Sobol' per pixel and decision: each pixel's camera jitter, BSDF, light and sun samples stratified over its samples"
         }
     }
 }

@@ -137,10 +137,21 @@ pub struct TraceBenchArgs {
     pub repeat: usize,
     #[arg(long, value_enum, default_value = "cpu")]
     pub device: BenchDevice,
+    /// Comma-separated samplers the CPU rows run with (the GPU tracer runs independent)
+    #[arg(long, value_delimiter = ',', default_value = "independent,sobol", value_parser = parse_sampler)]
+    pub samplers: Vec<crate::trace::SamplerKind>,
+    /// Also score each CPU row against an MIS reference of this many spp rendered in the same
+    /// run: relMSE, relMSE x seconds and its ratio to the first row (mis, independent)
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=super::MAX_SPP as i64))]
+    pub reference_spp: Option<u32>,
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
     pub limits: LimitArgs,
+}
+
+fn parse_sampler(s: &str) -> Result<crate::trace::SamplerKind, crate::error::UnknownName> {
+    s.parse()
 }
 
 #[derive(Debug, clap::Args)]
@@ -493,37 +504,96 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
     // Read by the GPU rows (ratio to the CPU) when the gpu feature is on.
     #[cfg_attr(not(feature = "gpu"), allow(unused_variables))]
     let cpu_rates: Vec<f64> = if run_cpu {
-        let time = |tracer: &Tracer| -> Result<f64, CliError> {
-            let mut rates = Vec::new();
+        use crate::trace::converge::run_label;
+        use crate::trace::SamplerKind;
+        // Median rate and seconds over the repeats, and the first render's image.
+        let time = |tracer: &Tracer| -> Result<(f64, f64, crate::image::HdrImage), CliError> {
+            let (mut rates, mut seconds, mut first) = (Vec::new(), Vec::new(), None);
             for k in 0..repeat {
                 let r = tracer
                     .render(a.spp, 1 + k as u64, &Silent::default())
                     .map_err(|e| CliError::Usage(e.to_string()))?;
                 rates.push(r.samples_per_second);
+                seconds.push(r.seconds);
+                first.get_or_insert(r.image);
             }
-            Ok(median(rates))
+            Ok((median(rates), median(seconds), first.expect("one render")))
         };
-        let baseline = time(&Tracer::new(&camera_only, &env, TraceOptions::default()))?;
+        let baseline = time(&Tracer::new(&camera_only, &env, TraceOptions::default()))?.0;
+        let reference = match a.reference_spp {
+            Some(spp) => Some(
+                Tracer::new(&scene, &env, TraceOptions::default())
+                    .render(spp, 0x5EF, &Silent::default())
+                    .map_err(|e| CliError::Usage(e.to_string()))?
+                    .image,
+            ),
+            None => None,
+        };
+        let samplers = if a.samplers.is_empty() { vec![SamplerKind::Independent] } else { a.samplers.clone() };
+        // mis first: the baseline of the relMSE x seconds ratios.
+        let strategies = std::iter::once(LightStrategy::Mis)
+            .chain(LightStrategy::ALL.into_iter().filter(|s| *s != LightStrategy::Mis));
         let mut rows = Vec::new();
-        for strategy in LightStrategy::ALL {
-            rows.push((strategy, time(&Tracer::new(&scene, &env, TraceOptions { strategy, ..Default::default() }))?));
+        for strategy in strategies {
+            for &sampler in &samplers {
+                let (rate, seconds, image) =
+                    time(&Tracer::new(&scene, &env, TraceOptions { strategy, sampler, ..Default::default() }))?;
+                let relmse = match &reference {
+                    Some(r) => Some(
+                        crate::trace::compare::compare(&image, r).map_err(|e| CliError::Usage(e.to_string()))?.relmse,
+                    ),
+                    None => None,
+                };
+                rows.push((strategy, sampler, rate, seconds, relmse));
+            }
         }
         let threads = rayon::current_num_threads();
         text.push(format!(
             "cpu ({threads} threads): baseline (camera rays only, max_depth 1) {:.3} M/s",
             baseline / 1e6
         ));
-        for (s, r) in &rows {
-            text.push(format!("  {:<16} {:>9.3} M paths/s  ({:.3}x baseline)", s.name(), r / 1e6, r / baseline));
+        if let Some(spp) = a.reference_spp {
+            text.push(format!("  relMSE against a {spp}-spp mis render of this run; 'vs mis': relMSE x seconds over mis's (lower is better)"));
+        }
+        let first_product = rows.first().and_then(|r| r.4.map(|e| e * r.3));
+        for (strategy, sampler, rate, seconds, relmse) in &rows {
+            let error = match relmse {
+                Some(e) => format!(
+                    "  relMSE {e:.3e}  relMSE x s {:.3e}  ({:.2}x mis)",
+                    e * seconds,
+                    e * seconds / first_product.unwrap_or(1.0).max(1e-300)
+                ),
+                None => String::new(),
+            };
+            text.push(format!(
+                "  {:<22} {:>9.3} M paths/s  ({:.3}x baseline){error}",
+                run_label(*strategy, *sampler),
+                rate / 1e6,
+                rate / baseline
+            ));
         }
         devices.push(json!({
             "device": "cpu", "threads": threads, "baseline_camera_rays_per_second": baseline,
+            "reference_spp": a.reference_spp,
             "strategies": rows
                 .iter()
-                .map(|(s, r)| json!({"strategy": s, "paths_per_second": r, "ratio_to_baseline": r / baseline}))
+                .map(|(strategy, sampler, rate, seconds, relmse)| json!({
+                    "strategy": strategy,
+                    "sampler": sampler,
+                    "paths_per_second": rate,
+                    "ratio_to_baseline": rate / baseline,
+                    "seconds": seconds,
+                    "relmse": relmse,
+                    "relmse_seconds": relmse.map(|e| e * seconds),
+                    "relmse_seconds_ratio_to_mis": relmse.zip(first_product).map(|(e, f)| e * seconds / f.max(1e-300)),
+                }))
                 .collect::<Vec<_>>(),
         }));
-        rows.iter().map(|r| r.1).collect()
+        // The GPU rows compare against the independent sampler's, in LightStrategy::ALL order.
+        LightStrategy::ALL
+            .iter()
+            .map(|st| rows.iter().find(|r| r.0 == *st && r.1 == SamplerKind::Independent).map_or(f64::NAN, |r| r.2))
+            .collect()
     } else {
         Vec::new()
     };
@@ -550,7 +620,11 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
         }
         text.push(format!("gpu {name}: baseline (camera rays only) {:.3} M/s", baseline / 1e6));
         for (i, (s, r)) in rows.iter().enumerate() {
-            let vs_cpu = cpu_rates.get(i).map(|c| format!(", {:.2}x the CPU", r / c)).unwrap_or_default();
+            let vs_cpu = cpu_rates
+                .get(i)
+                .filter(|c| c.is_finite())
+                .map(|c| format!(", {:.2}x the CPU", r / c))
+                .unwrap_or_default();
             text.push(format!(
                 "  {:<16} {:>9.3} M paths/s  ({:.3}x baseline{vs_cpu})",
                 s.name(),
@@ -567,7 +641,7 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
                     "strategy": s,
                     "paths_per_second": r,
                     "ratio_to_baseline": r / baseline,
-                    "ratio_to_cpu": cpu_rates.get(i).map(|c| r / c),
+                    "ratio_to_cpu": cpu_rates.get(i).filter(|c| c.is_finite()).map(|c| r / c),
                 }))
                 .collect::<Vec<_>>(),
         }));

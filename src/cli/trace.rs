@@ -12,8 +12,9 @@ use crate::mapping::{resample, Layout};
 use crate::progress::Silent;
 use crate::scene::Scene;
 use crate::trace::compare::{compare, heatmap, HEATMAP_LOG10_RANGE};
-use crate::trace::converge::{converge, render_reference, ConvergeOptions, ReferenceInfo};
+use crate::trace::converge::{converge, render_reference, run_label, ConvergeOptions, ReferenceInfo};
 use crate::trace::split_sum::SplitSum;
+use crate::trace::SamplerKind;
 use crate::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -39,6 +40,10 @@ pub struct EnvArgs {
     /// Smith masking-shadowing of the conductors
     #[arg(long, value_enum, default_value = "separable")]
     pub masking: MaskingArg,
+    /// Where the paths' random numbers come from: independent (one PCG stream per pixel) or
+    /// sobol (Owen-scrambled Sobol' per pixel and decision; CPU tracer)
+    #[arg(long, default_value = "independent", value_parser = parse_sampler)]
+    pub sampler: SamplerKind,
     /// Worker threads, 1 to 1024 (default: all cores)
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=super::MAX_THREADS as u64))]
     pub threads: Option<usize>,
@@ -47,6 +52,10 @@ pub struct EnvArgs {
 }
 
 fn parse_filter(s: &str) -> Result<EnvFilter, crate::error::UnknownName> {
+    s.parse()
+}
+
+fn parse_sampler(s: &str) -> Result<SamplerKind, crate::error::UnknownName> {
     s.parse()
 }
 
@@ -105,6 +114,10 @@ pub struct ConvergeArgs {
     /// Comma-separated strategies
     #[arg(long, default_value = "bsdf,env,mis,mis-compensated,ris", value_delimiter = ',', value_parser = parse_strategy)]
     pub strategies: Vec<LightStrategy>,
+    /// Comma-separated samplers each strategy runs with (default: --sampler's), e.g.
+    /// independent,sobol; the first run listed is the baseline of the "vs first" column
+    #[arg(long, value_delimiter = ',', value_parser = parse_sampler)]
+    pub samplers: Vec<SamplerKind>,
     /// Reference image (EXR/HDR of the same scene and size)
     #[arg(long, conflicts_with = "reference_spp")]
     pub reference: Option<PathBuf>,
@@ -244,7 +257,7 @@ fn save_image(path: &Path, img: &HdrImage) -> Result<(), Error> {
 }
 
 fn trace_options(e: &EnvArgs, strategy: LightStrategy) -> TraceOptions {
-    TraceOptions { strategy, env_filter: e.env_filter, masking: e.masking.into() }
+    TraceOptions { strategy, env_filter: e.env_filter, masking: e.masking.into(), sampler: e.sampler }
 }
 
 pub fn run_render(a: &RenderArgs) -> CliResult {
@@ -320,6 +333,7 @@ fn report_render(
             "mean": render.mean(),
             "mean_rgb": render.mean_rgb(),
             "strategy": a.strategy,
+            "sampler": a.env.sampler,
             "shading": match a.shading { ShadingArg::Path => "path", ShadingArg::SplitSum => "split-sum" },
             "setup_seconds": setup_seconds,
             "width": render.image.width(),
@@ -469,6 +483,7 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
         }
         let opts = ConvergeOptions {
             strategies: a.strategies.clone(),
+            samplers: a.samplers.clone(),
             max_seconds: a.max_seconds,
             seed: a.seed,
             trace: trace_options(&a.env, LightStrategy::Mis),
@@ -501,15 +516,21 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
     if let Some(n) = report.reference.noise_relmse {
         println!("reference: {} spp, own noise relMSE {:.3e}", report.reference.spp.unwrap_or(0), n);
     }
-    println!("{:<16} {:>10} {:>10} {:>12} {:>12}", "strategy", "M paths/s", "seconds", "relMSE", "efficiency");
+    println!(
+        "{:<22} {:>10} {:>10} {:>12} {:>14} {:>12} {:>9}",
+        "strategy", "M paths/s", "seconds", "relMSE", "relMSE x s", "efficiency", "vs first"
+    );
+    let baseline = report.strategies.first().map_or(1.0, |s| s.efficiency());
     for s in &report.strategies {
         println!(
-            "{:<16} {:>10.3} {:>10.3} {:>12.4e} {:>12.4e}",
-            s.strategy.name(),
+            "{:<22} {:>10.3} {:>10.3} {:>12.4e} {:>14.4e} {:>12.4e} {:>8.2}x",
+            run_label(s.strategy, s.sampler),
             s.samples_per_second / 1e6,
             s.seconds_at_budget,
             s.relmse_at_budget,
-            1.0 / (s.relmse_at_budget * s.seconds_at_budget).max(1e-300)
+            s.relmse_at_budget * s.seconds_at_budget,
+            s.efficiency(),
+            s.efficiency() / baseline.max(1e-300)
         );
     }
     Ok(())

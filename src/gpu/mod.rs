@@ -83,6 +83,8 @@ pub enum GpuError {
     CpuToneMap(&'static str),
     #[error("the device cannot build the {name} pipeline: {message}")]
     Pipeline { name: String, message: String },
+    #[error("the GPU tracer draws from one independent stream per pixel; the {0} sampler runs on the CPU tracer (--device cpu)")]
+    Sampler(&'static str),
 }
 
 /// A device and queue with the adapter's description.

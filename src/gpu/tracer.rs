@@ -439,6 +439,9 @@ pub(crate) fn first_lines(text: &str, n: usize) -> String {
 impl GpuTracer {
     /// Upload `scene` lit by the equirect `env` for `options`.
     pub fn new(ctx: Arc<Context>, scene: &Scene, env: &HdrImage, options: TraceOptions) -> Result<GpuTracer, GpuError> {
+        if options.sampler != crate::trace::SamplerKind::Independent {
+            return Err(GpuError::Sampler(options.sampler.name()));
+        }
         let geometry = Geometry::from_scene(scene);
         let bsdfs: Vec<Bsdf> = geometry.materials.iter().map(|m| Bsdf::new(m, options.masking)).collect();
         let wanted = light_plan(scene, &bsdfs, options.strategy).ok();

@@ -9,6 +9,7 @@ use crate::progress::Progress;
 use crate::scene::Scene;
 use crate::trace::converge::{converge, render_reference, ConvergeOptions, ConvergeReport};
 use crate::trace::render::{LightStrategy, TraceOptions};
+use crate::trace::sampler::SamplerKind;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -18,7 +19,9 @@ use std::sync::Arc;
 #[serde(default)]
 pub struct ConvergeSettings {
     pub strategies: Vec<LightStrategy>,
-    /// Budget per strategy, seconds.
+    /// Samplers each strategy runs with.
+    pub samplers: Vec<SamplerKind>,
+    /// Budget per strategy and sampler, seconds.
     pub budget_seconds: f64,
     pub reference_spp: u32,
     pub seed: u64,
@@ -26,7 +29,13 @@ pub struct ConvergeSettings {
 
 impl Default for ConvergeSettings {
     fn default() -> Self {
-        ConvergeSettings { strategies: LightStrategy::ALL.to_vec(), budget_seconds: 2.0, reference_spp: 512, seed: 1 }
+        ConvergeSettings {
+            strategies: LightStrategy::ALL.to_vec(),
+            samplers: vec![SamplerKind::Independent],
+            budget_seconds: 2.0,
+            reference_spp: 512,
+            seed: 1,
+        }
     }
 }
 
@@ -49,6 +58,9 @@ pub fn run_converge(
     if settings.strategies.is_empty() {
         return Err(JobError::failed("pick at least one strategy"));
     }
+    if settings.samplers.is_empty() {
+        return Err(JobError::failed("pick at least one sampler"));
+    }
     let (env, note) = super::map::equirect_at_most(env, super::map::CONVERGE_MAX_WIDTH);
     let scene_name = match note {
         Some(note) => format!("{scene_name} (the map {note}; envscope converge reads it whole)"),
@@ -68,6 +80,7 @@ pub fn run_converge(
     )?;
     let opts = ConvergeOptions {
         strategies: settings.strategies.clone(),
+        samplers: settings.samplers.clone(),
         max_seconds: settings.budget_seconds.max(0.01),
         seed: settings.seed,
         trace,

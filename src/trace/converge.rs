@@ -8,6 +8,7 @@
 
 use super::compare::{compare, RELMSE_EPSILON};
 use super::render::{LightStrategy, PlanNote, TraceOptions, Tracer};
+use super::sampler::SamplerKind;
 use crate::error::ErrorKind;
 use crate::image::HdrImage;
 use crate::progress::Progress;
@@ -18,7 +19,9 @@ use serde::Serialize;
 #[derive(Clone, Debug)]
 pub struct ConvergeOptions {
     pub strategies: Vec<LightStrategy>,
-    /// Time budget per strategy, seconds.
+    /// Samplers each strategy runs with (empty: `trace.sampler` only).
+    pub samplers: Vec<SamplerKind>,
+    /// Time budget per strategy and sampler, seconds.
     pub max_seconds: f64,
     pub seed: u64,
     pub trace: TraceOptions,
@@ -30,6 +33,7 @@ pub struct ConvergeOptions {
 #[derive(Clone, Debug, Serialize)]
 pub struct Row {
     pub strategy: LightStrategy,
+    pub sampler: SamplerKind,
     pub spp: u32,
     pub seconds: f64,
     pub rmse: f64,
@@ -55,6 +59,7 @@ pub struct ReferenceInfo {
 #[derive(Clone, Debug, Serialize)]
 pub struct StrategySummary {
     pub strategy: LightStrategy,
+    pub sampler: SamplerKind,
     /// Building the light sampler and the rest of the setup (not in the rows' seconds).
     pub setup_seconds: f64,
     pub samples_per_second: f64,
@@ -128,9 +133,13 @@ pub fn converge(
 ) -> Result<ConvergeReport, ErrorKind> {
     let mut rows = Vec::new();
     let mut summaries = Vec::new();
-    let n = opts.strategies.len().max(1) as f64;
-    for (si, &strategy) in opts.strategies.iter().enumerate() {
-        let tracer = Tracer::new(scene, env, TraceOptions { strategy, ..opts.trace });
+    let samplers = if opts.samplers.is_empty() { vec![opts.trace.sampler] } else { opts.samplers.clone() };
+    let runs: Vec<(LightStrategy, SamplerKind)> =
+        opts.strategies.iter().flat_map(|&st| samplers.iter().map(move |&sa| (st, sa))).collect();
+    let n = runs.len().max(1) as f64;
+    for (si, &(strategy, sampler)) in runs.iter().enumerate() {
+        let label = run_label(strategy, sampler);
+        let tracer = Tracer::new(scene, env, TraceOptions { strategy, sampler, ..opts.trace });
         if tracer.size() != (reference.width(), reference.height()) {
             return Err(ErrorKind::Invalid(format!(
                 "reference is {}x{} but the scene renders {}x{}",
@@ -146,6 +155,7 @@ pub fn converge(
             let e = compare(&render.image, reference)?;
             Ok(Row {
                 strategy,
+                sampler,
                 spp: render.spp,
                 seconds: render.seconds,
                 rmse: e.rmse,
@@ -160,7 +170,7 @@ pub fn converge(
             rows.push(score(&r, false)?);
             progress.update(
                 (si as f64 + (r.seconds / (2.0 * opts.max_seconds)).min(0.5)) / n,
-                &format!("{strategy}: {spp} spp"),
+                &format!("{label}: {spp} spp"),
             );
             if spp >= opts.max_spp || r.seconds * 2.0 > opts.max_seconds {
                 break (spp, r.seconds);
@@ -182,9 +192,10 @@ pub fn converge(
             let (w, h) = tracer.size();
             (last.relmse, last.seconds, (w * h) as f64 * last_spp as f64 / last.seconds.max(1e-9))
         };
-        progress.update((si as f64 + 1.0) / n, &format!("{strategy} done"));
+        progress.update((si as f64 + 1.0) / n, &format!("{label} done"));
         summaries.push(StrategySummary {
             strategy,
+            sampler,
             setup_seconds: tracer.setup_seconds(),
             samples_per_second: sps,
             relmse_at_budget,
@@ -201,24 +212,40 @@ pub fn converge(
     })
 }
 
+/// A run's name in tables, plots and progress: the strategy's, with `+sobol` under the
+/// Sobol' sampler (the independent sampler is the default and carries no suffix).
+pub fn run_label(strategy: LightStrategy, sampler: SamplerKind) -> String {
+    match sampler {
+        SamplerKind::Independent => strategy.name().to_string(),
+        other => format!("{}+{}", strategy.name(), other.name()),
+    }
+}
+
+impl StrategySummary {
+    /// `1 / (relMSE x seconds)` of the render that took the budget.
+    pub fn efficiency(&self) -> f64 {
+        1.0 / (self.relmse_at_budget * self.seconds_at_budget).max(1e-300)
+    }
+}
+
 impl ConvergeReport {
-    /// Rows as CSV: `strategy,spp,seconds,rmse,relmse,efficiency,at_budget`.
+    /// Rows as CSV: `strategy,sampler,spp,seconds,rmse,relmse,efficiency,at_budget`.
     pub fn csv(&self) -> String {
-        let mut s = String::from("strategy,spp,seconds,rmse,relmse,efficiency,at_budget\n");
+        let mut s = String::from("strategy,sampler,spp,seconds,rmse,relmse,efficiency,at_budget\n");
         for r in &self.rows {
             s.push_str(&format!(
-                "{},{},{:.6},{:.6e},{:.6e},{:.6e},{}\n",
-                r.strategy, r.spp, r.seconds, r.rmse, r.relmse, r.efficiency, r.at_budget
+                "{},{},{},{:.6},{:.6e},{:.6e},{:.6e},{}\n",
+                r.strategy, r.sampler, r.spp, r.seconds, r.rmse, r.relmse, r.efficiency, r.at_budget
             ));
         }
         s
     }
 
-    /// One plot series (seconds, relMSE) per strategy.
+    /// One plot series (seconds, relMSE) per strategy and sampler ([`run_label`]).
     pub fn series(&self) -> Vec<crate::plot::Series> {
         let mut out: Vec<crate::plot::Series> = Vec::new();
         for r in &self.rows {
-            let name = r.strategy.name().to_string();
+            let name = run_label(r.strategy, r.sampler);
             match out.iter_mut().find(|s| s.name == name) {
                 Some(s) => s.points.push((r.seconds, r.relmse)),
                 None => out.push(crate::plot::Series { name, points: vec![(r.seconds, r.relmse)] }),

@@ -13,8 +13,10 @@ pub mod flip;
 pub mod geometry;
 pub mod material;
 pub mod render;
+pub mod sampler;
 pub mod split_sum;
 pub mod sun;
 
 pub use env::EnvFilter;
 pub use render::{LightStrategy, Render, TraceOptions, Tracer};
+pub use sampler::SamplerKind;

@@ -25,6 +25,7 @@
 use super::env::{EnvFilter, EnvLight, LightSample};
 use super::geometry::{offset_origin, Geometry, Ray};
 use super::material::{power_heuristic, Bsdf};
+use super::sampler::{sobol_owen_2d, PathSampler, SamplerKind, Slot};
 use super::split_sum::SplitSum;
 use super::sun::SunLights;
 use crate::brdf::ggx::Masking;
@@ -128,6 +129,8 @@ pub struct TraceOptions {
     pub strategy: LightStrategy,
     pub env_filter: EnvFilter,
     pub masking: Masking,
+    /// Where the paths' random numbers come from ([`super::sampler`]).
+    pub sampler: SamplerKind,
 }
 
 /// A pinhole camera.
@@ -291,24 +294,57 @@ pub fn sun_note(scene: &Scene, suns: &SunLights, bsdfs: &[Bsdf], strategy: Light
 }
 
 /// Light samples drawn ahead from the map's sampler for one tile of a render: a path takes
-/// its light samples (and RIS candidates) from here by a uniform index, a cache-resident read
-/// instead of a table walk and two texel fetches scattered over the map. Each entry is a draw
-/// from the sampler, so every sample taken from the pool is distributed as a direct draw
-/// (light sampling and RIS stay unbiased); what sharing adds is the pool's own variance, of
-/// the order of one estimate from its size, spread over the tile.
+/// its light samples (and RIS candidates) from here by an index, a cache-resident read
+/// instead of a table walk and two texel fetches scattered over the map.
+///
+/// Under the independent sampler the entries are independent draws and a path picks one
+/// uniformly. Under the Sobol' sampler ([`LightPool::net`]) they are the sampler's images of
+/// the first `2^k` points of an Owen-scrambled Sobol' sequence (scrambled afresh for every
+/// pool), so every entry is a uniform draw and every aligned block of `2^j` entries a
+/// stratified `(0, j, 2)`-net, and a pixel walks an aligned block of its own
+/// ([`PathSampler::pool_index`]): its light samples are a stratified net. Either way the
+/// index is independent of the pool and each entry is distributed as a direct draw, so light
+/// sampling and RIS stay unbiased; what sharing adds under the independent sampler is the
+/// pool's own variance, spread over the tile.
 pub struct LightPool {
     samples: Vec<Option<LightSample>>,
 }
 
 impl LightPool {
+    /// `size` independent draws.
     pub fn new(light: &EnvLight, size: usize, rng: &mut Pcg32) -> LightPool {
         LightPool { samples: (0..size.max(1)).map(|_| light.sample(next_2d(rng))).collect() }
     }
 
+    /// The images of a Sobol' net of `size` points (a power of two, at most `2^16`),
+    /// scrambled by `rng`.
+    pub fn net(light: &EnvLight, size: usize, rng: &mut Pcg32) -> LightPool {
+        debug_assert!(size.is_power_of_two() && size <= 1 << 16);
+        let seed = rng.random::<u32>();
+        let samples = (0..size as u32)
+            .map(|k| {
+                let u = sobol_owen_2d(k, seed).map(|b| {
+                    // 53 bits: the Sobol' point's 32 and 21 uniform ones below them.
+                    (((b as u64) << 21) | (rng.random::<u32>() >> 11) as u64) as f64 * (1.0 / (1u64 << 53) as f64)
+                });
+                light.sample(u)
+            })
+            .collect();
+        LightPool { samples }
+    }
+
+    /// Entry `index` (below [`Self::len`]).
     #[inline]
-    pub fn draw(&self, rng: &mut Pcg32) -> Option<LightSample> {
-        let i = ((rng.random::<u32>() as u64 * self.samples.len() as u64) >> 32) as usize;
-        self.samples[i]
+    pub fn get(&self, index: usize) -> Option<LightSample> {
+        self.samples[index]
+    }
+
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
     }
 }
 
@@ -330,6 +366,13 @@ const POOL_MAX: usize = 1024;
 /// Pool entries per light draw a pixel takes in one pass: the pool adds about
 /// 1 / POOL_PER_PIXEL_DRAW of a pixel's light-sampling variance.
 const POOL_PER_PIXEL_DRAW: usize = 20;
+/// Most samples per pixel a light pool serves under the Sobol' sampler (a power of two, a
+/// multiple of [`POOL_PASS_SPP`]): pools of at most 1024 entries for one draw a point
+/// (32 KB), 8192 under `ris`.
+const SOBOL_POOL_SAMPLES: u32 = 1024;
+/// Blocks of a render's spp in a Sobol' light pool: pixels of a tile pick among this many
+/// nets, so that few share the same light directions.
+const SOBOL_POOL_BLOCKS: usize = 16;
 /// Keeps the pools' random streams apart from the pixels'.
 const POOL_SEED_SALT: u64 = 0x6c69_6768_745f_706f;
 
@@ -490,10 +533,38 @@ impl Tracer {
     /// candidates), so the pool's own variance stays a small part of each pixel's; at most a
     /// quarter of the draws the whole tile takes in the pass, so drawing the pool stays a small
     /// part of the work.
-    fn pool_size(&self, pixels: usize) -> usize {
-        let per_point = if self.options.strategy == LightStrategy::Ris { RIS_CANDIDATES } else { 1 };
+    /// Light draws a shading point takes: [`RIS_CANDIDATES`] under `ris`, else 1.
+    fn light_draws_per_point(&self) -> u32 {
+        if self.options.strategy == LightStrategy::Ris {
+            RIS_CANDIDATES as u32
+        } else {
+            1
+        }
+    }
+
+    /// Entries of a tile's light pool. Independent sampler: the pool is drawn
+    /// again every [`POOL_PASS_SPP`] samples, with [`POOL_PER_PIXEL_DRAW`] entries per light
+    /// draw a pixel takes in the pass, at most half a draw per path of the pass, within
+    /// [`POOL_MIN`]..[`POOL_MAX`]. Sobol' sampler: a power of two, the draws of a shading
+    /// point over [`SOBOL_POOL_BLOCKS`] blocks of the render's spp (rounded up to a power of
+    /// two), at most [`SOBOL_POOL_SAMPLES`] samples' draws: a pixel's draws over its samples are
+    /// one block (a net), and the pool is drawn again when its samples are used up.
+    fn pool_size(&self, pixels: usize, spp: u32) -> usize {
+        let per_point = self.light_draws_per_point() as usize;
+        if self.options.sampler == SamplerKind::Sobol {
+            let samples = (spp.next_power_of_two() as usize * SOBOL_POOL_BLOCKS).min(SOBOL_POOL_SAMPLES as usize);
+            return samples * per_point;
+        }
         let per_pixel = POOL_PASS_SPP as usize * per_point * (self.max_depth as usize).saturating_sub(1).max(1);
         (POOL_PER_PIXEL_DRAW * per_pixel).min(pixels * per_pixel / 4).clamp(POOL_MIN, POOL_MAX)
+    }
+
+    /// Samples per pixel one light pool of `pool_size` entries serves.
+    fn pool_samples(&self, pool_size: usize) -> u32 {
+        match self.options.sampler {
+            SamplerKind::Independent => POOL_PASS_SPP,
+            SamplerKind::Sobol => (pool_size / self.light_draws_per_point() as usize) as u32,
+        }
     }
 
     /// The `ris` light sample at a shading point: [`RIS_CANDIDATES`] directions from the env
@@ -511,13 +582,13 @@ impl Tracer {
         wo: Vec3,
         n: Vec3,
         to_local: impl Fn(Vec3) -> Vec3,
-        rng: &mut Pcg32,
-        draw_light: impl Fn(&mut Pcg32) -> Option<LightSample>,
+        samples: &mut PathSampler,
+        draw_light: impl Fn(&mut PathSampler, u32) -> Option<LightSample>,
     ) -> Option<RisSample> {
         let mut weight_sum = 0.0f32;
         let mut kept: Option<(Vec3, Vec3, f32, f32)> = None;
-        for _ in 0..RIS_CANDIDATES {
-            let Some(ls) = draw_light(rng) else { continue };
+        for candidate in 0..RIS_CANDIDATES as u32 {
+            let Some(ls) = draw_light(samples, candidate) else { continue };
             if ls.dir.dot(n) <= 0.0 || ls.radiance == Vec3::ZERO {
                 continue;
             }
@@ -528,7 +599,7 @@ impl Tracer {
             }
             let w = target / ls.pdf;
             weight_sum += w;
-            if rng.random::<f32>() * weight_sum < w {
+            if samples.rng().random::<f32>() * weight_sum < w {
                 kept = Some((ls.dir, f_radiance, target, ls.pdf));
             }
         }
@@ -539,15 +610,16 @@ impl Tracer {
 
     /// Radiance along one camera ray: one path sample.
     /// Mirror: `fn radiance` in shaders/trace.wgsl.
-    pub fn radiance(&self, camera_ray: Ray, rng: &mut Pcg32) -> Vec3 {
-        self.radiance_with(camera_ray, rng, None)
+    pub fn radiance(&self, camera_ray: Ray, samples: &mut PathSampler) -> Vec3 {
+        self.radiance_with(camera_ray, samples, None)
     }
 
     /// [`Self::radiance`] drawing its light samples from `pool` (see [`LightPool`]) when given.
-    pub fn radiance_with(&self, camera_ray: Ray, rng: &mut Pcg32, pool: Option<&LightPool>) -> Vec3 {
-        let draw_light = |rng: &mut Pcg32| match pool {
-            Some(p) => p.draw(rng),
-            None => self.light.sample(next_2d(rng)),
+    pub fn radiance_with(&self, camera_ray: Ray, samples: &mut PathSampler, pool: Option<&LightPool>) -> Vec3 {
+        let draws = self.light_draws_per_point();
+        let draw_light = |samples: &mut PathSampler, k: u32| match pool {
+            Some(p) => p.get(samples.pool_index(k, draws, p.len())),
+            None => self.light.sample(samples.get_2d_f64(Slot::Light(k))),
         };
         let mut sum = Vec3::ZERO;
         let mut throughput = Vec3::ONE;
@@ -578,6 +650,7 @@ impl Tracer {
             if segment == self.max_depth {
                 break;
             }
+            samples.set_vertex(segment);
             let n = hit.normal;
             let wo_world = -ray.dir;
             if wo_world.dot(n) <= 0.0 {
@@ -588,14 +661,14 @@ impl Tracer {
             let wo = to_local(wo_world);
             let bsdf = &self.bsdfs[hit.material];
             if sample_light && !bsdf.is_delta() && self.options.strategy == LightStrategy::Ris {
-                if let Some(r) = self.ris_light_sample(bsdf, wo, n, to_local, rng, draw_light) {
+                if let Some(r) = self.ris_light_sample(bsdf, wo, n, to_local, samples, draw_light) {
                     if !self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n, r.dir), dir: r.dir }) {
                         let w = power_heuristic(r.pdf_source, bsdf.pdf(wo, to_local(r.dir)));
                         sum += throughput * r.f_radiance * (r.weight * w);
                     }
                 }
             } else if sample_light && !bsdf.is_delta() {
-                if let Some(ls) = draw_light(rng) {
+                if let Some(ls) = draw_light(samples, 0) {
                     if ls.dir.dot(n) > 0.0 && ls.radiance != Vec3::ZERO {
                         let wi = to_local(ls.dir);
                         let f = bsdf.eval(wo, wi);
@@ -615,8 +688,8 @@ impl Tracer {
                 }
             }
             if sample_suns && !bsdf.is_delta() {
-                for sun in &self.suns.suns {
-                    let dir = sun.sample([rng.random::<f32>(), rng.random::<f32>()]);
+                for (k, sun) in self.suns.suns.iter().enumerate() {
+                    let dir = sun.sample(samples.get_2d(Slot::Sun(k as u32)));
                     if dir.dot(n) <= 0.0 {
                         continue;
                     }
@@ -632,7 +705,7 @@ impl Tracer {
                     }
                 }
             }
-            let Some(bs) = bsdf.sample(wo, [rng.random::<f32>(), rng.random::<f32>()]) else { break };
+            let Some(bs) = bsdf.sample(wo, samples.get_2d(Slot::Bsdf)) else { break };
             throughput *= bs.weight;
             if throughput == Vec3::ZERO {
                 break;
@@ -679,7 +752,7 @@ impl Tracer {
 
     /// Path-trace the image at `spp` samples per pixel.
     pub fn render(&self, spp: u32, seed: u64, progress: &dyn Progress) -> Result<Render, ErrorKind> {
-        self.render_with(spp, seed, progress, true, |ray, rng, pool| self.radiance_with(ray, rng, pool))
+        self.render_with(spp, seed, progress, true, |ray, samples, pool| self.radiance_with(ray, samples, pool))
     }
 
     /// Render the split-sum approximation with the same camera, jitter and seed handling.
@@ -699,7 +772,7 @@ impl Tracer {
     /// Stride 2 traces a quarter of the paths of a one-sample render. Each block's value is an
     /// unbiased estimate of the block's mean, not of its pixels: a preview, never accumulated.
     pub fn render_draft(&self, stride: usize, seed: u64) -> HdrImage {
-        self.draft_with(stride, seed, |ray, rng| self.radiance(ray, rng))
+        self.draft_with(stride, seed, |ray, samples| self.radiance(ray, samples))
     }
 
     /// [`Tracer::render_draft`] of the split-sum approximation.
@@ -708,7 +781,7 @@ impl Tracer {
         Ok(self.draft_with(stride, seed, |ray, _| self.split_sum_radiance(products, ray)))
     }
 
-    fn draft_with(&self, stride: usize, seed: u64, shade: impl Fn(Ray, &mut Pcg32) -> Vec3 + Sync) -> HdrImage {
+    fn draft_with(&self, stride: usize, seed: u64, shade: impl Fn(Ray, &mut PathSampler) -> Vec3 + Sync) -> HdrImage {
         let s = stride.max(1);
         let (w, h) = (self.width, self.height);
         let (bw, bh) = (w.div_ceil(s), h.div_ceil(s));
@@ -716,12 +789,14 @@ impl Tracer {
             .into_par_iter()
             .map(|b| {
                 let (bx, by) = (b % bw, b / bw);
-                let mut rng = pixel_rng(seed, b as u64);
+                // One path per block: nothing to stratify, so the independent stream.
+                let mut samples = PathSampler::new(SamplerKind::Independent, seed, b as u64);
                 // Edge blocks of a size that is not a multiple of the stride are narrower.
                 let (span_x, span_y) = (s.min(w - bx * s) as f32, s.min(h - by * s) as f32);
                 let (x, y) = ((bx * s) as f32, (by * s) as f32);
-                let ray = self.camera.ray(x + rng.random::<f32>() * span_x, y + rng.random::<f32>() * span_y);
-                let l = shade(ray, &mut rng);
+                let [jx, jy] = samples.get_2d(Slot::Camera);
+                let ray = self.camera.ray(x + jx * span_x, y + jy * span_y);
+                let l = shade(ray, &mut samples);
                 if l.is_finite() {
                     l.to_array()
                 } else {
@@ -739,7 +814,7 @@ impl Tracer {
         progress: &dyn Progress,
         // Whether `shade` samples the light (the split-sum shading does not: no pools).
         samples_light: bool,
-        shade: impl Fn(Ray, &mut Pcg32, Option<&LightPool>) -> Vec3 + Sync,
+        shade: impl Fn(Ray, &mut PathSampler, Option<&LightPool>) -> Vec3 + Sync,
     ) -> Result<Render, ErrorKind> {
         let spp = spp.max(1);
         let t0 = Instant::now();
@@ -759,22 +834,33 @@ impl Tracer {
             // light pool is drawn again, so one pool serves a few samples of each pixel and the
             // pool's own variance stays a small part of a pixel's.
             let first = tile * w * TILE_ROWS;
-            let mut state: Vec<(Pcg32, DVec3)> =
-                (0..chunk.len()).map(|k| (pixel_rng(seed, (first + k) as u64), DVec3::ZERO)).collect();
-            let pool_size = self.pool_size(chunk.len());
+            let sampler = self.options.sampler;
+            let mut state: Vec<(PathSampler, DVec3)> =
+                (0..chunk.len()).map(|k| (PathSampler::new(sampler, seed, (first + k) as u64), DVec3::ZERO)).collect();
+            let pool_size = self.pool_size(chunk.len(), spp);
+            let pool_samples = self.pool_samples(pool_size);
+            let mut pool: Option<LightPool> = None;
             let mut pass_start = 0u32;
             'passes: while pass_start < spp {
                 let pass_spp = POOL_PASS_SPP.min(spp - pass_start);
-                let pool = (samples_light && self.light.can_sample()).then(|| {
-                    let stream = (tile as u64) << 32 | (pass_start / POOL_PASS_SPP) as u64;
-                    LightPool::new(&self.light, pool_size, &mut pixel_rng(seed ^ POOL_SEED_SALT, stream))
-                });
-                for (k, (rng, acc)) in state.iter_mut().enumerate() {
+                if pass_start % pool_samples == 0 {
+                    pool = (samples_light && self.light.can_sample()).then(|| {
+                        let stream = (tile as u64) << 32 | (pass_start / pool_samples) as u64;
+                        let rng = &mut pixel_rng(seed ^ POOL_SEED_SALT, stream);
+                        match sampler {
+                            SamplerKind::Independent => LightPool::new(&self.light, pool_size, rng),
+                            SamplerKind::Sobol => LightPool::net(&self.light, pool_size, rng),
+                        }
+                    });
+                }
+                for (k, (samples, acc)) in state.iter_mut().enumerate() {
                     let index = first + k;
                     let (x, y) = ((index % w) as f32, (index / w) as f32);
-                    for _ in 0..pass_spp {
-                        let ray = self.camera.ray(x + rng.random::<f32>(), y + rng.random::<f32>());
-                        let l = shade(ray, rng, pool.as_ref());
+                    for sample in pass_start..pass_start + pass_spp {
+                        samples.start_sample(sample);
+                        let [jx, jy] = samples.get_2d(Slot::Camera);
+                        let ray = self.camera.ray(x + jx, y + jy);
+                        let l = shade(ray, samples, pool.as_ref());
                         if l.is_finite() {
                             *acc += l.as_dvec3();
                         } else {

@@ -6,7 +6,9 @@ use crate::app::widgets::{self, strategy_colour};
 use crate::app::{Command, Panel, PanelId, Shared};
 use crate::model::converge::{run_converge, write_csv, ConvergeResult, ConvergeSettings};
 use crate::model::jobs::{take_finished, Job};
+use crate::trace::converge::run_label;
 use crate::trace::render::LightStrategy;
+use crate::trace::sampler::SamplerKind;
 use eframe::egui;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -100,6 +102,20 @@ impl Panel for ConvergencePanel {
                 }
             }
         });
+        ui.label("samplers");
+        ui.horizontal_wrapped(|ui| {
+            for sa in SamplerKind::ALL {
+                let mut on = s.samplers.contains(&sa);
+                if ui.checkbox(&mut on, sa.name()).on_hover_text(widgets::sampler_tip(sa)).changed() {
+                    if on {
+                        s.samplers.push(sa);
+                        s.samplers.sort_by_key(|x| SamplerKind::ALL.iter().position(|y| y == x));
+                    } else {
+                        s.samplers.retain(|x| *x != sa);
+                    }
+                }
+            }
+        });
         egui::Grid::new("converge options").num_columns(2).show(ui, |ui| {
             let l = ui.label("budget per strategy (s)");
             ui.add(egui::Slider::new(&mut s.budget_seconds, 0.1..=60.0).logarithmic(true))
@@ -179,12 +195,23 @@ impl Panel for ConvergencePanel {
                     let pts: Vec<[f64; 2]> = r
                         .rows
                         .iter()
-                        .filter(|row| row.strategy == s.strategy && row.relmse > 0.0 && row.seconds > 0.0)
+                        .filter(|row| {
+                            row.strategy == s.strategy
+                                && row.sampler == s.sampler
+                                && row.relmse > 0.0
+                                && row.seconds > 0.0
+                        })
                         .map(|row| [row.seconds.log10(), row.relmse.log10()])
                         .collect();
                     let colour = strategy_colour(s.strategy);
-                    plot.line(egui_plot::Line::new(s.strategy.name(), pts.clone()).color(colour));
-                    plot.points(egui_plot::Points::new(s.strategy.name(), pts).radius(3.0).color(colour));
+                    let label = run_label(s.strategy, s.sampler);
+                    // The strategy's colour; the Sobol' sampler's curve dashed.
+                    let style = match s.sampler {
+                        SamplerKind::Independent => egui_plot::LineStyle::Solid,
+                        SamplerKind::Sobol => egui_plot::LineStyle::dashed_dense(),
+                    };
+                    plot.line(egui_plot::Line::new(label.clone(), pts.clone()).color(colour).style(style));
+                    plot.points(egui_plot::Points::new(label, pts).radius(3.0).color(colour));
                 }
             });
         ui.heading("Efficiency at the budget: 1 / (relMSE x seconds)");
@@ -197,7 +224,7 @@ impl Panel for ConvergencePanel {
             ui.end_row();
             for s in &r.strategies {
                 let eff = efficiency(s.relmse_at_budget, s.seconds_at_budget);
-                ui.colored_label(strategy_colour(s.strategy), s.strategy.name());
+                ui.colored_label(strategy_colour(s.strategy), run_label(s.strategy, s.sampler));
                 if stable {
                     ui.monospace("-");
                     ui.monospace("-");
