@@ -366,12 +366,14 @@ const POOL_MAX: usize = 1024;
 /// Pool entries per light draw a pixel takes in one pass: the pool adds about
 /// 1 / POOL_PER_PIXEL_DRAW of a pixel's light-sampling variance.
 const POOL_PER_PIXEL_DRAW: usize = 20;
-/// Most samples per pixel a light pool serves under the Sobol' sampler (a power of two, a
-/// multiple of [`POOL_PASS_SPP`]): pools of at most 1024 entries for one draw a point
-/// (32 KB), 8192 under `ris`.
-const SOBOL_POOL_SAMPLES: u32 = 1024;
-/// Blocks of a render's spp in a Sobol' light pool: pixels of a tile pick among this many
-/// nets, so that few share the same light directions.
+/// Most entries of a light pool under the Sobol' sampler (256 KB, resident in the second
+/// cache level): 8192 samples' draws for one draw a point, 1024 under `ris`.
+const SOBOL_POOL_MAX_ENTRIES: usize = 8192;
+/// Fewest samples per pixel a Sobol' light pool holds draws for, so that at a low spp the
+/// pixels of a tile still pick among many blocks (256 at 1 spp).
+const SOBOL_POOL_MIN_SAMPLES: usize = 256;
+/// Blocks of a render's spp in a Sobol' light pool, where the entry limit allows: pixels of
+/// a tile pick among this many nets, so that few share the same light directions.
 const SOBOL_POOL_BLOCKS: usize = 16;
 /// Keeps the pools' random streams apart from the pixels'.
 const POOL_SEED_SALT: u64 = 0x6c69_6768_745f_706f;
@@ -401,14 +403,20 @@ impl Tracer {
                 match &r.fallback {
                     Some(why) => format!("{s} requested, {} used: {why}", r.used),
                     None => format!(
-                        "{} over {}x{} texels ({} lookup, {}; {} table bytes, {:.3} s; drawn ahead into per-tile pools of up to {POOL_MAX})",
+                        "{} over {}x{} texels ({} lookup, {}; {} table bytes, {:.3} s; drawn ahead into {})",
                         r.used,
                         r.width,
                         r.height,
                         options.env_filter,
                         light.sampler_density(),
                         r.table_bytes,
-                        r.seconds
+                        r.seconds,
+                        match options.sampler {
+                            SamplerKind::Independent => format!("per-tile pools of up to {POOL_MAX}, redrawn every {POOL_PASS_SPP} spp"),
+                            SamplerKind::Sobol => format!(
+                                "per-tile Sobol' nets of up to {SOBOL_POOL_MAX_ENTRIES}, each pixel walking a block of its own"
+                            ),
+                        }
                     ),
                 },
             ),
@@ -528,11 +536,6 @@ impl Tracer {
         }
     }
 
-    /// Entries of the light pool for a tile of `pixels`: [`POOL_PER_PIXEL_DRAW`] per light draw
-    /// one pixel takes in a pass (its shading points times the draws at each: 1, or the RIS
-    /// candidates), so the pool's own variance stays a small part of each pixel's; at most a
-    /// quarter of the draws the whole tile takes in the pass, so drawing the pool stays a small
-    /// part of the work.
     /// Light draws a shading point takes: [`RIS_CANDIDATES`] under `ris`, else 1.
     fn light_draws_per_point(&self) -> u32 {
         if self.options.strategy == LightStrategy::Ris {
@@ -542,17 +545,21 @@ impl Tracer {
         }
     }
 
-    /// Entries of a tile's light pool. Independent sampler: the pool is drawn
-    /// again every [`POOL_PASS_SPP`] samples, with [`POOL_PER_PIXEL_DRAW`] entries per light
-    /// draw a pixel takes in the pass, at most half a draw per path of the pass, within
-    /// [`POOL_MIN`]..[`POOL_MAX`]. Sobol' sampler: a power of two, the draws of a shading
-    /// point over [`SOBOL_POOL_BLOCKS`] blocks of the render's spp (rounded up to a power of
-    /// two), at most [`SOBOL_POOL_SAMPLES`] samples' draws: a pixel's draws over its samples are
-    /// one block (a net), and the pool is drawn again when its samples are used up.
+    /// Entries of the light pool for a tile of `pixels`. Independent sampler: the pool is
+    /// drawn again every [`POOL_PASS_SPP`] samples, with [`POOL_PER_PIXEL_DRAW`] entries per
+    /// light draw one pixel takes in the pass (its shading points times the draws at each),
+    /// so the pool's own variance stays a small part of each pixel's; at most a quarter of the
+    /// draws the whole tile takes in the pass, so drawing the pool stays a small part of the
+    /// work; within [`POOL_MIN`]..[`POOL_MAX`]. Sobol' sampler: a power of two, the draws of
+    /// a shading point over [`SOBOL_POOL_BLOCKS`] blocks of the render's spp (rounded up to a
+    /// power of two), at least [`SOBOL_POOL_MIN_SAMPLES`] samples' and at most
+    /// [`SOBOL_POOL_MAX_ENTRIES`] entries: a pixel's draws over its samples are one block (a
+    /// net), and the pool is drawn again when its samples are used up.
     fn pool_size(&self, pixels: usize, spp: u32) -> usize {
         let per_point = self.light_draws_per_point() as usize;
         if self.options.sampler == SamplerKind::Sobol {
-            let samples = (spp.next_power_of_two() as usize * SOBOL_POOL_BLOCKS).min(SOBOL_POOL_SAMPLES as usize);
+            let samples = (spp.next_power_of_two() as usize * SOBOL_POOL_BLOCKS)
+                .clamp(SOBOL_POOL_MIN_SAMPLES, SOBOL_POOL_MAX_ENTRIES / per_point);
             return samples * per_point;
         }
         let per_pixel = POOL_PASS_SPP as usize * per_point * (self.max_depth as usize).saturating_sub(1).max(1);
