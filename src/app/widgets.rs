@@ -286,7 +286,7 @@ pub fn light_strategy_tip(s: LightStrategy) -> &'static str {
         LightStrategy::Mis => "BSDF and env light sampling combined by the power heuristic (the default)",
         LightStrategy::MisCompensated => "BSDF and env-compensated light sampling combined by the power heuristic",
         LightStrategy::Ris => {
-            "BSDF sampling and resampled env light sampling: 8 env candidates, one kept by its unshadowed BSDF x cos x radiance, one shadow ray; power heuristic on the env density"
+            "BSDF sampling and resampled env light sampling: 4 env candidates, one kept by its unshadowed BSDF x cos x radiance, one shadow ray; power heuristic on the env density"
         }
     }
 }

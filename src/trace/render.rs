@@ -67,8 +67,10 @@ pub enum LightStrategy {
     Ris,
 }
 
-/// Candidates per shading point of the `ris` strategy.
-pub const RIS_CANDIDATES: usize = 8;
+/// Candidates per shading point of the `ris` strategy. 4, not 8: on every shipped scene under
+/// the three shared HDRIs (Sobol' sampler, 8 seeds x 64 spp) 8 candidates lowered relMSE by
+/// 1.01-1.19x and cost 1.20-1.40x the time, so 4 gives 1.14-1.32x more per second.
+pub const RIS_CANDIDATES: usize = 4;
 
 impl LightStrategy {
     pub const ALL: [LightStrategy; 6] = [
@@ -367,7 +369,7 @@ const POOL_MAX: usize = 1024;
 /// 1 / POOL_PER_PIXEL_DRAW of a pixel's light-sampling variance.
 const POOL_PER_PIXEL_DRAW: usize = 20;
 /// Most entries of a light pool under the Sobol' sampler (256 KB, resident in the second
-/// cache level): 8192 samples' draws for one draw a point, 1024 under `ris`.
+/// cache level): 8192 samples' draws for one draw a point, 2048 under `ris`.
 const SOBOL_POOL_MAX_ENTRIES: usize = 8192;
 /// Fewest samples per pixel a Sobol' light pool holds draws for, so that at a low spp the
 /// pixels of a tile still pick among many blocks (256 at 1 spp).

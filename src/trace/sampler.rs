@@ -103,18 +103,12 @@ struct SobolState {
 
 /// One 32-bit point of the 2D Owen-scrambled Sobol' sequence `seed` at `index`
 /// (`index < 2^16`): the first two dimensions of `sobol_burley::sample(index, d, seed)`,
-/// kept as integers.
-pub fn sobol_owen_2d(index: u32, seed: u32) -> [u32; 2] {
-    sobol_owen(index, seed)
-}
-
-/// The first two dimensions of `sobol_burley::sample(index, d, seed)` as integers. Those two
-/// Sobol' dimensions have closed forms, so no loop over the index bits: in the reversed-bit
-/// domain the crate scrambles in, dimension 0 (van der Corput) is the index itself and
-/// dimension 1 (Pascal's matrix mod 2: output bit `p` is the XOR of the index bits `j` with
-/// `p ⊆ j`, by Lucas' theorem) its superset transform, five shift-and-mask steps.
+/// kept as integers. Those two Sobol' dimensions have closed forms, so no loop over the index
+/// bits: in the reversed-bit domain the crate scrambles in, dimension 0 (van der Corput) is the
+/// index itself and dimension 1 (Pascal's matrix mod 2: output bit `p` is the XOR of the index
+/// bits `j` with `p ⊆ j`, by Lucas' theorem) its superset transform, five shift-and-mask steps.
 #[inline]
-fn sobol_owen(index: u32, seed: u32) -> [u32; 2] {
+pub fn sobol_owen_2d(index: u32, seed: u32) -> [u32; 2] {
     let shuffled = owen_scramble_rev(index.reverse_bits(), hash(seed ^ 0x79c6_8e4a));
     // The crate reads the top 16 bits of the reversed shuffled index.
     let n = (shuffled & 0xffff_0000).reverse_bits();
