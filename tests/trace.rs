@@ -300,7 +300,7 @@ fn the_sobol_sampler_lowers_variance_at_equal_spp() {
     let mut s = small(scene("furnace"), 24, 24);
     s.max_depth = 2;
     let env = sun_map();
-    for (strategy, min_ratio) in [(LightStrategy::Mis, 1.5), (LightStrategy::Ris, 1.1), (LightStrategy::Bsdf, 1.1)] {
+    for (strategy, min_ratio) in [(LightStrategy::Mis, 1.5), (LightStrategy::Ris, 1.2), (LightStrategy::Bsdf, 1.1)] {
         let stats = SamplerKind::ALL.map(|sampler| {
             let tracer = Tracer::new(&s, &env, TraceOptions { strategy, sampler, ..Default::default() });
             let renders: Vec<Vec<f64>> =
