@@ -10,8 +10,11 @@
 //! sample `i` of a pixel and sample `j != i` are stratified against each other in every
 //! decision while different decisions are independent. Each point is uniform on the unit
 //! square on its own, so every estimator stays unbiased; what changes is the variance.
-//! Numbers that are not worth stratifying (the RIS reservoir's choice, the light pool's
-//! index) come from the pixel's independent stream under both kinds.
+//! Light samples read from a drawn-ahead pool take their index from
+//! [`PathSampler::pool_index`]: uniform under the independent kind; under Sobol' an aligned
+//! block of the pool's own Sobol' net per pixel and vertex, the light slot's stratification
+//! without a draw at each point. The RIS reservoir's choice comes from the pixel's
+//! independent stream under both kinds.
 //!
 //! Sobol' points have 32 bits; the 53-bit `f64` draws fill the low 21 bits from the
 //! independent stream, so regions of probability below `2^-32` stay reachable (a one-texel
