@@ -18,9 +18,11 @@
 //! rays, `env` and `uniform` only by sampling the suns, `mis`, `mis-compensated` and `ris`
 //! both, each sun with the power heuristic on its own pdf.
 //!
-//! Light samples come from a per-tile [`LightPool`] drawn again every [`POOL_PASS_SPP`]
-//! samples per pixel: each is a draw from the env sampler, read from a cache-resident table;
-//! a tile runs pass by pass (every pixel `POOL_PASS_SPP` samples, then the next pool).
+//! Light samples come from a per-tile [`LightPool`]: each is a draw from the env sampler,
+//! read from a cache-resident table; a tile runs pass by pass (every pixel `POOL_PASS_SPP`
+//! samples, then the next pass). Under the independent sampler the pool is drawn again every
+//! pass; under the Sobol' sampler ([`super::sampler`]) it is a Sobol' net drawn again when
+//! its samples are used up, each pixel walking a block of it.
 
 use super::env::{EnvFilter, EnvLight, LightSample};
 use super::geometry::{offset_origin, Geometry, Ray};
