@@ -103,6 +103,30 @@ pub fn pow2_row(
     ui.end_row();
 }
 
+/// A wrapped row of checkboxes choosing a subset of `all` into `chosen`, kept in the order
+/// of `all`, each named by `name` and explained by `tip`.
+pub fn subset_checkboxes<T: Copy + PartialEq>(
+    ui: &mut egui::Ui,
+    all: &[T],
+    chosen: &mut Vec<T>,
+    name: impl Fn(T) -> &'static str,
+    tip: impl Fn(T) -> &'static str,
+) {
+    ui.horizontal_wrapped(|ui| {
+        for &item in all {
+            let mut on = chosen.contains(&item);
+            if ui.checkbox(&mut on, name(item)).on_hover_text(tip(item)).changed() {
+                if on {
+                    chosen.push(item);
+                    chosen.sort_by_key(|x| all.iter().position(|y| y == x));
+                } else {
+                    chosen.retain(|x| *x != item);
+                }
+            }
+        }
+    });
+}
+
 /// Exposure, offset, tone map, channel and the special-value overlay (shared by every panel
 /// that shows the map or a product of it).
 pub fn look_controls(ui: &mut egui::Ui, shared: &mut Shared) {

@@ -138,7 +138,7 @@ pub struct TraceBenchArgs {
     #[arg(long, value_enum, default_value = "cpu")]
     pub device: BenchDevice,
     /// Comma-separated samplers the CPU rows run with (the GPU tracer runs independent)
-    #[arg(long, value_delimiter = ',', default_value = "independent,sobol", value_parser = parse_sampler)]
+    #[arg(long, value_delimiter = ',', default_value = "independent,sobol", value_parser = super::trace::parse_sampler)]
     pub samplers: Vec<crate::trace::SamplerKind>,
     /// Also score each CPU row against an MIS reference of this many spp rendered in the same
     /// run: relMSE, relMSE x seconds and its ratio to the first row (mis, independent)
@@ -148,10 +148,6 @@ pub struct TraceBenchArgs {
     pub json: bool,
     #[command(flatten)]
     pub limits: LimitArgs,
-}
-
-fn parse_sampler(s: &str) -> Result<crate::trace::SamplerKind, crate::error::UnknownName> {
-    s.parse()
 }
 
 #[derive(Debug, clap::Args)]

@@ -55,7 +55,7 @@ fn parse_filter(s: &str) -> Result<EnvFilter, crate::error::UnknownName> {
     s.parse()
 }
 
-fn parse_sampler(s: &str) -> Result<SamplerKind, crate::error::UnknownName> {
+pub(super) fn parse_sampler(s: &str) -> Result<SamplerKind, crate::error::UnknownName> {
     s.parse()
 }
 

@@ -173,7 +173,7 @@ impl PathSampler {
         (mix64(s.pixel_seed ^ key) >> 32) as u32
     }
 
-    fn sobol_bits(&mut self, slot: Slot) -> Option<[u32; 2]> {
+    fn sobol_bits(&self, slot: Slot) -> Option<[u32; 2]> {
         let s = self.sobol.as_ref()?;
         Some(sobol_owen_2d(s.sample_index & 0xFFFF, self.slot_seed(s, slot)))
     }

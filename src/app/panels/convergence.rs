@@ -89,33 +89,15 @@ impl Panel for ConvergencePanel {
         ui.label(format!("scene {} (pick it and edit materials in Preview), CPU tracer", shared.scene.name));
         let mut s = self.settings.clone();
         ui.label("strategies");
-        ui.horizontal_wrapped(|ui| {
-            for st in LightStrategy::ALL {
-                let mut on = s.strategies.contains(&st);
-                if ui.checkbox(&mut on, st.name()).on_hover_text(widgets::light_strategy_tip(st)).changed() {
-                    if on {
-                        s.strategies.push(st);
-                        s.strategies.sort_by_key(|x| LightStrategy::ALL.iter().position(|y| y == x));
-                    } else {
-                        s.strategies.retain(|x| *x != st);
-                    }
-                }
-            }
-        });
+        widgets::subset_checkboxes(
+            ui,
+            &LightStrategy::ALL,
+            &mut s.strategies,
+            LightStrategy::name,
+            widgets::light_strategy_tip,
+        );
         ui.label("samplers");
-        ui.horizontal_wrapped(|ui| {
-            for sa in SamplerKind::ALL {
-                let mut on = s.samplers.contains(&sa);
-                if ui.checkbox(&mut on, sa.name()).on_hover_text(widgets::sampler_tip(sa)).changed() {
-                    if on {
-                        s.samplers.push(sa);
-                        s.samplers.sort_by_key(|x| SamplerKind::ALL.iter().position(|y| y == x));
-                    } else {
-                        s.samplers.retain(|x| *x != sa);
-                    }
-                }
-            }
-        });
+        widgets::subset_checkboxes(ui, &SamplerKind::ALL, &mut s.samplers, SamplerKind::name, widgets::sampler_tip);
         egui::Grid::new("converge options").num_columns(2).show(ui, |ui| {
             let l = ui.label("budget per strategy (s)");
             ui.add(egui::Slider::new(&mut s.budget_seconds, 0.1..=60.0).logarithmic(true))
@@ -145,7 +127,7 @@ impl Panel for ConvergencePanel {
         }
         if ui
             .add_enabled(self.result.is_some(), egui::Button::new("Export CSV…"))
-            .on_hover_text("one row per strategy and spp: seconds, relMSE, efficiency")
+            .on_hover_text("one row per strategy, sampler and spp: seconds, relMSE, efficiency")
             .on_disabled_hover_text("run the study first")
             .clicked()
         {
@@ -215,15 +197,14 @@ impl Panel for ConvergencePanel {
                 }
             });
         ui.heading("Efficiency at the budget: 1 / (relMSE x seconds)");
-        let efficiency = |relmse: f64, seconds: f64| 1.0 / (relmse * seconds).max(1e-300);
-        let best = r.strategies.iter().map(|s| efficiency(s.relmse_at_budget, s.seconds_at_budget)).fold(0.0, f64::max);
+        let best = r.strategies.iter().map(|s| s.efficiency()).fold(0.0, f64::max);
         egui::Grid::new("efficiency").num_columns(6).striped(true).show(ui, |ui| {
             for h in ["strategy", "M samples/s", "seconds", "relMSE", "efficiency", "vs best"] {
                 ui.label(h);
             }
             ui.end_row();
             for s in &r.strategies {
-                let eff = efficiency(s.relmse_at_budget, s.seconds_at_budget);
+                let eff = s.efficiency();
                 ui.colored_label(strategy_colour(s.strategy), run_label(s.strategy, s.sampler));
                 if stable {
                     ui.monospace("-");
