@@ -109,6 +109,65 @@ fn the_parallel_reader_equals_the_generic_reader_bit_for_bit() {
     }
 }
 
+/// An RGB float EXR of random bit patterns (finite, some negative), which zlib cannot shrink.
+fn noise_exr(w: usize, h: usize, compression: Compression) -> Vec<u8> {
+    let value = |x: usize, y: usize, c: usize| -> f32 {
+        let mut s = (x as u64 * 0x9e37_79b9 + y as u64 * 0x85eb_ca6b + c as u64 * 0xc2b2_ae35) | 1;
+        for _ in 0..3 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+        }
+        // Random sign, mantissa and a moderate exponent: finite, incompressible.
+        f32::from_bits(((s as u32) & 0x807f_ffff) | (((s >> 40) as u32 % 64 + 100) << 23))
+    };
+    let enc = Encoding { compression, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
+    let ch = SpecificChannels::rgb(|p: Vec2<usize>| {
+        (value(p.x(), p.y(), 0), value(p.x(), p.y(), 1), value(p.x(), p.y(), 2))
+    });
+    let mut out = Vec::new();
+    Image::from_layer(Layer::new((w, h), LayerAttributes::default(), enc, ch))
+        .write()
+        .to_buffered(std::io::Cursor::new(&mut out))
+        .unwrap();
+    out
+}
+
+#[test]
+fn zip_blocks_stored_raw_decode_like_the_generic_reader() {
+    // Random bits do not deflate: the writer stores such blocks raw (a block's length then
+    // equals its pixels'), which the ZIP reader must recognise instead of inflating.
+    for compression in [Compression::ZIP1, Compression::ZIP16] {
+        for (w, h) in [(1, 1), (5, 37), (3, 16)] {
+            let bytes = noise_exr(w, h, compression);
+            let ours = io::load_bytes(&bytes, FileFormat::Exr, &Limits::default())
+                .unwrap_or_else(|e| panic!("{compression:?} {w}x{h}: {e}"))
+                .image;
+            let theirs = generic(&bytes);
+            let same =
+                ours.pixels().iter().zip(theirs.pixels()).all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits));
+            assert!(same, "{compression:?} {w}x{h}: pixels differ");
+        }
+    }
+}
+
+#[test]
+fn a_corrupt_zip_block_is_an_error_naming_its_row() {
+    let bytes = exr_bytes(64, 37, Compression::ZIP16, false, false, (0, 0));
+    // Flip bytes inside the pixel data (past the header and offset table, before the end):
+    // zlib's checksum or its stream structure fails.
+    let mut bad = bytes.clone();
+    let at = bytes.len() * 3 / 4;
+    for b in &mut bad[at..at + 16] {
+        *b ^= 0x5a;
+    }
+    let Err(err) = io::load_bytes(&bad, FileFormat::Exr, &Limits::default()) else {
+        panic!("a corrupt block must not load");
+    };
+    let text = err.to_string();
+    assert!(text.contains("row"), "the error names the block's row: {text}");
+}
+
 /// A sink that records which rows it saw and their values.
 struct Recorder {
     band: usize,

@@ -342,8 +342,8 @@ fn decode_inner<R: Read + Seek, S: super::RowSink>(
 /// The common case at full speed: a scanline part with float or half R, G and B. Chunks are
 /// read in file order on this thread; each group of consecutive blocks that fills whole sink
 /// bands is decompressed, converted into its rows and given to the sink on a rayon worker as
-/// soon as its last chunk is read. `Ok(None)`: the part is not of this kind (the generic
-/// reader takes it).
+/// soon as its last chunk is read (ZIP blocks by [`super::exr_zip`], others by the crate).
+/// `Ok(None)`: the part is not of this kind (the generic reader takes it).
 fn decode_scanlines_parallel<R: Read + Seek, S: super::RowSink>(
     reader: &mut R,
     meta: &exr::meta::MetaData,
@@ -373,6 +373,10 @@ fn decode_scanlines_parallel<R: Read + Seek, S: super::RowSink>(
     }
     let (w, h) = (header.layer_size.width(), header.layer_size.height());
     let lines = header.compression.scan_lines_per_block();
+    // ZIP blocks of files without subsampled channels are decoded here (`exr_zip`), the rest
+    // by the crate.
+    let zip = matches!(header.compression, Compression::ZIP1 | Compression::ZIP16)
+        && header.channels.list.iter().all(|c| c.sampling == Vec2(1, 1));
     let band = sink.map_or(1, |s| s.band_rows()).max(1);
     // Blocks per task: whole bands, and at least ~1 MB of pixels so tasks are worth spawning.
     let lcm = lines / gcd(lines, band) * band;
@@ -426,7 +430,20 @@ fn decode_scanlines_parallel<R: Read + Seek, S: super::RowSink>(
                 let failure = &failure;
                 scope.spawn(move |_| {
                     let y0 = task * rows_per_task;
+                    let mut zip = zip.then(super::exr_zip::ZipBlockDecoder::new);
                     let done = group.into_iter().try_for_each(|chunk| {
+                        if let (Some(zip), CompressedBlock::ScanLine(block)) = (zip.as_mut(), &chunk.compressed_block) {
+                            let y = (block.y_coordinate as i64 - y_origin) as usize;
+                            let lines = lines.min(h - y);
+                            let texels = ((y - y0) * w)..((y - y0 + lines) * w);
+                            let Some(block_rows) = rows.get_mut(texels) else {
+                                return Err(ErrorKind::Malformed(format!(
+                                    "the block of row {y} lies outside its rows"
+                                )));
+                            };
+                            let data = &block.compressed_pixels_le;
+                            return zip.decode_into(data, &header.channels, rgb, w, lines, y, block_rows);
+                        }
                         let block =
                             exr::block::UncompressedBlock::decompress_chunk(chunk, meta, false).map_err(exr_err)?;
                         convert_block(&block, &header.channels, rgb, w, y0, rows)

@@ -17,6 +17,7 @@
 
 pub mod dds;
 pub mod exr;
+mod exr_zip;
 pub mod hdr;
 pub mod ktx2;
 pub mod ldr;

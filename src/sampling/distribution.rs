@@ -211,15 +211,38 @@ fn fill_cdf(func: &[f32], cdf: &mut [f64]) -> f64 {
 
 /// Turn `cdf[1..]`, holding sanitized weights, into the normalized CDF in place (`cdf[0] = 0`);
 /// returns the weights' f64 sum. A zero sum gives the uniform CDF.
+///
+/// The running sum goes in four independent chains, one per quarter of the row, whose offsets
+/// are added in the normalising pass: a single chain of dependent f64 additions was the longest
+/// part of an 8K row's build.
 fn prefix_to_cdf(cdf: &mut [f64]) -> f64 {
     let n = cdf.len() - 1;
-    let mut acc = 0.0f64;
     cdf[0] = 0.0;
-    for c in cdf[1..].iter_mut() {
-        acc += *c;
-        *c = acc;
+    // Quarters 0-2 hold `quarter` weights each, quarter 3 the rest.
+    let quarter = n / 4;
+    let mut acc = [0.0f64; 4];
+    {
+        let (q0, rest) = cdf[1..].split_at_mut(quarter);
+        let (q1, rest) = rest.split_at_mut(quarter);
+        let (q2, q3) = rest.split_at_mut(quarter);
+        let (q3_head, q3_tail) = q3.split_at_mut(quarter);
+        for j in 0..quarter {
+            acc[0] += q0[j];
+            q0[j] = acc[0];
+            acc[1] += q1[j];
+            q1[j] = acc[1];
+            acc[2] += q2[j];
+            q2[j] = acc[2];
+            acc[3] += q3_head[j];
+            q3_head[j] = acc[3];
+        }
+        for c in q3_tail.iter_mut() {
+            acc[3] += *c;
+            *c = acc[3];
+        }
     }
-    let sum = acc;
+    let offset = [0.0, acc[0], acc[0] + acc[1], (acc[0] + acc[1]) + acc[2]];
+    let sum = offset[3] + acc[3];
     if !(sum > 0.0 && sum.is_finite()) {
         for (i, c) in cdf.iter_mut().enumerate() {
             *c = i as f64 / n as f64;
@@ -227,8 +250,11 @@ fn prefix_to_cdf(cdf: &mut [f64]) -> f64 {
         return 0.0;
     }
     let inv = 1.0 / sum;
-    for c in cdf.iter_mut() {
-        *c *= inv;
+    for (q, part) in cdf[1..].chunks_mut(quarter.max(1)).enumerate() {
+        let o = offset[q.min(3)];
+        for c in part {
+            *c = (*c + o) * inv;
+        }
     }
     cdf[n] = 1.0;
     sum
@@ -475,5 +501,60 @@ impl Distribution2D {
         let x = (fx as usize).min(self.width - 1);
         let y = (fy as usize).min(self.height - 1);
         self.invert_texel(x, y, [fx - x as f64, fy - y as f64])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_four_chain_prefix_is_a_normalised_monotone_cdf_close_to_the_serial_sum() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut rows: Vec<Vec<f64>> = (1..=11).map(|n| (0..n).map(|_| uniform()).collect()).collect();
+        rows.push((0..8193).map(|_| uniform()).collect());
+        // A one-texel sun 1e9 times the sky, in the second quarter.
+        let mut stiff = vec![1.0; 1000];
+        stiff[300] = 1e9;
+        rows.push(stiff);
+        // Zero-width bins and a zero tail.
+        rows.push(vec![0.0, 2.0, 0.0, 0.0, 3.0, 0.0, 0.0, 0.0, 0.0]);
+        for weights in rows {
+            let n = weights.len();
+            let mut cdf = vec![0.0; n + 1];
+            cdf[1..].copy_from_slice(&weights);
+            let sum = prefix_to_cdf(&mut cdf);
+            let serial: f64 = weights.iter().sum();
+            assert!((sum - serial).abs() <= 1e-12 * serial, "n {n}: sum {sum} vs {serial}");
+            assert_eq!((cdf[0], cdf[n]), (0.0, 1.0), "n {n}");
+            let mut running = 0.0;
+            for (i, &w) in weights.iter().enumerate() {
+                running += w;
+                assert!(cdf[i + 1] >= cdf[i], "n {n}: not monotone at {i}");
+                if i + 1 < n {
+                    let want = running / serial;
+                    assert!((cdf[i + 1] - want).abs() <= 1e-12, "n {n}: cdf[{}] {} vs {want}", i + 1, cdf[i + 1]);
+                }
+            }
+            // Every bin's width is its weight's share to a few ulps of 1 (the CDF's spacing near
+            // its top), the sun's and the sky's alike; zero weights stay zero-width.
+            for (i, &w) in weights.iter().enumerate() {
+                let width = cdf[i + 1] - cdf[i];
+                assert!((width - w / serial).abs() <= 4.0 * f64::EPSILON, "n {n}: bin {i}: {width} vs {}", w / serial);
+                if w == 0.0 && i + 1 < n {
+                    assert_eq!(width, 0.0, "n {n}: bin {i}");
+                }
+            }
+        }
+        // An all-zero row is uniform.
+        let mut cdf = vec![0.0; 6];
+        assert_eq!(prefix_to_cdf(&mut cdf), 0.0);
+        assert_eq!(cdf, vec![0.0, 0.2, 0.4, 0.6, 0.8, 1.0]);
     }
 }

@@ -339,7 +339,11 @@ impl EnvLight {
 }
 
 /// Lanes of an [`EnvLight::eval_batch`] block.
-const EVAL_BLOCK: usize = 64;
+const EVAL_BLOCK: usize = 256;
+
+/// Maps larger than this (beyond a core's L2 cache) get a block's texel rows prefetched one
+/// block ahead.
+const EVAL_PREFETCH_BYTES: usize = 256 << 10;
 
 /// uv (f32, as [`equirect::dir_to_uv_fast`]) of a block of local directions, vectorised.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx512bw", "x86_64+avx2+fma"))]
@@ -353,57 +357,152 @@ fn uv_block(x: &[f32], y: &[f32], z: &[f32], u: &mut [f32], v: &mut [f32]) {
     }
 }
 
+/// A block's bilinear taps as flat float offsets into the map (`3 * texel`): the four corners
+/// (top-left, top-right, bottom-left, bottom-right) and the weights. The arithmetic of
+/// [`bilinear_taps`] in 32-bit lanes so that it vectorises; the same texels and weights.
+struct Taps {
+    corner: [[u32; EVAL_BLOCK]; 4],
+    fx: [f32; EVAL_BLOCK],
+    fy: [f32; EVAL_BLOCK],
+}
+
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx512bw", "x86_64+avx2+fma"))]
+fn taps_block(u: &[f32], v: &[f32], w: u32, h: u32, t: &mut Taps) {
+    let n = u.len();
+    let v = &v[..n];
+    let [c00, c01, c10, c11] = &mut t.corner;
+    let (c00, c01, c10, c11) = (&mut c00[..n], &mut c01[..n], &mut c10[..n], &mut c11[..n]);
+    let (fxs, fys) = (&mut t.fx[..n], &mut t.fy[..n]);
+    for i in 0..n {
+        let px = u[i] * w as f32 - 0.5;
+        let py = v[i] * h as f32 - 0.5;
+        let (xi, yi) = (floor_i32(px), floor_i32(py));
+        fxs[i] = px - xi as f32;
+        fys[i] = py - yi as f32;
+        let x0 = if xi < 0 { w as i32 - 1 } else { xi.min(w as i32 - 1) } as u32;
+        let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
+        let y0 = yi.clamp(0, h as i32 - 1) as u32;
+        let y1 = (yi + 1).clamp(0, h as i32 - 1) as u32;
+        c00[i] = 3 * (y0 * w + x0);
+        c01[i] = 3 * (y0 * w + x1);
+        c10[i] = 3 * (y1 * w + x0);
+        c11[i] = 3 * (y1 * w + x1);
+    }
+}
+
+/// `floor(x)` as [`floor_i64`] gives it (NaN to 0), for `x` in `[-1, 2^24]` or NaN, in a form
+/// that vectorises.
+#[inline(always)]
+fn floor_i32(x: f32) -> i32 {
+    // NaN and anything below -1 (never met: uv >= 0) go to 0, as `as i64` sends NaN there.
+    let x = if x >= -1.0 { x.min(16_777_216.0) } else { 0.0 };
+    // SAFETY: x is in [-1, 2^24], which i32 holds.
+    let t = unsafe { x.to_int_unchecked::<i32>() };
+    t - ((x < t as f32) as i32)
+}
+
+/// The bilinear blend of every lane's four taps into `out`: `Vec3::lerp`'s arithmetic
+/// (`a (1 - s) + b s`, per channel), so the same bits as [`EnvLight::eval`]. On x86-64 a tap's
+/// RGB is one 4-wide load (the fourth float, the next texel's red, is read and ignored) and a
+/// lane's three channels are blended at once: 4 loads a lane instead of 12. A block with a tap
+/// on the map's last texel (where the fourth float would lie past the end) is blended channel
+/// by channel.
+fn blend_block(pixels: &[f32], t: &Taps, out: &mut [[f32; 3]]) {
+    let n = out.len();
+    let [c00, c01, c10, c11] = &t.corner;
+    let (c00, c01, c10, c11) = (&c00[..n], &c01[..n], &c10[..n], &c11[..n]);
+    let (fxs, fys) = (&t.fx[..n], &t.fy[..n]);
+    let last = c00.iter().chain(c01).chain(c10).chain(c11).fold(0u32, |m, &c| m.max(c)) as usize;
+    assert!(n == 0 || last + 2 < pixels.len(), "blend_block: tap out of range");
+    #[cfg(target_arch = "x86_64")]
+    if last + 4 <= pixels.len() {
+        use std::arch::x86_64::{_mm_add_ps, _mm_loadu_ps, _mm_mul_ps, _mm_set1_ps, _mm_storeu_ps};
+        let p = pixels.as_ptr();
+        for i in 0..n {
+            let (fx, fy) = (fxs[i], fys[i]);
+            let mut rgbx = [0.0f32; 4];
+            // SAFETY: SSE is part of x86-64; every tap offset + 4 is within the map (checked
+            // above), so each 4-float load reads inside `pixels`.
+            unsafe {
+                let lerp =
+                    |a, b, s: f32| _mm_add_ps(_mm_mul_ps(a, _mm_set1_ps(1.0 - s)), _mm_mul_ps(b, _mm_set1_ps(s)));
+                let top = lerp(_mm_loadu_ps(p.add(c00[i] as usize)), _mm_loadu_ps(p.add(c01[i] as usize)), fx);
+                let bottom = lerp(_mm_loadu_ps(p.add(c10[i] as usize)), _mm_loadu_ps(p.add(c11[i] as usize)), fx);
+                _mm_storeu_ps(rgbx.as_mut_ptr(), lerp(top, bottom, fy));
+            }
+            out[i] = [rgbx[0], rgbx[1], rgbx[2]];
+        }
+        return;
+    }
+    for i in 0..n {
+        let px = |c: u32, k: usize| pixels[c as usize + k];
+        let (fx, fy) = (fxs[i], fys[i]);
+        let lerp = |a: f32, b: f32, s: f32| a * (1.0 - s) + b * s;
+        let channel = |k: usize| {
+            let top = lerp(px(c00[i], k), px(c01[i], k), fx);
+            let bottom = lerp(px(c10[i], k), px(c11[i], k), fx);
+            lerp(top, bottom, fy)
+        };
+        out[i] = [channel(0), channel(1), channel(2)];
+    }
+}
+
 impl EnvLight {
     /// [`Self::eval`] of every lane (`out[i]` for world direction `(x[i], y[i], z[i])`), the
-    /// same values, in parallel: a block's uv are computed at once (vectorised) and the texel
-    /// rows it reads are prefetched before any is read.
+    /// same values, in parallel. A block goes through vectorised stages (rotation, uv, taps,
+    /// then gathers and blends), software-pipelined: block b + 1's taps are computed and, for
+    /// maps beyond the core's cache, their rows prefetched before block b's texels are read.
     pub fn eval_batch(&self, x: &[f32], y: &[f32], z: &[f32], out: &mut [[f32; 3]]) {
         use rayon::prelude::*;
         let n = out.len();
         assert!(x.len() == n && y.len() == n && z.len() == n, "eval_batch: slices of different lengths");
-        out.par_chunks_mut(crate::sampling::batch::PARALLEL_CHUNK).enumerate().for_each(|(c, chunk)| {
-            let o = c * crate::sampling::batch::PARALLEL_CHUNK;
-            for (b, block) in chunk.chunks_mut(EVAL_BLOCK).enumerate() {
-                let s = o + b * EVAL_BLOCK;
-                self.eval_block(&x[s..s + block.len()], &y[s..s + block.len()], &z[s..s + block.len()], block);
-            }
-        });
-    }
-
-    fn eval_block(&self, x: &[f32], y: &[f32], z: &[f32], out: &mut [[f32; 3]]) {
-        let n = out.len();
         if self.black {
             out.fill([0.0; 3]);
             return;
         }
         let Some(image) = self.image.as_ref().filter(|_| self.filter == EnvFilter::Bilinear) else {
-            for i in 0..n {
-                out[i] = self.eval(Vec3::new(x[i], y[i], z[i])).to_array();
-            }
+            out.par_iter_mut().enumerate().for_each(|(i, o)| *o = self.eval(Vec3::new(x[i], y[i], z[i])).to_array());
             return;
         };
-        let (mut lx, mut ly, mut lz) = ([0.0f32; EVAL_BLOCK], [0.0f32; EVAL_BLOCK], [0.0f32; EVAL_BLOCK]);
+        out.par_chunks_mut(crate::sampling::batch::PARALLEL_CHUNK).enumerate().for_each(|(c, chunk)| {
+            let o = c * crate::sampling::batch::PARALLEL_CHUNK;
+            let len = chunk.len();
+            let range = |b: usize| o + b * EVAL_BLOCK..o + ((b + 1) * EVAL_BLOCK).min(len);
+            let blank =
+                || Box::new(Taps { corner: [[0; EVAL_BLOCK]; 4], fx: [0.0; EVAL_BLOCK], fy: [0.0; EVAL_BLOCK] });
+            let (mut cur, mut next) = (blank(), blank());
+            let blocks = len.div_ceil(EVAL_BLOCK);
+            self.eval_taps(image, x, y, z, range(0), &mut cur);
+            for (b, block) in chunk.chunks_mut(EVAL_BLOCK).enumerate() {
+                if b + 1 < blocks {
+                    self.eval_taps(image, x, y, z, range(b + 1), &mut next);
+                }
+                blend_block(image.pixels().as_flattened(), &cur, block);
+                std::mem::swap(&mut cur, &mut next);
+            }
+        });
+    }
+
+    /// The taps of lanes `r` (at most [`EVAL_BLOCK`]), their rows prefetched when the map is
+    /// beyond the core's cache.
+    fn eval_taps(&self, image: &HdrImage, x: &[f32], y: &[f32], z: &[f32], r: std::ops::Range<usize>, taps: &mut Taps) {
+        let (x, y, z) = (&x[r.clone()], &y[r.clone()], &z[r]);
+        let n = x.len();
+        let mut local = [[0.0f32; EVAL_BLOCK]; 3];
+        let [lx, ly, lz] = &mut local;
         for i in 0..n {
             let l = self.to_local(Vec3::new(x[i], y[i], z[i]));
             (lx[i], ly[i], lz[i]) = (l.x, l.y, l.z);
         }
         let (mut u, mut v) = ([0.0f32; EVAL_BLOCK], [0.0f32; EVAL_BLOCK]);
         uv_block(&lx[..n], &ly[..n], &lz[..n], &mut u[..n], &mut v[..n]);
-        let (w, h) = (image.width(), image.height());
-        let pixels = image.pixels();
-        let mut at = [(0usize, 0usize, 0usize, 0usize, 0.0f32, 0.0f32); EVAL_BLOCK];
-        for i in 0..n {
-            at[i] = bilinear_taps(u[i], v[i], w, h);
-            let (x0, _, y0, y1, _, _) = at[i];
-            crate::sampling::batch::prefetch_line(&pixels[y0 * w + x0]);
-            crate::sampling::batch::prefetch_line(&pixels[y1 * w + x0]);
-        }
-        for i in 0..n {
-            let (x0, x1, y0, y1, fx, fy) = at[i];
-            let px = |x: usize, y: usize| Vec3::from(pixels[y * w + x]);
-            let top = px(x0, y0).lerp(px(x1, y0), fx);
-            let bottom = px(x0, y1).lerp(px(x1, y1), fx);
-            out[i] = top.lerp(bottom, fy).to_array();
+        taps_block(&u[..n], &v[..n], image.width() as u32, image.height() as u32, taps);
+        let pixels = image.pixels().as_flattened();
+        if std::mem::size_of_val(pixels) > EVAL_PREFETCH_BYTES {
+            for i in 0..n {
+                crate::sampling::batch::prefetch_line(&pixels[taps.corner[0][i] as usize]);
+                crate::sampling::batch::prefetch_line(&pixels[taps.corner[2][i] as usize]);
+            }
         }
     }
 }
