@@ -51,6 +51,21 @@ fn halve_while_much_finer(src: &HdrImage, layout: Layout, target_texels: usize) 
 /// the child centres, which is accurate to second order).
 pub fn halve(img: &HdrImage, layout: Layout) -> HdrImage {
     let (w, h) = (img.width(), img.height());
+    if layout == Layout::Equirect {
+        // A texel's solid angle depends on its row only: one weight per row instead of a
+        // per-texel table (268 MB and most of the time for an 8K map). Same weights, same order
+        // of additions, same bits.
+        let rows: Vec<f64> = (0..h).map(|y| layout.texel_solid_angle(w, h, 0, y)).collect();
+        return HdrImage::from_fn(w / 2, h / 2, |px, py| {
+            let mut acc = WeightedMean::default();
+            let (w0, w1) = (rows[2 * py], rows[2 * py + 1]);
+            acc.add(img.get(2 * px, 2 * py), w0);
+            acc.add(img.get(2 * px + 1, 2 * py), w0);
+            acc.add(img.get(2 * px, 2 * py + 1), w1);
+            acc.add(img.get(2 * px + 1, 2 * py + 1), w1);
+            acc.mean()
+        });
+    }
     let table = (layout != Layout::Octahedral).then(|| layout.texel_solid_angles(w, h));
     let weight = |x: usize, y: usize| -> f64 {
         match &table {
@@ -508,4 +523,40 @@ pub fn join_faces(faces: &[HdrImage; 6], layout: Layout) -> Result<HdrImage, Err
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn halving_an_equirect_map_weights_each_texel_by_its_solid_angle() {
+        // The per-row weights give what the per-texel table gives, bit for bit, and the map's
+        // power (radiance times solid angle) is kept.
+        let (w, h) = (16, 10);
+        let img = HdrImage::from_fn(w, h, |x, y| {
+            let v = ((x * 7 + y * 13) % 11) as f32 * 0.3 + if (x, y) == (5, 0) { 1e6 } else { 0.0 };
+            [v, 0.5 * v, 2.0 + y as f32]
+        });
+        let half = halve(&img, Layout::Equirect);
+        let table = Layout::Equirect.texel_solid_angles(w, h);
+        for py in 0..h / 2 {
+            for px in 0..w / 2 {
+                let mut acc = WeightedMean::default();
+                for (x, y) in [(2 * px, 2 * py), (2 * px + 1, 2 * py), (2 * px, 2 * py + 1), (2 * px + 1, 2 * py + 1)] {
+                    acc.add(img.get(x, y), table[y * w + x]);
+                }
+                assert_eq!(half.get(px, py).map(f32::to_bits), acc.mean().map(f32::to_bits), "texel {px},{py}");
+            }
+        }
+        let power = |m: &HdrImage| -> f64 {
+            let (w, h) = (m.width(), m.height());
+            (0..h)
+                .flat_map(|y| (0..w).map(move |x| (x, y)))
+                .map(|(x, y)| m.get(x, y)[0] as f64 * crate::mapping::equirect::texel_solid_angle(w, h, y))
+                .sum()
+        };
+        let (before, after) = (power(&img), power(&half));
+        assert!((before - after).abs() <= 1e-6 * before, "power {before} -> {after}");
+    }
 }

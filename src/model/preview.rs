@@ -105,6 +105,9 @@ pub struct Curve {
 pub struct PreviewStatus {
     /// Bumped whenever `images` changes.
     pub version: u64,
+    /// The split-sum products of the map are asked for or baking (the split-sum and difference
+    /// images follow the path-traced one).
+    pub baking_products: bool,
     pub images: Option<Arc<PreviewImages>>,
     pub spp: u32,
     pub compute_seconds: f64,
@@ -268,7 +271,7 @@ impl Preview {
     /// Whether the worker is accumulating or doing long work.
     pub fn busy(&self) -> bool {
         !self.paused.load(Ordering::Relaxed)
-            && self.status.lock().map(|s| !s.done || s.activity.is_some()).unwrap_or(false)
+            && self.status.lock().map(|s| !s.done || s.activity.is_some() || s.baking_products).unwrap_or(false)
     }
 }
 
@@ -328,6 +331,11 @@ struct Worker {
     built: Option<PreviewRequest>,
     built_map: Option<u64>,
     products: Option<(u64, Arc<SplitSum>)>,
+    /// The map (id, image, the scene's suns) whose products are to be baked once the first
+    /// image is out.
+    products_wanted: Option<(u64, Arc<HdrImage>, Vec<crate::scene::SunDesc>)>,
+    /// The products' bake while it runs, for the map it bakes.
+    products_job: Option<(u64, std::thread::JoinHandle<BakedProducts>)>,
     split: Option<(HdrImage, Vec<u8>)>,
     reference: Option<Reference>,
     compute_seconds: f64,
@@ -416,6 +424,8 @@ impl Worker {
             built: None,
             built_map: None,
             products: None,
+            products_job: None,
+            products_wanted: None,
             split: None,
             reference: None,
             compute_seconds: 0.0,
@@ -502,6 +512,14 @@ impl Worker {
                             self.run_all(seconds, reference_spp);
                         }
                         Msg::Products(id, products, note) => {
+                            if self.products_job.as_ref().is_some_and(|(m, _)| *m == id) {
+                                // Baked elsewhere (the Mips panel): this bake's result is not needed.
+                                self.products_job = None;
+                            }
+                            if self.products_wanted.as_ref().is_some_and(|(m, _, _)| *m == id) {
+                                self.products_wanted = None;
+                            }
+                            self.set_status(|s| s.baking_products = false);
                             self.products = Some((id, products));
                             self.set_status(|s| {
                                 s.split_note = note;
@@ -515,12 +533,15 @@ impl Worker {
                                 self.view_unpublished = true;
                                 if self.spp() > 0 {
                                     self.publish(None);
+                                } else {
+                                    self.set_status(|s| s.done = false);
                                 }
                             }
                         }
                     }
                 }
             }
+            self.poll_products();
             if self.paused.load(Ordering::Relaxed) {
                 continue;
             }
@@ -664,60 +685,87 @@ impl Worker {
         self.gpu.get_or_insert_with(|| Context::new().map(Arc::new).map_err(|e| e.0)).clone()
     }
 
+    /// Build the backend for `req` on `env`, and when the map is new ask for its split-sum
+    /// products, which [`Self::poll_products`] bakes on their own thread once the first
+    /// path-traced image is out: that image waits for neither the bake nor a share of the
+    /// cores with it (the tracer's tables are built on the same thread pool the bake fills),
+    /// and the split-sum and difference images follow.
     fn build(&mut self, req: &PreviewRequest, map_id: u64, env: &Arc<HdrImage>) {
         self.backend = None;
         self.draft_tracer = None;
         self.draft = None;
         self.moving_until = None;
         self.split_uploaded = None;
-        if self.products.as_ref().is_none_or(|(id, _)| *id != map_id) {
-            self.set_status(|s| s.activity = Some(("baking split-sum products".into(), 0.0)));
-            let opts = BakeOptions {
-                size: 128,
-                samples: 64,
-                lut_size: 64,
-                lut_samples: 512,
-                measure_errors: false,
-                ..Default::default()
-            };
-            let t0 = Instant::now();
-            match bake(env, Layout::Equirect, None, &opts, &Silent::default()) {
-                Ok(mut b) => {
-                    let suns = req.scene.suns();
-                    if !suns.is_empty() {
-                        // The scene's sun lights are part of its environment: the products
-                        // carry them as the bake --split-lights does.
-                        crate::bake::run::add_suns(&mut b, &crate::bake::suns::disks(&suns), opts.sh_window);
-                    }
-                    let note = format!(
-                        "split-sum products: every product baked in memory ({}-texel faces, {} mips{}); materials \
-                         are edited live, so nothing is left out",
-                        opts.size,
-                        opts.mip_count(),
-                        if suns.is_empty() {
-                            String::new()
-                        } else {
-                            format!(", the {} sun light(s) added as exact disks", suns.len())
-                        }
-                    );
-                    let seconds = t0.elapsed().as_secs_f64();
-                    self.products = Some((map_id, Arc::new(SplitSum::from_baked(&b))));
-                    self.set_status(|s| {
-                        s.split_note = note;
-                        s.split_seconds = seconds;
-                        s.activity = None;
-                    });
-                }
-                Err(e) => {
-                    let why = e.to_string();
-                    self.set_status(|s| {
-                        s.error = Some(format!("split-sum bake failed: {why}"));
-                        s.activity = None;
-                    });
-                    return;
-                }
+        let have = self.products.as_ref().is_some_and(|(id, _)| *id == map_id);
+        let baking = self.products_job.as_ref().is_some_and(|(id, _)| *id == map_id);
+        if !have && !baking {
+            self.set_status(|s| {
+                s.activity = Some(("baking split-sum products".into(), 0.0));
+                s.baking_products = true;
+            });
+            self.products_wanted = Some((map_id, env.clone(), req.scene.suns()));
+        }
+        self.build_tracer(req, env);
+        self.step_spp = 1;
+    }
+
+    /// Take the split-sum products once their bake is done: the view's split-sum image is
+    /// made from them and published (on the GPU the accumulation starts again).
+    fn poll_products(&mut self) {
+        let first_image_out = self.spp() > 0 || self.backend.is_none();
+        if first_image_out && self.products_job.is_none() {
+            if let Some((map_id, env, suns)) = self.products_wanted.take() {
+                let job = std::thread::Builder::new()
+                    .name("split-sum bake".into())
+                    .spawn(move || bake_products(&env, &suns))
+                    .expect("a thread for the split-sum bake");
+                self.products_job = Some((map_id, job));
             }
         }
+        if !self.products_job.as_ref().is_some_and(|(_, job)| job.is_finished()) {
+            return;
+        }
+        let Some((map_id, job)) = self.products_job.take() else { return };
+        match job.join() {
+            Ok(Ok((products, note, seconds))) => {
+                self.products = Some((map_id, Arc::new(products)));
+                self.set_status(|s| {
+                    s.split_note = note;
+                    s.split_seconds = seconds;
+                    s.activity = None;
+                });
+                self.split_uploaded = None;
+                if self.built_map == Some(map_id) && self.backend.is_some() {
+                    self.refine_split();
+                    self.view_unpublished = true;
+                    if self.spp() > 0 {
+                        self.publish(None);
+                    } else {
+                        // The GPU's accumulation started again: not done until it is back.
+                        self.set_status(|s| s.done = false);
+                    }
+                }
+                // Only now: a reader that sees the bake over sees its images (or the
+                // accumulation that brings them) too.
+                self.set_status(|s| s.baking_products = false);
+            }
+            failed => {
+                let why = match failed {
+                    Ok(Err(why)) => why,
+                    _ => "the bake's thread panicked".to_string(),
+                };
+                self.set_status(|s| {
+                    s.error = Some(format!("split-sum bake failed: {why}"));
+                    s.activity = None;
+                    s.baking_products = false;
+                });
+            }
+        }
+    }
+
+    /// The GPU tracer for `req` (or the CPU tracer when the device is the CPU or the GPU
+    /// cannot take it), with the status saying which runs.
+    fn build_tracer(&mut self, req: &PreviewRequest, env: &Arc<HdrImage>) {
         let options = TraceOptions { strategy: req.strategy, ..Default::default() };
         let mut notice = None;
         #[cfg(not(feature = "gpu"))]
@@ -768,7 +816,6 @@ impl Worker {
                 s.error = None;
             });
         }
-        self.step_spp = 1;
     }
 
     /// Shade the view with the split-sum products (16 jittered spp on the GPU, 4 on the CPU:
@@ -1127,6 +1174,39 @@ impl Worker {
         self.request = Some(user);
         self.built = None;
     }
+}
+
+/// What [`bake_products`] gives: the products, the panel's note on them and the bake's seconds.
+type BakedProducts = Result<(SplitSum, String, f64), String>;
+
+/// The split-sum products the preview shades with: every product of the map baked in memory
+/// (materials are edited live, so no level is left out), without the brute-force error pass
+/// (the Mips panel measures that), the scene's suns added as exact disks. With the note the
+/// panel shows and the bake's seconds.
+fn bake_products(env: &HdrImage, suns: &[crate::scene::SunDesc]) -> BakedProducts {
+    let opts = BakeOptions {
+        size: 128,
+        samples: 64,
+        lut_size: 64,
+        lut_samples: 512,
+        measure_errors: false,
+        ..Default::default()
+    };
+    let t0 = Instant::now();
+    let mut b = bake(env, Layout::Equirect, None, &opts, &Silent::default()).map_err(|e| e.to_string())?;
+    if !suns.is_empty() {
+        // The scene's sun lights are part of its environment: the products carry them as the
+        // bake --split-lights does.
+        crate::bake::run::add_suns(&mut b, &crate::bake::suns::disks(suns), opts.sh_window);
+    }
+    let note = format!(
+        "split-sum products: every product baked in memory ({}-texel faces, {} mips{}); materials are edited \
+         live, so nothing is left out",
+        opts.size,
+        opts.mip_count(),
+        if suns.is_empty() { String::new() } else { format!(", the {} sun light(s) added as exact disks", suns.len()) }
+    );
+    Ok((SplitSum::from_baked(&b), note, t0.elapsed().as_secs_f64()))
 }
 
 /// The scene with its camera blanked, to tell camera moves from other edits.
