@@ -460,7 +460,10 @@ impl EnvLight {
             out.fill([0.0; 3]);
             return;
         }
-        let Some(image) = self.image.as_ref().filter(|_| self.filter == EnvFilter::Bilinear) else {
+        // The taps are 32-bit float offsets: maps of more than 2^32 / 3 texels (beyond the default
+        // size limits) take the scalar path.
+        let taps_fit = |img: &&HdrImage| img.pixels().len() <= u32::MAX as usize / 3;
+        let Some(image) = self.image.as_ref().filter(|img| self.filter == EnvFilter::Bilinear && taps_fit(img)) else {
             out.par_iter_mut().enumerate().for_each(|(i, o)| *o = self.eval(Vec3::new(x[i], y[i], z[i])).to_array());
             return;
         };
