@@ -171,7 +171,8 @@ fn the_preview_worker_accumulates_on_the_cpu_tracer() {
         {
             let s = worker.status.lock().unwrap();
             assert!(s.error.is_none(), "{:?}", s.error);
-            if s.done && s.spp == 4 {
+            // The split-sum products are baked after the first image: wait for them too.
+            if s.done && s.spp == 4 && !s.baking_products {
                 assert!(s.device.starts_with("CPU"), "{}", s.device);
                 let images = s.images.as_ref().expect("published");
                 assert_eq!((images.width, images.height), (32, 24));

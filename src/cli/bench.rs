@@ -804,6 +804,23 @@ fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
             look: Default::default(),
             error_metric: Default::default(),
         };
+        // The split-sum products are baked once per map, after the first image and beside the
+        // accumulation: a first request waits for them, so the measured one runs alone.
+        preview.request(&PreviewRequest { seed: 0, target_spp: 1, ..request.clone() }, 1, &env);
+        let t_bake = Instant::now();
+        loop {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            let s = preview.status.lock().map_err(|_| CliError::Usage("preview status poisoned".into()))?;
+            if let Some(e) = &s.error {
+                return Err(CliError::Usage(e.clone()));
+            }
+            if s.spp > 0 && !s.baking_products {
+                break;
+            }
+            if t_bake.elapsed().as_secs_f64() > 300.0 {
+                return Err(CliError::Usage("the preview's split-sum products were not baked".into()));
+            }
+        }
         let t0 = Instant::now();
         preview.request(&request, 1, &env);
         let mut started = None;
@@ -813,7 +830,7 @@ fn run_preview_bench(a: &PreviewBenchArgs) -> CliResult {
             if let Some(e) = &s.error {
                 return Err(CliError::Usage(e.clone()));
             }
-            // Wall time counts from the first published image (the split-sum bake comes first).
+            // Wall time counts from the first published image.
             if started.is_none() && s.spp > 0 {
                 started = Some((Instant::now(), s.spp, s.version));
             }

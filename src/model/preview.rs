@@ -519,7 +519,8 @@ impl Worker {
                             if self.products_wanted.as_ref().is_some_and(|(m, _, _)| *m == id) {
                                 self.products_wanted = None;
                             }
-                            self.set_status(|s| s.baking_products = false);
+                            let waiting = self.products_wanted.is_some() || self.products_job.is_some();
+                            self.set_status(|s| s.baking_products = waiting);
                             self.products = Some((id, products));
                             self.set_status(|s| {
                                 s.split_note = note;
@@ -746,18 +747,20 @@ impl Worker {
                     }
                 }
                 // Only now: a reader that sees the bake over sees its images (or the
-                // accumulation that brings them) too.
-                self.set_status(|s| s.baking_products = false);
+                // accumulation that brings them) too. Another map's bake may be waiting.
+                let waiting = self.products_wanted.is_some();
+                self.set_status(|s| s.baking_products = waiting);
             }
             failed => {
                 let why = match failed {
                     Ok(Err(why)) => why,
                     _ => "the bake's thread panicked".to_string(),
                 };
+                let waiting = self.products_wanted.is_some();
                 self.set_status(|s| {
                     s.error = Some(format!("split-sum bake failed: {why}"));
                     s.activity = None;
-                    s.baking_products = false;
+                    s.baking_products = waiting;
                 });
             }
         }
