@@ -232,7 +232,8 @@ fn an_orbit_drag_renders_only_the_latest_camera_and_ends_on_the_last() {
         }
     };
     worker.request(&request, 1, &env);
-    wait_for(&worker, "the first view did not finish", &|s| s.done && s.spp == 16);
+    // The split-sum products are baked after the first image: the drag starts once they are in.
+    wait_for(&worker, "the first view did not finish", &|s| s.done && s.spp == 16 && !s.baking_products);
     let views_before = worker.status.lock().unwrap().views;
     // 50 drag events in a burst, quicker than the worker renders a view: the ones queued
     // behind a newer one are never rendered.
