@@ -519,25 +519,7 @@ impl Worker {
                             if self.products_wanted.as_ref().is_some_and(|(m, _, _)| *m == id) {
                                 self.products_wanted = None;
                             }
-                            let waiting = self.products_wanted.is_some() || self.products_job.is_some();
-                            self.set_status(|s| s.baking_products = waiting);
-                            self.products = Some((id, products));
-                            self.set_status(|s| {
-                                s.split_note = note;
-                                s.split_seconds = 0.0;
-                            });
-                            self.split_uploaded = None;
-                            if self.built_map == Some(id) && self.backend.is_some() {
-                                // The view's split-sum image from these products (on the GPU
-                                // the accumulation starts again, and the next step publishes).
-                                self.refine_split();
-                                self.view_unpublished = true;
-                                if self.spp() > 0 {
-                                    self.publish(None);
-                                } else {
-                                    self.set_status(|s| s.done = false);
-                                }
-                            }
+                            self.take_products(id, products, note, 0.0);
                         }
                     }
                 }
@@ -729,27 +711,8 @@ impl Worker {
         let Some((map_id, job)) = self.products_job.take() else { return };
         match job.join() {
             Ok(Ok((products, note, seconds))) => {
-                self.products = Some((map_id, Arc::new(products)));
-                self.set_status(|s| {
-                    s.split_note = note;
-                    s.split_seconds = seconds;
-                    s.activity = None;
-                });
-                self.split_uploaded = None;
-                if self.built_map == Some(map_id) && self.backend.is_some() {
-                    self.refine_split();
-                    self.view_unpublished = true;
-                    if self.spp() > 0 {
-                        self.publish(None);
-                    } else {
-                        // The GPU's accumulation started again: not done until it is back.
-                        self.set_status(|s| s.done = false);
-                    }
-                }
-                // Only now: a reader that sees the bake over sees its images (or the
-                // accumulation that brings them) too. Another map's bake may be waiting.
-                let waiting = self.products_wanted.is_some();
-                self.set_status(|s| s.baking_products = waiting);
+                self.set_status(|s| s.activity = None);
+                self.take_products(map_id, Arc::new(products), note, seconds);
             }
             failed => {
                 let why = match failed {
@@ -764,6 +727,32 @@ impl Worker {
                 });
             }
         }
+    }
+
+    /// Shade with `products` for map `map_id` (baked here, or in the Mips panel): the view's
+    /// split-sum image is made from them and published (on the GPU the accumulation starts
+    /// again, and the next step publishes).
+    fn take_products(&mut self, map_id: u64, products: Arc<SplitSum>, note: String, seconds: f64) {
+        self.products = Some((map_id, products));
+        self.set_status(|s| {
+            s.split_note = note;
+            s.split_seconds = seconds;
+        });
+        self.split_uploaded = None;
+        if self.built_map == Some(map_id) && self.backend.is_some() {
+            self.refine_split();
+            self.view_unpublished = true;
+            if self.spp() > 0 {
+                self.publish(None);
+            } else {
+                // The GPU's accumulation started again: not done until it is back.
+                self.set_status(|s| s.done = false);
+            }
+        }
+        // Only now: a reader that sees the bake over sees its images (or the accumulation that
+        // brings them) too. Another map's bake may be waiting.
+        let waiting = self.products_wanted.is_some() || self.products_job.is_some();
+        self.set_status(|s| s.baking_products = waiting);
     }
 
     /// The GPU tracer for `req` (or the CPU tracer when the device is the CPU or the GPU
