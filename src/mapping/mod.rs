@@ -229,8 +229,13 @@ impl Layout {
     pub fn texel_solid_angles(self, width: usize, height: usize) -> Vec<f64> {
         match (self, self.atlas()) {
             (Layout::Equirect, _) => {
-                let rows: Vec<f64> = (0..height).map(|y| equirect::texel_solid_angle(width, height, y)).collect();
-                (0..width * height).map(|i| rows[i / width.max(1)]).collect()
+                // Rows filled in parallel, without a division per texel: 268 MB at 8192 x 4096.
+                use rayon::prelude::*;
+                let mut out: Vec<f64> = crate::alloc::zeroed_vec(width * height);
+                out.par_chunks_mut(width.max(1))
+                    .enumerate()
+                    .for_each(|(y, row)| row.fill(equirect::texel_solid_angle(width, height, y)));
+                out
             }
             (_, Some(atlas)) => {
                 let n = width / atlas.cols;

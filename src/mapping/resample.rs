@@ -51,29 +51,20 @@ fn halve_while_much_finer(src: &HdrImage, layout: Layout, target_texels: usize) 
 /// the child centres, which is accurate to second order).
 pub fn halve(img: &HdrImage, layout: Layout) -> HdrImage {
     let (w, h) = (img.width(), img.height());
-    if layout == Layout::Equirect {
-        // A texel's solid angle depends on its row only: one weight per row instead of a
-        // per-texel table (268 MB and most of the time for an 8K map). Same weights, same order
-        // of additions, same bits.
-        let rows: Vec<f64> = (0..h).map(|y| layout.texel_solid_angle(w, h, 0, y)).collect();
-        return HdrImage::from_fn(w / 2, h / 2, |px, py| {
-            let mut acc = WeightedMean::default();
-            let (w0, w1) = (rows[2 * py], rows[2 * py + 1]);
-            acc.add(img.get(2 * px, 2 * py), w0);
-            acc.add(img.get(2 * px + 1, 2 * py), w0);
-            acc.add(img.get(2 * px, 2 * py + 1), w1);
-            acc.add(img.get(2 * px + 1, 2 * py + 1), w1);
-            acc.mean()
-        });
-    }
-    let table = (layout != Layout::Octahedral).then(|| layout.texel_solid_angles(w, h));
+    // Equirect texels' solid angles depend on their row only: one weight a row, not a
+    // per-texel table (268 MB at 8192 x 4096). Cube layouts read their table; the octahedral
+    // map its Jacobian.
+    let rows: Option<Vec<f64>> =
+        (layout == Layout::Equirect).then(|| (0..h).map(|y| layout.texel_solid_angle(w, h, 0, y)).collect());
+    let table = (rows.is_none() && layout != Layout::Octahedral).then(|| layout.texel_solid_angles(w, h));
     let weight = |x: usize, y: usize| -> f64 {
-        match &table {
-            None => {
+        match (&rows, &table) {
+            (Some(r), _) => r[y],
+            (None, Some(t)) => t[y * w + x],
+            (None, None) => {
                 let uv = Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
                 layout.jacobian(uv) as f64
             }
-            Some(t) => t[y * w + x],
         }
     };
     HdrImage::from_fn(w / 2, h / 2, |px, py| {
