@@ -358,8 +358,8 @@ fn uv_block(x: &[f32], y: &[f32], z: &[f32], u: &mut [f32], v: &mut [f32]) {
 }
 
 /// A block's bilinear taps as flat float offsets into the map (`3 * texel`): the four corners
-/// (top-left, top-right, bottom-left, bottom-right) and the weights. The arithmetic of
-/// [`bilinear_taps`] in 32-bit lanes so that it vectorises; the same texels and weights.
+/// (top-left, top-right, bottom-left, bottom-right) and the weights, by [`bilinear_taps_u32`]
+/// (32-bit lanes, so the loop vectorises).
 struct Taps {
     corner: [[u32; EVAL_BLOCK]; 4],
     fx: [f32; EVAL_BLOCK],
@@ -374,15 +374,9 @@ fn taps_block(u: &[f32], v: &[f32], w: u32, h: u32, t: &mut Taps) {
     let (c00, c01, c10, c11) = (&mut c00[..n], &mut c01[..n], &mut c10[..n], &mut c11[..n]);
     let (fxs, fys) = (&mut t.fx[..n], &mut t.fy[..n]);
     for i in 0..n {
-        let px = u[i] * w as f32 - 0.5;
-        let py = v[i] * h as f32 - 0.5;
-        let (xi, yi) = (floor_i32(px), floor_i32(py));
-        fxs[i] = px - xi as f32;
-        fys[i] = py - yi as f32;
-        let x0 = if xi < 0 { w as i32 - 1 } else { xi.min(w as i32 - 1) } as u32;
-        let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
-        let y0 = yi.clamp(0, h as i32 - 1) as u32;
-        let y1 = (yi + 1).clamp(0, h as i32 - 1) as u32;
+        let (x0, x1, y0, y1, fx, fy) = bilinear_taps_u32(u[i], v[i], w, h);
+        fxs[i] = fx;
+        fys[i] = fy;
         c00[i] = 3 * (y0 * w + x0);
         c01[i] = 3 * (y0 * w + x1);
         c10[i] = 3 * (y1 * w + x0);
@@ -390,11 +384,11 @@ fn taps_block(u: &[f32], v: &[f32], w: u32, h: u32, t: &mut Taps) {
     }
 }
 
-/// `floor(x)` as [`floor_i64`] gives it (NaN to 0), for `x` in `[-1, 2^24]` or NaN, in a form
-/// that vectorises.
+/// `floor(x)` for `x` in `[-1, 2^24]`, NaN to 0 (as Rust's `as` sends it), in a form that
+/// vectorises (libm's `floorf` is a call on baseline x86-64).
 #[inline(always)]
 fn floor_i32(x: f32) -> i32 {
-    // NaN and anything below -1 (never met: uv >= 0) go to 0, as `as i64` sends NaN there.
+    // NaN and anything below -1 (never met: uv >= 0) go to 0, where `as` sends NaN.
     let x = if x >= -1.0 { x.min(16_777_216.0) } else { 0.0 };
     // SAFETY: x is in [-1, 2^24], which i32 holds.
     let t = unsafe { x.to_int_unchecked::<i32>() };
@@ -514,24 +508,24 @@ impl EnvLight {
 /// u wraps, v clamps at the poles.
 #[inline]
 fn bilinear_taps(u: f32, v: f32, w: usize, h: usize) -> (usize, usize, usize, usize, f32, f32) {
-    let px = u * w as f32 - 0.5;
-    let py = v * h as f32 - 0.5;
-    // px, py >= -0.5, so floor is truncation shifted by one below zero (libm's floorf is a
-    // call on baseline x86-64).
-    let (xi, yi) = (floor_i64(px), floor_i64(py));
-    let (fx, fy) = (px - xi as f32, py - yi as f32);
-    // px is in [-0.5, w - 0.5): one wrap at most, without an integer division.
-    let x0 = if xi < 0 { w - 1 } else { (xi as usize).min(w - 1) };
-    let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
-    let y0 = yi.clamp(0, h as i64 - 1) as usize;
-    let y1 = (yi + 1).clamp(0, h as i64 - 1) as usize;
-    (x0, x1, y0, y1, fx, fy)
+    let (x0, x1, y0, y1, fx, fy) = bilinear_taps_u32(u, v, w as u32, h as u32);
+    (x0 as usize, x1 as usize, y0 as usize, y1 as usize, fx, fy)
 }
 
-#[inline]
-fn floor_i64(x: f32) -> i64 {
-    let t = x as i64;
-    t - ((x < t as f32) as i64)
+/// [`bilinear_taps`] in 32-bit integers, the form the batch kernel vectorises.
+#[inline(always)]
+fn bilinear_taps_u32(u: f32, v: f32, w: u32, h: u32) -> (u32, u32, u32, u32, f32, f32) {
+    let px = u * w as f32 - 0.5;
+    let py = v * h as f32 - 0.5;
+    // px, py >= -0.5, so floor is truncation shifted by one below zero.
+    let (xi, yi) = (floor_i32(px), floor_i32(py));
+    let (fx, fy) = (px - xi as f32, py - yi as f32);
+    // px is in [-0.5, w - 0.5): one wrap at most, without an integer division.
+    let x0 = if xi < 0 { w as i32 - 1 } else { xi.min(w as i32 - 1) } as u32;
+    let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
+    let y0 = yi.clamp(0, h as i32 - 1) as u32;
+    let y1 = (yi + 1).clamp(0, h as i32 - 1) as u32;
+    (x0, x1, y0, y1, fx, fy)
 }
 
 /// Texel averages of the bilinear reconstruction of `img`'s luminance, as a grey image: the
@@ -567,7 +561,7 @@ mod tests {
     #[test]
     fn floor_without_libm_matches_floor() {
         for x in [-0.5f32, -0.25, -0.0, 0.0, 0.3, 1.0, 1.999, 2.0, 1023.5, -1e-7, 4095.999] {
-            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
         }
     }
 
