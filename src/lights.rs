@@ -222,6 +222,33 @@ struct Grid {
     rows: Vec<(f64, f64)>,
 }
 
+/// One row of a [`Grid`] (see [`Grid::row`]).
+struct GridRow<'a> {
+    grid: &'a Grid,
+    y: usize,
+    start: usize,
+}
+
+impl GridRow<'_> {
+    #[inline]
+    fn omega(&self, x: usize) -> f64 {
+        if self.grid.layout == Layout::Equirect {
+            self.grid.omega[self.y]
+        } else {
+            self.grid.omega[self.start + x]
+        }
+    }
+
+    #[inline]
+    fn dir(&self, x: usize) -> Option<DVec3> {
+        if self.grid.layout == Layout::Equirect {
+            let ((c, s), (st, ct)) = (self.grid.columns[x], self.grid.rows[self.y]);
+            return Some(DVec3::new(st * c, ct, st * s));
+        }
+        self.grid.dir(self.start + x)
+    }
+}
+
 impl Grid {
     fn new(width: usize, height: usize, layout: Layout) -> Grid {
         let (omega, columns, rows) = if layout == Layout::Equirect {
@@ -264,6 +291,29 @@ impl Grid {
             return None;
         }
         self.layout.texel_dir(self.width, self.height, x, y).map(|d| d.as_dvec3().normalize())
+    }
+
+    /// Row `y`: its texels' solid angles and directions without a division per texel.
+    #[inline]
+    fn row(&self, y: usize) -> GridRow<'_> {
+        GridRow { grid: self, y, start: y * self.width }
+    }
+
+    /// The texel indices that can lie within `angle` (radians) of the unit direction `centre`:
+    /// on equirect maps the rows whose polar angle is within `angle` of the centre's (a texel's
+    /// angular distance from it is at least their difference), one row of margin either side;
+    /// every texel otherwise.
+    fn within(&self, centre: DVec3, angle: f64) -> std::ops::Range<usize> {
+        let all = 0..self.width * self.height;
+        if self.layout != Layout::Equirect || angle >= std::f64::consts::PI || self.height == 0 {
+            return all;
+        }
+        let theta = centre.y.clamp(-1.0, 1.0).acos();
+        let rows_per_radian = self.height as f64 / std::f64::consts::PI;
+        let first = ((theta - angle) * rows_per_radian).floor() - 1.0;
+        let last = ((theta + angle) * rows_per_radian).ceil() + 1.0;
+        let (y0, y1) = (first.max(0.0) as usize, (last.max(0.0) as usize).min(self.height));
+        y0.min(y1) * self.width..y1 * self.width
     }
 
     /// Angular pitch of a texel (radians), for ring sizes.
@@ -402,8 +452,9 @@ pub fn detect_with(img: &HdrImage, layout: Layout, rule: &LightRule) -> Detectio
         .fold(
             || (0.0f64, 0.0f64, vec![0.0f64; HIST_BINS]),
             |(mut power, mut zero, mut hist), (y, row)| {
+                let texels = grid.row(y);
                 for (x, &l) in row.iter().enumerate() {
-                    let om = grid.omega(y * w + x);
+                    let om = texels.omega(x);
                     if om <= 0.0 {
                         continue;
                     }
@@ -427,8 +478,13 @@ pub fn detect_with(img: &HdrImage, layout: Layout, rule: &LightRule) -> Detectio
     // positive value stands in, so a lit half of the sphere is one broad region, not a light.
     let base = if median > 0.0 { median } else { weighted_quantile(&hist, 0.0, 0.0).max(f64::MIN_POSITIVE) };
     let threshold = rule.threshold_ratio * base;
-    let candidate: Vec<bool> =
-        lum.par_iter().enumerate().map(|(i, &l)| l as f64 > threshold && grid.omega(i) > 0.0).collect();
+    let mut candidate = vec![false; w * h];
+    candidate.par_chunks_mut(w.max(1)).zip(lum.par_chunks(w.max(1))).enumerate().for_each(|(y, (out, row))| {
+        let texels = grid.row(y);
+        for (x, (c, &l)) in out.iter_mut().zip(row).enumerate() {
+            *c = l as f64 > threshold && texels.omega(x) > 0.0;
+        }
+    });
 
     // Connected components of the candidates (breadth first).
     let mut label = vec![u32::MAX; w * h];
@@ -502,7 +558,8 @@ pub fn detect_with(img: &HdrImage, layout: Layout, rule: &LightRule) -> Detectio
         let ring_inner = radius + 2.0 * pitch;
         let ring_outer = (2.0 * ring_inner).max(ring_inner + 4.0 * pitch).min(std::f64::consts::PI);
         let (cos_in, cos_out) = (ring_inner.cos(), ring_outer.cos());
-        let ring: Vec<(f32, Rgb)> = (0..w * h)
+        let ring: Vec<(f32, Rgb)> = grid
+            .within(first, ring_outer)
             .into_par_iter()
             .filter_map(|i| {
                 if candidate[i] {
@@ -558,17 +615,25 @@ pub fn detect_with(img: &HdrImage, layout: Layout, rule: &LightRule) -> Detectio
         }
         let clipped = plateau_in_core >= 3 && 2 * plateau_in_core >= core;
         // Irradiance on a surface facing the light: the light's share.
-        let (e_light, e_total) = (0..w * h)
+        let (e_light, e_total) = (0..h)
             .into_par_iter()
-            .filter_map(|i| {
-                let d = grid.dir(i)?;
-                let c = d.dot(direction);
-                if c <= 0.0 {
-                    return None;
+            .map(|y| {
+                let texels = grid.row(y);
+                let (mut own, mut all) = (0.0, 0.0);
+                for x in 0..w {
+                    let Some(d) = texels.dir(x) else { continue };
+                    let c = d.dot(direction);
+                    if c <= 0.0 {
+                        continue;
+                    }
+                    let i = y * w + x;
+                    let om = texels.omega(x) * c;
+                    if label[i] == id as u32 {
+                        own += (lum[i] as f64 - bg).max(0.0) * om;
+                    }
+                    all += lum[i] as f64 * om;
                 }
-                let om = grid.omega(i) * c;
-                let own = if label[i] == id as u32 { (lum[i] as f64 - bg).max(0.0) * om } else { 0.0 };
-                Some((own, lum[i] as f64 * om))
+                (own, all)
             })
             .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
         let solid_angle = if peak > bg { (power / (peak - bg)).max(0.0) } else { area };
@@ -810,4 +875,41 @@ pub fn khr_lights_punctual(report: &LightReport) -> serde_json::Value {
             "color": "linear Rec. 709, largest channel 1; color x intensity has the light's luminance illuminance",
         },
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_rows_within_an_angle_hold_every_texel_that_close() {
+        // Centres at the poles, near them, on the equator and at the seam; angles from under a
+        // texel to past a hemisphere. Every texel within the angle (by the grid's own
+        // directions) must be in the range, and the range must be rows, clipped to the map.
+        let (w, h) = (64, 32);
+        let grid = Grid::new(w, h, Layout::Equirect);
+        let centres = [
+            DVec3::Y,
+            -DVec3::Y,
+            DVec3::new(0.05, 0.998, 0.0).normalize(),
+            DVec3::X,
+            DVec3::new(-1.0, 0.3, -1e-9).normalize(),
+        ];
+        for centre in centres {
+            for angle in [0.01, 0.05, 0.3, 1.0, 2.0, 3.2] {
+                let range = grid.within(centre, angle);
+                assert_eq!(range.start % w, 0);
+                assert_eq!(range.end % w, 0);
+                assert!(range.end <= w * h);
+                for i in 0..w * h {
+                    let d = grid.dir(i).unwrap();
+                    if d.dot(centre).clamp(-1.0, 1.0).acos() <= angle {
+                        assert!(range.contains(&i), "texel {i} at {angle} rad of {centre} left out of {range:?}");
+                    }
+                }
+            }
+        }
+        // Other layouts are scanned whole.
+        assert_eq!(Grid::new(24, 16, Layout::CubeCross).within(DVec3::X, 0.1), 0..24 * 16);
+    }
 }

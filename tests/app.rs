@@ -1363,14 +1363,9 @@ fn a_b_compare_splits_shows_differences_and_probes_both() {
     assert!(h.query_by_label_contains("B: ").is_none());
 }
 
-#[test]
-fn the_viewer_marks_the_lights_extracts_them_and_exports_the_files() {
-    if !gpu_available() {
-        return;
-    }
-    let dir = support::temp_dir();
-    // A sky with one 6-degree sun at elevation 30, azimuth 0 (+X: the middle of the equirect
-    // view), and its power.
+/// A sky with one 6-degree sun at elevation 30, azimuth 0 (+X: the middle of the equirect
+/// view), written as `dir/sun.exr`.
+fn write_sun_sky(dir: &std::path::Path) -> std::path::PathBuf {
     let sun_dir = glam::DVec3::new(30f64.to_radians().cos(), 30f64.to_radians().sin(), 0.0);
     let img = envscope::image::HdrImage::from_fn(256, 128, |x, y| {
         let d = envscope::mapping::equirect::uv_to_dir_f64((x as f64 + 0.5) / 256.0, (y as f64 + 0.5) / 128.0);
@@ -1380,10 +1375,51 @@ fn the_viewer_marks_the_lights_extracts_them_and_exports_the_files() {
         let sun = if rho < 1.0 { 5e3 * (1.0 - 0.6 * (1.0 - (1.0 - rho * rho).sqrt())) as f32 } else { 0.0 };
         [sky + sun, sky + sun, sky + 0.8 * sun]
     });
-    let path = dir.path().join("sun.exr");
+    let path = dir.join("sun.exr");
     let float =
         envscope::io::SaveOptions { exr_precision: envscope::io::exr::ExrPrecision::Float, ..Default::default() };
     envscope::io::save(&path, &img, &float).unwrap();
+    path
+}
+
+#[test]
+fn a_map_opened_on_another_panel_has_its_lights_found_once_the_viewer_is_shown() {
+    if !gpu_available() {
+        return;
+    }
+    let dir = support::temp_dir();
+    let path = write_sun_sky(dir.path());
+    let mut h = harness(AppOptions::default());
+    settle(&mut h);
+    h.state_mut().push(Command::ShowPanel(PanelId::Lut));
+    h.state_mut().push(Command::Open(path));
+    settle(&mut h);
+    let map = h.state().shared.map.clone().unwrap();
+    assert!(map.name.contains("sun.exr"));
+    // Settling waits for every job: a search started on load would have finished by now.
+    assert!(h.state().panels.viewer.lights_of(&map).is_none(), "the lights were searched for on another panel");
+    h.state_mut().push(Command::ShowPanel(PanelId::Viewer));
+    settle(&mut h);
+    let det = h.state().panels.viewer.lights_of(&map).expect("showing the Viewer finds the lights");
+    assert_eq!(det.report.lights.len(), 1);
+    // Extracting on a map whose lights were not searched for starts the search (and says so).
+    h.state_mut().push(Command::ShowPanel(PanelId::Lut));
+    h.state_mut().push(Command::OpenDefault);
+    settle(&mut h);
+    let default_map = h.state().shared.map.clone().unwrap();
+    assert!(h.state().panels.viewer.lights_of(&default_map).is_none());
+    h.state_mut().push(Command::ExtractLights);
+    settle(&mut h);
+    assert!(h.state().panels.viewer.lights_of(&default_map).is_some(), "asking to extract found the lights");
+}
+
+#[test]
+fn the_viewer_marks_the_lights_extracts_them_and_exports_the_files() {
+    if !gpu_available() {
+        return;
+    }
+    let dir = support::temp_dir();
+    let path = write_sun_sky(dir.path());
     let mut h = harness(AppOptions::default());
     settle(&mut h);
     h.state_mut().push(Command::Open(path.clone()));

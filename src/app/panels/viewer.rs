@@ -221,9 +221,12 @@ pub struct ViewerPanel {
     pub flip: Option<Arc<FlipMap>>,
     flip_job: Option<Job<FlipMap>>,
     /// The lights of the map (with the id of the map they were found in), and the job
-    /// finding them.
+    /// finding them (with the id of its map). They are found when something reads them (the
+    /// Viewer shown, an extraction or export asked for), not on every load: on an 8K map the
+    /// search is over a second of both cores and 300 MB, which a map opened on another panel
+    /// would pay beside that panel's own work.
     pub lights: Option<(u64, Arc<Detection>)>,
-    lights_job: Option<Job<(u64, Detection)>>,
+    lights_job: Option<(u64, Job<(u64, Detection)>)>,
     /// The last export of the extracted lights, and the job writing one.
     pub lights_exported: Option<(PathBuf, Vec<PathBuf>)>,
     export_lights_job: Option<Job<(PathBuf, Vec<PathBuf>)>>,
@@ -252,10 +255,28 @@ impl ViewerPanel {
         self.lights.as_ref().filter(|(id, _)| *id == map.id).map(|(_, d)| d.clone())
     }
 
+    /// Start finding the lights of the loaded map unless they are found or being found; a
+    /// search still running for an earlier map is stopped.
+    fn want_lights(&mut self, shared: &mut Shared) {
+        let Some(a) = shared.map.clone() else { return };
+        if self.lights_of(&a).is_some() || self.lights_job.as_ref().is_some_and(|(id, _)| *id == a.id) {
+            return;
+        }
+        if let Some((_, old)) = self.lights_job.take() {
+            shared.jobs.cancel(old.id());
+        }
+        let id = a.id;
+        self.lights_job = Some((
+            id,
+            shared.jobs.spawn("finding the lights", move |pr| lights_model::detect(&a, pr).map(|d| (a.id, d))),
+        ));
+    }
+
     /// Show the map with its lights removed as B (beside A with the split line).
     pub fn extract_lights(&mut self, shared: &mut Shared) {
         let Some(a) = shared.map.clone() else { return };
         let Some(det) = self.lights_of(&a) else {
+            self.want_lights(shared);
             shared.toast("the lights are still being found; try again in a moment", None, false);
             return;
         };
@@ -275,6 +296,7 @@ impl ViewerPanel {
     pub fn export_lights(&mut self, shared: &mut Shared, dir: PathBuf) {
         let Some(a) = shared.map.clone() else { return };
         let Some(det) = self.lights_of(&a) else {
+            self.want_lights(shared);
             shared.toast("the lights are still being found; try again in a moment", None, false);
             return;
         };
@@ -676,6 +698,7 @@ impl ViewerPanel {
     fn lights_controls(&mut self, ui: &mut egui::Ui, shared: &mut Shared, map: &MapData) {
         ui.heading("Lights");
         let Some(det) = self.lights_of(map) else {
+            self.want_lights(shared);
             ui.horizontal(|ui| {
                 ui.spinner();
                 ui.label("finding the lights…");
@@ -769,6 +792,10 @@ impl ViewerPanel {
 impl Panel for ViewerPanel {
     fn id(&self) -> PanelId {
         PanelId::Viewer
+    }
+
+    fn needs(&mut self, shared: &mut Shared) {
+        self.want_lights(shared);
     }
 
     fn controls(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
@@ -1094,7 +1121,11 @@ impl Panel for ViewerPanel {
             Some(Err(e)) => shared.job_ended("FLIP not computed", e),
             None => {}
         }
-        match take_finished(&mut self.lights_job) {
+        let lights_done = self.lights_job.as_ref().and_then(|(_, job)| job.poll());
+        if lights_done.is_some() {
+            self.lights_job = None;
+        }
+        match lights_done {
             Some(Ok((id, det))) => {
                 let warnings = det.report.clipping_warnings();
                 if !warnings.is_empty() && shared.map.as_ref().is_some_and(|m| m.id == id) {
@@ -1127,11 +1158,12 @@ impl Panel for ViewerPanel {
         for l in &mut self.layers {
             l.projected = None;
         }
-        if let Some(a) = shared.map.clone() {
+        if shared.map.is_some() {
             self.lights_exported = None;
-            self.lights_job = Some(
-                shared.jobs.spawn("finding the lights", move |pr| lights_model::detect(&a, pr).map(|d| (a.id, d))),
-            );
+            // The lights of the new map are found once the Viewer is shown (see `lights`).
+            if let Some((_, old)) = self.lights_job.take() {
+                shared.jobs.cancel(old.id());
+            }
         }
         // A residual belongs to the map it was extracted from.
         if self.compared.as_ref().is_some_and(|c| c.source == CompareSource::Residual) {
