@@ -167,7 +167,7 @@ pub fn run_bake(
     if map.layout == crate::mapping::Layout::Equirect {
         crate::progress::Progress::update(progress, 0.0, "reducing the map");
     }
-    let (image, note) = map.work_image();
+    let (image, note) = map.work_image(options.size);
     if let Some(note) = note {
         planned_for = format!("{planned_for}; the map {note} (envscope bake reads it whole)");
     }
@@ -285,7 +285,8 @@ pub fn run_open_bake(
     let texture = crate::io::load_texture(&path, &crate::io::Limits::default())?;
     let roughness = grade::roughness_for(&texture, None, false)
         .map_err(|e| JobError::failed(format!("{}: {e}", path.display())))?;
-    let image = map.work_image().0;
+    let face_size = texture.levels.first().and_then(|faces| faces.first()).map_or(1, |f| f.width());
+    let image = map.work_image(face_size).0;
     progress.update(0.05, "preparing the truth");
     let src = grade::GradeSource::new(&image, map.layout);
     let dirs = grade::grade_directions(APP_GRADE_DIRECTIONS);

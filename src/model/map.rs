@@ -31,10 +31,30 @@ pub struct MapData {
 }
 
 /// The widest equirect map the app's bakes (Mips) read: wider maps are halved
-/// (power-preserving) to this width. At 16384 x 8192 a bake needed over 7 GB at full resolution
-/// (the map, its sanitized copy, a pyramid, sampling tables); at 8192 it stays under 2 GB. The
-/// CLI's `bake` always reads the full map.
+/// (power-preserving) towards [`work_width_for`] their face size, never below this.
+/// At 16384 x 8192 a bake needed over 7 GB at full resolution (the map, its sanitized copy, a
+/// pyramid, sampling tables) and 2.4 GB at 8192 x 4096. The CLI's `bake` always reads the full
+/// map.
 pub const WORK_MAX_WIDTH: usize = 8192;
+
+/// Equirect texels along the equator per texel of a bake's mip-0 face (four faces go round
+/// it): four source texels across each mip-0 texel. Below that the app's bakes read the map
+/// as it is.
+pub const WORK_TEXELS_PER_FACE_TEXEL: usize = 16;
+
+/// The narrowest map the app's bakes halve to, whatever the face size: the error references
+/// and the hot texels (suns, summed at their own directions) keep at least this resolution.
+pub const WORK_MIN_WIDTH: usize = 4096;
+
+/// The widest equirect map the app's bakes of `face_size` faces read: 16 texels along the
+/// equator per mip-0 texel, within [`WORK_MIN_WIDTH`]..=[`WORK_MAX_WIDTH`]. Measured on an
+/// 8192 x 4096 map with 256 faces (the default): halved to 4096 x 2048, the bake took 1.1 s and
+/// 0.70 GB instead of 5.1 s and 2.43 GB; mips 1-4 and the irradiance cube agreed with the
+/// full-resolution bake to relMSE 7e-8 or less (half-float steps), mip 0 to relMSE 2.7e-5 (the
+/// sun's texels moved by under a quarter of a mip-0 texel).
+pub fn work_width_for(face_size: usize) -> usize {
+    WORK_TEXELS_PER_FACE_TEXEL.saturating_mul(face_size).clamp(WORK_MIN_WIDTH, WORK_MAX_WIDTH)
+}
 
 /// The widest equirect map the Convergence panel traces (as the Preview): each tracer holds the
 /// map's sanitized copy and light tables, 2 GB at 8192 x 4096 and 7.7 GB at 16384 x 8192.
@@ -61,11 +81,12 @@ pub fn equirect_at_most(img: &Arc<HdrImage>, max_width: usize) -> (Arc<HdrImage>
 }
 
 impl MapData {
-    /// The map as the app's bakes and grades read it: an equirect map wider than
-    /// [`WORK_MAX_WIDTH`] halved to it (with a note saying so), any other map as it is.
-    pub fn work_image(&self) -> (Arc<HdrImage>, Option<String>) {
+    /// The map as the app's bakes and grades of `face_size` faces read it: an equirect map
+    /// wider than [`work_width_for`] halved to it (with a note saying so), any other map as it
+    /// is.
+    pub fn work_image(&self, face_size: usize) -> (Arc<HdrImage>, Option<String>) {
         if self.layout == Layout::Equirect {
-            equirect_at_most(&self.image, WORK_MAX_WIDTH)
+            equirect_at_most(&self.image, work_width_for(face_size))
         } else {
             (self.image.clone(), None)
         }
