@@ -745,6 +745,9 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
         samples.n,
         t0.elapsed().as_secs_f64()
     );
+    for (name, seconds) in &samples.stages {
+        println!("    {name:<28} {seconds:.3} s");
+    }
     drop(samples);
     if let Some(peak) = crate::alloc::peak_resident_bytes() {
         println!("  peak resident memory {:.0} MB", peak as f64 / 1e6);

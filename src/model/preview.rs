@@ -1174,8 +1174,11 @@ type BakedProducts = Result<(SplitSum, String, f64), String>;
 /// The split-sum products the preview shades with: every product of the map baked in memory
 /// (materials are edited live, so no level is left out), without the brute-force error pass
 /// (the Mips panel measures that), the scene's suns added as exact disks. With the note the
-/// panel shows and the bake's seconds.
-fn bake_products(env: &HdrImage, suns: &[crate::scene::SunDesc]) -> BakedProducts {
+/// panel shows and the bake's seconds. The bake reads the map halved (power-preserving) to
+/// [`super::map::WORK_TEXELS_PER_FACE_TEXEL`] texels along the equator per face texel: with no
+/// error references to measure, finer texels only average away in mip 0 (a 4096-wide map
+/// needed 0.4 GB more at the Preview's peak).
+fn bake_products(env: &Arc<HdrImage>, suns: &[crate::scene::SunDesc]) -> BakedProducts {
     let opts = BakeOptions {
         size: 128,
         samples: 64,
@@ -1185,17 +1188,23 @@ fn bake_products(env: &HdrImage, suns: &[crate::scene::SunDesc]) -> BakedProduct
         ..Default::default()
     };
     let t0 = Instant::now();
-    let mut b = bake(env, Layout::Equirect, None, &opts, &Silent::default()).map_err(|e| e.to_string())?;
+    let (env, halved) = super::map::equirect_at_most(env, super::map::WORK_TEXELS_PER_FACE_TEXEL * opts.size);
+    let mut b = bake(&env, Layout::Equirect, None, &opts, &Silent::default()).map_err(|e| e.to_string())?;
     if !suns.is_empty() {
         // The scene's sun lights are part of its environment: the products carry them as the
         // bake --split-lights does.
         crate::bake::run::add_suns(&mut b, &crate::bake::suns::disks(suns), opts.sh_window);
     }
     let note = format!(
-        "split-sum products: every product baked in memory ({}-texel faces, {} mips{}); materials are edited \
+        "split-sum products: every product baked in memory ({}-texel faces, {} mips{}{}); materials are edited \
          live, so nothing is left out",
         opts.size,
         opts.mip_count(),
+        if halved.is_some() {
+            format!(", from the map halved to {}x{}", env.width(), env.height())
+        } else {
+            String::new()
+        },
         if suns.is_empty() { String::new() } else { format!(", the {} sun light(s) added as exact disks", suns.len()) }
     );
     Ok((SplitSum::from_baked(&b), note, t0.elapsed().as_secs_f64()))

@@ -81,6 +81,8 @@ pub struct SampleResult {
     /// Files: the diagnosis and the pdf column's check.
     pub check: Option<CheckReport>,
     pub seconds: f64,
+    /// Seconds of each stage of a drawn set, in order (empty for a file).
+    pub stages: Vec<(String, f64)>,
     /// The panel's images for the look they were made with (see [`sample_images`]).
     pub images: Option<(Look, SampleImages)>,
 }
@@ -137,19 +139,29 @@ pub fn draw_samples(
     progress: &JobProgress,
 ) -> Result<SampleResult, JobError> {
     let t0 = Instant::now();
+    let mut stages = Vec::new();
+    let mut stage_start = Instant::now();
+    let mut stage = |name: String| {
+        stages.push((name, stage_start.elapsed().as_secs_f64()));
+        stage_start = Instant::now();
+    };
     let (strategy, n, seed) = (settings.strategy, settings.n(), settings.seed);
     progress.update(0.0, "building sampler");
     let sampler = EnvSampler::build(&map.image, map.layout, strategy, Default::default());
+    stage(format!("{strategy} sampler"));
     progress.update(0.2, "drawing");
     let drawn = sampling::draw(&sampler, n, seed);
     let dirs: Vec<glam::Vec3> = drawn.iter().map(|s| s.direction).collect();
+    stage("drawing".into());
     progress.update(0.4, "chi-square");
     let grid = check::grid_for(n);
     let observed = chi2::histogram(&grid, &dirs);
     let prob = sampler.expected_cells(&grid, 8);
     let result = chi2::test(&observed, &prob, 0.01, 1);
     let expected: Vec<f64> = prob.iter().map(|p| p * n as f64).collect();
+    stage("chi-square (expected counts)".into());
     let lookup = LuminanceLookup::new(&map.image, map.layout);
+    stage("luminance lookup".into());
     let mut estimates = Vec::new();
     for (i, s) in Strategy::ALL.iter().enumerate() {
         if progress.cancelled() {
@@ -164,6 +176,7 @@ pub fn draw_samples(
             seed ^ 0x5eed,
             Some(map.stats.total_power),
         ));
+        stage(format!("power by {s}"));
     }
     let mut samples = SampleResult {
         map_id: map.id,
@@ -178,11 +191,15 @@ pub fn draw_samples(
         chi2: result,
         estimates,
         check: None,
-        seconds: t0.elapsed().as_secs_f64(),
+        seconds: 0.0,
+        stages,
         images: None,
     };
     progress.update(0.95, "images");
+    let t_images = Instant::now();
     samples.images = Some((look, sample_images(map, &samples, &look)));
+    samples.stages.push(("images".into(), t_images.elapsed().as_secs_f64()));
+    samples.seconds = t0.elapsed().as_secs_f64();
     progress.update(1.0, "done");
     Ok(samples)
 }
@@ -232,6 +249,7 @@ pub fn check_file(
         estimates: Vec::new(),
         check: Some(report),
         seconds: 0.0,
+        stages: Vec::new(),
         images: None,
     };
     progress.update(0.95, "images");
