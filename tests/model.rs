@@ -10,7 +10,7 @@ use envscope::model::jobs::{JobError, JobProgress};
 use envscope::model::map::load_map;
 use envscope::model::pdf::build_pdf;
 use envscope::model::preview::{Device, Preview, PreviewRequest, ScenePick};
-use envscope::model::samples::{draw_samples, SampleSettings};
+use envscope::model::samples::{draw_samples, draw_samples_first, estimate_powers, SampleSettings};
 use envscope::progress::Progress;
 use envscope::sampling::Strategy;
 use envscope::stats::Statistics;
@@ -95,6 +95,16 @@ fn drawn_samples_pass_their_chi_square_and_every_strategy_estimates_the_power() 
     assert!(s.residual.iter().all(|r| r.abs() < 6.0), "{:?}", s.residual.iter().copied().fold(0.0, f64::max));
     // log2 N is kept to the panel's range.
     assert_eq!(SampleSettings { log2_n: 40, ..settings }.n(), 1 << 20);
+    // The panel's two steps (the set first, the estimates after) give the same set and the same
+    // estimates as one call.
+    let (first, sampler) = draw_samples_first(&map, settings, Default::default(), &JobProgress::default()).unwrap();
+    assert!(first.estimates.is_empty() && first.images.is_some());
+    assert_eq!((first.dirs.clone(), first.observed.clone()), (s.dirs.clone(), s.observed.clone()));
+    let (estimates, stages) = estimate_powers(&map, settings, &sampler, &JobProgress::default()).unwrap();
+    assert_eq!(stages.len(), Strategy::ALL.len());
+    let pairs: Vec<_> =
+        estimates.iter().zip(&s.estimates).map(|(a, b)| (a.strategy, a.mean, b.strategy, b.mean)).collect();
+    assert!(pairs.iter().all(|p| p.0 == p.2 && p.1 == p.3), "{pairs:?}");
 }
 
 /// A sample CSV of `dirs` (and pdfs) as another renderer would write it.

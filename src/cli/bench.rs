@@ -745,6 +745,8 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
         samples.n,
         t0.elapsed().as_secs_f64()
     );
+    let first: f64 = samples.stages.iter().filter(|(name, _)| !name.starts_with("power by")).map(|s| s.1).sum();
+    println!("    first result (draws, chi-square, images; the estimates follow) {first:.3} s");
     for (name, seconds) in &samples.stages {
         println!("    {name:<28} {seconds:.3} s");
     }

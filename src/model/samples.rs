@@ -131,13 +131,35 @@ impl SampleResult {
 }
 
 /// Draw samples, histogram them against the strategy's expectation and estimate the map's
-/// power with every strategy at the same count.
+/// power with every strategy at the same count: [`draw_samples_first`], then
+/// [`estimate_powers`].
 pub fn draw_samples(
     map: &MapData,
     settings: SampleSettings,
     look: Look,
     progress: &JobProgress,
 ) -> Result<SampleResult, JobError> {
+    let t0 = Instant::now();
+    let (mut samples, sampler) =
+        draw_samples_first(map, settings, look, &Scaled { inner: progress, start: 0.0, span: 0.5 })?;
+    let (estimates, stages) =
+        estimate_powers(map, settings, &sampler, &Scaled { inner: progress, start: 0.5, span: 0.5 })?;
+    samples.estimates = estimates;
+    samples.stages.extend(stages);
+    samples.seconds = t0.elapsed().as_secs_f64();
+    progress.update(1.0, "done");
+    Ok(samples)
+}
+
+/// What the Samples panel shows first: the draws, the chi-square test against the strategy's
+/// expected counts and the images, without the power estimates (the sampler comes back for
+/// [`estimate_powers`], which then need not build it again).
+pub fn draw_samples_first(
+    map: &MapData,
+    settings: SampleSettings,
+    look: Look,
+    progress: &dyn Progress,
+) -> Result<(SampleResult, EnvSampler), JobError> {
     let t0 = Instant::now();
     let mut stages = Vec::new();
     let mut stage_start = Instant::now();
@@ -149,35 +171,17 @@ pub fn draw_samples(
     progress.update(0.0, "building sampler");
     let sampler = EnvSampler::build(&map.image, map.layout, strategy, Default::default());
     stage(format!("{strategy} sampler"));
-    progress.update(0.2, "drawing");
+    progress.update(0.4, "drawing");
     let drawn = sampling::draw(&sampler, n, seed);
     let dirs: Vec<glam::Vec3> = drawn.iter().map(|s| s.direction).collect();
     stage("drawing".into());
-    progress.update(0.4, "chi-square");
+    progress.update(0.5, "chi-square");
     let grid = check::grid_for(n);
     let observed = chi2::histogram(&grid, &dirs);
     let prob = sampler.expected_cells(&grid, 8);
     let result = chi2::test(&observed, &prob, 0.01, 1);
     let expected: Vec<f64> = prob.iter().map(|p| p * n as f64).collect();
     stage("chi-square (expected counts)".into());
-    let lookup = LuminanceLookup::new(&map.image, map.layout);
-    stage("luminance lookup".into());
-    let mut estimates = Vec::new();
-    for (i, s) in Strategy::ALL.iter().enumerate() {
-        if progress.cancelled() {
-            return Err(JobError::Cancelled);
-        }
-        progress.update(0.5 + 0.5 * i as f64 / Strategy::ALL.len() as f64, &format!("estimating power: {s}"));
-        let other = (*s != strategy).then(|| EnvSampler::build(&map.image, map.layout, *s, Default::default()));
-        estimates.push(sampling::estimate_power(
-            other.as_ref().unwrap_or(&sampler),
-            &lookup,
-            n,
-            seed ^ 0x5eed,
-            Some(map.stats.total_power),
-        ));
-        stage(format!("power by {s}"));
-    }
     let mut samples = SampleResult {
         map_id: map.id,
         strategy,
@@ -189,19 +193,52 @@ pub fn draw_samples(
         observed,
         expected,
         chi2: result,
-        estimates,
+        estimates: Vec::new(),
         check: None,
         seconds: 0.0,
         stages,
         images: None,
     };
-    progress.update(0.95, "images");
+    progress.update(0.8, "images");
     let t_images = Instant::now();
     samples.images = Some((look, sample_images(map, &samples, &look)));
     samples.stages.push(("images".into(), t_images.elapsed().as_secs_f64()));
     samples.seconds = t0.elapsed().as_secs_f64();
     progress.update(1.0, "done");
-    Ok(samples)
+    Ok((samples, sampler))
+}
+
+/// The map's total power estimated by every strategy from `settings.n()` draws (`sampler` is
+/// the one of `settings.strategy`; the others are built here, one at a time), with each
+/// strategy's seconds.
+pub fn estimate_powers(
+    map: &MapData,
+    settings: SampleSettings,
+    sampler: &EnvSampler,
+    progress: &dyn Progress,
+) -> Result<(Vec<Estimate>, Vec<(String, f64)>), JobError> {
+    let (strategy, n, seed) = (settings.strategy, settings.n(), settings.seed);
+    let lookup = LuminanceLookup::new(&map.image, map.layout);
+    let mut estimates = Vec::new();
+    let mut stages = Vec::new();
+    for (i, s) in Strategy::ALL.iter().enumerate() {
+        if progress.cancelled() {
+            return Err(JobError::Cancelled);
+        }
+        let t = Instant::now();
+        progress.update(i as f64 / Strategy::ALL.len() as f64, &format!("estimating power: {s}"));
+        let other = (*s != strategy).then(|| EnvSampler::build(&map.image, map.layout, *s, Default::default()));
+        estimates.push(sampling::estimate_power(
+            other.as_ref().unwrap_or(sampler),
+            &lookup,
+            n,
+            seed ^ 0x5eed,
+            Some(map.stats.total_power),
+        ));
+        stages.push((format!("power by {s}"), t.elapsed().as_secs_f64()));
+    }
+    progress.update(1.0, "done");
+    Ok((estimates, stages))
 }
 
 /// Read the sample CSV at `path` (directions as `settings.frame` says) and check it against

@@ -9,9 +9,11 @@ use crate::app::widgets;
 use crate::app::{Command, Panel, PanelId, Shared};
 use crate::model::display::Look;
 use crate::model::jobs::{take_finished, Job};
-use crate::model::samples::{check_file, draw_samples, sample_images, SampleImages, SampleResult, SampleSettings};
+use crate::model::samples::{
+    check_file, draw_samples_first, estimate_powers, sample_images, SampleImages, SampleResult, SampleSettings,
+};
 use crate::sampling::check::{CheckReport, Frame};
-use crate::sampling::Strategy;
+use crate::sampling::{EnvSampler, Estimate, Strategy};
 use eframe::egui::{self, Color32, RichText, TextureHandle, Vec2};
 use std::path::PathBuf;
 
@@ -26,11 +28,21 @@ struct Textures {
     residual_range: f64,
 }
 
+/// A finished draw or check (`None` from a dialog closed without a file); a drawn set comes
+/// with its settings and sampler, from which its power estimates are made next.
+type Finished = Option<(SampleResult, Option<(SampleSettings, EnvSampler)>)>;
+
 pub struct SamplesPanel {
     pub settings: SampleSettings,
     pub result: Option<SampleResult>,
-    /// Drawing or checking; `None` from a dialog closed without a file.
-    job: Option<Job<Option<SampleResult>>>,
+    /// Counts the results shown, so that estimates made for an earlier one are told apart.
+    result_serial: u64,
+    /// Drawing or checking.
+    job: Option<Job<Finished>>,
+    /// The power estimates of the shown drawn set (by the serial of the result they are for):
+    /// the set, its test and its images are shown first, the estimates (a sampler per
+    /// strategy, most of the time on a big map) follow.
+    estimates_job: Option<(u64, Job<Vec<Estimate>>)>,
     /// What the job's failure is called.
     job_failure: &'static str,
     /// The images and the look and sample set they show.
@@ -43,7 +55,15 @@ const NO_VERDICT: Color32 = Color32::from_rgb(110, 110, 110);
 
 impl SamplesPanel {
     pub fn new(settings: SampleSettings) -> SamplesPanel {
-        SamplesPanel { settings, result: None, job: None, job_failure: "samples not drawn", textures: None }
+        SamplesPanel {
+            settings,
+            result: None,
+            result_serial: 0,
+            job: None,
+            estimates_job: None,
+            job_failure: "samples not drawn",
+            textures: None,
+        }
     }
 
     /// Draw a sample set for the loaded map.
@@ -56,7 +76,7 @@ impl SamplesPanel {
         let (settings, look) = (self.settings, shared.look);
         self.job_failure = "samples not drawn";
         self.job = Some(shared.jobs.spawn(format!("samples: {}", settings.strategy), move |pr| {
-            draw_samples(&map, settings, look, pr).map(Some)
+            draw_samples_first(&map, settings, look, pr).map(|(s, sampler)| Some((s, Some((settings, sampler)))))
         }));
     }
 
@@ -66,7 +86,16 @@ impl SamplesPanel {
         let (settings, look) = (self.settings, shared.look);
         let label = format!("check-samples: {}", path.file_name().unwrap_or_default().to_string_lossy());
         self.job_failure = "samples not checked";
-        self.job = Some(shared.jobs.spawn(label, move |pr| check_file(&map, &path, settings, look, pr).map(Some)));
+        self.job = Some(
+            shared.jobs.spawn(label, move |pr| check_file(&map, &path, settings, look, pr).map(|s| Some((s, None)))),
+        );
+    }
+
+    /// Stop making the estimates of an earlier result.
+    fn stop_estimates(&mut self, shared: &mut Shared) {
+        if let Some((_, job)) = self.estimates_job.take() {
+            shared.jobs.cancel(job.id());
+        }
     }
 
     fn textures(&mut self, ctx: &egui::Context, shared: &Shared) -> Option<Textures> {
@@ -301,11 +330,34 @@ impl Panel for SamplesPanel {
 
     fn poll(&mut self, _shown: bool, shared: &mut Shared) {
         match take_finished(&mut self.job) {
-            Some(Ok(Some(s))) if s.map_id == shared.map_id() => self.result = Some(s),
+            Some(Ok(Some((s, drawn)))) if s.map_id == shared.map_id() => {
+                self.result = Some(s);
+                self.result_serial += 1;
+                self.stop_estimates(shared);
+                if let (Some((settings, sampler)), Some(map)) = (drawn, shared.map.clone()) {
+                    let job = shared.jobs.spawn("samples: power by every strategy", move |pr| {
+                        estimate_powers(&map, settings, &sampler, pr).map(|(estimates, _)| estimates)
+                    });
+                    self.estimates_job = Some((self.result_serial, job));
+                }
+            }
             Some(Ok(_)) => {}
             // The samples shown stay as they were.
             Some(Err(e)) => shared.job_ended(self.job_failure, e),
             None => {}
+        }
+        let estimated = self.estimates_job.as_ref().and_then(|(serial, job)| Some((*serial, job.poll()?)));
+        if let Some((serial, done)) = estimated {
+            self.estimates_job = None;
+            match done {
+                Ok(estimates) if serial == self.result_serial => {
+                    if let Some(r) = &mut self.result {
+                        r.estimates = estimates;
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => shared.job_ended("power estimates not made", e),
+            }
         }
     }
 
@@ -314,6 +366,7 @@ impl Panel for SamplesPanel {
         let file = self.result.as_ref().and_then(|r| r.file().map(|p| p.to_path_buf()));
         self.result = None;
         self.job = None;
+        self.stop_estimates(shared);
         if let Some(p) = file {
             shared.push(Command::LoadSamples(Some(p)));
         }
@@ -324,6 +377,10 @@ impl Panel for SamplesPanel {
     }
 
     fn has_content(&self) -> bool {
+        self.result.is_some() && self.estimates_job.is_none()
+    }
+
+    fn has_first_result(&self) -> bool {
         self.result.is_some()
     }
 
@@ -336,6 +393,13 @@ impl Panel for SamplesPanel {
         if let Some(c) = &s.check {
             ui.separator();
             best_match(ui, c);
+        }
+        if self.estimates_job.is_some() {
+            ui.separator();
+            ui.horizontal(|ui| {
+                ui.spinner();
+                ui.label("estimating the total power by every strategy…");
+            });
         }
         if !s.estimates.is_empty() {
             ui.separator();
