@@ -61,6 +61,9 @@ pub enum SampleSource {
     },
 }
 
+/// Named stages of a job and their seconds, in order.
+pub type Stages = Vec<(String, f64)>;
+
 /// One sample set with its checks.
 pub struct SampleResult {
     pub map_id: u64,
@@ -82,7 +85,7 @@ pub struct SampleResult {
     pub check: Option<CheckReport>,
     pub seconds: f64,
     /// Seconds of each stage of a drawn set, in order (empty for a file).
-    pub stages: Vec<(String, f64)>,
+    pub stages: Stages,
     /// The panel's images for the look they were made with (see [`sample_images`]).
     pub images: Option<(Look, SampleImages)>,
 }
@@ -216,7 +219,7 @@ pub fn estimate_powers(
     settings: SampleSettings,
     sampler: &EnvSampler,
     progress: &dyn Progress,
-) -> Result<(Vec<Estimate>, Vec<(String, f64)>), JobError> {
+) -> Result<(Vec<Estimate>, Stages), JobError> {
     let (strategy, n, seed) = (settings.strategy, settings.n(), settings.seed);
     let lookup = LuminanceLookup::new(&map.image, map.layout);
     let mut estimates = Vec::new();
