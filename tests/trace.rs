@@ -552,3 +552,44 @@ fn the_orbit_draft_is_a_block_preview_of_the_same_estimator() {
         assert!(t.render_draft(2, 1).pixels().iter().flatten().all(|c| c.is_finite()));
     }
 }
+
+#[test]
+fn a_live_study_reports_every_row_as_it_is_measured_and_ends_with_the_full_report() {
+    use envscope::trace::converge::{converge_live, render_reference, ConvergeOptions};
+    use std::sync::Mutex;
+    let s = small(scene("balls"), 24, 16);
+    let env = envscope::io::load_default().image;
+    let (reference, info) = render_reference(&s, &env, opts(LightStrategy::Mis), 16, 7, &Silent::default()).unwrap();
+    let options = ConvergeOptions {
+        strategies: vec![LightStrategy::Bsdf, LightStrategy::Mis],
+        samplers: vec![SamplerKind::Independent],
+        max_seconds: 0.02,
+        seed: 3,
+        trace: TraceOptions::default(),
+        max_spp: 64,
+    };
+    let updates = Mutex::new(Vec::new());
+    let record = |r: &envscope::trace::converge::ConvergeReport| {
+        updates
+            .lock()
+            .unwrap()
+            .push((r.rows.iter().map(|row| (row.strategy, row.spp)).collect::<Vec<_>>(), r.strategies.len()))
+    };
+    let report = converge_live(&s, &env, &reference, info, &options, &Silent::default(), &record).unwrap();
+    let updates = updates.into_inner().unwrap();
+    let rows: Vec<_> = report.rows.iter().map(|row| (row.strategy, row.spp)).collect();
+    // An update per doubling row measured and per run finished (a run's budget-sized render
+    // comes with its summary), each adding to the last and a prefix of the final rows; the
+    // last is the report itself.
+    assert!(updates.len() > report.strategies.len() && updates.len() <= rows.len() + report.strategies.len());
+    for pair in updates.windows(2) {
+        let grew = pair[1].0.len() > pair[0].0.len() || pair[1].1 > pair[0].1;
+        assert!(grew && pair[1].0.len() >= pair[0].0.len() && pair[1].1 >= pair[0].1, "{updates:?}");
+    }
+    for (so_far, _) in &updates {
+        assert_eq!(so_far[..], rows[..so_far.len()]);
+    }
+    assert_eq!(updates.last().unwrap(), &(rows.clone(), 2));
+    // The first update comes with the first row, before any run is finished.
+    assert_eq!((updates[0].0.len(), updates[0].1), (1, 0));
+}

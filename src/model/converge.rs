@@ -7,7 +7,7 @@ use super::jobs::{JobError, JobProgress, Scaled};
 use crate::image::HdrImage;
 use crate::progress::Progress;
 use crate::scene::Scene;
-use crate::trace::converge::{converge, render_reference, ConvergeOptions, ConvergeReport};
+use crate::trace::converge::{converge_live, render_reference, ConvergeOptions, ConvergeReport};
 use crate::trace::render::{LightStrategy, TraceOptions};
 use crate::trace::sampler::SamplerKind;
 use serde::{Deserialize, Serialize};
@@ -46,7 +46,11 @@ pub struct ConvergeResult {
     pub report: ConvergeReport,
 }
 
-/// Render the reference and run the study.
+/// The study so far, shared with the panel while its job runs.
+pub type LiveStudy = Arc<std::sync::Mutex<Option<Arc<ConvergeResult>>>>;
+
+/// Render the reference and run the study, keeping `live` up to date with the rows measured so
+/// far.
 pub fn run_converge(
     scene: &Scene,
     scene_name: String,
@@ -54,6 +58,7 @@ pub fn run_converge(
     env: &Arc<HdrImage>,
     settings: &ConvergeSettings,
     progress: &JobProgress,
+    live: &LiveStudy,
 ) -> Result<ConvergeResult, JobError> {
     if settings.strategies.is_empty() {
         return Err(JobError::failed("pick at least one strategy"));
@@ -86,7 +91,14 @@ pub fn run_converge(
         trace,
         max_spp: 1 << 16,
     };
-    let report = converge(scene, env, &reference, info, &opts, &Scaled { inner: progress, start: 0.2, span: 0.8 })?;
+    let publish = |report: &ConvergeReport| {
+        let so_far = ConvergeResult { map_id, scene_name: scene_name.clone(), report: report.clone() };
+        if let Ok(mut slot) = live.lock() {
+            *slot = Some(Arc::new(so_far));
+        }
+    };
+    let scaled = Scaled { inner: progress, start: 0.2, span: 0.8 };
+    let report = converge_live(scene, env, &reference, info, &opts, &scaled, &publish)?;
     progress.update(1.0, "done");
     Ok(ConvergeResult { map_id, scene_name, report })
 }

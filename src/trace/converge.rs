@@ -131,6 +131,27 @@ pub fn converge(
     opts: &ConvergeOptions,
     progress: &dyn Progress,
 ) -> Result<ConvergeReport, ErrorKind> {
+    converge_live(scene, env, reference, reference_info, opts, progress, &|_| {})
+}
+
+/// [`converge`], giving `on_update` the report so far after every row (the Convergence panel
+/// draws the curves as they are measured).
+pub fn converge_live(
+    scene: &Scene,
+    env: &HdrImage,
+    reference: &HdrImage,
+    reference_info: ReferenceInfo,
+    opts: &ConvergeOptions,
+    progress: &dyn Progress,
+    on_update: &dyn Fn(&ConvergeReport),
+) -> Result<ConvergeReport, ErrorKind> {
+    let report_of = |rows: &[Row], summaries: &[StrategySummary]| ConvergeReport {
+        max_seconds: opts.max_seconds,
+        relmse_epsilon: RELMSE_EPSILON,
+        reference: reference_info.clone(),
+        rows: rows.to_vec(),
+        strategies: summaries.to_vec(),
+    };
     let mut rows = Vec::new();
     let mut summaries = Vec::new();
     let samplers = if opts.samplers.is_empty() { vec![opts.trace.sampler] } else { opts.samplers.clone() };
@@ -168,6 +189,7 @@ pub fn converge(
             let r = tracer.render(spp, mix_seed(opts.seed, si as u64 + 1, k), progress)?;
             k += 1;
             rows.push(score(&r, false)?);
+            on_update(&report_of(&rows, &summaries));
             progress.update(
                 (si as f64 + (r.seconds / (2.0 * opts.max_seconds)).min(0.5)) / n,
                 &format!("{label}: {spp} spp"),
@@ -202,14 +224,9 @@ pub fn converge(
             seconds_at_budget,
             notes: tracer.notes().to_vec(),
         });
+        on_update(&report_of(&rows, &summaries));
     }
-    Ok(ConvergeReport {
-        max_seconds: opts.max_seconds,
-        relmse_epsilon: RELMSE_EPSILON,
-        reference: reference_info,
-        rows,
-        strategies: summaries,
-    })
+    Ok(report_of(&rows, &summaries))
 }
 
 /// A run's name in tables, plots and progress: the strategy's, with `+sobol` under the

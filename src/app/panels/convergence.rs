@@ -4,7 +4,7 @@
 
 use crate::app::widgets::{self, strategy_colour};
 use crate::app::{Command, Panel, PanelId, Shared};
-use crate::model::converge::{run_converge, write_csv, ConvergeResult, ConvergeSettings};
+use crate::model::converge::{run_converge, write_csv, ConvergeResult, ConvergeSettings, LiveStudy};
 use crate::model::jobs::{take_finished, Job};
 use crate::trace::converge::run_label;
 use crate::trace::render::LightStrategy;
@@ -19,12 +19,21 @@ pub struct ConvergencePanel {
     /// The last CSV written.
     pub csv_written: Option<PathBuf>,
     job: Option<Job<ConvergeResult>>,
+    /// The running study's rows so far: its curves grow while it runs.
+    live: LiveStudy,
     csv_job: Option<Job<Option<PathBuf>>>,
 }
 
 impl ConvergencePanel {
     pub fn new(settings: ConvergeSettings) -> ConvergencePanel {
-        ConvergencePanel { settings, result: None, csv_written: None, job: None, csv_job: None }
+        ConvergencePanel {
+            settings,
+            result: None,
+            csv_written: None,
+            job: None,
+            live: LiveStudy::default(),
+            csv_job: None,
+        }
     }
 
     /// Run the study for the current scene and map.
@@ -32,11 +41,20 @@ impl ConvergencePanel {
         let Some(env) = shared.trace_env() else { return };
         let (id, scene, name) = (shared.map_id(), shared.scene.current(), shared.scene.name.clone());
         let settings = self.settings.clone();
-        self.job = Some(
-            shared
-                .jobs
-                .spawn(format!("converge: {name}"), move |pr| run_converge(&scene, name, id, &env, &settings, pr)),
-        );
+        // A fresh slot: rows of a study still stopping cannot land in this one's.
+        self.live = LiveStudy::default();
+        let live = self.live.clone();
+        self.job =
+            Some(shared.jobs.spawn(format!("converge: {name}"), move |pr| {
+                run_converge(&scene, name, id, &env, &settings, pr, &live)
+            }));
+    }
+
+    /// What the plot and tables show: the running study's rows so far, else the last finished
+    /// study.
+    fn shown(&self) -> Option<Arc<ConvergeResult>> {
+        let live = self.job.as_ref().and_then(|_| self.live.lock().ok().and_then(|l| l.clone()));
+        live.or_else(|| self.result.clone())
     }
 
     /// Write the rows as CSV to `path`.
@@ -72,6 +90,7 @@ impl Panel for ConvergencePanel {
     fn map_loaded(&mut self, _shared: &mut Shared) {
         self.result = None;
         self.job = None;
+        self.live = LiveStudy::default();
     }
 
     fn screenshot_setup(&mut self, shared: &mut Shared) {
@@ -82,6 +101,10 @@ impl Panel for ConvergencePanel {
 
     fn has_content(&self) -> bool {
         self.result.is_some()
+    }
+
+    fn has_first_result(&self) -> bool {
+        self.shown().is_some()
     }
 
     fn controls(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
@@ -136,7 +159,7 @@ impl Panel for ConvergencePanel {
         if let Some(p) = &self.csv_written {
             ui.label(format!("written {}", p.display()));
         }
-        let Some(c) = &self.result else { return };
+        let Some(c) = self.shown() else { return };
         let r = &c.report;
         ui.separator();
         ui.heading("Reference");
@@ -151,10 +174,10 @@ impl Panel for ConvergencePanel {
     }
 
     fn view(&mut self, ui: &mut egui::Ui, shared: &mut Shared) {
-        let Some(c) = &self.result else {
+        let Some(c) = self.shown() else {
             ui.centered_and_justified(|ui| {
                 ui.label(if self.job.is_some() {
-                    "running…"
+                    "rendering the reference…"
                 } else {
                     "press Run to measure relMSE against time for each strategy"
                 })
@@ -173,22 +196,26 @@ impl Panel for ConvergencePanel {
             .x_axis_formatter(|m, _| crate::app::widgets::fmt_log10_tick(m.value))
             .y_axis_formatter(|m, _| crate::app::widgets::fmt_log10_tick(m.value))
             .show(ui, |plot| {
-                for s in &r.strategies {
+                // Every run with rows, finished or (while the study runs) still measuring.
+                let mut runs: Vec<(LightStrategy, SamplerKind)> = Vec::new();
+                for row in &r.rows {
+                    if !runs.contains(&(row.strategy, row.sampler)) {
+                        runs.push((row.strategy, row.sampler));
+                    }
+                }
+                for (strategy, sampler) in runs {
                     let pts: Vec<[f64; 2]> = r
                         .rows
                         .iter()
                         .filter(|row| {
-                            row.strategy == s.strategy
-                                && row.sampler == s.sampler
-                                && row.relmse > 0.0
-                                && row.seconds > 0.0
+                            row.strategy == strategy && row.sampler == sampler && row.relmse > 0.0 && row.seconds > 0.0
                         })
                         .map(|row| [row.seconds.log10(), row.relmse.log10()])
                         .collect();
-                    let colour = strategy_colour(s.strategy);
-                    let label = run_label(s.strategy, s.sampler);
+                    let colour = strategy_colour(strategy);
+                    let label = run_label(strategy, sampler);
                     // The strategy's colour; the Sobol' sampler's curve dashed.
-                    let style = match s.sampler {
+                    let style = match sampler {
                         SamplerKind::Independent => egui_plot::LineStyle::Solid,
                         SamplerKind::Sobol => egui_plot::LineStyle::dashed_dense(),
                     };
