@@ -17,6 +17,9 @@ pub(super) struct Screenshot {
     first_frame: Option<f64>,
     /// When the shown panel first had its content (nothing running, nothing queued).
     content_ready: Option<f64>,
+    /// When each frame before the map was loaded began, from the process's start (what the
+    /// window costs while the map decodes).
+    frames_before_map: Vec<f64>,
     /// UI time of the frames drawn with the map loaded.
     frame_ms: Vec<f32>,
     /// eframe's CPU time of those frames.
@@ -35,6 +38,7 @@ impl Screenshot {
             path,
             first_frame: None,
             content_ready: None,
+            frames_before_map: Vec::new(),
             frame_ms: Vec::new(),
             frame_cpu_ms: Vec::new(),
             settled_frames: 0,
@@ -96,6 +100,9 @@ pub(super) fn step(app: &mut EnvscopeApp, ctx: &egui::Context) {
         }
         ctx.request_repaint();
     }
+    if !map_loaded {
+        shot.frames_before_map.push(shot.started.elapsed().as_secs_f64());
+    }
     if map_loaded {
         shot.first_frame.get_or_insert(shot.started.elapsed().as_secs_f64());
         shot.frame_ms.push(last_ms);
@@ -108,6 +115,13 @@ pub(super) fn step(app: &mut EnvscopeApp, ctx: &egui::Context) {
                  max {max:.2} ms over {} frames",
             shot.first_frame.unwrap_or(0.0),
             shot.frame_ms.len()
+        );
+    }
+    if let (Some(first), Some(last)) = (shot.frames_before_map.first(), shot.frames_before_map.last()) {
+        eprintln!(
+            "envscope: {} frames drawn before the map was loaded, the first {first:.3} s and the last {last:.3} s \
+             after start",
+            shot.frames_before_map.len()
         );
     }
     if let Some((median, max)) = median_and_max(shot.frame_cpu_ms.clone()) {

@@ -363,6 +363,11 @@ struct Worker {
     /// CPU a few. `None` on hardware adapters (a full step is faster than a draft there) and
     /// with the CPU backend (its own tracer draws the drafts).
     draft_tracer: Option<Box<Tracer>>,
+    /// The draft tracer to build (scene, map, options) once the first image and the split-sum
+    /// products are out, or at the first camera move if that comes sooner: on a 4096-wide map
+    /// it holds a few hundred MB of tables and takes both cores for a moment, which the first
+    /// image and the bake need.
+    draft_wanted: Option<(Scene, Arc<HdrImage>, TraceOptions)>,
     /// While the camera moves: no accumulation step starts before this (the next drag event
     /// is due sooner than a step would end).
     moving_until: Option<Instant>,
@@ -441,6 +446,7 @@ impl Worker {
             map_note: None,
             draft: None,
             draft_tracer: None,
+            draft_wanted: None,
             moving_until: None,
         }
     }
@@ -525,6 +531,9 @@ impl Worker {
                 }
             }
             self.poll_products();
+            if self.spp() > 0 && self.products_wanted.is_none() && self.products_job.is_none() {
+                self.build_draft_tracer();
+            }
             if self.paused.load(Ordering::Relaxed) {
                 continue;
             }
@@ -590,6 +599,9 @@ impl Worker {
                     camera_moved = true;
                     if let Some(t) = &mut self.draft_tracer {
                         t.set_camera(&req.scene);
+                    }
+                    if let Some((scene, _, _)) = &mut self.draft_wanted {
+                        scene.camera = req.scene.camera.clone();
                     }
                     let ok = match &mut self.backend {
                         #[cfg(feature = "gpu")]
@@ -676,6 +688,7 @@ impl Worker {
     fn build(&mut self, req: &PreviewRequest, map_id: u64, env: &Arc<HdrImage>) {
         self.backend = None;
         self.draft_tracer = None;
+        self.draft_wanted = None;
         self.draft = None;
         self.moving_until = None;
         self.split_uploaded = None;
@@ -774,7 +787,7 @@ impl Worker {
                 Ok(ctx) => match GpuTracer::new(ctx.clone(), &req.scene, env, options) {
                     Ok(t) => {
                         if ctx.adapter_info.device_type == wgpu::DeviceType::Cpu {
-                            self.draft_tracer = Some(Box::new(Tracer::new(&req.scene, env, options)));
+                            self.draft_wanted = Some((req.scene.clone(), env.clone(), options));
                         }
                         let device = format!("wgpu: {}", ctx.describe());
                         let notes: Vec<PlanNote> =
@@ -845,10 +858,18 @@ impl Worker {
         self.split_spp = if matches!(self.backend, Some(Backend::Cpu { .. })) { cpu_spp } else { gpu_spp };
     }
 
+    /// Build the draft tracer asked for (see `draft_wanted`), if one is.
+    fn build_draft_tracer(&mut self) {
+        if let Some((scene, env, options)) = self.draft_wanted.take() {
+            self.draft_tracer = Some(Box::new(Tracer::new(&scene, &env, options)));
+        }
+    }
+
     /// The drafts of a moved camera ([`Tracer::render_draft`]): the traced view and its
     /// split-sum image, on the CPU tracer (the backend's, or the draft tracer beside a GPU
     /// tracer on a software adapter). False where there is no CPU tracer (hardware adapters).
     fn make_drafts(&mut self, req: &PreviewRequest) -> bool {
+        self.build_draft_tracer();
         let tracer: &Tracer = match (&self.backend, &self.draft_tracer) {
             (Some(Backend::Cpu { tracer, .. }), _) => tracer,
             (_, Some(t)) => t,
