@@ -575,21 +575,65 @@ fn a_live_study_reports_every_row_as_it_is_measured_and_ends_with_the_full_repor
             .unwrap()
             .push((r.rows.iter().map(|row| (row.strategy, row.spp)).collect::<Vec<_>>(), r.strategies.len()))
     };
-    let report = converge_live(&s, &env, &reference, info, &options, &Silent::default(), &record).unwrap();
+    let mut lights = envscope::trace::render::LightCache::default();
+    let report = converge_live(&s, &env, &reference, info, &options, &Silent::default(), &mut lights, &record).unwrap();
     let updates = updates.into_inner().unwrap();
     let rows: Vec<_> = report.rows.iter().map(|row| (row.strategy, row.spp)).collect();
     // An update per doubling row measured and per run finished (a run's budget-sized render
-    // comes with its summary), each adding to the last and a prefix of the final rows; the
-    // last is the report itself.
+    // comes with its summary), each adding to the last; every run's rows in an update are the
+    // first of its final rows (runs sharing the reference's light sampler, mis here, run
+    // first, the report keeps the order asked for); the last is the report itself.
     assert!(updates.len() > report.strategies.len() && updates.len() <= rows.len() + report.strategies.len());
     for pair in updates.windows(2) {
         let grew = pair[1].0.len() > pair[0].0.len() || pair[1].1 > pair[0].1;
         assert!(grew && pair[1].0.len() >= pair[0].0.len() && pair[1].1 >= pair[0].1, "{updates:?}");
     }
+    let of =
+        |rows: &[(LightStrategy, u32)], s: LightStrategy| rows.iter().filter(|r| r.0 == s).copied().collect::<Vec<_>>();
     for (so_far, _) in &updates {
-        assert_eq!(so_far[..], rows[..so_far.len()]);
+        for strategy in [LightStrategy::Bsdf, LightStrategy::Mis] {
+            let (part, whole) = (of(so_far, strategy), of(&rows, strategy));
+            assert_eq!(part[..], whole[..part.len()]);
+        }
     }
     assert_eq!(updates.last().unwrap(), &(rows.clone(), 2));
+    assert_eq!(
+        report.strategies.iter().map(|s| s.strategy).collect::<Vec<_>>(),
+        [LightStrategy::Bsdf, LightStrategy::Mis]
+    );
+    assert_eq!(updates[0].0, [(LightStrategy::Mis, 1)], "mis (the reference's light) runs first");
     // The first update comes with the first row, before any run is finished.
     assert_eq!((updates[0].0.len(), updates[0].1), (1, 0));
+}
+
+#[test]
+fn tracers_sharing_a_light_cache_share_the_light_and_render_as_if_built_alone() {
+    use envscope::trace::render::LightCache;
+    let s = small(scene("balls"), 16, 12);
+    let env = envscope::io::load_default().image;
+    let mut lights = LightCache::default();
+    let mis = Tracer::with_lights(&s, &env, opts(LightStrategy::Mis), &mut lights);
+    let ris = Tracer::with_lights(&s, &env, opts(LightStrategy::Ris), &mut lights);
+    let compensated = Tracer::with_lights(&s, &env, opts(LightStrategy::MisCompensated), &mut lights);
+    let nearest = Tracer::with_lights(
+        &s,
+        &env,
+        TraceOptions { env_filter: EnvFilter::Nearest, ..opts(LightStrategy::Mis) },
+        &mut lights,
+    );
+    // mis and ris draw from the same env sampler: one light; the compensated sampler and the
+    // nearest lookup are lights of their own.
+    assert!(std::ptr::eq(mis.light(), ris.light()));
+    assert!(!std::ptr::eq(mis.light(), compensated.light()));
+    assert!(!std::ptr::eq(mis.light(), nearest.light()));
+    for (shared, strategy, filter) in [
+        (&ris, LightStrategy::Ris, EnvFilter::Bilinear),
+        (&compensated, LightStrategy::MisCompensated, EnvFilter::Bilinear),
+        (&nearest, LightStrategy::Mis, EnvFilter::Nearest),
+    ] {
+        let alone = Tracer::new(&s, &env, TraceOptions { env_filter: filter, ..opts(strategy) });
+        let (a, b) =
+            (shared.render(4, 21, &Silent::default()).unwrap(), alone.render(4, 21, &Silent::default()).unwrap());
+        assert_eq!(a.image.pixels(), b.image.pixels(), "{strategy} ({filter}) with a shared light renders differently");
+    }
 }

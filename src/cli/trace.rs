@@ -12,7 +12,7 @@ use crate::mapping::{resample, Layout};
 use crate::progress::Silent;
 use crate::scene::Scene;
 use crate::trace::compare::{compare, heatmap, HEATMAP_LOG10_RANGE};
-use crate::trace::converge::{converge, render_reference, run_label, ConvergeOptions, ReferenceInfo};
+use crate::trace::converge::{converge_live, render_reference_with, run_label, ConvergeOptions, ReferenceInfo};
 use crate::trace::split_sum::SplitSum;
 use crate::trace::SamplerKind;
 use crate::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
@@ -442,6 +442,8 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
     let bar = Bar::new();
     let scene_path = a.env.scene.clone();
     let report = with_threads(a.env.threads, || -> Result<_, CliError> {
+        // One light per light sampler for the map, shared by the reference and every run.
+        let mut lights = crate::trace::render::LightCache::default();
         let (reference, info) = match (&a.reference, a.reference_spp) {
             (Some(path), _) => {
                 let loaded = crate::io::load(path, &a.env.limits.limits())?;
@@ -466,13 +468,14 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
             }
             (None, Some(spp)) => {
                 bar.0.set_message("reference");
-                render_reference(
+                render_reference_with(
                     &scene,
                     &env,
                     trace_options(&a.env, LightStrategy::Mis),
                     spp,
                     a.seed,
                     &Silent::default(),
+                    &mut lights,
                 )
                 .with_path(&scene_path)?
             }
@@ -490,7 +493,9 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
             max_spp: a.max_spp.max(1),
         };
         let path_for_errors = a.reference.clone().unwrap_or_else(|| scene_path.clone());
-        converge(&scene, &env, &reference, info, &opts, &bar).with_path(&path_for_errors).map_err(CliError::from)
+        converge_live(&scene, &env, &reference, info, &opts, &bar, &mut lights, &|_| {})
+            .with_path(&path_for_errors)
+            .map_err(CliError::from)
     })??;
     bar.0.finish_and_clear();
     let text = serde_json::to_string_pretty(&report).expect("json");

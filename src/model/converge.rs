@@ -7,8 +7,8 @@ use super::jobs::{JobError, JobProgress, Scaled};
 use crate::image::HdrImage;
 use crate::progress::Progress;
 use crate::scene::Scene;
-use crate::trace::converge::{converge_live, render_reference, ConvergeOptions, ConvergeReport};
-use crate::trace::render::{LightStrategy, TraceOptions};
+use crate::trace::converge::{converge_live, render_reference_with, ConvergeOptions, ConvergeReport};
+use crate::trace::render::{LightCache, LightStrategy, TraceOptions};
 use crate::trace::sampler::SamplerKind;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -75,13 +75,16 @@ pub fn run_converge(
     progress.update(0.0, "reference");
     // The reference takes the first fifth of the bar.
     let trace = TraceOptions::default();
-    let (reference, info) = render_reference(
+    // The reference's light (mis) is the one env, mis and ris trace with: built once.
+    let mut lights = LightCache::default();
+    let (reference, info) = render_reference_with(
         scene,
         env,
         TraceOptions { strategy: LightStrategy::Mis, ..trace },
         settings.reference_spp.max(2),
         settings.seed ^ 0x2EF,
         &Scaled { inner: progress, start: 0.0, span: 0.2 },
+        &mut lights,
     )?;
     let opts = ConvergeOptions {
         strategies: settings.strategies.clone(),
@@ -98,7 +101,7 @@ pub fn run_converge(
         }
     };
     let scaled = Scaled { inner: progress, start: 0.2, span: 0.8 };
-    let report = converge_live(scene, env, &reference, info, &opts, &scaled, &publish)?;
+    let report = converge_live(scene, env, &reference, info, &opts, &scaled, &mut lights, &publish)?;
     progress.update(1.0, "done");
     Ok(ConvergeResult { map_id, scene_name, report })
 }

@@ -7,7 +7,7 @@
 //! reported as the floor below which a strategy's relMSE means nothing.
 
 use super::compare::{compare, RELMSE_EPSILON};
-use super::render::{LightStrategy, PlanNote, TraceOptions, Tracer};
+use super::render::{LightCache, LightStrategy, PlanNote, TraceOptions, Tracer};
 use super::sampler::SamplerKind;
 use crate::error::ErrorKind;
 use crate::image::HdrImage;
@@ -96,7 +96,20 @@ pub fn render_reference(
     seed: u64,
     progress: &dyn Progress,
 ) -> Result<(HdrImage, ReferenceInfo), ErrorKind> {
-    let tracer = Tracer::new(scene, env, options);
+    render_reference_with(scene, env, options, spp, seed, progress, &mut LightCache::default())
+}
+
+/// [`render_reference`] with its tracer's light from `lights` (shared with a study's tracers).
+pub fn render_reference_with(
+    scene: &Scene,
+    env: &HdrImage,
+    options: TraceOptions,
+    spp: u32,
+    seed: u64,
+    progress: &dyn Progress,
+    lights: &mut LightCache,
+) -> Result<(HdrImage, ReferenceInfo), ErrorKind> {
+    let tracer = Tracer::with_lights(scene, env, options, lights);
     let half = (spp / 2).max(1);
     let a = tracer.render(half, mix_seed(seed, 0xA11CE, 1), progress)?;
     let b = tracer.render(half, mix_seed(seed, 0xA11CE, 2), progress)?;
@@ -131,11 +144,14 @@ pub fn converge(
     opts: &ConvergeOptions,
     progress: &dyn Progress,
 ) -> Result<ConvergeReport, ErrorKind> {
-    converge_live(scene, env, reference, reference_info, opts, progress, &|_| {})
+    converge_live(scene, env, reference, reference_info, opts, progress, &mut LightCache::default(), &|_| {})
 }
 
-/// [`converge`], giving `on_update` the report so far after every row (the Convergence panel
-/// draws the curves as they are measured).
+/// [`converge`] with the tracers' lights from `lights` (each light sampler's tables built once
+/// for the map, shared with the reference's tracer when it came from there too), giving
+/// `on_update` the report so far after every row (the Convergence panel draws the curves as
+/// they are measured).
+#[allow(clippy::too_many_arguments)]
 pub fn converge_live(
     scene: &Scene,
     env: &HdrImage,
@@ -143,24 +159,40 @@ pub fn converge_live(
     reference_info: ReferenceInfo,
     opts: &ConvergeOptions,
     progress: &dyn Progress,
+    lights: &mut LightCache,
     on_update: &dyn Fn(&ConvergeReport),
 ) -> Result<ConvergeReport, ErrorKind> {
-    let report_of = |rows: &[Row], summaries: &[StrategySummary]| ConvergeReport {
-        max_seconds: opts.max_seconds,
-        relmse_epsilon: RELMSE_EPSILON,
-        reference: reference_info.clone(),
-        rows: rows.to_vec(),
-        strategies: summaries.to_vec(),
-    };
-    let mut rows = Vec::new();
-    let mut summaries = Vec::new();
     let samplers = if opts.samplers.is_empty() { vec![opts.trace.sampler] } else { opts.samplers.clone() };
     let runs: Vec<(LightStrategy, SamplerKind)> =
         opts.strategies.iter().flat_map(|&st| samplers.iter().map(move |&sa| (st, sa))).collect();
     let n = runs.len().max(1) as f64;
-    for (si, &(strategy, sampler)) in runs.iter().enumerate() {
+    // Rows and summary of each run, in the order asked for (the report's order).
+    let mut run_rows: Vec<Vec<Row>> = vec![Vec::new(); runs.len()];
+    let mut run_summaries: Vec<Option<StrategySummary>> = vec![None; runs.len()];
+    let report_of = |run_rows: &[Vec<Row>], run_summaries: &[Option<StrategySummary>]| ConvergeReport {
+        max_seconds: opts.max_seconds,
+        relmse_epsilon: RELMSE_EPSILON,
+        reference: reference_info.clone(),
+        rows: run_rows.concat(),
+        strategies: run_summaries.iter().flatten().cloned().collect(),
+    };
+    // Runs drawing from the same light sampler go one after the other, those of the
+    // reference's (mis: the env sampler) first, so that each sampler's tables are built once
+    // while `lights` holds one light at a time. Seeds stay those of the order asked for.
+    let first_with = |sampler| runs.iter().position(|r| r.0.light_sampler() == sampler).unwrap_or(0);
+    let mut order: Vec<usize> = (0..runs.len()).collect();
+    order.sort_by_key(|&i| {
+        let sampler = runs[i].0.light_sampler();
+        if sampler == LightStrategy::Mis.light_sampler() {
+            0
+        } else {
+            1 + first_with(sampler)
+        }
+    });
+    for (done, &si) in order.iter().enumerate() {
+        let (strategy, sampler) = runs[si];
         let label = run_label(strategy, sampler);
-        let tracer = Tracer::new(scene, env, TraceOptions { strategy, sampler, ..opts.trace });
+        let tracer = Tracer::with_lights(scene, env, TraceOptions { strategy, sampler, ..opts.trace }, lights);
         if tracer.size() != (reference.width(), reference.height()) {
             return Err(ErrorKind::Invalid(format!(
                 "reference is {}x{} but the scene renders {}x{}",
@@ -188,10 +220,10 @@ pub fn converge_live(
         let (last_spp, last_seconds) = loop {
             let r = tracer.render(spp, mix_seed(opts.seed, si as u64 + 1, k), progress)?;
             k += 1;
-            rows.push(score(&r, false)?);
-            on_update(&report_of(&rows, &summaries));
+            run_rows[si].push(score(&r, false)?);
+            on_update(&report_of(&run_rows, &run_summaries));
             progress.update(
-                (si as f64 + (r.seconds / (2.0 * opts.max_seconds)).min(0.5)) / n,
+                (done as f64 + (r.seconds / (2.0 * opts.max_seconds)).min(0.5)) / n,
                 &format!("{label}: {spp} spp"),
             );
             if spp >= opts.max_spp || r.seconds * 2.0 > opts.max_seconds {
@@ -206,16 +238,16 @@ pub fn converge_live(
             let r = tracer.render(budget_spp, mix_seed(opts.seed, si as u64 + 1, k), progress)?;
             let row = score(&r, true)?;
             let out = (row.relmse, row.seconds, r.samples_per_second);
-            rows.push(row);
+            run_rows[si].push(row);
             out
         } else {
-            let last = rows.last_mut().expect("a row");
+            let last = run_rows[si].last_mut().expect("a row");
             last.at_budget = true;
             let (w, h) = tracer.size();
             (last.relmse, last.seconds, (w * h) as f64 * last_spp as f64 / last.seconds.max(1e-9))
         };
-        progress.update((si as f64 + 1.0) / n, &format!("{label} done"));
-        summaries.push(StrategySummary {
+        progress.update((done as f64 + 1.0) / n, &format!("{label} done"));
+        run_summaries[si] = Some(StrategySummary {
             strategy,
             sampler,
             setup_seconds: tracer.setup_seconds(),
@@ -224,9 +256,9 @@ pub fn converge_live(
             seconds_at_budget,
             notes: tracer.notes().to_vec(),
         });
-        on_update(&report_of(&rows, &summaries));
+        on_update(&report_of(&run_rows, &run_summaries));
     }
-    Ok(report_of(&rows, &summaries))
+    Ok(report_of(&run_rows, &run_summaries))
 }
 
 /// A run's name in tables, plots and progress: the strategy's, with `+sobol` under the

@@ -230,7 +230,7 @@ pub struct Tracer {
     camera: Camera,
     geometry: Geometry,
     bsdfs: Vec<Bsdf>,
-    light: EnvLight,
+    light: std::sync::Arc<EnvLight>,
     suns: SunLights,
     max_depth: u32,
     hide_env: bool,
@@ -385,15 +385,60 @@ const POOL_SEED_SALT: u64 = 0x6c69_6768_745f_706f;
 /// Image rows per parallel work item.
 const TILE_ROWS: usize = 2;
 
+/// The environment light last built for one map, shared by the next tracers of that map that
+/// ask for the same light (scale, rotation, filter and light sampler): a study tracing
+/// strategies of one sampler one after another builds its tables once (0.45 s at 4096 x 2048).
+/// It holds one light: asking for another drops it (at 8192 x 4096 a light holds about 0.5 GB).
+#[derive(Default)]
+pub struct LightCache {
+    built: Option<(LightKey, std::sync::Arc<EnvLight>)>,
+}
+
+/// What an [`EnvLight`] is built from besides the map.
+#[derive(Clone, Copy, PartialEq)]
+struct LightKey {
+    scale: f32,
+    rotation_y_deg: f32,
+    filter: EnvFilter,
+    sample_with: Option<Strategy>,
+}
+
+impl LightCache {
+    fn get(&mut self, env: &HdrImage, key: LightKey) -> std::sync::Arc<EnvLight> {
+        if let Some((_, light)) = self.built.as_ref().filter(|(k, _)| *k == key) {
+            return light.clone();
+        }
+        // Dropped before the next is built: the two are never held at once by the cache.
+        self.built = None;
+        let light = std::sync::Arc::new(EnvLight::new(env, key.scale, key.rotation_y_deg, key.filter, key.sample_with));
+        self.built = Some((key, light.clone()));
+        light
+    }
+}
+
 impl Tracer {
     /// Prepare `scene` lit by `env` (an equirect map; the CLI resamples other layouts).
     /// Builds only what the strategy and the scene need and notes what it left out.
     pub fn new(scene: &Scene, env: &HdrImage, options: TraceOptions) -> Tracer {
+        Tracer::with_lights(scene, env, options, &mut LightCache::default())
+    }
+
+    /// [`Tracer::new`] taking its environment light from `lights` (built there the first time),
+    /// so that tracers of the same map share it. `lights` must hold only lights of `env`.
+    pub fn with_lights(scene: &Scene, env: &HdrImage, options: TraceOptions, lights: &mut LightCache) -> Tracer {
         let t0 = Instant::now();
         let geometry = Geometry::from_scene(scene);
         let bsdfs: Vec<Bsdf> = geometry.materials.iter().map(|m| Bsdf::new(m, options.masking)).collect();
         let wants_light = light_plan(scene, &bsdfs, options.strategy);
-        let light = EnvLight::new(env, scene.env.scale, scene.env.rotation_y_deg, options.env_filter, wants_light.ok());
+        let light = lights.get(
+            env,
+            LightKey {
+                scale: scene.env.scale,
+                rotation_y_deg: scene.env.rotation_y_deg,
+                filter: options.env_filter,
+                sample_with: wants_light.ok(),
+            },
+        );
         let mut notes = Vec::new();
         let note = |c: &str, used: bool, r: String| PlanNote { component: c.into(), used, reason: r };
         notes.push(match (wants_light, light.sampler_report()) {
