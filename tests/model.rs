@@ -100,7 +100,7 @@ fn drawn_samples_pass_their_chi_square_and_every_strategy_estimates_the_power() 
     let (first, sampler) = draw_samples_first(&map, settings, Default::default(), &JobProgress::default()).unwrap();
     assert!(first.estimates.is_empty() && first.images.is_some());
     assert_eq!((first.dirs.clone(), first.observed.clone()), (s.dirs.clone(), s.observed.clone()));
-    let (estimates, stages) = estimate_powers(&map, settings, &sampler, &JobProgress::default()).unwrap();
+    let (estimates, stages) = estimate_powers(&map, settings, sampler, &JobProgress::default()).unwrap();
     assert_eq!(stages.len(), Strategy::ALL.len());
     let pairs: Vec<_> =
         estimates.iter().zip(&s.estimates).map(|(a, b)| (a.strategy, a.mean, b.strategy, b.mean)).collect();

@@ -146,7 +146,7 @@ pub fn draw_samples(
     let (mut samples, sampler) =
         draw_samples_first(map, settings, look, &Scaled { inner: progress, start: 0.0, span: 0.5 })?;
     let (estimates, stages) =
-        estimate_powers(map, settings, &sampler, &Scaled { inner: progress, start: 0.5, span: 0.5 })?;
+        estimate_powers(map, settings, sampler, &Scaled { inner: progress, start: 0.5, span: 0.5 })?;
     samples.estimates = estimates;
     samples.stages.extend(stages);
     samples.seconds = t0.elapsed().as_secs_f64();
@@ -212,36 +212,38 @@ pub fn draw_samples_first(
 }
 
 /// The map's total power estimated by every strategy from `settings.n()` draws (`sampler` is
-/// the one of `settings.strategy`; the others are built here, one at a time), with each
-/// strategy's seconds.
+/// the one of `settings.strategy`: its estimate comes first and it is dropped before the others
+/// are built, one at a time, so that at most one sampler is held: 1.6 GB each at 16384 x 8192),
+/// in [`Strategy::ALL`]'s order, with each strategy's seconds.
 pub fn estimate_powers(
     map: &MapData,
     settings: SampleSettings,
-    sampler: &EnvSampler,
+    sampler: EnvSampler,
     progress: &dyn Progress,
 ) -> Result<(Vec<Estimate>, Stages), JobError> {
     let (strategy, n, seed) = (settings.strategy, settings.n(), settings.seed);
     let lookup = LuminanceLookup::new(&map.image, map.layout);
-    let mut estimates = Vec::new();
-    let mut stages = Vec::new();
-    for (i, s) in Strategy::ALL.iter().enumerate() {
+    let estimate = |s: &EnvSampler| sampling::estimate_power(s, &lookup, n, seed ^ 0x5eed, Some(map.stats.total_power));
+    let mut order: Vec<Strategy> = Strategy::ALL.to_vec();
+    order.sort_by_key(|s| *s != strategy);
+    let mut done: Vec<(Strategy, Estimate, f64)> = Vec::new();
+    let mut own = Some(sampler);
+    for (i, s) in order.into_iter().enumerate() {
         if progress.cancelled() {
             return Err(JobError::Cancelled);
         }
         let t = Instant::now();
         progress.update(i as f64 / Strategy::ALL.len() as f64, &format!("estimating power: {s}"));
-        let other = (*s != strategy).then(|| EnvSampler::build(&map.image, map.layout, *s, Default::default()));
-        estimates.push(sampling::estimate_power(
-            other.as_ref().unwrap_or(sampler),
-            &lookup,
-            n,
-            seed ^ 0x5eed,
-            Some(map.stats.total_power),
-        ));
-        stages.push((format!("power by {s}"), t.elapsed().as_secs_f64()));
+        let e = match own.take().filter(|_| s == strategy) {
+            Some(own) => estimate(&own),
+            None => estimate(&EnvSampler::build(&map.image, map.layout, s, Default::default())),
+        };
+        done.push((s, e, t.elapsed().as_secs_f64()));
     }
+    done.sort_by_key(|(s, _, _)| Strategy::ALL.iter().position(|a| a == s));
     progress.update(1.0, "done");
-    Ok((estimates, stages))
+    let stages = done.iter().map(|(s, _, secs)| (format!("power by {s}"), *secs)).collect();
+    Ok((done.into_iter().map(|(_, e, _)| e).collect(), stages))
 }
 
 /// Read the sample CSV at `path` (directions as `settings.frame` says) and check it against

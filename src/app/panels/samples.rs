@@ -336,7 +336,7 @@ impl Panel for SamplesPanel {
                 self.stop_estimates(shared);
                 if let (Some((settings, sampler)), Some(map)) = (drawn, shared.map.clone()) {
                     let job = shared.jobs.spawn("samples: power by every strategy", move |pr| {
-                        estimate_powers(&map, settings, &sampler, pr).map(|(estimates, _)| estimates)
+                        estimate_powers(&map, settings, sampler, pr).map(|(estimates, _)| estimates)
                     });
                     self.estimates_job = Some((self.result_serial, job));
                 }
