@@ -74,6 +74,8 @@ impl SamplesPanel {
         };
         let Some(map) = shared.map.clone() else { return };
         let (settings, look) = (self.settings, shared.look);
+        // The estimates of the set shown are not wanted once another is on its way.
+        self.stop_estimates(shared);
         self.job_failure = "samples not drawn";
         self.job = Some(shared.jobs.spawn(format!("samples: {}", settings.strategy), move |pr| {
             draw_samples_first(&map, settings, look, pr).map(|(s, sampler)| Some((s, Some((settings, sampler)))))
@@ -85,6 +87,7 @@ impl SamplesPanel {
         let Some(map) = shared.map.clone() else { return };
         let (settings, look) = (self.settings, shared.look);
         let label = format!("check-samples: {}", path.file_name().unwrap_or_default().to_string_lossy());
+        self.stop_estimates(shared);
         self.job_failure = "samples not checked";
         self.job = Some(
             shared.jobs.spawn(label, move |pr| check_file(&map, &path, settings, look, pr).map(|s| Some((s, None)))),
