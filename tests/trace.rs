@@ -555,7 +555,7 @@ fn the_orbit_draft_is_a_block_preview_of_the_same_estimator() {
 
 #[test]
 fn a_live_study_reports_every_row_as_it_is_measured_and_ends_with_the_full_report() {
-    use envscope::trace::converge::{converge_live, render_reference, ConvergeOptions};
+    use envscope::trace::converge::{converge, render_reference, ConvergeOptions};
     use std::sync::Mutex;
     let s = small(scene("balls"), 24, 16);
     let env = envscope::io::load_default().image;
@@ -576,7 +576,7 @@ fn a_live_study_reports_every_row_as_it_is_measured_and_ends_with_the_full_repor
             .push((r.rows.iter().map(|row| (row.strategy, row.spp)).collect::<Vec<_>>(), r.strategies.len()))
     };
     let mut lights = envscope::trace::render::LightCache::default();
-    let report = converge_live(&s, &env, &reference, info, &options, &Silent::default(), &mut lights, &record).unwrap();
+    let report = converge(&s, &env, &reference, info, &options, &Silent::default(), &mut lights, &record).unwrap();
     let updates = updates.into_inner().unwrap();
     let rows: Vec<_> = report.rows.iter().map(|row| (row.strategy, row.spp)).collect();
     // An update per doubling row measured and per run finished (a run's budget-sized render

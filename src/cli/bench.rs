@@ -737,15 +737,21 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
         t0.elapsed().as_secs_f64()
     );
     drop(pdf);
+    // As the panel does it: the set first, the estimates after.
     let t0 = Instant::now();
-    let samples = crate::model::samples::draw_samples(&map, Default::default(), look, &JobProgress::default())
-        .map_err(|e| CliError::Usage(e.to_string()))?;
+    let (mut samples, sampler) =
+        crate::model::samples::draw_samples_first(&map, Default::default(), look, &JobProgress::default())
+            .map_err(|e| CliError::Usage(e.to_string()))?;
+    let first = t0.elapsed().as_secs_f64();
+    let (_, stages) =
+        crate::model::samples::estimate_powers(&map, Default::default(), sampler, &JobProgress::default())
+            .map_err(|e| CliError::Usage(e.to_string()))?;
+    samples.stages.extend(stages);
     println!(
         "  Samples panel's result ({} draws, chi-square, power by every strategy, images) {:.3} s",
         samples.n,
         t0.elapsed().as_secs_f64()
     );
-    let first: f64 = samples.stages.iter().filter(|(name, _)| !name.starts_with("power by")).map(|s| s.1).sum();
     println!("    first result (draws, chi-square, images; the estimates follow) {first:.3} s");
     for (name, seconds) in &samples.stages {
         println!("    {name:<28} {seconds:.3} s");

@@ -12,7 +12,7 @@ use crate::mapping::{resample, Layout};
 use crate::progress::Silent;
 use crate::scene::Scene;
 use crate::trace::compare::{compare, heatmap, HEATMAP_LOG10_RANGE};
-use crate::trace::converge::{converge_live, render_reference_with, run_label, ConvergeOptions, ReferenceInfo};
+use crate::trace::converge::{converge, render_reference_with, run_label, ConvergeOptions, ReferenceInfo};
 use crate::trace::split_sum::SplitSum;
 use crate::trace::SamplerKind;
 use crate::trace::{EnvFilter, LightStrategy, TraceOptions, Tracer};
@@ -493,7 +493,7 @@ pub fn run_converge(a: &ConvergeArgs) -> CliResult {
             max_spp: a.max_spp.max(1),
         };
         let path_for_errors = a.reference.clone().unwrap_or_else(|| scene_path.clone());
-        converge_live(&scene, &env, &reference, info, &opts, &bar, &mut lights, &|_| {})
+        converge(&scene, &env, &reference, info, &opts, &bar, &mut lights, &|_| {})
             .with_path(&path_for_errors)
             .map_err(CliError::from)
     })??;

@@ -7,7 +7,7 @@ use super::jobs::{JobError, JobProgress, Scaled};
 use crate::image::HdrImage;
 use crate::progress::Progress;
 use crate::scene::Scene;
-use crate::trace::converge::{converge_live, render_reference_with, ConvergeOptions, ConvergeReport};
+use crate::trace::converge::{converge, render_reference_with, ConvergeOptions, ConvergeReport};
 use crate::trace::render::{LightCache, LightStrategy, TraceOptions};
 use crate::trace::sampler::SamplerKind;
 use serde::{Deserialize, Serialize};
@@ -101,7 +101,7 @@ pub fn run_converge(
         }
     };
     let scaled = Scaled { inner: progress, start: 0.2, span: 0.8 };
-    let report = converge_live(scene, env, &reference, info, &opts, &scaled, &mut lights, &publish)?;
+    let report = converge(scene, env, &reference, info, &opts, &scaled, &mut lights, &publish)?;
     progress.update(1.0, "done");
     Ok(ConvergeResult { map_id, scene_name, report })
 }

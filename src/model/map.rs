@@ -30,9 +30,8 @@ pub struct MapData {
     pub texture: Option<crate::io::texture::TextureSummary>,
 }
 
-/// The widest equirect map the app's bakes (Mips) read: wider maps are halved
-/// (power-preserving) towards [`work_width_for`] their face size, never below this.
-/// At 16384 x 8192 a bake needed over 7 GB at full resolution (the map, its sanitized copy, a
+/// The widest equirect map the app's bakes (Mips) read whatever their face size (see
+/// [`work_width_for`]): wider maps are halved (power-preserving). At 16384 x 8192 a bake needed over 7 GB at full resolution (the map, its sanitized copy, a
 /// pyramid, sampling tables) and 2.4 GB at 8192 x 4096. The CLI's `bake` always reads the full
 /// map.
 pub const WORK_MAX_WIDTH: usize = 8192;

@@ -363,11 +363,11 @@ struct Worker {
     /// CPU a few. `None` on hardware adapters (a full step is faster than a draft there) and
     /// with the CPU backend (its own tracer draws the drafts).
     draft_tracer: Option<Box<Tracer>>,
-    /// The draft tracer to build (scene, map, options) once the first image and the split-sum
-    /// products are out, or at the first camera move if that comes sooner: on a 4096-wide map
-    /// it holds a few hundred MB of tables and takes both cores for a moment, which the first
-    /// image and the bake need.
-    draft_wanted: Option<(Scene, Arc<HdrImage>, TraceOptions)>,
+    /// A draft tracer is to be built (for the view built and the map) once the first image and
+    /// the split-sum products are out, or at the first camera move if that comes sooner: on a
+    /// 4096-wide map it holds a few hundred MB of tables and takes both cores for a moment,
+    /// which the first image and the bake need.
+    draft_wanted: bool,
     /// While the camera moves: no accumulation step starts before this (the next drag event
     /// is due sooner than a step would end).
     moving_until: Option<Instant>,
@@ -446,7 +446,7 @@ impl Worker {
             map_note: None,
             draft: None,
             draft_tracer: None,
-            draft_wanted: None,
+            draft_wanted: false,
             moving_until: None,
         }
     }
@@ -531,7 +531,7 @@ impl Worker {
                 }
             }
             self.poll_products();
-            if self.spp() > 0 && self.products_wanted.is_none() && self.products_job.is_none() {
+            if self.draft_wanted && self.spp() > 0 && self.products_wanted.is_none() && self.products_job.is_none() {
                 self.build_draft_tracer();
             }
             if self.paused.load(Ordering::Relaxed) {
@@ -599,9 +599,6 @@ impl Worker {
                     camera_moved = true;
                     if let Some(t) = &mut self.draft_tracer {
                         t.set_camera(&req.scene);
-                    }
-                    if let Some((scene, _, _)) = &mut self.draft_wanted {
-                        scene.camera = req.scene.camera.clone();
                     }
                     let ok = match &mut self.backend {
                         #[cfg(feature = "gpu")]
@@ -688,7 +685,7 @@ impl Worker {
     fn build(&mut self, req: &PreviewRequest, map_id: u64, env: &Arc<HdrImage>) {
         self.backend = None;
         self.draft_tracer = None;
-        self.draft_wanted = None;
+        self.draft_wanted = false;
         self.draft = None;
         self.moving_until = None;
         self.split_uploaded = None;
@@ -771,7 +768,7 @@ impl Worker {
     /// The GPU tracer for `req` (or the CPU tracer when the device is the CPU or the GPU
     /// cannot take it), with the status saying which runs.
     fn build_tracer(&mut self, req: &PreviewRequest, env: &Arc<HdrImage>) {
-        let options = TraceOptions { strategy: req.strategy, ..Default::default() };
+        let options = trace_options(req);
         let mut notice = None;
         #[cfg(not(feature = "gpu"))]
         if req.device == Device::Gpu {
@@ -787,7 +784,7 @@ impl Worker {
                 Ok(ctx) => match GpuTracer::new(ctx.clone(), &req.scene, env, options) {
                     Ok(t) => {
                         if ctx.adapter_info.device_type == wgpu::DeviceType::Cpu {
-                            self.draft_wanted = Some((req.scene.clone(), env.clone(), options));
+                            self.draft_wanted = true;
                         }
                         let device = format!("wgpu: {}", ctx.describe());
                         let notes: Vec<PlanNote> =
@@ -858,10 +855,13 @@ impl Worker {
         self.split_spp = if matches!(self.backend, Some(Backend::Cpu { .. })) { cpu_spp } else { gpu_spp };
     }
 
-    /// Build the draft tracer asked for (see `draft_wanted`), if one is.
+    /// Build the draft tracer asked for (see `draft_wanted`), if one is, for the view built.
     fn build_draft_tracer(&mut self) {
-        if let Some((scene, env, options)) = self.draft_wanted.take() {
-            self.draft_tracer = Some(Box::new(Tracer::new(&scene, &env, options)));
+        if !std::mem::take(&mut self.draft_wanted) {
+            return;
+        }
+        if let (Some(req), Some((_, env))) = (&self.built, &self.map) {
+            self.draft_tracer = Some(Box::new(Tracer::new(&req.scene, env, trace_options(req))));
         }
     }
 
@@ -1187,6 +1187,11 @@ impl Worker {
         self.request = Some(user);
         self.built = None;
     }
+}
+
+/// The tracer options of the preview's `req` (the backend's and the draft tracer's).
+fn trace_options(req: &PreviewRequest) -> TraceOptions {
+    TraceOptions { strategy: req.strategy, ..Default::default() }
 }
 
 /// What [`bake_products`] gives: the products, the panel's note on them and the bake's seconds.

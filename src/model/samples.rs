@@ -224,26 +224,28 @@ pub fn estimate_powers(
     let (strategy, n, seed) = (settings.strategy, settings.n(), settings.seed);
     let lookup = LuminanceLookup::new(&map.image, map.layout);
     let estimate = |s: &EnvSampler| sampling::estimate_power(s, &lookup, n, seed ^ 0x5eed, Some(map.stats.total_power));
-    let mut order: Vec<Strategy> = Strategy::ALL.to_vec();
-    order.sort_by_key(|s| *s != strategy);
-    let mut done: Vec<(Strategy, Estimate, f64)> = Vec::new();
-    let mut own = Some(sampler);
-    for (i, s) in order.into_iter().enumerate() {
+    let t = Instant::now();
+    let mut own = Some((estimate(&sampler), t.elapsed().as_secs_f64()));
+    drop(sampler);
+    let mut estimates = Vec::new();
+    let mut stages = Vec::new();
+    for (i, s) in Strategy::ALL.into_iter().enumerate() {
         if progress.cancelled() {
             return Err(JobError::Cancelled);
         }
         let t = Instant::now();
         progress.update(i as f64 / Strategy::ALL.len() as f64, &format!("estimating power: {s}"));
-        let e = match own.take().filter(|_| s == strategy) {
-            Some(own) => estimate(&own),
-            None => estimate(&EnvSampler::build(&map.image, map.layout, s, Default::default())),
+        let (e, seconds) = match own.take_if(|_| s == strategy) {
+            Some(done) => done,
+            None => {
+                (estimate(&EnvSampler::build(&map.image, map.layout, s, Default::default())), t.elapsed().as_secs_f64())
+            }
         };
-        done.push((s, e, t.elapsed().as_secs_f64()));
+        estimates.push(e);
+        stages.push((format!("power by {s}"), seconds));
     }
-    done.sort_by_key(|(s, _, _)| Strategy::ALL.iter().position(|a| a == s));
     progress.update(1.0, "done");
-    let stages = done.iter().map(|(s, _, secs)| (format!("power by {s}"), *secs)).collect();
-    Ok((done.into_iter().map(|(_, e, _)| e).collect(), stages))
+    Ok((estimates, stages))
 }
 
 /// Read the sample CSV at `path` (directions as `settings.frame` says) and check it against

@@ -135,24 +135,12 @@ pub fn render_reference_with(
     Ok((mean, info))
 }
 
-/// Run the convergence study against `reference`.
-pub fn converge(
-    scene: &Scene,
-    env: &HdrImage,
-    reference: &HdrImage,
-    reference_info: ReferenceInfo,
-    opts: &ConvergeOptions,
-    progress: &dyn Progress,
-) -> Result<ConvergeReport, ErrorKind> {
-    converge_live(scene, env, reference, reference_info, opts, progress, &mut LightCache::default(), &|_| {})
-}
-
-/// [`converge`] with the tracers' lights from `lights` (each light sampler's tables built once
-/// for the map, shared with the reference's tracer when it came from there too), giving
-/// `on_update` the report so far after every row (the Convergence panel draws the curves as
-/// they are measured).
+/// Run the convergence study against `reference`, the tracers' lights from `lights` (each
+/// light sampler's tables built once for the map, shared with the reference's tracer when it
+/// came from there too), giving `on_update` the report so far after every row (the Convergence
+/// panel draws the curves as they are measured).
 #[allow(clippy::too_many_arguments)]
-pub fn converge_live(
+pub fn converge(
     scene: &Scene,
     env: &HdrImage,
     reference: &HdrImage,
@@ -176,14 +164,16 @@ pub fn converge_live(
         rows: run_rows.concat(),
         strategies: run_summaries.iter().flatten().cloned().collect(),
     };
-    // Runs drawing from the same light sampler go one after the other, those of the
-    // reference's (mis: the env sampler) first, so that each sampler's tables are built once
-    // while `lights` holds one light at a time. Seeds stay those of the order asked for.
+    // Runs drawing from the same light sampler go one after the other, those of the sampler
+    // `lights` holds (the reference's, when it was rendered with it) first, so that each
+    // sampler's tables are built once while `lights` holds one light at a time. Seeds stay
+    // those of the order asked for.
+    let held = lights.held_sampler();
     let first_with = |sampler| runs.iter().position(|r| r.0.light_sampler() == sampler).unwrap_or(0);
     let mut order: Vec<usize> = (0..runs.len()).collect();
     order.sort_by_key(|&i| {
         let sampler = runs[i].0.light_sampler();
-        if sampler == LightStrategy::Mis.light_sampler() {
+        if held == Some(sampler) {
             0
         } else {
             1 + first_with(sampler)

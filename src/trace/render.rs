@@ -404,6 +404,12 @@ struct LightKey {
 }
 
 impl LightCache {
+    /// The light sampler of the light held (`Some(None)`: a light that samples nothing), if
+    /// one is held.
+    pub fn held_sampler(&self) -> Option<Option<Strategy>> {
+        self.built.as_ref().map(|(key, _)| key.sample_with)
+    }
+
     fn get(&mut self, env: &HdrImage, key: LightKey) -> std::sync::Arc<EnvLight> {
         if let Some((_, light)) = self.built.as_ref().filter(|(k, _)| *k == key) {
             return light.clone();

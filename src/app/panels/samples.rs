@@ -336,7 +336,6 @@ impl Panel for SamplesPanel {
             Some(Ok(Some((s, drawn)))) if s.map_id == shared.map_id() => {
                 self.result = Some(s);
                 self.result_serial += 1;
-                self.stop_estimates(shared);
                 if let (Some((settings, sampler)), Some(map)) = (drawn, shared.map.clone()) {
                     let job = shared.jobs.spawn("samples: power by every strategy", move |pr| {
                         estimate_powers(&map, settings, sampler, pr).map(|(estimates, _)| estimates)

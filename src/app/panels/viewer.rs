@@ -226,7 +226,7 @@ pub struct ViewerPanel {
     /// search is over a second of both cores and 300 MB, which a map opened on another panel
     /// would pay beside that panel's own work.
     pub lights: Option<(u64, Arc<Detection>)>,
-    lights_job: Option<(u64, Job<(u64, Detection)>)>,
+    lights_job: Option<(u64, Job<Detection>)>,
     /// The last export of the extracted lights, and the job writing one.
     pub lights_exported: Option<(PathBuf, Vec<PathBuf>)>,
     export_lights_job: Option<Job<(PathBuf, Vec<PathBuf>)>>,
@@ -266,10 +266,7 @@ impl ViewerPanel {
             shared.jobs.cancel(old.id());
         }
         let id = a.id;
-        self.lights_job = Some((
-            id,
-            shared.jobs.spawn("finding the lights", move |pr| lights_model::detect(&a, pr).map(|d| (a.id, d))),
-        ));
+        self.lights_job = Some((id, shared.jobs.spawn("finding the lights", move |pr| lights_model::detect(&a, pr))));
     }
 
     /// Show the map with its lights removed as B (beside A with the split line).
@@ -1121,19 +1118,19 @@ impl Panel for ViewerPanel {
             Some(Err(e)) => shared.job_ended("FLIP not computed", e),
             None => {}
         }
-        let lights_done = self.lights_job.as_ref().and_then(|(_, job)| job.poll());
+        let lights_done = self.lights_job.as_ref().and_then(|(id, job)| Some((*id, job.poll()?)));
         if lights_done.is_some() {
             self.lights_job = None;
         }
         match lights_done {
-            Some(Ok((id, det))) => {
+            Some((id, Ok(det))) => {
                 let warnings = det.report.clipping_warnings();
                 if !warnings.is_empty() && shared.map.as_ref().is_some_and(|m| m.id == id) {
                     shared.toast(warnings[0].clone(), (warnings.len() > 1).then(|| warnings[1..].join("; ")), false);
                 }
                 self.lights = Some((id, Arc::new(det)));
             }
-            Some(Err(e)) => shared.job_ended("lights not found", e),
+            Some((_, Err(e))) => shared.job_ended("lights not found", e),
             None => {}
         }
         match take_finished(&mut self.export_lights_job) {
