@@ -555,11 +555,14 @@ fn the_orbit_draft_is_a_block_preview_of_the_same_estimator() {
 
 #[test]
 fn a_live_study_reports_every_row_as_it_is_measured_and_ends_with_the_full_report() {
-    use envscope::trace::converge::{converge, render_reference, ConvergeOptions};
+    use envscope::trace::converge::{converge, render_reference_with, ConvergeOptions};
     use std::sync::Mutex;
     let s = small(scene("balls"), 24, 16);
     let env = envscope::io::load_default().image;
-    let (reference, info) = render_reference(&s, &env, opts(LightStrategy::Mis), 16, 7, &Silent::default()).unwrap();
+    // The reference's tracer leaves its light (the env sampler's) in the cache the study reads.
+    let mut lights = envscope::trace::render::LightCache::default();
+    let (reference, info) =
+        render_reference_with(&s, &env, opts(LightStrategy::Mis), 16, 7, &Silent::default(), &mut lights).unwrap();
     let options = ConvergeOptions {
         strategies: vec![LightStrategy::Bsdf, LightStrategy::Mis],
         samplers: vec![SamplerKind::Independent],
@@ -575,7 +578,6 @@ fn a_live_study_reports_every_row_as_it_is_measured_and_ends_with_the_full_repor
             .unwrap()
             .push((r.rows.iter().map(|row| (row.strategy, row.spp)).collect::<Vec<_>>(), r.strategies.len()))
     };
-    let mut lights = envscope::trace::render::LightCache::default();
     let report = converge(&s, &env, &reference, info, &options, &Silent::default(), &mut lights, &record).unwrap();
     let updates = updates.into_inner().unwrap();
     let rows: Vec<_> = report.rows.iter().map(|row| (row.strategy, row.spp)).collect();
@@ -604,6 +606,23 @@ fn a_live_study_reports_every_row_as_it_is_measured_and_ends_with_the_full_repor
     assert_eq!(updates[0].0, [(LightStrategy::Mis, 1)], "mis (the reference's light) runs first");
     // The first update comes with the first row, before any run is finished.
     assert_eq!((updates[0].0.len(), updates[0].1), (1, 0));
+    // With nothing in the cache (a reference read from a file) the runs go in the order asked
+    // for, and the rows are the same.
+    let first_run = Mutex::new(None);
+    let note_first = |r: &envscope::trace::converge::ConvergeReport| {
+        first_run.lock().unwrap().get_or_insert(r.rows[0].strategy);
+    };
+    let mut empty = envscope::trace::render::LightCache::default();
+    let again =
+        converge(&s, &env, &reference, report.reference.clone(), &options, &Silent::default(), &mut empty, &note_first)
+            .unwrap();
+    assert_eq!(first_run.into_inner().unwrap(), Some(LightStrategy::Bsdf));
+    // Each run's first render (1 spp; the later ones depend on the timings).
+    let firsts = |r: &envscope::trace::converge::ConvergeReport| {
+        r.rows.iter().filter(|row| row.spp == 1).map(|row| (row.strategy, row.relmse)).collect::<Vec<_>>()
+    };
+    assert_eq!(firsts(&report), firsts(&again), "a run's renders do not depend on the order the runs went in");
+    assert_eq!(firsts(&report).len(), 2);
 }
 
 #[test]
