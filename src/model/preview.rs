@@ -397,6 +397,9 @@ const DRAFT_STRIDE: usize = 2;
 /// only drafts and each move is answered within one draft, not behind a step.
 const MOVE_SETTLE: Duration = Duration::from_millis(40);
 
+/// The status's activity while the worker's own split-sum bake is wanted or running.
+const BAKING_PRODUCTS: &str = "baking split-sum products";
+
 /// The widest map the preview traces (larger maps are halved; see `Worker::reduce`).
 pub const PREVIEW_MAX_WIDTH: usize = 4096;
 
@@ -467,6 +470,52 @@ impl Worker {
         }
     }
 
+    /// Take one message from the UI; false on `Shutdown`.
+    fn handle(&mut self, m: Msg) -> bool {
+        match m {
+            Msg::Shutdown => return false,
+            Msg::Request(r, id, env, serial) => {
+                if self.map.as_ref().is_none_or(|(m, _)| *m != id) {
+                    self.map = Some((id, self.reduce(env)));
+                }
+                self.request = Some(*r);
+                self.request_serial = serial;
+            }
+            Msg::RenderReference(spp) => {
+                self.sync();
+                self.render_reference(spp);
+            }
+            Msg::LoadReference(img, source) => {
+                self.load_reference(img, source);
+                self.set_status(|s| s.activity = None);
+            }
+            Msg::ClearReference => {
+                self.reference = None;
+                self.live.clear();
+                self.set_status(|s| {
+                    s.reference = None;
+                    s.reference_relmse = None;
+                    s.live.clear();
+                });
+            }
+            Msg::RunAll(seconds, reference_spp) => {
+                self.sync();
+                self.run_all(seconds, reference_spp);
+            }
+            Msg::Products(id, products, note) => {
+                if self.products_job.as_ref().is_some_and(|(m, _)| *m == id) {
+                    // Baked elsewhere (the Mips panel): this bake's result is not needed.
+                    self.products_job = None;
+                }
+                if self.products_wanted.as_ref().is_some_and(|(m, _, _)| *m == id) {
+                    self.products_wanted = None;
+                }
+                self.take_products(id, products, note, 0.0);
+            }
+        }
+        true
+    }
+
     fn run(&mut self, rx: Receiver<Msg>) {
         loop {
             let settle = self.moving_until.and_then(|t| t.checked_duration_since(Instant::now()));
@@ -487,46 +536,8 @@ impl Worker {
                 let mut msgs = vec![m];
                 msgs.extend(rx.try_iter());
                 for m in msgs {
-                    match m {
-                        Msg::Shutdown => return,
-                        Msg::Request(r, id, env, serial) => {
-                            if self.map.as_ref().is_none_or(|(m, _)| *m != id) {
-                                self.map = Some((id, self.reduce(env)));
-                            }
-                            self.request = Some(*r);
-                            self.request_serial = serial;
-                        }
-                        Msg::RenderReference(spp) => {
-                            self.sync();
-                            self.render_reference(spp);
-                        }
-                        Msg::LoadReference(img, source) => {
-                            self.load_reference(img, source);
-                            self.set_status(|s| s.activity = None);
-                        }
-                        Msg::ClearReference => {
-                            self.reference = None;
-                            self.live.clear();
-                            self.set_status(|s| {
-                                s.reference = None;
-                                s.reference_relmse = None;
-                                s.live.clear();
-                            });
-                        }
-                        Msg::RunAll(seconds, reference_spp) => {
-                            self.sync();
-                            self.run_all(seconds, reference_spp);
-                        }
-                        Msg::Products(id, products, note) => {
-                            if self.products_job.as_ref().is_some_and(|(m, _)| *m == id) {
-                                // Baked elsewhere (the Mips panel): this bake's result is not needed.
-                                self.products_job = None;
-                            }
-                            if self.products_wanted.as_ref().is_some_and(|(m, _, _)| *m == id) {
-                                self.products_wanted = None;
-                            }
-                            self.take_products(id, products, note, 0.0);
-                        }
+                    if !self.handle(m) {
+                        return;
                     }
                 }
             }
@@ -693,7 +704,7 @@ impl Worker {
         let baking = self.products_job.as_ref().is_some_and(|(id, _)| *id == map_id);
         if !have && !baking {
             self.set_status(|s| {
-                s.activity = Some(("baking split-sum products".into(), 0.0));
+                s.activity = Some((BAKING_PRODUCTS.into(), 0.0));
                 s.baking_products = true;
             });
             self.products_wanted = Some((map_id, env.clone(), req.scene.suns()));
@@ -762,7 +773,14 @@ impl Worker {
         // Only now: a reader that sees the bake over sees its images (or the accumulation that
         // brings them) too. Another map's bake may be waiting.
         let waiting = self.products_wanted.is_some() || self.products_job.is_some();
-        self.set_status(|s| s.baking_products = waiting);
+        self.set_status(|s| {
+            s.baking_products = waiting;
+            // Products that came from elsewhere end the wait the build announced, whether the
+            // bake here had started or not (its result is dropped).
+            if !waiting && s.activity.as_ref().is_some_and(|(label, _)| label == BAKING_PRODUCTS) {
+                s.activity = None;
+            }
+        });
     }
 
     /// The GPU tracer for `req` (or the CPU tracer when the device is the CPU or the GPU
@@ -1301,5 +1319,56 @@ impl ScenePick {
     /// The scene with the camera on the orbit.
     pub fn current(&self) -> Scene {
         self.orbit.apply(&self.edited)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn worker_with_view(env: &Arc<HdrImage>) -> Worker {
+        let status: Arc<Mutex<PreviewStatus>> = Default::default();
+        let mut w = Worker::new(status, Default::default(), Default::default(), Box::new(|| {}));
+        let mut scene = ScenePick::builtin("balls").current();
+        scene.image.width = 16;
+        scene.image.height = 12;
+        let request = PreviewRequest {
+            scene,
+            strategy: Default::default(),
+            device: Device::Cpu,
+            target_spp: 2,
+            seed: 1,
+            look: Default::default(),
+            error_metric: Default::default(),
+        };
+        assert!(w.handle(Msg::Request(Box::new(request), 7, env.clone(), 1)));
+        w.sync();
+        let s = w.status.lock().unwrap();
+        assert!(s.baking_products && s.activity.as_ref().is_some_and(|(l, _)| l == BAKING_PRODUCTS));
+        drop(s);
+        w
+    }
+
+    /// Products from the Mips bake end the wait for the worker's own bake, whether they come
+    /// before that bake started (it waits for the first image) or while it runs: the status
+    /// names no bake and the worker is not busy for it. (A CI run once waited forever here.)
+    #[test]
+    fn products_from_elsewhere_end_the_wait_for_the_own_bake_before_or_during_it() {
+        let env = Arc::new(HdrImage::filled(32, 16, [0.5, 0.6, 0.7]));
+        let (products, _, _) = bake_products(&env, &[]).unwrap();
+        let products = Arc::new(products);
+        for bake_started in [false, true] {
+            let mut w = worker_with_view(&env);
+            if bake_started {
+                w.step();
+                w.poll_products();
+                assert!(w.products_job.is_some(), "the first image is out: the bake runs");
+            }
+            assert!(w.handle(Msg::Products(7, products.clone(), "the Mips bake's".into())));
+            let s = w.status.lock().unwrap();
+            assert!(!s.baking_products, "started: {bake_started}");
+            assert_eq!(s.activity, None, "started: {bake_started}");
+            assert_eq!(s.split_note, "the Mips bake's");
+        }
     }
 }
