@@ -102,14 +102,17 @@ impl Statistics {
     }
 }
 
+/// Whether every channel of `row` is finite and non-negative (nearly every row of a real map):
+/// one branch-free pass the compiler vectorises.
+pub(crate) fn row_is_plain(row: &[Rgb]) -> bool {
+    row.iter().fold(true, |all, c| all & c.iter().fold(true, |a, &v| a & (0.0..f32::INFINITY).contains(&v)))
+}
+
 impl RowStats {
     /// Row `y` of a `w x h` map in `layout`, +Inf channels read as `inf_replacement`.
     pub(crate) fn of(row: &[Rgb], y: usize, w: usize, h: usize, layout: Layout, inf_replacement: f32) -> RowStats {
         if layout == Layout::Equirect {
-            let normal = row
-                .iter()
-                .fold(true, |all, c| all & c.iter().fold(true, |a, &v| a & (0.0..f32::INFINITY).contains(&v)));
-            if normal {
+            if row_is_plain(row) {
                 return RowStats::of_plain_equirect_row(row, y, equirect::texel_solid_angle(w, h, y));
             }
         }
@@ -151,7 +154,7 @@ impl RowStats {
     /// An equirect row whose texels are all finite and non-negative (nearly every row of a
     /// real map): sanitizing changes nothing, every texel has the row's solid angle, and the
     /// sums run in four lanes.
-    fn of_plain_equirect_row(row: &[Rgb], y: usize, omega: f64) -> RowStats {
+    pub(crate) fn of_plain_equirect_row(row: &[Rgb], y: usize, omega: f64) -> RowStats {
         const LANES: usize = 4;
         let mut sum = [0.0f64; LANES];
         let mut min = [f64::INFINITY; LANES];

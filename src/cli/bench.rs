@@ -694,6 +694,16 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
     for (name, s) in &map.stages {
         println!("  load stage {name:<14} {s:.3} s");
     }
+    // The statistics, display copy and histogram alone, from the decoded map in memory (the
+    // load gathers them from the rows as they are decoded): median of three.
+    let mut derive_runs: Vec<f64> = (0..3)
+        .map(|_| {
+            let t0 = Instant::now();
+            std::hint::black_box(crate::model::display::derive(&map.image, map.layout));
+            t0.elapsed().as_secs_f64()
+        })
+        .collect();
+    derive_runs.sort_by(f64::total_cmp);
     let look = view::Look::default();
     let t0 = Instant::now();
     let rgba = view::to_rgba8(&map.display.image, Some(&map.display.special), &look);
@@ -717,6 +727,11 @@ fn run_app_bench(a: &AppBenchArgs) -> CliResult {
     println!(
         "  app load (decode, statistics, display copy, histogram) {load_s:.3} s ({:.2}x the bare decode)",
         load_s / bare_s
+    );
+    println!(
+        "  statistics, display copy and histogram from the map in memory {:.3} s ({:.2}x the app load)",
+        derive_runs[1],
+        derive_runs[1] / load_s
     );
     println!(
         "  display copy {}x{}; its tone map (a look change) {tonemap_ms:.1} ms; {} bytes",

@@ -288,11 +288,26 @@ impl DeriveSink {
         let mut wsum = 0.0;
         for (i, row) in rows.chunks_exact(w).enumerate() {
             let y = py * k + i;
+            let wy = self.row_weight[y];
+            wsum += wy * k as f64;
+            if crate::stats::row_is_plain(row) {
+                // Nothing to sanitize, classify or count as special: the same sums, without
+                // the per-channel tests (`wy` is the row's texel solid angle).
+                band.rows.push(crate::stats::RowStats::of_plain_equirect_row(row, y, wy));
+                let (z, b) = self.log_bins.add(row, &mut band.histogram);
+                (band.zero, band.bad) = (band.zero + z, band.bad + b);
+                for (a, texels) in acc.iter_mut().zip(row.chunks_exact(k)) {
+                    for c in texels {
+                        for ch in 0..3 {
+                            a[ch] += c[ch] as f64 * wy;
+                        }
+                    }
+                }
+                continue;
+            }
             band.rows.push(crate::stats::RowStats::of(row, y, w, h, Layout::Equirect, self.inf));
             let (z, b) = self.log_bins.add(row, &mut band.histogram);
             (band.zero, band.bad) = (band.zero + z, band.bad + b);
-            let wy = self.row_weight[y];
-            wsum += wy * k as f64;
             for (a, texels) in acc.iter_mut().zip(row.chunks_exact(k)) {
                 for c in texels {
                     for ch in 0..3 {
@@ -713,6 +728,9 @@ impl LogBins {
 
     /// Count `texels` into `counts`; returns (zero or negative, non-finite) texels.
     pub(crate) fn add(&self, texels: &[Rgb], counts: &mut [u64]) -> (u64, u64) {
+        if self.bins <= Self::SUB_BINS && texels.len() <= u32::MAX as usize {
+            return self.add_interleaved(texels, counts);
+        }
         let (mut zero, mut bad) = (0u64, 0u64);
         for p in texels {
             let l = crate::luminance(*p);
@@ -723,6 +741,42 @@ impl LogBins {
             } else {
                 counts[self.bin(l)] += 1;
             }
+        }
+        (zero, bad)
+    }
+
+    /// Bins the interleaved counter takes (on the stack, [`Self::WAYS`] copies).
+    const SUB_BINS: usize = 128;
+    const WAYS: usize = 4;
+
+    /// [`Self::add`] into [`Self::WAYS`] sub-histograms, texel `i` into copy `i % WAYS`: in a
+    /// sky most neighbours fall in one bin, and one counter would make every increment wait for
+    /// the previous one's store.
+    fn add_interleaved(&self, texels: &[Rgb], counts: &mut [u64]) -> (u64, u64) {
+        let mut sub = [[0u32; Self::SUB_BINS]; Self::WAYS];
+        let (mut zero, mut bad) = (0u64, 0u64);
+        let mut count = |way: usize, p: &Rgb| {
+            let l = crate::luminance(*p);
+            if l > 0.0 && l.is_finite() {
+                sub[way][self.bin(l)] += 1;
+            } else if !l.is_finite() {
+                bad += 1;
+            } else {
+                zero += 1;
+            }
+        };
+        let chunks = texels.chunks_exact(Self::WAYS);
+        let tail = chunks.remainder();
+        for c in chunks {
+            for (way, p) in c.iter().enumerate() {
+                count(way, p);
+            }
+        }
+        for p in tail {
+            count(0, p);
+        }
+        for (b, total) in counts.iter_mut().enumerate().take(self.bins) {
+            *total += sub.iter().map(|s| s[b] as u64).sum::<u64>();
         }
         (zero, bad)
     }
