@@ -242,6 +242,12 @@ pub struct EnvscopeApp {
     screenshot: Option<screenshot::Screenshot>,
     /// How often frames are drawn while work runs in the background (progress bars move).
     busy_repaint: std::time::Duration,
+    /// The window is cleared to the panel fill (eframe: [`eframe::App::clear_color`]), so the
+    /// side, top, bottom and central panels draw no background of their own: on a software
+    /// renderer (lavapipe) each full-window layer costs tens of milliseconds of CPU a frame
+    /// (measured at 1100x700: 0.9 -> 0.5 s of rasterizer time over a screenshot run). Off where
+    /// something else renders the UI (egui_kittest), which clears to its own colour.
+    pub(crate) panels_over_clear: bool,
 }
 
 /// Frame interval while background work runs: 20 frames a second on a GPU. A software
@@ -326,6 +332,7 @@ impl EnvscopeApp {
             load_job: None,
             screenshot: opts.screenshot.clone().map(screenshot::Screenshot::new),
             busy_repaint: BUSY_REPAINT_GPU,
+            panels_over_clear: false,
         };
         match first_load {
             Some(job) => {
@@ -526,6 +533,11 @@ impl EnvscopeApp {
 const SETTINGS_KEY: &str = "envscope-settings";
 
 impl eframe::App for EnvscopeApp {
+    fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
+        // What the panels would have painted (see `panels_over_clear`).
+        visuals.panel_fill.to_normalized_gamma_f32()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         self.last_frame_cpu_ms = frame.info().cpu_usage.map(|s| s * 1000.0);
         EnvscopeApp::ui(self, ui);
@@ -586,6 +598,7 @@ pub fn run(opts: AppOptions) -> Result<(), AppError> {
             let _ = context.set(cc.egui_ctx.clone());
             let mut app = EnvscopeApp::with_jobs(settings, &opts, Some(cc.egui_ctx.clone()), jobs, Some(first_load));
             app.screenshot_result = result_for_app;
+            app.panels_over_clear = true;
             let software = cc
                 .wgpu_render_state
                 .as_ref()

@@ -8,27 +8,32 @@ use eframe::egui::{self, Color32};
 
 /// Draw the whole app.
 pub fn draw(app: &mut EnvscopeApp, ui: &mut egui::Ui) {
-    egui::Panel::top("menu").show(ui, |ui| top_bar(app, ui));
+    let fill = |f: egui::Frame| if app.panels_over_clear { f.fill(Color32::TRANSPARENT) } else { f };
+    let (side, centre) = (fill(egui::Frame::side_top_panel(ui.style())), fill(egui::Frame::central_panel(ui.style())));
+    egui::Panel::top("menu").frame(side).show(ui, |ui| top_bar(app, ui));
     if !app.presentation {
-        egui::Panel::bottom("status").show(ui, |ui| status_bar(app, ui));
+        egui::Panel::bottom("status").frame(side).show(ui, |ui| status_bar(app, ui));
     }
     let shown = app.shown;
     let controls = app.controls_shown && !app.presentation;
     let EnvscopeApp { shared, panels, help, .. } = app;
     let panel: &mut dyn Panel = panels.get_mut(shown);
     if controls {
-        egui::Panel::left("controls").default_size(290.0).size_range(220.0..=480.0).resizable(true).show(ui, |ui| {
-            // Each tab keeps its own scroll position. Content wider than the panel scrolls
-            // sideways instead of widening it, so the panel keeps the width the user gave it
-            // on every tab.
-            egui::ScrollArea::both()
-                .id_salt(("controls", shown))
-                .auto_shrink([false, false])
-                .show(ui, |ui| panel.controls(ui, shared));
-        });
+        egui::Panel::left("controls").default_size(290.0).size_range(220.0..=480.0).resizable(true).frame(side).show(
+            ui,
+            |ui| {
+                // Each tab keeps its own scroll position. Content wider than the panel scrolls
+                // sideways instead of widening it, so the panel keeps the width the user gave it
+                // on every tab.
+                egui::ScrollArea::both()
+                    .id_salt(("controls", shown))
+                    .auto_shrink([false, false])
+                    .show(ui, |ui| panel.controls(ui, shared));
+            },
+        );
     }
     shared.probe_seen = false;
-    egui::CentralPanel::default().show(ui, |ui| panel.view(ui, shared));
+    egui::CentralPanel::default().frame(centre).show(ui, |ui| panel.view(ui, shared));
     if !shared.probe_seen && shared.probe.is_some() {
         // Nothing under the cursor reads the map this frame (it left the image, or the tab
         // changed). The status bar was drawn before the centre, so draw once more without it.
