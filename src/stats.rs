@@ -111,10 +111,8 @@ pub(crate) fn row_is_plain(row: &[Rgb]) -> bool {
 impl RowStats {
     /// Row `y` of a `w x h` map in `layout`, +Inf channels read as `inf_replacement`.
     pub(crate) fn of(row: &[Rgb], y: usize, w: usize, h: usize, layout: Layout, inf_replacement: f32) -> RowStats {
-        if layout == Layout::Equirect {
-            if row_is_plain(row) {
-                return RowStats::of_plain_equirect_row(row, y, equirect::texel_solid_angle(w, h, y));
-            }
+        if layout == Layout::Equirect && row_is_plain(row) {
+            return RowStats::of_plain_equirect_row(row, y, equirect::texel_solid_angle(w, h, y));
         }
         let mut acc = RowStats::default();
         let equirect_omega = (layout == Layout::Equirect).then(|| equirect::texel_solid_angle(w, h, y));
