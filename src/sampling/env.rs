@@ -749,15 +749,18 @@ fn equirect_row_weights(row: &[crate::image::Rgb], weights: &mut [f64]) -> (f64,
     let (mut sum, mut min) = ([0.0f64; 4], [f64::INFINITY; 4]);
     let lanes = weights.chunks_exact(4);
     let tail = lanes.remainder();
+    // The weights are finite (`clean`), so a plain comparison is `f64::min` here, and unlike
+    // it (NaN rules) compiles to one vector minimum: the four lanes are one AVX register.
+    let less = |a: f64, b: f64| if a < b { a } else { b };
     for c in lanes {
         for i in 0..4 {
             sum[i] += c[i];
-            min[i] = min[i].min(c[i]);
+            min[i] = less(c[i], min[i]);
         }
     }
     for (i, &v) in tail.iter().enumerate() {
         sum[i] += v;
-        min[i] = min[i].min(v);
+        min[i] = less(v, min[i]);
     }
     let (changed, pos_inf) = row.iter().fold((0u64, false), |(n, inf), p| {
         let bad = !p.iter().fold(true, |ok, &c| ok & (0.0..f32::INFINITY).contains(&c));
