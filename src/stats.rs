@@ -159,12 +159,15 @@ impl RowStats {
         let mut max = [f64::NEG_INFINITY; LANES];
         let chunks = row.chunks_exact(LANES);
         let tail = chunks.remainder();
+        // Finite non-negative channels give no NaN luminance, so plain comparisons are
+        // `f64::min` / `max` here and compile to vector minima and maxima (`f64::min`'s NaN
+        // rule keeps the lanes scalar).
         for c in chunks {
             for i in 0..LANES {
                 let l = luminance(c[i]) as f64;
                 sum[i] += l;
-                min[i] = min[i].min(l);
-                max[i] = max[i].max(l);
+                min[i] = if l < min[i] { l } else { min[i] };
+                max[i] = if l > max[i] { l } else { max[i] };
             }
         }
         let mut total: f64 = sum.iter().sum();
