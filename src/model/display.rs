@@ -290,30 +290,27 @@ impl DeriveSink {
             let y = py * k + i;
             let wy = self.row_weight[y];
             wsum += wy * k as f64;
-            if crate::stats::row_is_plain(row) {
-                // Nothing to sanitize, classify or count as special: the same sums, without
-                // the per-channel tests (`wy` is the row's texel solid angle).
-                band.rows.push(crate::stats::RowStats::of_plain_equirect_row(row, y, wy));
-                let (z, b) = self.log_bins.add(row, &mut band.histogram);
-                (band.zero, band.bad) = (band.zero + z, band.bad + b);
-                for (a, texels) in acc.iter_mut().zip(row.chunks_exact(k)) {
-                    for c in texels {
-                        for ch in 0..3 {
-                            a[ch] += c[ch] as f64 * wy;
-                        }
-                    }
-                }
-                continue;
-            }
-            band.rows.push(crate::stats::RowStats::of(row, y, w, h, Layout::Equirect, self.inf));
+            // Nearly every row of a real map is plain (every channel finite and non-negative):
+            // nothing to sanitize, classify or count as special, so its sums skip those tests.
+            let plain = crate::stats::row_is_plain(row);
+            band.rows.push(if plain {
+                crate::stats::RowStats::of_plain_equirect_row(row, y, wy)
+            } else {
+                crate::stats::RowStats::of(row, y, w, h, Layout::Equirect, self.inf)
+            });
             let (z, b) = self.log_bins.add(row, &mut band.histogram);
             (band.zero, band.bad) = (band.zero + z, band.bad + b);
+            let inf = self.inf;
+            let texel = |c: f32| if plain { c } else { crate::image::sanitize_channel(c, inf) };
             for (a, texels) in acc.iter_mut().zip(row.chunks_exact(k)) {
                 for c in texels {
                     for ch in 0..3 {
-                        a[ch] += crate::image::sanitize_channel(c[ch], self.inf) as f64 * wy;
+                        a[ch] += texel(c[ch]) as f64 * wy;
                     }
                 }
+            }
+            if plain {
+                continue;
             }
             for (x, &c) in row.iter().enumerate() {
                 // Most texels are finite and non-negative: one test, then on.
