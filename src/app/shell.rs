@@ -266,3 +266,41 @@ fn toasts(shared: &mut Shared, ctx: &egui::Context) {
         shared.push(Command::DismissToast(i));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::app::{AppOptions, Settings};
+
+    /// Rectangles filled with the panel colour that cover at least 5% of a 1000x700 window,
+    /// in the second frame the app draws.
+    fn large_panel_fills(panels_over_clear: bool) -> usize {
+        let ctx = egui::Context::default();
+        let mut app = EnvscopeApp::new(Settings::default(), &AppOptions::default(), None);
+        app.panels_over_clear = panels_over_clear;
+        let window = egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(1000.0, 700.0));
+        let input = egui::RawInput { screen_rect: Some(window), ..Default::default() };
+        let mut fills = 0;
+        for _ in 0..2 {
+            let out = ctx.run_ui(input.clone(), |ui| app.ui(ui));
+            let panel_fill = ctx.global_style().visuals.panel_fill;
+            fills = out
+                .shapes
+                .iter()
+                .filter(|c| match &c.shape {
+                    egui::Shape::Rect(r) => r.fill == panel_fill && r.rect.area() >= 0.05 * window.area(),
+                    _ => false,
+                })
+                .count();
+        }
+        fills
+    }
+
+    /// In the real window the panels leave their background to the clear colour (one layer less
+    /// for a software rasterizer to fill); elsewhere (egui_kittest) they paint it.
+    #[test]
+    fn panels_paint_no_background_over_the_clear_colour() {
+        assert!(large_panel_fills(false) >= 2, "the side and central panels fill themselves");
+        assert_eq!(large_panel_fills(true), 0);
+    }
+}
