@@ -26,6 +26,26 @@ impl Progress for Silent {
     }
 }
 
+/// A part of a job: fraction `f` of the part is `start + span * f` of the whole, reported to
+/// `inner` under the part's own stage names; cancellation is the whole job's. A `span` of 0
+/// forwards only the cancellation (the part's own fractions would move the bar backwards).
+pub struct Part<'a> {
+    pub inner: &'a dyn Progress,
+    pub start: f64,
+    pub span: f64,
+}
+
+impl Progress for Part<'_> {
+    fn update(&self, fraction: f64, stage: &str) {
+        if self.span > 0.0 {
+            self.inner.update(self.start + self.span * fraction.clamp(0.0, 1.0), stage);
+        }
+    }
+    fn cancelled(&self) -> bool {
+        self.inner.cancelled()
+    }
+}
+
 /// Set once the user interrupts the process (the CLI's Ctrl-C handler): long work stops at its
 /// next check and no output is written after it ([`crate::io::write_atomic`] refuses).
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);

@@ -625,6 +625,41 @@ fn a_live_study_reports_every_row_as_it_is_measured_and_ends_with_the_full_repor
     assert_eq!(firsts(&report).len(), 2);
 }
 
+/// The bar of a study (reference then runs) only moves forward: the renders inside report
+/// within their share of it, not over it (a doubling render's own 0..1 used to pull it back).
+#[test]
+fn a_studys_progress_never_goes_backwards() {
+    use envscope::trace::converge::{converge, render_reference_with, ConvergeOptions};
+    use std::sync::Mutex;
+    struct Record(Mutex<Vec<f64>>);
+    impl envscope::progress::Progress for Record {
+        fn update(&self, fraction: f64, _stage: &str) {
+            self.0.lock().unwrap().push(fraction);
+        }
+    }
+    let s = small(scene("balls"), 24, 16);
+    let env = envscope::io::load_default().image;
+    let mut lights = envscope::trace::render::LightCache::default();
+    let reference_bar = Record(Mutex::new(Vec::new()));
+    let (reference, info) =
+        render_reference_with(&s, &env, opts(LightStrategy::Mis), 16, 7, &reference_bar, &mut lights).unwrap();
+    let options = ConvergeOptions {
+        strategies: vec![LightStrategy::Bsdf, LightStrategy::Mis],
+        samplers: vec![SamplerKind::Independent],
+        max_seconds: 0.05,
+        seed: 3,
+        trace: TraceOptions::default(),
+        max_spp: 64,
+    };
+    let study_bar = Record(Mutex::new(Vec::new()));
+    converge(&s, &env, &reference, info, &options, &study_bar, &mut lights, &|_| {}).unwrap();
+    for (name, bar) in [("reference", reference_bar), ("study", study_bar)] {
+        let f = bar.0.into_inner().unwrap();
+        assert!(f.len() >= 2, "{name}: {f:?}");
+        assert!(f.windows(2).all(|w| w[1] >= w[0]) && f.iter().all(|x| (0.0..=1.0).contains(x)), "{name}: {f:?}");
+    }
+}
+
 #[test]
 fn tracers_sharing_a_light_cache_share_the_light_and_render_as_if_built_alone() {
     use envscope::trace::render::LightCache;

@@ -111,8 +111,16 @@ pub fn render_reference_with(
 ) -> Result<(HdrImage, ReferenceInfo), ErrorKind> {
     let tracer = Tracer::with_lights(scene, env, options, lights);
     let half = (spp / 2).max(1);
-    let a = tracer.render(half, mix_seed(seed, 0xA11CE, 1), progress)?;
-    let b = tracer.render(half, mix_seed(seed, 0xA11CE, 2), progress)?;
+    let a = tracer.render(
+        half,
+        mix_seed(seed, 0xA11CE, 1),
+        &crate::progress::Part { inner: progress, start: 0.0, span: 0.5 },
+    )?;
+    let b = tracer.render(
+        half,
+        mix_seed(seed, 0xA11CE, 2),
+        &crate::progress::Part { inner: progress, start: 0.5, span: 0.5 },
+    )?;
     let mean = HdrImage::from_fn(a.image.width(), a.image.height(), |x, y| {
         let (p, q) = (a.image.get(x, y), b.image.get(x, y));
         [0, 1, 2].map(|k| 0.5 * (p[k] + q[k]))
@@ -208,7 +216,9 @@ pub fn converge(
             })
         };
         let (last_spp, last_seconds) = loop {
-            let r = tracer.render(spp, mix_seed(opts.seed, si as u64 + 1, k), progress)?;
+            // The doubling renders are short: the bar moves after each, not within.
+            let quiet = crate::progress::Part { inner: progress, start: 0.0, span: 0.0 };
+            let r = tracer.render(spp, mix_seed(opts.seed, si as u64 + 1, k), &quiet)?;
             k += 1;
             run_rows[si].push(score(&r, false)?);
             on_update(&report_of(&run_rows, &run_summaries));
@@ -225,7 +235,9 @@ pub fn converge(
         let rate = last_spp as f64 / last_seconds.max(1e-9);
         let budget_spp = ((rate * opts.max_seconds) as u64).clamp(1, opts.max_spp as u64) as u32;
         let (relmse_at_budget, seconds_at_budget, sps) = if budget_spp > last_spp {
-            let r = tracer.render(budget_spp, mix_seed(opts.seed, si as u64 + 1, k), progress)?;
+            // The render sized to the budget: the second half of this run's share of the bar.
+            let part = crate::progress::Part { inner: progress, start: (done as f64 + 0.5) / n, span: 0.5 / n };
+            let r = tracer.render(budget_spp, mix_seed(opts.seed, si as u64 + 1, k), &part)?;
             let row = score(&r, true)?;
             let out = (row.relmse, row.seconds, r.samples_per_second);
             run_rows[si].push(row);
