@@ -4,7 +4,7 @@
 
 use crate::app::widgets::{self, strategy_colour};
 use crate::app::{Command, Panel, PanelId, Shared};
-use crate::model::converge::{run_converge, write_csv, ConvergeResult, ConvergeSettings, LiveStudy};
+use crate::model::converge::{run_converge, write_csv, ConvergeResult, ConvergeSettings, LiveStudy, ReferenceSlot};
 use crate::model::jobs::{take_finished, Job};
 use crate::trace::converge::run_label;
 use crate::trace::render::LightStrategy;
@@ -21,6 +21,9 @@ pub struct ConvergencePanel {
     job: Option<Job<ConvergeResult>>,
     /// The running study's rows so far: its curves grow while it runs.
     live: LiveStudy,
+    /// The last study's reference: a rerun with other strategies, samplers or budget starts
+    /// from it.
+    kept_reference: ReferenceSlot,
     csv_job: Option<Job<Option<PathBuf>>>,
 }
 
@@ -32,6 +35,7 @@ impl ConvergencePanel {
             csv_written: None,
             job: None,
             live: LiveStudy::default(),
+            kept_reference: ReferenceSlot::default(),
             csv_job: None,
         }
     }
@@ -43,11 +47,10 @@ impl ConvergencePanel {
         let settings = self.settings.clone();
         // A fresh slot: rows of a study still stopping cannot land in this one's.
         self.live = LiveStudy::default();
-        let live = self.live.clone();
-        self.job =
-            Some(shared.jobs.spawn(format!("converge: {name}"), move |pr| {
-                run_converge(&scene, name, id, &env, &settings, pr, &live)
-            }));
+        let (live, kept) = (self.live.clone(), self.kept_reference.clone());
+        self.job = Some(shared.jobs.spawn(format!("converge: {name}"), move |pr| {
+            run_converge(&scene, name, id, &env, &settings, pr, &live, &kept)
+        }));
     }
 
     /// What the plot and tables show: the running study's rows so far, else the last finished
