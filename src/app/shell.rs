@@ -282,7 +282,9 @@ mod tests {
         let input = egui::RawInput { screen_rect: Some(window), ..Default::default() };
         let mut fills = 0;
         for _ in 0..2 {
-            let out = ctx.run_ui(input.clone(), |ui| app.ui(ui));
+            let mut out = ctx.run_ui(input.clone(), |ui| app.ui(ui));
+            // No renderer takes the font atlas here; epaint's debug builds insist it is said.
+            out.textures_delta.clear();
             let panel_fill = ctx.global_style().visuals.panel_fill;
             fills = out
                 .shapes
