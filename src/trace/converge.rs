@@ -202,6 +202,9 @@ pub fn converge(
         }
         let mut spp = 1u32;
         let mut k = 0u64;
+        // Seconds of this run's doubling renders so far: the bar follows their sum, which only
+        // grows (one render can take less time than the one before it).
+        let mut doubling_seconds = 0.0;
         let score = |render: &super::render::Render, at_budget: bool| -> Result<Row, ErrorKind> {
             let e = compare(&render.image, reference)?;
             Ok(Row {
@@ -220,10 +223,11 @@ pub fn converge(
             let quiet = crate::progress::Part { inner: progress, start: 0.0, span: 0.0 };
             let r = tracer.render(spp, mix_seed(opts.seed, si as u64 + 1, k), &quiet)?;
             k += 1;
+            doubling_seconds += r.seconds;
             run_rows[si].push(score(&r, false)?);
             on_update(&report_of(&run_rows, &run_summaries));
             progress.update(
-                (done as f64 + (r.seconds / (2.0 * opts.max_seconds)).min(0.5)) / n,
+                (done as f64 + (doubling_seconds / (2.0 * opts.max_seconds)).min(0.5)) / n,
                 &format!("{label}: {spp} spp"),
             );
             if spp >= opts.max_spp || r.seconds * 2.0 > opts.max_seconds {

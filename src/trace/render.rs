@@ -44,7 +44,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
 /// How the integrator finds the environment.
@@ -883,7 +883,9 @@ impl Tracer {
         let (w, h) = (self.width, self.height);
         let mut pixels = vec![[0.0f32; 3]; w * h];
         let tiles = h.div_ceil(TILE_ROWS);
-        let done = AtomicUsize::new(0);
+        // Tiles finished; the count and its report under one lock, so two tiles finishing at
+        // once cannot report out of order (the bar would step back).
+        let done = std::sync::Mutex::new(0usize);
         let non_finite = AtomicU64::new(0);
         let cancelled = AtomicBool::new(false);
         pixels.par_chunks_mut(w * TILE_ROWS).enumerate().for_each(|(tile, chunk)| {
@@ -943,8 +945,9 @@ impl Tracer {
             if bad > 0 {
                 non_finite.fetch_add(bad, Ordering::Relaxed);
             }
-            let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
-            progress.update(finished as f64 / tiles as f64, "rendering");
+            let mut finished = done.lock().unwrap_or_else(|e| e.into_inner());
+            *finished += 1;
+            progress.update(*finished as f64 / tiles as f64, "rendering");
         });
         if cancelled.load(Ordering::Relaxed) {
             return Err(ErrorKind::Cancelled("render"));
