@@ -537,3 +537,30 @@ fn lights_finds_the_sun_and_extracts_a_residual_that_keeps_the_power() {
     assert!(String::from_utf8_lossy(&e.stderr).contains("bad.exr"));
     assert!(!out2.join("residual.exr").exists());
 }
+
+/// `bench sampling --json`: every rate a closing note quotes is there and positive, the batch
+/// rates beside their same-run baselines and memory floors.
+#[test]
+fn bench_sampling_json_reports_the_batch_rates_with_their_baselines_and_floors() {
+    let v: Value =
+        serde_json::from_str(&ok(&envscope(&["bench", "sampling", "--size", "64x32", "--n", "20000", "--json"])))
+            .unwrap();
+    for key in [
+        "batch_samples_per_second",
+        "batch_alias_samples_per_second",
+        "batch_uniform_samples_per_second",
+        "batch_pdf_per_second",
+        "batch_pdf_uniform_directions_per_second",
+        "batch_eval_per_second",
+        "batch_copy_per_second",
+        "batch_pdf_gather_floor_per_second",
+        "batch_eval_gather_floor_per_second",
+        "cdf_build_seconds",
+        "cdf_samples_per_second",
+        "pdf_per_second",
+    ] {
+        let x = v[key].as_f64().unwrap_or_else(|| panic!("{key} missing: {v}"));
+        assert!(x.is_finite() && x > 0.0, "{key} = {x}");
+    }
+    assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(64), Some(32)));
+}

@@ -360,6 +360,8 @@ fn run_sampling(a: &SamplingBenchArgs) -> CliResult {
                    "batch_uniform_samples_per_second": b.uniform_samples,
                    "batch_pdf_per_second": b.pdf_at_samples, "batch_pdf_uniform_directions_per_second": b.pdf_uniform,
                    "batch_eval_per_second": b.eval, "batch_copy_per_second": b.copy,
+                   "batch_pdf_gather_floor_per_second": b.pdf_gather_floor,
+                   "batch_eval_gather_floor_per_second": b.eval_gather_floor,
                    "copy_bandwidth_gb_s": bandwidth / 1e9, "bandwidth_bound_seconds": bound,
                    "cdf_build_seconds": cdf_build, "alias_build_seconds": alias_build,
                    "cdf_build_over_bound": cdf_build / bound, "alias_build_over_bound": alias_build / bound,
@@ -409,6 +411,14 @@ fn run_sampling(a: &SamplingBenchArgs) -> CliResult {
             b.eval / 1e6,
             b.copy / 1e6
         );
+        println!(
+            "memory floors   a table read per drawn direction {:.2} M/s (batch pdf {:.2}x of it); the four \
+             footprint texels of each {:.2} M/s (batch eval {:.2}x of it)",
+            b.pdf_gather_floor / 1e6,
+            b.pdf_at_samples / b.pdf_gather_floor,
+            b.eval_gather_floor / 1e6,
+            b.eval / b.eval_gather_floor
+        );
     }
     Ok(())
 }
@@ -425,6 +435,64 @@ struct BatchRates {
     eval: f64,
     /// Reading three floats and writing one per lane: the memory floor under pdf and eval.
     copy: f64,
+    /// One f32 per lane read from a table of one per texel at the drawn direction's texel
+    /// (indices made beforehand, reads prefetched ahead): the table traffic of a batch pdf
+    /// without its classification.
+    pdf_gather_floor: f64,
+    /// The four RGB texels of each lane's bilinear footprint read from the map (offsets made
+    /// beforehand, rows prefetched ahead) and summed: the map traffic of a batch eval without
+    /// its arithmetic.
+    eval_gather_floor: f64,
+}
+
+/// Lanes between a gather floor's prefetch and its read.
+const FLOOR_PREFETCH_DISTANCE: usize = 512;
+
+/// Flat texel index (`y * w + x`) and bilinear footprint (`[x0, x1, y0, y1]`) of every lane's
+/// direction, by the f32 uv of [`crate::mapping::equirect::dir_to_uv_fast`].
+fn floor_indices(x: &[f32], y: &[f32], z: &[f32], w: usize, h: usize) -> (Vec<u32>, Vec<[u32; 4]>) {
+    use rayon::prelude::*;
+    (0..x.len())
+        .into_par_iter()
+        .map(|i| {
+            let uv = crate::mapping::equirect::dir_to_uv_fast(glam::Vec3::new(x[i], y[i], z[i]));
+            let texel_x = ((uv.x * w as f32) as usize).min(w - 1);
+            let texel_y = ((uv.y * h as f32) as usize).min(h - 1);
+            let px = uv.x * w as f32 - 0.5;
+            let x0 = if px < 0.0 { w - 1 } else { (px as usize).min(w - 1) };
+            let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
+            let y0 = ((uv.y * h as f32 - 0.5).max(0.0) as usize).min(h - 1);
+            let y1 = (y0 + 1).min(h - 1);
+            ((texel_y * w + texel_x) as u32, [x0 as u32, x1 as u32, y0 as u32, y1 as u32])
+        })
+        .unzip()
+}
+
+/// `out[i] = table[idx[i]]` with the read prefetched [`FLOOR_PREFETCH_DISTANCE`] lanes ahead.
+fn gather_floor(table: &[f32], idx: &[u32], out: &mut [f32]) {
+    use crate::sampling::batch::prefetch_line;
+    for i in 0..out.len() {
+        if let Some(&ahead) = idx.get(i + FLOOR_PREFETCH_DISTANCE) {
+            prefetch_line(&table[ahead as usize]);
+        }
+        out[i] = table[idx[i] as usize];
+    }
+}
+
+/// The sum of each lane's four footprint texels, rows prefetched [`FLOOR_PREFETCH_DISTANCE`]
+/// lanes ahead.
+fn footprint_floor(pixels: &[[f32; 3]], w: usize, taps: &[[u32; 4]], out: &mut [[f32; 3]]) {
+    use crate::sampling::batch::prefetch_line;
+    let at = |x: u32, y: u32| y as usize * w + x as usize;
+    for i in 0..out.len() {
+        if let Some(&[x0, _, y0, y1]) = taps.get(i + FLOOR_PREFETCH_DISTANCE) {
+            prefetch_line(&pixels[at(x0, y0)]);
+            prefetch_line(&pixels[at(x0, y1)]);
+        }
+        let [x0, x1, y0, y1] = taps[i];
+        let (a, b, c, d) = (pixels[at(x0, y0)], pixels[at(x1, y0)], pixels[at(x0, y1)], pixels[at(x1, y1)]);
+        out[i] = [0, 1, 2].map(|k| (a[k] + b[k]) + (c[k] + d[k]));
+    }
 }
 
 fn batch_rates(
@@ -472,8 +540,31 @@ fn batch_rates(
             .zip(drawn.x.par_iter().zip(drawn.y.par_iter().zip(drawn.z.par_iter())))
             .for_each(|(p, (x, (y, z)))| *p = x + y + z)
     });
+    let (w, h) = (img.width(), img.height());
+    let (texel_index, footprints) = floor_indices(&drawn.x, &drawn.y, &drawn.z, w, h);
+    let table: Vec<f32> = img.pixels().par_iter().map(|p| p[1]).collect();
+    let chunk = sampling::batch::PARALLEL_CHUNK;
+    let pdf_gather_floor = rate(&mut || {
+        pdf.par_chunks_mut(chunk).zip(texel_index.par_chunks(chunk)).for_each(|(o, i)| gather_floor(&table, i, o))
+    });
+    drop(table);
+    let eval_gather_floor = rate(&mut || {
+        rgb.par_chunks_mut(chunk)
+            .zip(footprints.par_chunks(chunk))
+            .for_each(|(o, t)| footprint_floor(img.pixels(), w, t, o))
+    });
     std::hint::black_box((&pdf, &rgb, &scratch));
-    BatchRates { samples, alias_samples, uniform_samples, pdf_at_samples, pdf_uniform, eval, copy }
+    BatchRates {
+        samples,
+        alias_samples,
+        uniform_samples,
+        pdf_at_samples,
+        pdf_uniform,
+        eval,
+        copy,
+        pdf_gather_floor,
+        eval_gather_floor,
+    }
 }
 
 /// The balls scene, embedded so `bench trace` runs from any folder.
