@@ -233,3 +233,35 @@ fn grid_pdfs_and_draws_through_the_batch_equal_the_scalar_calls() {
         }
     }
 }
+
+/// Tables beyond the caches (more than 8 MB) take the prefetching pipeline, in steps of a few
+/// lanes over thread chunks: still the scalar pdf bit for bit, through the CDF, the alias table
+/// and the f32 density table, at random directions, texel edges, the poles and the seam.
+#[test]
+fn pdfs_over_tables_beyond_the_caches_equal_the_scalar_pdf_bit_for_bit() {
+    // 2304 x 1152: the CDF is 21 MB, the alias table larger, the density table 10.6 MB.
+    let (w, h) = (2304, 1152);
+    let mut img = support::noise(w, h, 13, 2.0);
+    img.set(1000, 300, [1e9, 1e9, 1e9]);
+    let texels = w * h;
+    for backend in [Backend::Cdf, Backend::Alias] {
+        let s = EnvSampler::build(&img, Layout::Equirect, Strategy::Env, backend);
+        // Under a quarter of the texels: the CDF or alias table; the edges of the first 64
+        // columns of every row ride along.
+        let few = directions(w, h, 40_000, 31);
+        assert!(few.len() < texels / 4 && few.len() > 2 * PARALLEL_CHUNK);
+        let mut pdf = vec![f32::NAN; few.len()];
+        s.pdf_directions(&few, &mut pdf);
+        for (i, (d, p)) in few.iter().zip(&pdf).enumerate() {
+            assert_eq!(p.to_bits(), s.pdf(*d).to_bits(), "{backend:?}: lane {i} at {d}");
+        }
+    }
+    // A batch of a quarter of the texels builds the density table (CDF backend).
+    let s = EnvSampler::build(&img, Layout::Equirect, Strategy::Env, Backend::Cdf);
+    let many = directions(w, h, texels / 4, 32);
+    let mut pdf = vec![f32::NAN; many.len()];
+    s.pdf_directions(&many, &mut pdf);
+    for (i, (d, p)) in many.iter().zip(&pdf).enumerate().step_by(7) {
+        assert_eq!(p.to_bits(), s.pdf(*d).to_bits(), "density table: lane {i} at {d}");
+    }
+}
