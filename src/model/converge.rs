@@ -3,9 +3,9 @@
 //! spp per strategy while the next doubling fits the budget and one render sized to the
 //! budget; the rows as CSV.
 
-use super::jobs::{JobError, JobProgress, Scaled};
+use super::jobs::{JobError, JobProgress};
 use crate::image::HdrImage;
-use crate::progress::Progress;
+use crate::progress::{Part, Progress};
 use crate::scene::Scene;
 use crate::trace::converge::{converge, render_reference_with, ConvergeOptions, ConvergeReport, ReferenceInfo};
 use crate::trace::render::{LightCache, LightStrategy, TraceOptions};
@@ -113,7 +113,7 @@ pub fn run_converge(
                 TraceOptions { strategy: LightStrategy::Mis, ..trace },
                 spp,
                 settings.seed ^ 0x2EF,
-                &Scaled { inner: progress, start: 0.0, span: 0.2 },
+                &Part { inner: progress, start: 0.0, span: 0.2 },
                 &mut lights,
             )?;
             let image = Arc::new(image);
@@ -145,7 +145,7 @@ pub fn run_converge(
             *slot = Some(Arc::new(so_far));
         }
     };
-    let scaled = Scaled { inner: progress, start: 0.2, span: 0.8 };
+    let scaled = Part { inner: progress, start: 0.2, span: 0.8 };
     let report = converge(scene, env, &reference, info, &opts, &scaled, &mut lights, &publish)?;
     progress.update(1.0, "done");
     Ok(ConvergeResult { map_id, scene_name, report })

@@ -47,22 +47,6 @@ impl Progress for JobProgress {
     }
 }
 
-/// A part of a job: fraction `f` of the part is `start + span * f` of the whole job.
-pub struct Scaled<'a> {
-    pub inner: &'a JobProgress,
-    pub start: f64,
-    pub span: f64,
-}
-
-impl Progress for Scaled<'_> {
-    fn update(&self, fraction: f64, stage: &str) {
-        self.inner.update(self.start + self.span * fraction.clamp(0.0, 1.0), stage);
-    }
-    fn cancelled(&self) -> bool {
-        self.inner.cancelled()
-    }
-}
-
 /// Why a job produced no result.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum JobError {

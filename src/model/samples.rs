@@ -5,10 +5,10 @@
 //! diagnosis of its bugs; and the images the Samples panel shows of it.
 
 use super::display::{self, Look, Rgba8};
-use super::jobs::{JobError, JobProgress, Scaled};
+use super::jobs::{JobError, JobProgress};
 use super::map::MapData;
 use crate::mapping::equirect;
-use crate::progress::Progress;
+use crate::progress::{Part, Progress};
 use crate::sampling::check::{self, CheckOptions, CheckReport, Frame};
 use crate::sampling::chi2::{self, Chi2Result};
 use crate::sampling::{self, EnvSampler, Estimate, LuminanceLookup, Strategy};
@@ -144,9 +144,9 @@ pub fn draw_samples(
 ) -> Result<SampleResult, JobError> {
     let t0 = Instant::now();
     let (mut samples, sampler) =
-        draw_samples_first(map, settings, look, &Scaled { inner: progress, start: 0.0, span: 0.5 })?;
+        draw_samples_first(map, settings, look, &Part { inner: progress, start: 0.0, span: 0.5 })?;
     let (estimates, stages) =
-        estimate_powers(map, settings, sampler, &Scaled { inner: progress, start: 0.5, span: 0.5 })?;
+        estimate_powers(map, settings, sampler, &Part { inner: progress, start: 0.5, span: 0.5 })?;
     samples.estimates = estimates;
     samples.stages.extend(stages);
     samples.seconds = t0.elapsed().as_secs_f64();
@@ -271,7 +271,7 @@ pub fn check_file(
         return Err(JobError::Cancelled);
     }
     let opts = CheckOptions { expect: settings.strategy, ..Default::default() };
-    let scaled = Scaled { inner: progress, start: 0.2, span: 0.75 };
+    let scaled = Part { inner: progress, start: 0.2, span: 0.75 };
     let report = check::check(&map.image, map.layout, &user, &opts, &scaled)?;
     let mut samples = SampleResult {
         map_id: map.id,
