@@ -449,21 +449,18 @@ struct BatchRates {
 const FLOOR_PREFETCH_DISTANCE: usize = 512;
 
 /// Flat texel index (`y * w + x`) and bilinear footprint (`[x0, x1, y0, y1]`) of every lane's
-/// direction, by the f32 uv of [`crate::mapping::equirect::dir_to_uv_fast`].
+/// direction: the texel by [`crate::mapping::equirect::texel_f32`] (its f32 answer; a floor need
+/// not settle the lanes on an edge), the footprint by the taps `EnvLight::eval` reads.
 fn floor_indices(x: &[f32], y: &[f32], z: &[f32], w: usize, h: usize) -> (Vec<u32>, Vec<[u32; 4]>) {
     use rayon::prelude::*;
     (0..x.len())
         .into_par_iter()
         .map(|i| {
-            let uv = crate::mapping::equirect::dir_to_uv_fast(glam::Vec3::new(x[i], y[i], z[i]));
-            let texel_x = ((uv.x * w as f32) as usize).min(w - 1);
-            let texel_y = ((uv.y * h as f32) as usize).min(h - 1);
-            let px = uv.x * w as f32 - 0.5;
-            let x0 = if px < 0.0 { w - 1 } else { (px as usize).min(w - 1) };
-            let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
-            let y0 = ((uv.y * h as f32 - 0.5).max(0.0) as usize).min(h - 1);
-            let y1 = (y0 + 1).min(h - 1);
-            ((texel_y * w + texel_x) as u32, [x0 as u32, x1 as u32, y0 as u32, y1 as u32])
+            let d = glam::Vec3::new(x[i], y[i], z[i]);
+            let (tx, ty, _) = crate::mapping::equirect::texel_f32(d, w as u32, h as u32);
+            let uv = crate::mapping::equirect::dir_to_uv_fast(d);
+            let (x0, x1, y0, y1, _, _) = crate::trace::env::bilinear_taps_u32(uv.x, uv.y, w as u32, h as u32);
+            (ty * w as u32 + tx, [x0, x1, y0, y1])
         })
         .unzip()
 }

@@ -514,7 +514,7 @@ fn bilinear_taps(u: f32, v: f32, w: usize, h: usize) -> (usize, usize, usize, us
 
 /// [`bilinear_taps`] in 32-bit integers, the form the batch kernel vectorises.
 #[inline(always)]
-fn bilinear_taps_u32(u: f32, v: f32, w: u32, h: u32) -> (u32, u32, u32, u32, f32, f32) {
+pub(crate) fn bilinear_taps_u32(u: f32, v: f32, w: u32, h: u32) -> (u32, u32, u32, u32, f32, f32) {
     let px = u * w as f32 - 0.5;
     let py = v * h as f32 - 0.5;
     // px, py >= -0.5, so floor is truncation shifted by one below zero.
