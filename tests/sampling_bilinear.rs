@@ -277,3 +277,68 @@ fn gpu_bilinear_table_samples_its_pdf_and_matches_the_cpu_density() {
         assert!(r.pass, "{name}: chi-square p {:.3e} ({r:?})", r.p_value);
     }
 }
+
+/// The light's staged draws (`sample_many`: every draw's row, then its cell and direction, then
+/// its texels, each stage prefetching the next one's reads) equal one `sample` at a time bit
+/// for bit, on the stiff suite, rotated, under both light samplers; and the split lookup
+/// (`prepare_lookup` then `lookup_prepared`) equals `eval_with_pdf`.
+#[test]
+fn staged_light_draws_and_split_lookups_equal_the_one_at_a_time_ones() {
+    use envscope::trace::env::{EnvLight, LightSample};
+    use envscope::trace::EnvFilter;
+    let mut nan = support::noise(8, 4, 1, 1.0);
+    nan.set(1, 1, [f32::NAN, 1.0, 1.0]);
+    nan.set(2, 2, [f32::INFINITY, 0.0, 0.0]);
+    nan.set(3, 3, [-5.0, -1.0, -0.01]);
+    let maps = [
+        ("noise 512x256", support::noise(512, 256, 3, 4.0)),
+        ("nan/inf/negative", nan),
+        ("sun 1e9 in 1x1", support::constant(1, 1, 1e9)),
+        ("3x2", support::noise(3, 2, 8, 1.0)),
+        ("pole sun", support::hot_texel(64, 32, 10, 0, 1e-3, 1e9)),
+        ("seam sun", support::hot_texel(64, 32, 63, 16, 1e-3, 1e9)),
+        ("black", support::constant(8, 4, 0.0)),
+    ];
+    let bits = |s: &Option<LightSample>| {
+        s.map(|s| (s.dir.to_array().map(f32::to_bits), s.pdf.to_bits(), s.radiance.to_array().map(f32::to_bits)))
+    };
+    for (name, img) in &maps {
+        for (filter, rotation) in [(EnvFilter::Bilinear, 0.0), (EnvFilter::Bilinear, 37.0), (EnvFilter::Nearest, 37.0)]
+        {
+            let light = EnvLight::new(img, 1.5, rotation, filter, Some(Strategy::Env));
+            let mut rng = rng_for(31, 2);
+            let mut us: Vec<[f64; 2]> = (0..20_000).map(|_| next_2d(&mut rng)).collect();
+            us.extend([[0.0, 0.0], [1.0 - 1e-16, 1.0 - 1e-16], [0.5, 0.0], [0.0, 0.5]]);
+            let many = light.sample_many(&us);
+            assert_eq!(many.len(), us.len());
+            for (u, drawn) in us.iter().zip(&many) {
+                assert_eq!(bits(drawn), bits(&light.sample(*u)), "{name} / {filter} / {rotation}: u {u:?}");
+            }
+            if *name != "black" && filter == EnvFilter::Bilinear {
+                assert!(many.iter().filter(|s| s.is_some()).count() > 19_000, "{name}: draws land");
+            }
+            for k in 0..5000 {
+                let d = if k < 4996 {
+                    envscope::sampling::warp::sample_uniform_sphere(next_2d(&mut rng).map(|x| x as f32))
+                } else {
+                    [Vec3::Y, -Vec3::Y, Vec3::new(-1.0, 1e-7, -1e-7).normalize(), Vec3::X][k - 4996]
+                };
+                let whole = light.eval_with_pdf(d);
+                if let Some(p) = light.prepare_lookup(d) {
+                    let split = light.lookup_prepared(&p);
+                    assert_eq!(
+                        (whole.0.to_array().map(f32::to_bits), whole.1.to_bits()),
+                        (split.0.to_array().map(f32::to_bits), split.1.to_bits()),
+                        "{name} / {filter}: lookup at {d}"
+                    );
+                } else {
+                    // Only the bilinear sampler prepares (a constant map has no sampler at all).
+                    assert!(
+                        filter == EnvFilter::Nearest || *name == "black" || *name == "sun 1e9 in 1x1",
+                        "{name} / {filter}: the bilinear light prepares"
+                    );
+                }
+            }
+        }
+    }
+}

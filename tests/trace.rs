@@ -691,3 +691,85 @@ fn tracers_sharing_a_light_cache_share_the_light_and_render_as_if_built_alone() 
         assert_eq!(a.image.pixels(), b.image.pixels(), "{strategy} ({filter}) with a shared light renders differently");
     }
 }
+
+/// The wavefront (`radiance_batch`, what `render` traces) gives every path the bits of
+/// `radiance_with`, one path at a time, and leaves each pixel's sampler where the single path
+/// does: under every strategy and sampler, both lookup filters, with and without a light pool,
+/// on stiff maps and on scenes where paths end at every depth.
+#[test]
+fn the_wavefront_traces_the_same_paths_as_one_path_at_a_time() {
+    use envscope::trace::render::{Camera, LightPool};
+    use rand::Rng;
+    let mut nan_map = support::gradient(32, 16);
+    nan_map.set(3, 3, [f32::NAN, 1.0, 1.0]);
+    nan_map.set(5, 3, [-0.01, -2.0, 0.5]);
+    let maps = [
+        ("sun", sun_map()),
+        ("sun 1e9", support::hot_texel(256, 128, 100, 30, 0.1, 1e9)),
+        ("nan/negative", nan_map),
+        ("black", support::constant(32, 16, 0.0)),
+        ("1x1", support::constant(1, 1, 0.7)),
+    ];
+    let mut mirror = mirror_scene(0.0, [0.9, 0.9, 0.9]);
+    mirror.max_depth = 5;
+    let scenes = [("balls", small(scene("balls"), 24, 16)), ("grid", small(scene("grid"), 24, 16)), ("mirror", mirror)];
+    let mut compared = 0usize;
+    for (map_name, env) in &maps {
+        for (scene_name, s) in &scenes {
+            let camera = Camera::from_scene(s);
+            let (w, h) = (s.image.width as usize, s.image.height as usize);
+            let rays: Vec<Ray> = (0..w * h).map(|i| camera.ray((i % w) as f32 + 0.3, (i / w) as f32 + 0.6)).collect();
+            for filter in [EnvFilter::Bilinear, EnvFilter::Nearest] {
+                for strategy in ALL {
+                    for sampler in [SamplerKind::Independent, SamplerKind::Sobol] {
+                        let tracer = Tracer::new(
+                            s,
+                            env,
+                            TraceOptions { strategy, sampler, env_filter: filter, ..Default::default() },
+                        );
+                        let mut pool_rng = envscope::trace::render::pixel_rng(3, 1);
+                        let pool = tracer.light().can_sample().then(|| match sampler {
+                            SamplerKind::Independent => LightPool::new(tracer.light(), 240, &mut pool_rng),
+                            SamplerKind::Sobol => LightPool::net(tracer.light(), 256, &mut pool_rng),
+                        });
+                        for pool in [None, pool.as_ref()] {
+                            let fresh =
+                                || (0..rays.len()).map(|i| PathSampler::new(sampler, 11, i as u64)).collect::<Vec<_>>();
+                            let (mut one, mut many) = (fresh(), fresh());
+                            for sample in 0..2 {
+                                for sp in one.iter_mut().chain(many.iter_mut()) {
+                                    sp.start_sample(sample);
+                                }
+                                let single: Vec<Vec3> = rays
+                                    .iter()
+                                    .zip(one.iter_mut())
+                                    .map(|(r, sp)| tracer.radiance_with(*r, sp, pool))
+                                    .collect();
+                                let mut batch = vec![Vec3::ZERO; rays.len()];
+                                tracer.radiance_batch(&rays, &mut many, pool, &mut batch);
+                                for (i, (a, b)) in single.iter().zip(&batch).enumerate() {
+                                    let bits = |v: &Vec3| v.to_array().map(f32::to_bits);
+                                    assert_eq!(
+                                        bits(a),
+                                        bits(b),
+                                        "{map_name} / {scene_name} / {filter} / {strategy} / {sampler:?} / pool {}: path {i}",
+                                        pool.is_some()
+                                    );
+                                }
+                                compared += rays.len();
+                            }
+                            for (a, b) in one.iter_mut().zip(many.iter_mut()) {
+                                assert_eq!(
+                                    a.rng().random::<u64>(),
+                                    b.rng().random::<u64>(),
+                                    "{map_name} / {scene_name}: sampler state"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(compared > 200_000, "{compared} paths compared");
+}

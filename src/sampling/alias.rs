@@ -108,10 +108,21 @@ impl AliasTable {
 /// and a fresh uniform number in `[0, 1)` left over from `u`.
 #[inline]
 pub(crate) fn draw(bins: &[AliasBin], u: f64) -> (usize, f64) {
-    let n = bins.len();
+    let (i, frac) = bin_of(bins.len(), u);
+    draw_bin(bins, i, frac)
+}
+
+/// [`draw`]'s first half: the bin `u` falls in among `n` and where in it (`[0, 1)`).
+#[inline]
+pub(crate) fn bin_of(n: usize, u: f64) -> (usize, f64) {
     let scaled = u.clamp(0.0, super::distribution::ONE_MINUS_EPSILON) * n as f64;
     let i = (scaled as usize).min(n - 1);
-    let frac = scaled - i as f64;
+    (i, scaled - i as f64)
+}
+
+/// [`draw`]'s second half: bin `i`'s outcome at `frac`.
+#[inline]
+pub(crate) fn draw_bin(bins: &[AliasBin], i: usize, frac: f64) -> (usize, f64) {
     let bin = bins[i];
     let keep = bin.keep as f64;
     if frac < keep {

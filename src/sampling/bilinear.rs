@@ -100,6 +100,25 @@ struct RowCdfs {
     guide: Vec<u32>,
 }
 
+/// A draw of [`BilinearEnv::draw`] up to its row: the band and v in it, the row, the alias
+/// bin to read and the uniform number left over.
+#[derive(Clone, Copy, Debug)]
+struct RowDraw {
+    band: usize,
+    y: f64,
+    row: usize,
+    bin: usize,
+    rest: f64,
+}
+
+/// A direction's lookup half done: see [`BilinearEnv::prepare_lookup`].
+#[derive(Clone, Copy, Debug)]
+pub struct PreparedLookup {
+    taps: Taps,
+    /// `sin(theta)` of the direction, the density's Jacobian.
+    sin_theta: f32,
+}
+
 /// A lookup's taps, see [`BilinearEnv::taps`].
 #[derive(Clone, Copy, Debug)]
 struct Taps {
@@ -361,17 +380,87 @@ impl BilinearEnv {
     /// [`Self::sample_invertible`], with one table read instead of two searches.
     #[inline]
     pub fn sample(&self, u: [f64; 2]) -> EnvSample {
-        let w = self.width;
-        let Some((b, y, alpha)) = self.draw_band(u[1]) else {
-            return EnvSample { direction: Vec3::Y, pdf: 0.0 };
-        };
+        match self.draw(u) {
+            Some(direction) => EnvSample { direction, pdf: self.pdf(direction) },
+            None => EnvSample { direction: Vec3::Y, pdf: 0.0 },
+        }
+    }
+
+    /// [`Self::sample`] with the radiance at the drawn direction: `(direction, rgb, pdf)` from
+    /// one [`Self::lookup`] (the light sampler's draw, which needs both).
+    #[inline]
+    pub fn sample_with_radiance(&self, u: [f64; 2]) -> (Vec3, [f32; 3], f32) {
+        match self.draw(u) {
+            Some(direction) => {
+                let (rgb, pdf) = self.lookup(direction);
+                (direction, rgb, pdf)
+            }
+            None => (Vec3::Y, [0.0; 3], 0.0),
+        }
+    }
+
+    /// [`Self::sample_with_radiance`] of each of `us`, in order (the same bits): the draws in
+    /// stages over all of them (band and row, then the cell from the row's alias bin and the
+    /// direction, then the texels there), each stage asking for the cache lines the next one
+    /// reads, so that the table and texel reads of many draws are in flight at once.
+    pub fn sample_many_with_radiance(&self, us: &[[f64; 2]]) -> Vec<(Vec3, [f32; 3], f32)> {
+        let started: Vec<Option<RowDraw>> = us
+            .iter()
+            .map(|&u| {
+                let d = self.draw_row(u)?;
+                crate::sampling::batch::prefetch_line(self.alias.as_ptr().wrapping_add(d.row * self.width + d.bin));
+                Some(d)
+            })
+            .collect();
+        let drawn: Vec<Option<(Vec3, PreparedLookup)>> = started
+            .iter()
+            .map(|d| {
+                let direction = self.draw_cell(d.as_ref()?);
+                let prepared = self.prepare_lookup(direction);
+                self.prefetch_lookup(&prepared);
+                Some((direction, prepared))
+            })
+            .collect();
+        drawn
+            .iter()
+            .map(|d| match d {
+                Some((direction, prepared)) => {
+                    let (rgb, pdf) = self.lookup_prepared(prepared);
+                    (*direction, rgb, pdf)
+                }
+                None => (Vec3::Y, [0.0; 3], 0.0),
+            })
+            .collect()
+    }
+
+    /// The direction [`Self::sample`] draws from `u`; `None` for a map of zero density.
+    #[inline]
+    fn draw(&self, u: [f64; 2]) -> Option<Vec3> {
+        Some(self.draw_cell(&self.draw_row(u)?))
+    }
+
+    /// [`Self::draw`]'s first half: the band, v in it, the row and its alias bin.
+    #[inline]
+    fn draw_row(&self, u: [f64; 2]) -> Option<RowDraw> {
+        let (band, y, alpha) = self.draw_band(u[1])?;
         let u0 = u[0].clamp(0.0, ONE_MINUS_EPSILON);
-        let (row, rest) =
-            if u0 < alpha { (b, u0 / alpha) } else { (b + 1, ((u0 - alpha) / (1.0 - alpha)).min(ONE_MINUS_EPSILON)) };
-        let (cell, t) = alias::draw(&self.alias[row * w..(row + 1) * w], rest);
-        let fx = linear_inverse(self.f(row, cell), self.f(row, self.next_col(cell)), t);
-        let direction = self.direction_at(GridPoint { band: b, y, cell, fx });
-        EnvSample { direction, pdf: self.pdf(direction) }
+        let (row, rest) = if u0 < alpha {
+            (band, u0 / alpha)
+        } else {
+            (band + 1, ((u0 - alpha) / (1.0 - alpha)).min(ONE_MINUS_EPSILON))
+        };
+        let (bin, rest) = alias::bin_of(self.width, rest);
+        Some(RowDraw { band, y, row, bin, rest })
+    }
+
+    /// [`Self::draw`]'s second half: the cell from the row's alias bin, u in the cell, the
+    /// direction.
+    #[inline]
+    fn draw_cell(&self, d: &RowDraw) -> Vec3 {
+        let w = self.width;
+        let (cell, t) = alias::draw_bin(&self.alias[d.row * w..(d.row + 1) * w], d.bin, d.rest);
+        let fx = linear_inverse(self.f(d.row, cell), self.f(d.row, self.next_col(cell)), t);
+        self.direction_at(GridPoint { band: d.band, y: d.y, cell, fx })
     }
 
     /// Draw a direction (map frame) from `u in [0,1)^2` by inverting the marginal and the
@@ -496,8 +585,31 @@ impl BilinearEnv {
     /// from one set of taps.
     #[inline]
     pub fn lookup(&self, d: Vec3) -> ([f32; 3], f32) {
+        self.lookup_prepared(&self.prepare_lookup(d))
+    }
+
+    /// The first half of [`Self::lookup`]: where `d`'s texels are.
+    #[inline]
+    pub fn prepare_lookup(&self, d: Vec3) -> PreparedLookup {
         let uv = equirect::dir_to_uv_fast(d);
-        let t = self.taps(uv.x, uv.y);
+        PreparedLookup { taps: self.taps(uv.x, uv.y), sin_theta: (d.x * d.x + d.z * d.z).sqrt() }
+    }
+
+    /// Ask for the cache lines of `p`'s texels ahead of [`Self::lookup_prepared`]: a loop that
+    /// prepares and prefetches many directions before it finishes them has their texel reads
+    /// in flight at once instead of one after another.
+    #[inline]
+    pub fn prefetch_lookup(&self, p: &PreparedLookup) {
+        let (t, w) = (&p.taps, self.width);
+        for i in [t.y0 * w + t.x0, t.y0 * w + t.x1, t.y1 * w + t.x0, t.y1 * w + t.x1] {
+            crate::sampling::batch::prefetch_line(self.texels.as_ptr().wrapping_add(i));
+        }
+    }
+
+    /// [`Self::lookup`] of the direction `p` was prepared from.
+    #[inline]
+    pub fn lookup_prepared(&self, p: &PreparedLookup) -> ([f32; 3], f32) {
+        let t = &p.taps;
         let w = self.width;
         let (a0, a1) = (self.texels[t.y0 * w + t.x0], self.texels[t.y0 * w + t.x1]);
         let (b0, b1) = (self.texels[t.y1 * w + t.x0], self.texels[t.y1 * w + t.x1]);
@@ -511,7 +623,7 @@ impl BilinearEnv {
         // at the poles).
         let (s_top, s_bot) = (self.row_sin[t.band], self.row_sin[t.band + 1]);
         let value = lerp(top[3] * s_top, bot[3] * s_bot, t.y_grid);
-        let sin_t = (d.x * d.x + d.z * d.z).sqrt();
+        let sin_t = p.sin_theta;
         let pdf = if value > 0.0 && sin_t > 0.0 { value * self.inv_norm32 / sin_t } else { 0.0 };
         (rgb, pdf)
     }

@@ -19,7 +19,7 @@
 
 use crate::image::HdrImage;
 use crate::mapping::{equirect, Layout};
-use crate::sampling::bilinear::BilinearEnv;
+use crate::sampling::bilinear::{BilinearEnv, PreparedLookup};
 use crate::sampling::env::{weight_rule, BuildReport, MapWeights, Weighting};
 use crate::sampling::{Backend, EnvSampler, Strategy};
 use glam::Vec3;
@@ -292,6 +292,33 @@ impl EnvLight {
         }
     }
 
+    /// The first half of looking up world direction `d` where one lookup gives both
+    /// [`Self::eval`] and [`Self::pdf`] (the bilinear sampler), its texels asked for ahead;
+    /// `None` for the other lights. See [`BilinearEnv::prefetch_lookup`].
+    #[inline]
+    pub fn prepare_lookup(&self, d: Vec3) -> Option<PreparedLookup> {
+        match &self.sampler {
+            Some(LightSampler::Bilinear(b)) if !self.black && self.image.is_none() => {
+                let p = b.prepare_lookup(self.to_local(d));
+                b.prefetch_lookup(&p);
+                Some(p)
+            }
+            _ => None,
+        }
+    }
+
+    /// `(eval(d), pdf(d))` of the direction `p` was prepared from ([`Self::prepare_lookup`]).
+    #[inline]
+    pub fn lookup_prepared(&self, p: &PreparedLookup) -> (Vec3, f32) {
+        match &self.sampler {
+            Some(LightSampler::Bilinear(b)) => {
+                let (radiance, pdf) = b.lookup_prepared(p);
+                (Vec3::from(radiance), pdf)
+            }
+            _ => unreachable!("only the bilinear sampler prepares lookups"),
+        }
+    }
+
     /// Draw a direction from the light sampler (None without one, or on a zero-density draw).
     #[inline]
     pub fn sample(&self, u: [f64; 2]) -> Option<LightSample> {
@@ -305,14 +332,32 @@ impl EnvLight {
                 Some(LightSample { dir, pdf: s.pdf, radiance: self.eval(dir) })
             }
             LightSampler::Bilinear(sampler) => {
-                let local = sampler.sample(u).direction;
-                let (radiance, pdf) = sampler.lookup(local);
+                let (local, radiance, pdf) = sampler.sample_with_radiance(u);
                 if !(pdf > 0.0 && pdf.is_finite()) {
                     return None;
                 }
                 Some(LightSample { dir: self.to_world(local), pdf, radiance: Vec3::from(radiance) })
             }
         }
+    }
+
+    /// [`Self::sample`] of each of `us`, in order (the same samples); with the bilinear sampler
+    /// the draws' table and texel reads overlap ([`BilinearEnv::sample_many_with_radiance`]).
+    pub fn sample_many(&self, us: &[[f64; 2]]) -> Vec<Option<LightSample>> {
+        let Some(LightSampler::Bilinear(sampler)) = &self.sampler else {
+            return us.iter().map(|&u| self.sample(u)).collect();
+        };
+        sampler
+            .sample_many_with_radiance(us)
+            .into_iter()
+            .map(|(local, radiance, pdf)| {
+                (pdf > 0.0 && pdf.is_finite()).then(|| LightSample {
+                    dir: self.to_world(local),
+                    pdf,
+                    radiance: Vec3::from(radiance),
+                })
+            })
+            .collect()
     }
 
     /// [`Self::eval`] and [`Self::pdf`] at once (one lookup with the bilinear sampler).

@@ -25,7 +25,7 @@
 //! its samples are used up, each pixel walking a block of it.
 
 use super::env::{EnvFilter, EnvLight, LightSample};
-use super::geometry::{offset_origin, Geometry, Ray};
+use super::geometry::{offset_origin, Geometry, Hit, Ray};
 use super::material::{power_heuristic, Bsdf};
 use super::sampler::{sobol_owen_2d, PathSampler, SamplerKind, Slot};
 use super::split_sum::SplitSum;
@@ -34,6 +34,7 @@ use crate::brdf::ggx::Masking;
 use crate::error::ErrorKind;
 use crate::image::HdrImage;
 use crate::progress::Progress;
+use crate::sampling::bilinear::PreparedLookup;
 use crate::sampling::warp::frame;
 use crate::sampling::{next_2d, Strategy};
 use crate::scene::{FovAxis, Scene};
@@ -225,6 +226,23 @@ enum Prev {
     Sampled(f32),
 }
 
+/// One path between its segments: the ray of segment `segment` (1: the camera ray), what the
+/// path carries and what it has gathered so far.
+#[derive(Clone, Copy)]
+struct PathState {
+    ray: Ray,
+    throughput: Vec3,
+    sum: Vec3,
+    prev: Prev,
+    segment: u32,
+}
+
+impl PathState {
+    fn new(camera_ray: Ray) -> PathState {
+        PathState { ray: camera_ray, throughput: Vec3::ONE, sum: Vec3::ZERO, prev: Prev::Camera, segment: 1 }
+    }
+}
+
 /// A scene and environment prepared for rendering with one strategy.
 pub struct Tracer {
     camera: Camera,
@@ -317,7 +335,8 @@ pub struct LightPool {
 impl LightPool {
     /// `size` independent draws.
     pub fn new(light: &EnvLight, size: usize, rng: &mut Pcg32) -> LightPool {
-        LightPool { samples: (0..size.max(1)).map(|_| light.sample(next_2d(rng))).collect() }
+        let us: Vec<[f64; 2]> = (0..size.max(1)).map(|_| next_2d(rng)).collect();
+        LightPool { samples: light.sample_many(&us) }
     }
 
     /// The images of a Sobol' net of `size` points (a power of two, at most `2^16`),
@@ -325,16 +344,15 @@ impl LightPool {
     pub fn net(light: &EnvLight, size: usize, rng: &mut Pcg32) -> LightPool {
         debug_assert!(size.is_power_of_two() && size <= 1 << 16);
         let seed = rng.random::<u32>();
-        let samples = (0..size as u32)
+        let us: Vec<[f64; 2]> = (0..size as u32)
             .map(|k| {
-                let u = sobol_owen_2d(k, seed).map(|b| {
+                sobol_owen_2d(k, seed).map(|b| {
                     // 53 bits: the Sobol' point's 32 and 21 uniform ones below them.
                     (((b as u64) << 21) | (rng.random::<u32>() >> 11) as u64) as f64 * (1.0 / (1u64 << 53) as f64)
-                });
-                light.sample(u)
+                })
             })
             .collect();
-        LightPool { samples }
+        LightPool { samples: light.sample_many(&us) }
     }
 
     /// Entry `index` (below [`Self::len`]).
@@ -577,17 +595,19 @@ impl Tracer {
     /// (the radiance and the light's density come from one lookup).
     /// Mirror: `fn bsdf_hit_weight` in shaders/trace.wgsl.
     #[inline]
-    fn bsdf_hit(&self, pdf_bsdf: f32, dir: Vec3) -> (Vec3, f32) {
+    /// `looked_up`: `(eval(dir), pdf(dir))` where the caller has them already.
+    fn bsdf_hit(&self, pdf_bsdf: f32, dir: Vec3, looked_up: Option<(Vec3, f32)>) -> (Vec3, f32) {
+        let eval = || looked_up.map_or_else(|| self.light.eval(dir), |(radiance, _)| radiance);
         match self.options.strategy {
-            LightStrategy::Bsdf => (self.light.eval(dir), 1.0),
+            LightStrategy::Bsdf => (eval(), 1.0),
             // Light sampling covers these paths; counting them again would double them.
             LightStrategy::Env | LightStrategy::Uniform if self.light.can_sample() => (Vec3::ZERO, 0.0),
-            LightStrategy::Env | LightStrategy::Uniform => (self.light.eval(dir), 1.0),
+            LightStrategy::Env | LightStrategy::Uniform => (eval(), 1.0),
             LightStrategy::Mis | LightStrategy::MisCompensated | LightStrategy::Ris if self.light.can_sample() => {
-                let (radiance, pdf_light) = self.light.eval_with_pdf(dir);
+                let (radiance, pdf_light) = looked_up.unwrap_or_else(|| self.light.eval_with_pdf(dir));
                 (radiance, power_heuristic(pdf_bsdf, pdf_light))
             }
-            LightStrategy::Mis | LightStrategy::MisCompensated | LightStrategy::Ris => (self.light.eval(dir), 1.0),
+            LightStrategy::Mis | LightStrategy::MisCompensated | LightStrategy::Ris => (eval(), 1.0),
         }
     }
 
@@ -678,105 +698,175 @@ impl Tracer {
 
     /// [`Self::radiance`] drawing its light samples from `pool` (see [`LightPool`]) when given.
     pub fn radiance_with(&self, camera_ray: Ray, samples: &mut PathSampler, pool: Option<&LightPool>) -> Vec3 {
+        let mut path = PathState::new(camera_ray);
+        while path.segment <= self.max_depth {
+            match self.geometry.intersect(&path.ray) {
+                None => {
+                    self.escape(&mut path, None);
+                    break;
+                }
+                Some(hit) => {
+                    if !self.scatter(&mut path, &hit, samples, pool) {
+                        break;
+                    }
+                }
+            }
+        }
+        path.sum
+    }
+
+    /// [`Self::radiance_with`] of many camera rays at once, `out[i]` the radiance along
+    /// `rays[i]` with `samplers[i]`: the same paths, bit for bit, traced as a wavefront. Every
+    /// live path's next ray is intersected in one loop, the escaped ones' environment looked up
+    /// in the next and the others scattered in a third, so the texel reads and the
+    /// intersections of independent paths overlap instead of each waiting on its own path's
+    /// arithmetic (one path at a time, the tracer spent a third of its time in the lookup's
+    /// first texel read).
+    pub fn radiance_batch(
+        &self,
+        rays: &[Ray],
+        samplers: &mut [PathSampler],
+        pool: Option<&LightPool>,
+        out: &mut [Vec3],
+    ) {
+        debug_assert!(rays.len() == samplers.len() && rays.len() == out.len());
+        let mut paths: Vec<PathState> = rays.iter().map(|&ray| PathState::new(ray)).collect();
+        let mut hits: Vec<Option<Hit>> = vec![None; rays.len()];
+        let mut live: Vec<u32> = if self.max_depth == 0 { Vec::new() } else { (0..rays.len() as u32).collect() };
+        let mut escaped: Vec<(u32, Option<PreparedLookup>)> = Vec::with_capacity(rays.len());
+        while !live.is_empty() {
+            escaped.clear();
+            for &i in &live {
+                let path = &paths[i as usize];
+                let hit = self.geometry.intersect(&path.ray);
+                if hit.is_none() {
+                    escaped.push((i, self.light.prepare_lookup(path.ray.dir)));
+                }
+                hits[i as usize] = hit;
+            }
+            for (i, prepared) in &escaped {
+                let looked_up = prepared.as_ref().map(|p| self.light.lookup_prepared(p));
+                self.escape(&mut paths[*i as usize], looked_up);
+            }
+            live.retain(|&i| {
+                let i = i as usize;
+                match &hits[i] {
+                    None => false,
+                    Some(hit) => {
+                        self.scatter(&mut paths[i], hit, &mut samplers[i], pool) && paths[i].segment <= self.max_depth
+                    }
+                }
+            });
+        }
+        for (o, path) in out.iter_mut().zip(&paths) {
+            *o = path.sum;
+        }
+    }
+
+    /// What a path's ray that hit nothing adds: the environment (and the suns) it found,
+    /// weighted by how the ray was drawn. `looked_up`: the environment's `(eval, pdf)` along
+    /// the ray where the caller has them already.
+    #[inline]
+    fn escape(&self, path: &mut PathState, looked_up: Option<(Vec3, f32)>) {
+        let ray = &path.ray;
+        let eval = || looked_up.map_or_else(|| self.light.eval(ray.dir), |(radiance, _)| radiance);
+        let (radiance, w) = match path.prev {
+            Prev::Camera => (eval(), (!self.hide_env) as u8 as f32),
+            Prev::Delta => (eval(), 1.0),
+            Prev::Sampled(pdf) => self.bsdf_hit(pdf, ray.dir, looked_up),
+        };
+        if w > 0.0 {
+            path.sum += path.throughput * radiance * w;
+        }
+        if !self.suns.is_empty() {
+            let sun = match path.prev {
+                Prev::Camera if self.hide_env => Vec3::ZERO,
+                Prev::Camera | Prev::Delta => self.suns.eval(ray.dir),
+                Prev::Sampled(pdf) => self.sun_hit(pdf, ray.dir),
+            };
+            path.sum += path.throughput * sun;
+        }
+    }
+
+    /// Shade the path's `hit`: light sampling (or RIS) and the suns add their direct light,
+    /// then the BSDF draws the next ray. False where the path ends here (the last segment, the
+    /// back of a surface, a draw outside the hemisphere, zero throughput).
+    #[inline]
+    fn scatter(&self, path: &mut PathState, hit: &Hit, samples: &mut PathSampler, pool: Option<&LightPool>) -> bool {
+        let segment = path.segment;
+        if segment == self.max_depth {
+            return false;
+        }
         let draws = self.light_draws_per_point();
         let draw_light = |samples: &mut PathSampler, k: u32| match pool {
             Some(p) => p.get(samples.pool_index(k, draws, p.len())),
             None => self.light.sample(samples.get_2d_f64(Slot::Light(k))),
         };
-        let mut sum = Vec3::ZERO;
-        let mut throughput = Vec3::ONE;
-        let mut prev = Prev::Camera;
-        let mut ray = camera_ray;
         let sample_light = self.light.can_sample();
         let sample_suns = !self.suns.is_empty() && self.options.strategy != LightStrategy::Bsdf;
-        for segment in 1..=self.max_depth {
-            let Some(hit) = self.geometry.intersect(&ray) else {
-                let (radiance, w) = match prev {
-                    Prev::Camera => (self.light.eval(ray.dir), (!self.hide_env) as u8 as f32),
-                    Prev::Delta => (self.light.eval(ray.dir), 1.0),
-                    Prev::Sampled(pdf) => self.bsdf_hit(pdf, ray.dir),
-                };
-                if w > 0.0 {
-                    sum += throughput * radiance * w;
-                }
-                if !self.suns.is_empty() {
-                    let sun = match prev {
-                        Prev::Camera if self.hide_env => Vec3::ZERO,
-                        Prev::Camera | Prev::Delta => self.suns.eval(ray.dir),
-                        Prev::Sampled(pdf) => self.sun_hit(pdf, ray.dir),
-                    };
-                    sum += throughput * sun;
-                }
-                break;
-            };
-            if segment == self.max_depth {
-                break;
-            }
-            samples.set_vertex(segment);
-            let n = hit.normal;
-            let wo_world = -ray.dir;
-            if wo_world.dot(n) <= 0.0 {
-                break; // one-sided: the back of a surface is black
-            }
-            let (t, b) = frame(n);
-            let to_local = |v: Vec3| Vec3::new(v.dot(t), v.dot(b), v.dot(n));
-            let wo = to_local(wo_world);
-            let bsdf = &self.bsdfs[hit.material];
-            if sample_light && !bsdf.is_delta() && self.options.strategy == LightStrategy::Ris {
-                if let Some(r) = self.ris_light_sample(bsdf, wo, n, to_local, samples, draw_light) {
-                    if !self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n, r.dir), dir: r.dir }) {
-                        let w = power_heuristic(r.pdf_source, bsdf.pdf(wo, to_local(r.dir)));
-                        sum += throughput * r.f_radiance * (r.weight * w);
-                    }
-                }
-            } else if sample_light && !bsdf.is_delta() {
-                if let Some(ls) = draw_light(samples, 0) {
-                    if ls.dir.dot(n) > 0.0 && ls.radiance != Vec3::ZERO {
-                        let wi = to_local(ls.dir);
-                        let f = bsdf.eval(wo, wi);
-                        if f != Vec3::ZERO
-                            && !self
-                                .geometry
-                                .occluded(&Ray { origin: offset_origin(hit.point, n, ls.dir), dir: ls.dir })
-                        {
-                            let w = if self.options.strategy.is_mis() {
-                                power_heuristic(ls.pdf, bsdf.pdf(wo, wi))
-                            } else {
-                                1.0
-                            };
-                            sum += throughput * f * ls.radiance * (w / ls.pdf);
-                        }
-                    }
+        let throughput = path.throughput;
+        let mut sum = Vec3::ZERO;
+        samples.set_vertex(segment);
+        let n = hit.normal;
+        let wo_world = -path.ray.dir;
+        if wo_world.dot(n) <= 0.0 {
+            return false; // one-sided: the back of a surface is black
+        }
+        let (t, b) = frame(n);
+        let to_local = |v: Vec3| Vec3::new(v.dot(t), v.dot(b), v.dot(n));
+        let wo = to_local(wo_world);
+        let bsdf = &self.bsdfs[hit.material];
+        if sample_light && !bsdf.is_delta() && self.options.strategy == LightStrategy::Ris {
+            if let Some(r) = self.ris_light_sample(bsdf, wo, n, to_local, samples, draw_light) {
+                if !self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n, r.dir), dir: r.dir }) {
+                    let w = power_heuristic(r.pdf_source, bsdf.pdf(wo, to_local(r.dir)));
+                    sum += throughput * r.f_radiance * (r.weight * w);
                 }
             }
-            if sample_suns && !bsdf.is_delta() {
-                for (k, sun) in self.suns.suns.iter().enumerate() {
-                    let dir = sun.sample(samples.get_2d(Slot::Sun(k as u32)));
-                    if dir.dot(n) <= 0.0 {
-                        continue;
-                    }
-                    let wi = to_local(dir);
+        } else if sample_light && !bsdf.is_delta() {
+            if let Some(ls) = draw_light(samples, 0) {
+                if ls.dir.dot(n) > 0.0 && ls.radiance != Vec3::ZERO {
+                    let wi = to_local(ls.dir);
                     let f = bsdf.eval(wo, wi);
                     if f != Vec3::ZERO
-                        && !self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n, dir), dir })
+                        && !self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n, ls.dir), dir: ls.dir })
                     {
-                        let pdf = sun.pdf();
-                        let w =
-                            if self.options.strategy.is_mis() { power_heuristic(pdf, bsdf.pdf(wo, wi)) } else { 1.0 };
-                        sum += throughput * f * sun.radiance * (w / pdf);
+                        let w = if self.options.strategy.is_mis() {
+                            power_heuristic(ls.pdf, bsdf.pdf(wo, wi))
+                        } else {
+                            1.0
+                        };
+                        sum += throughput * f * ls.radiance * (w / ls.pdf);
                     }
                 }
             }
-            let Some(bs) = bsdf.sample(wo, samples.get_2d(Slot::Bsdf)) else { break };
-            throughput *= bs.weight;
-            if throughput == Vec3::ZERO {
-                break;
-            }
-            let dir = (t * bs.wi.x + b * bs.wi.y + n * bs.wi.z).normalize();
-            prev = if bs.delta { Prev::Delta } else { Prev::Sampled(bs.pdf) };
-            ray = Ray { origin: offset_origin(hit.point, n, dir), dir };
         }
-        sum
+        if sample_suns && !bsdf.is_delta() {
+            for (k, sun) in self.suns.suns.iter().enumerate() {
+                let dir = sun.sample(samples.get_2d(Slot::Sun(k as u32)));
+                if dir.dot(n) <= 0.0 {
+                    continue;
+                }
+                let wi = to_local(dir);
+                let f = bsdf.eval(wo, wi);
+                if f != Vec3::ZERO && !self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n, dir), dir }) {
+                    let pdf = sun.pdf();
+                    let w = if self.options.strategy.is_mis() { power_heuristic(pdf, bsdf.pdf(wo, wi)) } else { 1.0 };
+                    sum += throughput * f * sun.radiance * (w / pdf);
+                }
+            }
+        }
+        path.sum += sum;
+        let Some(bs) = bsdf.sample(wo, samples.get_2d(Slot::Bsdf)) else { return false };
+        path.throughput *= bs.weight;
+        if path.throughput == Vec3::ZERO {
+            return false;
+        }
+        let dir = (t * bs.wi.x + b * bs.wi.y + n * bs.wi.z).normalize();
+        path.prev = if bs.delta { Prev::Delta } else { Prev::Sampled(bs.pdf) };
+        path.ray = Ray { origin: offset_origin(hit.point, n, dir), dir };
+        path.segment += 1;
+        true
     }
 
     /// Split-sum shading along one camera ray: each camera hit is shaded by the baked
@@ -814,7 +904,9 @@ impl Tracer {
 
     /// Path-trace the image at `spp` samples per pixel.
     pub fn render(&self, spp: u32, seed: u64, progress: &dyn Progress) -> Result<Render, ErrorKind> {
-        self.render_with(spp, seed, progress, true, |ray, samples, pool| self.radiance_with(ray, samples, pool))
+        self.render_with(spp, seed, progress, true, |rays, samplers, pool, out| {
+            self.radiance_batch(rays, samplers, pool, out)
+        })
     }
 
     /// Render the split-sum approximation with the same camera, jitter and seed handling.
@@ -826,7 +918,11 @@ impl Tracer {
         progress: &dyn Progress,
     ) -> Result<Render, ErrorKind> {
         products.covers(&self.bsdfs, &self.geometry.owners)?;
-        self.render_with(spp, seed, progress, false, |ray, _, _| self.split_sum_radiance(products, ray))
+        self.render_with(spp, seed, progress, false, |rays, _, _, out| {
+            for (o, &ray) in out.iter_mut().zip(rays) {
+                *o = self.split_sum_radiance(products, ray);
+            }
+        })
     }
 
     /// A quick picture of the view while its camera moves: one path per `stride x stride`
@@ -876,7 +972,8 @@ impl Tracer {
         progress: &dyn Progress,
         // Whether `shade` samples the light (the split-sum shading does not: no pools).
         samples_light: bool,
-        shade: impl Fn(Ray, &mut PathSampler, Option<&LightPool>) -> Vec3 + Sync,
+        // Shades camera rays: `out[i]` along `rays[i]`, drawing from `samplers[i]`.
+        shade: impl Fn(&[Ray], &mut [PathSampler], Option<&LightPool>, &mut [Vec3]) + Sync,
     ) -> Result<Render, ErrorKind> {
         let spp = spp.max(1);
         let t0 = Instant::now();
@@ -899,8 +996,11 @@ impl Tracer {
             // pool's own variance stays a small part of a pixel's.
             let first = tile * w * TILE_ROWS;
             let sampler = self.options.sampler;
-            let mut state: Vec<(PathSampler, DVec3)> =
-                (0..chunk.len()).map(|k| (PathSampler::new(sampler, seed, (first + k) as u64), DVec3::ZERO)).collect();
+            let mut samplers: Vec<PathSampler> =
+                (0..chunk.len()).map(|k| PathSampler::new(sampler, seed, (first + k) as u64)).collect();
+            let mut sums = vec![DVec3::ZERO; chunk.len()];
+            let mut rays = Vec::with_capacity(chunk.len());
+            let mut radiance = vec![Vec3::ZERO; chunk.len()];
             let pool_size = self.pool_size(chunk.len(), spp);
             let pool_samples = self.pool_samples(pool_size);
             let mut pool: Option<LightPool> = None;
@@ -917,14 +1017,20 @@ impl Tracer {
                         }
                     });
                 }
-                for (k, (samples, acc)) in state.iter_mut().enumerate() {
-                    let index = first + k;
-                    let (x, y) = ((index % w) as f32, (index / w) as f32);
-                    for sample in pass_start..pass_start + pass_spp {
+                // Sample-major: the tile's pixels' sample `sample` as one batch. Each pixel
+                // draws from its own sampler in the same order as one path at a time would
+                // (camera, path, next camera, ...), so the image does not depend on the batching.
+                for sample in pass_start..pass_start + pass_spp {
+                    rays.clear();
+                    for (k, samples) in samplers.iter_mut().enumerate() {
+                        let index = first + k;
+                        let (x, y) = ((index % w) as f32, (index / w) as f32);
                         samples.start_sample(sample);
                         let [jx, jy] = samples.get_2d(Slot::Camera);
-                        let ray = self.camera.ray(x + jx, y + jy);
-                        let l = shade(ray, samples, pool.as_ref());
+                        rays.push(self.camera.ray(x + jx, y + jy));
+                    }
+                    shade(&rays, &mut samplers, pool.as_ref(), &mut radiance);
+                    for (acc, l) in sums.iter_mut().zip(&radiance) {
                         if l.is_finite() {
                             *acc += l.as_dvec3();
                         } else {
@@ -939,7 +1045,7 @@ impl Tracer {
                     break 'passes;
                 }
             }
-            for (px, (_, acc)) in chunk.iter_mut().zip(&state) {
+            for (px, acc) in chunk.iter_mut().zip(&sums) {
                 *px = (*acc / spp as f64).as_vec3().to_array();
             }
             if bad > 0 {
