@@ -773,3 +773,79 @@ fn the_wavefront_traces_the_same_paths_as_one_path_at_a_time() {
     }
     assert!(compared > 200_000, "{compared} paths compared");
 }
+
+/// Grouped sphere tests (bounding spheres over groups of nearby spheres) find what the
+/// index-order scan of `sphere_t` finds, bit for bit: the nearest hit, the lower index
+/// among equal distances (duplicated spheres), and the same occlusion, for rays from inside,
+/// outside and far away, grazing ones included.
+#[test]
+fn grouped_sphere_tests_find_what_the_index_order_scan_finds() {
+    use envscope::trace::geometry::{disk_t, sphere_t, Geometry};
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_pcg::Pcg32::seed_from_u64(17);
+    let mut s = scene("grid");
+    let material = s.spheres[0].material.clone();
+    for k in 0..40 {
+        let center = [rng.random_range(-6.0..6.0), rng.random_range(-1.0..3.0), rng.random_range(-6.0..6.0)];
+        let radius = if k % 7 == 0 { 1e-3 } else { rng.random_range(0.05..1.5) };
+        s.spheres.push(envscope::scene::SphereDesc { center, radius, material: material.clone() });
+    }
+    // Two spheres at the same place: equal distances.
+    let twin = s.spheres[3].clone();
+    s.spheres.push(twin);
+    let g = Geometry::from_scene(&s);
+    let scan = |ray: &Ray| {
+        let mut best: Option<(f32, usize)> = None;
+        for (i, sp) in g.spheres().iter().enumerate() {
+            if let Some(t) = sphere_t(sp, ray, best.map_or(f32::INFINITY, |b| b.0)) {
+                best = Some((t, i));
+            }
+        }
+        let best_t = best.map_or(f32::INFINITY, |b| b.0);
+        match g.disk().and_then(|d| disk_t(d, ray, best_t)) {
+            Some(t) => Some((t, usize::MAX)),
+            None => best,
+        }
+    };
+    let mut hits = 0;
+    for k in 0..200_000 {
+        let origin = match k % 4 {
+            0 => Vec3::new(rng.random_range(-8.0..8.0), rng.random_range(0.01..4.0), rng.random_range(-8.0..8.0)),
+            1 => g.spheres()[k % g.spheres().len()].center,
+            2 => Vec3::new(rng.random_range(-1e4..1e4), rng.random_range(1.0..1e4), rng.random_range(-1e4..1e4)),
+            _ => Vec3::new(0.0, 1.0, 9.0),
+        };
+        let target = g.spheres()[(k / 4) % g.spheres().len()];
+        // Aimed at a sphere's rim (grazing), at its centre, or anywhere.
+        let aim = match k % 3 {
+            0 => target.center + target.radius * Vec3::new(1.0, rng.random_range(-1e-3..1e-3), 0.0),
+            1 => target.center,
+            _ => {
+                origin
+                    + Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))
+            }
+        };
+        let Some(dir) = (aim - origin).try_normalize() else { continue };
+        let ray = Ray { origin, dir };
+        let want = scan(&ray);
+        let got = g.intersect(&ray);
+        assert_eq!(want.map(|w| w.0.to_bits()), got.map(|h| h.t.to_bits()), "ray {k}: {ray:?}");
+        if let (Some((_, i)), Some(h)) = (want, got) {
+            if i != usize::MAX {
+                let sp = g.spheres()[i];
+                let normal = (ray.origin + h.t * ray.dir - sp.center).normalize_or(Vec3::Y);
+                assert_eq!(
+                    h.normal.to_array().map(f32::to_bits),
+                    normal.to_array().map(f32::to_bits),
+                    "ray {k}: sphere {i}"
+                );
+                assert_eq!(h.material, sp.material, "ray {k}: sphere {i} (each sphere has its own material)");
+            }
+            hits += 1;
+        }
+        let blocked = g.spheres().iter().any(|sp| sphere_t(sp, &ray, f32::INFINITY).is_some())
+            || g.disk().is_some_and(|d| disk_t(d, &ray, f32::INFINITY).is_some());
+        assert_eq!(g.occluded(&ray), blocked, "ray {k}: occlusion");
+    }
+    assert!(hits > 100_000, "{hits} hits");
+}

@@ -46,6 +46,9 @@ pub struct Disk {
 #[derive(Clone, Debug)]
 pub struct Geometry {
     spheres: Vec<Sphere>,
+    /// The spheres in spatially compact groups of at most [`GROUP_SIZE`], each behind a
+    /// bounding sphere (see [`SphereGroup`]).
+    groups: Vec<SphereGroup>,
     disk: Option<Disk>,
     pub materials: Vec<Material>,
     /// Human-readable name of each material's owner (`spheres[2]`, `ground`).
@@ -70,7 +73,8 @@ impl Geometry {
             owners.push("ground".into());
             Some(Disk { center: Vec3::from(g.center), radius2: g.radius * g.radius, material: materials.len() - 1 })
         });
-        Geometry { spheres, disk, materials, owners }
+        let groups = SphereGroup::partition(&spheres);
+        Geometry { spheres, groups, disk, materials, owners }
     }
 
     pub fn spheres(&self) -> &[Sphere] {
@@ -87,10 +91,18 @@ impl Geometry {
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
         let mut best_t = f32::INFINITY;
         let mut best: Option<(usize, bool)> = None; // (index, is_disk)
-        for (i, s) in self.spheres.iter().enumerate() {
-            if let Some(t) = sphere_t(s, ray, best_t) {
-                best_t = t;
-                best = Some((i, false));
+                                                    // The groups visit the spheres out of index order: a hit at the same t as the best
+                                                    // goes to the lower index, so the result is the index-order scan's (`sphere_t(s, ray,
+                                                    // best_t)` sphere by sphere: the nearest, the first among equals).
+        for group in self.groups.iter().filter(|g| g.may_hit(ray)) {
+            for &i in &group.members {
+                let i = i as usize;
+                if let Some(t) = sphere_t(&self.spheres[i], ray, f32::INFINITY) {
+                    if t < best_t || (t == best_t && best.is_some_and(|(b, _)| i < b)) {
+                        best_t = t;
+                        best = Some((i, false));
+                    }
+                }
             }
         }
         if let Some(d) = &self.disk {
@@ -121,14 +133,101 @@ impl Geometry {
     /// Mirror: `fn occluded` in shaders/common.wgsl.
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
-        self.spheres.iter().any(|s| sphere_t(s, ray, f32::INFINITY).is_some())
-            || self.disk.as_ref().is_some_and(|d| disk_t(d, ray, f32::INFINITY).is_some())
+        self.groups.iter().any(|g| {
+            g.may_hit(ray)
+                && g.members.iter().any(|&i| sphere_t(&self.spheres[i as usize], ray, f32::INFINITY).is_some())
+        }) || self.disk.as_ref().is_some_and(|d| disk_t(d, ray, f32::INFINITY).is_some())
     }
 }
 
 /// Sphere intersection in the numerically robust form of Haines et al. (Ray Tracing Gems,
 /// ch. 7): the discriminant from the ray's closest approach, not `b^2 - c`, which cancels
 /// catastrophically for small spheres far away.
+/// Most spheres in a [`SphereGroup`].
+const GROUP_SIZE: usize = 4;
+
+/// Spheres tested together behind one bounding sphere: a ray that misses the bound skips
+/// them all (a grid of 15 spheres: 4 bound tests for a ray to the sky instead of 15).
+#[derive(Clone, Debug)]
+struct SphereGroup {
+    /// Bounding sphere of the members, enlarged so that no member hit is ever rejected by
+    /// rounding; `None` when the group holds every sphere (a bound would only add a test).
+    bound: Option<(Vec3, f32)>,
+    members: Vec<u32>,
+}
+
+impl SphereGroup {
+    /// Groups of nearby spheres: the centres split at the median along their longest extent
+    /// until a part holds at most [`GROUP_SIZE`].
+    fn partition(spheres: &[Sphere]) -> Vec<SphereGroup> {
+        if spheres.len() <= GROUP_SIZE {
+            return vec![SphereGroup { bound: None, members: (0..spheres.len() as u32).collect() }];
+        }
+        fn split(spheres: &[Sphere], mut members: Vec<u32>, out: &mut Vec<SphereGroup>) {
+            if members.len() <= GROUP_SIZE {
+                out.push(SphereGroup { bound: Some(SphereGroup::bound_of(spheres, &members)), members });
+                return;
+            }
+            let (lo, hi) = members.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &i| {
+                let c = spheres[i as usize].center;
+                (lo.min(c), hi.max(c))
+            });
+            let extent = hi - lo;
+            let axis = if extent.x >= extent.y && extent.x >= extent.z {
+                0
+            } else if extent.y >= extent.z {
+                1
+            } else {
+                2
+            };
+            members.sort_by(|&a, &b| spheres[a as usize].center[axis].total_cmp(&spheres[b as usize].center[axis]));
+            let upper = members.split_off(members.len() / 2);
+            split(spheres, members, out);
+            split(spheres, upper, out);
+        }
+        let mut out = Vec::new();
+        split(spheres, (0..spheres.len() as u32).collect(), &mut out);
+        out
+    }
+
+    /// Centre and squared radius of a sphere holding `members`, with a margin of 1% of its
+    /// radius plus 1e-4 of its distance from the origin: far above the f32 rounding of
+    /// [`sphere_t`] and of the bound test itself.
+    fn bound_of(spheres: &[Sphere], members: &[u32]) -> (Vec3, f32) {
+        let (lo, hi) = members.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &i| {
+            let s = &spheres[i as usize];
+            (lo.min(s.center - Vec3::splat(s.radius)), hi.max(s.center + Vec3::splat(s.radius)))
+        });
+        let center = 0.5 * (lo + hi);
+        let radius = members
+            .iter()
+            .map(|&i| {
+                let s = &spheres[i as usize];
+                (s.center - center).length() + s.radius.abs()
+            })
+            .fold(0.0f32, f32::max);
+        let radius = radius * 1.01 + 1e-4 * center.length().max(1.0);
+        (center, radius * radius)
+    }
+
+    /// False only where the ray's line misses the bound or the bound lies wholly behind the
+    /// origin: then no member can be hit at `t > 0`.
+    #[inline]
+    fn may_hit(&self, ray: &Ray) -> bool {
+        let Some((center, radius2)) = self.bound else { return true };
+        let f = ray.origin - center;
+        let b = -f.dot(ray.dir);
+        let closest = f + b * ray.dir;
+        let f2 = f.length_squared();
+        // The closest approach cancels digits when the origin is far: widen by its rounding.
+        let disc = radius2 - closest.length_squared() + 1e-6 * f2;
+        // Where `disc` is NaN (a NaN ray) the members decide, as the index-order scan would.
+        let missed = disc < 0.0;
+        let behind = b + disc.max(0.0).sqrt() < 0.0;
+        !(missed || behind)
+    }
+}
+
 /// Mirror: `fn sphere_t` in shaders/common.wgsl.
 #[inline]
 pub fn sphere_t(s: &Sphere, ray: &Ray, t_max: f32) -> Option<f32> {

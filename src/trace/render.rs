@@ -23,6 +23,13 @@
 //! samples, then the next pass). Under the independent sampler the pool is drawn again every
 //! pass; under the Sobol' sampler ([`super::sampler`]) it is a Sobol' net drawn again when
 //! its samples are used up, each pixel walking a block of it.
+//!
+//! A render traces a tile's sample as a wavefront ([`Tracer::radiance_batch`]): every live
+//! path's ray is intersected in one loop, the escaped rays' environment lookups are prepared
+//! (texel positions, cache lines asked for) and finished in the next, and the other paths
+//! shade and scatter in a third; pools are drawn in the same staged way
+//! ([`EnvLight::sample_many`]). Each pixel still draws from its own sampler in path order, so
+//! the image is bit for bit the one [`Tracer::radiance_with`] gives path by path.
 
 use super::env::{EnvFilter, EnvLight, LightSample};
 use super::geometry::{offset_origin, Geometry, Hit, Ray};
