@@ -188,8 +188,19 @@ impl PathSampler {
     pub fn pool_index(&mut self, k: u32, draws: u32, len: usize) -> usize {
         match &self.sobol {
             Some(s) => {
-                let samples_per_pool = (len as u32 / draws).max(1);
-                let (epoch, j) = (s.sample_index / samples_per_pool, s.sample_index % samples_per_pool);
+                // Powers of two (the tracer's pools and draws are): shifts and a mask instead
+                // of three integer divisions per light draw.
+                let per_pool = if draws.is_power_of_two() {
+                    len as u32 >> draws.trailing_zeros()
+                } else {
+                    len as u32 / draws.max(1)
+                };
+                let samples_per_pool = per_pool.max(1);
+                let (epoch, j) = if samples_per_pool.is_power_of_two() {
+                    (s.sample_index >> samples_per_pool.trailing_zeros(), s.sample_index & (samples_per_pool - 1))
+                } else {
+                    (s.sample_index / samples_per_pool, s.sample_index % samples_per_pool)
+                };
                 let key = (self.vertex as u64) << 40 ^ (epoch as u64) << 8 ^ 0x9001;
                 let r = mix64(s.pixel_seed ^ key) as usize;
                 ((j * draws + k) as usize ^ r) & (len - 1)
