@@ -158,12 +158,18 @@ fn density_is_positive_wherever_the_bilinear_lookup_is() {
     }
 }
 
-#[test]
-fn stiff_maps_give_finite_samples_and_densities() {
+/// 8x4 noise with a NaN, an Inf and a negative texel.
+fn nan_inf_negative_map() -> HdrImage {
     let mut nan = support::noise(8, 4, 1, 1.0);
     nan.set(1, 1, [f32::NAN, 1.0, 1.0]);
     nan.set(2, 2, [f32::INFINITY, 0.0, 0.0]);
     nan.set(3, 3, [-5.0, -1.0, -0.01]);
+    nan
+}
+
+#[test]
+fn stiff_maps_give_finite_samples_and_densities() {
+    let nan = nan_inf_negative_map();
     let black = support::constant(8, 4, 0.0);
     assert!(
         BilinearEnv::build(&luminance(&black), None, 8, 4, (Strategy::Env, Strategy::Env), None, 0).is_none(),
@@ -286,10 +292,7 @@ fn gpu_bilinear_table_samples_its_pdf_and_matches_the_cpu_density() {
 fn staged_light_draws_and_split_lookups_equal_the_one_at_a_time_ones() {
     use envscope::trace::env::{EnvLight, LightSample};
     use envscope::trace::EnvFilter;
-    let mut nan = support::noise(8, 4, 1, 1.0);
-    nan.set(1, 1, [f32::NAN, 1.0, 1.0]);
-    nan.set(2, 2, [f32::INFINITY, 0.0, 0.0]);
-    nan.set(3, 3, [-5.0, -1.0, -0.01]);
+    let nan = nan_inf_negative_map();
     let maps = [
         ("noise 512x256", support::noise(512, 256, 3, 4.0)),
         ("nan/inf/negative", nan),

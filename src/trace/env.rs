@@ -333,10 +333,7 @@ impl EnvLight {
             }
             LightSampler::Bilinear(sampler) => {
                 let (local, radiance, pdf) = sampler.sample_with_radiance(u);
-                if !(pdf > 0.0 && pdf.is_finite()) {
-                    return None;
-                }
-                Some(LightSample { dir: self.to_world(local), pdf, radiance: Vec3::from(radiance) })
+                self.bilinear_light_sample(local, radiance, pdf)
             }
         }
     }
@@ -350,14 +347,19 @@ impl EnvLight {
         sampler
             .sample_many_with_radiance(us)
             .into_iter()
-            .map(|(local, radiance, pdf)| {
-                (pdf > 0.0 && pdf.is_finite()).then(|| LightSample {
-                    dir: self.to_world(local),
-                    pdf,
-                    radiance: Vec3::from(radiance),
-                })
-            })
+            .map(|(local, radiance, pdf)| self.bilinear_light_sample(local, radiance, pdf))
             .collect()
+    }
+
+    /// The light sample of a bilinear draw at `local` (map frame); `None` on a zero or
+    /// non-finite density.
+    #[inline]
+    fn bilinear_light_sample(&self, local: Vec3, radiance: [f32; 3], pdf: f32) -> Option<LightSample> {
+        (pdf > 0.0 && pdf.is_finite()).then(|| LightSample {
+            dir: self.to_world(local),
+            pdf,
+            radiance: Vec3::from(radiance),
+        })
     }
 
     /// [`Self::eval`] and [`Self::pdf`] at once (one lookup with the bilinear sampler).

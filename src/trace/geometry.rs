@@ -140,9 +140,6 @@ impl Geometry {
     }
 }
 
-/// Sphere intersection in the numerically robust form of Haines et al. (Ray Tracing Gems,
-/// ch. 7): the discriminant from the ray's closest approach, not `b^2 - c`, which cancels
-/// catastrophically for small spheres far away.
 /// Most spheres in a [`SphereGroup`].
 const GROUP_SIZE: usize = 4;
 
@@ -168,10 +165,7 @@ impl SphereGroup {
                 out.push(SphereGroup { bound: Some(SphereGroup::bound_of(spheres, &members)), members });
                 return;
             }
-            let (lo, hi) = members.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &i| {
-                let c = spheres[i as usize].center;
-                (lo.min(c), hi.max(c))
-            });
+            let (lo, hi) = bounds(members.iter().map(|&i| (spheres[i as usize].center, 0.0)));
             let extent = hi - lo;
             let axis = if extent.x >= extent.y && extent.x >= extent.z {
                 0
@@ -194,10 +188,7 @@ impl SphereGroup {
     /// radius plus 1e-4 of its distance from the origin: far above the f32 rounding of
     /// [`sphere_t`] and of the bound test itself.
     fn bound_of(spheres: &[Sphere], members: &[u32]) -> (Vec3, f32) {
-        let (lo, hi) = members.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &i| {
-            let s = &spheres[i as usize];
-            (lo.min(s.center - Vec3::splat(s.radius)), hi.max(s.center + Vec3::splat(s.radius)))
-        });
+        let (lo, hi) = bounds(members.iter().map(|&i| (spheres[i as usize].center, spheres[i as usize].radius)));
         let center = 0.5 * (lo + hi);
         let radius = members
             .iter()
@@ -226,6 +217,16 @@ impl SphereGroup {
         let behind = b + disc.max(0.0).sqrt() < 0.0;
         !(missed || behind)
     }
+}
+
+/// Sphere intersection in the numerically robust form of Haines et al. (Ray Tracing Gems,
+/// ch. 7): the discriminant from the ray's closest approach, not `b^2 - c`, which cancels
+/// catastrophically for small spheres far away.
+/// Corners of the box around balls given as `(centre, radius)`.
+fn bounds(balls: impl Iterator<Item = (Vec3, f32)>) -> (Vec3, Vec3) {
+    balls.fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), (c, r)| {
+        (lo.min(c - Vec3::splat(r)), hi.max(c + Vec3::splat(r)))
+    })
 }
 
 /// Mirror: `fn sphere_t` in shaders/common.wgsl.

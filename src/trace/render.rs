@@ -599,12 +599,12 @@ impl Tracer {
     }
 
     /// Environment radiance found by a BSDF-sampled ray of density `pdf_bsdf` and its weight
-    /// (the radiance and the light's density come from one lookup).
+    /// (the radiance and the light's density come from one lookup). `looked_up`:
+    /// `(eval(dir), pdf(dir))` where the caller has them already.
     /// Mirror: `fn bsdf_hit_weight` in shaders/trace.wgsl.
     #[inline]
-    /// `looked_up`: `(eval(dir), pdf(dir))` where the caller has them already.
     fn bsdf_hit(&self, pdf_bsdf: f32, dir: Vec3, looked_up: Option<(Vec3, f32)>) -> (Vec3, f32) {
-        let eval = || looked_up.map_or_else(|| self.light.eval(dir), |(radiance, _)| radiance);
+        let eval = || self.env_radiance(dir, looked_up);
         match self.options.strategy {
             LightStrategy::Bsdf => (eval(), 1.0),
             // Light sampling covers these paths; counting them again would double them.
@@ -759,9 +759,8 @@ impl Tracer {
                 let i = i as usize;
                 match &hits[i] {
                     None => false,
-                    Some(hit) => {
-                        self.scatter(&mut paths[i], hit, &mut samplers[i], pool) && paths[i].segment <= self.max_depth
-                    }
+                    // `scatter` ends a path at its last segment, so a live one has segments left.
+                    Some(hit) => self.scatter(&mut paths[i], hit, &mut samplers[i], pool),
                 }
             });
         }
@@ -776,7 +775,7 @@ impl Tracer {
     #[inline]
     fn escape(&self, path: &mut PathState, looked_up: Option<(Vec3, f32)>) {
         let ray = &path.ray;
-        let eval = || looked_up.map_or_else(|| self.light.eval(ray.dir), |(radiance, _)| radiance);
+        let eval = || self.env_radiance(ray.dir, looked_up);
         let (radiance, w) = match path.prev {
             Prev::Camera => (eval(), (!self.hide_env) as u8 as f32),
             Prev::Delta => (eval(), 1.0),
@@ -793,6 +792,13 @@ impl Tracer {
             };
             path.sum += path.throughput * sun;
         }
+    }
+
+    /// The environment's radiance along `dir`: from `looked_up` (`(eval, pdf)` there) when
+    /// the caller has it, else looked up.
+    #[inline]
+    fn env_radiance(&self, dir: Vec3, looked_up: Option<(Vec3, f32)>) -> Vec3 {
+        looked_up.map_or_else(|| self.light.eval(dir), |(radiance, _)| radiance)
     }
 
     /// Shade the path's `hit`: light sampling (or RIS) and the suns add their direct light,
