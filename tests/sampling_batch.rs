@@ -180,30 +180,33 @@ fn batch_eval_equals_the_scalar_eval_bit_for_bit() {
 }
 
 #[test]
-fn pdf_with_and_without_the_density_table_agree_bit_for_bit() {
-    // A batch of fewer lanes than a quarter of the texels reads the CDF; a larger one builds the
-    // f32 density table first. Both must give the scalar pdf.
+fn batch_pdfs_read_the_block_cdf_weights_as_the_scalar_pdf_does() {
+    // The batch pdf reads a texel's f32 weight and its row's f64 factors; rows that sum to zero
+    // hold ones in the table (a uniform conditional) and must still read as density 0.
+    let mut black_rows = support::noise(300, 150, 9, 4.0);
+    for y in 0..40 {
+        for x in 0..300 {
+            black_rows.set(x, y, [0.0, 0.0, 0.0]);
+        }
+    }
     for (name, img) in [
         ("sun 1e9 on 512x256", support::hot_texel(512, 256, 300, 3, 1.0, 1e9)),
-        ("NaN-free noise 200x100", support::noise(200, 100, 7, 3.0)),
+        ("noise 200x100", support::noise(200, 100, 7, 3.0)),
+        ("black top rows 300x150", black_rows),
     ] {
         let s = EnvSampler::build(&img, Layout::Equirect, Strategy::Env, Backend::Cdf);
-        let mut few = directions(img.width(), img.height(), 500, 21);
-        // Random ones and some edges, well under the threshold.
-        few.truncate(900);
         let texels = img.width() * img.height();
-        let mut few_pdf = vec![0.0; few.len()];
-        assert!(few.len() < texels / 4, "{name}: the small batch must stay under the table threshold");
-        s.pdf_directions(&few, &mut few_pdf);
-        let many = directions(img.width(), img.height(), texels, 22);
-        let mut many_pdf = vec![0.0; many.len()];
-        s.pdf_directions(&many, &mut many_pdf);
-        // After the table exists, the small batch again.
-        let mut again = vec![0.0; few.len()];
-        s.pdf_directions(&few, &mut again);
-        for (dirs, pdf) in [(&few, &few_pdf), (&many, &many_pdf), (&few, &again)] {
-            for (d, p) in dirs.iter().zip(pdf.iter()) {
+        // A small batch (random directions and some edges) and one of a direction a texel.
+        for (random, keep, seed) in [(500, 900, 21), (texels, usize::MAX, 22)] {
+            let mut dirs = directions(img.width(), img.height(), random, seed);
+            dirs.truncate(keep);
+            let mut pdf = vec![f32::NAN; dirs.len()];
+            s.pdf_directions(&dirs, &mut pdf);
+            for (d, p) in dirs.iter().zip(&pdf) {
                 assert_eq!(p.to_bits(), s.pdf(*d).to_bits(), "{name}: at {d}");
+                if name.starts_with("black") && d.y > (std::f32::consts::PI * 39.0 / 150.0).cos() {
+                    assert_eq!(*p, 0.0, "{name}: a black row reads density 0 at {d}");
+                }
             }
         }
     }
@@ -235,33 +238,25 @@ fn grid_pdfs_and_draws_through_the_batch_equal_the_scalar_calls() {
 }
 
 /// Tables beyond the caches (more than 8 MB) take the prefetching pipeline, in steps of a few
-/// lanes over thread chunks: still the scalar pdf bit for bit, through the CDF, the alias table
-/// and the f32 density table, at random directions, texel edges, the poles and the seam.
+/// lanes over thread chunks: still the scalar pdf bit for bit, through the block CDF's weights
+/// and the alias table, at random directions, texel edges, the poles and the seam.
 #[test]
 fn pdfs_over_tables_beyond_the_caches_equal_the_scalar_pdf_bit_for_bit() {
-    // 2304 x 1152: the CDF is 21 MB, the alias table larger, the density table 10.6 MB.
+    // 2304 x 1152: the weights are 10.6 MB, the alias table larger.
     let (w, h) = (2304, 1152);
     let mut img = support::noise(w, h, 13, 2.0);
     img.set(1000, 300, [1e9, 1e9, 1e9]);
-    let texels = w * h;
     for backend in [Backend::Cdf, Backend::Alias] {
         let s = EnvSampler::build(&img, Layout::Equirect, Strategy::Env, backend);
-        // Under a quarter of the texels: the CDF or alias table; the edges of the first 64
-        // columns of every row ride along.
-        let few = directions(w, h, 40_000, 31);
-        assert!(few.len() < texels / 4 && few.len() > 2 * PARALLEL_CHUNK);
-        let mut pdf = vec![f32::NAN; few.len()];
-        s.pdf_directions(&few, &mut pdf);
-        for (i, (d, p)) in few.iter().zip(&pdf).enumerate() {
-            assert_eq!(p.to_bits(), s.pdf(*d).to_bits(), "{backend:?}: lane {i} at {d}");
+        // Random directions, with the edges of the first 64 columns of every row.
+        for (lanes, seed) in [(40_000, 31), (w * h / 4, 32)] {
+            let dirs = directions(w, h, lanes, seed);
+            assert!(dirs.len() > 2 * PARALLEL_CHUNK);
+            let mut pdf = vec![f32::NAN; dirs.len()];
+            s.pdf_directions(&dirs, &mut pdf);
+            for (i, (d, p)) in dirs.iter().zip(&pdf).enumerate().step_by(3) {
+                assert_eq!(p.to_bits(), s.pdf(*d).to_bits(), "{backend:?}: lane {i} at {d}");
+            }
         }
-    }
-    // A batch of a quarter of the texels builds the density table (CDF backend).
-    let s = EnvSampler::build(&img, Layout::Equirect, Strategy::Env, Backend::Cdf);
-    let many = directions(w, h, texels / 4, 32);
-    let mut pdf = vec![f32::NAN; many.len()];
-    s.pdf_directions(&many, &mut pdf);
-    for (i, (d, p)) in many.iter().zip(&pdf).enumerate().step_by(7) {
-        assert_eq!(p.to_bits(), s.pdf(*d).to_bits(), "density table: lane {i} at {d}");
     }
 }

@@ -7,8 +7,8 @@
 //!   by a branch-free f32 kernel compiled for AVX-512 and AVX2 and picked at run time
 //!   (`multiversion`; SSE2 elsewhere); the few lanes within the f32 error band of a texel edge
 //!   are classified again in f64, one by one, exactly as the scalar path does.
-//! - Table reads: a pdf is one read of the conditional CDF (or alias table), a draw three
-//!   dependent reads (marginal, guide, conditional CDF). A block goes through them stage by stage,
+//! - Table reads: a pdf is one read of the f32 weights (or alias table), a draw four
+//!   dependent reads (marginal, guide, block CDF, weights). A block goes through them stage by stage,
 //!   each stage prefetching, for the whole block, the lines the next stage reads, so a block's
 //!   cache misses overlap instead of queueing one after another.
 //! - Threads: rayon over chunks of [`PARALLEL_CHUNK`] lanes.
@@ -20,7 +20,7 @@
 // compiler vectorises, and it reads more plainly than zipped iterators of four slices.
 #![allow(clippy::needless_range_loop)]
 
-use super::distribution::TexelSample;
+use super::distribution::{Distribution2D, TexelSample};
 use super::env::{EnvSampler, Kind, Table};
 use super::warp;
 use crate::mapping::equirect;
@@ -30,18 +30,15 @@ use rayon::prelude::*;
 /// Lanes a kernel block holds (the prefetch distance).
 pub const BLOCK: usize = 1024;
 
-/// Largest map (in texels) that gets an f32 density table for batch pdfs: 8192 x 4096, 128 MB.
-pub const MAX_DENSITY_TEXELS: usize = 1 << 25;
-
-/// Density tables larger than this (beyond the caches) get their lines prefetched.
+/// Weight tables larger than this (beyond the caches) get their lines prefetched.
 const PREFETCH_TABLE_BYTES: usize = 8 << 20;
 
-/// Lanes the density-table pdf kernel takes at a time: its per-block costs (the f64 pass over
+/// Lanes the CDF-table pdf kernel takes at a time: its per-block costs (the f64 pass over
 /// unclear lanes, the prefetch loop, the kernels' entry) are paid once per this many lanes.
 const DENSITY_BLOCK: usize = 4096;
 
-/// Lanes between a block's prefetches and its gathers when the density table is beyond the
-/// caches (64 to 4096 measured alike on an 8K map; 512 was as good as any).
+/// Lanes between a block's prefetches and its gathers when the weights are beyond the caches
+/// (64 to 4096 measured alike on an 8K map; 512 was as good as any).
 const PREFETCH_BLOCK: usize = 512;
 
 /// Lanes a rayon task takes.
@@ -126,34 +123,50 @@ fn classify_f32(
     }
 }
 
-/// `idx[i] = y * width + x` of lane i's equirect texel by the f32 classification, `clear[i]`
-/// whether that is certain (the lane is not within the f32 error band of an edge); returns the
-/// number of lanes that are not clear. [`classify_f32`]'s twin for the density-table pdf, which
-/// wants flat indices: writing `x` and `y` and combining them in a second pass measured 25%
-/// slower there.
+/// `idx[i] = y * width + x` and `row[i] = y` of lane i's equirect texel by the f32
+/// classification, `clear[i]` whether that is certain (the lane is not within the f32 error
+/// band of an edge); returns the number of lanes that are not clear. [`classify_f32`]'s twin
+/// for the CDF-table pdf, which wants flat indices: writing `x` and `y` and combining them in a
+/// second pass measured 25% slower there.
+#[allow(clippy::too_many_arguments)]
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx512bw", "x86_64+avx2+fma"))]
-fn texel_indices(x: &[f32], y: &[f32], z: &[f32], width: u32, height: u32, idx: &mut [u32], clear: &mut [bool]) -> u32 {
+fn texel_indices(
+    x: &[f32],
+    y: &[f32],
+    z: &[f32],
+    width: u32,
+    height: u32,
+    idx: &mut [u32],
+    row: &mut [u32],
+    clear: &mut [bool],
+) -> u32 {
     let n = x.len();
-    let (y, z, idx, clear) = (&y[..n], &z[..n], &mut idx[..n], &mut clear[..n]);
+    let (y, z, idx, row, clear) = (&y[..n], &z[..n], &mut idx[..n], &mut row[..n], &mut clear[..n]);
     let mut unclear = 0u32;
     for i in 0..n {
         let (tx, ty, c) = equirect::texel_f32(Vec3::new(x[i], y[i], z[i]), width, height);
         idx[i] = ty * width + tx;
+        row[i] = ty;
         clear[i] = c;
         unclear += (!c) as u32;
     }
     unclear
 }
 
-/// `out[i] = table[idx[i]]`, every index in bounds.
+/// `out[i] = (weights[idx[i]] * row_factor[row[i]]) as f32`: the solid-angle pdf of each
+/// lane's texel, as [`EnvSampler::pdf`] computes it (in f64), every index in bounds.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx512bw", "x86_64+avx2+fma"))]
-fn gather(table: &[f32], idx: &[u32], out: &mut [f32]) {
+fn texel_densities(weights: &[f32], row_factor: &[f64], idx: &[u32], row: &[u32], out: &mut [f32]) {
     let n = out.len();
-    let idx = &idx[..n];
-    assert!(idx.iter().fold(0u32, |m, &i| m.max(i)) < table.len() as u32 || n == 0, "gather: index out of range");
+    let (idx, row) = (&idx[..n], &row[..n]);
+    assert!(idx.iter().fold(0u32, |m, &i| m.max(i)) < weights.len() as u32 || n == 0, "pdf: texel out of range");
+    assert!(row.iter().fold(0u32, |m, &i| m.max(i)) < row_factor.len() as u32 || n == 0, "pdf: row out of range");
     for i in 0..n {
-        // SAFETY: every index was checked against the table's length just above.
-        out[i] = unsafe { *table.get_unchecked(idx[i] as usize) };
+        // SAFETY: every index and row was checked against its table's length just above.
+        unsafe {
+            let w = *weights.get_unchecked(idx[i] as usize) as f64;
+            out[i] = (w * *row_factor.get_unchecked(row[i] as usize)) as f32;
+        }
     }
 }
 
@@ -174,31 +187,10 @@ impl EnvSampler {
     pub fn pdf_batch(&self, x: &[f32], y: &[f32], z: &[f32], out: &mut [f32]) {
         let n = out.len();
         assert!(x.len() == n && y.len() == n && z.len() == n, "pdf_batch: slices of different lengths");
-        self.prepare_density_texels(n);
         out.par_chunks_mut(PARALLEL_CHUNK).enumerate().for_each(|(c, chunk)| {
             let o = c * PARALLEL_CHUNK;
             let e = o + chunk.len();
             self.pdf_chunk(&x[o..e], &y[o..e], &z[o..e], chunk);
-        });
-    }
-
-    /// Build the f32 density of every texel when a batch is big enough to pay for it (a pass
-    /// over the table, about what `texels / 4` lookups cost) and the table is small enough to
-    /// keep beside the CDF (at most [`MAX_DENSITY_TEXELS`]).
-    fn prepare_density_texels(&self, lanes: usize) {
-        let texels = self.width * self.height;
-        if self.kind != Kind::EquirectSolidAngle || lanes < texels / 4 || texels > MAX_DENSITY_TEXELS {
-            return;
-        }
-        self.density_texels.get_or_init(|| {
-            let mut density: Vec<f32> = crate::alloc::zeroed_vec(texels);
-            density.par_chunks_mut(self.width).enumerate().for_each(|(y, row)| {
-                let factor = self.row_factor[y];
-                for (x, d) in row.iter_mut().enumerate() {
-                    *d = (self.texel_value(x, y) * factor) as f32;
-                }
-            });
-            density
         });
     }
 
@@ -210,9 +202,9 @@ impl EnvSampler {
                     out[i] = self.pdf(Vec3::new(x[i], y[i], z[i]));
                 }
             }
-            Kind::EquirectSolidAngle if self.density_texels.get().is_some() => {
-                let density = self.density_texels.get().expect("checked");
-                self.pdf_chunk_from_density(density, x, y, z, out);
+            Kind::EquirectSolidAngle if matches!(self.table, Table::Cdf(_)) => {
+                let Table::Cdf(d) = &self.table else { unreachable!("matched above") };
+                self.pdf_chunk_from_weights(d, x, y, z, out);
             }
             Kind::EquirectSolidAngle | Kind::EquirectClassic => {
                 // Software pipelining: block b + 1 is classified and its table lines prefetched
@@ -234,37 +226,39 @@ impl EnvSampler {
         }
     }
 
-    /// The pdf from the f32 density table: texel indices for a whole block in one vectorised
-    /// kernel, the rare lanes near an edge again in f64, then one gather per lane (vectorised
-    /// too). Tables beyond the caches get the next block's lines prefetched while this block
-    /// gathers.
-    fn pdf_chunk_from_density(&self, density: &[f32], x: &[f32], y: &[f32], z: &[f32], out: &mut [f32]) {
+    /// The solid-angle pdf from the CDF's f32 weights: texel indices and rows for a whole block
+    /// in one vectorised kernel, the rare lanes near an edge again in f64, then one weight
+    /// gather and one row-factor product per lane (vectorised too). Tables beyond the caches
+    /// get the next block's lines prefetched while this block gathers.
+    fn pdf_chunk_from_weights(&self, d: &Distribution2D, x: &[f32], y: &[f32], z: &[f32], out: &mut [f32]) {
         let n = out.len();
         let (w, h) = (self.width, self.height);
-        let prefetch = std::mem::size_of_val(density) > PREFETCH_TABLE_BYTES;
+        let weights = d.weights();
+        let prefetch = std::mem::size_of_val(weights) > PREFETCH_TABLE_BYTES;
         // A table beyond the caches: blocks as long as the prefetches the core can keep in
         // flight usefully; else long blocks.
         let block = if prefetch { PREFETCH_BLOCK } else { DENSITY_BLOCK };
         let range = |b: usize| b * block..((b + 1) * block).min(n);
-        let indices = |r: std::ops::Range<usize>, idx: &mut [u32], clear: &mut [bool]| {
+        let indices = |r: std::ops::Range<usize>, (idx, row): &mut (Vec<u32>, Vec<u32>), clear: &mut [bool]| {
             let m = r.len();
             let (xs, ys, zs) = (&x[r.clone()], &y[r.clone()], &z[r]);
-            let unclear = texel_indices(xs, ys, zs, w as u32, h as u32, &mut idx[..m], &mut clear[..m]);
+            let unclear = texel_indices(xs, ys, zs, w as u32, h as u32, &mut idx[..m], &mut row[..m], &mut clear[..m]);
             if unclear > 0 {
                 for i in 0..m {
                     if !clear[i] {
                         let (tx, ty) = equirect::dir_to_texel_f64(Vec3::new(xs[i], ys[i], zs[i]), w, h);
-                        idx[i] = (ty * w + tx) as u32;
+                        (idx[i], row[i]) = ((ty * w + tx) as u32, ty as u32);
                     }
                 }
             }
             if prefetch {
                 for &i in &idx[..m] {
-                    prefetch_line(&density[i as usize]);
+                    prefetch_line(&weights[i as usize]);
                 }
             }
         };
-        let (mut cur, mut next) = (vec![0u32; DENSITY_BLOCK], vec![0u32; DENSITY_BLOCK]);
+        let lanes = || (vec![0u32; DENSITY_BLOCK], vec![0u32; DENSITY_BLOCK]);
+        let (mut cur, mut next) = (lanes(), lanes());
         let mut clear = vec![false; DENSITY_BLOCK];
         indices(range(0), &mut cur, &mut clear);
         for b in 0..n.div_ceil(block) {
@@ -273,7 +267,7 @@ impl EnvSampler {
             }
             let r = range(b);
             let m = r.len();
-            gather(density, &cur[..m], &mut out[r]);
+            texel_densities(weights, &self.row_factor, &cur.0[..m], &cur.1[..m], &mut out[r]);
             std::mem::swap(&mut cur, &mut next);
         }
     }
@@ -283,9 +277,9 @@ impl EnvSampler {
         classify(&x[r.clone()], &y[r.clone()], &z[r], self.width, self.height, &mut t.x[..n], &mut t.y[..n]);
         match &self.table {
             Table::Cdf(d) => {
-                let cdf = d.cdf_rows();
+                let weights = d.weights();
                 for i in 0..n {
-                    prefetch_line(&cdf[t.y[i] as usize * (self.width + 1) + t.x[i] as usize]);
+                    prefetch_line(&weights[t.y[i] as usize * self.width + t.x[i] as usize]);
                 }
             }
             Table::Alias(a) => {
@@ -303,10 +297,9 @@ impl EnvSampler {
         let mut value = [0.0f64; BLOCK];
         match &self.table {
             Table::Cdf(d) => {
-                let (cdf, stride) = (d.cdf_rows(), self.width + 1);
                 for i in 0..n {
-                    let at = t.y[i] as usize * stride + t.x[i] as usize;
-                    value[i] = (cdf[at + 1] - cdf[at]) * self.row_factor[t.y[i] as usize];
+                    let (tx, ty) = (t.x[i] as usize, t.y[i] as usize);
+                    value[i] = d.weight(tx, ty) as f64 * self.row_factor[ty];
                 }
             }
             Table::Alias(a) => {
@@ -364,7 +357,7 @@ impl EnvSampler {
             }
             return;
         }
-        let mut texels = [TexelSample { x: 0, y: 0, pmf: 0.0, conditional: 0.0, frac: [0.0; 2] }; BLOCK];
+        let mut texels = [TexelSample { x: 0, y: 0, pmf: 0.0, conditional: 0.0, weight: 0.0, frac: [0.0; 2] }; BLOCK];
         let texels = &mut texels[..n];
         match &self.table {
             Table::Cdf(d) => d.sample_texels(u0, u1, texels),
@@ -378,7 +371,7 @@ impl EnvSampler {
                 for i in 0..n {
                     let (row, rem_y) = rows[i];
                     let (tx, weight, fx) = a.sample_in_row(row, u0[i]);
-                    texels[i] = TexelSample { x: tx, y: row, pmf: 0.0, conditional: weight as f64, frac: [fx, rem_y] };
+                    texels[i] = TexelSample { x: tx, y: row, pmf: 0.0, conditional: 0.0, weight, frac: [fx, rem_y] };
                 }
             }
             Table::None => unreachable!("only uniform samplers have no table"),
@@ -393,13 +386,13 @@ impl EnvSampler {
                 (g.r0[i], g.r1[i]) = (rows[t.y], rows[t.y + 1]);
                 g.delta[i] = t.frac[0] * step;
                 g.frac_v[i] = t.frac[1];
-                g.scaled[i] = t.conditional * self.row_factor[t.y];
+                g.scaled[i] = t.weight as f64 * self.row_factor[t.y];
             }
             solid_angle_directions(&g, n, x, y, z, pdf);
             return;
         }
         for (i, t) in texels.iter().enumerate() {
-            let s = self.sample_from_texel(t.x, t.y, t.conditional, t.frac);
+            let s = self.sample_from_texel(t.x, t.y, t.weight as f64, t.frac);
             (x[i], y[i], z[i], pdf[i]) = (s.direction.x, s.direction.y, s.direction.z, s.pdf);
         }
     }
@@ -452,7 +445,6 @@ impl EnvSampler {
     /// directions as `Vec3`s (converted to structure of arrays a few thousand at a time).
     pub fn pdf_directions(&self, dirs: &[Vec3], out: &mut [f32]) {
         assert_eq!(dirs.len(), out.len(), "pdf_directions: slices of different lengths");
-        self.prepare_density_texels(dirs.len());
         out.par_chunks_mut(AOS_STAGE).zip(dirs.par_chunks(AOS_STAGE)).for_each(|(out, dirs)| {
             let mut soa = [[0.0f32; AOS_STAGE]; 3];
             for (i, d) in dirs.iter().enumerate() {
@@ -467,7 +459,6 @@ impl EnvSampler {
     /// through the batch kernels: the heatmaps' grid.
     pub fn pdf_equirect_grid(&self, width: usize, height: usize) -> Vec<f32> {
         let mut out = vec![0.0f32; width * height];
-        self.prepare_density_texels(out.len());
         out.par_chunks_mut(width).enumerate().for_each(|(y, row)| {
             let v = (y as f32 + 0.5) / height as f32;
             for (s, out) in row.chunks_mut(AOS_STAGE).enumerate() {

@@ -168,15 +168,20 @@ fn guide_len_1d(n: usize) -> usize {
     2 * n + 1
 }
 
-/// `guide[k]` = the bin holding `u = k / G` (largest `i < n` with `cdf[i] <= k / G`), and
-/// `guide[G] = n - 1`.
+/// `guide[k]` = the largest bin `i < n` with `cdf[i] * G < k` (0 if none), and
+/// `guide[G] = n - 1`. A draw looks in bucket `k = floor(u * G)` (both products rounded as
+/// f64 rounds them, which never reverses an order), so `u`'s bin lies in
+/// `guide[k]..=guide[k + 1]`: a bin below `guide[k]` starts below `u`, and one above
+/// `guide[k + 1]` starts above it. A product per CDF entry instead of a division per entry of
+/// the guide: at one guide entry per block of an 8K map, the divisions were a fifth of the
+/// build.
 pub(crate) fn fill_guide(cdf: &[f64], guide: &mut [u32]) {
     let n = cdf.len() - 1;
     let g = guide.len() - 1;
+    let scale = g as f64;
     let mut i = 0usize;
     for (k, slot) in guide[..g].iter_mut().enumerate() {
-        let target = k as f64 / g as f64;
-        while i + 1 < n && cdf[i + 1] <= target {
+        while i + 1 < n && cdf[i + 1] * scale < k as f64 {
             i += 1;
         }
         *slot = i as u32;
@@ -260,16 +265,142 @@ fn prefix_to_cdf(cdf: &mut [f64]) -> f64 {
     sum
 }
 
+/// Texels in a block of a row: the CDF is kept in f64 at block starts, the texels within a
+/// block are found by summing its f32 weights in f64. Four keeps that sum three additions long
+/// (a draw's latency) and the block CDF at 2 bytes a texel.
+pub(crate) const BLOCK_TEXELS: usize = 4;
+
+/// Guide entries of a row of `blocks` blocks: one a block. (One per four blocks left draws on
+/// rows with a sun a long search over the sky's blocks: 8K draws 0.7x as fast.)
+fn block_guide_len(blocks: usize) -> usize {
+    blocks + 1
+}
+
+/// Blocks in a row of `width` texels.
+#[inline]
+fn row_blocks(width: usize) -> usize {
+    width.div_ceil(BLOCK_TEXELS)
+}
+
+/// A block's weights as f64, zero-padded to [`BLOCK_TEXELS`] (zeros change no sum and are
+/// never drawn).
+#[inline(always)]
+fn padded(block: &[f32]) -> [f64; BLOCK_TEXELS] {
+    match <[f32; BLOCK_TEXELS]>::try_from(block) {
+        Ok(full) => full.map(|v| v as f64),
+        Err(_) => {
+            let mut w = [0.0f64; BLOCK_TEXELS];
+            for (slot, &v) in w.iter_mut().zip(block) {
+                *slot = v as f64;
+            }
+            w
+        }
+    }
+}
+
+/// The running sums of a block's weights before each texel (`[0, a, a + b, (a + b) + c]`)
+/// and the block's total, in f64. The one arithmetic for these sums: the block CDF's steps, a
+/// draw's search and its inversion all use it, so they agree bit for bit.
+#[inline(always)]
+fn block_prefix_sums(w: &[f64; BLOCK_TEXELS]) -> ([f64; BLOCK_TEXELS], f64) {
+    let a = w[0];
+    let b = a + w[1];
+    let c = b + w[2];
+    ([0.0, a, b, c], c + w[3])
+}
+
+/// The texel of a block that a point `t` of the block's weight (`0 <= t`, in weight units from
+/// the block's start) falls in: the last texel of positive weight whose running sum (as
+/// [`block_prefix_sums`] computes it) is at most `t`; with that running sum.
+///
+/// The running sums never decrease and a texel of weight 0 starts where the next one does, so
+/// of the texels whose sum is at most `t` (a prefix, counted without branches) the last has
+/// positive weight unless the prefix runs into the block's zero tail, where the last positive
+/// one before it is the texel.
+#[inline(always)]
+fn pick_in_block(block: &[f32], t: f64) -> (usize, f64) {
+    let w = padded(block);
+    let (acc, _) = block_prefix_sums(&w);
+    let pick = (acc[1] <= t) as usize + (acc[2] <= t) as usize + (acc[3] <= t) as usize;
+    if w[pick] > 0.0 {
+        return (pick, acc[pick]);
+    }
+    let pick = (0..pick).rev().find(|&j| w[j] > 0.0).unwrap_or(0);
+    (pick, acc[pick])
+}
+
+/// Turn a row's sanitized weights into its normalized CDF at block starts (`cdf.len()` =
+/// blocks + 1, `cdf[0] = 0`, last = 1); returns the weights' f64 sum and the factor that
+/// normalizes them. A row whose weights sum to zero becomes uniform: its weights are set to 1
+/// (the returned sum stays 0, so the marginal never picks it unless every row is empty).
+fn block_prefix(weights: &mut [f32], cdf: &mut [f64]) -> (f64, f64) {
+    let width = weights.len();
+    let blocks = cdf.len() - 1;
+    cdf[0] = 0.0;
+    // Four blocks' totals side by side: a single chain of dependent additions would be the
+    // longest part of an 8K row's build.
+    let mut acc = 0.0f64;
+    let mut chunks = weights.chunks_exact(4 * BLOCK_TEXELS);
+    let mut at = 1;
+    for quad in &mut chunks {
+        let total = |k: usize| block_prefix_sums(&padded(&quad[k * BLOCK_TEXELS..(k + 1) * BLOCK_TEXELS])).1;
+        let (t0, t1, t2, t3) = (total(0), total(1), total(2), total(3));
+        for t in [t0, t1, t2, t3] {
+            acc += t;
+            cdf[at] = acc;
+            at += 1;
+        }
+    }
+    for block in chunks.remainder().chunks(BLOCK_TEXELS) {
+        acc += block_prefix_sums(&padded(block)).1;
+        cdf[at] = acc;
+        at += 1;
+    }
+    if !(acc > 0.0 && acc.is_finite()) {
+        weights.fill(1.0);
+        for (b, c) in cdf.iter_mut().enumerate() {
+            *c = (b * BLOCK_TEXELS).min(width) as f64 / width as f64;
+        }
+        return (0.0, 1.0 / width as f64);
+    }
+    let inv = 1.0 / acc;
+    for c in &mut cdf[1..blocks] {
+        *c *= inv;
+    }
+    cdf[blocks] = 1.0;
+    (acc, inv)
+}
+
 /// A piecewise-constant density over `[0,1)^2`: a marginal over rows (v) and a conditional
 /// per row (u). Row-major weights, row 0 at `v = 0`.
+///
+/// A row keeps its f32 weights as they are, an f64 CDF at the start of each block of
+/// [`BLOCK_TEXELS`] texels and a guide table into the blocks; a draw finds the block in the
+/// CDF (as a full CDF would be searched) and the texel by summing the block's weights in f64.
+/// That is 7 bytes a texel (weights 4, block CDF 2, guide 1) against 9 for an f64 CDF of every
+/// texel with its guide (an 8K map: 235 MB instead of 302 MB to write at build), a texel's
+/// density is one f32 read, and the sums stay f64, so a sky texel beside a 10^9 sun keeps its share (about 10^-13 of the
+/// row) as a full f64 CDF would.
+///
+/// A texel's conditional probability is its weight over its row's f64 sum; a draw picks it for
+/// a range of `u` of that width up to f64 rounding of the running sums (relative 1e-16), never
+/// a texel of weight 0.
 #[derive(Clone, Debug)]
 pub struct Distribution2D {
     width: usize,
     height: usize,
-    /// Conditional CDFs, `width + 1` per row.
-    cdf: Vec<f64>,
-    /// Guide tables, `guide_len(width)` per row.
+    /// Sanitized weights, `width` a row (a row that sums to zero holds ones: uniform).
+    weights: Vec<f32>,
+    /// Blocks a row.
+    blocks: usize,
+    /// Each row's normalized CDF at its block starts, `blocks + 1` entries a row.
+    block_cdf: Vec<f64>,
+    /// Guide tables into the blocks, `block_guide_len(blocks)` entries a row.
     guide: Vec<u32>,
+    /// Each row's `1 / sum of weights` (f64).
+    inv_row_sum: Vec<f64>,
+    /// Each row's sum of weights (f64; the row's width for a row of ones).
+    row_sum: Vec<f64>,
     /// Over rows: each row's weight sum times its row factor.
     marginal: Distribution1D,
 }
@@ -281,8 +412,10 @@ pub struct TexelSample {
     pub y: usize,
     /// Probability of the texel.
     pub pmf: f32,
-    /// The texel's step in its row's conditional CDF (`pmf = row pmf x conditional`).
+    /// The texel's conditional probability in its row (`pmf = row pmf x conditional`).
     pub conditional: f64,
+    /// The texel's weight in the table (a row of ones for a row that sums to zero).
+    pub weight: f32,
     /// Fresh uniform numbers inside the texel (u then v direction).
     pub frac: [f64; 2],
 }
@@ -306,14 +439,17 @@ impl Distribution2D {
         weight: impl Fn(usize, usize) -> f32 + Sync,
         row_scale: impl Fn(usize) -> f64,
     ) -> Self {
-        assert!(width > 0 && height > 0, "a distribution needs at least one texel");
-        let mut func = crate::alloc::filled_vec(width * height, 0.0f32);
-        func.par_chunks_mut(width).enumerate().for_each(|(y, f)| {
-            for (x, v) in f.iter_mut().enumerate() {
-                *v = weight(x, y);
-            }
-        });
-        Self::from_func(func, width, height, row_scale)
+        let (d, _) = Self::from_rows(
+            width,
+            height,
+            |y, weights| {
+                for (x, slot) in weights.iter_mut().enumerate() {
+                    *slot = clean_weight(weight(x, y));
+                }
+            },
+            row_scale,
+        );
+        d
     }
 
     /// Build from an owned weight buffer (row-major, sanitized) and a per-row factor (e.g. an
@@ -325,7 +461,7 @@ impl Distribution2D {
             height,
             |y, weights| {
                 for (slot, &f) in weights.iter_mut().zip(&func[y * width..(y + 1) * width]) {
-                    *slot = clean_weight(f) as f64;
+                    *slot = clean_weight(f);
                 }
             },
             row_scale,
@@ -333,38 +469,43 @@ impl Distribution2D {
         d
     }
 
-    /// Build row by row: `fill(y, weights)` writes row `y`'s weights (f64 values of sanitized
-    /// f32 weights, `width` of them) straight into the CDF's storage and may return what it
-    /// learned of the row; the CDF and guide of the row are made right after, while it is in
-    /// cache, so the whole build is one pass over memory. Rows run in parallel.
+    /// Build row by row: `fill(y, weights)` writes row `y`'s sanitized weights (`width` of
+    /// them) straight into the table's storage and may return what it learned of the row; the
+    /// row's block CDF and guide are made right after, while it is in cache, so the whole build
+    /// is one pass over memory. Rows run in parallel.
     pub fn from_rows<R: Send>(
         width: usize,
         height: usize,
-        fill: impl Fn(usize, &mut [f64]) -> R + Sync,
+        fill: impl Fn(usize, &mut [f32]) -> R + Sync,
         row_scale: impl Fn(usize) -> f64,
     ) -> (Self, Vec<R>) {
         assert!(width > 0 && height > 0, "a distribution needs at least one texel");
+        let blocks = row_blocks(width);
+        let gl = block_guide_len(blocks);
         // Fresh zero pages: writing zeros first would be a second pass over hundreds of MB for
         // an 8K map.
-        let mut cdf: Vec<f64> = crate::alloc::zeroed_vec((width + 1) * height);
-        let gl = guide_len(width);
+        let mut weights: Vec<f32> = crate::alloc::zeroed_vec(width * height);
+        let mut block_cdf: Vec<f64> = crate::alloc::zeroed_vec((blocks + 1) * height);
         let mut guide: Vec<u32> = crate::alloc::zeroed_vec(gl * height);
-        let mut row_sums = vec![0.0f64; height];
-        let learned: Vec<R> = cdf
-            .par_chunks_mut(width + 1)
+        let mut sums = vec![(0.0f64, 0.0f64); height];
+        let learned: Vec<R> = weights
+            .par_chunks_mut(width)
+            .zip(block_cdf.par_chunks_mut(blocks + 1))
             .zip(guide.par_chunks_mut(gl))
-            .zip(row_sums.par_iter_mut())
+            .zip(sums.par_iter_mut())
             .enumerate()
-            .map(|(y, ((c, g), s))| {
-                let r = fill(y, &mut c[1..]);
-                *s = prefix_to_cdf(c);
+            .map(|(y, (((w, c), g), s))| {
+                let r = fill(y, w);
+                *s = block_prefix(w, c);
                 fill_guide(c, g);
                 r
             })
             .collect();
-        let scaled: Vec<f64> = row_sums.iter().enumerate().map(|(y, s)| s * row_scale(y).max(0.0)).collect();
+        let scaled: Vec<f64> = sums.iter().enumerate().map(|(y, s)| s.0 * row_scale(y).max(0.0)).collect();
         let marginal = Distribution1D::from_f64(&scaled);
-        (Self { width, height, cdf, guide, marginal }, learned)
+        let inv_row_sum = sums.iter().map(|s| s.1).collect();
+        let row_sum = sums.iter().map(|s| if s.0 > 0.0 { s.0 } else { width as f64 }).collect();
+        (Self { width, height, weights, blocks, block_cdf, guide, inv_row_sum, row_sum, marginal }, learned)
     }
 
     pub fn width(&self) -> usize {
@@ -373,17 +514,29 @@ impl Distribution2D {
     pub fn height(&self) -> usize {
         self.height
     }
-    /// Sum of all weights.
+    /// Sum of the row-scaled weights.
     pub fn sum(&self) -> f64 {
         self.marginal.sum
     }
     pub fn is_degenerate(&self) -> bool {
         self.marginal.sum <= 0.0
     }
-    /// All conditional CDFs, `width + 1` entries a row.
+
+    /// Bytes the tables hold.
+    pub fn bytes(&self) -> usize {
+        std::mem::size_of_val(&self.weights[..])
+            + std::mem::size_of_val(&self.block_cdf[..])
+            + std::mem::size_of_val(&self.guide[..])
+            + std::mem::size_of_val(&self.inv_row_sum[..])
+            + std::mem::size_of_val(&self.row_sum[..])
+            + self.marginal.cdf.len() * 8
+            + self.marginal.guide.len() * 4
+    }
+
+    /// The weights, row-major, `width` a row (a row that sums to zero holds ones).
     #[inline]
-    pub(crate) fn cdf_rows(&self) -> &[f64] {
-        &self.cdf
+    pub(crate) fn weights(&self) -> &[f32] {
+        &self.weights
     }
 
     /// Probability of row `y` (the marginal's step).
@@ -392,25 +545,79 @@ impl Distribution2D {
         self.marginal.pmf_f64(y)
     }
 
-    /// Width of texel `x`'s step in row `y`'s conditional CDF.
+    /// Texel `x`'s weight in row `y` (ones in a row that sums to zero).
+    #[inline]
+    pub(crate) fn weight(&self, x: usize, y: usize) -> f32 {
+        self.weights[y * self.width + x]
+    }
+
+    /// `1 / sum of weights` of row `y`.
+    #[inline]
+    pub(crate) fn inv_row_sum(&self, y: usize) -> f64 {
+        self.inv_row_sum[y]
+    }
+
+    /// Texel `x`'s conditional probability in row `y`: its weight over the row's sum.
     #[inline]
     pub(crate) fn conditional(&self, x: usize, y: usize) -> f64 {
-        let c = self.row_cdf(y);
-        c[x + 1] - c[x]
+        self.weights[y * self.width + x] as f64 * self.inv_row_sum[y]
     }
 
     #[inline]
-    fn row_cdf(&self, y: usize) -> &[f64] {
-        &self.cdf[y * (self.width + 1)..(y + 1) * (self.width + 1)]
+    fn row_block_cdf(&self, y: usize) -> &[f64] {
+        &self.block_cdf[y * (self.blocks + 1)..(y + 1) * (self.blocks + 1)]
     }
 
-    /// Probability of texel `(x, y)`: the product of the marginal and conditional CDF steps,
-    /// i.e. exactly how often [`Self::sample_texel`] picks it. (Reading the CDF rather than the
-    /// weights also keeps a draw to the cache lines the search already touched.)
+    #[inline]
+    fn row_guide(&self, y: usize) -> &[u32] {
+        let gl = block_guide_len(self.blocks);
+        &self.guide[y * gl..(y + 1) * gl]
+    }
+
+    /// Prefetch the weights of blocks `b..b + 4` of row `y` (16 texels; the lines at both ends,
+    /// as the allocation need not start on a cache line).
+    #[inline(always)]
+    fn prefetch_weights_from(&self, y: usize, b: usize) {
+        let row = &self.weights[y * self.width..(y + 1) * self.width];
+        let x0 = (b * BLOCK_TEXELS).min(self.width - 1);
+        super::batch::prefetch_line(&row[x0]);
+        super::batch::prefetch_line(&row[(x0 + 4 * BLOCK_TEXELS - 1).min(self.width - 1)]);
+    }
+
+    /// The weights of block `b` of row `y`, and its first texel.
+    #[inline]
+    fn block(&self, y: usize, b: usize) -> (&[f32], usize) {
+        let x0 = b * BLOCK_TEXELS;
+        let row = &self.weights[y * self.width..(y + 1) * self.width];
+        (&row[x0..(x0 + BLOCK_TEXELS).min(self.width)], x0)
+    }
+
+    /// Where texel `x` of row `y` starts in the row's CDF (the sum a draw compares `u` with).
+    #[inline]
+    fn texel_cdf_start(&self, x: usize, y: usize) -> f64 {
+        let b = x / BLOCK_TEXELS;
+        let (block, x0) = self.block(y, b);
+        let (acc, _) = block_prefix_sums(&padded(block));
+        self.row_block_cdf(y)[b] + acc[x - x0] * self.inv_row_sum[y]
+    }
+
+    /// Probability of texel `(x, y)`: the marginal's step times the conditional.
     #[inline]
     pub fn pmf(&self, x: usize, y: usize) -> f32 {
-        let cdf = self.row_cdf(y);
-        (self.marginal.pmf_f64(y) * (cdf[x + 1] - cdf[x])) as f32
+        (self.marginal.pmf_f64(y) * self.conditional(x, y)) as f32
+    }
+
+    /// The draw of row `y` (at `remapped` within it) at `uc`, once its block `b` is known.
+    #[inline(always)]
+    fn texel_sample(&self, y: usize, remapped: f64, uc: f64, b: usize) -> TexelSample {
+        let start = self.block_cdf[y * (self.blocks + 1) + b];
+        let inv = self.inv_row_sum[y];
+        let (block, x0) = self.block(y, b);
+        let (pick, acc) = pick_in_block(block, (uc - start) * self.row_sum[y]);
+        let (lo, width) = (start + acc * inv, block[pick] as f64 * inv);
+        let fx = if width > 0.0 { ((uc - lo) / width).clamp(0.0, ONE_MINUS_EPSILON) } else { 0.5 };
+        let pmf = (self.marginal.pmf_f64(y) * width) as f32;
+        TexelSample { x: x0 + pick, y, pmf, conditional: width, weight: block[pick], frac: [fx, remapped] }
     }
 
     /// Draw a texel with `u = [u_for_x, u_for_y]`.
@@ -418,27 +625,27 @@ impl Distribution2D {
     pub fn sample_texel(&self, u: [f64; 2]) -> TexelSample {
         let row = self.marginal.sample_discrete(u[1]);
         let y = row.index;
-        let cdf = self.row_cdf(y);
-        let gl = guide_len(self.width);
-        let guide = &self.guide[y * gl..(y + 1) * gl];
         let uc = u[0].clamp(0.0, ONE_MINUS_EPSILON);
-        let x = guided_search(cdf, guide, uc);
-        let lo = cdf[x];
-        let width = cdf[x + 1] - lo;
-        let fx = if width > 0.0 { ((uc - lo) / width).clamp(0.0, ONE_MINUS_EPSILON) } else { 0.5 };
-        let pmf = (self.marginal.pmf_f64(y) * width) as f32;
-        TexelSample { x, y, pmf, conditional: width, frac: [fx, row.remapped] }
+        let guide = self.row_guide(y);
+        let g = guide.len() - 1;
+        let lo = guide[((uc * g as f64) as usize).min(g - 1)] as usize;
+        // The block is at or a little after the guide's: its weights load while the block CDF
+        // is searched, instead of after.
+        self.prefetch_weights_from(y, lo);
+        let b = guided_search(self.row_block_cdf(y), guide, uc);
+        self.texel_sample(y, row.remapped, uc, b)
     }
 
     /// [`Self::sample_texel`] for a block of `u = (u0[i], u1[i])`, lane for lane the same; the
-    /// three dependent reads of a draw (marginal, guide, conditional CDF) go stage by stage over
-    /// the block, each stage prefetching what the next one reads.
+    /// dependent reads of a draw (marginal, guide, block CDF, weights) go stage by stage over
+    /// the lanes, each stage prefetching what the next one reads.
     pub(crate) fn sample_texels(&self, u0: &[f64], u1: &[f64], out: &mut [TexelSample]) {
         const B: usize = super::batch::BLOCK;
         let n = out.len();
         assert!(n <= B && u0.len() == n && u1.len() == n);
-        let gl = guide_len(self.width);
+        let gl = block_guide_len(self.blocks);
         let g = gl - 1;
+        let stride = self.blocks + 1;
         let mut rows = [(0usize, 0.0f64, 0.0f64); B];
         let mut at = [0usize; B];
         for i in 0..n {
@@ -452,18 +659,19 @@ impl Distribution2D {
         let mut range = [(0usize, 0usize); B];
         for i in 0..n {
             range[i] = (self.guide[at[i]] as usize, self.guide[at[i] + 1] as usize);
-            super::batch::prefetch_line(&self.cdf[rows[i].0 * (self.width + 1) + range[i].0]);
+            super::batch::prefetch_line(&self.block_cdf[rows[i].0 * stride + range[i].0]);
+        }
+        let mut block = [0usize; B];
+        for i in 0..n {
+            let (y, _, uc) = rows[i];
+            let (lo, hi) = range[i];
+            let cdf = self.row_block_cdf(y);
+            block[i] = lo + cdf[lo + 1..=hi].partition_point(|&c| c <= uc);
+            super::batch::prefetch_line(&self.weights[y * self.width + block[i] * BLOCK_TEXELS]);
         }
         for i in 0..n {
             let (y, remapped, uc) = rows[i];
-            let (lo, hi) = range[i];
-            let cdf = self.row_cdf(y);
-            let x = lo + cdf[lo + 1..=hi].partition_point(|&c| c <= uc);
-            let c_lo = cdf[x];
-            let width = cdf[x + 1] - c_lo;
-            let fx = if width > 0.0 { ((uc - c_lo) / width).clamp(0.0, ONE_MINUS_EPSILON) } else { 0.5 };
-            let pmf = (self.marginal.pmf_f64(y) * width) as f32;
-            out[i] = TexelSample { x, y, pmf, conditional: width, frac: [fx, remapped] };
+            out[i] = self.texel_sample(y, remapped, uc, block[i]);
         }
     }
 
@@ -488,8 +696,7 @@ impl Distribution2D {
 
     /// The `u` that [`Self::sample_texel`] maps to texel `(x, y)` at `frac`.
     pub fn invert_texel(&self, x: usize, y: usize, frac: [f64; 2]) -> [f64; 2] {
-        let cdf = self.row_cdf(y);
-        let ux = cdf[x] + frac[0].clamp(0.0, 1.0) * (cdf[x + 1] - cdf[x]);
+        let ux = self.texel_cdf_start(x, y) + frac[0].clamp(0.0, 1.0) * self.conditional(x, y);
         let uy = self.marginal.invert_discrete(y, frac[1]);
         [ux, uy]
     }
@@ -556,5 +763,132 @@ mod tests {
         let mut cdf = vec![0.0; 6];
         assert_eq!(prefix_to_cdf(&mut cdf), 0.0);
         assert_eq!(cdf, vec![0.0, 0.2, 0.4, 0.6, 0.8, 1.0]);
+    }
+
+    /// Rows that stress the block CDF: widths around the block size, zero runs and a zero
+    /// tail, a 1e9 sun beside sky texels, denormal weights, an all-zero row.
+    fn stiff_rows() -> Vec<Vec<f32>> {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u32 << 24) as f32
+        };
+        let mut rows: Vec<Vec<f32>> = [1, 3, 15, 16, 17, 31, 32, 33, 100, 1000]
+            .iter()
+            .map(|&n| (0..n).map(|_| uniform() + 0.01).collect())
+            .collect();
+        let mut sun = vec![1.0f32; 1000];
+        sun[300] = 1e9;
+        rows.push(sun);
+        let mut runs: Vec<f32> = (0..70).map(|i| if (i / 5) % 3 == 0 { 0.0 } else { 1.0 + i as f32 }).collect();
+        runs.extend([0.0; 21]);
+        rows.push(runs);
+        rows.push(vec![0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 5.0]);
+        rows.push((0..40).map(|i| if i % 7 == 0 { f32::from_bits(1) } else { 0.0 }).collect());
+        rows.push(vec![0.0; 19]);
+        rows
+    }
+
+    #[test]
+    fn a_block_pick_is_never_a_texel_of_weight_zero() {
+        // (weights, t, texel): leading zeros, a zero inside, t at and past the block's total
+        // (where rounding of the running sums can put a draw), a short block, no weight at all.
+        let cases: [(&[f32], f64, usize); 9] = [
+            (&[0.0, 0.0, 5.0, 0.0], 0.0, 2),
+            (&[0.0, 0.0, 5.0, 0.0], 4.9, 2),
+            (&[2.0, 0.0, 0.0, 0.0], 2.0, 0),
+            (&[2.0, 0.0, 0.0, 0.0], 7.0, 0),
+            (&[0.0, 3.0, 0.0, 1.0], 3.0, 3),
+            (&[0.0, 3.0, 0.0, 0.0], 3.5, 1),
+            (&[1.0, 1.0, 1.0, 1.0], 2.5, 2),
+            (&[1.0, 0.0], 1.5, 0),
+            (&[0.0, 0.0, 0.0, 0.0], 0.0, 0),
+        ];
+        for (weights, t, want) in cases {
+            let (pick, acc) = pick_in_block(weights, t);
+            assert_eq!(pick, want, "{weights:?} at {t}");
+            let sums = block_prefix_sums(&padded(weights)).0;
+            assert_eq!(acc, sums[pick], "{weights:?} at {t}: the running sum before the texel");
+        }
+    }
+
+    #[test]
+    fn block_cdf_draws_match_the_serial_f64_cdf_and_invert_to_their_u() {
+        for weights in stiff_rows() {
+            let n = weights.len();
+            let d = Distribution2D::new(&weights, n, 1);
+            let serial_sum: f64 = weights.iter().map(|&w| w as f64).sum();
+            let zero_row = serial_sum == 0.0;
+            // The conditional is the weight's share, 1/n for an all-zero row; they sum to 1.
+            let total: f64 = (0..n).map(|x| d.conditional(x, 0)).sum();
+            assert!((total - 1.0).abs() <= 1e-12, "n {n}: conditionals sum to {total}");
+            for (x, &w) in weights.iter().enumerate() {
+                let want = if zero_row { 1.0 / n as f64 } else { w as f64 / serial_sum };
+                assert!((d.conditional(x, 0) - want).abs() <= 1e-13 * want, "n {n}: texel {x}");
+            }
+            // The serial f64 CDF, for the texel each u should land in.
+            let mut cdf = vec![0.0f64; n + 1];
+            for x in 0..n {
+                cdf[x + 1] = cdf[x] + if zero_row { 1.0 } else { weights[x] as f64 };
+            }
+            let top = cdf[n];
+            cdf.iter_mut().for_each(|c| *c /= top);
+            let mut hits = vec![0usize; n];
+            for k in 0..20_000 {
+                let u = (k as f64 + 0.5) / 20_000.0;
+                let t = d.sample_texel([u, 0.5]);
+                let x = t.x;
+                hits[x] += 1;
+                assert!(zero_row || weights[x] > 0.0, "n {n}: drew texel {x} of weight 0 at u {u}");
+                // The serial CDF's texel, unless u is within rounding of a boundary.
+                let serial = cdf[1..].partition_point(|&c| c <= u).min(n - 1);
+                if serial != x {
+                    let gap = (u - cdf[serial.max(x)]).abs();
+                    assert!(gap <= 1e-12, "n {n}: u {u} drew {x}, the serial CDF {serial} ({gap})");
+                }
+                assert!((0.0..1.0).contains(&t.frac[0]), "n {n}: frac {}", t.frac[0]);
+                assert_eq!(t.conditional, d.conditional(x, 0), "n {n}: texel {x}");
+                let back = d.invert_texel(x, 0, t.frac)[0];
+                assert!((back - u).abs() <= 1e-12, "n {n}: u {u} -> texel {x} -> {back}");
+            }
+            // Every texel of a usable share was drawn about as often as its share says.
+            for x in 0..n {
+                let share = cdf[x + 1] - cdf[x];
+                if share > 1e-3 {
+                    let f = hits[x] as f64 / 20_000.0;
+                    assert!((f - share).abs() <= 1e-4 + 1.0 / 20_000.0, "n {n}: texel {x} drawn {f} vs {share}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn batch_block_draws_equal_the_scalar_draws_over_many_rows() {
+        // Rows of every stiff kind stacked in one map (padded with their own repetition), drawn
+        // through the staged batch and one at a time.
+        let width = 257;
+        let rows = stiff_rows();
+        let height = rows.len();
+        let weights: Vec<f32> = rows.iter().flat_map(|r| (0..width).map(move |x| r[x % r.len()])).collect();
+        let d = Distribution2D::new(&weights, width, height);
+        let b = super::super::batch::BLOCK;
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..4 {
+            let u0: Vec<f64> = (0..b).map(|_| uniform()).collect();
+            let u1: Vec<f64> = (0..b).map(|_| uniform()).collect();
+            let mut out = vec![TexelSample { x: 0, y: 0, pmf: 0.0, conditional: 0.0, weight: 0.0, frac: [0.0; 2] }; b];
+            d.sample_texels(&u0, &u1, &mut out);
+            for i in 0..b {
+                assert_eq!(out[i], d.sample_texel([u0[i], u1[i]]), "lane {i}");
+            }
+        }
     }
 }

@@ -77,7 +77,8 @@ impl FromStr for Strategy {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Backend {
-    /// Marginal + conditional CDFs with binary search; supports `invert`.
+    /// Marginal + conditional CDFs (f64 at block starts, the f32 weights within) with guided
+    /// search; supports `invert`.
     #[default]
     Cdf,
     /// One Vose alias table over all texels: O(1) draws, no `invert`.
@@ -142,13 +143,10 @@ pub struct EnvSampler {
     row_cos: Vec<f64>,
     /// `(cos, sin)` of phi at each equirect column's left edge.
     col_cos_sin: Vec<(f64, f64)>,
-    /// Per row, what turns a texel's table value (its conditional CDF step, or its alias
+    /// Per row, what turns a texel's table value (its weight in the CDF's table, or its alias
     /// weight) into its density: solid-angle pdf for the equirect solid-angle kind; times
     /// `1 / sin(theta)` (classic) or `1 / jacobian` (texel-uv) of the direction for the others.
     pub(crate) row_factor: Vec<f64>,
-    /// The solid-angle density of every texel as f32 (the value [`Self::pdf`] returns there),
-    /// built on the first large [`Self::pdf_batch`]: one read per lane instead of two.
-    pub(crate) density_texels: std::sync::OnceLock<Vec<f32>>,
     report: BuildReport,
 }
 
@@ -259,7 +257,7 @@ impl EnvSampler {
             (_, Backend::Alias, None) => Table::Alias(AliasTable2D::new(&lum, w, h, row_scale)),
         };
         let row_probability = |y: usize| match &table {
-            Table::Cdf(d) => d.row_pmf(y),
+            Table::Cdf(d) => d.row_pmf(y) * d.inv_row_sum(y),
             Table::Alias(a) => a.row_probability_per_weight(y),
             Table::None => 0.0,
         };
@@ -272,7 +270,7 @@ impl EnvSampler {
         };
         let (total_weight, table_bytes) = match &table {
             Table::None => (total_power, 0),
-            Table::Cdf(d) => (d.sum(), (w + 1) * h * 8 + (w / 4 + 2) * h * 4 + h * 24),
+            Table::Cdf(d) => (d.sum(), d.bytes()),
             Table::Alias(a) => (a.sum(), w * h * std::mem::size_of::<super::alias::PackedBin>() + h * 16),
         };
         let report = BuildReport {
@@ -288,18 +286,7 @@ impl EnvSampler {
             seconds: t0.elapsed().as_secs_f64(),
             table_bytes,
         };
-        EnvSampler {
-            layout,
-            width: w,
-            height: h,
-            kind,
-            table,
-            row_cos,
-            col_cos_sin,
-            row_factor,
-            density_texels: std::sync::OnceLock::new(),
-            report,
-        }
+        EnvSampler { layout, width: w, height: h, kind, table, row_cos, col_cos_sin, row_factor, report }
     }
 
     pub fn report(&self) -> &BuildReport {
@@ -327,7 +314,7 @@ impl EnvSampler {
         match &self.table {
             Table::Cdf(d) => {
                 let t = d.sample_texel(u);
-                (t.x, t.y, t.conditional, t.frac)
+                (t.x, t.y, t.weight as f64, t.frac)
             }
             Table::Alias(a) => {
                 let (y, rem_y) = a.sample_row(u[1]);
@@ -338,11 +325,11 @@ impl EnvSampler {
         }
     }
 
-    /// The table value of texel `(x, y)`: its conditional CDF step or its alias weight.
+    /// The table value of texel `(x, y)`: its weight in the CDF's table or its alias weight.
     #[inline]
     pub(crate) fn texel_value(&self, x: usize, y: usize) -> f64 {
         match &self.table {
-            Table::Cdf(d) => d.conditional(x, y),
+            Table::Cdf(d) => d.weight(x, y) as f64,
             Table::Alias(a) => a.weight(x, y) as f64,
             Table::None => 0.0,
         }
@@ -712,7 +699,7 @@ fn luminance_cdf(
                     r.power += l as f64 * o;
                     r.min = r.min.min(l);
                 }
-                *slot = clean((l as f64 * o) as f32) as f64;
+                *slot = clean((l as f64 * o) as f32);
             }
             r
         },
@@ -739,12 +726,12 @@ fn luminance_cdf(
 /// sanitizing changed and whether any holds +Inf. Three branch-free passes that vectorise
 /// (compiled for AVX-512 and AVX2 and picked at run time); the row stays in cache between them.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx512bw", "x86_64+avx2+fma"))]
-fn equirect_row_weights(row: &[crate::image::Rgb], weights: &mut [f64]) -> (f64, f64, u64, bool) {
+fn equirect_row_weights(row: &[crate::image::Rgb], weights: &mut [f32]) -> (f64, f64, u64, bool) {
     use super::distribution::clean;
     use crate::image::luminance;
     for (slot, p) in weights.iter_mut().zip(row) {
         let s = p.map(|c| if (0.0..f32::INFINITY).contains(&c) { c } else { 0.0 });
-        *slot = clean(luminance(s)) as f64;
+        *slot = clean(luminance(s));
     }
     let (mut sum, mut min) = ([0.0f64; 4], [f64::INFINITY; 4]);
     let lanes = weights.chunks_exact(4);
@@ -754,13 +741,13 @@ fn equirect_row_weights(row: &[crate::image::Rgb], weights: &mut [f64]) -> (f64,
     let less = |a: f64, b: f64| if a < b { a } else { b };
     for c in lanes {
         for i in 0..4 {
-            sum[i] += c[i];
-            min[i] = less(c[i], min[i]);
+            sum[i] += c[i] as f64;
+            min[i] = less(c[i] as f64, min[i]);
         }
     }
     for (i, &v) in tail.iter().enumerate() {
-        sum[i] += v;
-        min[i] = less(v, min[i]);
+        sum[i] += v as f64;
+        min[i] = less(v as f64, min[i]);
     }
     let (changed, pos_inf) = row.iter().fold((0u64, false), |(n, inf), p| {
         let bad = !p.iter().fold(true, |ok, &c| ok & (0.0..f32::INFINITY).contains(&c));
