@@ -181,8 +181,9 @@ fn batch_eval_equals_the_scalar_eval_bit_for_bit() {
 
 #[test]
 fn batch_pdfs_read_the_block_cdf_weights_as_the_scalar_pdf_does() {
-    // The batch pdf reads a texel's f32 weight and its row's f64 factors; rows that sum to zero
-    // hold ones in the table (a uniform conditional) and must still read as density 0.
+    // A small batch reads a texel's f32 weight and its row's factor; one of a quarter of the
+    // texels or more builds the small map's f32 density table first. Rows that sum to zero hold
+    // ones in the weights (a uniform conditional) and must still read as density 0.
     let mut black_rows = support::noise(300, 150, 9, 4.0);
     for y in 0..40 {
         for x in 0..300 {
@@ -239,10 +240,11 @@ fn grid_pdfs_and_draws_through_the_batch_equal_the_scalar_calls() {
 
 /// Tables beyond the caches (more than 8 MB) take the prefetching pipeline, in steps of a few
 /// lanes over thread chunks: still the scalar pdf bit for bit, through the block CDF's weights
-/// and the alias table, at random directions, texel edges, the poles and the seam.
+/// (40 000 lanes), the density table (a quarter of the texels) and the alias table, at random
+/// directions, texel edges, the poles and the seam.
 #[test]
 fn pdfs_over_tables_beyond_the_caches_equal_the_scalar_pdf_bit_for_bit() {
-    // 2304 x 1152: the weights are 10.6 MB, the alias table larger.
+    // 2304 x 1152: the weights and the density table are 10.6 MB each, the alias table larger.
     let (w, h) = (2304, 1152);
     let mut img = support::noise(w, h, 13, 2.0);
     img.set(1000, 300, [1e9, 1e9, 1e9]);

@@ -20,7 +20,7 @@
 // compiler vectorises, and it reads more plainly than zipped iterators of four slices.
 #![allow(clippy::needless_range_loop)]
 
-use super::distribution::{Distribution2D, TexelSample};
+use super::distribution::TexelSample;
 use super::env::{EnvSampler, Kind, Table};
 use super::warp;
 use crate::mapping::equirect;
@@ -29,6 +29,13 @@ use rayon::prelude::*;
 
 /// Lanes a kernel block holds (the prefetch distance).
 pub const BLOCK: usize = 1024;
+
+/// Largest map (in texels) whose batch pdfs read an f32 density table built for them (16 MB,
+/// within the last-level cache): where the table reads hit the caches, a pdf is bound by its
+/// instructions, and one gather beats a weight gather, a row-factor gather and a product
+/// (1K maps: 0.78-0.89x without it). Larger maps read the CDF's weights, where the memory
+/// latency hides the product and a second table would cost its build and its memory.
+pub const MAX_DENSITY_TEXELS: usize = 1 << 22;
 
 /// Weight tables larger than this (beyond the caches) get their lines prefetched.
 const PREFETCH_TABLE_BYTES: usize = 8 << 20;
@@ -153,6 +160,18 @@ fn texel_indices(
     unclear
 }
 
+/// `out[i] = table[idx[i]]`, every index in bounds.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx512bw", "x86_64+avx2+fma"))]
+fn gather(table: &[f32], idx: &[u32], out: &mut [f32]) {
+    let n = out.len();
+    let idx = &idx[..n];
+    assert!(idx.iter().fold(0u32, |m, &i| m.max(i)) < table.len() as u32 || n == 0, "gather: index out of range");
+    for i in 0..n {
+        // SAFETY: every index was checked against the table's length just above.
+        out[i] = unsafe { *table.get_unchecked(idx[i] as usize) };
+    }
+}
+
 /// `out[i] = (weights[idx[i]] * row_factor[row[i]]) as f32`: the solid-angle pdf of each
 /// lane's texel, as [`EnvSampler::pdf`] computes it (in f64), every index in bounds.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx512bw", "x86_64+avx2+fma"))]
@@ -187,10 +206,34 @@ impl EnvSampler {
     pub fn pdf_batch(&self, x: &[f32], y: &[f32], z: &[f32], out: &mut [f32]) {
         let n = out.len();
         assert!(x.len() == n && y.len() == n && z.len() == n, "pdf_batch: slices of different lengths");
+        self.prepare_density_texels(n);
         out.par_chunks_mut(PARALLEL_CHUNK).enumerate().for_each(|(c, chunk)| {
             let o = c * PARALLEL_CHUNK;
             let e = o + chunk.len();
             self.pdf_chunk(&x[o..e], &y[o..e], &z[o..e], chunk);
+        });
+    }
+
+    /// Build the f32 density of every texel when the map is small enough for the table to stay
+    /// in the caches (at most [`MAX_DENSITY_TEXELS`]) and the batch big enough to pay for it (a
+    /// pass over the table, about what `texels / 4` lookups cost).
+    fn prepare_density_texels(&self, lanes: usize) {
+        let texels = self.width * self.height;
+        let Table::Cdf(d) = &self.table else { return };
+        if self.kind != Kind::EquirectSolidAngle || lanes < texels / 4 || texels > MAX_DENSITY_TEXELS {
+            return;
+        }
+        self.density_texels.get_or_init(|| {
+            let mut density = vec![0.0f32; texels];
+            density.par_chunks_mut(self.width).zip(d.weights().par_chunks(self.width)).enumerate().for_each(
+                |(y, (row, weights))| {
+                    let factor = self.row_factor[y];
+                    for (slot, &w) in row.iter_mut().zip(weights) {
+                        *slot = (w as f64 * factor) as f32;
+                    }
+                },
+            );
+            density
         });
     }
 
@@ -202,9 +245,16 @@ impl EnvSampler {
                     out[i] = self.pdf(Vec3::new(x[i], y[i], z[i]));
                 }
             }
+            Kind::EquirectSolidAngle if self.density_texels.get().is_some() => {
+                let density = self.density_texels.get().expect("checked");
+                self.pdf_chunk_from_table(density, x, y, z, out, |idx, _, out| gather(density, idx, out));
+            }
             Kind::EquirectSolidAngle if matches!(self.table, Table::Cdf(_)) => {
                 let Table::Cdf(d) = &self.table else { unreachable!("matched above") };
-                self.pdf_chunk_from_weights(d, x, y, z, out);
+                let weights = d.weights();
+                self.pdf_chunk_from_table(weights, x, y, z, out, |idx, row, out| {
+                    texel_densities(weights, &self.row_factor, idx, row, out)
+                });
             }
             Kind::EquirectSolidAngle | Kind::EquirectClassic => {
                 // Software pipelining: block b + 1 is classified and its table lines prefetched
@@ -226,15 +276,23 @@ impl EnvSampler {
         }
     }
 
-    /// The solid-angle pdf from the CDF's f32 weights: texel indices and rows for a whole block
-    /// in one vectorised kernel, the rare lanes near an edge again in f64, then one weight
-    /// gather and one row-factor product per lane (vectorised too). Tables beyond the caches
-    /// get the next block's lines prefetched while this block gathers.
-    fn pdf_chunk_from_weights(&self, d: &Distribution2D, x: &[f32], y: &[f32], z: &[f32], out: &mut [f32]) {
+    /// The solid-angle pdf from a per-texel f32 table (the CDF's weights, or the density
+    /// table): texel indices and rows for a whole block in one vectorised kernel, the rare
+    /// lanes near an edge again in f64, then `finish(indices, rows, out)` reads the table
+    /// (vectorised too). Tables beyond the caches get the next block's lines prefetched while
+    /// this block gathers.
+    fn pdf_chunk_from_table(
+        &self,
+        table: &[f32],
+        x: &[f32],
+        y: &[f32],
+        z: &[f32],
+        out: &mut [f32],
+        finish: impl Fn(&[u32], &[u32], &mut [f32]),
+    ) {
         let n = out.len();
         let (w, h) = (self.width, self.height);
-        let weights = d.weights();
-        let prefetch = std::mem::size_of_val(weights) > PREFETCH_TABLE_BYTES;
+        let prefetch = std::mem::size_of_val(table) > PREFETCH_TABLE_BYTES;
         // A table beyond the caches: blocks as long as the prefetches the core can keep in
         // flight usefully; else long blocks.
         let block = if prefetch { PREFETCH_BLOCK } else { DENSITY_BLOCK };
@@ -253,7 +311,7 @@ impl EnvSampler {
             }
             if prefetch {
                 for &i in &idx[..m] {
-                    prefetch_line(&weights[i as usize]);
+                    prefetch_line(&table[i as usize]);
                 }
             }
         };
@@ -267,7 +325,7 @@ impl EnvSampler {
             }
             let r = range(b);
             let m = r.len();
-            texel_densities(weights, &self.row_factor, &cur.0[..m], &cur.1[..m], &mut out[r]);
+            finish(&cur.0[..m], &cur.1[..m], &mut out[r]);
             std::mem::swap(&mut cur, &mut next);
         }
     }
@@ -445,6 +503,7 @@ impl EnvSampler {
     /// directions as `Vec3`s (converted to structure of arrays a few thousand at a time).
     pub fn pdf_directions(&self, dirs: &[Vec3], out: &mut [f32]) {
         assert_eq!(dirs.len(), out.len(), "pdf_directions: slices of different lengths");
+        self.prepare_density_texels(dirs.len());
         out.par_chunks_mut(AOS_STAGE).zip(dirs.par_chunks(AOS_STAGE)).for_each(|(out, dirs)| {
             let mut soa = [[0.0f32; AOS_STAGE]; 3];
             for (i, d) in dirs.iter().enumerate() {
@@ -459,6 +518,7 @@ impl EnvSampler {
     /// through the batch kernels: the heatmaps' grid.
     pub fn pdf_equirect_grid(&self, width: usize, height: usize) -> Vec<f32> {
         let mut out = vec![0.0f32; width * height];
+        self.prepare_density_texels(out.len());
         out.par_chunks_mut(width).enumerate().for_each(|(y, row)| {
             let v = (y as f32 + 0.5) / height as f32;
             for (s, out) in row.chunks_mut(AOS_STAGE).enumerate() {

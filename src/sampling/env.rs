@@ -147,6 +147,10 @@ pub struct EnvSampler {
     /// weight) into its density: solid-angle pdf for the equirect solid-angle kind; times
     /// `1 / sin(theta)` (classic) or `1 / jacobian` (texel-uv) of the direction for the others.
     pub(crate) row_factor: Vec<f64>,
+    /// The solid-angle density of every texel as f32 (the value [`Self::pdf`] returns there),
+    /// built for the first large [`Self::pdf_batch`] over a small map (see
+    /// `batch::MAX_DENSITY_TEXELS`): one read per lane instead of a weight and a row factor.
+    pub(crate) density_texels: std::sync::OnceLock<Vec<f32>>,
     report: BuildReport,
 }
 
@@ -286,7 +290,18 @@ impl EnvSampler {
             seconds: t0.elapsed().as_secs_f64(),
             table_bytes,
         };
-        EnvSampler { layout, width: w, height: h, kind, table, row_cos, col_cos_sin, row_factor, report }
+        EnvSampler {
+            layout,
+            width: w,
+            height: h,
+            kind,
+            table,
+            row_cos,
+            col_cos_sin,
+            row_factor,
+            density_texels: std::sync::OnceLock::new(),
+            report,
+        }
     }
 
     pub fn report(&self) -> &BuildReport {
