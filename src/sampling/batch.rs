@@ -224,7 +224,7 @@ impl EnvSampler {
             return;
         }
         self.density_texels.get_or_init(|| {
-            let mut density = vec![0.0f32; texels];
+            let mut density: Vec<f32> = crate::alloc::zeroed_vec(texels);
             density.par_chunks_mut(self.width).zip(d.weights().par_chunks(self.width)).enumerate().for_each(
                 |(y, (row, weights))| {
                     let factor = self.row_factor[y];

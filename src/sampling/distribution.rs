@@ -189,14 +189,26 @@ pub(crate) fn fill_guide(cdf: &[f64], guide: &mut [u32]) {
     guide[g] = (n - 1) as u32;
 }
 
+/// The guide bucket of `u` for a guide of `guide_len` entries: `floor(u * G)`, the product
+/// [`fill_guide`]'s brackets are made for.
+#[inline(always)]
+pub(crate) fn guide_bucket(u: f64, guide_len: usize) -> usize {
+    let g = guide_len - 1;
+    ((u * g as f64) as usize).min(g - 1)
+}
+
+/// Largest `i` in `lo..=hi` with `cdf[i] <= u`, given `cdf[lo] <= u` (zero-width bins are
+/// skipped).
+#[inline(always)]
+pub(crate) fn search_bracket(cdf: &[f64], lo: usize, hi: usize, u: f64) -> usize {
+    lo + cdf[lo + 1..=hi].partition_point(|&c| c <= u)
+}
+
 /// Largest `i < n` with `cdf[i] <= u` (so zero-width bins are skipped), using the guide.
 #[inline]
 pub(crate) fn guided_search(cdf: &[f64], guide: &[u32], u: f64) -> usize {
-    let g = guide.len() - 1;
-    let k = ((u * g as f64) as usize).min(g - 1);
-    let lo = guide[k] as usize;
-    let hi = guide[k + 1] as usize;
-    lo + cdf[lo + 1..=hi].partition_point(|&c| c <= u)
+    let k = guide_bucket(u, guide.len());
+    search_bracket(cdf, guide[k] as usize, guide[k + 1] as usize, u)
 }
 
 /// `weight` if it is a usable weight, else 0 (the distributions' sanitizing rule).
@@ -337,24 +349,10 @@ fn block_prefix(weights: &mut [f32], cdf: &mut [f64]) -> (f64, f64) {
     let width = weights.len();
     let blocks = cdf.len() - 1;
     cdf[0] = 0.0;
-    // Four blocks' totals side by side: a single chain of dependent additions would be the
-    // longest part of an 8K row's build.
     let mut acc = 0.0f64;
-    let mut chunks = weights.chunks_exact(4 * BLOCK_TEXELS);
-    let mut at = 1;
-    for quad in &mut chunks {
-        let total = |k: usize| block_prefix_sums(&padded(&quad[k * BLOCK_TEXELS..(k + 1) * BLOCK_TEXELS])).1;
-        let (t0, t1, t2, t3) = (total(0), total(1), total(2), total(3));
-        for t in [t0, t1, t2, t3] {
-            acc += t;
-            cdf[at] = acc;
-            at += 1;
-        }
-    }
-    for block in chunks.remainder().chunks(BLOCK_TEXELS) {
+    for (slot, block) in cdf[1..].iter_mut().zip(weights.chunks(BLOCK_TEXELS)) {
         acc += block_prefix_sums(&padded(block)).1;
-        cdf[at] = acc;
-        at += 1;
+        *slot = acc;
     }
     if !(acc > 0.0 && acc.is_finite()) {
         weights.fill(1.0);
@@ -560,7 +558,7 @@ impl Distribution2D {
     /// Texel `x`'s conditional probability in row `y`: its weight over the row's sum.
     #[inline]
     pub(crate) fn conditional(&self, x: usize, y: usize) -> f64 {
-        self.weights[y * self.width + x] as f64 * self.inv_row_sum[y]
+        self.weight(x, y) as f64 * self.inv_row_sum[y]
     }
 
     #[inline]
@@ -610,7 +608,7 @@ impl Distribution2D {
     /// The draw of row `y` (at `remapped` within it) at `uc`, once its block `b` is known.
     #[inline(always)]
     fn texel_sample(&self, y: usize, remapped: f64, uc: f64, b: usize) -> TexelSample {
-        let start = self.block_cdf[y * (self.blocks + 1) + b];
+        let start = self.row_block_cdf(y)[b];
         let inv = self.inv_row_sum[y];
         let (block, x0) = self.block(y, b);
         let (pick, acc) = pick_in_block(block, (uc - start) * self.row_sum[y]);
@@ -627,12 +625,12 @@ impl Distribution2D {
         let y = row.index;
         let uc = u[0].clamp(0.0, ONE_MINUS_EPSILON);
         let guide = self.row_guide(y);
-        let g = guide.len() - 1;
-        let lo = guide[((uc * g as f64) as usize).min(g - 1)] as usize;
+        let k = guide_bucket(uc, guide.len());
+        let (lo, hi) = (guide[k] as usize, guide[k + 1] as usize);
         // The block is at or a little after the guide's: its weights load while the block CDF
         // is searched, instead of after.
         self.prefetch_weights_from(y, lo);
-        let b = guided_search(self.row_block_cdf(y), guide, uc);
+        let b = search_bracket(self.row_block_cdf(y), lo, hi, uc);
         self.texel_sample(y, row.remapped, uc, b)
     }
 
@@ -644,16 +642,14 @@ impl Distribution2D {
         let n = out.len();
         assert!(n <= B && u0.len() == n && u1.len() == n);
         let gl = block_guide_len(self.blocks);
-        let g = gl - 1;
         let stride = self.blocks + 1;
         let mut rows = [(0usize, 0.0f64, 0.0f64); B];
         let mut at = [0usize; B];
         for i in 0..n {
             let row = self.marginal.sample_discrete(u1[i]);
             let uc = u0[i].clamp(0.0, ONE_MINUS_EPSILON);
-            let k = ((uc * g as f64) as usize).min(g - 1);
             rows[i] = (row.index, row.remapped, uc);
-            at[i] = row.index * gl + k;
+            at[i] = row.index * gl + guide_bucket(uc, gl);
             super::batch::prefetch_line(&self.guide[at[i]]);
         }
         let mut range = [(0usize, 0usize); B];
@@ -665,8 +661,7 @@ impl Distribution2D {
         for i in 0..n {
             let (y, _, uc) = rows[i];
             let (lo, hi) = range[i];
-            let cdf = self.row_block_cdf(y);
-            block[i] = lo + cdf[lo + 1..=hi].partition_point(|&c| c <= uc);
+            block[i] = search_bracket(self.row_block_cdf(y), lo, hi, uc);
             super::batch::prefetch_line(&self.weights[y * self.width + block[i] * BLOCK_TEXELS]);
         }
         for i in 0..n {
@@ -715,15 +710,25 @@ impl Distribution2D {
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_four_chain_prefix_is_a_normalised_monotone_cdf_close_to_the_serial_sum() {
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut uniform = move || {
+    /// Marsaglia's xorshift64 from `state`: the tests' fixed-seed bit source.
+    fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
+        move || {
             state ^= state << 13;
             state ^= state >> 7;
             state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+            state
+        }
+    }
+
+    /// Uniform f64 in `[0, 1)` from the top 53 bits.
+    fn uniform_f64(seed: u64) -> impl FnMut() -> f64 {
+        let mut bits = xorshift(seed);
+        move || (bits() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    #[test]
+    fn the_four_chain_prefix_is_a_normalised_monotone_cdf_close_to_the_serial_sum() {
+        let mut uniform = uniform_f64(0x2545_f491_4f6c_dd1d);
         let mut rows: Vec<Vec<f64>> = (1..=11).map(|n| (0..n).map(|_| uniform()).collect()).collect();
         rows.push((0..8193).map(|_| uniform()).collect());
         // A one-texel sun 1e9 times the sky, in the second quarter.
@@ -768,13 +773,8 @@ mod tests {
     /// Rows that stress the block CDF: widths around the block size, zero runs and a zero
     /// tail, a 1e9 sun beside sky texels, denormal weights, an all-zero row.
     fn stiff_rows() -> Vec<Vec<f32>> {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut uniform = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 40) as f32 / (1u32 << 24) as f32
-        };
+        let mut bits = xorshift(0x9e37_79b9_7f4a_7c15);
+        let mut uniform = move || (bits() >> 40) as f32 / (1u32 << 24) as f32;
         let mut rows: Vec<Vec<f32>> = [1, 3, 15, 16, 17, 31, 32, 33, 100, 1000]
             .iter()
             .map(|&n| (0..n).map(|_| uniform() + 0.01).collect())
@@ -874,13 +874,7 @@ mod tests {
         let weights: Vec<f32> = rows.iter().flat_map(|r| (0..width).map(move |x| r[x % r.len()])).collect();
         let d = Distribution2D::new(&weights, width, height);
         let b = super::super::batch::BLOCK;
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut uniform = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut uniform = uniform_f64(0x2545_f491_4f6c_dd1d);
         for _ in 0..4 {
             let u0: Vec<f64> = (0..b).map(|_| uniform()).collect();
             let u1: Vec<f64> = (0..b).map(|_| uniform()).collect();
