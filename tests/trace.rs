@@ -849,3 +849,133 @@ fn grouped_sphere_tests_find_what_the_index_order_scan_finds() {
     }
     assert!(hits > 100_000, "{hits} hits");
 }
+
+/// Adaptive sampling keeps a constant integrand exact: under the white furnace every path
+/// returns 0.5, so each pixel's pilot mean and rest mean are 0.5, and only weights that sum
+/// to one (and rest sums divided by the samples actually taken) keep the pixel at 0.5.
+#[test]
+fn an_adaptive_render_passes_the_white_furnace_exactly() {
+    let s = small(scene("furnace"), 24, 24);
+    let env = support::constant(8, 4, 0.5);
+    let r = render(&s, &env, opts(LightStrategy::Bsdf), 64, 7);
+    let spread = r.samples_per_pixel.expect("64 spp adapts");
+    assert_eq!(spread.pilot, 8);
+    for p in r.image.pixels() {
+        for c in p {
+            assert!((c - 0.5).abs() <= 2e-6, "adaptive furnace pixel {c} != 0.5");
+        }
+    }
+}
+
+/// Adaptive renders estimate what even ones do: on the balls under a sun (a mirror ball,
+/// direct light and two bounces), 48 adaptive 64-spp renders against 24 even ones, region by
+/// region, for mis (independent) and ris (Sobol'). The pixel estimate weighs its pilot and
+/// its rest by fixed shares of the spp; a mean over all a pixel's samples would not be
+/// unbiased (a pilot that came out high draws more samples, which dilute it).
+#[test]
+fn adaptive_renders_are_unbiased_against_even_ones() {
+    let mut s = small(scene("balls"), 32, 24);
+    s.max_depth = 3;
+    s.spheres[1].material =
+        envscope::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
+    let env = sun_map();
+    for (strategy, sampler) in
+        [(LightStrategy::Mis, SamplerKind::Independent), (LightStrategy::Ris, SamplerKind::Sobol)]
+    {
+        let even = Tracer::new(&s, &env, TraceOptions { strategy, sampler, adaptive: false, ..Default::default() });
+        let adaptive = Tracer::new(&s, &env, TraceOptions { strategy, sampler, adaptive: true, ..Default::default() });
+        let reference: Vec<HdrImage> =
+            (0..24).map(|k| even.render(64, 100 + k, &Silent::default()).unwrap().image).collect();
+        let renders: Vec<HdrImage> = (0..48)
+            .map(|k| {
+                let r = adaptive.render(64, 7000 + k, &Silent::default()).unwrap();
+                let spread = r.samples_per_pixel.expect("adaptive");
+                assert!(spread.min > spread.pilot && spread.max > 64 && spread.min < 64, "{spread:?}");
+                r.image
+            })
+            .collect();
+        let (ref_mean, ref_var) = support::region_stats(&reference);
+        let (mean, var) = support::region_stats(&renders);
+        let mut worst = 0.0f64;
+        let mut sum_z2 = 0.0;
+        for r in 0..mean.len() {
+            let se = (var[r] / renders.len() as f64 + ref_var[r] / reference.len() as f64).sqrt();
+            let z = (mean[r] - ref_mean[r]) / se.max(1e-12);
+            worst = worst.max(z.abs());
+            sum_z2 += z * z;
+        }
+        // As in the strategies' test: 48 regions, Sidak-corrected 1e-3 bound |z| < 4.4, sum of
+        // z^2 chi-square-like with 48 dof.
+        assert!(worst < 4.6, "{strategy} {sampler}: worst region z = {worst:.2}");
+        assert!(sum_z2 < 110.0, "{strategy} {sampler}: sum of z^2 = {sum_z2:.1} over {} regions", mean.len());
+    }
+}
+
+/// An adaptive render depends on the seed only (not on the thread count), and below
+/// `ADAPTIVE_MIN_SPP` it is the even render bit for bit.
+#[test]
+fn adaptive_renders_do_not_depend_on_the_thread_count() {
+    let s = small(scene("balls"), 24, 18);
+    let env = sun_map();
+    for sampler in SamplerKind::ALL {
+        let tracer = Tracer::new(&s, &env, TraceOptions { sampler, ..opts(LightStrategy::Mis) });
+        let [one, three] = [1, 3].map(|n| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .unwrap()
+                .install(|| tracer.render(64, 42, &Silent::default()).unwrap())
+        });
+        assert!(one.samples_per_pixel.is_some());
+        assert!(one.image.pixels() == three.image.pixels(), "{sampler}: 1 and 3 threads differ");
+        let even = Tracer::new(&s, &env, TraceOptions { sampler, adaptive: false, ..opts(LightStrategy::Mis) });
+        let low = envscope::trace::render::ADAPTIVE_MIN_SPP - 1;
+        let (a, b) =
+            (tracer.render(low, 5, &Silent::default()).unwrap(), even.render(low, 5, &Silent::default()).unwrap());
+        assert!(a.samples_per_pixel.is_none());
+        assert!(
+            a.image.pixels() == b.image.pixels(),
+            "{sampler}: below the adaptive spp the render must be the even one"
+        );
+    }
+}
+
+/// The allocation: in proportion to sqrt(error / cost) averaged over a box, within its floor
+/// and cap, at the even spread's total cost; even where no pixel shows an error.
+#[test]
+fn adaptive_allocation_follows_the_error_at_the_same_cost() {
+    use envscope::trace::render::allocate_samples;
+    let (w, h) = (40, 30);
+    let n = w * h;
+    // No error anywhere (or only NaN): even.
+    for error in [vec![0.0; n], vec![f64::NAN; n]] {
+        let counts = allocate_samples(w, h, &error, &vec![1.0; n], 64 * n as u64);
+        assert!(counts.iter().all(|&c| c == 64), "{:?}", &counts[..4]);
+    }
+    // The left half 100x the error of the right, every pixel the same cost: far from the edge
+    // between them, sqrt(100) = 10x the samples; the total stays the budget.
+    let error: Vec<f64> = (0..n).map(|i| if i % w < w / 2 { 100.0 } else { 1.0 }).collect();
+    let counts = allocate_samples(w, h, &error, &vec![1.0; n], 64 * n as u64);
+    let total: u64 = counts.iter().map(|&c| c as u64).sum();
+    assert!((total as f64 - 64.0 * n as f64).abs() <= n as f64, "total {total}");
+    let (left, right) = (counts[15 * w + 2] as f64, counts[15 * w + w - 3] as f64);
+    assert!((left / right - 10.0).abs() < 0.2, "left {left} right {right}");
+    // Costs: where a sample costs 4x, sqrt(1/4) = half the samples at equal error, and the
+    // total cost stays the even spread's.
+    let cost: Vec<f64> = (0..n).map(|i| if i % w < w / 2 { 4.0 } else { 1.0 }).collect();
+    let counts = allocate_samples(w, h, &vec![1.0; n], &cost, 64 * n as u64);
+    let spent: f64 = counts.iter().zip(&cost).map(|(&c, &k)| c as f64 * k).sum();
+    let even: f64 = cost.iter().map(|k| 64.0 * k).sum();
+    assert!((spent / even - 1.0).abs() < 0.01, "spent {spent} vs {even}");
+    let (left, right) = (counts[15 * w + 2] as f64, counts[15 * w + w - 3] as f64);
+    assert!((right / left - 2.0).abs() < 0.05, "left {left} right {right}");
+    // One hot pixel among silent ones: the box spreads it, the cap bounds it, every pixel keeps
+    // at least the floor (1/4 of the mean) and one sample.
+    let mut error = vec![0.0; n];
+    error[15 * w + 20] = 1e12;
+    let counts = allocate_samples(w, h, &error, &vec![1.0; n], 64 * n as u64);
+    let max = *counts.iter().max().unwrap();
+    let min = *counts.iter().min().unwrap();
+    assert!(max as f64 <= 32.0 * 64.0 * 1.01 && min >= 1, "min {min} max {max}");
+    assert!(counts[15 * w + 24] == max && counts[15 * w + 25] < max, "the box is 9 wide");
+}

@@ -140,6 +140,10 @@ pub struct TraceBenchArgs {
     /// Comma-separated samplers the CPU rows run with (the GPU tracer runs independent)
     #[arg(long, value_delimiter = ',', default_value = "independent,sobol", value_parser = super::trace::parse_sampler)]
     pub samplers: Vec<crate::trace::SamplerKind>,
+    /// Comma-separated adaptive-sampling settings the CPU rows run with (on, off): each row
+    /// per setting; the first is the baseline of the ratios
+    #[arg(long, value_delimiter = ',', default_value = "on,off", value_parser = clap::builder::BoolishValueParser::new())]
+    pub adaptive: Vec<bool>,
     /// Also score each CPU row against an MIS reference of this many spp rendered in the same
     /// run: relMSE, relMSE x seconds and its ratio to the first row (mis, independent)
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=super::MAX_SPP as i64))]
@@ -590,6 +594,9 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
     let cpu_rates: Vec<f64> = if run_cpu {
         use crate::trace::converge::run_label;
         use crate::trace::SamplerKind;
+        let row_label = |strategy, sampler, adaptive: bool| {
+            format!("{}{}", run_label(strategy, sampler), if adaptive { "" } else { ", adaptive off" })
+        };
         // Median rate and seconds over the repeats, and the first render's image.
         let time = |tracer: &Tracer| -> Result<(f64, f64, crate::image::HdrImage), CliError> {
             let (mut rates, mut seconds, mut first) = (Vec::new(), Vec::new(), None);
@@ -617,18 +624,23 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
         // mis first: the baseline of the relMSE x seconds ratios.
         let strategies = std::iter::once(LightStrategy::Mis)
             .chain(LightStrategy::ALL.into_iter().filter(|s| *s != LightStrategy::Mis));
+        let adaptive = if a.adaptive.is_empty() { vec![true] } else { a.adaptive.clone() };
         let mut rows = Vec::new();
         for strategy in strategies {
             for &sampler in &samplers {
-                let (rate, seconds, image) =
-                    time(&Tracer::new(&scene, &env, TraceOptions { strategy, sampler, ..Default::default() }))?;
-                let relmse = match &reference {
-                    Some(r) => Some(
-                        crate::trace::compare::compare(&image, r).map_err(|e| CliError::Usage(e.to_string()))?.relmse,
-                    ),
-                    None => None,
-                };
-                rows.push((strategy, sampler, rate, seconds, relmse));
+                for &adaptive in &adaptive {
+                    let options = TraceOptions { strategy, sampler, adaptive, ..Default::default() };
+                    let (rate, seconds, image) = time(&Tracer::new(&scene, &env, options))?;
+                    let relmse = match &reference {
+                        Some(r) => Some(
+                            crate::trace::compare::compare(&image, r)
+                                .map_err(|e| CliError::Usage(e.to_string()))?
+                                .relmse,
+                        ),
+                        None => None,
+                    };
+                    rows.push((strategy, sampler, adaptive, rate, seconds, relmse));
+                }
             }
         }
         let threads = rayon::current_num_threads();
@@ -637,21 +649,24 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
             baseline / 1e6
         ));
         if let Some(spp) = a.reference_spp {
-            text.push(format!("  relMSE against a {spp}-spp mis render of this run; 'vs mis': relMSE x seconds over mis's (lower is better)"));
+            text.push(format!(
+                "  relMSE against a {spp}-spp mis render of this run; 'Nx': relMSE x seconds over the first row's (lower is better)"
+            ));
         }
-        let first_product = rows.first().and_then(|r| r.4.map(|e| e * r.3));
-        for (strategy, sampler, rate, seconds, relmse) in &rows {
+        let first_product = rows.first().and_then(|r| r.5.map(|e| e * r.4));
+        let first_label = rows.first().map(|r| row_label(r.0, r.1, r.2)).unwrap_or_default();
+        for (strategy, sampler, adaptive, rate, seconds, relmse) in &rows {
             let error = match relmse {
                 Some(e) => format!(
-                    "  relMSE {e:.3e}  relMSE x s {:.3e}  ({:.2}x mis)",
+                    "  relMSE {e:.3e}  relMSE x s {:.3e}  ({:.2}x {first_label})",
                     e * seconds,
                     e * seconds / first_product.unwrap_or(1.0).max(1e-300)
                 ),
                 None => String::new(),
             };
             text.push(format!(
-                "  {:<22} {:>9.3} M paths/s  ({:.3}x baseline){error}",
-                run_label(*strategy, *sampler),
+                "  {:<34} {:>9.3} M paths/s  ({:.3}x baseline){error}",
+                row_label(*strategy, *sampler, *adaptive),
                 rate / 1e6,
                 rate / baseline
             ));
@@ -661,9 +676,10 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
             "reference_spp": a.reference_spp,
             "strategies": rows
                 .iter()
-                .map(|(strategy, sampler, rate, seconds, relmse)| json!({
+                .map(|(strategy, sampler, adaptive, rate, seconds, relmse)| json!({
                     "strategy": strategy,
                     "sampler": sampler,
+                    "adaptive": adaptive,
                     "paths_per_second": rate,
                     "ratio_to_baseline": rate / baseline,
                     "seconds": seconds,
@@ -676,7 +692,11 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
         // The GPU rows compare against the independent sampler's, in LightStrategy::ALL order.
         LightStrategy::ALL
             .iter()
-            .map(|st| rows.iter().find(|r| r.0 == *st && r.1 == SamplerKind::Independent).map_or(f64::NAN, |r| r.2))
+            .map(|st| {
+                rows.iter()
+                    .find(|r| r.0 == *st && r.1 == SamplerKind::Independent && r.2 == adaptive[0])
+                    .map_or(f64::NAN, |r| r.3)
+            })
             .collect()
     } else {
         Vec::new()

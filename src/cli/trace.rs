@@ -44,6 +44,10 @@ pub struct EnvArgs {
     /// sobol (Owen-scrambled Sobol' per pixel and decision; CPU tracer)
     #[arg(long, default_value = "independent", value_parser = parse_sampler)]
     pub sampler: SamplerKind,
+    /// Adaptive sampling (on or off): at 64 spp and more, a pilot of an eighth of the samples
+    /// says where the relative error is, and the rest go there (CPU tracer; the spp is the mean)
+    #[arg(long, default_value = "on", value_parser = clap::builder::BoolishValueParser::new(), action = clap::ArgAction::Set)]
+    pub adaptive: bool,
     /// Worker threads, 1 to 1024 (default: all cores)
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=super::MAX_THREADS as u64))]
     pub threads: Option<usize>,
@@ -257,7 +261,13 @@ fn save_image(path: &Path, img: &HdrImage) -> Result<(), Error> {
 }
 
 fn trace_options(e: &EnvArgs, strategy: LightStrategy) -> TraceOptions {
-    TraceOptions { strategy, env_filter: e.env_filter, masking: e.masking.into(), sampler: e.sampler }
+    TraceOptions {
+        strategy,
+        env_filter: e.env_filter,
+        masking: e.masking.into(),
+        sampler: e.sampler,
+        adaptive: e.adaptive,
+    }
 }
 
 pub fn run_render(a: &RenderArgs) -> CliResult {
@@ -303,6 +313,8 @@ pub fn run_render(a: &RenderArgs) -> CliResult {
         "split_sum_products": products_source,
         "threads": a.env.threads.unwrap_or_else(rayon::current_num_threads),
         "non_finite_samples": render.non_finite_samples,
+        "adaptive": a.env.adaptive,
+        "samples_per_pixel": render.samples_per_pixel,
     });
     report_render(a, &render, &notes, setup_seconds, &env_name, None, extra)
 }
@@ -366,6 +378,12 @@ fn report_render(
         );
         for n in notes {
             println!("  {:<32} {:<8} {}", n.component, if n.used { "used" } else { "skipped" }, n.reason);
+        }
+        if let Some(spread) = render.samples_per_pixel {
+            println!(
+                "  samples per pixel: a pilot of {} each, then {} to {} by the pilot's relative error (mean {})",
+                spread.pilot, spread.min, spread.max, render.spp
+            );
         }
         if render.non_finite_samples > 0 {
             println!("  warning: {} non-finite path samples were dropped", render.non_finite_samples);

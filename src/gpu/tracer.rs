@@ -617,6 +617,7 @@ impl GpuTracer {
             seconds,
             samples_per_second: (self.width * self.height) as f64 * spp as f64 / seconds.max(1e-9),
             non_finite_samples: 0,
+            samples_per_pixel: None,
         }
     }
 

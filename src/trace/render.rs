@@ -30,6 +30,18 @@
 //! shade and scatter in a third; pools are drawn in the same staged way
 //! ([`EnvLight::sample_many`]). Each pixel still draws from its own sampler in path order, so
 //! the image is bit for bit the one [`Tracer::radiance_with`] gives path by path.
+//!
+//! Adaptive sampling ([`TraceOptions::adaptive`], on by default, from [`ADAPTIVE_MIN_SPP`]):
+//! a render first takes a pilot of `spp / 8` samples in every pixel, estimates each pixel's
+//! relative variance per sample (`var / (mean^2 + 1e-2)`, the relMSE the comparisons use) and
+//! cost per sample (`2 segments - 1`: the camera ray, then an intersection and about one
+//! shadow ray per later segment), and spreads the rest of the budget (the even render's cost)
+//! in proportion to `sqrt(variance / cost)`, both averaged over 9x9 pixels, which minimises
+//! the summed relative variance at that cost ([`allocate_samples`]). A pixel is then
+//! `pilot mean / 8 + rest mean * 7 / 8`: fixed weights, because the rest's count depends on
+//! the pilot and the rest's samples do not (an estimate that weighs the two by their counts
+//! would favour pilots that came out low). The pilot and the rest draw each pixel's samples
+//! in order from its own sampler, so an adaptive render too depends on the seed only.
 
 use super::env::{EnvFilter, EnvLight, LightSample};
 use super::geometry::{offset_origin, Geometry, Hit, Ray};
@@ -136,13 +148,28 @@ impl FromStr for LightStrategy {
 }
 
 /// Tracer settings shared by the CLI, the app and the tests.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct TraceOptions {
     pub strategy: LightStrategy,
     pub env_filter: EnvFilter,
     pub masking: Masking,
     /// Where the paths' random numbers come from ([`super::sampler`]).
     pub sampler: SamplerKind,
+    /// Whether a render of at least [`ADAPTIVE_MIN_SPP`] spreads its samples over the pixels
+    /// by their estimated relative error (see [`Tracer::render`]) instead of evenly.
+    pub adaptive: bool,
+}
+
+impl Default for TraceOptions {
+    fn default() -> TraceOptions {
+        TraceOptions {
+            strategy: LightStrategy::default(),
+            env_filter: EnvFilter::default(),
+            masking: Masking::default(),
+            sampler: SamplerKind::default(),
+            adaptive: true,
+        }
+    }
 }
 
 /// A pinhole camera.
@@ -204,6 +231,18 @@ pub struct Render {
     pub samples_per_second: f64,
     /// Path samples that came out NaN or infinite and were dropped (expected 0).
     pub non_finite_samples: u64,
+    /// How an adaptive render spread its samples; `None` where every pixel took `spp`.
+    pub samples_per_pixel: Option<SampleSpread>,
+}
+
+/// The samples per pixel of an adaptive render: the pilot every pixel took, and the fewest
+/// and most any pixel took in all (the render's `spp` is what an even render of the same
+/// cost gives every pixel).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct SampleSpread {
+    pub pilot: u32,
+    pub min: u32,
+    pub max: u32,
 }
 
 impl Render {
@@ -407,6 +446,130 @@ const SOBOL_POOL_BLOCKS: usize = 16;
 /// Keeps the pools' random streams apart from the pixels'.
 const POOL_SEED_SALT: u64 = 0x6c69_6768_745f_706f;
 
+/// One tile's pixels across the phases of a render: their samplers, the pilot's sums and the
+/// rest's, the phase's samples per pixel, and the light pool.
+struct TileState {
+    samplers: Vec<PathSampler>,
+    pilot: Vec<PixelSums>,
+    rest: Vec<PixelSums>,
+    counts: Vec<u32>,
+    pool: Option<LightPool>,
+}
+
+/// A pixel's sum of samples and of their squares (per channel).
+#[derive(Clone, Copy, Default)]
+struct PixelSums {
+    sum: DVec3,
+    squares: DVec3,
+    /// Path segments traced (a sample's cost, near enough: each is an intersection and
+    /// mostly a shadow ray).
+    segments: u64,
+}
+
+impl PixelSums {
+    #[inline]
+    fn add(&mut self, l: DVec3) {
+        self.sum += l;
+        self.squares += l * l;
+    }
+
+    /// The relative variance of one sample, `var / (mean^2 + ADAPTIVE_EPSILON)`, averaged
+    /// over the channels (the relMSE the project's comparisons use, per sample), from `n`
+    /// samples.
+    fn relative_variance(&self, n: u32) -> f64 {
+        if n < 2 {
+            return 0.0;
+        }
+        let n = n as f64;
+        let mean = self.sum / n;
+        let var = ((self.squares - self.sum * mean) / (n - 1.0)).max(DVec3::ZERO);
+        let rel = var / (mean * mean + DVec3::splat(ADAPTIVE_EPSILON));
+        let v = (rel.x + rel.y + rel.z) / 3.0;
+        if v.is_finite() {
+            v
+        } else {
+            0.0
+        }
+    }
+}
+
+/// One phase of a render of `spp` samples per pixel with `seed`, starting at sample `start`.
+#[derive(Clone, Copy)]
+struct Round {
+    start: u32,
+    spp: u32,
+    seed: u64,
+    samples_light: bool,
+    pilot: bool,
+}
+
+/// Fewest samples per pixel at which a render adapts (below, a pilot would be too few
+/// samples to say where the error is).
+pub const ADAPTIVE_MIN_SPP: u32 = 64;
+/// The pilot is this fraction of the spp (1 / 8).
+const ADAPTIVE_PILOT_FRACTION: u32 = 8;
+/// Added to a pixel's squared mean in its relative error, so black and near-black pixels do
+/// not ask for all the samples (the relMSE of the project's comparisons uses the same).
+pub const ADAPTIVE_EPSILON: f64 = 1e-2;
+/// Half width of the box the pilot's error estimates are averaged over: one pixel's
+/// estimate from a few dozen samples is mostly noise (a firefly or its absence).
+const ADAPTIVE_RADIUS: usize = 4;
+/// Fewest of the rest's samples a pixel gets, as a fraction of the mean (1 / 4): where the
+/// pilot saw no error, a rare bright path may still be there.
+const ADAPTIVE_FLOOR: f64 = 1.0 / 4.0;
+/// Most of the rest's samples a pixel gets, in multiples of the mean.
+const ADAPTIVE_CAP: f64 = 32.0;
+/// Fewest pixels of a tile's pass that draw from a light pool.
+const POOL_MIN_PIXELS: usize = 32;
+
+/// How many samples each pixel of a `width x height` image gets, from each pixel's estimated
+/// relative variance per sample `error` and cost per sample `cost`: in proportion to
+/// `sqrt(error / cost)`, both averaged over a box of `2 ADAPTIVE_RADIUS + 1` pixels (which
+/// minimises the summed variance `sum error / n` at a fixed total cost `sum n cost`), between
+/// [`ADAPTIVE_FLOOR`] and [`ADAPTIVE_CAP`] times the mean and at least 1, scaled so the total
+/// cost is that of `budget` samples spread evenly. Evenly where no pixel shows an error.
+pub fn allocate_samples(width: usize, height: usize, error: &[f64], cost: &[f64], budget: u64) -> Vec<u32> {
+    let n = width * height;
+    debug_assert!(error.len() == n && cost.len() == n);
+    let mean = budget as f64 / n.max(1) as f64;
+    let clean = |e: f64| if e.is_finite() && e > 0.0 { e } else { 0.0 };
+    let error = box_average(width, height, &error.iter().map(|&e| clean(e)).collect::<Vec<_>>(), ADAPTIVE_RADIUS);
+    let cost =
+        box_average(width, height, &cost.iter().map(|&c| clean(c).max(1e-3)).collect::<Vec<_>>(), ADAPTIVE_RADIUS);
+    let mut share: Vec<f64> = error.iter().zip(&cost).map(|(&e, &c)| (e / c).sqrt()).collect();
+    let mean_share = share.iter().sum::<f64>() / n.max(1) as f64;
+    if !(mean_share > 0.0 && mean_share.is_finite()) {
+        return vec![(mean.round() as u32).max(1); n];
+    }
+    for s in &mut share {
+        *s = s.clamp(ADAPTIVE_FLOOR * mean_share, ADAPTIVE_CAP * mean_share);
+    }
+    // The even spread's cost over the cost of the shares.
+    let scale = mean * cost.iter().sum::<f64>() / share.iter().zip(&cost).map(|(&s, &c)| s * c).sum::<f64>();
+    share.iter().map(|&s| ((s * scale).round() as u32).max(1)).collect()
+}
+
+/// The mean of `values` (row-major, `width x height`) over the box of half width `radius`
+/// around each pixel, clipped to the image.
+fn box_average(width: usize, height: usize, values: &[f64], radius: usize) -> Vec<f64> {
+    let mut rows = vec![0.0; values.len()];
+    for y in 0..height {
+        let row = &values[y * width..(y + 1) * width];
+        for x in 0..width {
+            let (a, b) = (x.saturating_sub(radius), (x + radius + 1).min(width));
+            rows[y * width + x] = row[a..b].iter().sum::<f64>() / (b - a) as f64;
+        }
+    }
+    let mut out = vec![0.0; values.len()];
+    for y in 0..height {
+        let (a, b) = (y.saturating_sub(radius), (y + radius + 1).min(height));
+        for x in 0..width {
+            out[y * width + x] = (a..b).map(|yy| rows[yy * width + x]).sum::<f64>() / (b - a) as f64;
+        }
+    }
+    out
+}
+
 /// Image rows per parallel work item.
 const TILE_ROWS: usize = 2;
 
@@ -526,6 +689,19 @@ impl Tracer {
                 "mirrors reflect by their delta lobe; light sampling is skipped there".into()
             } else {
                 "no mirror in the scene".into()
+            },
+        ));
+        notes.push(note(
+            "adaptive sampling",
+            options.adaptive,
+            if options.adaptive {
+                format!(
+                    "path-traced renders of {ADAPTIVE_MIN_SPP} spp and more: a pilot of 1/{ADAPTIVE_PILOT_FRACTION} of the \
+                     spp, then the rest by the square root of relative variance over cost (averaged over {0}x{0} pixels)",
+                    2 * ADAPTIVE_RADIUS + 1
+                )
+            } else {
+                "off (--adaptive off): every pixel takes the spp".into()
             },
         ));
         notes.extend(light.sanitize_note());
@@ -736,36 +912,64 @@ impl Tracer {
         pool: Option<&LightPool>,
         out: &mut [Vec3],
     ) {
+        self.trace_active(rays, samplers, pool, None, out, None);
+    }
+
+    /// [`Self::radiance_batch`] of the paths `active` lists (all where `None`; ascending):
+    /// `out[i]` is written for those only.
+    fn trace_active(
+        &self,
+        rays: &[Ray],
+        samplers: &mut [PathSampler],
+        pool: Option<&LightPool>,
+        active: Option<&[u32]>,
+        out: &mut [Vec3],
+        segments: Option<&mut [u32]>,
+    ) {
         debug_assert!(rays.len() == samplers.len() && rays.len() == out.len());
-        let mut paths: Vec<PathState> = rays.iter().map(|&ray| PathState::new(ray)).collect();
-        let mut hits: Vec<Option<Hit>> = vec![None; rays.len()];
-        let mut live: Vec<u32> = if self.max_depth == 0 { Vec::new() } else { (0..rays.len() as u32).collect() };
-        let mut escaped: Vec<(u32, Option<PreparedLookup>)> = Vec::with_capacity(rays.len());
+        // Path `j` is camera ray `pixel[j]`'s.
+        let all: Vec<u32>;
+        let pixel = match active {
+            Some(active) => active,
+            None => {
+                all = (0..rays.len() as u32).collect();
+                &all
+            }
+        };
+        let mut paths: Vec<PathState> = pixel.iter().map(|&i| PathState::new(rays[i as usize])).collect();
+        let mut hits: Vec<Option<Hit>> = vec![None; paths.len()];
+        let mut live: Vec<u32> = if self.max_depth == 0 { Vec::new() } else { (0..paths.len() as u32).collect() };
+        let mut escaped: Vec<(u32, Option<PreparedLookup>)> = Vec::with_capacity(paths.len());
         while !live.is_empty() {
             escaped.clear();
-            for &i in &live {
-                let path = &paths[i as usize];
+            for &j in &live {
+                let path = &paths[j as usize];
                 let hit = self.geometry.intersect(&path.ray);
                 if hit.is_none() {
-                    escaped.push((i, self.light.prepare_lookup(path.ray.dir)));
+                    escaped.push((j, self.light.prepare_lookup(path.ray.dir)));
                 }
-                hits[i as usize] = hit;
+                hits[j as usize] = hit;
             }
-            for (i, prepared) in &escaped {
+            for (j, prepared) in &escaped {
                 let looked_up = prepared.as_ref().map(|p| self.light.lookup_prepared(p));
-                self.escape(&mut paths[*i as usize], looked_up);
+                self.escape(&mut paths[*j as usize], looked_up);
             }
-            live.retain(|&i| {
-                let i = i as usize;
-                match &hits[i] {
+            live.retain(|&j| {
+                let j = j as usize;
+                match &hits[j] {
                     None => false,
                     // `scatter` ends a path at its last segment, so a live one has segments left.
-                    Some(hit) => self.scatter(&mut paths[i], hit, &mut samplers[i], pool),
+                    Some(hit) => self.scatter(&mut paths[j], hit, &mut samplers[pixel[j] as usize], pool),
                 }
             });
         }
-        for (o, path) in out.iter_mut().zip(&paths) {
-            *o = path.sum;
+        for (path, &i) in paths.iter().zip(pixel) {
+            out[i as usize] = path.sum;
+        }
+        if let Some(segments) = segments {
+            for (path, &i) in paths.iter().zip(pixel) {
+                segments[i as usize] = path.segment;
+            }
         }
     }
 
@@ -915,10 +1119,12 @@ impl Tracer {
         value * self.env_scale
     }
 
-    /// Path-trace the image at `spp` samples per pixel.
+    /// Path-trace the image at `spp` samples per pixel: evenly, or (adaptive, from
+    /// [`ADAPTIVE_MIN_SPP`]) at the cost of `spp` even samples spread by the pilot's error (see
+    /// the module docs).
     pub fn render(&self, spp: u32, seed: u64, progress: &dyn Progress) -> Result<Render, ErrorKind> {
-        self.render_with(spp, seed, progress, true, |rays, samplers, pool, out| {
-            self.radiance_batch(rays, samplers, pool, out)
+        self.render_with(spp, seed, progress, true, |rays, samplers, pool, active, out, segments| {
+            self.trace_active(rays, samplers, pool, active, out, Some(segments))
         })
     }
 
@@ -931,10 +1137,11 @@ impl Tracer {
         progress: &dyn Progress,
     ) -> Result<Render, ErrorKind> {
         products.covers(&self.bsdfs, &self.geometry.owners)?;
-        self.render_with(spp, seed, progress, false, |rays, _, _, out| {
-            for (o, &ray) in out.iter_mut().zip(rays) {
-                *o = self.split_sum_radiance(products, ray);
+        self.render_with(spp, seed, progress, false, |rays, _, _, active, out, _| match active {
+            Some(active) => {
+                active.iter().for_each(|&i| out[i as usize] = self.split_sum_radiance(products, rays[i as usize]))
             }
+            None => out.iter_mut().zip(rays).for_each(|(o, &ray)| *o = self.split_sum_radiance(products, ray)),
         })
     }
 
@@ -983,101 +1190,216 @@ impl Tracer {
         spp: u32,
         seed: u64,
         progress: &dyn Progress,
-        // Whether `shade` samples the light (the split-sum shading does not: no pools).
+        // Whether `shade` samples the light (the split-sum shading does not: no pools, and
+        // nothing to adapt to).
         samples_light: bool,
-        // Shades camera rays: `out[i]` along `rays[i]`, drawing from `samplers[i]`.
-        shade: impl Fn(&[Ray], &mut [PathSampler], Option<&LightPool>, &mut [Vec3]) + Sync,
+        // Shades camera rays: `out[i]` along `rays[i]`, drawing from `samplers[i]`, for the
+        // `i` listed (all where `None`).
+        // `segments[i]`: the segments path `i` traced (left as they are by shadings that do
+        // not trace: every pixel then costs the same).
+        shade: impl Fn(&[Ray], &mut [PathSampler], Option<&LightPool>, Option<&[u32]>, &mut [Vec3], &mut [u32]) + Sync,
     ) -> Result<Render, ErrorKind> {
         let spp = spp.max(1);
         let t0 = Instant::now();
         let (w, h) = (self.width, self.height);
-        let mut pixels = vec![[0.0f32; 3]; w * h];
         let tiles = h.div_ceil(TILE_ROWS);
-        // Tiles finished; the count and its report under one lock, so two tiles finishing at
-        // once cannot report out of order (the bar would step back).
-        let done = std::sync::Mutex::new(0usize);
+        let adaptive = self.options.adaptive && samples_light && spp >= ADAPTIVE_MIN_SPP;
+        // The pilot: every pixel's first samples, evenly (all of them where not adaptive).
+        let pilot = if adaptive { spp / ADAPTIVE_PILOT_FRACTION } else { spp };
+        let sampler = self.options.sampler;
+        let mut states: Vec<TileState> = (0..tiles)
+            .map(|tile| {
+                let first = tile * w * TILE_ROWS;
+                let pixels = (w * h - first).min(w * TILE_ROWS);
+                TileState {
+                    samplers: (0..pixels).map(|k| PathSampler::new(sampler, seed, (first + k) as u64)).collect(),
+                    pilot: vec![PixelSums::default(); pixels],
+                    rest: vec![PixelSums::default(); pixels],
+                    counts: Vec::new(),
+                    pool: None,
+                }
+            })
+            .collect();
+        // Samples per pixel traced so far times tiles; the count and its report under one
+        // lock, so two tiles finishing at once cannot report out of order.
+        let done = std::sync::Mutex::new(0u64);
+        let total = tiles as u64 * spp as u64;
         let non_finite = AtomicU64::new(0);
         let cancelled = AtomicBool::new(false);
-        pixels.par_chunks_mut(w * TILE_ROWS).enumerate().for_each(|(tile, chunk)| {
-            if cancelled.load(Ordering::Relaxed) || progress.cancelled() {
+        let stop = || {
+            let stop = cancelled.load(Ordering::Relaxed) || progress.cancelled();
+            if stop {
                 cancelled.store(true, Ordering::Relaxed);
-                return;
             }
-            let mut bad = 0u64;
-            // Pass-major inside the tile: every pixel takes POOL_PASS_SPP samples, then the
-            // light pool is drawn again, so one pool serves a few samples of each pixel and the
-            // pool's own variance stays a small part of a pixel's.
-            let first = tile * w * TILE_ROWS;
-            let sampler = self.options.sampler;
-            let mut samplers: Vec<PathSampler> =
-                (0..chunk.len()).map(|k| PathSampler::new(sampler, seed, (first + k) as u64)).collect();
-            let mut sums = vec![DVec3::ZERO; chunk.len()];
-            let mut rays = Vec::with_capacity(chunk.len());
-            let mut radiance = vec![Vec3::ZERO; chunk.len()];
-            let pool_size = self.pool_size(chunk.len(), spp);
-            let pool_samples = self.pool_samples(pool_size);
-            let mut pool: Option<LightPool> = None;
-            let mut pass_start = 0u32;
-            'passes: while pass_start < spp {
-                let pass_spp = POOL_PASS_SPP.min(spp - pass_start);
-                if pass_start % pool_samples == 0 {
-                    pool = (samples_light && self.light.can_sample()).then(|| {
-                        let stream = (tile as u64) << 32 | (pass_start / pool_samples) as u64;
-                        let rng = &mut pixel_rng(seed ^ POOL_SEED_SALT, stream);
-                        match sampler {
-                            SamplerKind::Independent => LightPool::new(&self.light, pool_size, rng),
-                            SamplerKind::Sobol => LightPool::net(&self.light, pool_size, rng),
-                        }
-                    });
+            stop
+        };
+        let run = |states: &mut [TileState], start: u32, pilot_phase: bool| {
+            states.par_iter_mut().enumerate().for_each(|(tile, state)| {
+                if stop() {
+                    return;
                 }
-                // Sample-major: the tile's pixels' sample `sample` as one batch. Each pixel
-                // draws from its own sampler in the same order as one path at a time would
-                // (camera, path, next camera, ...), so the image does not depend on the batching.
-                for sample in pass_start..pass_start + pass_spp {
-                    rays.clear();
-                    for (k, samples) in samplers.iter_mut().enumerate() {
-                        let index = first + k;
-                        let (x, y) = ((index % w) as f32, (index / w) as f32);
-                        samples.start_sample(sample);
-                        let [jx, jy] = samples.get_2d(Slot::Camera);
-                        rays.push(self.camera.ray(x + jx, y + jy));
-                    }
-                    shade(&rays, &mut samplers, pool.as_ref(), &mut radiance);
-                    for (acc, l) in sums.iter_mut().zip(&radiance) {
-                        if l.is_finite() {
-                            *acc += l.as_dvec3();
-                        } else {
-                            bad += 1;
-                        }
-                    }
+                let round = Round { start, spp, seed, samples_light, pilot: pilot_phase };
+                let (bad, traced) = self.trace_tile(tile, state, round, &shade, &stop);
+                if bad > 0 {
+                    non_finite.fetch_add(bad, Ordering::Relaxed);
                 }
-                pass_start += pass_spp;
-                // A tile can take minutes at a huge spp: check for a stop between passes.
-                if cancelled.load(Ordering::Relaxed) || progress.cancelled() {
-                    cancelled.store(true, Ordering::Relaxed);
-                    break 'passes;
-                }
+                let mut finished = done.lock().unwrap_or_else(|e| e.into_inner());
+                *finished += traced / state.samplers.len().max(1) as u64;
+                progress.update((*finished as f64 / total as f64).min(1.0), "rendering");
+            });
+        };
+        for state in &mut states {
+            state.counts = vec![pilot; state.samplers.len()];
+        }
+        run(&mut states, 0, true);
+        let mut counts = None;
+        if adaptive && !cancelled.load(Ordering::Relaxed) {
+            let error: Vec<f64> =
+                states.iter().flat_map(|s| s.pilot.iter().map(|p| p.relative_variance(pilot))).collect();
+            // Counting segments alone (1 for the sky, 4 for a ground path) let the adaptive
+            // renders run 12-17% longer than the even ones at the same budget.
+            let cost: Vec<f64> = states
+                .iter()
+                .flat_map(|s| s.pilot.iter().map(|p| 2.0 * p.segments as f64 / pilot as f64 - 1.0))
+                .collect();
+            let allocated = allocate_samples(w, h, &error, &cost, (spp - pilot) as u64 * (w * h) as u64);
+            let mut offset = 0;
+            for state in &mut states {
+                let n = state.samplers.len();
+                state.counts = allocated[offset..offset + n].to_vec();
+                offset += n;
             }
-            for (px, acc) in chunk.iter_mut().zip(&sums) {
-                *px = (*acc / spp as f64).as_vec3().to_array();
-            }
-            if bad > 0 {
-                non_finite.fetch_add(bad, Ordering::Relaxed);
-            }
-            let mut finished = done.lock().unwrap_or_else(|e| e.into_inner());
-            *finished += 1;
-            progress.update(*finished as f64 / tiles as f64, "rendering");
-        });
+            run(&mut states, pilot, false);
+            counts = Some(allocated);
+        }
         if cancelled.load(Ordering::Relaxed) {
             return Err(ErrorKind::Cancelled("render"));
         }
+        // Adaptive: the pilot's mean and the rest's, with the fixed weights of their shares
+        // of the spp. Fixed, so the estimate stays unbiased: a pixel's count depends on its
+        // pilot, and a mean over all its samples would weigh a pilot that came out high (a
+        // firefly, which draws more samples) less than one that came out low.
+        let pilot_weight = pilot as f64 / spp as f64;
+        let mut pixels = Vec::with_capacity(w * h);
+        for state in &states {
+            for (k, p) in state.pilot.iter().enumerate() {
+                let mean = if adaptive {
+                    let rest = &state.rest[k];
+                    p.sum / pilot as f64 * pilot_weight
+                        + rest.sum / state.counts[k].max(1) as f64 * (1.0 - pilot_weight)
+                } else {
+                    p.sum / spp as f64
+                };
+                pixels.push(mean.as_vec3().to_array());
+            }
+        }
         let seconds = t0.elapsed().as_secs_f64();
+        let samples: u64 = match &counts {
+            Some(c) => c.iter().map(|&n| n as u64).sum::<u64>() + pilot as u64 * (w * h) as u64,
+            None => spp as u64 * (w * h) as u64,
+        };
         Ok(Render {
             image: HdrImage::from_pixels(w, h, pixels).expect("sized"),
             spp,
             seconds,
-            samples_per_second: (w * h) as f64 * spp as f64 / seconds.max(1e-9),
+            samples_per_second: samples as f64 / seconds.max(1e-9),
             non_finite_samples: non_finite.into_inner(),
+            samples_per_pixel: counts.map(|c| {
+                let pilot = pilot as u64;
+                SampleSpread {
+                    pilot: pilot as u32,
+                    min: c.iter().min().map_or(0, |&n| n as u64 + pilot) as u32,
+                    max: c.iter().max().map_or(0, |&n| n as u64 + pilot) as u32,
+                }
+            }),
         })
+    }
+
+    /// One phase of one tile: the pilot's samples `0..counts[k]` of pixel `k`, or the rest's
+    /// `start..start + counts[k]`. Returns the samples that were not finite (left out of the
+    /// sums, which still divide by the count) and the samples traced.
+    fn trace_tile(
+        &self,
+        tile: usize,
+        state: &mut TileState,
+        round: Round,
+        shade: &(impl Fn(&[Ray], &mut [PathSampler], Option<&LightPool>, Option<&[u32]>, &mut [Vec3], &mut [u32]) + Sync),
+        stop: &(dyn Fn() -> bool + Sync),
+    ) -> (u64, u64) {
+        let w = self.width;
+        let pixels = state.samplers.len();
+        let first = tile * w * TILE_ROWS;
+        let Round { start, spp, seed, samples_light, pilot } = round;
+        let end = start + state.counts.iter().copied().max().unwrap_or(0);
+        let uniform = state.counts.iter().all(|&n| n + start == end);
+        let mut bad = 0u64;
+        let mut traced = 0u64;
+        let mut rays = vec![Ray { origin: Vec3::ZERO, dir: Vec3::Z }; pixels];
+        let mut radiance = vec![Vec3::ZERO; pixels];
+        let mut segments = vec![1u32; pixels];
+        // Pixels by their count, most first: a sample's pixels are a prefix of this order.
+        let mut by_count: Vec<u32> = (0..pixels as u32).collect();
+        by_count.sort_by_key(|&k| std::cmp::Reverse(state.counts[k as usize]));
+        let mut active: Vec<u32> = Vec::with_capacity(pixels);
+        let pool_samples = self.pool_samples(self.pool_size(pixels, spp));
+        let sampler = self.options.sampler;
+        // Pass-major inside the tile: every pixel takes POOL_PASS_SPP samples, then the light
+        // pool is drawn again, so one pool serves a few samples of each pixel and the pool's
+        // own variance stays a small part of a pixel's. Passes are aligned to POOL_PASS_SPP,
+        // so the pilot and the rest draw their pools at the same samples an even render does.
+        let mut pass_start = start;
+        while pass_start < end {
+            let pass_end = (pass_start - pass_start % POOL_PASS_SPP + POOL_PASS_SPP).min(end);
+            let pass_pixels = by_count.partition_point(|&k| start + state.counts[k as usize] > pass_start);
+            if pass_start % pool_samples == 0 || pass_start == start {
+                // A pool for a handful of pixels costs more than it saves: they draw directly.
+                state.pool = (samples_light && self.light.can_sample() && pass_pixels >= POOL_MIN_PIXELS).then(|| {
+                    let pool_size = self.pool_size(pass_pixels, spp);
+                    let stream = (tile as u64) << 32 | (pass_start / pool_samples) as u64;
+                    let rng = &mut pixel_rng(seed ^ POOL_SEED_SALT, stream);
+                    match sampler {
+                        SamplerKind::Independent => LightPool::new(&self.light, pool_size, rng),
+                        SamplerKind::Sobol => LightPool::net(&self.light, pool_size, rng),
+                    }
+                });
+            }
+            // Sample-major: the tile's pixels' sample `sample` as one batch. Each pixel draws
+            // from its own sampler in the same order as one path at a time would (camera,
+            // path, next camera, ...), so the image does not depend on the batching.
+            for sample in pass_start..pass_end {
+                let live = by_count.partition_point(|&k| start + state.counts[k as usize] > sample);
+                active.clear();
+                active.extend_from_slice(&by_count[..live]);
+                // Ascending, as an even render visits them (the same bits).
+                active.sort_unstable();
+                for &k in &active {
+                    let samples = &mut state.samplers[k as usize];
+                    let index = first + k as usize;
+                    let (x, y) = ((index % w) as f32, (index / w) as f32);
+                    samples.start_sample(sample);
+                    let [jx, jy] = samples.get_2d(Slot::Camera);
+                    rays[k as usize] = self.camera.ray(x + jx, y + jy);
+                }
+                let listed = (!uniform).then_some(&active[..]);
+                shade(&rays, &mut state.samplers, state.pool.as_ref(), listed, &mut radiance, &mut segments);
+                let sums = if pilot { &mut state.pilot } else { &mut state.rest };
+                for &k in &active {
+                    let (l, sums) = (radiance[k as usize], &mut sums[k as usize]);
+                    sums.segments += segments[k as usize] as u64;
+                    if l.is_finite() {
+                        sums.add(l.as_dvec3());
+                    } else {
+                        bad += 1;
+                    }
+                }
+                traced += active.len() as u64;
+            }
+            pass_start = pass_end;
+            // A tile can take minutes at a huge spp: check for a stop between passes.
+            if stop() {
+                break;
+            }
+        }
+        (bad, traced)
     }
 }
