@@ -381,7 +381,7 @@ fn report_render(
         }
         if let Some(spread) = render.samples_per_pixel {
             println!(
-                "  samples per pixel: a pilot of {} each, then {} to {} by the pilot's relative error (mean {})",
+                "  samples per pixel: a pilot of {} each, then {} to {} by the pilot's relative error (at the cost of {} each)",
                 spread.pilot, spread.min, spread.max, render.spp
             );
         }
