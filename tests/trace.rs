@@ -952,14 +952,15 @@ fn adaptive_allocation_follows_the_error_at_the_same_cost() {
         let counts = allocate_samples(w, h, &error, &vec![1.0; n], 64 * n as u64);
         assert!(counts.iter().all(|&c| c == 64), "{:?}", &counts[..4]);
     }
-    // The left half 100x the error of the right, every pixel the same cost: far from the edge
-    // between them, sqrt(100) = 10x the samples; the total stays the budget.
-    let error: Vec<f64> = (0..n).map(|i| if i % w < w / 2 { 100.0 } else { 1.0 }).collect();
+    // The left half 16x the error of the right, every pixel the same cost: far from the edge
+    // between them, sqrt(16) = 4x the samples (the right's share stays above the floor, 1/4
+    // of the mean share); the total stays the budget.
+    let error: Vec<f64> = (0..n).map(|i| if i % w < w / 2 { 16.0 } else { 1.0 }).collect();
     let counts = allocate_samples(w, h, &error, &vec![1.0; n], 64 * n as u64);
     let total: u64 = counts.iter().map(|&c| c as u64).sum();
     assert!((total as f64 - 64.0 * n as f64).abs() <= n as f64, "total {total}");
     let (left, right) = (counts[15 * w + 2] as f64, counts[15 * w + w - 3] as f64);
-    assert!((left / right - 10.0).abs() < 0.2, "left {left} right {right}");
+    assert!((left / right - 4.0).abs() < 0.1, "left {left} right {right}");
     // Costs: where a sample costs 4x, sqrt(1/4) = half the samples at equal error, and the
     // total cost stays the even spread's.
     let cost: Vec<f64> = (0..n).map(|i| if i % w < w / 2 { 4.0 } else { 1.0 }).collect();
