@@ -110,7 +110,6 @@ fn every_strategy_is_unbiased_against_a_long_render_under_a_sun() {
     // estimate has enough degrees of freedom).
     let reference: Vec<HdrImage> =
         (0..32).map(|k| render(&s, &env, opts(LightStrategy::Mis), 32, 1000 + k).image).collect();
-    let (ref_mean, ref_var) = support::region_stats(&reference);
     let runs = ALL.map(|st| (st, SamplerKind::Independent)).into_iter().chain(
         [LightStrategy::Bsdf, LightStrategy::Env, LightStrategy::Mis, LightStrategy::Ris]
             .map(|st| (st, SamplerKind::Sobol)),
@@ -121,20 +120,26 @@ fn every_strategy_is_unbiased_against_a_long_render_under_a_sun() {
         let count = if strategy == LightStrategy::Uniform { 512 } else { 256 };
         let renders: Vec<HdrImage> =
             (0..count).map(|k| tracer.render(4, 5000 + k, &Silent::default()).unwrap().image).collect();
-        let (mean, var) = support::region_stats(&renders);
-        let mut worst = 0.0f64;
-        let mut sum_z2 = 0.0;
-        for r in 0..mean.len() {
-            let se = (var[r] / renders.len() as f64 + ref_var[r] / reference.len() as f64).sqrt();
-            let z = (mean[r] - ref_mean[r]) / se.max(1e-12);
-            worst = worst.max(z.abs());
-            sum_z2 += z * z;
-        }
-        // 48 regions: the Sidak-corrected two-sided 1e-3 bound is |z| < 4.4; the sum of z^2
-        // is chi-square-like with 48 dof (the 1e-4 quantile is about 95).
-        assert!(worst < 4.6, "{strategy} {sampler}: worst region z = {worst:.2}");
-        assert!(sum_z2 < 110.0, "{strategy} {sampler}: sum of z^2 = {sum_z2:.1} over {} regions", mean.len());
+        assert_regions_agree(&renders, &reference, &format!("{strategy} {sampler}"));
     }
+}
+
+/// The region means of `renders` agree with `reference`'s within their standard errors:
+/// over 48 regions the Sidak-corrected two-sided 1e-3 bound is |z| < 4.4, and the sum of z^2
+/// is chi-square-like with 48 dof (the 1e-4 quantile is about 95).
+fn assert_regions_agree(renders: &[HdrImage], reference: &[HdrImage], what: &str) {
+    let (ref_mean, ref_var) = support::region_stats(reference);
+    let (mean, var) = support::region_stats(renders);
+    let mut worst = 0.0f64;
+    let mut sum_z2 = 0.0;
+    for r in 0..mean.len() {
+        let se = (var[r] / renders.len() as f64 + ref_var[r] / reference.len() as f64).sqrt();
+        let z = (mean[r] - ref_mean[r]) / se.max(1e-12);
+        worst = worst.max(z.abs());
+        sum_z2 += z * z;
+    }
+    assert!(worst < 4.6, "{what}: worst region z = {worst:.2}");
+    assert!(sum_z2 < 110.0, "{what}: sum of z^2 = {sum_z2:.1} over {} regions", mean.len());
 }
 
 /// `E(n) = integral L(w) max(0, n.w) dw` of a piecewise-constant equirect map, by 16x16
@@ -894,20 +899,7 @@ fn adaptive_renders_are_unbiased_against_even_ones() {
                 r.image
             })
             .collect();
-        let (ref_mean, ref_var) = support::region_stats(&reference);
-        let (mean, var) = support::region_stats(&renders);
-        let mut worst = 0.0f64;
-        let mut sum_z2 = 0.0;
-        for r in 0..mean.len() {
-            let se = (var[r] / renders.len() as f64 + ref_var[r] / reference.len() as f64).sqrt();
-            let z = (mean[r] - ref_mean[r]) / se.max(1e-12);
-            worst = worst.max(z.abs());
-            sum_z2 += z * z;
-        }
-        // As in the strategies' test: 48 regions, Sidak-corrected 1e-3 bound |z| < 4.4, sum of
-        // z^2 chi-square-like with 48 dof.
-        assert!(worst < 4.6, "{strategy} {sampler}: worst region z = {worst:.2}");
-        assert!(sum_z2 < 110.0, "{strategy} {sampler}: sum of z^2 = {sum_z2:.1} over {} regions", mean.len());
+        assert_regions_agree(&renders, &reference, &format!("adaptive {strategy} {sampler}"));
     }
 }
 
