@@ -519,7 +519,7 @@ const ADAPTIVE_RADIUS: usize = 4;
 const ADAPTIVE_FLOOR: f64 = 1.0 / 4.0;
 /// Most of the rest's samples a pixel gets, in multiples of the mean.
 const ADAPTIVE_CAP: f64 = 32.0;
-/// Fewest pixels of a tile's pass that draw from a light pool.
+/// Fewest pixels of a tile's pass in the rest of an adaptive render that draw from a light pool.
 const POOL_MIN_PIXELS: usize = 32;
 
 /// How many samples each pixel of a `width x height` image gets, from each pixel's estimated
@@ -1352,8 +1352,11 @@ impl Tracer {
             let pass_end = (pass_start - pass_start % POOL_PASS_SPP + POOL_PASS_SPP).min(end);
             let pass_pixels = by_count.partition_point(|&k| start + state.counts[k as usize] > pass_start);
             if pass_start % pool_samples == 0 || pass_start == start {
-                // A pool for a handful of pixels costs more than it saves: they draw directly.
-                state.pool = (samples_light && self.light.can_sample() && pass_pixels >= POOL_MIN_PIXELS).then(|| {
+                // In the rest of an adaptive render, a pool for a handful of pixels costs more
+                // than it saves: they draw directly. (The pilot, which is the whole of an even
+                // render, always pools, as even renders did.)
+                let pooled = pilot || pass_pixels >= POOL_MIN_PIXELS;
+                state.pool = (samples_light && self.light.can_sample() && pooled).then(|| {
                     let pool_size = self.pool_size(pass_pixels, spp);
                     let stream = (tile as u64) << 32 | (pass_start / pool_samples) as u64;
                     let rng = &mut pixel_rng(seed ^ POOL_SEED_SALT, stream);
