@@ -1337,10 +1337,9 @@ impl Tracer {
         let mut rays = vec![Ray { origin: Vec3::ZERO, dir: Vec3::Z }; pixels];
         let mut radiance = vec![Vec3::ZERO; pixels];
         let mut segments = vec![1u32; pixels];
-        // Pixels by their count, most first: a sample's pixels are a prefix of this order.
-        let mut by_count: Vec<u32> = (0..pixels as u32).collect();
-        by_count.sort_by_key(|&k| std::cmp::Reverse(state.counts[k as usize]));
-        let mut active: Vec<u32> = Vec::with_capacity(pixels);
+        // The pixels still sampling, ascending (the order an even render visits them in):
+        // pixel `k` takes samples `start..start + counts[k]`, so the set only shrinks.
+        let mut active: Vec<u32> = (0..pixels as u32).collect();
         let pool_samples = self.pool_samples(self.pool_size(pixels, spp));
         let sampler = self.options.sampler;
         // Pass-major inside the tile: every pixel takes POOL_PASS_SPP samples, then the light
@@ -1350,7 +1349,8 @@ impl Tracer {
         let mut pass_start = start;
         while pass_start < end {
             let pass_end = (pass_start - pass_start % POOL_PASS_SPP + POOL_PASS_SPP).min(end);
-            let pass_pixels = by_count.partition_point(|&k| start + state.counts[k as usize] > pass_start);
+            active.retain(|&k| start + state.counts[k as usize] > pass_start);
+            let pass_pixels = active.len();
             if pass_start % pool_samples == 0 || pass_start == start {
                 // In the rest of an adaptive render, a pool for a handful of pixels costs more
                 // than it saves: they draw directly. (The pilot, which is the whole of an even
@@ -1370,11 +1370,7 @@ impl Tracer {
             // from its own sampler in the same order as one path at a time would (camera,
             // path, next camera, ...), so the image does not depend on the batching.
             for sample in pass_start..pass_end {
-                let live = by_count.partition_point(|&k| start + state.counts[k as usize] > sample);
-                active.clear();
-                active.extend_from_slice(&by_count[..live]);
-                // Ascending, as an even render visits them (the same bits).
-                active.sort_unstable();
+                active.retain(|&k| start + state.counts[k as usize] > sample);
                 for &k in &active {
                     let samples = &mut state.samplers[k as usize];
                     let index = first + k as usize;
