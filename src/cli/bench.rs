@@ -144,6 +144,10 @@ pub struct TraceBenchArgs {
     /// per setting; the first is the baseline of the ratios
     #[arg(long, value_delimiter = ',', default_value = "on,off", value_parser = clap::builder::BoolishValueParser::new())]
     pub adaptive: Vec<bool>,
+    /// Comma-separated caustic light-tracing settings the CPU mis rows run with (on, off): a
+    /// mis row per setting (the other strategies never light-trace)
+    #[arg(long, value_delimiter = ',', default_value = "on,off", value_parser = clap::builder::BoolishValueParser::new())]
+    pub caustics: Vec<bool>,
     /// Also score each CPU row against an MIS reference of this many spp rendered in the same
     /// run: relMSE, relMSE x seconds and its ratio to the first row (mis, independent)
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=super::MAX_SPP as i64))]
@@ -594,8 +598,13 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
     let cpu_rates: Vec<f64> = if run_cpu {
         use crate::trace::converge::run_label;
         use crate::trace::SamplerKind;
-        let row_label = |strategy, sampler, adaptive: bool| {
-            format!("{}{}", run_label(strategy, sampler), if adaptive { "" } else { ", adaptive off" })
+        let row_label = |strategy, sampler, adaptive: bool, caustics: bool| {
+            format!(
+                "{}{}{}",
+                run_label(strategy, sampler),
+                if adaptive { "" } else { ", adaptive off" },
+                if caustics || strategy != LightStrategy::Mis { "" } else { ", caustics off" }
+            )
         };
         // Median rate and seconds over the repeats, and the first render's image.
         let time = |tracer: &Tracer| -> Result<(f64, f64, crate::image::HdrImage), CliError> {
@@ -625,11 +634,16 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
         let strategies = std::iter::once(LightStrategy::Mis)
             .chain(LightStrategy::ALL.into_iter().filter(|s| *s != LightStrategy::Mis));
         let adaptive = if a.adaptive.is_empty() { vec![true] } else { a.adaptive.clone() };
+        let caustics = if a.caustics.is_empty() { vec![true] } else { a.caustics.clone() };
         let mut rows = Vec::new();
         for strategy in strategies {
             for &sampler in &samplers {
-                for &adaptive in &adaptive {
-                    let options = TraceOptions { strategy, sampler, adaptive, ..Default::default() };
+                for (&adaptive, &caustics) in adaptive.iter().flat_map(|a| {
+                    // Only mis light-traces: the other strategies take one row per setting.
+                    let n = if strategy == LightStrategy::Mis { caustics.len() } else { 1 };
+                    caustics[..n].iter().map(move |c| (a, c))
+                }) {
+                    let options = TraceOptions { strategy, sampler, adaptive, caustics, ..Default::default() };
                     let (rate, seconds, image) = time(&Tracer::new(&scene, &env, options))?;
                     let relmse = match &reference {
                         Some(r) => Some(
@@ -639,7 +653,7 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
                         ),
                         None => None,
                     };
-                    rows.push((strategy, sampler, adaptive, rate, seconds, relmse));
+                    rows.push((strategy, sampler, adaptive, caustics, rate, seconds, relmse));
                 }
             }
         }
@@ -653,9 +667,9 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
                 "  relMSE against a {spp}-spp mis render of this run; 'Nx': relMSE x seconds over the first row's (lower is better)"
             ));
         }
-        let first_product = rows.first().and_then(|r| r.5.map(|e| e * r.4));
-        let first_label = rows.first().map(|r| row_label(r.0, r.1, r.2)).unwrap_or_default();
-        for (strategy, sampler, adaptive, rate, seconds, relmse) in &rows {
+        let first_product = rows.first().and_then(|r| r.6.map(|e| e * r.5));
+        let first_label = rows.first().map(|r| row_label(r.0, r.1, r.2, r.3)).unwrap_or_default();
+        for (strategy, sampler, adaptive, caustics, rate, seconds, relmse) in &rows {
             let error = match relmse {
                 Some(e) => format!(
                     "  relMSE {e:.3e}  relMSE x s {:.3e}  ({:.2}x {first_label})",
@@ -665,8 +679,8 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
                 None => String::new(),
             };
             text.push(format!(
-                "  {:<34} {:>9.3} M paths/s  ({:.3}x baseline){error}",
-                row_label(*strategy, *sampler, *adaptive),
+                "  {:<48} {:>9.3} M paths/s  ({:.3}x baseline){error}",
+                row_label(*strategy, *sampler, *adaptive, *caustics),
                 rate / 1e6,
                 rate / baseline
             ));
@@ -676,10 +690,11 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
             "reference_spp": a.reference_spp,
             "strategies": rows
                 .iter()
-                .map(|(strategy, sampler, adaptive, rate, seconds, relmse)| json!({
+                .map(|(strategy, sampler, adaptive, caustics, rate, seconds, relmse)| json!({
                     "strategy": strategy,
                     "sampler": sampler,
                     "adaptive": adaptive,
+                    "caustics": *caustics && *strategy == LightStrategy::Mis,
                     "paths_per_second": rate,
                     "ratio_to_baseline": rate / baseline,
                     "seconds": seconds,
@@ -695,7 +710,7 @@ fn run_trace(a: &TraceBenchArgs) -> CliResult {
             .map(|st| {
                 rows.iter()
                     .find(|r| r.0 == *st && r.1 == SamplerKind::Independent && r.2 == adaptive[0])
-                    .map_or(f64::NAN, |r| r.3)
+                    .map_or(f64::NAN, |r| r.4)
             })
             .collect()
     } else {

@@ -48,6 +48,11 @@ pub struct EnvArgs {
     /// says where the relative error is, and the rest go there (CPU tracer; the spp is the mean)
     #[arg(long, default_value = "on", value_parser = clap::builder::BoolishValueParser::new(), action = clap::ArgAction::Set)]
     pub adaptive: bool,
+    /// Light-traced caustics (on or off): under mis, light paths from the environment off the
+    /// glossy and mirror spheres onto diffuse surfaces, connected to the camera and weighed
+    /// against the path tracer's own samples of those paths (CPU tracer)
+    #[arg(long, default_value = "on", value_parser = clap::builder::BoolishValueParser::new(), action = clap::ArgAction::Set)]
+    pub caustics: bool,
     /// Worker threads, 1 to 1024 (default: all cores)
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=super::MAX_THREADS as u64))]
     pub threads: Option<usize>,
@@ -267,6 +272,7 @@ fn trace_options(e: &EnvArgs, strategy: LightStrategy) -> TraceOptions {
         masking: e.masking.into(),
         sampler: e.sampler,
         adaptive: e.adaptive,
+        caustics: e.caustics,
     }
 }
 
@@ -314,6 +320,8 @@ pub fn run_render(a: &RenderArgs) -> CliResult {
         "threads": a.env.threads.unwrap_or_else(rayon::current_num_threads),
         "non_finite_samples": render.non_finite_samples,
         "adaptive": a.env.adaptive,
+        "caustics": a.env.caustics,
+        "light_paths": render.light_paths,
         "samples_per_pixel": render.samples_per_pixel,
     });
     report_render(a, &render, &notes, setup_seconds, &env_name, None, extra)
@@ -383,6 +391,12 @@ fn report_render(
             println!(
                 "  samples per pixel: a pilot of {} each, then {} to {} by the pilot's relative error (at the cost of {} each)",
                 spread.pilot, spread.min, spread.max, render.spp
+            );
+        }
+        if render.light_paths > 0 {
+            println!(
+                "  caustics: {} light paths, connected to the camera and weighed against the camera paths",
+                render.light_paths
             );
         }
         if render.non_finite_samples > 0 {

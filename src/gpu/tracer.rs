@@ -454,6 +454,13 @@ impl GpuTracer {
             used: table.kind != LightKind::None,
             reason: format!("{} ({} bytes)", table.note, table.bytes()),
         });
+        if options.caustics && options.strategy == crate::trace::LightStrategy::Mis {
+            notes.push(PlanNote {
+                component: "caustic light tracing".into(),
+                used: false,
+                reason: "the GPU tracer traces camera paths only (the CPU tracer light-traces caustics)".into(),
+            });
+        }
         let suns = SunLights::of_scene(scene);
         notes.push(crate::trace::render::sun_note(scene, &suns, &bsdfs, options.strategy));
         let mut params = scene_params(scene, &geometry, options, &map, &table);
@@ -618,6 +625,7 @@ impl GpuTracer {
             samples_per_second: (self.width * self.height) as f64 * spp as f64 / seconds.max(1e-9),
             non_finite_samples: 0,
             samples_per_pixel: None,
+            light_paths: 0,
         }
     }
 

@@ -129,6 +129,14 @@ impl Geometry {
         }
     }
 
+    /// Whether anything lies along `ray` closer than `t_max`.
+    #[inline]
+    pub fn occluded_before(&self, ray: &Ray, t_max: f32) -> bool {
+        self.groups.iter().any(|g| {
+            g.may_hit(ray) && g.members.iter().any(|&i| sphere_t(&self.spheres[i as usize], ray, t_max).is_some())
+        }) || self.disk.as_ref().is_some_and(|d| disk_t(d, ray, t_max).is_some())
+    }
+
     /// Whether anything blocks `ray` (the environment is at infinity).
     /// Mirror: `fn occluded` in shaders/common.wgsl.
     #[inline]

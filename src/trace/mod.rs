@@ -6,6 +6,7 @@
 //! Conventions are the crate's: right-handed, +Y up, equirect maps with `v = 0` at the top;
 //! radiance in linear Rec. 709; pixel `(0, 0)` at the top left of the image.
 
+pub mod caustics;
 pub mod compare;
 pub mod converge;
 pub mod env;

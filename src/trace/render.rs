@@ -1,5 +1,6 @@
-//! The reference path tracer: unidirectional, environment light only, with next-event
-//! estimation and multiple importance sampling, and the split-sum shading of the same scene.
+//! The reference path tracer: camera paths with next-event estimation and multiple importance
+//! sampling, environment light only, light-traced caustics beside them, and the split-sum
+//! shading of the same scene.
 //!
 //! Conventions: `max_depth` counts path segments including the camera ray (1: only what the
 //! camera sees directly). Pixel `(x, y)` covers `[x, x+1) x [y, y+1)` with `y = 0` the top row;
@@ -42,7 +43,17 @@
 //! the pilot and the rest's samples do not (an estimate that weighs the two by their counts
 //! would favour pilots that came out low). The pilot and the rest draw each pixel's samples
 //! in order from its own sampler, so an adaptive render too depends on the seed only.
+//!
+//! Caustics ([`TraceOptions::caustics`], on by default under `mis`; [`super::caustics`]):
+//! after the camera paths a render traces light paths from the environment off the glossy and
+//! mirror spheres onto diffuse surfaces and splats their camera connections. Camera paths of
+//! the same family (a diffuse first hit, then a caster, then the environment) weigh their
+//! light sample and their BSDF-sampled escape at the caster by the power heuristic over all
+//! three strategies (`Prev::SampledCaustic`, `Prev::DeltaCaustic`), the light paths their
+//! splats by the same densities, so the sum is unbiased. [`Tracer::radiance_with`] and the
+//! drafts trace camera paths alone (two-strategy weights), as a render without caustics does.
 
+use super::caustics::{self, CausticPlan};
 use super::env::{EnvFilter, EnvLight, LightSample};
 use super::geometry::{offset_origin, Geometry, Hit, Ray};
 use super::material::{power_heuristic, Bsdf};
@@ -158,6 +169,9 @@ pub struct TraceOptions {
     /// Whether a render of at least [`ADAPTIVE_MIN_SPP`] spreads its samples over the pixels
     /// by their estimated relative error (see [`Tracer::render`]) instead of evenly.
     pub adaptive: bool,
+    /// Whether renders add light-traced caustics ([`super::caustics`]) where the plan finds
+    /// casters (the `mis` strategy only).
+    pub caustics: bool,
 }
 
 impl Default for TraceOptions {
@@ -168,6 +182,7 @@ impl Default for TraceOptions {
             masking: Masking::default(),
             sampler: SamplerKind::default(),
             adaptive: true,
+            caustics: true,
         }
     }
 }
@@ -233,6 +248,8 @@ pub struct Render {
     pub non_finite_samples: u64,
     /// How an adaptive render spread its samples; `None` where every pixel took `spp`.
     pub samples_per_pixel: Option<SampleSpread>,
+    /// Caustic light paths traced (0 where the plan has no light tracing).
+    pub light_paths: u64,
 }
 
 /// The samples per pixel of an adaptive render: the pilot every pixel took, and the fewest
@@ -270,6 +287,11 @@ enum Prev {
     Camera,
     Delta,
     Sampled(f32),
+    /// Off a caster's mirror at a caustic path's second vertex: the light tracer's factor
+    /// ([`caustics::light_tracing_factor`]) for the weight of the environment found.
+    DeltaCaustic(f32),
+    /// Off a caster's glossy lobe there: the BSDF density and the light tracer's factor.
+    SampledCaustic(f32, f32),
 }
 
 /// One path between its segments: the ray of segment `segment` (1: the camera ray), what the
@@ -281,11 +303,24 @@ struct PathState {
     sum: Vec3,
     prev: Prev,
     segment: u32,
+    /// Light paths per spp of the render's caustic light tracing (0: none).
+    paths_per_spp: f32,
+    /// Where the camera ray's first hit was diffuse and light tracing is on: the camera's area
+    /// density there ([`caustics::camera_area_density`]); else 0.
+    camera_density: f32,
 }
 
 impl PathState {
-    fn new(camera_ray: Ray) -> PathState {
-        PathState { ray: camera_ray, throughput: Vec3::ONE, sum: Vec3::ZERO, prev: Prev::Camera, segment: 1 }
+    fn new(camera_ray: Ray, paths_per_spp: f32) -> PathState {
+        PathState {
+            ray: camera_ray,
+            throughput: Vec3::ONE,
+            sum: Vec3::ZERO,
+            prev: Prev::Camera,
+            segment: 1,
+            paths_per_spp,
+            camera_density: 0.0,
+        }
     }
 }
 
@@ -298,6 +333,8 @@ pub struct Tracer {
     suns: SunLights,
     max_depth: u32,
     hide_env: bool,
+    /// Casters and the light paths' disk, where renders light-trace caustics.
+    caustics: Option<CausticPlan>,
     env_scale: f32,
     options: TraceOptions,
     width: usize,
@@ -704,6 +741,33 @@ impl Tracer {
                 "off (--adaptive off): every pixel takes the spp".into()
             },
         ));
+        let caustics = if !options.caustics {
+            Err("off (--caustics off)")
+        } else if options.strategy != LightStrategy::Mis {
+            Err("only under the mis strategy")
+        } else if !light.can_sample() || light.black {
+            Err("no sampled environment light")
+        } else if light.sampler_report().is_some_and(|r| r.used == Strategy::Uniform) {
+            // A constant map's caustics are as smooth as its direct light: the path tracer
+            // finds them as well.
+            Err("the map is constant: its caustics are smooth")
+        } else {
+            CausticPlan::new(geometry.spheres(), &bsdfs, scene.max_depth)
+        };
+        notes.push(match &caustics {
+            Ok(plan) => note(
+                "caustic light tracing",
+                true,
+                format!(
+                    "{} light paths per camera sample from the environment onto {} glossy or mirror sphere(s) \
+                     (bound radius {:.3}), connected to the camera from diffuse surfaces, power heuristic over three strategies",
+                    caustics::LIGHT_PATHS_PER_SAMPLE,
+                    geometry.spheres().iter().filter(|s| plan.is_caster(s.material)).count(),
+                    plan.radius
+                ),
+            ),
+            Err(why) => note("caustic light tracing", false, (*why).into()),
+        });
         notes.extend(light.sanitize_note());
         let suns = SunLights::of_scene(scene);
         notes.push(sun_note(scene, &suns, &bsdfs, options.strategy));
@@ -715,6 +779,7 @@ impl Tracer {
             suns,
             max_depth: scene.max_depth,
             hide_env: scene.env.hide,
+            caustics: caustics.ok(),
             env_scale: scene.env.scale,
             options,
             width: scene.image.width as usize,
@@ -881,7 +946,7 @@ impl Tracer {
 
     /// [`Self::radiance`] drawing its light samples from `pool` (see [`LightPool`]) when given.
     pub fn radiance_with(&self, camera_ray: Ray, samples: &mut PathSampler, pool: Option<&LightPool>) -> Vec3 {
-        let mut path = PathState::new(camera_ray);
+        let mut path = PathState::new(camera_ray, 0.0);
         while path.segment <= self.max_depth {
             match self.geometry.intersect(&path.ray) {
                 None => {
@@ -912,11 +977,12 @@ impl Tracer {
         pool: Option<&LightPool>,
         out: &mut [Vec3],
     ) {
-        self.trace_active(rays, samplers, pool, None, out, None);
+        self.trace_active(rays, samplers, pool, None, out, None, 0.0);
     }
 
     /// [`Self::radiance_batch`] of the paths `active` lists (all where `None`; ascending):
     /// `out[i]` is written for those only.
+    #[allow(clippy::too_many_arguments)]
     fn trace_active(
         &self,
         rays: &[Ray],
@@ -925,6 +991,8 @@ impl Tracer {
         active: Option<&[u32]>,
         out: &mut [Vec3],
         segments: Option<&mut [u32]>,
+        // Light paths per spp of the render's caustic light tracing (0: none).
+        paths_per_spp: f32,
     ) {
         debug_assert!(rays.len() == samplers.len() && rays.len() == out.len());
         // Path `j` is camera ray `pixel[j]`'s.
@@ -936,7 +1004,8 @@ impl Tracer {
                 &all
             }
         };
-        let mut paths: Vec<PathState> = pixel.iter().map(|&i| PathState::new(rays[i as usize])).collect();
+        let mut paths: Vec<PathState> =
+            pixel.iter().map(|&i| PathState::new(rays[i as usize], paths_per_spp)).collect();
         let mut hits: Vec<Option<Hit>> = vec![None; paths.len()];
         let mut live: Vec<u32> = if self.max_depth == 0 { Vec::new() } else { (0..paths.len() as u32).collect() };
         let mut escaped: Vec<(u32, Option<PreparedLookup>)> = Vec::with_capacity(paths.len());
@@ -984,6 +1053,16 @@ impl Tracer {
             Prev::Camera => (eval(), (!self.hide_env) as u8 as f32),
             Prev::Delta => (eval(), 1.0),
             Prev::Sampled(pdf) => self.bsdf_hit(pdf, ray.dir, looked_up),
+            // A caustic path found by the path tracer: weighed against light sampling (not
+            // at a mirror) and against the light tracer.
+            Prev::DeltaCaustic(factor) => {
+                let (radiance, pdf_light) = looked_up.unwrap_or_else(|| self.light.eval_with_pdf(ray.dir));
+                (radiance, caustics::power_heuristic3(1.0, 0.0, factor * pdf_light))
+            }
+            Prev::SampledCaustic(pdf, factor) => {
+                let (radiance, pdf_light) = looked_up.unwrap_or_else(|| self.light.eval_with_pdf(ray.dir));
+                (radiance, caustics::power_heuristic3(pdf, pdf_light, factor * pdf_light))
+            }
         };
         if w > 0.0 {
             path.sum += path.throughput * radiance * w;
@@ -991,8 +1070,8 @@ impl Tracer {
         if !self.suns.is_empty() {
             let sun = match path.prev {
                 Prev::Camera if self.hide_env => Vec3::ZERO,
-                Prev::Camera | Prev::Delta => self.suns.eval(ray.dir),
-                Prev::Sampled(pdf) => self.sun_hit(pdf, ray.dir),
+                Prev::Camera | Prev::Delta | Prev::DeltaCaustic(_) => self.suns.eval(ray.dir),
+                Prev::Sampled(pdf) | Prev::SampledCaustic(pdf, _) => self.sun_hit(pdf, ray.dir),
             };
             path.sum += path.throughput * sun;
         }
@@ -1033,6 +1112,32 @@ impl Tracer {
         let to_local = |v: Vec3| Vec3::new(v.dot(t), v.dot(b), v.dot(n));
         let wo = to_local(wo_world);
         let bsdf = &self.bsdfs[hit.material];
+        // The caustic family (see `caustics`): a diffuse first hit, then a caster.
+        let caustic = match &self.caustics {
+            Some(plan) if path.paths_per_spp > 0.0 => {
+                if segment == 1 && matches!(bsdf, Bsdf::Diffuse { .. }) {
+                    // The camera ray's own hit: inside the image by construction.
+                    let ray = &path.ray;
+                    path.camera_density = caustics::camera_density(
+                        &self.camera,
+                        wo_world.dot(n),
+                        ray.dir.dot(self.camera.forward),
+                        hit.t * hit.t,
+                    );
+                    None
+                } else if segment == 2 && path.camera_density > 0.0 && plan.is_caster(hit.material) {
+                    // The light tracer's factor for a direction `w` (local) off this caster.
+                    let (paths_per_spp, camera_density, radius) =
+                        (path.paths_per_spp, path.camera_density, plan.radius);
+                    Some(move |w: Vec3, pdf_adjoint: f32| {
+                        caustics::light_tracing_factor(paths_per_spp, w.z, pdf_adjoint, radius, camera_density, wo.z)
+                    })
+                } else {
+                    None
+                }
+            }
+            _ => None,
+        };
         if sample_light && !bsdf.is_delta() && self.options.strategy == LightStrategy::Ris {
             if let Some(r) = self.ris_light_sample(bsdf, wo, n, to_local, samples, draw_light) {
                 if !self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n, r.dir), dir: r.dir }) {
@@ -1048,10 +1153,13 @@ impl Tracer {
                     if f != Vec3::ZERO
                         && !self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n, ls.dir), dir: ls.dir })
                     {
-                        let w = if self.options.strategy.is_mis() {
-                            power_heuristic(ls.pdf, bsdf.pdf(wo, wi))
-                        } else {
-                            1.0
+                        let w = match &caustic {
+                            Some(factor) => {
+                                let l = factor(wi, bsdf.pdf(wi, wo)) * ls.pdf;
+                                caustics::power_heuristic3(ls.pdf, bsdf.pdf(wo, wi), l)
+                            }
+                            None if self.options.strategy.is_mis() => power_heuristic(ls.pdf, bsdf.pdf(wo, wi)),
+                            None => 1.0,
                         };
                         sum += throughput * f * ls.radiance * (w / ls.pdf);
                     }
@@ -1080,7 +1188,12 @@ impl Tracer {
             return false;
         }
         let dir = (t * bs.wi.x + b * bs.wi.y + n * bs.wi.z).normalize();
-        path.prev = if bs.delta { Prev::Delta } else { Prev::Sampled(bs.pdf) };
+        path.prev = match (&caustic, bs.delta) {
+            (Some(factor), true) => Prev::DeltaCaustic(factor(bs.wi, 1.0)),
+            (Some(factor), false) => Prev::SampledCaustic(bs.pdf, factor(bs.wi, bsdf.pdf(bs.wi, wo))),
+            (None, true) => Prev::Delta,
+            (None, false) => Prev::Sampled(bs.pdf),
+        };
         path.ray = Ray { origin: offset_origin(hit.point, n, dir), dir };
         path.segment += 1;
         true
@@ -1123,9 +1236,128 @@ impl Tracer {
     /// [`ADAPTIVE_MIN_SPP`]) at the cost of `spp` even samples spread by the pilot's error (see
     /// the module docs).
     pub fn render(&self, spp: u32, seed: u64, progress: &dyn Progress) -> Result<Render, ErrorKind> {
-        self.render_with(spp, seed, progress, true, |rays, samplers, pool, active, out, segments| {
-            self.trace_active(rays, samplers, pool, active, out, Some(segments))
+        let light_paths = self.light_paths(spp.max(1));
+        let paths_per_spp = (light_paths as f64 / spp.max(1) as f64) as f32;
+        self.render_with(spp, seed, progress, true, light_paths, |rays, samplers, pool, active, out, segments| {
+            self.trace_active(rays, samplers, pool, active, out, Some(segments), paths_per_spp)
         })
+    }
+
+    /// Caustic light paths of a render of `spp` (0 where the plan has none).
+    fn light_paths(&self, spp: u32) -> u64 {
+        match self.caustics {
+            Some(_) => {
+                (caustics::LIGHT_PATHS_PER_SAMPLE * spp as f64 * (self.width * self.height) as f64).ceil() as u64
+            }
+            None => 0,
+        }
+    }
+
+    /// The light tracer's estimate of the caustic family ([`caustics`]) from `paths` light
+    /// paths: per pixel, the sum of the splats over `paths`. Batches of
+    /// [`caustics::PATHS_PER_BATCH`] draw from their own streams and are added in order.
+    fn trace_light_paths(&self, paths: u64, spp: u32, seed: u64, stop: &(dyn Fn() -> bool + Sync)) -> Vec<DVec3> {
+        let mut image = vec![DVec3::ZERO; self.width * self.height];
+        let Some(plan) = &self.caustics else { return image };
+        let paths_per_spp = (paths as f64 / spp.max(1) as f64) as f32;
+        let batches = paths.div_ceil(caustics::PATHS_PER_BATCH);
+        let mut first = 0;
+        while first < batches {
+            if stop() {
+                break;
+            }
+            let last = (first + caustics::BATCHES_PER_ROUND).min(batches);
+            let splats: Vec<Vec<(u32, Vec3)>> = (first..last)
+                .into_par_iter()
+                .map(|batch| {
+                    let count = caustics::PATHS_PER_BATCH.min(paths - batch * caustics::PATHS_PER_BATCH);
+                    let mut rng = pixel_rng(seed ^ caustics::LIGHT_PATH_SALT, batch);
+                    // Drawing from the map costs more than the rest of a light path: a batch
+                    // draws its pool once, and each path picks an entry uniformly (so each
+                    // path's direction still has the light's density).
+                    let pool = LightPool::new(&self.light, caustics::POOL_ENTRIES, &mut rng);
+                    let mut out = Vec::new();
+                    for _ in 0..count {
+                        let Some(ls) = pool.get(rng.random_range(0..pool.len())) else { continue };
+                        self.light_path(plan, paths_per_spp, ls, &mut rng, &mut out);
+                    }
+                    out
+                })
+                .collect();
+            for batch in &splats {
+                for &(pixel, value) in batch {
+                    image[pixel as usize] += value.as_dvec3();
+                }
+            }
+            first = last;
+        }
+        image
+    }
+
+    /// One light path of the caustic family: from the environment onto a caster, reflected to
+    /// a diffuse point, connected to the camera. Pushes its weighted contribution to the
+    /// pixel it lands in (times the number of light paths: the caller divides).
+    fn light_path(
+        &self,
+        plan: &CausticPlan,
+        paths_per_spp: f32,
+        ls: LightSample,
+        rng: &mut Pcg32,
+        out: &mut Vec<(u32, Vec3)>,
+    ) {
+        if ls.pdf.is_nan() || ls.pdf <= 0.0 || ls.radiance == Vec3::ZERO {
+            return;
+        }
+        let (t, b) = frame(ls.dir);
+        let (dx, dy) = crate::sampling::warp::sample_concentric_disk([rng.random(), rng.random()]);
+        let origin = plan.center + ls.dir * (2.0 * plan.radius) + (t * dx + b * dy) * plan.radius;
+        let Some(hit) = self.geometry.intersect(&Ray { origin, dir: -ls.dir }) else { return };
+        let n2 = hit.normal;
+        if !plan.is_caster(hit.material) || n2.dot(ls.dir) <= 0.0 {
+            return;
+        }
+        // The disk starts the ray near the casters: what lies beyond it must not hide the light.
+        if self.geometry.occluded(&Ray { origin: offset_origin(hit.point, n2, ls.dir), dir: ls.dir }) {
+            return;
+        }
+        let caster = &self.bsdfs[hit.material];
+        let (t2, b2) = frame(n2);
+        let to_local = |v: Vec3| Vec3::new(v.dot(t2), v.dot(b2), v.dot(n2));
+        let w = to_local(ls.dir);
+        let Some(bs) = caster.sample(w, [rng.random(), rng.random()]) else { return };
+        if bs.weight == Vec3::ZERO || bs.wi.z <= 0.0 {
+            return;
+        }
+        let dir = (t2 * bs.wi.x + b2 * bs.wi.y + n2 * bs.wi.z).normalize();
+        let Some(hit1) = self.geometry.intersect(&Ray { origin: offset_origin(hit.point, n2, dir), dir }) else {
+            return;
+        };
+        let Bsdf::Diffuse { albedo } = self.bsdfs[hit1.material] else { return };
+        let n1 = hit1.normal;
+        if n1.dot(dir) >= 0.0 {
+            return;
+        }
+        let Some((px, py, camera_density)) = caustics::camera_area_density(&self.camera, hit1.point, n1) else {
+            return;
+        };
+        let to_camera = self.camera.origin - hit1.point;
+        let dist = to_camera.length();
+        let dc = to_camera / dist;
+        if self.geometry.occluded_before(&Ray { origin: offset_origin(hit1.point, n1, dc), dir: dc }, dist) {
+            return;
+        }
+        let pdf_adjoint = if bs.delta { 1.0 } else { bs.pdf };
+        let factor =
+            caustics::light_tracing_factor(paths_per_spp, w.z, pdf_adjoint, plan.radius, camera_density, bs.wi.z);
+        let (pdf_bsdf, pdf_light) = if bs.delta { (1.0, 0.0) } else { (caster.pdf(bs.wi, w), ls.pdf) };
+        let weight = caustics::power_heuristic3(factor * ls.pdf, pdf_bsdf, pdf_light);
+        let area = std::f32::consts::PI * plan.radius * plan.radius;
+        let value =
+            ls.radiance * bs.weight * albedo * (weight * area * std::f32::consts::FRAC_1_PI * camera_density / ls.pdf);
+        if value.is_finite() && weight > 0.0 {
+            let (x, y) = ((px as usize).min(self.width - 1), (py as usize).min(self.height - 1));
+            out.push(((y * self.width + x) as u32, value));
+        }
     }
 
     /// Render the split-sum approximation with the same camera, jitter and seed handling.
@@ -1137,7 +1369,7 @@ impl Tracer {
         progress: &dyn Progress,
     ) -> Result<Render, ErrorKind> {
         products.covers(&self.bsdfs, &self.geometry.owners)?;
-        self.render_with(spp, seed, progress, false, |rays, _, _, active, out, _| match active {
+        self.render_with(spp, seed, progress, false, 0, |rays, _, _, active, out, _| match active {
             Some(active) => {
                 active.iter().for_each(|&i| out[i as usize] = self.split_sum_radiance(products, rays[i as usize]))
             }
@@ -1193,6 +1425,8 @@ impl Tracer {
         // Whether `shade` samples the light (the split-sum shading does not: no pools, and
         // nothing to adapt to).
         samples_light: bool,
+        // Caustic light paths to trace after the camera paths (see `caustics`).
+        light_paths: u64,
         // Shades camera rays: `out[i]` along `rays[i]`, drawing from `samplers[i]`, for the
         // `i` listed (all where `None`).
         // `segments[i]`: the segments path `i` traced (left as they are by shadings that do
@@ -1272,6 +1506,12 @@ impl Tracer {
             run(&mut states, pilot, false);
             counts = Some(allocated);
         }
+        let light_traced = if light_paths > 0 && !cancelled.load(Ordering::Relaxed) {
+            progress.update(1.0, "light tracing caustics");
+            Some(self.trace_light_paths(light_paths, spp, seed, &stop))
+        } else {
+            None
+        };
         if cancelled.load(Ordering::Relaxed) {
             return Err(ErrorKind::Cancelled("render"));
         }
@@ -1290,6 +1530,10 @@ impl Tracer {
                 } else {
                     p.sum / spp as f64
                 };
+                let mean = match &light_traced {
+                    Some(splats) => mean + splats[pixels.len()] / light_paths as f64,
+                    None => mean,
+                };
                 pixels.push(mean.as_vec3().to_array());
             }
         }
@@ -1304,6 +1548,7 @@ impl Tracer {
             seconds,
             samples_per_second: samples as f64 / seconds.max(1e-9),
             non_finite_samples: non_finite.into_inner(),
+            light_paths: if light_traced.is_some() { light_paths } else { 0 },
             samples_per_pixel: counts.map(|c| {
                 let pilot = pilot as u64;
                 SampleSpread {
