@@ -22,15 +22,6 @@ fn small(mut s: Scene, w: u32, h: u32) -> Scene {
     s
 }
 
-/// Sky gradient with a 3x2-texel sun 100x brighter than the sky's mean.
-fn sun_map() -> HdrImage {
-    let mut img = support::gradient(64, 32);
-    for (x, y) in [(40, 9), (41, 9), (42, 9), (40, 10), (41, 10), (42, 10)] {
-        img.set(x, y, [150.0, 140.0, 120.0]);
-    }
-    img
-}
-
 /// The balls at 32x24, three segments: a coloured mirror in the middle (the delta branch of
 /// the weights) or a sharp glossy lobe (the density branch), the alpha-0.3 ball beside it.
 fn caster_scene(middle_alpha: f32) -> Scene {
@@ -52,7 +43,7 @@ fn options(caustics: bool) -> TraceOptions {
 /// (counting the family twice) fails the z-test (worst z 7.3, checked).
 #[test]
 fn light_traced_caustics_are_unbiased_and_lower_the_variance() {
-    let env = sun_map();
+    let env = support::sun_map();
     for (alpha, what) in [(0.0, "mirror"), (0.1, "glossy")] {
         let s = caster_scene(alpha);
         let on = Tracer::new(&s, &env, options(true));
@@ -154,7 +145,7 @@ fn the_camera_area_density_integrates_to_the_pixel_footprint() {
 /// another strategy, paths too short to reach a caustic, and `caustics: false`.
 #[test]
 fn light_tracing_is_left_out_where_the_scene_needs_none() {
-    let env = sun_map();
+    let env = support::sun_map();
     let note = |t: &Tracer| t.notes().iter().find(|n| n.component == "caustic light tracing").cloned().unwrap();
     let balls = small(scene("balls"), 16, 12);
     let t = Tracer::new(&balls, &env, options(true));

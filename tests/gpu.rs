@@ -55,14 +55,6 @@ fn with_suns(mut s: Scene) -> Scene {
     s
 }
 
-fn sun_map() -> HdrImage {
-    let mut img = support::gradient(64, 32);
-    for (x, y) in [(40, 9), (41, 9), (42, 9), (40, 10), (41, 10), (42, 10)] {
-        img.set(x, y, [150.0, 140.0, 120.0]);
-    }
-    img
-}
-
 /// Deterministic inputs in [0, 1).
 fn uniforms(n: usize, seed: u64) -> Vec<[f32; 4]> {
     let img = support::noise(n, 1, seed, 1.0);
@@ -91,7 +83,7 @@ fn worst(gpu: &[[f32; 4]], cpu: &[[f32; 4]], comps: usize, floor: f32) -> f32 {
 fn formulas_match_their_rust_twins() {
     let Some(ctx) = gpu() else { return };
     let s = with_suns(scene("balls", 32, 24));
-    let env = sun_map();
+    let env = support::sun_map();
     let opts = TraceOptions { strategy: LightStrategy::Mis, ..Default::default() };
     let tracer = GpuTracer::new(ctx, &s, &env, opts).unwrap();
     let n = 512;
@@ -296,7 +288,7 @@ fn gpu_renders_agree_with_the_cpu_tracer_per_region() {
     s.max_depth = 3;
     s.spheres[1].material =
         envscope::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
-    assert_gpu_agrees_with_cpu(&ctx, &s, &sun_map(), 48, "");
+    assert_gpu_agrees_with_cpu(&ctx, &s, &support::sun_map(), 48, "");
 }
 
 #[test]
@@ -304,7 +296,7 @@ fn gpu_renders_with_sun_lights_agree_with_the_cpu_tracer() {
     let Some(ctx) = gpu() else { return };
     let mut s = with_suns(scene("balls", 32, 24));
     s.max_depth = 3;
-    assert_gpu_agrees_with_cpu(&ctx, &s, &sun_map(), 32, " with suns");
+    assert_gpu_agrees_with_cpu(&ctx, &s, &support::sun_map(), 32, " with suns");
 }
 
 #[test]
@@ -338,7 +330,7 @@ fn gpu_split_sum_matches_the_cpu_split_sum() {
 fn display_pass_matches_the_cpu_tone_map() {
     let Some(ctx) = gpu() else { return };
     let s = scene("balls", 40, 30);
-    let env = sun_map();
+    let env = support::sun_map();
     let mut gpu = GpuTracer::new(ctx, &s, &env, TraceOptions::default()).unwrap();
     gpu.render(4, 1);
     let img = gpu.read_image();

@@ -87,15 +87,6 @@ fn white_furnace_holds_for_every_light_sampling_strategy() {
     }
 }
 
-/// Sky gradient with a 3x2-texel sun 100x brighter than the sky's mean.
-fn sun_map() -> HdrImage {
-    let mut img = support::gradient(64, 32);
-    for (x, y) in [(40, 9), (41, 9), (42, 9), (40, 10), (41, 10), (42, 10)] {
-        img.set(x, y, [150.0, 140.0, 120.0]);
-    }
-    img
-}
-
 #[test]
 fn every_strategy_is_unbiased_against_a_long_render_under_a_sun() {
     let mut s = small(scene("balls"), 32, 24);
@@ -105,7 +96,7 @@ fn every_strategy_is_unbiased_against_a_long_render_under_a_sun() {
     // from normal, which this test's z-scores assume.
     s.spheres[1].material =
         envscope::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
-    let env = sun_map();
+    let env = support::sun_map();
     // Reference: 32 independent 32-spp MIS renders (1024 spp; 32 renders so that its variance
     // estimate has enough degrees of freedom).
     let reference: Vec<HdrImage> =
@@ -223,7 +214,7 @@ fn mis_weights_sum_to_one() {
     }
     // And with the densities the tracer pairs: a BSDF and the light sampler at real directions.
     let s = scene("balls");
-    let env = sun_map();
+    let env = support::sun_map();
     let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
     let bsdf = tracer.bsdfs()[1];
     let mut rng = envscope::sampling::rng_for(9, 0);
@@ -270,7 +261,7 @@ fn stiff_maps_give_finite_images() {
 #[test]
 fn renders_do_not_depend_on_the_thread_count() {
     let s = small(scene("balls"), 24, 18);
-    let env = sun_map();
+    let env = support::sun_map();
     let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
     let one = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
@@ -304,7 +295,7 @@ fn renders_do_not_depend_on_the_thread_count() {
 fn the_sobol_sampler_lowers_variance_at_equal_spp() {
     let mut s = small(scene("furnace"), 24, 24);
     s.max_depth = 2;
-    let env = sun_map();
+    let env = support::sun_map();
     for (strategy, min_ratio) in [(LightStrategy::Mis, 1.5), (LightStrategy::Ris, 1.2), (LightStrategy::Bsdf, 1.1)] {
         let stats = SamplerKind::ALL.map(|sampler| {
             let tracer = Tracer::new(&s, &env, TraceOptions { strategy, sampler, ..Default::default() });
@@ -709,7 +700,7 @@ fn the_wavefront_traces_the_same_paths_as_one_path_at_a_time() {
     nan_map.set(3, 3, [f32::NAN, 1.0, 1.0]);
     nan_map.set(5, 3, [-0.01, -2.0, 0.5]);
     let maps = [
-        ("sun", sun_map()),
+        ("sun", support::sun_map()),
         ("sun 1e9", support::hot_texel(256, 128, 100, 30, 0.1, 1e9)),
         ("nan/negative", nan_map),
         ("black", support::constant(32, 16, 0.0)),
@@ -883,7 +874,7 @@ fn adaptive_renders_are_unbiased_against_even_ones() {
     s.max_depth = 3;
     s.spheres[1].material =
         envscope::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
-    let env = sun_map();
+    let env = support::sun_map();
     for (strategy, sampler) in
         [(LightStrategy::Mis, SamplerKind::Independent), (LightStrategy::Ris, SamplerKind::Sobol)]
     {
@@ -908,7 +899,7 @@ fn adaptive_renders_are_unbiased_against_even_ones() {
 #[test]
 fn adaptive_renders_do_not_depend_on_the_thread_count() {
     let s = small(scene("balls"), 24, 18);
-    let env = sun_map();
+    let env = support::sun_map();
     for sampler in SamplerKind::ALL {
         let tracer = Tracer::new(&s, &env, TraceOptions { sampler, ..opts(LightStrategy::Mis) });
         let [one, three] = [1, 3].map(|n| {

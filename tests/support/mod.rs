@@ -7,6 +7,15 @@ pub fn constant(w: usize, h: usize, v: f32) -> HdrImage {
     HdrImage::filled(w, h, [v, v, v])
 }
 
+/// Sky gradient with a 3x2-texel sun 100x brighter than the sky's mean.
+pub fn sun_map() -> HdrImage {
+    let mut img = gradient(64, 32);
+    for (x, y) in [(40, 9), (41, 9), (42, 9), (40, 10), (41, 10), (42, 10)] {
+        img.set(x, y, [150.0, 140.0, 120.0]);
+    }
+    img
+}
+
 /// Smooth sky: brighter toward +Y, coloured, with variation in u so orientation bugs show.
 pub fn gradient(w: usize, h: usize) -> HdrImage {
     HdrImage::from_fn(w, h, |x, y| {
