@@ -35,7 +35,7 @@ use glam::Vec3;
 /// Light paths per camera sample (`N = LIGHT_PATHS_PER_SAMPLE x spp x pixels`). Measured
 /// (256 spp, pairs of seeds, variance x seconds against none): balls under sunset 0.025: 1.39x,
 /// 0.05: 1.42x, 0.1: 1.41x, 0.25: 1.28x; the f0 = 1 grid under studio 0.025: 1.36x, 0.05: 1.39x,
-/// 0.1: 1.37x. A twentieth of a light path per camera path costs 3-7% of the render.
+/// 0.1: 1.37x. A twentieth of a light path per camera path costs 3-8% of the render.
 pub const LIGHT_PATHS_PER_SAMPLE: f64 = 0.05;
 
 /// Light paths one batch traces from one random stream.
