@@ -12,20 +12,10 @@ use envscope::trace::render::Camera;
 use envscope::trace::{LightStrategy, TraceOptions, Tracer};
 use glam::Vec3;
 
-fn scene(name: &str) -> Scene {
-    Scene::load(format!("{}/assets/scenes/{name}.json", env!("CARGO_MANIFEST_DIR"))).unwrap()
-}
-
-fn small(mut s: Scene, w: u32, h: u32) -> Scene {
-    s.image.width = w;
-    s.image.height = h;
-    s
-}
-
 /// The balls at 32x24, three segments: a coloured mirror in the middle (the delta branch of
 /// the weights) or a sharp glossy lobe (the density branch), the alpha-0.3 ball beside it.
 fn caster_scene(middle_alpha: f32) -> Scene {
-    let mut s = small(scene("balls"), 32, 24);
+    let mut s = support::small(support::scene("balls"), 32, 24);
     s.max_depth = 3;
     s.spheres[1].material = MaterialDesc::Conductor { alpha: Some(middle_alpha), roughness: None, f0: [0.9, 0.8, 0.6] };
     s
@@ -91,7 +81,7 @@ fn light_traced_caustics_are_unbiased_and_lower_the_variance() {
 /// and each hit projects back into its pixel.
 #[test]
 fn the_camera_area_density_integrates_to_the_pixel_footprint() {
-    let s = scene("balls");
+    let s = support::scene("balls");
     let camera = Camera::from_scene(&s);
     let ground = |px: f32, py: f32| -> Option<Vec3> {
         let ray = camera.ray(px, py);
@@ -147,7 +137,7 @@ fn the_camera_area_density_integrates_to_the_pixel_footprint() {
 fn light_tracing_is_left_out_where_the_scene_needs_none() {
     let env = support::sun_map();
     let note = |t: &Tracer| t.notes().iter().find(|n| n.component == "caustic light tracing").cloned().unwrap();
-    let balls = small(scene("balls"), 16, 12);
+    let balls = support::small(support::scene("balls"), 16, 12);
     let t = Tracer::new(&balls, &env, options(true));
     let used = note(&t);
     assert!(used.used, "{used:?}");

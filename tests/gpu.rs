@@ -37,10 +37,7 @@ fn gpu() -> Option<Arc<Context>> {
 }
 
 fn scene(name: &str, w: u32, h: u32) -> Scene {
-    let mut s = Scene::load(format!("{}/assets/scenes/{name}.json", env!("CARGO_MANIFEST_DIR"))).unwrap();
-    s.image.width = w;
-    s.image.height = h;
-    s
+    support::small(support::scene(name), w, h)
 }
 
 /// Three suns: two overlapping ones and a tiny one, in the map's frame.

@@ -19,16 +19,6 @@ use glam::Vec3;
 
 const ALL: [LightStrategy; 6] = LightStrategy::ALL;
 
-fn scene(name: &str) -> Scene {
-    Scene::load(format!("{}/assets/scenes/{name}.json", env!("CARGO_MANIFEST_DIR"))).unwrap()
-}
-
-fn small(mut s: Scene, w: u32, h: u32) -> Scene {
-    s.image.width = w;
-    s.image.height = h;
-    s
-}
-
 fn opts(strategy: LightStrategy) -> TraceOptions {
     TraceOptions { strategy, ..Default::default() }
 }
@@ -51,7 +41,7 @@ fn pixel_values(img: &HdrImage) -> Vec<f64> {
 
 #[test]
 fn white_furnace_is_exact_with_bsdf_sampling() {
-    let s = small(scene("furnace"), 24, 24);
+    let s = support::small(support::scene("furnace"), 24, 24);
     let env = support::constant(8, 4, 0.5);
     let r = render(&s, &env, opts(LightStrategy::Bsdf), 3, 7);
     for p in r.image.pixels() {
@@ -63,7 +53,7 @@ fn white_furnace_is_exact_with_bsdf_sampling() {
 
 #[test]
 fn white_furnace_holds_for_every_light_sampling_strategy() {
-    let s = small(scene("furnace"), 32, 32);
+    let s = support::small(support::scene("furnace"), 32, 32);
     let env = support::constant(16, 8, 0.5);
     for strategy in ALL {
         let tracer = Tracer::new(&s, &env, opts(strategy));
@@ -89,7 +79,7 @@ fn white_furnace_holds_for_every_light_sampling_strategy() {
 
 #[test]
 fn every_strategy_is_unbiased_against_a_long_render_under_a_sun() {
-    let mut s = small(scene("balls"), 32, 24);
+    let mut s = support::small(support::scene("balls"), 32, 24);
     s.max_depth = 3;
     // The middle ball becomes a coloured mirror (delta paths through MIS); the alpha-0.05
     // lobe it replaces makes light-only sampling heavy-tailed enough that 4-spp means are far
@@ -168,7 +158,7 @@ fn exact_irradiance(img: &HdrImage, n: Vec3) -> [f64; 3] {
 fn one_texel_sun_a_million_times_the_sky_stays_unbiased() {
     // A lone diffuse ball, one bounce; the camera ray hits the ball's centre head-on, so the
     // expected radiance is albedo / pi x E(+Z) of the nearest-filtered map exactly.
-    let mut s = scene("furnace");
+    let mut s = support::scene("furnace");
     s.max_depth = 2;
     let mut env = support::gradient(64, 32);
     env.set(44, 11, [2e6, 2e6, 2e6]);
@@ -213,7 +203,7 @@ fn mis_weights_sum_to_one() {
         }
     }
     // And with the densities the tracer pairs: a BSDF and the light sampler at real directions.
-    let s = scene("balls");
+    let s = support::scene("balls");
     let env = support::sun_map();
     let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
     let bsdf = tracer.bsdfs()[1];
@@ -230,7 +220,7 @@ fn mis_weights_sum_to_one() {
 
 #[test]
 fn stiff_maps_give_finite_images() {
-    let s = small(scene("balls"), 16, 12);
+    let s = support::small(support::scene("balls"), 16, 12);
     let mut nan_map = support::gradient(32, 16);
     nan_map.set(3, 3, [f32::NAN, 1.0, 1.0]);
     nan_map.set(4, 3, [f32::INFINITY, 0.0, 0.0]);
@@ -260,7 +250,7 @@ fn stiff_maps_give_finite_images() {
 
 #[test]
 fn renders_do_not_depend_on_the_thread_count() {
-    let s = small(scene("balls"), 24, 18);
+    let s = support::small(support::scene("balls"), 24, 18);
     let env = support::sun_map();
     let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
     let one = rayon::ThreadPoolBuilder::new()
@@ -293,7 +283,7 @@ fn renders_do_not_depend_on_the_thread_count() {
 /// means must agree within their standard errors.
 #[test]
 fn the_sobol_sampler_lowers_variance_at_equal_spp() {
-    let mut s = small(scene("furnace"), 24, 24);
+    let mut s = support::small(support::scene("furnace"), 24, 24);
     s.max_depth = 2;
     let env = support::sun_map();
     for (strategy, min_ratio) in [(LightStrategy::Mis, 1.5), (LightStrategy::Ris, 1.2), (LightStrategy::Bsdf, 1.1)] {
@@ -355,7 +345,7 @@ fn alpha_zero_is_a_perfect_mirror() {
 fn rotation_turns_the_environment() {
     // A one-bounce ball lit by a map rotated by 90 degrees matches the unrotated map seen
     // from a camera turned the other way... checked through the light itself.
-    let s = scene("furnace");
+    let s = support::scene("furnace");
     let env = support::gradient(64, 32);
     let mut rotated = s.clone();
     rotated.env.rotation_y_deg = 90.0;
@@ -379,7 +369,7 @@ fn split_sum_products(env: &HdrImage, scene: &Scene) -> SplitSum {
 
 #[test]
 fn split_sum_passes_the_white_furnace() {
-    let s = small(scene("furnace"), 16, 16);
+    let s = support::small(support::scene("furnace"), 16, 16);
     // The irradiance cube sums texel centres; at 256x128 that is exact to 1e-4 for a constant.
     let env = support::constant(256, 128, 0.5);
     let tracer = Tracer::new(&s, &env, opts(LightStrategy::Mis));
@@ -407,7 +397,7 @@ fn split_sum_matches_path_tracing_where_it_is_exact() {
 
 #[test]
 fn split_sum_reads_an_exported_bake_and_names_what_is_missing() {
-    let s = small(scene("balls"), 24, 18);
+    let s = support::small(support::scene("balls"), 24, 18);
     let env = support::gradient(64, 32);
     let opts_bake = BakeOptions { size: 32, samples: 32, lut_samples: 256, float32: true, ..Default::default() };
     let baked =
@@ -437,7 +427,7 @@ fn split_sum_reads_an_exported_bake_and_names_what_is_missing() {
 #[test]
 fn plan_notes_say_what_was_left_out() {
     let env = support::gradient(32, 16);
-    let diffuse_only = small(scene("furnace"), 8, 8);
+    let diffuse_only = support::small(support::scene("furnace"), 8, 8);
     let t = Tracer::new(&diffuse_only, &env, opts(LightStrategy::Mis));
     let vndf = t.notes().iter().find(|n| n.component.contains("visible-normal")).unwrap();
     assert!(!vndf.used && vndf.reason.contains("no glossy"));
@@ -494,7 +484,7 @@ fn split_sum_lookups_are_continuous_across_cube_edges() {
 /// means within 4 standard errors.
 #[test]
 fn the_orbit_draft_is_a_block_preview_of_the_same_estimator() {
-    let furnace = small(scene("furnace"), 17, 11);
+    let furnace = support::small(support::scene("furnace"), 17, 11);
     let env = support::constant(256, 128, 0.5);
     // BSDF sampling is exact per path in the furnace (as `white_furnace_is_exact_with_bsdf_sampling`).
     let tracer = Tracer::new(&furnace, &env, opts(LightStrategy::Bsdf));
@@ -506,7 +496,7 @@ fn the_orbit_draft_is_a_block_preview_of_the_same_estimator() {
             assert!((c - 0.5).abs() < 1e-3, "furnace draft {c}");
         }
     }
-    let balls = small(scene("balls"), 33, 25);
+    let balls = support::small(support::scene("balls"), 33, 25);
     let sky = support::gradient(128, 64);
     let tracer = Tracer::new(&balls, &sky, opts(LightStrategy::Mis));
     let d = tracer.render_draft(2, 9);
@@ -553,7 +543,7 @@ fn the_orbit_draft_is_a_block_preview_of_the_same_estimator() {
 fn a_live_study_reports_every_row_as_it_is_measured_and_ends_with_the_full_report() {
     use envscope::trace::converge::{converge, render_reference_with, ConvergeOptions};
     use std::sync::Mutex;
-    let s = small(scene("balls"), 24, 16);
+    let s = support::small(support::scene("balls"), 24, 16);
     let env = envscope::io::load_default().image;
     // The reference's tracer leaves its light (the env sampler's) in the cache the study reads.
     let mut lights = envscope::trace::render::LightCache::default();
@@ -633,7 +623,7 @@ fn a_studys_progress_never_goes_backwards() {
             self.0.lock().unwrap().push(fraction);
         }
     }
-    let s = small(scene("balls"), 24, 16);
+    let s = support::small(support::scene("balls"), 24, 16);
     let env = envscope::io::load_default().image;
     let mut lights = envscope::trace::render::LightCache::default();
     let reference_bar = Record(Mutex::new(Vec::new()));
@@ -659,7 +649,7 @@ fn a_studys_progress_never_goes_backwards() {
 #[test]
 fn tracers_sharing_a_light_cache_share_the_light_and_render_as_if_built_alone() {
     use envscope::trace::render::LightCache;
-    let s = small(scene("balls"), 16, 12);
+    let s = support::small(support::scene("balls"), 16, 12);
     let env = envscope::io::load_default().image;
     let mut lights = LightCache::default();
     let mis = Tracer::with_lights(&s, &env, opts(LightStrategy::Mis), &mut lights);
@@ -708,7 +698,11 @@ fn the_wavefront_traces_the_same_paths_as_one_path_at_a_time() {
     ];
     let mut mirror = mirror_scene(0.0, [0.9, 0.9, 0.9]);
     mirror.max_depth = 5;
-    let scenes = [("balls", small(scene("balls"), 24, 16)), ("grid", small(scene("grid"), 24, 16)), ("mirror", mirror)];
+    let scenes = [
+        ("balls", support::small(support::scene("balls"), 24, 16)),
+        ("grid", support::small(support::scene("grid"), 24, 16)),
+        ("mirror", mirror),
+    ];
     let mut compared = 0usize;
     for (map_name, env) in &maps {
         for (scene_name, s) in &scenes {
@@ -779,7 +773,7 @@ fn grouped_sphere_tests_find_what_the_index_order_scan_finds() {
     use envscope::trace::geometry::{disk_t, sphere_t, Geometry};
     use rand::{Rng, SeedableRng};
     let mut rng = rand_pcg::Pcg32::seed_from_u64(17);
-    let mut s = scene("grid");
+    let mut s = support::scene("grid");
     let material = s.spheres[0].material.clone();
     for k in 0..40 {
         let center = [rng.random_range(-6.0..6.0), rng.random_range(-1.0..3.0), rng.random_range(-6.0..6.0)];
@@ -851,7 +845,7 @@ fn grouped_sphere_tests_find_what_the_index_order_scan_finds() {
 /// to one (and rest sums divided by the samples actually taken) keep the pixel at 0.5.
 #[test]
 fn an_adaptive_render_passes_the_white_furnace_exactly() {
-    let s = small(scene("furnace"), 24, 24);
+    let s = support::small(support::scene("furnace"), 24, 24);
     let env = support::constant(8, 4, 0.5);
     let r = render(&s, &env, opts(LightStrategy::Bsdf), 64, 7);
     let spread = r.samples_per_pixel.expect("64 spp adapts");
@@ -870,7 +864,7 @@ fn an_adaptive_render_passes_the_white_furnace_exactly() {
 /// unbiased (a pilot that came out high draws more samples, which dilute it).
 #[test]
 fn adaptive_renders_are_unbiased_against_even_ones() {
-    let mut s = small(scene("balls"), 32, 24);
+    let mut s = support::small(support::scene("balls"), 32, 24);
     s.max_depth = 3;
     s.spheres[1].material =
         envscope::scene::MaterialDesc::Conductor { alpha: Some(0.0), roughness: None, f0: [0.9, 0.8, 0.6] };
@@ -898,7 +892,7 @@ fn adaptive_renders_are_unbiased_against_even_ones() {
 /// `ADAPTIVE_MIN_SPP` it is the even render bit for bit.
 #[test]
 fn adaptive_renders_do_not_depend_on_the_thread_count() {
-    let s = small(scene("balls"), 24, 18);
+    let s = support::small(support::scene("balls"), 24, 18);
     let env = support::sun_map();
     for sampler in SamplerKind::ALL {
         let tracer = Tracer::new(&s, &env, TraceOptions { sampler, ..opts(LightStrategy::Mis) });

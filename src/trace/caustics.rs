@@ -101,6 +101,13 @@ impl CausticPlan {
     }
 }
 
+/// `N / n`: a render's light paths per spp. The camera paths' weights and the light paths'
+/// must use the same value, or the three weights of a path no longer sum to one.
+#[inline]
+pub fn paths_per_spp(light_paths: u64, spp: u32) -> f32 {
+    (light_paths as f64 / spp.max(1) as f64) as f32
+}
+
 /// The camera's density of one pixel sample's first hit at `point` (normal `normal`) per unit
 /// area, and the pixel position it projects to; `None` behind the camera, outside the image or
 /// on a face turned away. A pixel sample is uniform over the pixel on the image plane at

@@ -141,10 +141,7 @@ impl Geometry {
     /// Mirror: `fn occluded` in shaders/common.wgsl.
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
-        self.groups.iter().any(|g| {
-            g.may_hit(ray)
-                && g.members.iter().any(|&i| sphere_t(&self.spheres[i as usize], ray, f32::INFINITY).is_some())
-        }) || self.disk.as_ref().is_some_and(|d| disk_t(d, ray, f32::INFINITY).is_some())
+        self.occluded_before(ray, f32::INFINITY)
     }
 }
 

@@ -1237,7 +1237,7 @@ impl Tracer {
     /// the module docs).
     pub fn render(&self, spp: u32, seed: u64, progress: &dyn Progress) -> Result<Render, ErrorKind> {
         let light_paths = self.light_paths(spp.max(1));
-        let paths_per_spp = (light_paths as f64 / spp.max(1) as f64) as f32;
+        let paths_per_spp = caustics::paths_per_spp(light_paths, spp);
         self.render_with(spp, seed, progress, true, light_paths, |rays, samplers, pool, active, out, segments| {
             self.trace_active(rays, samplers, pool, active, out, Some(segments), paths_per_spp)
         })
@@ -1259,7 +1259,7 @@ impl Tracer {
     fn trace_light_paths(&self, paths: u64, spp: u32, seed: u64, stop: &(dyn Fn() -> bool + Sync)) -> Vec<DVec3> {
         let mut image = vec![DVec3::ZERO; self.width * self.height];
         let Some(plan) = &self.caustics else { return image };
-        let paths_per_spp = (paths as f64 / spp.max(1) as f64) as f32;
+        let paths_per_spp = caustics::paths_per_spp(paths, spp);
         let batches = paths.div_ceil(caustics::PATHS_PER_BATCH);
         let mut first = 0;
         while first < batches {

@@ -7,6 +7,18 @@ pub fn constant(w: usize, h: usize, v: f32) -> HdrImage {
     HdrImage::filled(w, h, [v, v, v])
 }
 
+/// A shipped scene (`assets/scenes/NAME.json`).
+pub fn scene(name: &str) -> envscope::scene::Scene {
+    envscope::scene::Scene::load(format!("{}/assets/scenes/{name}.json", env!("CARGO_MANIFEST_DIR"))).unwrap()
+}
+
+/// `s` rendered at `w x h`.
+pub fn small(mut s: envscope::scene::Scene, w: u32, h: u32) -> envscope::scene::Scene {
+    s.image.width = w;
+    s.image.height = h;
+    s
+}
+
 /// Sky gradient with a 3x2-texel sun 100x brighter than the sky's mean.
 pub fn sun_map() -> HdrImage {
     let mut img = gradient(64, 32);
